@@ -1,0 +1,36 @@
+"""quadjax: differentiable batch simulation of adaptive robust quadrotor control."""
+
+from ._config import PRESETS, Config, os4, paper
+from ._params import (
+    HOSM,
+    INTEGRATORS,
+    MECHANISMS,
+    MODELS,
+    Adaptation,
+    Differentiator1,
+    Differentiator2,
+    Initial,
+    Planner,
+    Quad,
+    Reference,
+    Sim,
+    SlidingMode,
+    Twisting,
+    c2,
+    hover_speed,
+    num_steps,
+)
+from ._simulate import Log, Metrics, Result, simulate
+from ._trajectory import TRAJECTORIES, Circle, Custom, Helix, Hover, Lemniscate, TrajectoryPoint, Waypoints
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "Config", "paper", "os4", "PRESETS",
+    "Quad", "Reference", "Adaptation", "SlidingMode", "Twisting", "HOSM",
+    "Differentiator1", "Differentiator2", "Planner", "Initial", "Sim",
+    "MECHANISMS", "MODELS", "INTEGRATORS", "c2", "hover_speed", "num_steps",
+    "simulate", "Result", "Metrics", "Log",
+    "TRAJECTORIES", "TrajectoryPoint", "Circle", "Hover", "Lemniscate", "Helix", "Waypoints", "Custom",
+    "__version__",
+]

@@ -1,0 +1,87 @@
+"""The top-level ``Config`` and its presets."""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+from ._params import (
+    HOSM,
+    Adaptation,
+    Differentiator1,
+    Differentiator2,
+    Initial,
+    Planner,
+    Quad,
+    Reference,
+    Sim,
+    SlidingMode,
+    Twisting,
+    pytree_dataclass,
+)
+from ._trajectory import Circle
+
+__all__ = ["Config", "paper", "os4", "PRESETS", "SECTIONS"]
+
+
+@pytree_dataclass
+class Config:
+    """Everything one simulation needs.  A pytree: numbers are leaves, choices static."""
+
+    quad: Quad = dataclasses.field(default_factory=Quad)
+    reference: Reference = dataclasses.field(default_factory=Reference)
+    adapt: Adaptation = dataclasses.field(default_factory=Adaptation)
+    sm: SlidingMode = dataclasses.field(default_factory=SlidingMode)
+    twisting: Twisting = dataclasses.field(default_factory=Twisting)
+    hosm: HOSM = dataclasses.field(default_factory=HOSM)
+    diff1: Differentiator1 = dataclasses.field(default_factory=Differentiator1)
+    diff2: Differentiator2 = dataclasses.field(default_factory=Differentiator2)
+    planner: Planner = dataclasses.field(default_factory=Planner)
+    trajectory: Any = dataclasses.field(default_factory=Circle)
+    init: Initial = dataclasses.field(default_factory=Initial)
+    sim: Sim = dataclasses.field(default_factory=Sim)
+
+    def replace(self, **changes) -> "Config":
+        return dataclasses.replace(self, **changes)
+
+    def with_mechanism(self, name: str) -> "Config":
+        return dataclasses.replace(self, adapt=dataclasses.replace(self.adapt, mechanism=name))
+
+    def with_model(self, name: str) -> "Config":
+        return dataclasses.replace(self, sim=dataclasses.replace(self.sim, model=name))
+
+
+#: Config sections (TOML tables) in documentation order.
+SECTIONS = (
+    "quad",
+    "reference",
+    "adapt",
+    "sm",
+    "twisting",
+    "hosm",
+    "diff1",
+    "diff2",
+    "planner",
+    "trajectory",
+    "init",
+    "sim",
+)
+
+
+def paper() -> Config:
+    """The paper preset (SPEC §10): Bresciani's vehicle, circle R = 2 m, Ω = 0.5 rad/s."""
+    return Config()
+
+
+def os4() -> Config:
+    """The alternative vehicle (Bouabdallah & Siegwart 2005, OS4), same controller."""
+    q = Quad(
+        mass=0.65, arm=0.23, ix=7.5e-3, iy=7.5e-3, iz=1.3e-2, iw=6e-5, b=3.13e-5, d=7.5e-7
+    )
+    import numpy as np
+
+    q = dataclasses.replace(q, **{f.name: np.asarray(getattr(q, f.name), dtype=np.float64) for f in dataclasses.fields(q)})
+    return Config(quad=q)
+
+
+PRESETS = {"paper": paper, "os4": os4}

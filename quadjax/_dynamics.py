@@ -1,0 +1,196 @@
+"""Plant models (SPEC §2–§3) and their integrators (SPEC §8).
+
+Both models share one state record, ``PlantState``; the reduced model leaves ``rotor``
+unused (zeros) and keeps ``pos[2]`` and ``vel[2]`` constant (altitude is not simulated:
+reports use ``z = z_d``).  The right-hand sides are pure functions
+``f(quad, state, inputs) -> d state / dt`` with the inputs held over the step.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from ._params import Quad, c2
+
+__all__ = [
+    "PlantState",
+    "FullInputs",
+    "reduced_rhs",
+    "full_rhs",
+    "rotation",
+    "euler_rates",
+    "mix",
+    "integrate",
+]
+
+
+class PlantState(NamedTuple):
+    """Vehicle state."""
+
+    pos: jax.Array  # (3,) world position x, y, z (z up) [m]
+    vel: jax.Array  # (3,) world velocity [m/s]
+    ang: jax.Array  # (3,) Euler angles roll φ, pitch θ, yaw ψ (ZYX) [rad]
+    rate: jax.Array  # (3,) full: body rates wx, wy, wz; reduced: Euler rates [rad/s]
+    rotor: jax.Array  # (4,) rotor speeds w1..w4 [rad/s] (full model; zeros when reduced)
+
+
+class FullInputs(NamedTuple):
+    """Inputs held over one control step of the full model."""
+
+    rotor_sq: jax.Array  # (4,) rotor speeds squared after saturation [rad^2/s^2]
+
+
+def rotation(ang):
+    """``R = Rz(ψ) Ry(θ) Rx(φ)``: body vectors to world vectors."""
+    phi, th, psi = ang[0], ang[1], ang[2]
+    cf, sf = jnp.cos(phi), jnp.sin(phi)
+    ct, st = jnp.cos(th), jnp.sin(th)
+    cp, sp = jnp.cos(psi), jnp.sin(psi)
+    return jnp.stack(
+        [
+            jnp.stack([cp * ct, cp * st * sf - sp * cf, cp * st * cf + sp * sf]),
+            jnp.stack([sp * ct, sp * st * sf + cp * cf, sp * st * cf - cp * sf]),
+            jnp.stack([-st, ct * sf, ct * cf]),
+        ]
+    )
+
+
+def euler_rates(ang, omega):
+    """Eq 3: Euler-angle rates (φ̇, θ̇, ψ̇) from body rates (wx, wy, wz)."""
+    phi, th = ang[0], ang[1]
+    cf, sf, ct, tt = jnp.cos(phi), jnp.sin(phi), jnp.cos(th), jnp.tan(th)
+    wx, wy, wz = omega[0], omega[1], omega[2]
+    return jnp.stack(
+        [wx + wy * sf * tt + wz * cf * tt, wy * cf - wz * sf, (wy * sf + wz * cf) / ct]
+    )
+
+
+def reduced_rhs(quad: Quad, state: PlantState, accel_cmd, dist=None):
+    """Reduced model: ``Θ̈ = −C1 Θ̇ + C2 u (+ d)`` and Eqs 6–7 for x, y.
+
+    ``accel_cmd`` is the normalised input ``C2 u`` [rad/s²] per axis (roll, pitch, yaw).
+    """
+    phi, th, psi = state.ang[0], state.ang[1], state.ang[2]
+    g = quad.g
+    ax = g * (th * jnp.cos(psi) + phi * jnp.sin(psi))
+    ay = g * (th * jnp.sin(psi) - phi * jnp.cos(psi))
+    zero = jnp.zeros_like(ax)
+    acc = jnp.stack([ax, ay, zero])
+    ang_acc = -quad.c1 * state.rate + accel_cmd
+    if dist is not None:
+        ang_acc = ang_acc + dist
+    return PlantState(
+        pos=state.vel.at[2].set(0.0),
+        vel=acc,
+        ang=state.rate,
+        rate=ang_acc,
+        rotor=jnp.zeros_like(state.rotor),
+    )
+
+
+def mix(quad: Quad, thrust, u):
+    """Rotor mixing (SPEC §4) and saturation.
+
+    Args:
+      thrust: total thrust T [N].
+      u: (3,) paper-unit inputs (u_φ, u_θ, u_ψ) [rad²/s²].
+
+    Returns:
+      (4,) saturated squared rotor speeds, clipped to ``[0, w_max²]``.
+    """
+    s = thrust / quad.b
+    uf, ut, up = u[0], u[1], u[2]
+    w_sq = jnp.stack(
+        [
+            s / 4 - ut / 2 - up / 4,
+            s / 4 - uf / 2 + up / 4,
+            s / 4 + ut / 2 - up / 4,
+            s / 4 + uf / 2 + up / 4,
+        ]
+    )
+    w_max_sq = quad.thrust_to_weight * quad.mass * quad.g / (4.0 * quad.b)
+    return jnp.clip(w_sq, 0.0, w_max_sq)
+
+
+def forces_torques(quad: Quad, w_sq):
+    """Eq 4: total thrust and body torques from squared rotor speeds."""
+    thrust = quad.b * jnp.sum(w_sq)
+    tx = quad.arm * quad.b * (w_sq[3] - w_sq[1])
+    ty = quad.arm * quad.b * (w_sq[2] - w_sq[0])
+    tz = quad.d * (w_sq[1] + w_sq[3] - w_sq[0] - w_sq[2])
+    return thrust, jnp.stack([tx, ty, tz])
+
+
+def full_rhs(quad: Quad, state: PlantState, w_sq, force_dist=None, torque_dist=None):
+    """Full 6-DOF model (Eqs 1–5, z up) with the rotor speeds held.
+
+    Args:
+      w_sq: (4,) squared rotor speeds acting over the step [rad²/s²].
+    """
+    thrust, tau = forces_torques(quad, w_sq)
+    R = rotation(state.ang)
+    m = quad.mass
+    e3 = jnp.array([0.0, 0.0, 1.0], dtype=state.vel.dtype)
+    w = jnp.sqrt(w_sq)
+    f = R[:, 2] * thrust - m * quad.g * e3
+    # Rotor drag (the paper's m_w term), body x-y, proportional to the summed rotor speed.
+    v_body = R.T @ state.vel
+    drag_b = -quad.k_rd * jnp.sum(w) * v_body * jnp.array([1.0, 1.0, 0.0], dtype=v_body.dtype)
+    f = f + R @ drag_b
+    if force_dist is not None:
+        f = f + force_dist
+    acc = f / m
+
+    wx, wy, wz = state.rate[0], state.rate[1], state.rate[2]
+    ix, iy, iz = quad.ix, quad.iy, quad.iz
+    om_r = -w[0] + w[1] - w[2] + w[3]
+    tq = tau
+    if torque_dist is not None:
+        tq = tq + torque_dist
+    dwx = (tq[0] - (iz - iy) * wy * wz - quad.iw * wy * om_r) / ix - quad.c1 * wx
+    dwy = (tq[1] - (ix - iz) * wx * wz + quad.iw * wx * om_r) / iy - quad.c1 * wy
+    dwz = (tq[2] - (iy - ix) * wx * wy) / iz - quad.c1 * wz
+    return PlantState(
+        pos=state.vel,
+        vel=acc,
+        ang=euler_rates(state.ang, state.rate),
+        rate=jnp.stack([dwx, dwy, dwz]),
+        rotor=jnp.zeros_like(state.rotor),
+    )
+
+
+def _axpy(a, x, y):
+    return jax.tree_util.tree_map(lambda xi, yi: yi + a * xi, x, y)
+
+
+def integrate(rhs, state, h, substeps: int, method: str):
+    """Advance ``state`` by ``h`` with ``substeps`` equal steps of Euler or RK4.
+
+    ``rhs(state) -> derivative`` (a pytree like ``state``); ``method`` and ``substeps``
+    are static.
+    """
+    hs = h / substeps
+
+    def euler(y):
+        return _axpy(hs, rhs(y), y)
+
+    def rk4(y):
+        k1 = rhs(y)
+        k2 = rhs(_axpy(hs / 2, k1, y))
+        k3 = rhs(_axpy(hs / 2, k2, y))
+        k4 = rhs(_axpy(hs, k3, y))
+        incr = jax.tree_util.tree_map(lambda a, b, c, d: (a + 2 * b + 2 * c + d) / 6, k1, k2, k3, k4)
+        return _axpy(hs, incr, y)
+
+    one = {"euler": euler, "rk4": rk4}[method]
+    if substeps == 1:
+        return one(state)
+    return jax.lax.fori_loop(0, substeps, lambda _, y: one(y), state)
+
+
+def control_effectiveness(quad: Quad):
+    """Alias of ``c2`` for readability in the controller."""
+    return c2(quad)
