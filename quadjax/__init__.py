@@ -20,6 +20,9 @@ from ._params import (
     hover_speed,
     num_steps,
 )
+from ._io import ConfigError, apply_overrides, config_to_dict, config_to_toml, load_config
+from ._paper import CLAIMS, PAPER_TABLES, convergence_time, ordering_claims, run_paper, tables_markdown
+from ._plots import plot_paper, plot_run
 from ._simulate import Log, Metrics, Result, simulate
 from ._trajectory import TRAJECTORIES, Circle, Custom, Helix, Hover, Lemniscate, TrajectoryPoint, Waypoints
 
@@ -31,6 +34,9 @@ __all__ = [
     "Differentiator1", "Differentiator2", "Planner", "Initial", "Sim",
     "MECHANISMS", "MODELS", "INTEGRATORS", "c2", "hover_speed", "num_steps",
     "simulate", "Result", "Metrics", "Log",
+    "ConfigError", "load_config", "apply_overrides", "config_to_dict", "config_to_toml",
+    "run_paper", "ordering_claims", "tables_markdown", "convergence_time", "PAPER_TABLES", "CLAIMS",
+    "plot_run", "plot_paper",
     "TRAJECTORIES", "TrajectoryPoint", "Circle", "Hover", "Lemniscate", "Helix", "Waypoints", "Custom",
     "__version__",
 ]

@@ -1,0 +1,189 @@
+"""Command line: ``quadjax simulate``, ``quadjax paper``, ``quadjax config``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ._io import ConfigError, config_to_dict, config_to_toml, load_config
+from ._params import MECHANISMS, MODELS
+
+__all__ = ["main"]
+
+
+def _atomic_write(path: Path, data: bytes | str) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    if isinstance(data, str):
+        data = data.encode()
+    tmp.write_bytes(data)
+    tmp.replace(path)
+
+
+def _atomic_npz(path: Path, arrays: dict) -> None:
+    import io
+
+    buf = io.BytesIO()
+    np.savez_compressed(buf, **arrays)
+    _atomic_write(path, buf.getvalue())
+
+
+def _common(p: argparse.ArgumentParser, config: bool = True) -> None:
+    if config:
+        p.add_argument("config", nargs="?", help="TOML experiment file (default: the paper preset)")
+        p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override one key, e.g. --set sim.dt=0.002 (repeatable)")
+    p.add_argument("--model", choices=MODELS, help="plant model (overrides sim.model)")
+    p.add_argument("--x64", action="store_true", help="compute in float64 (default float32)")
+
+
+def _parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="quadjax", description="Adaptive robust quadrotor control, simulated in JAX.")
+    sub = ap.add_subparsers(dest="cmd", required=True)
+
+    s = sub.add_parser("simulate", help="run one closed-loop simulation and write run.npz, metrics.json, config.toml and figures")
+    _common(s)
+    s.add_argument("--mechanism", choices=MECHANISMS, help="adjustment mechanism (overrides adapt.mechanism)")
+    s.add_argument("--out", required=True, help="output directory")
+    s.add_argument("--no-plots", action="store_true", help="skip the figures")
+
+    p = sub.add_parser("paper", help="the main job: all four mechanisms on the paper preset, Tables 1-3 and Figs 4-26")
+    p.add_argument("--out", default="quadjax-paper", help="output directory (default: ./quadjax-paper)")
+    p.add_argument("--preset", default=None, help="base preset (default: paper)")
+    _common(p)
+
+    c = sub.add_parser("config", help="print the fully resolved configuration as TOML")
+    c.add_argument("--preset", default=None, help="base preset (default: paper)")
+    _common(c)
+    return ap
+
+
+def _resolve(args, extra: list[str]):
+    sets = list(getattr(args, "set", []) or [])
+    if getattr(args, "model", None):
+        sets.append(f"sim.model={args.model}")
+    if getattr(args, "mechanism", None):
+        sets.append(f"adapt.mechanism={args.mechanism}")
+    return load_config(getattr(args, "config", None), sets + extra, preset=getattr(args, "preset", None))
+
+
+def _enable_x64(on: bool) -> str:
+    import jax
+
+    if on:
+        jax.config.update("jax_enable_x64", True)
+    return "float64" if on else "float32"
+
+
+def _log_arrays(log, model: str) -> dict:
+    arrays = {k: np.asarray(v) for k, v in log._asdict().items()}
+    if model != "full":
+        arrays.pop("rotor_speeds")
+    return arrays
+
+
+def _cmd_simulate(args) -> int:
+    cfg = _resolve(args, [])
+    out = Path(args.out)
+    dtype = _enable_x64(args.x64)
+    from ._params import c2
+    from ._paper import _metrics_dict
+    from ._simulate import simulate
+
+    print(f"quadjax simulate: {cfg.adapt.mechanism}, {cfg.sim.model} model, {cfg.sim.duration:g} s at dt={cfg.sim.dt:g} s, {dtype}", flush=True)
+    t0 = time.perf_counter()
+    r = simulate(cfg, log=True)
+    r.metrics.l2_e.block_until_ready()
+    wall = time.perf_counter() - t0
+    m = _metrics_dict(r.metrics)
+    C2 = np.asarray(c2(cfg.quad), dtype=np.float64)
+    axes = ("roll", "pitch", "yaw")
+    m.update(
+        mechanism=cfg.adapt.mechanism,
+        model=cfg.sim.model,
+        dtype=dtype,
+        wall_s=wall,
+        gamma1_paper_units={a: float(g) for a, g in zip(axes, np.asarray(cfg.adapt.gamma_p) / C2**2)},
+        gamma2_paper_units={a: float(g) for a, g in zip(axes, np.asarray(cfg.adapt.gamma_d) / C2**2)},
+        units=dict(l2_e="deg", l2_ec="deg", l2_u="rad^2/s^2", pos_rms="m", max_angle_deg="deg"),
+    )
+    _atomic_write(out / "config.toml", config_to_toml(cfg))
+    _atomic_npz(out / "run.npz", _log_arrays(r.log, cfg.sim.model))
+    _atomic_write(out / "metrics.json", json.dumps(m, indent=2))
+    if not args.no_plots:
+        from ._plots import plot_run
+
+        plot_run(r.log, out, title=cfg.adapt.mechanism)
+    print(
+        "L2[e] deg  roll {roll:.4f}  pitch {pitch:.4f}  yaw {yaw:.4f}".format(**m["l2_e"])
+        + f"   position RMS {m['pos_rms_total']:.4f} m   ({wall:.2f} s)"
+    )
+    print(f"wrote {out}/run.npz, metrics.json, config.toml" + ("" if args.no_plots else ", figures"))
+    return 0
+
+
+def _cmd_paper(args) -> int:
+    cfg = _resolve(args, [])
+    out = Path(args.out)
+    dtype = _enable_x64(args.x64)
+    from ._paper import LABELS, TABLE_ORDER, ordering_claims, run_paper, tables_markdown
+    from ._plots import plot_paper
+
+    print(f"quadjax paper: 4 mechanisms, {cfg.sim.model} model, {cfg.sim.duration:g} s at dt={cfg.sim.dt:g} s, {dtype}", flush=True)
+    results, logs = run_paper(cfg, progress=lambda s: print(s, flush=True))
+    claims = ordering_claims(results)
+    header = (
+        f"# quadjax reproduction of Espinoza-Fraire et al. (2021), Tables 1–3\n\n"
+        f"Model: {cfg.sim.model}; dtype: {dtype}; horizon {cfg.sim.duration:g} s; dt {cfg.sim.dt:g} s; "
+        f"integrator {cfg.sim.integrator}. Resolved configuration in `config.toml`.\n"
+    )
+    _atomic_write(out / "config.toml", config_to_toml(cfg))
+    _atomic_write(out / "tables.md", tables_markdown(results, claims, header))
+    from ._paper import PAPER_TABLES
+
+    _atomic_write(
+        out / "tables.json",
+        json.dumps(dict(model=cfg.sim.model, dtype=dtype, ours=results, paper={a: {m: dict(l2_e=v[0], l2_u=v[1]) for m, v in t.items()} for a, t in PAPER_TABLES.items()}, claims=claims, config=config_to_dict(cfg)), indent=2),
+    )
+    for m, log in logs.items():
+        _atomic_npz(out / f"run_{m}.npz", _log_arrays(log, cfg.sim.model))
+    print("writing figures ...", flush=True)
+    plot_paper(logs, out)
+    print()
+    print(f"{'L2[e] deg':<14}" + "".join(f"{a:>10}" for a in TABLE_ORDER) + f"{'  L2[u] pitch':>14}{'roll':>10}{'yaw':>10}")
+    for m, r in results.items():
+        print(f"{LABELS[m]:<14}" + "".join(f"{r['l2_e'][a]:>10.4f}" for a in TABLE_ORDER) + f"{r['l2_u']['pitch']:>14.4g}{r['l2_u']['roll']:>10.4g}{r['l2_u']['yaw']:>10.4g}")
+    print()
+    held = sum(c["holds"] for c in claims)
+    print(f"paper's ordering claims holding here: {held}/{len(claims)}")
+    for c in claims:
+        print(f"  [{'holds' if c['holds'] else 'fails'}] {c['claim']}   (ours: {c['ours']})")
+    print(f"\nwrote {out}/tables.md, tables.json, config.toml, run_*.npz and figures fig04-fig26")
+    return 0
+
+
+def _cmd_config(args) -> int:
+    cfg = _resolve(args, [])
+    sys.stdout.write(config_to_toml(cfg))
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    try:
+        return {"simulate": _cmd_simulate, "paper": _cmd_paper, "config": _cmd_config}[args.cmd](args)
+    except ConfigError as exc:
+        print(f"quadjax: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("quadjax: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,168 @@
+"""Figures for single runs and for the paper comparison (matplotlib, Agg)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Mapping
+
+import numpy as np
+
+AXES = ("roll", "pitch", "yaw")
+LABELS = {"mit": "MIT", "mit_sm": "MIT-SM", "mit_twisting": "MIT-Twisting", "mit_hosm": "MIT-HOSM"}
+COLORS = {"mit": "tab:blue", "mit_sm": "tab:orange", "mit_twisting": "tab:green", "mit_hosm": "tab:red"}
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig, path: Path):
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.stem + ".tmp" + path.suffix)
+    fig.savefig(tmp, dpi=110, bbox_inches="tight")
+    tmp.replace(path)
+    _plt().close(fig)
+    return path
+
+
+def _np(log) -> dict[str, np.ndarray]:
+    return {k: np.asarray(v) for k, v in log._asdict().items()}
+
+
+def plot_run(log, out: Path, title: str = "") -> list[Path]:
+    """Figures of one run: tracking, top view, angles, control, gains."""
+    plt = _plt()
+    L = _np(log)
+    t = L["time"]
+    paths = []
+    fig, ax = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
+    for i, name in enumerate("xy"):
+        ax[i].plot(t, L["position_desired"][:, i], "k--", label=f"{name}_d")
+        ax[i].plot(t, L["position"][:, i], label=name)
+        ax[i].set_ylabel(f"{name} [m]")
+        ax[i].legend(loc="upper right")
+    ax[1].set_xlabel("t [s]")
+    fig.suptitle(f"{title} position tracking")
+    paths.append(_save(fig, out / "tracking.png"))
+
+    fig, ax = plt.subplots(figsize=(5, 5))
+    ax.plot(L["position_desired"][:, 0], L["position_desired"][:, 1], "k--", label="desired")
+    ax.plot(L["position"][:, 0], L["position"][:, 1], label="flown")
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.legend()
+    ax.set_title(f"{title} top view")
+    paths.append(_save(fig, out / "top_view.png"))
+
+    fig, ax = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
+    for i, name in enumerate(AXES):
+        ax[i].plot(t, np.degrees(L["angles_command"][:, i]), "k--", lw=1, label="commanded Θc")
+        ax[i].plot(t, np.degrees(L["angles_reference"][:, i]), ":", lw=1.5, label="reference Θmc")
+        ax[i].plot(t, np.degrees(L["angles"][:, i]), lw=1, label="Θ")
+        ax[i].set_ylabel(f"{name} [deg]")
+    ax[0].legend(loc="upper right", fontsize=8)
+    ax[2].set_xlabel("t [s]")
+    fig.suptitle(f"{title} attitude")
+    paths.append(_save(fig, out / "angles.png"))
+
+    fig, ax = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
+    for i, name in enumerate(AXES):
+        ax[i].plot(t, L["u"][:, i], lw=0.8)
+        ax[i].set_ylabel(f"u_{name} [rad²/s²]")
+    ax[2].set_xlabel("t [s]")
+    fig.suptitle(f"{title} control inputs")
+    paths.append(_save(fig, out / "control.png"))
+
+    fig, ax = plt.subplots(3, 2, figsize=(10, 7), sharex=True)
+    for i, name in enumerate(AXES):
+        ax[i, 0].plot(t, L["kp"][:, i])
+        ax[i, 0].set_ylabel(f"k̂p {name}")
+        ax[i, 1].plot(t, L["kd"][:, i])
+        ax[i, 1].set_ylabel(f"k̂d {name}")
+    ax[2, 0].set_xlabel("t [s]")
+    ax[2, 1].set_xlabel("t [s]")
+    fig.suptitle(f"{title} adaptive gains")
+    paths.append(_save(fig, out / "gains.png"))
+    return paths
+
+
+def plot_paper(logs: Mapping[str, object], out: Path) -> list[Path]:
+    """The comparison figures, numbered as the paper's Figs 4–26."""
+    plt = _plt()
+    Ls = {m: _np(log) for m, log in logs.items()}
+    first = next(iter(Ls.values()))
+    t = first["time"]
+    paths = []
+
+    for fig_no, i, name in ((4, 0, "x"), (5, 1, "y")):
+        fig, ax = plt.subplots(figsize=(8, 3.5))
+        ax.plot(t, first["position_desired"][:, i], "k--", label="reference")
+        for m, L in Ls.items():
+            ax.plot(t, L["position"][:, i], color=COLORS.get(m), label=LABELS.get(m, m), lw=1)
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel(f"{name} [m]")
+        ax.legend(fontsize=8)
+        ax.set_title(f"Fig {fig_no}: trajectory following in axis-{name}")
+        paths.append(_save(fig, out / f"fig{fig_no:02d}_{name}.png"))
+
+    fig, ax = plt.subplots(figsize=(5.5, 5.5))
+    ax.plot(first["position_desired"][:, 0], first["position_desired"][:, 1], "k--", label="reference")
+    for m, L in Ls.items():
+        ax.plot(L["position"][:, 0], L["position"][:, 1], color=COLORS.get(m), label=LABELS.get(m, m), lw=1)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.legend(fontsize=8)
+    ax.set_title("Fig 6: top view")
+    paths.append(_save(fig, out / "fig06_top.png"))
+
+    fig = plt.figure(figsize=(7, 6))
+    ax = fig.add_subplot(projection="3d")
+    pd = first["position_desired"]
+    ax.plot(pd[:, 0], pd[:, 1], pd[:, 2], "k--", label="reference")
+    for m, L in Ls.items():
+        p = L["position"]
+        ax.plot(p[:, 0], p[:, 1], p[:, 2], color=COLORS.get(m), label=LABELS.get(m, m), lw=1)
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_zlabel("z [m]")
+    ax.legend(fontsize=8)
+    ax.set_title("Fig 7: 3D flight")
+    paths.append(_save(fig, out / "fig07_3d.png"))
+
+    for fig_no, i, name in ((8, 1, "pitch"), (9, 0, "roll"), (10, 2, "yaw")):
+        fig, ax = plt.subplots(figsize=(8, 3.5))
+        ax.plot(t, np.degrees(first["angles_command"][:, i]), "k--", lw=1, label="command (MIT run)")
+        for m, L in Ls.items():
+            ax.plot(t, np.degrees(L["angles"][:, i]), color=COLORS.get(m), label=LABELS.get(m, m), lw=1)
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel(f"{name} [deg]")
+        ax.legend(fontsize=8)
+        ax.set_title(f"Fig {fig_no}: {name} angle responses")
+        paths.append(_save(fig, out / f"fig{fig_no:02d}_{name}.png"))
+
+    fig_no = 11
+    for m, L in Ls.items():
+        lab = LABELS.get(m, m)
+        for kind in ("control", "cost", "kp", "kd"):
+            fig, ax = plt.subplots(3, 1, figsize=(8, 6), sharex=True)
+            for i, name in enumerate(AXES):
+                y = {"control": L["u"], "cost": L["cost"], "kp": L["kp"], "kd": L["kd"]}[kind][:, i]
+                ax[i].plot(t, y, color=COLORS.get(m), lw=0.8)
+                ax[i].set_ylabel({"control": f"u_{name}", "cost": f"J_{name}", "kp": f"k̂p {name}", "kd": f"k̂d {name}"}[kind])
+                if kind == "cost":
+                    ax[i].plot(t, np.maximum(y, 1e-14), color=COLORS.get(m), lw=0.8)
+                    ax[i].lines[0].remove()
+                    ax[i].set_yscale("log")
+            ax[2].set_xlabel("t [s]")
+            what = {"control": "controller response", "cost": "minimisation of J", "kp": "convergence of k̂p", "kd": "convergence of k̂d"}[kind]
+            fig.suptitle(f"Fig {fig_no}: {what} with {lab}")
+            paths.append(_save(fig, out / f"fig{fig_no:02d}_{m}_{kind}.png"))
+            fig_no += 1
+    return paths
