@@ -44,6 +44,28 @@ class Config:
     def replace(self, **changes) -> "Config":
         return dataclasses.replace(self, **changes)
 
+    def set(self, key: str, value) -> "Config":
+        """Return a copy with the leaf at dotted path ``key`` replaced by ``value``.
+
+        Works with traced values (inside ``jit``/``vmap``/``grad``); a scalar given for a
+        per-axis field is broadcast to all three axes.  No validation: use
+        ``quadjax.apply_overrides`` for checked, user-facing input.
+        """
+        import jax.numpy as jnp
+
+        section, _, name = key.partition(".")
+        obj = getattr(self, section)
+        f = {f.name: f for f in dataclasses.fields(obj)}[name]
+        shape = f.metadata.get("shape", ())
+        if f.metadata.get("kind") == "leaf" and len(shape) == 1 and jnp.ndim(value) == 0:
+            value = jnp.broadcast_to(value, shape)
+        return dataclasses.replace(self, **{section: dataclasses.replace(obj, **{name: value})})
+
+    def get(self, key: str):
+        """The value at dotted path ``key``."""
+        section, _, name = key.partition(".")
+        return getattr(getattr(self, section), name)
+
     def with_mechanism(self, name: str) -> "Config":
         return dataclasses.replace(self, adapt=dataclasses.replace(self.adapt, mechanism=name))
 

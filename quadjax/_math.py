@@ -38,7 +38,10 @@ def sabs(x, eps=0.0):
     In exact mode the derivative at 0 is taken as 0 (``jnp.abs`` gives the same).
     """
     eps = jnp.asarray(eps, dtype=jnp.result_type(x))
-    return jnp.where(eps > 0, jnp.sqrt(x * x + eps * eps), jnp.abs(x))
+    # The smooth branch uses the safe eps: with eps = 0 it would be sqrt(x²), whose
+    # derivative at x = 0 is 0·inf = NaN even though ``where`` discards that branch.
+    e = _safe_eps(eps)
+    return jnp.where(eps > 0, jnp.sqrt(x * x + e * e), jnp.abs(x))
 
 
 def spow(a, p):

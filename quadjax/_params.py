@@ -144,8 +144,8 @@ class Adaptation:
         "sensitivity-filter input: 'paper' r = Θ - Θmc, 'textbook' r = Θ - Θc",
         choices=("paper", "textbook"),
     )
-    gamma_p: Any = leaf(5e4, "normalised adaptation rate of k̂p, γ1·C2²", "1/(rad^2 s^3)", shape=(3,), check="nonneg")
-    gamma_d: Any = leaf(5e4, "normalised adaptation rate of k̂d, γ2·C2²", "1/(rad^2 s)", shape=(3,), check="nonneg")
+    gamma_p: Any = leaf(5e4, "normalised adaptation rate of k̂p, γ1·C2²", "1/(rad^2 s^5)", shape=(3,), check="nonneg")
+    gamma_d: Any = leaf(5e4, "normalised adaptation rate of k̂d, γ2·C2²", "1/(rad^2 s^3)", shape=(3,), check="nonneg")
     k_theta: Any = leaf(2.0, "sliding-manifold slope kΘ in σ = Θ̇mc - w + kΘ e", "1/s", shape=(3,), check="positive")
     kp0_scale: Any = leaf(0.5, "initial k̂p as a fraction of the ideal kp* = ωn²/C2", "-", shape=(3,), check="nonneg")
     kd0_scale: Any = leaf(0.5, "initial k̂d as a fraction of the ideal kd* = (2ζωn - C1)/C2", "-", shape=(3,), check="nonneg")
@@ -155,7 +155,7 @@ class Adaptation:
 class SlidingMode:
     """MIT-SM (Eqs 22–23): ``s_p = βp sign σ``, ``s_d = βv sign σ``."""
 
-    beta_p: Any = leaf(0.005, "βp", "rad", shape=(3,), check="positive")
+    beta_p: Any = leaf(0.005, "βp (plays the role of e in the MIT rule)", "rad", shape=(3,), check="positive")
     beta_v: Any = leaf(0.005, "βv", "rad", shape=(3,), check="positive")
 
 
@@ -184,8 +184,8 @@ class HOSM:
         "paper", "'paper': s = α H; 'nested': s = α sign(H) (Levant's 3-sliding controller)",
         choices=("paper", "nested"),
     )
-    alpha_p: Any = leaf(0.005, "αp", "rad s^2", shape=(3,), check="positive")
-    alpha_v: Any = leaf(0.005, "αv", "rad s^2", shape=(3,), check="positive")
+    alpha_p: Any = leaf(0.005, "αp (H is in rad/s^3)", "s^3", shape=(3,), check="positive")
+    alpha_v: Any = leaf(0.005, "αv", "s^3", shape=(3,), check="positive")
 
 
 _L = 20.0
