@@ -24,6 +24,7 @@ from ._io import ConfigError, apply_overrides, config_to_dict, config_to_toml, l
 from ._paper import CLAIMS, PAPER_TABLES, convergence_time, ordering_claims, run_paper, tables_markdown
 from ._plots import plot_paper, plot_run
 from ._simulate import Log, Metrics, Result, simulate
+from ._sweep import DESIGNS, SweepParam, SweepResult, SweepSpec, design_points, load_sweep_spec, sweep
 from ._trajectory import TRAJECTORIES, Circle, Custom, Helix, Hover, Lemniscate, TrajectoryPoint, Waypoints
 
 __version__ = "0.1.0"
@@ -37,6 +38,7 @@ __all__ = [
     "ConfigError", "load_config", "apply_overrides", "config_to_dict", "config_to_toml",
     "run_paper", "ordering_claims", "tables_markdown", "convergence_time", "PAPER_TABLES", "CLAIMS",
     "plot_run", "plot_paper",
+    "sweep", "SweepSpec", "SweepParam", "SweepResult", "design_points", "load_sweep_spec", "DESIGNS",
     "TRAJECTORIES", "TrajectoryPoint", "Circle", "Hover", "Lemniscate", "Helix", "Waypoints", "Custom",
     "__version__",
 ]

@@ -57,6 +57,16 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--preset", default=None, help="base preset (default: paper)")
     _common(p)
 
+    w = sub.add_parser("sweep", help="sweep thousands of settings (vmapped, chunked, resumable); writes results.csv, manifest.json and plots")
+    w.add_argument("spec", help="sweep spec TOML (base config, mechanisms, swept keys with ranges)")
+    w.add_argument("--out", required=True, help="output directory")
+    w.add_argument("--resume", action="store_true", help="continue an interrupted sweep in --out")
+    w.add_argument("--chunk", type=int, default=None, help="members per compiled call (default: from a memory budget)")
+    w.add_argument("--index", default="l2_e_pitch", help="index for the plots and the best-members table (default l2_e_pitch)")
+    w.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a base-config key")
+    w.add_argument("--x64", action="store_true", help="compute in float64")
+    w.add_argument("--quiet", action="store_true", help="no progress bar")
+
     c = sub.add_parser("config", help="print the fully resolved configuration as TOML")
     c.add_argument("--preset", default=None, help="base preset (default: paper)")
     _common(c)
@@ -167,6 +177,31 @@ def _cmd_paper(args) -> int:
     return 0
 
 
+def _cmd_sweep(args) -> int:
+    from ._sweep import METRIC_COLUMNS, load_sweep_spec, sweep
+
+    cfg, spec = load_sweep_spec(args.spec, args.set)
+    if args.index not in METRIC_COLUMNS:
+        raise ConfigError("--index", args.index, "must be one of " + ", ".join(METRIC_COLUMNS))
+    if args.chunk is not None and args.chunk < 1:
+        raise ConfigError("--chunk", args.chunk, "must be an integer >= 1")
+    dtype = _enable_x64(args.x64)
+    from ._sweep import design_points
+
+    n = design_points(spec).shape[0]
+    print(f"quadjax sweep: {n} members x {len(spec.mechanisms)} mechanisms ({spec.design}), {cfg.sim.model} model, {cfg.sim.duration:g} s, {dtype}", flush=True)
+    res = sweep(cfg, spec, args.out, resume=args.resume, chunk=args.chunk, progress=not args.quiet)
+    out = Path(args.out)
+    from ._plots import best_table, plot_sweep
+
+    plot_sweep(res, spec, out, args.index)
+    _atomic_write(out / "best.md", best_table(res, spec, args.index))
+    status = res.column("status")
+    print(f"{int((status == 'diverged').sum())} of {len(status)} runs diverged")
+    print(f"wrote {out}/results.csv, manifest.json, best.md and plots")
+    return 0
+
+
 def _cmd_config(args) -> int:
     cfg = _resolve(args, [])
     sys.stdout.write(config_to_toml(cfg))
@@ -176,7 +211,7 @@ def _cmd_config(args) -> int:
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
-        return {"simulate": _cmd_simulate, "paper": _cmd_paper, "config": _cmd_config}[args.cmd](args)
+        return {"simulate": _cmd_simulate, "paper": _cmd_paper, "sweep": _cmd_sweep, "config": _cmd_config}[args.cmd](args)
     except ConfigError as exc:
         print(f"quadjax: error: {exc}", file=sys.stderr)
         return 2

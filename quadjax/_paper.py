@@ -94,7 +94,8 @@ def _metrics_dict(m) -> dict:
         pos_rms={ax: float(v) for ax, v in zip("xyz", np.asarray(m.pos_rms, dtype=np.float64))},
         pos_rms_total=float(m.pos_rms_total),
         max_angle_deg=float(m.max_angle),
-        finite=bool(m.finite),
+        ok=bool(m.ok),
+        fail_time=float(m.fail_time),
     )
 
 

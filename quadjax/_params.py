@@ -247,6 +247,12 @@ class Sim:
     smoothing: Any = leaf(
         0.0, "ε of the smooth sign/abs surrogates (0: exact; SPEC §12)", "-", check="nonneg"
     )
+    angle_limit: Any = leaf(
+        80.0, "a run is marked diverged when |roll| or |pitch| exceeds this", "deg", check="positive"
+    )
+    position_limit: Any = leaf(
+        50.0, "a run is marked diverged when the position error norm exceeds this", "m", check="positive"
+    )
 
 
 def num_steps(sim: Sim) -> int:

@@ -166,3 +166,75 @@ def plot_paper(logs: Mapping[str, object], out: Path) -> list[Path]:
             paths.append(_save(fig, out / f"fig{fig_no:02d}_{m}_{kind}.png"))
             fig_no += 1
     return paths
+
+
+def plot_sweep(result, spec, out: Path, index: str = "l2_e_pitch") -> list[Path]:
+    """Sweep figures: a heatmap of ``index`` per mechanism over the first two swept keys
+    of a grid; ECDFs of ``index`` per mechanism for random designs."""
+    plt = _plt()
+    cols = result.columns
+    mech = np.asarray([r[0] for r in result.rows])
+    val = result.column(index).astype(float)
+    ok = result.column("status") == "ok"
+    keys = [p.key for p in spec.params]
+    paths = []
+    if spec.design == "grid" and len(keys) >= 2:
+        k1, k2 = keys[0], keys[1]
+        for m in spec.mechanisms:
+            sel = mech == m
+            x, y = result.column(k1)[sel].astype(float), result.column(k2)[sel].astype(float)
+            v = np.where(ok[sel], val[sel], np.nan)
+            xs, ys = np.unique(x), np.unique(y)
+            grid = np.full((ys.size, xs.size), np.nan)
+            for xi, yi, vi in zip(np.searchsorted(xs, x), np.searchsorted(ys, y), v):
+                cur = grid[yi, xi]
+                grid[yi, xi] = vi if np.isnan(cur) else np.nanmin([cur, vi])
+            fig, ax = plt.subplots(figsize=(6, 4.8))
+            mesh = ax.pcolormesh(xs, ys, grid, shading="nearest", cmap="viridis")
+            fig.colorbar(mesh, ax=ax, label=index + (" (min over other keys)" if len(keys) > 2 else ""))
+            bad = np.isnan(grid)
+            if bad.any():
+                yy, xx = np.nonzero(bad)
+                ax.plot(xs[xx], ys[yy], "rx", ms=5, label="diverged")
+                ax.legend(loc="upper right", fontsize=8)
+            for p_, setter in ((spec.params[0], ax.set_xscale), (spec.params[1], ax.set_yscale)):
+                if p_.scale == "log" or spec.design == "loguniform":
+                    setter("log")
+            ax.set_xlabel(k1)
+            ax.set_ylabel(k2)
+            ax.set_title(f"{LABELS.get(m, m)}: {index}")
+            paths.append(_save(fig, out / f"heatmap_{m}_{index}.png"))
+    else:
+        fig, ax = plt.subplots(figsize=(6.5, 4.5))
+        for m in spec.mechanisms:
+            v = np.sort(val[(mech == m) & ok])
+            if v.size:
+                ax.step(v, np.arange(1, v.size + 1) / v.size, where="post", color=COLORS.get(m), label=f"{LABELS.get(m, m)} ({v.size} ok)")
+        ax.set_xlabel(index)
+        ax.set_ylabel("fraction of members ≤ x")
+        ax.set_xscale("log")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+        ax.set_title(f"ECDF of {index}")
+        paths.append(_save(fig, out / f"ecdf_{index}.png"))
+    return paths
+
+
+def best_table(result, spec, index: str = "l2_e_pitch", top: int = 10) -> str:
+    """Markdown table of the best ``top`` members per mechanism by ``index``."""
+    keys = [p.key for p in spec.params]
+    mech = np.asarray([r[0] for r in result.rows])
+    val = result.column(index).astype(float)
+    ok = result.column("status") == "ok"
+    lines = [f"# Best members by {index}", ""]
+    for m in spec.mechanisms:
+        idx = np.nonzero((mech == m) & ok)[0]
+        n_bad = int(np.sum((mech == m) & ~ok))
+        idx = idx[np.argsort(val[idx])][:top]
+        lines += [f"## {LABELS.get(m, m)} ({n_bad} diverged)", "", "| member | " + " | ".join(keys) + f" | {index} | pos_rms_total |", "|---" * (len(keys) + 3) + "|"]
+        for i in idx:
+            row = result.rows[i]
+            vals = " | ".join(f"{float(result.column(k)[i]):.4g}" for k in keys)
+            lines.append(f"| {row[1]} | {vals} | {val[i]:.5g} | {float(result.column('pos_rms_total')[i]):.4g} |")
+        lines.append("")
+    return "\n".join(lines)

@@ -45,7 +45,7 @@ class Accum(NamedTuple):
     pos2: jax.Array  # (3,) Σ (p_d - p)² per world axis [m²]
     n: jax.Array  # () number of samples in the window
     max_angle: jax.Array  # () max |φ|, |θ| seen [rad]
-    fail_time: jax.Array  # () first time a state was non-finite (inf if never) [s]
+    fail_time: jax.Array  # () time the run diverged (inf if never) [s]
 
 
 class Carry(NamedTuple):
@@ -65,8 +65,12 @@ class Metrics(NamedTuple):
     pos_rms: jax.Array  # (3,) RMS position error per world axis x, y, z [m]
     pos_rms_total: jax.Array  # () RMS of the position-error norm [m]
     max_angle: jax.Array  # () largest |roll| or |pitch| [deg]
-    finite: jax.Array  # () bool: no non-finite state occurred
-    fail_time: jax.Array  # () time the state first became non-finite (inf if never) [s]
+    ok: jax.Array  # () bool: the run never diverged
+    fail_time: jax.Array  # () time it diverged (inf if never) [s]
+
+    # A run diverges when a state becomes non-finite, |roll| or |pitch| exceeds
+    # ``sim.angle_limit`` or the position error exceeds ``sim.position_limit``.  From then
+    # on its state is frozen, so its indices cover [t0, fail_time) and stay finite.
 
 
 class Log(NamedTuple):
@@ -223,7 +227,16 @@ def _step(cfg: Config, carry: Carry):
     # --- metrics over the window t_k >= t0
     pos_err = tp.pos - pos
     w_in = (t >= sim.t0 - 0.25 * dt).astype(dtype)
-    finite = jnp.all(jnp.isfinite(plant_next.ang)) & jnp.all(jnp.isfinite(plant_next.pos))
+    healthy = (
+        jnp.all(jnp.isfinite(plant_next.ang))
+        & jnp.all(jnp.isfinite(plant_next.pos))
+        & jnp.all(jnp.isfinite(plant_next.rate))
+        & jnp.all(jnp.isfinite(ctrl_next.kappa_p))
+        & jnp.all(jnp.isfinite(ctrl_next.kappa_d))
+        & (jnp.max(jnp.abs(plant_next.ang[:2])) <= sim.angle_limit / RAD2DEG)
+        & (jnp.sum(pos_err * pos_err) <= sim.position_limit**2)
+    )
+    already = acc.fail_time < jnp.inf
     acc_next = Accum(
         e2=acc.e2 + w_in * e * e,
         ec2=acc.ec2 + w_in * ec * ec,
@@ -231,7 +244,7 @@ def _step(cfg: Config, carry: Carry):
         pos2=acc.pos2 + w_in * pos_err * pos_err,
         n=acc.n + w_in,
         max_angle=jnp.maximum(acc.max_angle, jnp.max(jnp.abs(ang[:2]))),
-        fail_time=jnp.where(finite | (acc.fail_time < jnp.inf), acc.fail_time, t + dt),
+        fail_time=jnp.where(healthy | already, acc.fail_time, t + dt),
     )
     out = _Out(
         t=t,
@@ -247,7 +260,12 @@ def _step(cfg: Config, carry: Carry):
         cost=0.5 * e * e,
         rotor=rotor,
     )
-    return Carry(k + 1, plant_next, ctrl_next, mech_next, acc_next), out
+    nxt = Carry(k + 1, plant_next, ctrl_next, mech_next, acc_next)
+    # Freeze a diverged run (NaN never reaches its sums; other members are untouched).
+    stop = already | ~healthy
+    keep = Carry(k + 1, plant, ctrl, mech, acc._replace(fail_time=acc_next.fail_time))
+    nxt = jax.tree_util.tree_map(lambda a, b: jnp.where(stop, a, b), keep, nxt)
+    return nxt, out
 
 
 def _metrics(acc: Accum) -> Metrics:
@@ -260,7 +278,7 @@ def _metrics(acc: Accum) -> Metrics:
         pos_rms=jnp.sqrt(pos_ms),
         pos_rms_total=jnp.sqrt(jnp.sum(pos_ms)),
         max_angle=acc.max_angle * RAD2DEG,
-        finite=~(acc.fail_time < jnp.inf),
+        ok=~(acc.fail_time < jnp.inf),
         fail_time=acc.fail_time,
     )
 

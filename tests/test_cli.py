@@ -25,7 +25,7 @@ def test_simulate_writes_everything(tmp_path, capsys):
     assert n == 600 // 5 and data["angles"].shape == (n, 3)
     np.testing.assert_allclose(data["time"][1] - data["time"][0], 5e-3)
     m = json.loads((out / "metrics.json").read_text())
-    assert m["mechanism"] == "mit_sm" and m["finite"] is True
+    assert m["mechanism"] == "mit_sm" and m["ok"] is True
     assert all(np.isfinite(v) for v in m["l2_e"].values())
     # the paper-unit γ1 reported is the normalised rate over C2²
     assert m["gamma1_paper_units"]["pitch"] == pytest.approx(5e4 / (0.24 * 54.2e-6 / 8.1e-3) ** 2)
