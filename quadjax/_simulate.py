@@ -300,13 +300,33 @@ def _to_log(o: _Out) -> Log:
     )
 
 
+def _scan_checkpointed(f, carry, n: int):
+    """``n`` applications of ``f`` as a scan of ``jax.checkpoint``-ed segments.
+
+    Segments of about ``sqrt(n)`` steps: reverse mode stores one carry per segment plus
+    one segment's residuals, O(sqrt(n)) memory instead of O(n), for about one extra
+    forward pass.  Without differentiation it is an ordinary (nested) scan.
+    """
+    seg = max(1, int(math.isqrt(n)))
+    n_seg, rest = divmod(n, seg)
+
+    @jax.checkpoint
+    def segment(c):
+        return jax.lax.scan(lambda cc, _: (f(cc), None), c, None, length=seg)[0]
+
+    carry = jax.lax.scan(lambda c, _: (segment(c), None), carry, None, length=n_seg)[0]
+    if rest:
+        carry = jax.lax.scan(lambda c, _: (f(c), None), carry, None, length=rest)[0]
+    return carry
+
+
 def _run(cfg: Config, log: bool, dtype) -> Result:
     cfg = _cast(cfg, dtype)
     n_steps = num_steps(cfg.sim)
     carry = _init(cfg, dtype)
     step = functools.partial(_step, cfg)
     if not log:
-        carry, _ = jax.lax.scan(lambda c, _: (step(c)[0], None), carry, None, length=n_steps)
+        carry = _scan_checkpointed(lambda c: step(c)[0], carry, n_steps)
         return Result(_metrics(carry.acc), None, carry)
     every = cfg.sim.log_every
     n_blocks, rest = divmod(n_steps, every)
