@@ -19,6 +19,7 @@ from ._params import (
     Twisting,
     pytree_dataclass,
 )
+from ._disturbance import NoDisturbance, NoNoise
 from ._trajectory import Circle
 
 __all__ = ["Config", "paper", "os4", "PRESETS", "SECTIONS"]
@@ -40,6 +41,11 @@ class Config:
     trajectory: Any = dataclasses.field(default_factory=Circle)
     init: Initial = dataclasses.field(default_factory=Initial)
     sim: Sim = dataclasses.field(default_factory=Sim)
+    #: The simulated vehicle when it differs from the nominal ``quad`` the controller is
+    #: designed with (model mismatch); ``None``: identical.
+    plant: Any = None
+    disturbance: Any = dataclasses.field(default_factory=NoDisturbance)
+    noise: Any = dataclasses.field(default_factory=NoNoise)
 
     def replace(self, **changes) -> "Config":
         return dataclasses.replace(self, **changes)
@@ -87,6 +93,9 @@ SECTIONS = (
     "trajectory",
     "init",
     "sim",
+    "plant",
+    "disturbance",
+    "noise",
 )
 
 

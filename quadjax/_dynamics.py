@@ -13,6 +13,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from ._math import spow
 from ._params import Quad, c2
 
 __all__ = [
@@ -68,10 +69,12 @@ def euler_rates(ang, omega):
     )
 
 
-def reduced_rhs(quad: Quad, state: PlantState, accel_cmd, dist=None):
+def reduced_rhs(quad: Quad, state: PlantState, accel_cmd, dist=None, force_acc=None):
     """Reduced model: ``Θ̈ = −C1 Θ̇ + C2 u (+ d)`` and Eqs 6–7 for x, y.
 
-    ``accel_cmd`` is the normalised input ``C2 u`` [rad/s²] per axis (roll, pitch, yaw).
+    ``accel_cmd`` is the normalised input ``C2 u`` [rad/s²] per axis (roll, pitch, yaw);
+    ``dist`` an angular-acceleration disturbance [rad/s²]; ``force_acc`` a (3,) world
+    acceleration disturbance [m/s²] of which x and y act.
     """
     phi, th, psi = state.ang[0], state.ang[1], state.ang[2]
     g = quad.g
@@ -79,6 +82,8 @@ def reduced_rhs(quad: Quad, state: PlantState, accel_cmd, dist=None):
     ay = g * (th * jnp.sin(psi) - phi * jnp.cos(psi))
     zero = jnp.zeros_like(ax)
     acc = jnp.stack([ax, ay, zero])
+    if force_acc is not None:
+        acc = acc + force_acc.at[2].set(0.0)
     ang_acc = -quad.c1 * state.rate + accel_cmd
     if dist is not None:
         ang_acc = ang_acc + dist
@@ -92,14 +97,14 @@ def reduced_rhs(quad: Quad, state: PlantState, accel_cmd, dist=None):
 
 
 def mix(quad: Quad, thrust, u):
-    """Rotor mixing (SPEC §4) and saturation.
+    """Rotor mixing (SPEC §4), before saturation.
 
     Args:
       thrust: total thrust T [N].
       u: (3,) paper-unit inputs (u_φ, u_θ, u_ψ) [rad²/s²].
 
     Returns:
-      (4,) saturated squared rotor speeds, clipped to ``[0, w_max²]``.
+      (4,) commanded squared rotor speeds (clip them to ``[0, w_max²]``).
     """
     s = thrust / quad.b
     uf, ut, up = u[0], u[1], u[2]
@@ -111,8 +116,7 @@ def mix(quad: Quad, thrust, u):
             s / 4 + uf / 2 + up / 4,
         ]
     )
-    w_max_sq = quad.thrust_to_weight * quad.mass * quad.g / (4.0 * quad.b)
-    return jnp.clip(w_sq, 0.0, w_max_sq)
+    return w_sq
 
 
 def forces_torques(quad: Quad, w_sq):
@@ -134,7 +138,7 @@ def full_rhs(quad: Quad, state: PlantState, w_sq, force_dist=None, torque_dist=N
     R = rotation(state.ang)
     m = quad.mass
     e3 = jnp.array([0.0, 0.0, 1.0], dtype=state.vel.dtype)
-    w = jnp.sqrt(w_sq)
+    w = spow(w_sq, 0.5)  # sqrt with a finite derivative at w = 0 (rotor off or clipped)
     f = R[:, 2] * thrust - m * quad.g * e3
     # Rotor drag (the paper's m_w term), body x-y, proportional to the summed rotor speed.
     v_body = R.T @ state.vel

@@ -17,7 +17,12 @@ import numpy as np
 
 from ._config import PRESETS, SECTIONS, Config
 from ._params import num_steps
+from ._disturbance import DISTURBANCES, NOISES
+from ._params import Quad
 from ._trajectory import TRAJECTORIES, Custom
+
+#: Sections whose type is chosen by a ``kind`` key.
+KINDS = {"trajectory": TRAJECTORIES, "disturbance": DISTURBANCES, "noise": NOISES}
 
 __all__ = [
     "ConfigError",
@@ -135,41 +140,83 @@ def _section_keys(section: str, obj) -> list[str]:
     return [f"{section}.{n}" for n in _fields(obj)]
 
 
+def _kind_of(section: str, obj) -> str:
+    for name, typ in KINDS[section].items():
+        if type(obj) is typ:
+            return name
+    return "custom"
+
+
+def _coerce_key(key: str, name: str, value):
+    import jax
+
+    if name == "seed":
+        if not isinstance(value, int) or isinstance(value, bool) or value < 0:
+            raise ConfigError(key, value, "must be an integer seed >= 0")
+        return np.asarray(jax.random.key_data(jax.random.key(value)))
+    if not (isinstance(value, list) and len(value) == 2 and all(isinstance(v, int) and not isinstance(v, bool) and 0 <= v < 2**32 for v in value)):
+        raise ConfigError(key, value, "must be a list of 2 unsigned 32-bit integers (or set .seed instead)")
+    return np.asarray(value, dtype=np.uint32)
+
+
 def apply_overrides(cfg: Config, items: Mapping[str, Any] | Iterable[tuple[str, Any]]) -> Config:
     """Return ``cfg`` with dotted-key overrides applied and validated.
 
-    ``trajectory.kind`` (one of ``circle``, ``hover``, ``lemniscate``, ``helix``,
-    ``waypoints``) is applied first and resets the trajectory to that kind's defaults.
+    ``trajectory.kind``, ``disturbance.kind`` and ``noise.kind`` are applied first and
+    reset that section to the kind's defaults.  ``plant.*`` keys describe the simulated
+    vehicle where it differs from the nominal ``quad.*`` (unset ``plant`` fields take
+    the nominal values).  Random kinds take ``seed = N`` (or the raw ``key``).
     """
     items = dict(items.items() if isinstance(items, Mapping) else items)
     sections = {s: getattr(cfg, s) for s in SECTIONS}
-    if "trajectory.kind" in items:
-        kind = items.pop("trajectory.kind")
-        if kind not in TRAJECTORIES:
-            raise ConfigError("trajectory.kind", kind, "must be one of " + ", ".join(map(repr, TRAJECTORIES)))
-        if not isinstance(sections["trajectory"], TRAJECTORIES[kind]):
-            sections["trajectory"] = TRAJECTORIES[kind]()
+    for sec, registry in KINDS.items():
+        kk = f"{sec}.kind"
+        if kk in items:
+            kind = items.pop(kk)
+            if kind not in registry:
+                raise ConfigError(kk, kind, "must be one of " + ", ".join(map(repr, registry)))
+            if type(sections[sec]) is not registry[kind]:
+                sections[sec] = registry[kind]()
     changes: dict[str, dict[str, Any]] = {}
+    plant_items = {}
     for key, value in items.items():
         parts = key.split(".")
         if parts[0] not in sections:
             raise ConfigError(key, value, "unknown section; valid sections: " + ", ".join(SECTIONS))
+        if parts[0] == "plant":
+            plant_items[key] = value
+            continue
         obj = sections[parts[0]]
         fields = _fields(obj)
-        if len(parts) != 2 or parts[1] not in fields:
-            extra = " (trajectory.kind selects the shape)" if parts[0] == "trajectory" else ""
-            raise ConfigError(
-                key, value, "unknown key; valid keys: " + ", ".join(_section_keys(parts[0], obj)) + extra
-            )
+        names = list(fields) + (["seed"] if any(f.metadata.get("kind") == "key" for f in fields.values()) else [])
+        if len(parts) != 2 or parts[1] not in names:
+            extra = f" ({parts[0]}.kind selects the type)" if parts[0] in KINDS else ""
+            valid = ", ".join(f"{parts[0]}.{n}" for n in names) or "none for this kind"
+            raise ConfigError(key, value, "unknown key; valid keys: " + valid + extra)
+        if parts[1] == "seed":
+            changes.setdefault(parts[0], {})["key"] = _coerce_key(key, "seed", value)
+            continue
         f = fields[parts[1]]
         meta = f.metadata
         if meta.get("kind") == "leaf":
             v = _coerce_leaf(key, value, meta, getattr(obj, f.name))
+        elif meta.get("kind") == "key":
+            v = _coerce_key(key, "key", value)
         else:
             v = _coerce_static(key, value, meta, getattr(obj, f.name))
         changes.setdefault(parts[0], {})[f.name] = v
     for sec, ch in changes.items():
         sections[sec] = dataclasses.replace(sections[sec], **ch)
+    if plant_items:
+        base = sections["plant"] if sections["plant"] is not None else sections["quad"]
+        fields = _fields(base)
+        ch = {}
+        for key, value in plant_items.items():
+            parts = key.split(".")
+            if len(parts) != 2 or parts[1] not in fields:
+                raise ConfigError(key, value, "unknown key; valid keys: " + ", ".join(f"plant.{n}" for n in fields))
+            ch[parts[1]] = _coerce_leaf(key, value, fields[parts[1]].metadata, None)
+        sections["plant"] = dataclasses.replace(base, **ch)
     new = dataclasses.replace(cfg, **sections)
     validate(new)
     return new
@@ -240,16 +287,20 @@ def config_to_dict(cfg: Config) -> dict[str, dict[str, Any]]:
     out: dict[str, dict[str, Any]] = {}
     for sec in SECTIONS:
         obj = getattr(cfg, sec)
+        if obj is None:  # plant identical to the nominal vehicle
+            continue
         d: dict[str, Any] = {}
-        if sec == "trajectory":
-            if isinstance(obj, Custom):
-                d["kind"] = "custom"
+        if sec in KINDS:
+            d["kind"] = _kind_of(sec, obj)
+            if d["kind"] == "custom":
                 out[sec] = d
                 continue
-            kind = next(k for k, t in TRAJECTORIES.items() if isinstance(obj, t))
-            d["kind"] = kind
         for f in dataclasses.fields(obj):
-            d[f.name] = _plain(getattr(obj, f.name))
+            v = getattr(obj, f.name)
+            if f.metadata.get("kind") == "key":
+                d[f.name] = [int(x) for x in np.asarray(v).ravel()]
+            else:
+                d[f.name] = _plain(v)
         out[sec] = d
     return out
 
@@ -276,11 +327,18 @@ def field_table() -> str:
     ]
     for sec in SECTIONS:
         obj = getattr(cfg, sec)
-        if sec == "trajectory":
-            lines += [f"## `{sec}`", "", "`trajectory.kind` selects the shape: " + ", ".join(f"`{k}`" for k in TRAJECTORIES) + " (default `circle`). Each kind has its own keys:", ""]
-            for kind, typ in TRAJECTORIES.items():
-                lines += [f"### `trajectory.kind = \"{kind}\"`", "", (typ.__doc__ or "").strip().splitlines()[0], ""]
-                lines += _rows(sec, typ())
+        if sec in KINDS:
+            reg = KINDS[sec]
+            default = _kind_of(sec, obj)
+            lines += [f"## `{sec}`", "", f"`{sec}.kind` selects the type: " + ", ".join(f"`{k}`" for k in reg) + f" (default `{default}`). Each kind has its own keys; random kinds also take `{sec}.seed` (an integer).", ""]
+            for kind, typ in reg.items():
+                lines += [f"### `{sec}.kind = \"{kind}\"`", "", (typ.__doc__ or "").strip().splitlines()[0], ""]
+                inst = typ()
+                if dataclasses.fields(inst):
+                    lines += _rows(sec, inst)
+            continue
+        if sec == "plant":
+            lines += ["## `plant`", "", "The simulated vehicle where it differs from the nominal `quad` (model mismatch). Same keys as `quad` (`plant.mass`, `plant.ix`, ...); unset ones take the nominal values. Default: no `plant` section, the plant is the nominal vehicle.", ""]
             continue
         lines += [f"## `{sec}`", "", (type(obj).__doc__ or "").strip().splitlines()[0], ""]
         lines += _rows(sec, obj)
@@ -291,6 +349,9 @@ def _rows(sec, obj):
     rows = ["| key | default | unit | allowed | meaning |", "|---|---|---|---|---|"]
     for f in dataclasses.fields(obj):
         m = f.metadata
+        if m.get("kind") == "key":
+            rows.append(f"| `{sec}.seed` | - | - | integer >= 0 | seed of the PRNG key (or give the raw `{sec}.key` as 2 integers) |")
+            continue
         val = _plain(getattr(obj, f.name))
         if isinstance(val, list) and len(set(map(str, val))) == 1 and not isinstance(val[0], list):
             val = f"{val[0]:g} (per axis)"

@@ -16,10 +16,12 @@ import jax.numpy as jnp
 
 from ._config import Config
 from ._control import MECHANISM_TYPES
+from ._disturbance import NoNoise
+from ._math import spow
 from ._dynamics import PlantState, euler_rates, full_rhs, integrate, mix, reduced_rhs
 from ._params import c2, hover_speed, num_steps
 
-__all__ = ["simulate", "Metrics", "Log", "Result", "ControllerState", "float_dtype"]
+__all__ = ["simulate", "Metrics", "Log", "Result", "ControllerState", "float_dtype", "plant_of"]
 
 RAD2DEG = 180.0 / math.pi
 
@@ -46,6 +48,7 @@ class Accum(NamedTuple):
     n: jax.Array  # () number of samples in the window
     max_angle: jax.Array  # () max |φ|, |θ| seen [rad]
     fail_time: jax.Array  # () time the run diverged (inf if never) [s]
+    sat: jax.Array  # () steps in the window with a rotor command clipped (full model)
 
 
 class Carry(NamedTuple):
@@ -67,6 +70,7 @@ class Metrics(NamedTuple):
     max_angle: jax.Array  # () largest |roll| or |pitch| [deg]
     ok: jax.Array  # () bool: the run never diverged
     fail_time: jax.Array  # () time it diverged (inf if never) [s]
+    saturated_fraction: jax.Array  # () fraction of window steps with a rotor saturated (full model)
 
     # A run diverges when a state becomes non-finite, |roll| or |pitch| exceeds
     # ``sim.angle_limit`` or the position error exceeds ``sim.position_limit``.  From then
@@ -102,7 +106,18 @@ def float_dtype():
 
 
 def _cast(cfg: Config, dtype):
-    return jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype=dtype), cfg)
+    """Float leaves to ``dtype``; integer leaves (PRNG keys) stay as they are."""
+
+    def cast(x):
+        x = jnp.asarray(x)
+        return x.astype(dtype) if jnp.issubdtype(x.dtype, jnp.floating) else x
+
+    return jax.tree_util.tree_map(cast, cfg)
+
+
+def plant_of(cfg: Config):
+    """The simulated vehicle: ``cfg.plant``, or the nominal ``cfg.quad`` when None."""
+    return cfg.quad if cfg.plant is None else cfg.plant
 
 
 def _init(cfg: Config, dtype) -> Carry:
@@ -112,7 +127,7 @@ def _init(cfg: Config, dtype) -> Carry:
     kd_star = 2 * ref.zeta * ref.omega_n - q.c1  # κd* = C2 kd*
     rotor = jnp.zeros(4, dtype)
     if cfg.sim.model == "full":
-        rotor = jnp.full(4, hover_speed(q), dtype)
+        rotor = jnp.full(4, hover_speed(plant_of(cfg)), dtype)
     ini = cfg.init
     plant = PlantState(ini.position + z3, ini.velocity + z3, ini.angles + z3, ini.rates + z3, rotor)
     ctrl = ControllerState(
@@ -126,7 +141,7 @@ def _init(cfg: Config, dtype) -> Carry:
     )
     mech = MECHANISM_TYPES[ad.mechanism].init(z3)
     zero = jnp.zeros((), dtype)
-    acc = Accum(z3, z3, z3, z3, zero, zero, jnp.asarray(jnp.inf, dtype))
+    acc = Accum(z3, z3, z3, z3, zero, zero, jnp.asarray(jnp.inf, dtype), zero)
     return Carry(jnp.zeros((), jnp.int32), plant, ctrl, mech, acc)
 
 
@@ -148,8 +163,14 @@ class _Out(NamedTuple):
 
 
 def _step(cfg: Config, carry: Carry):
-    """One control step at ``t_k = k dt``; returns the next carry and the step's record."""
+    """One control step at ``t_k = k dt``; returns the next carry and the step's record.
+
+    The controller (gains, planner, altitude loop, mixing) is designed with the nominal
+    ``cfg.quad``; the plant is ``plant_of(cfg)``.  Sensor noise corrupts what the
+    controller sees; the metrics use the true state.
+    """
     sim, q, ref, ad, pl = cfg.sim, cfg.quad, cfg.reference, cfg.adapt, cfg.planner
+    qp = plant_of(cfg)
     dt = sim.dt
     eps = sim.smoothing
     k, plant, ctrl, mech, acc = carry
@@ -157,38 +178,38 @@ def _step(cfg: Config, carry: Carry):
     t = k.astype(dtype) * dt
     full = sim.model == "full"
 
-    # --- desired motion and planner (Eqs 8–12)
+    # --- true state (reduced model: altitude not simulated, z ≡ z_d)
     tp = cfg.trajectory(t)
     pos, vel = plant.pos, plant.vel
-    if not full:  # altitude not simulated in the reduced model: z ≡ z_d
+    if not full:
         pos = pos.at[2].set(tp.pos[2])
         vel = vel.at[2].set(tp.vel[2])
-    ax_c = pl.kp_x * (tp.pos[0] - pos[0]) + pl.kd_x * (tp.vel[0] - vel[0]) + tp.acc[0]
-    ay_c = pl.kp_y * (tp.pos[1] - pos[1]) + pl.kd_y * (tp.vel[1] - vel[1]) + tp.acc[1]
+    ang = plant.ang
+    # --- measurements
+    m_pos, m_vel, m_ang, m_rate = pos, vel, ang, plant.rate
+    if not isinstance(cfg.noise, NoNoise):
+        n_ang, n_rate, n_pos, n_vel = cfg.noise.sample(k, dtype)
+        m_pos, m_vel, m_ang, m_rate = pos + n_pos, vel + n_vel, ang + n_ang, plant.rate + n_rate
+    w_body = m_rate
+    dang = euler_rates(m_ang, m_rate) if full else m_rate
+
+    # --- planner (Eqs 8–12)
+    ax_c = pl.kp_x * (tp.pos[0] - m_pos[0]) + pl.kd_x * (tp.vel[0] - m_vel[0]) + tp.acc[0]
+    ay_c = pl.kp_y * (tp.pos[1] - m_pos[1]) + pl.kd_y * (tp.vel[1] - m_vel[1]) + tp.acc[1]
     cy, sy = jnp.cos(tp.yaw), jnp.sin(tp.yaw)
     theta_c = jnp.stack([(ax_c * sy - ay_c * cy) / q.g, (ax_c * cy + ay_c * sy) / q.g, tp.yaw])
     dtheta_c = jnp.where(k > 0, (theta_c - ctrl.prev_theta_c) / dt, 0.0)
 
-    # --- measurements
-    ang = plant.ang
-    if full:
-        w_body = plant.rate
-        dang = euler_rates(ang, plant.rate)
-    else:
-        w_body = plant.rate
-        dang = plant.rate
-
     # --- adaptive PD law (Eq 13), normalised: a = C2 u  [rad/s²]
-    e = ctrl.theta_mc - ang
-    ec = theta_c - ang
-    a = ctrl.kappa_p * ec + ctrl.kappa_d * (dtheta_c - dang)
+    e_m = ctrl.theta_mc - m_ang
+    a = ctrl.kappa_p * (theta_c - m_ang) + ctrl.kappa_d * (dtheta_c - dang)
     C2 = c2(q)
     u = a / C2
 
     # --- adjustment mechanism (SPEC §5–§6)
-    sigma = ctrl.dtheta_mc - w_body + ad.k_theta * e
-    (s_p, s_d), mech_next = MECHANISM_TYPES[ad.mechanism].update(cfg, mech, sigma, e, dt, eps)
-    r = ang - (ctrl.theta_mc if ad.regressor == "paper" else theta_c)
+    sigma = ctrl.dtheta_mc - w_body + ad.k_theta * e_m
+    (s_p, s_d), mech_next = MECHANISM_TYPES[ad.mechanism].update(cfg, mech, sigma, e_m, dt, eps)
+    r = m_ang - (ctrl.theta_mc if ad.regressor == "paper" else theta_c)
     zeta, wn = ref.zeta, ref.omega_n
     ddxi = -2 * zeta * wn * ctrl.dxi - wn**2 * ctrl.xi + r
     # dκ/dt = C2 · dk̂/dt = -γ C2² ξ s  (Fp = C2 ξ, Fd = C2 ξ̇)
@@ -205,26 +226,43 @@ def _step(cfg: Config, carry: Carry):
         prev_theta_c=theta_c,
     )
 
+    # --- disturbance at t_k, held over the step
+    dist = cfg.disturbance(t)
+
     # --- plant over [t_k, t_k + dt] with the input held
+    saturated = jnp.zeros((), dtype)
     if full:
-        cf, ct = jnp.cos(ang[0]), jnp.cos(ang[1])
+        cf, ct = jnp.cos(m_ang[0]), jnp.cos(m_ang[1])
         thrust = q.mass * (
-            q.g + tp.acc[2] + pl.kp_z * (tp.pos[2] - pos[2]) + pl.kd_z * (tp.vel[2] - vel[2])
+            q.g + tp.acc[2] + pl.kp_z * (tp.pos[2] - m_pos[2]) + pl.kd_z * (tp.vel[2] - m_vel[2])
         ) / (cf * ct)
-        w_cmd = jnp.sqrt(mix(q, thrust, u))
-        tau_safe = jnp.where(q.tau_m > 0, q.tau_m, 1.0)
-        lag = jnp.where(q.tau_m > 0, jnp.exp(-dt / tau_safe), 0.0)
+        w_sq_cmd = mix(q, thrust, u)
+        w_max_sq = qp.thrust_to_weight * qp.mass * qp.g / (4.0 * qp.b)
+        w_sq_sat = jnp.clip(w_sq_cmd, 0.0, w_max_sq)
+        saturated = jnp.any(w_sq_sat != w_sq_cmd).astype(dtype)
+        w_cmd = spow(w_sq_sat, 0.5)  # sqrt with a finite derivative at a rotor clipped to 0
+        tau_safe = jnp.where(qp.tau_m > 0, qp.tau_m, 1.0)
+        lag = jnp.where(qp.tau_m > 0, jnp.exp(-dt / tau_safe), 0.0)
         rotor = w_cmd + (plant.rotor - w_cmd) * lag
         w_sq = rotor * rotor
-        rhs = lambda s: full_rhs(q, s, w_sq)  # noqa: E731
+        f_d, t_d = (None, None) if dist is None else dist
+        rhs = lambda s: full_rhs(qp, s, w_sq, f_d, t_d)  # noqa: E731
         plant_next = integrate(rhs, plant._replace(rotor=rotor), dt, sim.substeps, sim.integrator)
         plant_next = plant_next._replace(rotor=rotor)
     else:
         rotor = plant.rotor
-        rhs = lambda s: reduced_rhs(q, s, a)  # noqa: E731
+        # the plant's own effectiveness acts on the nominal controller's u
+        accel = a if cfg.plant is None else c2(qp) * u
+        ang_d = acc_d = None
+        if dist is not None:
+            ang_d = dist[1] / jnp.stack([qp.ix, qp.iy, qp.iz])
+            acc_d = dist[0] / qp.mass
+        rhs = lambda s: reduced_rhs(qp, s, accel, ang_d, acc_d)  # noqa: E731
         plant_next = integrate(rhs, plant, dt, sim.substeps, sim.integrator)
 
-    # --- metrics over the window t_k >= t0
+    # --- metrics over the window t_k >= t0 (true state)
+    e = ctrl.theta_mc - ang
+    ec = theta_c - ang
     pos_err = tp.pos - pos
     w_in = (t >= sim.t0 - 0.25 * dt).astype(dtype)
     healthy = (
@@ -245,6 +283,7 @@ def _step(cfg: Config, carry: Carry):
         n=acc.n + w_in,
         max_angle=jnp.maximum(acc.max_angle, jnp.max(jnp.abs(ang[:2]))),
         fail_time=jnp.where(healthy | already, acc.fail_time, t + dt),
+        sat=acc.sat + w_in * saturated,
     )
     out = _Out(
         t=t,
@@ -271,15 +310,19 @@ def _step(cfg: Config, carry: Carry):
 def _metrics(acc: Accum) -> Metrics:
     n = jnp.maximum(acc.n, 1.0)
     pos_ms = acc.pos2 / n
+    # spow(·, 0.5), not sqrt: an index that is identically 0 (z in the reduced model, roll
+    # in a pure yaw manoeuvre) would otherwise send 0·inf = NaN back into the whole carry.
+    rms = lambda ms: spow(ms, 0.5)  # noqa: E731
     return Metrics(
-        l2_e=jnp.sqrt(acc.e2 / n) * RAD2DEG,
-        l2_ec=jnp.sqrt(acc.ec2 / n) * RAD2DEG,
-        l2_u=jnp.sqrt(acc.u2 / n),
-        pos_rms=jnp.sqrt(pos_ms),
-        pos_rms_total=jnp.sqrt(jnp.sum(pos_ms)),
+        l2_e=rms(acc.e2 / n) * RAD2DEG,
+        l2_ec=rms(acc.ec2 / n) * RAD2DEG,
+        l2_u=rms(acc.u2 / n),
+        pos_rms=rms(pos_ms),
+        pos_rms_total=rms(jnp.sum(pos_ms)),
         max_angle=acc.max_angle * RAD2DEG,
         ok=~(acc.fail_time < jnp.inf),
         fail_time=acc.fail_time,
+        saturated_fraction=acc.sat / n,
     )
 
 

@@ -356,6 +356,7 @@ def sweep(
     progress: bool = True,
     process_index: int | None = None,
     process_count: int | None = None,
+    wait_timeout: float = 7 * 24 * 3600.0,
 ) -> SweepResult:
     """Run ``spec`` on top of ``cfg``; one compiled program per mechanism.
 
@@ -372,7 +373,8 @@ def sweep(
       progress: show a progress bar on stderr.
       process_index, process_count: for multi-process runs (default from
         ``jax.process_index()``/``jax.process_count()``); process p computes chunks
-        ``p, p + count, ...``; process 0 writes the table after all are done.
+        ``p, p + count, ...``; every process returns the whole table once all are done
+        (waiting at most ``wait_timeout`` s); process 0 writes it.
 
     Returns:
       ``SweepResult`` with columns ``mechanism, member, <swept keys>, <metrics>, status``.
@@ -395,6 +397,15 @@ def sweep(
     pcount = jax.process_count() if process_count is None else process_count
     keys = [p.key for p in spec.params]
     n_chunks = math.ceil(members / chunk)
+    token = 0
+    if pcount > 1:
+        if out is None:
+            raise _err("out", None, "a multi-process sweep needs a shared output directory")
+        if jax.process_count() > 1:
+            from jax.experimental import multihost_utils
+
+            seed = np.random.default_rng().integers(1, 2**31 - 1)
+            token = int(multihost_utils.broadcast_one_to_all(np.int32(seed)))
 
     outp = Path(out) if out is not None else None
     manifest = _manifest(cfg, spec, chunk, dtype, members)
@@ -445,11 +456,16 @@ def sweep(
     bar.close()
 
     if pcount > 1:
-        from jax.experimental import multihost_utils
-
-        multihost_utils.sync_global_devices("quadjax-sweep-done")
-        if outp is None:
-            raise _err("out", None, "a multi-process sweep needs an output directory")
+        # Completion markers in the shared output directory, named by a token all
+        # processes agreed on at the start: no long-running collective can time out
+        # while a slower process is still computing.
+        marker = outp / "chunks" / f".done_{token}_{pidx}"
+        _atomic_write(marker, b"")
+        deadline = time.monotonic() + wait_timeout
+        while not all((outp / "chunks" / f".done_{token}_{i}").exists() for i in range(pcount)):
+            if time.monotonic() > deadline:
+                raise TimeoutError(f"sweep: other processes did not finish within {wait_timeout} s")
+            time.sleep(0.1)
         for mech in spec.mechanisms:
             for ci in range(n_chunks):
                 if results[mech][ci] is None:

@@ -230,7 +230,15 @@ def test_two_process_distributed_matches_one(tmp_path):
     env = dict(os.environ)
     env.pop("XLA_FLAGS", None)
     procs = [subprocess.Popen([sys.executable, str(script), str(i)], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for i in range(2)]
-    outs = [pr.communicate(timeout=300) for pr in procs]
+    outs = []
+    for pr in procs:
+        try:
+            outs.append(pr.communicate(timeout=300))
+        except subprocess.TimeoutExpired:
+            for q in procs:
+                q.kill()
+            details = [q.communicate() for q in procs]
+            pytest.fail("distributed workers timed out:\n" + "\n---\n".join(e[-2000:] for _, e in details))
     for pr, (o, e) in zip(procs, outs):
         assert pr.returncode == 0, e[-3000:]
     assert "of 2" in outs[0][0] and "of 2" in outs[1][0]

@@ -1,0 +1,188 @@
+"""Disturbances and sensor noise: pytrees whose numbers can be swept.
+
+A disturbance is called as ``dist(t) -> (force (3,) world [N], torque (3,) body [N m])``;
+``NoDisturbance`` (the default) is skipped when the program is built, so it costs
+nothing.  Random ones carry a PRNG ``key`` leaf (integer; never cast to float) and are
+pure functions of ``t``: the same key gives the same signal.
+
+In the reduced model a torque enters as ``τ / I`` per axis (rad/s²) and a force as
+``f / m`` in x and y (the z component is ignored: altitude is not simulated).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._params import leaf, pytree_dataclass, static
+
+__all__ = [
+    "NoDisturbance",
+    "ConstantDisturbance",
+    "StepDisturbance",
+    "SinusoidDisturbance",
+    "GustDisturbance",
+    "Turbulence",
+    "NoNoise",
+    "SensorNoise",
+    "DISTURBANCES",
+    "NOISES",
+    "turbulence_psd",
+]
+
+
+def key_leaf(seed: int = 0):
+    import dataclasses
+
+    return dataclasses.field(
+        default_factory=lambda: np.asarray(jax.random.key_data(jax.random.key(seed))),
+        metadata=dict(kind="key", doc="PRNG key data (set it with the `seed` key in config files)", unit="-", shape=(2,), check="any"),
+    )
+
+
+@pytree_dataclass
+class NoDisturbance:
+    """No disturbance (the default; compiled away)."""
+
+    def __call__(self, t):
+        return None
+
+
+@pytree_dataclass
+class ConstantDisturbance:
+    """A constant force (world) and torque (body)."""
+
+    force: Any = leaf(0.0, "force, world x, y, z", "N", shape=(3,))
+    torque: Any = leaf(0.0, "torque, body x, y, z", "N m", shape=(3,))
+
+    def __call__(self, t):
+        return self.force + 0.0 * t, self.torque + 0.0 * t
+
+
+@pytree_dataclass
+class StepDisturbance:
+    """Force and torque switched on at ``start``."""
+
+    force: Any = leaf(0.0, "force after the step, world", "N", shape=(3,))
+    torque: Any = leaf(0.0, "torque after the step, body", "N m", shape=(3,))
+    start: Any = leaf(5.0, "switch-on time", "s", check="nonneg")
+
+    def __call__(self, t):
+        on = (t >= self.start).astype(jnp.result_type(t))
+        return on * self.force, on * self.torque
+
+
+@pytree_dataclass
+class SinusoidDisturbance:
+    """``amplitude · sin(2π f t + phase)`` on force and torque."""
+
+    force: Any = leaf(0.0, "force amplitude, world", "N", shape=(3,))
+    torque: Any = leaf(0.0, "torque amplitude, body", "N m", shape=(3,))
+    frequency: Any = leaf(0.5, "frequency f", "Hz", check="nonneg")
+    phase: Any = leaf(0.0, "phase", "rad")
+
+    def __call__(self, t):
+        s = jnp.sin(2 * math.pi * self.frequency * t + self.phase)
+        return s * self.force, s * self.torque
+
+
+@pytree_dataclass
+class GustDisturbance:
+    """A (1 − cos) gust: ``peak · (1 − cos(2π (t − start)/duration)) / 2`` on
+    ``[start, start + duration]``, zero elsewhere."""
+
+    force: Any = leaf((1.0, 0.0, 0.0), "peak force, world", "N", shape=(3,))
+    torque: Any = leaf(0.0, "peak torque, body", "N m", shape=(3,))
+    start: Any = leaf(10.0, "gust start", "s", check="nonneg")
+    duration: Any = leaf(2.0, "gust length", "s", check="positive")
+
+    def __call__(self, t):
+        tau = (t - self.start) / self.duration
+        inside = ((tau >= 0) & (tau <= 1)).astype(jnp.result_type(t))
+        shape = inside * 0.5 * (1 - jnp.cos(2 * math.pi * tau))
+        return shape * self.force, shape * self.torque
+
+
+def turbulence_psd(f, sigma, tau):
+    """One-sided design PSD of each turbulence channel: a first-order (Dryden-like)
+    spectrum ``4 τ σ² / (1 + (2π f τ)²)`` [unit²/Hz]; its integral over ``f ≥ 0`` is σ²."""
+    return 4 * tau * sigma**2 / (1 + (2 * math.pi * f * tau) ** 2)
+
+
+@pytree_dataclass
+class Turbulence:
+    """Seeded band-limited random turbulence on force and torque.
+
+    Each of the six channels is a sum of ``modes`` sinusoids at ``f_j = (j + ½) f_max /
+    modes`` with random phases (Shinozuka's spectral representation) and amplitudes
+    ``sqrt(2 S(f_j) Δf)`` for the first-order spectrum ``S`` of ``turbulence_psd``: a
+    stationary Gaussian-like process whose power spectrum is the design one up to
+    ``f_max``.  A pure function of ``t`` and ``key``: no state in the scan.
+    """
+
+    force_std: Any = leaf((0.3, 0.3, 0.0), "force standard deviation per world axis", "N", shape=(3,), check="nonneg")
+    torque_std: Any = leaf(0.0, "torque standard deviation per body axis", "N m", shape=(3,), check="nonneg")
+    time_constant: Any = leaf(0.5, "correlation time τ of the spectrum", "s", check="positive")
+    f_max: Any = leaf(5.0, "highest represented frequency", "Hz", check="positive")
+    modes: int = static(128, "number of sinusoids per channel", check="ge1")
+    key: Any = key_leaf(0)
+
+    def _phases(self):
+        k = jax.random.wrap_key_data(jnp.asarray(self.key, dtype=jnp.uint32))
+        return jax.random.uniform(k, (6, self.modes), minval=0.0, maxval=2 * math.pi)
+
+    def __call__(self, t):
+        dtype = jnp.result_type(t)
+        df = self.f_max / self.modes
+        f = (jnp.arange(self.modes, dtype=dtype) + 0.5) * df
+        sig = jnp.concatenate([self.force_std, self.torque_std])[:, None]
+        amp = jnp.sqrt(2 * turbulence_psd(f[None, :], sig, self.time_constant) * df)
+        phases = self._phases().astype(dtype)
+        x = jnp.sum(amp * jnp.cos(2 * math.pi * f[None, :] * t + phases), axis=1)
+        return x[:3], x[3:]
+
+
+@pytree_dataclass
+class NoNoise:
+    """Perfect sensors (the default; compiled away)."""
+
+
+@pytree_dataclass
+class SensorNoise:
+    """Seeded white Gaussian noise on the measured angles, rates and position.
+
+    Sample ``k`` is ``N(0, std²)`` drawn from ``fold_in(key, k)``: a pure function of the
+    step index, the same for the same key.  The controller and planner see the noisy
+    values; the metrics use the true ones.
+    """
+
+    angle_std: Any = leaf(0.0, "angle noise", "rad", shape=(3,), check="nonneg")
+    rate_std: Any = leaf(0.0, "body-rate noise", "rad/s", shape=(3,), check="nonneg")
+    position_std: Any = leaf(0.0, "position noise", "m", shape=(3,), check="nonneg")
+    velocity_std: Any = leaf(0.0, "velocity noise", "m/s", shape=(3,), check="nonneg")
+    key: Any = key_leaf(1)
+
+    def sample(self, k, dtype):
+        kk = jax.random.fold_in(jax.random.wrap_key_data(jnp.asarray(self.key, dtype=jnp.uint32)), k)
+        z = jax.random.normal(kk, (4, 3), dtype=dtype)
+        return (
+            z[0] * self.angle_std,
+            z[1] * self.rate_std,
+            z[2] * self.position_std,
+            z[3] * self.velocity_std,
+        )
+
+
+DISTURBANCES = {
+    "none": NoDisturbance,
+    "constant": ConstantDisturbance,
+    "step": StepDisturbance,
+    "sinusoid": SinusoidDisturbance,
+    "gust": GustDisturbance,
+    "turbulence": Turbulence,
+}
+NOISES = {"none": NoNoise, "gaussian": SensorNoise}
