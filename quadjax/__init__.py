@@ -24,6 +24,11 @@ from ._io import ConfigError, apply_overrides, config_to_dict, config_to_toml, l
 from ._paper import CLAIMS, PAPER_TABLES, convergence_time, ordering_claims, run_paper, tables_markdown
 from ._plots import plot_paper, plot_run
 from ._simulate import Log, Metrics, Result, simulate
+from ._tune import ALIASES, CostWeights, Robust, TuneResult, expand_params, tune, tuning_cost
+from ._disturbance import (
+    DISTURBANCES, NOISES, ConstantDisturbance, GustDisturbance, NoDisturbance, NoNoise,
+    SensorNoise, SinusoidDisturbance, StepDisturbance, Turbulence, turbulence_psd,
+)
 from ._sweep import DESIGNS, SweepParam, SweepResult, SweepSpec, design_points, load_sweep_spec, sweep
 from ._trajectory import TRAJECTORIES, Circle, Custom, Helix, Hover, Lemniscate, TrajectoryPoint, Waypoints
 
@@ -38,6 +43,9 @@ __all__ = [
     "ConfigError", "load_config", "apply_overrides", "config_to_dict", "config_to_toml",
     "run_paper", "ordering_claims", "tables_markdown", "convergence_time", "PAPER_TABLES", "CLAIMS",
     "plot_run", "plot_paper",
+    "tune", "TuneResult", "CostWeights", "Robust", "expand_params", "tuning_cost", "ALIASES",
+    "DISTURBANCES", "NOISES", "NoDisturbance", "ConstantDisturbance", "StepDisturbance",
+    "SinusoidDisturbance", "GustDisturbance", "Turbulence", "turbulence_psd", "NoNoise", "SensorNoise",
     "sweep", "SweepSpec", "SweepParam", "SweepResult", "design_points", "load_sweep_spec", "DESIGNS",
     "TRAJECTORIES", "TrajectoryPoint", "Circle", "Hover", "Lemniscate", "Helix", "Waypoints", "Custom",
     "__version__",

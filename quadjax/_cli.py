@@ -67,6 +67,21 @@ def _parser() -> argparse.ArgumentParser:
     w.add_argument("--x64", action="store_true", help="compute in float64")
     w.add_argument("--quiet", action="store_true", help="no progress bar")
 
+    t = sub.add_parser("tune", help="gradient-based tuning of mechanism / reference-model parameters (optax); writes the tuned config.toml")
+    _common(t)
+    t.add_argument("--mechanism", choices=MECHANISMS, help="adjustment mechanism to tune (overrides adapt.mechanism)")
+    t.add_argument("--params", required=True, help="comma-separated: gamma, beta, alpha, lambda, zeta, omega_n, k_theta, kp0, kd0, or dotted keys")
+    t.add_argument("--steps", type=int, default=50, help="optimizer steps (default 50)")
+    t.add_argument("--out", required=True, help="output directory")
+    t.add_argument("--lr", type=float, default=0.05, help="Adam learning rate in log-parameter units (default 0.05)")
+    t.add_argument("--starts", type=int, default=1, help="multi-start: number of vmapped initial guesses (default 1)")
+    t.add_argument("--smoothing", default="1e-2:1e-5", help="ε annealed from:to (default 1e-2:1e-5; 0:0 for exact gradients)")
+    t.add_argument("--bounds", action="append", default=[], metavar="KEY=LO:HI", help="bounds on a tuned key (repeatable)")
+    t.add_argument("--weights", default="", help="cost weights, e.g. e=1,ec=1,pos=1,u=0 (the defaults)")
+    t.add_argument("--robust", type=int, default=0, metavar="N", help="optimise over N perturbed plants (mass ±20%%, inertias ±30%%, C1 in [0, 1])")
+    t.add_argument("--risk", choices=("mean", "cvar"), default="mean", help="robust aggregate (default mean)")
+    t.add_argument("--seed", type=int, default=0, help="seed of the multi-start guesses and the robust plants")
+
     c = sub.add_parser("config", help="print the fully resolved configuration as TOML")
     c.add_argument("--preset", default=None, help="base preset (default: paper)")
     _common(c)
@@ -202,6 +217,89 @@ def _cmd_sweep(args) -> int:
     return 0
 
 
+def _parse_float(key: str, text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise ConfigError(key, text, "must be a number") from None
+    if not np.isfinite(v):
+        raise ConfigError(key, text, "must be finite")
+    return v
+
+
+def _cmd_tune(args) -> int:
+    from ._tune import CostWeights, Robust, expand_params
+
+    cfg = _resolve(args, [])
+    mech = cfg.adapt.mechanism
+    names = [n for n in args.params.split(",") if n.strip()]
+    expand_params(names, mech)
+    if args.steps <= 0:
+        raise ConfigError("--steps", args.steps, "must be an integer > 0")
+    if args.starts < 1:
+        raise ConfigError("--starts", args.starts, "must be an integer >= 1")
+    if args.lr <= 0:
+        raise ConfigError("--lr", args.lr, "must be > 0")
+    sm = args.smoothing.split(":")
+    if len(sm) != 2:
+        raise ConfigError("--smoothing", args.smoothing, "must look like FROM:TO, e.g. 1e-2:1e-5")
+    smoothing = (_parse_float("--smoothing", sm[0]), _parse_float("--smoothing", sm[1]))
+    if min(smoothing) < 0 or (smoothing[0] > 0) != (smoothing[1] > 0):
+        raise ConfigError("--smoothing", args.smoothing, "both >= 0, and both > 0 or both 0")
+    bounds = {}
+    for b in args.bounds:
+        if "=" not in b or ":" not in b.split("=", 1)[1]:
+            raise ConfigError("--bounds", b, "must look like KEY=LOW:HIGH")
+        k, r = b.split("=", 1)
+        lo, hi = r.split(":", 1)
+        bounds[k.strip()] = (_parse_float("--bounds", lo), _parse_float("--bounds", hi))
+    w = {}
+    for item in filter(None, args.weights.split(",")):
+        if "=" not in item:
+            raise ConfigError("--weights", item, "must look like name=value with name in e, ec, pos, u")
+        k, v = item.split("=", 1)
+        if k.strip() not in ("e", "ec", "pos", "u"):
+            raise ConfigError("--weights", k, "must be one of e, ec, pos, u")
+        w[k.strip()] = _parse_float("--weights", v)
+        if w[k.strip()] < 0:
+            raise ConfigError("--weights", item, "must be >= 0")
+    weights = CostWeights(**w)
+    if args.robust < 0:
+        raise ConfigError("--robust", args.robust, "must be an integer >= 0")
+    robust = Robust(samples=args.robust, risk=args.risk, seed=args.seed) if args.robust else None
+    out = Path(args.out)
+    dtype = _enable_x64(args.x64)
+    from ._paper import _metrics_dict
+    from ._plots import plot_tune
+    from ._simulate import simulate
+    from ._tune import tune, tuning_cost
+
+    # Checks of the parameters against the config happen inside tune() before compiling.
+    print(f"quadjax tune: {mech}, {cfg.sim.model} model, {cfg.sim.duration:g} s, {dtype}; params {args.params}; {args.steps} steps x {args.starts} start(s)", flush=True)
+    res = tune(cfg, names, steps=args.steps, learning_rate=args.lr, weights=weights, smoothing=smoothing, starts=args.starts, seed=args.seed, bounds=bounds, robust=robust)
+    before = simulate(cfg, log=True)
+    after = simulate(res.config, log=True)
+    mb, ma = _metrics_dict(before.metrics), _metrics_dict(after.metrics)
+    mb["cost"] = float(tuning_cost(before.metrics, cfg, weights))
+    ma["cost"] = float(tuning_cost(after.metrics, res.config, weights))
+    _atomic_write(out / "config.toml", config_to_toml(res.config))
+    _atomic_write(out / "config_initial.toml", config_to_toml(cfg))
+    _atomic_write(out / "history.json", json.dumps(dict(res.history, initial_values=res.initial_values, tuned_values=res.tuned_values, initial_cost=res.initial_cost, tuned_cost=res.tuned_cost), indent=2))
+    _atomic_write(out / "metrics.json", json.dumps(dict(mechanism=mech, dtype=dtype, before=mb, after=ma, weights=dataclasses_asdict(weights)), indent=2))
+    plot_tune(res.history, before.log, after.log, out)
+    print(f"cost (exact mode): {mb['cost']:.5g} -> {ma['cost']:.5g}")
+    for k in res.keys:
+        print(f"  {k:<22} {res.initial_values[k]:.6g} -> {res.tuned_values[k]:.6g}")
+    print(f"wrote {out}/config.toml (run it with quadjax simulate), history.json, metrics.json, convergence.png, before_after.png")
+    return 0
+
+
+def dataclasses_asdict(x):
+    import dataclasses
+
+    return dataclasses.asdict(x)
+
+
 def _cmd_config(args) -> int:
     cfg = _resolve(args, [])
     sys.stdout.write(config_to_toml(cfg))
@@ -211,7 +309,7 @@ def _cmd_config(args) -> int:
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
-        return {"simulate": _cmd_simulate, "paper": _cmd_paper, "sweep": _cmd_sweep, "config": _cmd_config}[args.cmd](args)
+        return {"simulate": _cmd_simulate, "paper": _cmd_paper, "sweep": _cmd_sweep, "tune": _cmd_tune, "config": _cmd_config}[args.cmd](args)
     except ConfigError as exc:
         print(f"quadjax: error: {exc}", file=sys.stderr)
         return 2

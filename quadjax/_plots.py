@@ -238,3 +238,41 @@ def best_table(result, spec, index: str = "l2_e_pitch", top: int = 10) -> str:
             lines.append(f"| {row[1]} | {vals} | {val[i]:.5g} | {float(result.column('pos_rms_total')[i]):.4g} |")
         lines.append("")
     return "\n".join(lines)
+
+
+def plot_tune(history: dict, before_log, after_log, out: Path) -> list[Path]:
+    """Convergence of the tuner and the tracking before and after."""
+    plt = _plt()
+    paths = []
+    cost = np.asarray(history["smoothed_cost"])  # (steps, starts)
+    fig, ax = plt.subplots(1, 2, figsize=(11, 4))
+    for j in range(cost.shape[1]):
+        ax[0].plot(np.arange(1, cost.shape[0] + 1), cost[:, j], lw=1, label=f"start {j}" if cost.shape[1] <= 8 else None)
+    ax[0].set_xlabel("step")
+    ax[0].set_ylabel("cost (smoothed)")
+    ax[0].set_title("tuning cost")
+    if cost.shape[1] <= 8:
+        ax[0].legend(fontsize=8)
+    ax[1].semilogy(np.arange(1, cost.shape[0] + 1), history["smoothing"])
+    ax[1].set_xlabel("step")
+    ax[1].set_ylabel("ε")
+    ax[1].set_title("smoothing schedule")
+    paths.append(_save(fig, out / "convergence.png"))
+
+    B, A = _np(before_log), _np(after_log)
+    fig, ax = plt.subplots(1, 3, figsize=(15, 4.5))
+    ax[0].plot(B["position_desired"][:, 0], B["position_desired"][:, 1], "k--", label="desired")
+    ax[0].plot(B["position"][:, 0], B["position"][:, 1], label="before")
+    ax[0].plot(A["position"][:, 0], A["position"][:, 1], label="after")
+    ax[0].set_aspect("equal")
+    ax[0].legend(fontsize=8)
+    ax[0].set_title("top view")
+    for k, (i, name) in enumerate(((1, "pitch"), (0, "roll"))):
+        a = ax[k + 1]
+        a.plot(B["time"], np.degrees(B["angles_command"][:, i] - B["angles"][:, i]), label="before", lw=0.8)
+        a.plot(A["time"], np.degrees(A["angles_command"][:, i] - A["angles"][:, i]), label="after", lw=0.8)
+        a.set_xlabel("t [s]")
+        a.set_ylabel(f"{name} command error Θc − Θ [deg]")
+        a.legend(fontsize=8)
+    paths.append(_save(fig, out / "before_after.png"))
+    return paths
