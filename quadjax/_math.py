@@ -35,7 +35,8 @@ def ssign(x, eps=0.0):
 def sabs(x, eps=0.0):
     """``|x|``; ``sqrt(x**2 + eps**2)`` when ``eps > 0``.
 
-    In exact mode the derivative at 0 is taken as 0 (``jnp.abs`` gives the same).
+    In exact mode the derivative at 0 is that of ``jnp.abs`` (1); the unused smooth
+    branch is built with a safe ε so it never injects NaN.
     """
     eps = jnp.asarray(eps, dtype=jnp.result_type(x))
     # The smooth branch uses the safe eps: with eps = 0 it would be sqrt(x²), whose

@@ -1,0 +1,408 @@
+"""Controller against closed forms, SciPy and an independent NumPy step (SPEC §4–§8).
+
+* the reference model (Eq 15) against the analytic under-damped step response;
+* the non-adaptive closed loop (Eq 14) against ``scipy.signal.lsim``;
+* one control step of every update law against a NumPy transcription of the SPEC,
+  written in the paper's units (k̂, γ) rather than the library's normalised ones (κ, gamma);
+* Levant's differentiators on a sinusoid, with the accuracy orders of the theory.
+"""
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+import scipy.signal
+
+import quadjax as qj
+from quadjax import _simulate
+from quadjax._control import hosm_H, levant1_step, levant2_step
+
+ZETA, WN = 0.8, 5.0  # paper preset reference model (SPEC §10)
+C1 = 0.5
+
+
+def _no_adaptation(cfg, dt, duration, trajectory):
+    """Adaptation off (γ = 0) at the ideal gains kp* = ωn²/C2, kd* = (2ζωn − C1)/C2."""
+    return cfg.replace(
+        trajectory=trajectory,
+        adapt=dataclasses.replace(
+            cfg.adapt, gamma_p=np.zeros(3), gamma_d=np.zeros(3), kp0_scale=np.ones(3), kd0_scale=np.ones(3)
+        ),
+        sim=dataclasses.replace(cfg.sim, dt=dt, duration=duration, log_every=1),
+    )
+
+
+# ------------------------------------------------- reference model step (Eq 15)
+
+YAW_STEP = 0.1
+
+
+@pytest.fixture(scope="module")
+def yaw_step_runs():
+    """Hover at the start position with ψd = 0.1 rad from t = 0 and initial angles 0:
+    a clean yaw step Θc = 0.1 (roll/pitch commands are exactly 0).  Two step sizes for
+    a Richardson check of first-order convergence."""
+    cfg = qj.paper().with_mechanism("mit")
+    runs = {}
+    for dt in (1e-3, 5e-4):
+        c = _no_adaptation(cfg, dt, 3.0, qj.Hover(position=np.array([0.0, 0.0, 1.0]), yaw=np.asarray(YAW_STEP)))
+        r = qj.simulate(c, log=True)
+        runs[dt] = jax.tree_util.tree_map(np.asarray, r.log)
+    return runs
+
+
+def _step_response(t, zeta=ZETA, wn=WN):
+    """Unit step response of ωn²/(s² + 2ζωn s + ωn²), ζ < 1, and its second derivative."""
+    wd = wn * np.sqrt(1 - zeta**2)
+    ex = np.exp(-zeta * wn * t)
+    y = 1 - ex * (np.cos(wd * t) + zeta / np.sqrt(1 - zeta**2) * np.sin(wd * t))
+    dy = wn / np.sqrt(1 - zeta**2) * ex * np.sin(wd * t)  # impulse response
+    ddy = wn / np.sqrt(1 - zeta**2) * ex * (wd * np.cos(wd * t) - zeta * wn * np.sin(wd * t))
+    return y, dy, ddy
+
+
+def test_reference_model_step_response(yaw_step_runs):
+    """Θmc vs the closed form.  Forward Euler applies exp(hA) ≈ I + hA = exp(hA − h²A²/2 + …),
+    i.e. it solves ẋ = (A − hA²/2) x exactly, so to first order the global error of the
+    step response y is (h/2)·t·ÿ(t).  The tolerance is that bound (+10 %), and the error
+    must halve with h."""
+    errs = {}
+    for dt, log in yaw_step_runs.items():
+        t = log.time
+        np.testing.assert_allclose(np.diff(t), dt, rtol=1e-9)
+        y, _, ddy = _step_response(t)
+        err = np.abs(log.angles_reference[:, 2] - YAW_STEP * y)
+        bound = 0.5 * dt * np.max(np.abs(t * YAW_STEP * ddy))
+        assert err.max() <= 1.1 * bound, (err.max(), bound)
+        assert err.max() > 0.5 * bound  # the error is the Euler error, not something smaller by luck
+        errs[dt] = err.max()
+        np.testing.assert_allclose(log.angles_command[:, 2], YAW_STEP, rtol=0)
+        # the roll and pitch reference models see Θc = 0 and stay at rest
+        np.testing.assert_allclose(log.angles_reference[:, :2], 0.0, atol=1e-15)
+    assert 1.8 < errs[1e-3] / errs[5e-4] < 2.2
+
+
+# ------------------------------------------- non-adaptive closed loop (Eq 14)
+
+
+def test_ideal_gains_yaw_step_matches_lsim(yaw_step_runs):
+    """Yaw, adaptation off, ideal gains.  Eq 13 with Θc a step at t = 0: the backward
+    difference Θ̇c is 0 at the first step (SPEC §5) and 0 afterwards, so the kd term acts
+    on −Θ̇ only and the closed loop is C2 kp/(s² + (C1 + C2 kd)s + C2 kp) — without the
+    zero C2 kd s of Eq 14 (which needs the Dirac of a step's true derivative).  At the
+    ideal gains its denominator is the reference model's, so Θ ≡ Θmc (Eq 19), e ≡ 0."""
+    kp, kd = WN**2, 2 * ZETA * WN - C1  # κ = C2 k̂ at the ideal gains
+    errs = {}
+    for dt, log in yaw_step_runs.items():
+        t, yaw = log.time, log.angles[:, 2]
+        u = np.full_like(t, YAW_STEP)
+        _, y_pd, _ = scipy.signal.lsim(([kp], [1.0, C1 + kd, kp]), u, t)
+        _, y_zero, _ = scipy.signal.lsim(([kd, kp], [1.0, C1 + kd, kp]), u, t)
+        _, _, ddy = _step_response(t)
+        bound = 0.5 * dt * np.max(np.abs(t * YAW_STEP * ddy))  # Euler error, as above
+        errs[dt] = np.abs(yaw - y_pd).max()
+        assert errs[dt] <= 1.1 * bound
+        assert np.abs(yaw - y_zero).max() > 50 * bound  # the zero really is absent
+        np.testing.assert_allclose(yaw, log.angles_reference[:, 2], atol=1e-14)  # e ≡ 0
+        np.testing.assert_allclose(log.angles[:, :2], 0.0, atol=1e-15)
+    assert 1.8 < errs[1e-3] / errs[5e-4] < 2.2
+
+
+def _yaw_wave(t):
+    """A yaw step of 0.05 rad at t = 1 s on top of 0.05 sin 3t; position fixed."""
+    p = jnp.stack([0.0 * t, 0.0 * t, 1.0 + 0.0 * t])
+    return p, 0.05 * (t >= 1.0).astype(t.dtype) + 0.05 * jnp.sin(3.0 * t)
+
+
+def test_ideal_gains_yaw_with_moving_command_matches_eq14():
+    """Now Θ̇c ≠ 0: the backward difference of a smooth command is its derivative (lagged
+    dt/2) and that of a step at t > 0 is a one-sample pulse of area Δ, i.e. the Dirac.
+    So the loop is the full Eq 14, C2(kp + kd s)/(s² + (C1 + C2 kd)s + C2 kp), with its
+    zero, up to O(dt) (Euler, the dt/2 lag, the dropped first-step derivative); checked
+    by Richardson (error halves with dt)."""
+    kp, kd = WN**2, 2 * ZETA * WN - C1
+    cfg = qj.paper().with_mechanism("mit")
+    errs = {}
+    for dt in (1e-3, 5e-4):
+        log = qj.simulate(_no_adaptation(cfg, dt, 4.0, qj.Custom(_yaw_wave)), log=True).log
+        t, yaw = np.asarray(log.time), np.asarray(log.angles[:, 2])
+        u = np.asarray(log.angles_command[:, 2])
+        np.testing.assert_allclose(u, 0.05 * (t >= 1.0) + 0.05 * np.sin(3.0 * t), atol=1e-15)
+        _, y14, _ = scipy.signal.lsim(([kd, kp], [1.0, C1 + kd, kp]), u, t)
+        _, y_pd, _ = scipy.signal.lsim(([kp], [1.0, C1 + kd, kp]), u, t)
+        errs[dt] = np.abs(yaw - y14).max()
+        # all O(dt) effects are dt times rates of order (amplitude)·(ωn + 3 rad/s)
+        assert errs[dt] < 0.1 * (WN + 3.0) * dt
+        assert np.abs(yaw - y_pd).max() > 20 * errs[dt]
+    assert 1.7 < errs[1e-3] / errs[5e-4] < 2.3
+
+
+# ----------------------------------------------------- one hand-computed step
+
+
+def _np_sign(x, eps):
+    return np.tanh(x / eps) if eps > 0 else np.sign(x)
+
+
+def _np_abs(x, eps):
+    return np.sqrt(x * x + eps * eps) if eps > 0 else np.abs(x)
+
+
+def _np_spow(x, p, eps):  # ⌈x⌋^p
+    return _np_abs(x, eps) ** p * _np_sign(x, eps)
+
+
+def _np_levant1(l0, l1, x0, x1, f, dt, eps=0.0):
+    v0 = -l0 * _np_spow(x0 - f, 0.5, eps) + x1
+    return x0 + dt * v0, x1 + dt * (-l1 * _np_sign(x1 - v0, eps))
+
+
+def _np_levant2(l0, l1, l2, x0, x1, x2, f, dt, eps=0.0):
+    v0 = -l0 * _np_spow(x0 - f, 2 / 3, eps) + x1
+    v1 = -l1 * _np_spow(x1 - v0, 0.5, eps) + x2
+    return x0 + dt * v0, x1 + dt * v1, x2 + dt * (-l2 * _np_sign(x2 - v1, eps))
+
+
+def _np_H(s0, s1, s2, eps):
+    a0, a1 = _np_abs(s0, eps), _np_abs(s1, eps)
+    return s2 + 2 * (a1**3 + a0**2) ** (1 / 6) * _np_sign(s1 + _np_spow(s0, 2 / 3, eps), eps)
+
+
+def _np_step(cfg, k, plant, ctrl, mech, eps):
+    """One reduced-model control step transcribed from SPEC §3–§8, in paper units."""
+    q, ad, ref, pl, traj = cfg.quad, cfg.adapt, cfg.reference, cfg.planner, cfg.trajectory
+    f = lambda x: np.asarray(x, dtype=np.float64)  # noqa: E731
+    g, c1 = float(q.g), float(q.c1)
+    C2 = np.array([q.arm * q.b / q.ix, q.arm * q.b / q.iy, q.d / q.iz], dtype=np.float64)
+    dt = cfg.sim.dt
+    t = k * dt
+    # circle (paper preset), Eqs 8–12
+    R, W, psi_d = float(traj.radius), float(traj.omega), float(traj.yaw)
+    pd = np.array([R * np.cos(W * t), R * np.sin(W * t)])
+    vd = np.array([-R * W * np.sin(W * t), R * W * np.cos(W * t)])
+    ad_ = -W**2 * pd
+    x, v = f(plant.pos), f(plant.vel)
+    axc = float(pl.kp_x) * (pd[0] - x[0]) + float(pl.kd_x) * (vd[0] - v[0]) + ad_[0]
+    ayc = float(pl.kp_y) * (pd[1] - x[1]) + float(pl.kd_y) * (vd[1] - v[1]) + ad_[1]
+    th_c = np.array(
+        [
+            (axc * np.sin(psi_d) - ayc * np.cos(psi_d)) / g,
+            (axc * np.cos(psi_d) + ayc * np.sin(psi_d)) / g,
+            psi_d,
+        ]
+    )
+    dth_c = (th_c - f(ctrl.prev_theta_c)) / dt  # k > 0
+    ang, rate = f(plant.ang), f(plant.rate)
+    th_mc, dth_mc, xi, dxi = f(ctrl.theta_mc), f(ctrl.dtheta_mc), f(ctrl.xi), f(ctrl.dxi)
+    kp_hat, kd_hat = f(ctrl.kappa_p) / C2, f(ctrl.kappa_d) / C2  # paper units
+    gamma1, gamma2 = f(ad.gamma_p) / C2**2, f(ad.gamma_d) / C2**2  # paper units
+
+    u = kp_hat * (th_c - ang) + kd_hat * (dth_c - rate)  # Eq 13
+    e = th_mc - ang
+    sigma = dth_mc - rate + f(ad.k_theta) * e  # reduced model: w = Θ̇
+    name = ad.mechanism
+    new_mech = None
+    if name == "mit":
+        sp = sd = e
+    elif name == "mit_sm":
+        sp, sd = f(cfg.sm.beta_p) * _np_sign(sigma, eps), f(cfg.sm.beta_v) * _np_sign(sigma, eps)
+    elif name == "mit_twisting":
+        tw, df = cfg.twisting, cfg.diff1
+        x0, x1, dx = (f(a) for a in mech)
+        if tw.form == "paper":
+            delta = f(tw.beta_x) * _np_sign(x0, eps) + dx
+            ddx = np.where(_np_abs(x0, eps) > f(tw.s_x), -delta, f(tw.alpha_x) * _np_sign(x0, eps))
+            dx = dx + dt * ddx
+        else:
+            delta = f(tw.r1) * _np_sign(x0, eps) + f(tw.r2) * _np_sign(x1, eps)
+        sp = sd = delta
+        new_mech = (*_np_levant1(f(df.lambda0), f(df.lambda1), x0, x1, sigma, dt, eps), dx)
+    else:
+        ho, df = cfg.hosm, cfg.diff2
+        x0, x1, x2 = (f(a) for a in mech)
+        H = _np_H(x0, x1, x2, eps)
+        if ho.form == "nested":
+            H = _np_sign(H, eps)
+        sp, sd = f(ho.alpha_p) * H, f(ho.alpha_v) * H
+        new_mech = _np_levant2(f(df.lambda0), f(df.lambda1), f(df.lambda2), x0, x1, x2, sigma, dt, eps)
+
+    r = ang - (th_mc if ad.regressor == "paper" else th_c)
+    Fp, Fd = C2 * xi, C2 * dxi
+    zw, wn = f(ref.zeta), f(ref.omega_n)
+    ctrl_next = dict(
+        theta_mc=th_mc + dt * dth_mc,
+        dtheta_mc=dth_mc + dt * (wn**2 * (th_c - th_mc) - 2 * zw * wn * dth_mc),
+        xi=xi + dt * dxi,
+        dxi=dxi + dt * (-2 * zw * wn * dxi - wn**2 * xi + r),
+        kappa_p=C2 * (kp_hat + dt * (-gamma1 * Fp * sp)),
+        kappa_d=C2 * (kd_hat + dt * (-gamma2 * Fd * sd)),
+        prev_theta_c=th_c,
+    )
+    phi, th, psi = ang
+    acc = g * np.array([th * np.cos(psi) + phi * np.sin(psi), th * np.sin(psi) - phi * np.cos(psi), 0.0])
+    plant_next = dict(
+        pos=x + dt * np.array([v[0], v[1], 0.0]),
+        vel=v + dt * acc,
+        ang=ang + dt * rate,
+        rate=rate + dt * (-c1 * rate + C2 * u),
+    )
+    return plant_next, ctrl_next, new_mech, dict(u=u, sigma=sigma, theta_c=th_c)
+
+
+CASES = [
+    ("mit", {}, "paper"),
+    ("mit", {}, "textbook"),
+    ("mit_sm", {}, "paper"),
+    ("mit_twisting", {"twisting": "paper"}, "paper"),
+    ("mit_twisting", {"twisting": "classic"}, "paper"),
+    ("mit_hosm", {"hosm": "paper"}, "paper"),
+    ("mit_hosm", {"hosm": "nested"}, "paper"),
+]
+
+
+@pytest.mark.parametrize("eps", [0.0, 0.05])
+@pytest.mark.parametrize("mechanism, forms, regressor", CASES)
+def test_one_step_matches_hand_computation(mechanism, forms, regressor, eps):
+    cfg = qj.paper().with_mechanism(mechanism)
+    cfg = cfg.replace(
+        adapt=dataclasses.replace(
+            cfg.adapt, regressor=regressor, gamma_p=np.array([3e4, 5e4, 7e4]), gamma_d=np.array([6e4, 2e4, 4e4])
+        ),
+        sim=dataclasses.replace(cfg.sim, smoothing=np.asarray(eps)),
+    )
+    if "twisting" in forms:
+        cfg = cfg.replace(twisting=dataclasses.replace(cfg.twisting, form=forms["twisting"]))
+    if "hosm" in forms:
+        cfg = cfg.replace(hosm=dataclasses.replace(cfg.hosm, form=forms["hosm"]))
+    cfg = _simulate._cast(cfg, jnp.float64)
+
+    # A state away from every special point (k > 0 so Θ̇c is a real backward difference).
+    k = 1234
+    a = lambda *v: jnp.asarray(v, dtype=jnp.float64)  # noqa: E731
+    base = _simulate._init(cfg, jnp.float64)
+    plant = base.plant._replace(
+        pos=a(1.3, 0.9, 1.0), vel=a(-0.4, 0.6, 0.0), ang=a(0.03, -0.05, 0.07), rate=a(0.2, -0.1, 0.05)
+    )
+    ctrl = _simulate.ControllerState(
+        theta_mc=a(0.025, -0.06, 0.08),
+        dtheta_mc=a(0.15, -0.05, 0.02),
+        xi=a(2e-3, -1e-3, 5e-4),
+        dxi=a(-4e-3, 3e-3, 1e-3),
+        kappa_p=a(0.7, 0.6, 0.9) * WN**2,
+        kappa_d=a(0.4, 0.8, 0.5) * (2 * ZETA * WN - C1),
+        prev_theta_c=a(0.02, -0.04, np.radians(5.0)),
+    )
+    # differentiator states chosen so that |x0| > Sx on roll only and signs differ per axis
+    if mechanism == "mit_twisting":
+        mech = type(base.mech)(a(0.3, -0.05, 0.02), a(-0.4, 0.2, 0.1), a(1e-3, -2e-3, 5e-4))
+    elif mechanism == "mit_hosm":
+        mech = type(base.mech)(a(0.04, -0.02, 0.01), a(-0.3, 0.1, 0.05), a(0.5, -2.0, 1.0))
+    else:
+        mech = base.mech
+    carry = base._replace(k=jnp.asarray(k, jnp.int32), plant=plant, ctrl=ctrl, mech=mech)
+    nxt, out = _simulate._step(cfg, carry)
+
+    p_exp, c_exp, m_exp, o_exp = _np_step(cfg, k, plant, ctrl, mech, eps)
+    for name, v in p_exp.items():
+        np.testing.assert_allclose(np.asarray(getattr(nxt.plant, name)), v, rtol=1e-12, atol=1e-15, err_msg=name)
+    for name, v in c_exp.items():
+        np.testing.assert_allclose(np.asarray(getattr(nxt.ctrl, name)), v, rtol=1e-12, atol=1e-15, err_msg=name)
+    if m_exp is not None:
+        for name, got, v in zip(nxt.mech._fields, nxt.mech, m_exp):
+            np.testing.assert_allclose(np.asarray(got), v, rtol=1e-12, atol=1e-15, err_msg=name)
+    for name, v in o_exp.items():
+        np.testing.assert_allclose(np.asarray(getattr(out, name)), v, rtol=1e-12, atol=1e-15, err_msg=name)
+    # the adaptation did something on every axis (the comparison is not 0 = 0)
+    assert np.all(np.abs(np.asarray(nxt.ctrl.kappa_p - ctrl.kappa_p)) > 1e-8)
+    assert np.all(np.abs(np.asarray(nxt.ctrl.kappa_d - ctrl.kappa_d)) > 1e-8)
+
+
+@pytest.mark.parametrize("eps", [0.0, 0.05])
+def test_differentiator_and_H_formulas(rng, eps):
+    """levant1_step, levant2_step and hosm_H against the Eq 24, 28, 29 transcriptions,
+    on random points of every sign combination."""
+    for _ in range(20):
+        x = rng.normal(size=5) * rng.choice([0.01, 1.0, 10.0], 5)
+        lam = rng.uniform(0.5, 30.0, 3)
+        dt = 1e-3
+        got1 = levant1_step(lam[0], lam[1], x[0], x[1], x[4], dt, eps)
+        np.testing.assert_allclose(np.asarray(got1), _np_levant1(lam[0], lam[1], x[0], x[1], x[4], dt, eps), rtol=1e-13)
+        got2 = levant2_step(lam[0], lam[1], lam[2], x[0], x[1], x[2], x[4], dt, eps)
+        np.testing.assert_allclose(
+            np.asarray(got2), _np_levant2(lam[0], lam[1], lam[2], x[0], x[1], x[2], x[4], dt, eps), rtol=1e-13
+        )
+        np.testing.assert_allclose(float(hosm_H(x[0], x[1], x[2], eps)), _np_H(x[0], x[1], x[2], eps), rtol=1e-13)
+
+
+# ---------------------------------------------------------------- differentiators
+
+
+def _run_levant(order, L, dt, T, amp, freq):
+    """Iterate the differentiator on f = amp sin(freq t) sampled at t_k = k dt; gains from L
+    as in SPEC §7.  Returns t and the estimates x_i(t_k) (before the update at t_k)."""
+    n = int(round(T / dt))
+    t = np.arange(n) * dt
+    f = jnp.asarray(amp * np.sin(freq * t))
+    if order == 1:
+        lam = (1.5 * np.sqrt(L), 1.1 * L)
+        step = lambda c, ft: (levant1_step(*lam, *c, ft, dt), jnp.stack(c))  # noqa: E731
+        init = (jnp.zeros(()), jnp.zeros(()))
+    else:
+        lam = (2 * L ** (1 / 3), 1.5 * np.sqrt(L), 1.1 * L)
+        step = lambda c, ft: (levant2_step(*lam, *c, ft, dt), jnp.stack(c))  # noqa: E731
+        init = (jnp.zeros(()), jnp.zeros(()), jnp.zeros(()))
+    _, xs = jax.jit(lambda f: jax.lax.scan(step, init, f))(f)
+    return t, np.asarray(xs)
+
+
+def _fit(h, e):
+    return np.polyfit(np.log(h), np.log(e), 1)[0]
+
+
+@pytest.mark.parametrize("amp, freq", [(1.0, 1.0), (0.5, 2.0)])
+def test_levant1_on_sinusoid(amp, freq):
+    """First-order differentiator, L = 2 |f''|max.  Levant (1998), sampled input with step
+    τ: after a finite transient |x0 − f| ≤ μ0 L τ² and |x1 − f'| ≤ μ1 L τ.  Checked: the
+    fitted orders (2 and 1, ±0.3) and the constants μ0 ≤ 10, μ1 ≤ 5."""
+    L = 2 * amp * freq**2
+    hs = np.array([1e-3, 2.5e-4, 1e-4])
+    e0, e1 = [], []
+    for dt in hs:
+        t, xs = _run_levant(1, L, dt, 5.0, amp, freq)
+        m = t >= 3.0  # converged (transient < 1 s here)
+        e0.append(np.abs(xs[m, 0] - amp * np.sin(freq * t[m])).max())
+        e1.append(np.abs(xs[m, 1] - amp * freq * np.cos(freq * t[m])).max())
+    e0, e1 = np.array(e0), np.array(e1)
+    assert abs(_fit(hs, e0) - 2.0) < 0.3, e0
+    assert abs(_fit(hs, e1) - 1.0) < 0.3, e1
+    assert np.all(e0 <= 10 * L * hs**2), e0 / (L * hs**2)
+    assert np.all(e1 <= 5 * L * hs), e1 / (L * hs)
+
+
+@pytest.mark.parametrize("amp, freq", [(1.0, 1.0), (0.5, 2.0)])
+def test_levant2_on_sinusoid(amp, freq):
+    """Second-order differentiator, L = 2 |f'''|max.  Levant (2003): |x_i − f^(i)| ≤ μ_i L
+    τ^(3−i).  With the forward-Euler realisation (SPEC §8) x0 can only follow f if
+    x1 ≈ (f(t+τ) − f(t))/τ, so x1 estimates f' at the half step t + τ/2 (a known
+    property of the Euler discretisation, Livne & Levant 2014); against f'(t + τ/2) the
+    τ² order is recovered.  Checked: orders 3, 2 (at the half step), 1 for x2 (±0.4),
+    and the explicit Euler bias |x1 − f'(t)| ≈ τ/2 |f''|max."""
+    L = 2 * amp * freq**3
+    hs = np.array([1e-3, 2.5e-4, 1e-4])
+    e0, e1h, e1, e2 = [], [], [], []
+    for dt in hs:
+        t, xs = _run_levant(2, L, dt, 7.0, amp, freq)
+        m = t >= 4.5  # converged (transient ≈ 2.5 s at L = 2)
+        tm = t[m]
+        e0.append(np.abs(xs[m, 0] - amp * np.sin(freq * tm)).max())
+        e1h.append(np.abs(xs[m, 1] - amp * freq * np.cos(freq * (tm + dt / 2))).max())
+        e1.append(np.abs(xs[m, 1] - amp * freq * np.cos(freq * tm)).max())
+        e2.append(np.abs(xs[m, 2] + amp * freq**2 * np.sin(freq * tm)).max())
+    e0, e1h, e1, e2 = map(np.array, (e0, e1h, e1, e2))
+    assert abs(_fit(hs, e0) - 3.0) < 0.4, e0
+    assert abs(_fit(hs, e1h) - 2.0) < 0.4, e1h
+    assert abs(_fit(hs, e2) - 1.0) < 0.4, e2
+    np.testing.assert_allclose(e1, hs / 2 * amp * freq**2, rtol=0.1)
+    assert np.all(e2 <= 5 * L * hs), e2 / (L * hs)
