@@ -29,6 +29,8 @@ from ._disturbance import (
     DISTURBANCES, NOISES, ConstantDisturbance, GustDisturbance, NoDisturbance, NoNoise,
     SensorNoise, SinusoidDisturbance, StepDisturbance, Turbulence, turbulence_psd,
 )
+from ._robust import Perturbation, RobustnessReport, parse_perturbation, robustness, sample_perturbations
+from ._plots import plot_robustness, plot_sweep, plot_tune
 from ._sweep import DESIGNS, SweepParam, SweepResult, SweepSpec, design_points, load_sweep_spec, sweep
 from ._trajectory import TRAJECTORIES, Circle, Custom, Helix, Hover, Lemniscate, TrajectoryPoint, Waypoints
 
@@ -46,6 +48,8 @@ __all__ = [
     "tune", "TuneResult", "CostWeights", "Robust", "expand_params", "tuning_cost", "ALIASES",
     "DISTURBANCES", "NOISES", "NoDisturbance", "ConstantDisturbance", "StepDisturbance",
     "SinusoidDisturbance", "GustDisturbance", "Turbulence", "turbulence_psd", "NoNoise", "SensorNoise",
+    "robustness", "Perturbation", "parse_perturbation", "sample_perturbations", "RobustnessReport",
+    "plot_robustness", "plot_sweep", "plot_tune",
     "sweep", "SweepSpec", "SweepParam", "SweepResult", "design_points", "load_sweep_spec", "DESIGNS",
     "TRAJECTORIES", "TrajectoryPoint", "Circle", "Hover", "Lemniscate", "Helix", "Waypoints", "Custom",
     "__version__",

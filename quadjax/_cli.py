@@ -82,6 +82,20 @@ def _parser() -> argparse.ArgumentParser:
     t.add_argument("--risk", choices=("mean", "cvar"), default="mean", help="robust aggregate (default mean)")
     t.add_argument("--seed", type=int, default=0, help="seed of the multi-start guesses and the robust plants")
 
+    r = sub.add_parser("robustness", help="Monte Carlo over perturbed plants, disturbances and noise for every mechanism")
+    _common(r)
+    r.add_argument("--samples", type=int, default=1000, help="Monte Carlo samples per mechanism (default 1000)")
+    r.add_argument("--perturb", action="append", default=[], metavar="KEY=SPEC", help="e.g. mass=±20%%, ix=+-30%%, c1=uniform:0:1, disturbance.force[0]=uniform:0:2 (repeatable)")
+    r.add_argument("--disturbance", choices=("none", "constant", "step", "sinusoid", "gust", "turbulence"), help="disturbance kind (its numbers via --set disturbance.*)")
+    r.add_argument("--noise", choices=("none", "gaussian"), help="sensor noise kind (its numbers via --set noise.*)")
+    r.add_argument("--mechanisms", default=",".join(MECHANISMS), help="comma-separated (default: all four)")
+    r.add_argument("--bound", type=float, default=1.0, help="RMS position error [m] a stable run must stay within (default 1.0; the paper preset starts 2 m off the circle)")
+    r.add_argument("--seed", type=int, default=0, help="seed of the samples (default 0)")
+    r.add_argument("--out", required=True, help="output directory")
+    r.add_argument("--resume", action="store_true", help="continue an interrupted study in --out")
+    r.add_argument("--chunk", type=int, default=None, help="members per compiled call")
+    r.add_argument("--quiet", action="store_true", help="no progress bar")
+
     c = sub.add_parser("config", help="print the fully resolved configuration as TOML")
     c.add_argument("--preset", default=None, help="base preset (default: paper)")
     _common(c)
@@ -300,6 +314,53 @@ def dataclasses_asdict(x):
     return dataclasses.asdict(x)
 
 
+def _cmd_robustness(args) -> int:
+    from ._robust import parse_perturbation, report_markdown, robustness, sample_perturbations
+
+    extra = []
+    if args.disturbance:
+        extra.append(f"disturbance.kind={args.disturbance}")
+    if args.noise:
+        extra.append(f"noise.kind={args.noise}")
+    sets = list(args.set)
+    args.set = extra + sets  # kinds first, so --set disturbance.* applies to the new kind
+    cfg = _resolve(args, [])
+    perturbs = [parse_perturbation(p) for p in args.perturb]
+    mechs = [m.strip() for m in args.mechanisms.split(",") if m.strip()]
+    for m in mechs:
+        if m not in MECHANISMS:
+            raise ConfigError("--mechanisms", m, "must be among " + ", ".join(map(repr, MECHANISMS)))
+    if not (args.bound > 0 and np.isfinite(args.bound)):
+        raise ConfigError("--bound", args.bound, "must be a finite number > 0")
+    if args.chunk is not None and args.chunk < 1:
+        raise ConfigError("--chunk", args.chunk, "must be an integer >= 1")
+    sample_perturbations(cfg, perturbs, args.samples, args.seed)  # all checks, before compiling
+    dtype = _enable_x64(args.x64)
+    print(f"quadjax robustness: {args.samples} samples x {len(mechs)} mechanisms, {cfg.sim.model} model, {cfg.sim.duration:g} s, {dtype}; " + ", ".join(p.text() for p in perturbs), flush=True)
+    rep = robustness(cfg, perturbs, args.samples, mechanisms=mechs, seed=args.seed, bound=args.bound, out=args.out, resume=args.resume, chunk=args.chunk, progress=not args.quiet)
+    out = Path(args.out)
+    header = (
+        "# Robustness report\n\n"
+        f"{args.samples} seeded samples (seed {args.seed}) per mechanism; perturbations: "
+        + (", ".join(p.text() for p in perturbs) or "none")
+        + f"; disturbance: {type(cfg.disturbance).__name__}; noise: {type(cfg.noise).__name__}; "
+        f"{cfg.sim.model} model, {cfg.sim.duration:g} s. Per-sample table: `results.csv`.\n"
+    )
+    _atomic_write(out / "report.md", report_markdown(rep, perturbs, header))
+    _atomic_write(out / "report.json", json.dumps(dict(summary=rep.summary, perturbations=[p.text() for p in perturbs], samples=args.samples, seed=args.seed, config=config_to_dict(cfg)), indent=2))
+    from ._plots import plot_robustness
+
+    plot_robustness(rep.result, mechs, out)
+    from ._paper import LABELS
+
+    print(f"{'mechanism':<14}{'stable':>9}{'within':>9}{'med pitch L2[e]':>17}{'p90':>9}{'med pos RMS':>13}")
+    for m, s in rep.summary.items():
+        ix = s["indices"]
+        print(f"{LABELS[m]:<14}{100 * s['stable']:>8.1f}%{100 * s['within_bound']:>8.1f}%{ix.get('l2_e_pitch', {}).get('median', float('nan')):>17.4f}{ix.get('l2_e_pitch', {}).get('p90', float('nan')):>9.4f}{ix.get('pos_rms_total', {}).get('median', float('nan')):>13.4f}")
+    print(f"wrote {out}/report.md, report.json, results.csv, manifest.json and plots")
+    return 0
+
+
 def _cmd_config(args) -> int:
     cfg = _resolve(args, [])
     sys.stdout.write(config_to_toml(cfg))
@@ -309,7 +370,7 @@ def _cmd_config(args) -> int:
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
-        return {"simulate": _cmd_simulate, "paper": _cmd_paper, "sweep": _cmd_sweep, "tune": _cmd_tune, "config": _cmd_config}[args.cmd](args)
+        return {"simulate": _cmd_simulate, "paper": _cmd_paper, "sweep": _cmd_sweep, "tune": _cmd_tune, "robustness": _cmd_robustness, "config": _cmd_config}[args.cmd](args)
     except ConfigError as exc:
         print(f"quadjax: error: {exc}", file=sys.stderr)
         return 2

@@ -276,3 +276,48 @@ def plot_tune(history: dict, before_log, after_log, out: Path) -> list[Path]:
         a.legend(fontsize=8)
     paths.append(_save(fig, out / "before_after.png"))
     return paths
+
+
+ROBUST_INDICES = ("l2_e_pitch", "l2_e_roll", "l2_e_yaw", "l2_ec_pitch", "pos_rms_total", "l2_u_pitch")
+
+
+def plot_robustness(result, mechanisms, out: Path) -> list[Path]:
+    """ECDFs and box plots of each index per mechanism (stable runs), and the stable
+    fraction."""
+    plt = _plt()
+    mech = np.asarray([r[0] for r in result.rows])
+    ok = result.column("status") == "ok"
+    paths = []
+    fig, axes = plt.subplots(2, 3, figsize=(14, 7.5))
+    for ax, idx in zip(axes.ravel(), ROBUST_INDICES):
+        v_all = result.column(idx).astype(float)
+        for m in mechanisms:
+            v = np.sort(v_all[(mech == m) & ok])
+            if v.size:
+                ax.step(v, np.arange(1, v.size + 1) / v.size, where="post", color=COLORS.get(m), label=LABELS.get(m, m))
+        ax.set_xlabel(idx)
+        ax.set_ylabel("fraction ≤ x")
+        ax.grid(alpha=0.3)
+    axes[0, 0].legend(fontsize=8)
+    fig.suptitle("ECDF over the Monte Carlo samples (stable runs)")
+    paths.append(_save(fig, out / "ecdf.png"))
+
+    fig, axes = plt.subplots(2, 3, figsize=(14, 7.5))
+    for ax, idx in zip(axes.ravel(), ROBUST_INDICES):
+        v_all = result.column(idx).astype(float)
+        data = [v_all[(mech == m) & ok] for m in mechanisms]
+        ax.boxplot([d if d.size else np.array([np.nan]) for d in data], showfliers=True)
+        ax.set_xticks(range(1, len(mechanisms) + 1), [LABELS.get(m, m) for m in mechanisms], rotation=20, fontsize=8)
+        ax.set_ylabel(idx)
+    fig.suptitle("Distribution of each index per mechanism (stable runs)")
+    paths.append(_save(fig, out / "boxplots.png"))
+
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    frac = [float(ok[mech == m].mean()) for m in mechanisms]
+    ax.bar([LABELS.get(m, m) for m in mechanisms], frac, color=[COLORS.get(m) for m in mechanisms])
+    ax.set_ylim(0, 1.05)
+    ax.set_ylabel("stable fraction")
+    for i, f in enumerate(frac):
+        ax.text(i, f + 0.01, f"{100 * f:.1f}%", ha="center", fontsize=8)
+    paths.append(_save(fig, out / "stable_fraction.png"))
+    return paths

@@ -86,12 +86,16 @@ def _field_meta(cfg: Config, key: str):
     if sec not in SECTIONS:
         raise _err(key, None, "unknown section; valid sections: " + ", ".join(SECTIONS))
     obj = getattr(cfg, sec)
+    if obj is None and sec == "plant":  # plant.* keys start from the nominal vehicle
+        obj = cfg.quad
     fields = {f.name: f for f in dataclasses.fields(obj)}
-    leaves = [n for n, f in fields.items() if f.metadata.get("kind") == "leaf" and len(f.metadata.get("shape", ())) <= 1]
+    leaves = [n for n, f in fields.items() if f.metadata.get("kind") in ("leaf", "key") and len(f.metadata.get("shape", ())) <= 1]
     if name not in leaves:
         raise _err(key, None, f"not a numeric leaf; sweepable keys in [{sec}]: " + ", ".join(f"{sec}.{n}" for n in leaves))
     meta = fields[name].metadata
     shape = meta.get("shape", ())
+    if meta.get("kind") == "key":
+        shape = ()  # a swept key is given as an integer stream index
     if idx is not None and (len(shape) != 1 or int(idx) >= shape[0]):
         raise _err(key, None, f"{sec}.{name} has no axis index {idx}")
     return meta
@@ -181,13 +185,29 @@ def design_points(spec: SweepSpec) -> np.ndarray:
     return np.stack([from_unit(p, u[:, j]) for j, p in enumerate(spec.params)], axis=1)
 
 
+def with_plant(cfg: Config, keys: Sequence[str]) -> Config:
+    """Give ``cfg`` an explicit plant (a copy of the nominal vehicle) if ``plant.*`` is swept."""
+    if cfg.plant is None and any(k.startswith("plant.") for k in keys):
+        return dataclasses.replace(cfg, plant=cfg.quad)
+    return cfg
+
+
 def _apply(cfg: Config, keys: Sequence[str], row):
+    import jax
     import jax.numpy as jnp
 
+    cfg = with_plant(cfg, keys)
     for j, key in enumerate(keys):
         m = _KEY.match(key)
         base = f"{m.group(1)}.{m.group(2)}"
-        if m.group(3) is None:
+        obj = getattr(cfg, m.group(1))
+        meta = {f.name: f for f in dataclasses.fields(obj)}[m.group(2)].metadata
+        if meta.get("kind") == "key":
+            # a swept PRNG key: the value is a stream index folded into the base key
+            base_key = jax.random.wrap_key_data(jnp.asarray(cfg.get(base), dtype=jnp.uint32))
+            new = jax.random.key_data(jax.random.fold_in(base_key, row[j].astype(jnp.uint32)))
+            cfg = cfg.set(base, new)
+        elif m.group(3) is None:
             cfg = cfg.set(base, row[j])
         else:
             cur = jnp.asarray(cfg.get(base), dtype=row.dtype)
@@ -202,14 +222,14 @@ METRIC_COLUMNS = (
     [f"l2_e_{a}" for a in _AX]
     + [f"l2_ec_{a}" for a in _AX]
     + [f"l2_u_{a}" for a in _AX]
-    + ["pos_rms_x", "pos_rms_y", "pos_rms_z", "pos_rms_total", "max_angle_deg", "fail_time"]
+    + ["pos_rms_x", "pos_rms_y", "pos_rms_z", "pos_rms_total", "max_angle_deg", "saturated_fraction", "fail_time"]
 )
 
 
 def _metrics_matrix(m) -> np.ndarray:
     cols = [m.l2_e, m.l2_ec, m.l2_u, m.pos_rms]
     out = [np.asarray(c, dtype=np.float64) for c in cols]
-    rest = [np.asarray(x, dtype=np.float64)[:, None] for x in (m.pos_rms_total, m.max_angle, m.fail_time)]
+    rest = [np.asarray(x, dtype=np.float64)[:, None] for x in (m.pos_rms_total, m.max_angle, m.saturated_fraction, m.fail_time)]
     return np.concatenate(out + rest, axis=1)
 
 
@@ -332,7 +352,7 @@ def _manifest(cfg: Config, spec: SweepSpec, chunk: int, dtype, members: int) -> 
 
 def _same_work(a: dict, b: dict) -> list[str]:
     """Keys of the manifest that differ in a way that changes results."""
-    return [k for k in ("base_config", "spec", "chunk", "dtype", "members") if a.get(k) != b.get(k)]
+    return [k for k in ("base_config", "spec", "chunk", "dtype", "members", "points_sha256") if a.get(k) != b.get(k)]
 
 
 def _atomic_write(path: Path, data: bytes) -> None:
@@ -357,6 +377,7 @@ def sweep(
     process_index: int | None = None,
     process_count: int | None = None,
     wait_timeout: float = 7 * 24 * 3600.0,
+    points: np.ndarray | None = None,
 ) -> SweepResult:
     """Run ``spec`` on top of ``cfg``; one compiled program per mechanism.
 
@@ -383,9 +404,17 @@ def sweep(
 
     from ._simulate import float_dtype
 
-    validate_spec(cfg, spec)
+    if points is None:
+        validate_spec(cfg, spec)
+        points = design_points(spec)
+    else:  # a given design (e.g. Monte Carlo samples): check the keys and the shape only
+        points = np.asarray(points, dtype=np.float64)
+        for p in spec.params:
+            _field_meta(cfg, p.key)
+        if points.ndim != 2 or points.shape[1] != len(spec.params) or points.shape[0] < 1:
+            raise _err("points", points.shape, f"must be (members, {len(spec.params)})")
+    cfg = with_plant(cfg, [p.key for p in spec.params])
     dtype = np.dtype(dtype or float_dtype())
-    points = design_points(spec)
     members = points.shape[0]
     chunk = chunk or choose_chunk(members, cfg, dtype, memory_budget)
     if chunk < 1:
@@ -409,6 +438,8 @@ def sweep(
 
     outp = Path(out) if out is not None else None
     manifest = _manifest(cfg, spec, chunk, dtype, members)
+    manifest["points_sha256"] = hashlib.sha256(np.ascontiguousarray(points).tobytes()).hexdigest()
+    manifest = json.loads(json.dumps(manifest))  # compare as it will be read back
     if outp is not None:
         mpath = outp / "manifest.json"
         if mpath.exists():

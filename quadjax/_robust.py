@@ -1,0 +1,232 @@
+"""Monte Carlo robustness studies: every mechanism over the same seeded samples of
+perturbed plants, disturbances and noise (one vmapped, chunked, resumable sweep each)."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import re
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from ._config import Config
+from ._io import ConfigError
+from ._params import MECHANISMS
+
+__all__ = ["Perturbation", "parse_perturbation", "sample_perturbations", "robustness", "RobustnessReport", "summarise"]
+
+_NUM = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
+_REL = re.compile(rf"^(?:±|\+-|\+/-)\s*({_NUM})\s*%$")
+_DIST = ("relative", "uniform", "loguniform", "normal")
+_SHORT = {"mass", "arm", "ix", "iy", "iz", "iw", "b", "d", "c1", "k_rd", "thrust_to_weight", "tau_m"}
+
+
+@dataclasses.dataclass(frozen=True)
+class Perturbation:
+    """One randomised key.
+
+    ``relative``: nominal × (1 + U(−a, a)); ``uniform``: U(a, b); ``loguniform``:
+    exp(U(log a, log b)); ``normal``: N(a, b²).
+    """
+
+    key: str
+    dist: str
+    a: float
+    b: float = 0.0
+
+    def text(self) -> str:
+        if self.dist == "relative":
+            return f"{self.key}=±{100 * self.a:g}%"
+        return f"{self.key}={self.dist}:{self.a:g}:{self.b:g}"
+
+
+def parse_perturbation(text: str) -> Perturbation:
+    """Parse ``KEY=SPEC`` with SPEC one of ``±20%`` (or ``+-20%``), ``uniform:LO:HI``,
+    ``loguniform:LO:HI``, ``normal:MEAN:STD``.  A bare vehicle field (``mass``,
+    ``ix``, ``c1``, ...) means the plant's (``plant.mass``): the controller keeps the
+    nominal value."""
+    if "=" not in text:
+        raise ConfigError("--perturb", text, "must look like KEY=SPEC, e.g. mass=±20% or plant.c1=uniform:0:1")
+    key, spec = (x.strip() for x in text.split("=", 1))
+    if key in _SHORT:
+        key = f"plant.{key}"
+    m = _REL.match(spec)
+    if m:
+        a = float(m.group(1)) / 100
+        if not 0 < a < 1:
+            raise ConfigError(f"--perturb {key}", spec, "a relative range must be between 0% and 100% (exclusive)")
+        return Perturbation(key, "relative", a)
+    parts = spec.split(":")
+    if len(parts) != 3 or parts[0] not in _DIST[1:]:
+        raise ConfigError(f"--perturb {key}", spec, "must be ±P%, uniform:LO:HI, loguniform:LO:HI or normal:MEAN:STD")
+    try:
+        a, b = float(parts[1]), float(parts[2])
+    except ValueError:
+        raise ConfigError(f"--perturb {key}", spec, "bounds must be numbers") from None
+    if not (math.isfinite(a) and math.isfinite(b)):
+        raise ConfigError(f"--perturb {key}", spec, "bounds must be finite")
+    if parts[0] in ("uniform", "loguniform") and not b > a:
+        raise ConfigError(f"--perturb {key}", spec, "empty range: HI must be > LO")
+    if parts[0] == "loguniform" and not a > 0:
+        raise ConfigError(f"--perturb {key}", spec, "loguniform needs LO > 0")
+    if parts[0] == "normal" and not b > 0:
+        raise ConfigError(f"--perturb {key}", spec, "normal needs STD > 0")
+    return Perturbation(key, parts[0], a, b)
+
+
+def _nominal(cfg: Config, key: str) -> float:
+    from ._sweep import _KEY
+
+    m = _KEY.match(key)
+    sec, name, idx = m.group(1), m.group(2), m.group(3)
+    obj = getattr(cfg, sec)
+    if obj is None and sec == "plant":
+        obj = cfg.quad
+    v = np.asarray(getattr(obj, name), dtype=np.float64)
+    return float(v[int(idx)] if idx is not None else v.ravel()[0])
+
+
+def _check(cfg: Config, perturbs: Sequence[Perturbation]):
+    from ._sweep import _field_meta
+
+    seen = set()
+    for p in perturbs:
+        meta = _field_meta(cfg, p.key)
+        if meta.get("kind") == "key":
+            raise ConfigError(f"--perturb {p.key}", p.dist, "random keys are varied per sample automatically")
+        if p.key in seen:
+            raise ConfigError(f"--perturb {p.key}", p.text(), "is perturbed twice")
+        seen.add(p.key)
+        check = meta.get("check")
+        lo = {"relative": None, "uniform": p.a, "loguniform": p.a, "normal": None}[p.dist]
+        if p.dist == "relative":
+            lo = _nominal(cfg, p.key) * (1 - p.a)
+        if p.dist == "normal" and check in ("positive", "nonneg"):
+            raise ConfigError(f"--perturb {p.key}", p.text(), f"{p.key} must stay {'> 0' if check == 'positive' else '>= 0'}: use a bounded (relative, uniform or loguniform) range")
+        if check == "positive" and not lo > 0:
+            raise ConfigError(f"--perturb {p.key}", p.text(), f"{p.key} must stay > 0 over the range")
+        if check == "nonneg" and not lo >= 0:
+            raise ConfigError(f"--perturb {p.key}", p.text(), f"{p.key} must stay >= 0 over the range")
+
+
+def sample_perturbations(cfg: Config, perturbs: Sequence[Perturbation], samples: int, seed: int = 0):
+    """The (samples, keys) table of seeded draws, plus a per-sample stream index for
+    every random disturbance or noise in ``cfg`` (so each sample sees its own gust of
+    turbulence and its own noise, the same for every mechanism)."""
+    if not isinstance(samples, int) or samples < 1:
+        raise ConfigError("--samples", samples, "must be an integer >= 1")
+    _check(cfg, perturbs)
+    rng = np.random.default_rng(seed)
+    keys, cols = [], []
+    for p in perturbs:
+        if p.dist == "relative":
+            col = _nominal(cfg, p.key) * (1 + rng.uniform(-p.a, p.a, samples))
+        elif p.dist == "uniform":
+            col = rng.uniform(p.a, p.b, samples)
+        elif p.dist == "loguniform":
+            col = np.exp(rng.uniform(math.log(p.a), math.log(p.b), samples))
+        else:
+            col = rng.normal(p.a, p.b, samples)
+        keys.append(p.key)
+        cols.append(col)
+    for sec in ("disturbance", "noise"):
+        obj = getattr(cfg, sec)
+        if any(f.name == "key" for f in dataclasses.fields(obj)):
+            keys.append(f"{sec}.key")
+            cols.append(np.arange(samples, dtype=np.float64) + 1e6 * (seed % 1000))
+    if not keys:
+        raise ConfigError("--perturb", [], "nothing is random: give at least one --perturb or a random disturbance/noise")
+    return keys, np.stack(cols, axis=1)
+
+
+@dataclasses.dataclass
+class RobustnessReport:
+    result: object  # SweepResult
+    summary: dict
+    keys: list[str]
+
+
+_INDICES = ("l2_e_roll", "l2_e_pitch", "l2_e_yaw", "l2_ec_pitch", "l2_ec_roll", "l2_u_pitch", "l2_u_roll", "pos_rms_total")
+
+
+def summarise(result, mechanisms, keys, bound: float, worst: int = 5) -> dict:
+    """Per mechanism: stability and within-bound fractions, quantiles, worst cases."""
+    mech = np.asarray([r[0] for r in result.rows])
+    ok = result.column("status") == "ok"
+    pos = result.column("pos_rms_total").astype(float)
+    out = {}
+    for m in mechanisms:
+        sel = mech == m
+        n = int(sel.sum())
+        s = dict(samples=n, stable=float(ok[sel].mean()), within_bound=float((ok[sel] & (pos[sel] <= bound)).mean()), bound_m=bound, indices={})
+        for idx in _INDICES + ("saturated_fraction",) if "saturated_fraction" in result.columns else _INDICES:
+            v = result.column(idx).astype(float)[sel & ok]
+            if v.size:
+                s["indices"][idx] = dict(median=float(np.median(v)), p90=float(np.quantile(v, 0.9)), max=float(v.max()), mean=float(v.mean()))
+        # worst: diverged first (earliest failure), then the largest position error
+        order = np.argsort(np.where(ok[sel], -pos[sel], -1e12 + result.column("fail_time").astype(float)[sel]))
+        rows = np.nonzero(sel)[0][order[:worst]]
+        s["worst"] = [
+            dict(member=int(result.rows[i][1]), status=str(result.rows[i][-1]), fail_time=float(result.column("fail_time")[i]),
+                 pos_rms_total=float(pos[i]), params={k: float(result.column(k)[i]) for k in keys})
+            for i in rows
+        ]
+        out[m] = s
+    return out
+
+
+def robustness(
+    cfg: Config,
+    perturbs: Sequence[Perturbation],
+    samples: int,
+    *,
+    mechanisms: Sequence[str] = MECHANISMS,
+    seed: int = 0,
+    bound: float = 1.0,
+    out: str | Path | None = None,
+    resume: bool = False,
+    chunk: int | None = None,
+    progress: bool = True,
+) -> RobustnessReport:
+    """Run every mechanism over the same ``samples`` seeded draws of ``perturbs``.
+
+    A run counts as *stable* if it never diverged (non-finite state, angle or position
+    limits of ``cfg.sim``), and *within bound* if it is stable with an RMS position error
+    of at most ``bound`` metres.
+    """
+    from ._sweep import SweepParam, SweepSpec, sweep
+
+    for m in mechanisms:
+        if m not in MECHANISMS:
+            raise ConfigError("--mechanisms", m, "must be among " + ", ".join(map(repr, MECHANISMS)))
+    if not (bound > 0 and math.isfinite(bound)):
+        raise ConfigError("--bound", bound, "must be a finite number > 0")
+    keys, points = sample_perturbations(cfg, perturbs, samples, seed)
+    spec = SweepSpec(tuple(SweepParam(k, values=(0.0,)) for k in keys), design="grid", seed=seed, mechanisms=tuple(mechanisms))
+    res = sweep(cfg, spec, out, resume=resume, chunk=chunk, progress=progress, points=points)
+    summary = summarise(res, mechanisms, keys, bound)
+    return RobustnessReport(res, summary, keys)
+
+
+def report_markdown(report: RobustnessReport, perturbs, header: str = "") -> str:
+    from ._paper import LABELS
+
+    lines = [header] if header else []
+    lines += ["| mechanism | samples | stable | within bound | median pitch L2[e] [deg] | p90 | median position RMS [m] | p90 |", "|---|---|---|---|---|---|---|---|"]
+    for m, s in report.summary.items():
+        ix = s["indices"]
+        pe, pp = ix.get("l2_e_pitch", {}), ix.get("pos_rms_total", {})
+        lines.append(
+            f"| {LABELS[m]} | {s['samples']} | {100 * s['stable']:.1f}% | {100 * s['within_bound']:.1f}% | "
+            f"{pe.get('median', float('nan')):.4f} | {pe.get('p90', float('nan')):.4f} | {pp.get('median', float('nan')):.4f} | {pp.get('p90', float('nan')):.4f} |"
+        )
+    lines += ["", f"Within bound: stable and RMS position error ≤ {next(iter(report.summary.values()))['bound_m']} m.", "", "## Worst cases", ""]
+    for m, s in report.summary.items():
+        lines += [f"### {LABELS[m]}", "", "| member | status | fail time [s] | position RMS [m] | " + " | ".join(report.keys) + " |", "|---" * (4 + len(report.keys)) + "|"]
+        for w in s["worst"]:
+            lines.append(f"| {w['member']} | {w['status']} | {w['fail_time']:.3g} | {w['pos_rms_total']:.4g} | " + " | ".join(f"{w['params'][k]:.4g}" for k in report.keys) + " |")
+        lines.append("")
+    return "\n".join(lines)
