@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import sys
@@ -299,19 +300,13 @@ def _cmd_tune(args) -> int:
     _atomic_write(out / "config.toml", config_to_toml(res.config))
     _atomic_write(out / "config_initial.toml", config_to_toml(cfg))
     _atomic_write(out / "history.json", json.dumps(dict(res.history, initial_values=res.initial_values, tuned_values=res.tuned_values, initial_cost=res.initial_cost, tuned_cost=res.tuned_cost), indent=2))
-    _atomic_write(out / "metrics.json", json.dumps(dict(mechanism=mech, dtype=dtype, before=mb, after=ma, weights=dataclasses_asdict(weights)), indent=2))
+    _atomic_write(out / "metrics.json", json.dumps(dict(mechanism=mech, dtype=dtype, before=mb, after=ma, weights=dataclasses.asdict(weights)), indent=2))
     plot_tune(res.history, before.log, after.log, out)
     print(f"cost (exact mode): {mb['cost']:.5g} -> {ma['cost']:.5g}")
     for k in res.keys:
         print(f"  {k:<22} {res.initial_values[k]:.6g} -> {res.tuned_values[k]:.6g}")
     print(f"wrote {out}/config.toml (run it with quadjax simulate), history.json, metrics.json, convergence.png, before_after.png")
     return 0
-
-
-def dataclasses_asdict(x):
-    import dataclasses
-
-    return dataclasses.asdict(x)
 
 
 def _cmd_robustness(args) -> int:

@@ -18,8 +18,7 @@ import numpy as np
 from ._config import PRESETS, SECTIONS, Config
 from ._params import num_steps
 from ._disturbance import DISTURBANCES, NOISES
-from ._params import Quad
-from ._trajectory import TRAJECTORIES, Custom
+from ._trajectory import TRAJECTORIES
 
 #: Sections whose type is chosen by a ``kind`` key.
 KINDS = {"trajectory": TRAJECTORIES, "disturbance": DISTURBANCES, "noise": NOISES}

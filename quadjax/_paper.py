@@ -140,7 +140,7 @@ def tables_markdown(results: Mapping[str, dict], claims: list[dict], header: str
         lines += [
             f"## Table {n}: {axis} angle",
             "",
-            f"| controller | L2[e] ours [deg] | L2[e_c] ours [deg] | L2[u] ours [rad²/s²] | L2[e] paper [deg] | L2[u] paper [?] |",
+            "| controller | L2[e] ours [deg] | L2[e_c] ours [deg] | L2[u] ours [rad²/s²] | L2[e] paper [deg] | L2[u] paper [?] |",
             "|---|---|---|---|---|---|",
         ]
         for m, r in results.items():

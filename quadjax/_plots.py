@@ -172,7 +172,6 @@ def plot_sweep(result, spec, out: Path, index: str = "l2_e_pitch") -> list[Path]
     """Sweep figures: a heatmap of ``index`` per mechanism over the first two swept keys
     of a grid; ECDFs of ``index`` per mechanism for random designs."""
     plt = _plt()
-    cols = result.columns
     mech = np.asarray([r[0] for r in result.rows])
     val = result.column(index).astype(float)
     ok = result.column("status") == "ok"

@@ -4,7 +4,6 @@ perturbed plants, disturbances and noise (one vmapped, chunked, resumable sweep 
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 import re
 from pathlib import Path

@@ -20,7 +20,7 @@ import numpy as np
 
 from ._config import Config
 from ._io import ConfigError
-from ._params import MECHANISMS, c2
+from ._params import c2
 
 __all__ = ["CostWeights", "Robust", "TuneResult", "tune", "expand_params", "ALIASES", "tuning_cost"]
 
@@ -141,7 +141,6 @@ def _current(cfg: Config, key: str) -> float:
 
 
 def _perturbed_plants(cfg: Config, rb: Robust):
-    import jax.numpy as jnp
 
     rng = np.random.default_rng(rb.seed)
     n = rb.samples

@@ -11,7 +11,6 @@ import pytest
 
 import quadjax as qj
 from quadjax._cli import main
-from quadjax._io import ConfigError
 
 
 def _hover_yaw(model, duration=12.0, extra=None):
