@@ -40,7 +40,7 @@ __all__ = [
 # ------------------------------------------------------------------ differentiators
 
 
-def levant1_step(lam0, lam1, x0, x1, f, dt, eps=0.0):
+def levant1_step(lam0, lam1, x0, x1, f, dt, eps=None):
     """One Euler step of the first-order Levant differentiator (Eq 24).
 
     .. math::
@@ -58,7 +58,7 @@ def levant1_step(lam0, lam1, x0, x1, f, dt, eps=0.0):
     return x0 + dt * v0, x1 + dt * dx1
 
 
-def levant2_step(lam0, lam1, lam2, x0, x1, x2, f, dt, eps=0.0):
+def levant2_step(lam0, lam1, lam2, x0, x1, x2, f, dt, eps=None):
     """One Euler step of the second-order Levant differentiator (Eq 28).
 
     .. math::
@@ -78,7 +78,7 @@ def levant2_step(lam0, lam1, lam2, x0, x1, x2, f, dt, eps=0.0):
     return x0 + dt * v0, x1 + dt * v1, x2 + dt * dx2
 
 
-def hosm_H(s0, s1, s2, eps=0.0):
+def hosm_H(s0, s1, s2, eps=None):
     """Eq 29's bracket: ``σ̈ + 2 (|σ̇|³ + |σ|²)^(1/6) sign(σ̇ + |σ|^(2/3) sign σ)``."""
     a0, a1 = sabs(s0, eps), sabs(s1, eps)
     radius = spow(a1**3 + a0**2, 1.0 / 6.0)

@@ -115,6 +115,10 @@ def _coerce_leaf(key: str, value: Any, meta: dict, current) -> np.ndarray:
 
 def _coerce_static(key: str, value: Any, meta: dict, current):
     choices = meta.get("choices")
+    if choices is not None and all(isinstance(c, bool) for c in choices):
+        if not isinstance(value, bool):
+            raise ConfigError(key, value, "must be true or false")
+        return value
     if choices is not None:
         if not isinstance(value, str) or value not in choices:
             raise ConfigError(key, value, "must be one of " + ", ".join(repr(c) for c in choices))
@@ -204,6 +208,10 @@ def apply_overrides(cfg: Config, items: Mapping[str, Any] | Iterable[tuple[str, 
         else:
             v = _coerce_static(key, value, meta, getattr(obj, f.name))
         changes.setdefault(parts[0], {})[f.name] = v
+    sim_ch = changes.get("sim", {})
+    if "smoothing" in sim_ch and "smooth" not in sim_ch:
+        # giving ε > 0 asks for the smooth surrogates; ε = 0 for the exact laws
+        sim_ch["smooth"] = bool(np.asarray(sim_ch["smoothing"]) > 0)
     for sec, ch in changes.items():
         sections[sec] = dataclasses.replace(sections[sec], **ch)
     if plant_items:
@@ -357,7 +365,7 @@ def _rows(sec, obj):
         elif isinstance(val, float):
             val = f"{val:g}"
         if m.get("choices"):
-            allowed = " / ".join(f"`{c}`" for c in m["choices"])
+            allowed = " / ".join(f"`{str(c).lower() if isinstance(c, bool) else c}`" for c in m["choices"])
         else:
             allowed = {"positive": "> 0", "nonneg": ">= 0", "any": "finite", "ge1": "integer >= 1"}.get(m.get("check"), "")
         rows.append(f"| `{sec}.{f.name}` | {val} | {m.get('unit', '-')} | {allowed} | {m.get('doc', '')} |")

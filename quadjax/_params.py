@@ -244,8 +244,14 @@ class Sim:
     substeps: int = static(1, "plant sub-steps per control step", check="ge1")
     log_every: int = static(10, "keep one logged sample every this many steps", check="ge1")
     t0: Any = leaf(0.0, "start of the L2 window [t0, T]", "s", check="nonneg")
+    smooth: bool = static(
+        False,
+        "build the smooth sign/abs surrogates (set automatically when sim.smoothing > 0 is "
+        "given in a config); false: exact laws only, the fast path",
+        choices=(False, True),
+    )
     smoothing: Any = leaf(
-        0.0, "ε of the smooth sign/abs surrogates (0: exact; SPEC §12)", "-", check="nonneg"
+        0.0, "ε of the smooth sign/abs surrogates, used when sim.smooth (0: exact; SPEC §12)", "-", check="nonneg"
     )
     angle_limit: Any = leaf(
         80.0, "a run is marked diverged when |roll| or |pitch| exceeds this", "deg", check="positive"

@@ -172,7 +172,7 @@ def _step(cfg: Config, carry: Carry):
     sim, q, ref, ad, pl = cfg.sim, cfg.quad, cfg.reference, cfg.adapt, cfg.planner
     qp = plant_of(cfg)
     dt = sim.dt
-    eps = sim.smoothing
+    eps = sim.smoothing if sim.smooth else None  # None: exact laws only (static)
     k, plant, ctrl, mech, acc = carry
     dtype = plant.pos.dtype
     t = k.astype(dtype) * dt
@@ -299,12 +299,11 @@ def _step(cfg: Config, carry: Carry):
         cost=0.5 * e * e,
         rotor=rotor,
     )
-    nxt = Carry(k + 1, plant_next, ctrl_next, mech_next, acc_next)
-    # Freeze a diverged run (NaN never reaches its sums; other members are untouched).
+    # A diverged run stops accumulating (its sums keep the values up to the failure;
+    # NaN never reaches them); its states may run on to NaN, which no index reads.
     stop = already | ~healthy
-    keep = Carry(k + 1, plant, ctrl, mech, acc._replace(fail_time=acc_next.fail_time))
-    nxt = jax.tree_util.tree_map(lambda a, b: jnp.where(stop, a, b), keep, nxt)
-    return nxt, out
+    acc_next = jax.tree_util.tree_map(lambda a, b: jnp.where(stop, a, b), acc._replace(fail_time=acc_next.fail_time), acc_next)
+    return Carry(k + 1, plant_next, ctrl_next, mech_next, acc_next), out
 
 
 def _metrics(acc: Accum) -> Metrics:

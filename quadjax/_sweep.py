@@ -426,32 +426,43 @@ def sweep(
     pcount = jax.process_count() if process_count is None else process_count
     keys = [p.key for p in spec.params]
     n_chunks = math.ceil(members / chunk)
-    token = 0
-    if pcount > 1:
-        if out is None:
-            raise _err("out", None, "a multi-process sweep needs a shared output directory")
-        if jax.process_count() > 1:
-            from jax.experimental import multihost_utils
-
-            seed = np.random.default_rng().integers(1, 2**31 - 1)
-            token = int(multihost_utils.broadcast_one_to_all(np.int32(seed)))
-
+    if pcount > 1 and out is None:
+        raise _err("out", None, "a multi-process sweep needs a shared output directory")
     outp = Path(out) if out is not None else None
     manifest = _manifest(cfg, spec, chunk, dtype, members)
     manifest["points_sha256"] = hashlib.sha256(np.ascontiguousarray(points).tobytes()).hexdigest()
     manifest = json.loads(json.dumps(manifest))  # compare as it will be read back
-    if outp is not None:
-        mpath = outp / "manifest.json"
+    mpath = outp / "manifest.json" if outp is not None else None
+
+    def check_existing():
+        old = json.loads(mpath.read_text())
+        diff = _same_work(old, manifest)
+        if diff:
+            raise _err("--resume", str(outp), "the existing sweep differs in " + ", ".join(diff) + "; resume needs the identical spec, base config, chunk and dtype")
+
+    if outp is not None and pidx == 0:  # process 0 owns the manifest
         if mpath.exists():
-            old = json.loads(mpath.read_text())
             if not resume:
                 raise _err("--out", str(outp), "holds a sweep already: pass --resume to continue it, or choose another directory")
-            diff = _same_work(old, manifest)
-            if diff:
-                raise _err("--resume", str(outp), "the existing sweep differs in " + ", ".join(diff) + "; resume needs the identical spec, base config, chunk and dtype")
-        elif pidx == 0:
+            check_existing()
+        else:
             (outp / "chunks").mkdir(parents=True, exist_ok=True)
             _atomic_write(mpath, json.dumps(manifest, indent=2).encode())
+    token = 0
+    if pcount > 1 and jax.process_count() > 1:
+        # also a barrier: process 0 has written (or checked) the manifest
+        from jax.experimental import multihost_utils
+
+        seed = np.random.default_rng().integers(1, 2**31 - 1)
+        token = int(multihost_utils.broadcast_one_to_all(np.int32(seed)))
+    if outp is not None:
+        if pidx != 0:
+            deadline = time.monotonic() + 600
+            while not mpath.exists():
+                if time.monotonic() > deadline:
+                    raise TimeoutError("sweep: process 0 wrote no manifest")
+                time.sleep(0.05)
+            check_existing()
         (outp / "chunks").mkdir(parents=True, exist_ok=True)
 
     steps = num_steps(cfg.sim)

@@ -247,17 +247,21 @@ def tune(
     theta0 = np.clip(theta0, lo, hi)
     plants = _perturbed_plants(cfg, robust) if robust is not None else None
 
-    def one_cost(theta, eps, plant):
-        c = _apply(cfg, keys, jnp.exp(theta)).set("sim.smoothing", eps)
+    smooth = smoothing[0] > 0 or smoothing[1] > 0
+    base = dataclasses.replace(cfg, sim=dataclasses.replace(cfg.sim, smooth=smooth))
+    exact_base = dataclasses.replace(cfg, sim=dataclasses.replace(cfg.sim, smooth=False))
+
+    def one_cost(theta, eps, plant, base=base):
+        c = _apply(base, keys, jnp.exp(theta)).set("sim.smoothing", eps)
         if plant is not None:
             c = dataclasses.replace(c, plant=plant)
         m = simulate(c, log=False, dtype=dtype).metrics
         return tuning_cost(m, c, weights)
 
-    def cost(theta, eps):
+    def cost(theta, eps, base=base):
         if plants is None:
-            return one_cost(theta, eps, None)
-        cs = jax.vmap(lambda p: one_cost(theta, eps, p))(plants)
+            return one_cost(theta, eps, None, base)
+        cs = jax.vmap(lambda p: one_cost(theta, eps, p, base))(plants)
         if robust.risk == "mean":
             return jnp.mean(cs)
         k = max(1, int(math.ceil((1 - robust.alpha) * cs.shape[0])))
@@ -275,7 +279,7 @@ def tune(
         return theta, opt_state, val, g
 
     step_fn = jax.jit(jax.vmap(update, in_axes=(0, 0, None)))
-    exact_fn = jax.jit(jax.vmap(lambda th: cost(th, jnp.zeros((), dtype))))
+    exact_fn = jax.jit(jax.vmap(lambda th: cost(th, jnp.zeros((), dtype), exact_base)))
 
     theta = jnp.asarray(theta0, dtype)
     opt_state = jax.vmap(opt.init)(theta)
@@ -317,6 +321,7 @@ def tune(
     for k, v in zip(keys, values):
         tuned = _set_value(tuned, k, float(v))
     tuned = tuned.set("sim.smoothing", np.asarray(0.0))
+    tuned = dataclasses.replace(tuned, sim=dataclasses.replace(tuned.sim, smooth=False))
     history = dict(
         keys=keys,
         steps=steps,

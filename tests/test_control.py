@@ -270,7 +270,7 @@ def test_one_step_matches_hand_computation(mechanism, forms, regressor, eps):
         adapt=dataclasses.replace(
             cfg.adapt, regressor=regressor, gamma_p=np.array([3e4, 5e4, 7e4]), gamma_d=np.array([6e4, 2e4, 4e4])
         ),
-        sim=dataclasses.replace(cfg.sim, smoothing=np.asarray(eps)),
+        sim=dataclasses.replace(cfg.sim, smoothing=np.asarray(eps), smooth=eps > 0),
     )
     if "twisting" in forms:
         cfg = cfg.replace(twisting=dataclasses.replace(cfg.twisting, form=forms["twisting"]))

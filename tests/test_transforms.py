@@ -172,9 +172,9 @@ def test_gradient_equals_central_differences():
     """Reverse-mode directional derivative vs central finite differences along a direction
     mixing ωn, ζ, the adaptation rate, C1 and the outer-loop kp, for MIT-HOSM with the
     smooth surrogates (ε > 0, the tuning setting; exact mode is only piecewise smooth).
-    ε is a leaf, so this reuses the exact-mode test's compiled gradient."""
+    (The smooth surrogates are a static choice, so this compiles its own gradient.)"""
     cfg = _grad_cfg("mit_hosm")
-    cfg = cfg.replace(sim=dataclasses.replace(cfg.sim, smoothing=np.asarray(0.05)))
+    cfg = cfg.replace(sim=dataclasses.replace(cfg.sim, smoothing=np.asarray(0.05), smooth=True))
     direction = _direction(
         cfg,
         {
