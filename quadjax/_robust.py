@@ -111,6 +111,24 @@ def _check(cfg: Config, perturbs: Sequence[Perturbation]):
             raise ConfigError(f"--perturb {p.key}", p.text(), f"{p.key} must stay >= 0 over the range")
 
 
+def _has_key(obj) -> bool:
+    return any(f.name == "key" for f in dataclasses.fields(obj))
+
+
+def seeded_streams(cfg: Config, seed: int) -> Config:
+    """Fold ``seed`` into the base PRNG key of every random disturbance and noise, so
+    that different seeds give different streams for the same sample index."""
+    import jax
+
+    for sec in ("disturbance", "noise"):
+        obj = getattr(cfg, sec)
+        if _has_key(obj):
+            k = jax.random.wrap_key_data(np.asarray(obj.key, dtype=np.uint32))
+            new = np.asarray(jax.random.key_data(jax.random.fold_in(k, seed)))
+            cfg = dataclasses.replace(cfg, **{sec: dataclasses.replace(obj, key=new)})
+    return cfg
+
+
 def sample_perturbations(cfg: Config, perturbs: Sequence[Perturbation], samples: int, seed: int = 0):
     """The (samples, keys) table of seeded draws, plus a per-sample stream index for
     every random disturbance or noise in ``cfg`` (so each sample sees its own gust of
@@ -131,11 +149,14 @@ def sample_perturbations(cfg: Config, perturbs: Sequence[Perturbation], samples:
             col = rng.normal(p.a, p.b, samples)
         keys.append(p.key)
         cols.append(col)
+    if samples > 2**24:
+        raise ConfigError("--samples", samples, "must be at most 2**24 (stream indices are exact in float32)")
     for sec in ("disturbance", "noise"):
-        obj = getattr(cfg, sec)
-        if any(f.name == "key" for f in dataclasses.fields(obj)):
+        if _has_key(getattr(cfg, sec)):
+            # stream index = sample index (exact in float32); the seed is folded into the
+            # base key by seeded_streams()
             keys.append(f"{sec}.key")
-            cols.append(np.arange(samples, dtype=np.float64) + 1e6 * (seed % 1000))
+            cols.append(np.arange(samples, dtype=np.float64))
     if not keys:
         raise ConfigError("--perturb", [], "nothing is random: give at least one --perturb or a random disturbance/noise")
     return keys, np.stack(cols, axis=1)
@@ -204,6 +225,7 @@ def robustness(
     if not (bound > 0 and math.isfinite(bound)):
         raise ConfigError("--bound", bound, "must be a finite number > 0")
     keys, points = sample_perturbations(cfg, perturbs, samples, seed)
+    cfg = seeded_streams(cfg, seed)
     spec = SweepSpec(tuple(SweepParam(k, values=(0.0,)) for k in keys), design="grid", seed=seed, mechanisms=tuple(mechanisms))
     res = sweep(cfg, spec, out, resume=resume, chunk=chunk, progress=progress, points=points)
     summary = summarise(res, mechanisms, keys, bound)

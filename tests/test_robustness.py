@@ -179,6 +179,7 @@ def test_monte_carlo_is_seeded_resumable_and_reported(tmp_path):
 
     rows = [r for r in csv.DictReader((a / "results.csv").open()) if r["mechanism"] == "mit_hosm"]
     assert len({r["disturbance.key"] for r in rows}) == 6 and len({r["plant.mass"] for r in rows}) == 6
+    assert len({r["l2_e_pitch"] for r in rows}) == 6
     # the same samples for every mechanism
     other = [r for r in csv.DictReader((a / "results.csv").open()) if r["mechanism"] == "mit_sm"]
     assert [r["plant.mass"] for r in rows] == [r["plant.mass"] for r in other]
@@ -187,6 +188,18 @@ def test_monte_carlo_is_seeded_resumable_and_reported(tmp_path):
     assert main(["robustness", *ARGS, "--out", str(a), "--resume"]) == 0
     assert (a / "results.csv").read_text() == ta
     assert main(["robustness", *ARGS, "--seed", "5", "--out", str(a), "--resume"]) == 2
+
+
+def test_large_seeds_keep_streams_distinct():
+    """Each sample has its own turbulence stream, whatever the seed (stream indices stay
+    exact in float32; the seed goes into the base key)."""
+    cfg = qj.apply_overrides(qj.paper(), {"sim.duration": 0.3, "disturbance.kind": "turbulence", "disturbance.torque_std": 0.01})
+    for seed in (2024, 987654):
+        rep = qj.robustness(cfg, [], 8, mechanisms=("mit",), seed=seed, progress=False)
+        assert len(set(rep.result.column("l2_e_pitch").tolist())) == 8
+    a = qj.robustness(cfg, [], 4, mechanisms=("mit",), seed=3, progress=False).result.column("l2_e_pitch")
+    b = qj.robustness(cfg, [], 4, mechanisms=("mit",), seed=4, progress=False).result.column("l2_e_pitch")
+    assert not np.array_equal(a, b)
 
 
 def test_plant_mismatch_changes_only_the_plant():
