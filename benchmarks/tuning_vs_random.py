@@ -1,0 +1,399 @@
+#!/usr/bin/env python
+"""Gradient tuning (``qj.tune``) against random search (``qj.sweep``) at an equal budget
+of simulations, for each mechanism, on the paper preset.
+
+* Horizon: ``sim.duration = 10 s`` (instead of the preset's 40 s) for every method alike;
+  everything else is the paper preset.
+* Search space, the same for both methods: per mechanism the leaves below, each within
+  ×/÷10 of its preset value (per-axis fields take one value on all axes).  ``qj.tune``
+  gets these ranges as ``bounds``; the sweep draws them log-uniformly
+  (``design = "loguniform"``).
+* Cost, the same for both: ``qj.tuning_cost`` with the default ``CostWeights`` (L2[e] and
+  L2[e_c] in degrees summed over the axes + ``pos_rms_total``, + 1000 if the run diverged).
+  For the sweep it is computed from the result table's metric columns; the script checks
+  that this reproduces ``qj.tuning_cost`` of a fresh ``qj.simulate`` of two members.
+* ``qj.tune`` runs with its defaults (50 Adam steps, learning rate 0.05 in log space,
+  one start at the preset, ε annealed 1e-2 → 1e-5, candidates every 5 steps re-evaluated
+  in exact mode); its returned cost is the exact-mode cost (ε = 0), re-checked here with a
+  fresh ``qj.simulate`` of the returned config.
+* Budget: one gradient step of ``tune`` costs ``r`` forward simulations, where ``r`` is
+  measured in this run for this mechanism and dtype (median CPU time of the compiled
+  ``vmap(value_and_grad(cost))`` over median CPU time of the compiled ``vmap(cost)``, at
+  the tuner's batch, interleaved rounds after a warm-up).  The tuner's budget is
+  ``steps · starts · r`` plus its exact-mode evaluations; the random search gets that many
+  members.  Four disjoint random searches of that size are drawn (one i.i.d. log-uniform
+  sample, split in four blocks) to show the spread; the verdict uses their median.
+  The worker is pinned to one CPU (the machine is shared; see ``pin_to_one_cpu``).
+* Context, not the verdict: the same tuner with learning rate 0.2, and the random
+  search at the smaller budget a forward-mode gradient would give (``r`` of
+  ``jax.jvp`` over the P basis vectors, timed in the same rounds).
+
+Usage::
+
+    python benchmarks/tuning_vs_random.py                 # float32 and float64 (~5 min)
+    python benchmarks/tuning_vs_random.py --dtype float32 --quick
+
+Writes ``benchmarks/results/tuning_vs_random[_quick].json`` and prints the table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import math
+import os
+import platform
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+
+MECHANISMS = ("mit", "mit_sm", "mit_twisting", "mit_hosm")
+#: ``qj.tune`` parameter names (aliases) per mechanism.
+PARAMS = {
+    "mit": ("gamma", "omega_n", "zeta"),
+    "mit_sm": ("gamma", "beta", "omega_n", "zeta"),
+    "mit_twisting": ("gamma", "beta", "alpha", "omega_n", "zeta"),
+    "mit_hosm": ("gamma", "alpha", "omega_n", "zeta"),
+}
+HORIZON = 10.0
+FACTOR = 10.0  # search range: preset value ×/÷ FACTOR
+REPLICATES = 4
+TUNE = dict(steps=50, starts=1, learning_rate=0.05, smoothing=(1e-2, 1e-5), eval_every=5)
+ALT_LR = 0.2  # sensitivity check only
+QUICK = dict(horizon=1.0, steps=6, mechanisms=("mit", "mit_hosm"))
+RATIO_ROUNDS = 7
+SEED = 1
+
+
+def log(msg: str = "") -> None:
+    print(msg, flush=True)
+
+
+def machine_busy_seconds() -> float:
+    try:
+        with open("/proc/stat") as f:
+            v = [int(x) for x in f.readline().split()[1:9]]
+    except OSError:
+        return float("nan")
+    return (sum(v) - v[3] - v[4]) / os.sysconf("SC_CLK_TCK")
+
+
+def cost_from_columns(res, keys_u_weight, c2, weights) -> np.ndarray:
+    """``qj.tuning_cost`` from a ``SweepResult``'s metric columns (float64)."""
+    ax = ("roll", "pitch", "yaw")
+    col = lambda n: np.asarray(res.column(n), dtype=np.float64)  # noqa: E731
+    j = weights.e * sum(col(f"l2_e_{a}") for a in ax)
+    j = j + weights.ec * sum(col(f"l2_ec_{a}") for a in ax)
+    j = j + weights.pos * col("pos_rms_total")
+    if weights.u:
+        j = j + weights.u * sum(col(f"l2_u_{a}") * c2[i] for i, a in enumerate(ax))
+    ok = np.asarray(res.column("status")) == "ok"
+    return j + np.where(ok, 0.0, weights.diverged)
+
+
+def measure_ratio(qj, jax, jnp, cfg, keys, x0, starts, dtype, weights, rounds) -> dict:
+    """CPU and wall time of the tuner's value-and-gradient against a forward run, same batch."""
+
+    cfg = qj.apply_overrides(cfg, {"sim.smooth": True})  # the tuner's gradients use the smooth laws
+
+    def one_cost(theta, eps):
+        c = cfg
+        vals = jnp.exp(theta)
+        for j, k in enumerate(keys):
+            c = c.set(k, vals[j])
+        c = c.set("sim.smoothing", eps)
+        m = qj.simulate(c, log=False, dtype=dtype).metrics
+        return qj.tuning_cost(m, c, weights)
+
+    eps = jnp.asarray(TUNE["smoothing"][0], dtype)
+    th = jnp.asarray(np.tile(x0, (starts, 1)), dtype)
+    fwd = jax.jit(jax.vmap(lambda t: one_cost(t, eps)))
+    vg = jax.jit(jax.vmap(jax.value_and_grad(lambda t: one_cost(t, eps))))
+    def vg_forward_mode(t):  # the same value and gradient by forward mode (P tangents, one scan)
+        basis = jnp.eye(t.shape[-1], dtype=t.dtype)
+        return jax.vmap(lambda v: jax.jvp(lambda x: one_cost(x, eps), (t,), (v,)), out_axes=(None, 0))(basis)
+
+    fm = jax.jit(jax.vmap(vg_forward_mode))
+    t0 = time.perf_counter()
+    fwd_c = fwd.lower(th).compile()
+    t1 = time.perf_counter()
+    vg_c = vg.lower(th).compile()
+    t2 = time.perf_counter()
+    fm_c = fm.lower(th).compile()
+    jax.block_until_ready(fwd_c(th))
+    jax.block_until_ready(vg_c(th))
+    jax.block_until_ready(fm_c(th))
+    rec = {"fwd": ([], []), "grad": ([], []), "fm": ([], [])}
+    b0, c0, w0 = machine_busy_seconds(), time.process_time(), time.perf_counter()
+    for _ in range(rounds):
+        for name, f in (("fwd", fwd_c), ("grad", vg_c), ("fm", fm_c)):
+            cs, ts = time.process_time(), time.perf_counter()
+            jax.block_until_ready(f(th))
+            rec[name][0].append(time.perf_counter() - ts)
+            rec[name][1].append(time.process_time() - cs)
+    others = max(0.0, (machine_busy_seconds() - b0 - (time.process_time() - c0)) / (time.perf_counter() - w0))
+    med = {k: (float(np.median(v[0])), float(np.median(v[1]))) for k, v in rec.items()}
+    return dict(
+        batch=starts, forward_wall_s=med["fwd"][0], forward_cpu_s=med["fwd"][1],
+        grad_wall_s=med["grad"][0], grad_cpu_s=med["grad"][1],
+        ratio_cpu=med["grad"][1] / med["fwd"][1], ratio_wall=med["grad"][0] / med["fwd"][0],
+        forward_mode_cpu_s=med["fm"][1], forward_mode_ratio_cpu=med["fm"][1] / med["fwd"][1],
+        compile_forward_s=t1 - t0, compile_grad_s=t2 - t1, rounds=rounds, others_cpus=others,
+    )
+
+
+def pin_to_one_cpu() -> int:
+    """Pin this process (and XLA's threads, created later) to the quietest allowed CPU.
+
+    Unpinned, XLA:CPU's worker threads wait actively on the second core and the process
+    CPU time mixes work with waiting; pinned, CPU time is the work itself.
+    """
+    allowed = sorted(os.sched_getaffinity(0))
+
+    def per_cpu():
+        busy = {}
+        with open("/proc/stat") as f:
+            for line in f:
+                if line.startswith("cpu") and line[3].isdigit():
+                    name, *v = line.split()
+                    v = [int(x) for x in v[:8]]
+                    busy[int(name[3:])] = sum(v) - v[3] - v[4]
+        return busy
+
+    try:
+        a = per_cpu()
+        time.sleep(1.0)
+        b = per_cpu()
+        cpu = min(allowed, key=lambda c: b.get(c, 0) - a.get(c, 0))
+    except (OSError, ValueError):
+        cpu = allowed[0]
+    os.sched_setaffinity(0, {cpu})
+    return cpu
+
+
+def worker(dtype_name: str, mechanisms, horizon: float, steps: int, pin: bool = True) -> dict:
+    pinned = pin_to_one_cpu() if pin else None
+    import jax
+
+    if dtype_name == "float64":
+        jax.config.update("jax_enable_x64", True)
+    import jax.numpy as jnp
+
+    import quadjax as qj
+
+    dtype = jnp.dtype(dtype_name)
+    weights = qj.CostWeights()
+    out = []
+    for mech in mechanisms:
+        t_mech = time.perf_counter()
+        cfg = qj.apply_overrides(qj.paper(), {"sim.duration": horizon, "adapt.mechanism": mech})
+        keys = qj.expand_params(PARAMS[mech], mech)
+        x0 = np.asarray([float(np.asarray(cfg.get(k)).ravel()[0]) for k in keys])
+        bounds = {k: (v / FACTOR, v * FACTOR) for k, v in zip(keys, x0)}
+        c2 = np.asarray(qj.c2(cfg.quad), dtype=np.float64)
+        log(f"  [{dtype_name} {mech}] keys {', '.join(keys)}")
+
+        # 1. the price of a gradient, in forward runs, at the tuner's batch
+        ratio = measure_ratio(qj, jax, jnp, cfg, keys, np.log(x0), TUNE["starts"], dtype, weights, RATIO_ROUNDS)
+        log(f"  [{dtype_name} {mech}] gradient = {ratio['ratio_cpu']:.2f} forward runs (CPU time; wall {ratio['ratio_wall']:.2f})")
+
+        # 2. gradient tuning
+        t0 = time.perf_counter()
+        tr = qj.tune(cfg, list(PARAMS[mech]), steps=steps, starts=TUNE["starts"], learning_rate=TUNE["learning_rate"],
+                     smoothing=TUNE["smoothing"], eval_every=TUNE["eval_every"], bounds=bounds, weights=weights,
+                     dtype=dtype, progress=False)
+        tune_wall = time.perf_counter() - t0
+        n_exact = len(tr.history["exact_candidates"])
+        m_check = qj.simulate(tr.config, log=False, dtype=dtype).metrics
+        tuned_check = float(qj.tuning_cost(m_check, tr.config, weights))
+        grads = steps * TUNE["starts"]
+        budget = {k: grads * ratio[f"ratio_{k}"] + n_exact for k in ("cpu", "wall")}
+        members = {k: int(math.ceil(v)) for k, v in budget.items()}
+        log(f"  [{dtype_name} {mech}] tune: preset J {tr.initial_cost:.6f} -> tuned J {tr.tuned_cost:.6f} (exact; re-simulated {tuned_check:.6f}) "
+            f"in {tune_wall:.1f} s; budget {budget['cpu']:.0f} simulations ({grads} gradients + {n_exact} exact evaluations)")
+
+        # 2b. sensitivity check (not the verdict): the same tuner with a larger step
+        t0 = time.perf_counter()
+        tr_alt = qj.tune(cfg, list(PARAMS[mech]), steps=steps, starts=TUNE["starts"], learning_rate=ALT_LR,
+                         smoothing=TUNE["smoothing"], eval_every=TUNE["eval_every"], bounds=bounds, weights=weights,
+                         dtype=dtype, progress=False)
+        alt_wall = time.perf_counter() - t0
+        log(f"  [{dtype_name} {mech}] tune with learning rate {ALT_LR:g} (sensitivity check): tuned J {tr_alt.tuned_cost:.6f}")
+        budget_fm = grads * ratio["forward_mode_ratio_cpu"] + n_exact
+
+        # 3. random search: REPLICATES disjoint searches of the same size
+        m_rep = max(members.values())
+        spec = qj.SweepSpec(
+            params=tuple(qj.SweepParam(key=k, low=lo, high=hi, scale="log") for k, (lo, hi) in bounds.items()),
+            design="loguniform", samples=m_rep * REPLICATES, seed=SEED, mechanisms=(mech,),
+        )
+        t0 = time.perf_counter()
+        sw = qj.sweep(cfg, spec, None, dtype=dtype, progress=False)
+        sweep_wall = time.perf_counter() - t0
+        J = cost_from_columns(sw, keys, c2, weights)
+        pts = np.stack([np.asarray(sw.column(k), dtype=np.float64) for k in keys], axis=1)
+
+        # the column cost reproduces qj.tuning_cost of a fresh simulation
+        checks = []
+        for i in sorted({0, int(np.argmin(J))}):
+            c = cfg
+            for j, k in enumerate(keys):
+                c = c.set(k, np.asarray(pts[i, j]))
+            m = qj.simulate(c, log=False, dtype=dtype).metrics
+            jf = float(qj.tuning_cost(m, c, weights))
+            checks.append(dict(member=i, column_cost=float(J[i]), tuning_cost=jf, abs_diff=abs(jf - float(J[i])),
+                               rel_diff=abs(jf - float(J[i])) / abs(jf)))
+
+        reps = {}
+        for basis, m_b in members.items():
+            best = []
+            for r in range(REPLICATES):
+                blk = J[r * m_rep: r * m_rep + m_b]
+                i = int(np.argmin(blk))
+                best.append(dict(cost=float(blk[i]), member=r * m_rep + i,
+                                 values=dict(zip(keys, pts[r * m_rep + i].tolist())),
+                                 diverged_fraction=float(np.mean(blk >= weights.diverged))))
+            reps[basis] = dict(members=m_b, best=best, median_best=float(np.median([b["cost"] for b in best])),
+                               min_best=float(min(b["cost"] for b in best)), max_best=float(max(b["cost"] for b in best)))
+        m_fm = int(math.ceil(budget_fm))
+        fm_best = [float(np.min(J[r * m_rep: r * m_rep + m_fm])) for r in range(REPLICATES)]
+        rnd = reps["cpu"]
+        tuned = tr.tuned_cost
+        winner = "tune" if tuned < rnd["median_best"] else "random"
+        margin = (rnd["median_best"] - tuned) / rnd["median_best"]
+        log(f"  [{dtype_name} {mech}] random search ({rnd['members']} members x {REPLICATES}): best J median {rnd['median_best']:.6f} "
+            f"[{rnd['min_best']:.6f} .. {rnd['max_best']:.6f}] in {sweep_wall:.1f} s -> {winner} "
+            f"({100 * margin:+.1f} % vs the median random best); column-cost check max rel diff {max(c['rel_diff'] for c in checks):.1e}")
+        # best-so-far of the whole i.i.d. sample against the number of members (for context)
+        sizes = sorted({int(s) for s in np.unique(np.geomspace(1, J.size, 25).astype(int))})
+        curve = [dict(members=s, best=float(np.min(J[:s]))) for s in sizes]
+        out.append(dict(
+            dtype=dtype_name, mechanism=mech, horizon_s=horizon, keys=keys, preset_values=dict(zip(keys, x0.tolist())),
+            bounds={k: list(v) for k, v in bounds.items()}, ratio=ratio,
+            tune=dict(settings={**TUNE, "steps": steps}, initial_cost=tr.initial_cost, tuned_cost=tuned, tuned_cost_resimulated=tuned_check,
+                      tuned_values=tr.tuned_values, kept_start=bool(tr.tuned_cost >= tr.initial_cost),
+                      smoothed_cost_first_last=[tr.history["smoothed_cost"][0], tr.history["smoothed_cost"][-1]],
+                      exact_candidates=[c["cost"] for c in tr.history["exact_candidates"]],
+                      gradients=grads, exact_evaluations=n_exact, wall_s=tune_wall, compiles=tr.history["compiles"]),
+            tune_alt=dict(learning_rate=ALT_LR, tuned_cost=tr_alt.tuned_cost, tuned_values=tr_alt.tuned_values,
+                          exact_candidates=[c["cost"] for c in tr_alt.history["exact_candidates"]], wall_s=alt_wall,
+                          beats_median_random=bool(tr_alt.tuned_cost < rnd["median_best"])),
+            forward_mode_budget=dict(simulations=budget_fm, members=m_fm, random_best=fm_best,
+                                     random_median_best=float(np.median(fm_best)),
+                                     tune_beats_median_random=bool(tuned < float(np.median(fm_best)))),
+            budget_simulations=budget, random=reps, random_sweep_members=int(J.size), random_sweep_wall_s=sweep_wall,
+            random_all_best=float(np.min(J)), best_so_far_curve=curve, column_cost_checks=checks,
+            winner=winner, margin_vs_median_random=margin,
+            winner_wall_budget="tune" if tuned < reps["wall"]["median_best"] else "random",
+            tune_beats_all_replicates=bool(tuned < rnd["min_best"]),
+            wall_s=time.perf_counter() - t_mech,
+        ))
+    return dict(rows=out, pinned_cpu=pinned)
+
+
+def environment() -> dict:
+    import jax
+    import jaxlib
+
+    import quadjax as qj
+
+    try:
+        head = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, cwd=ROOT).stdout.strip()
+        dirty = bool(subprocess.run(["git", "status", "--porcelain", "quadjax"], capture_output=True, text=True, cwd=ROOT).stdout.strip())
+    except OSError:
+        head, dirty = "", None
+    return dict(
+        date=datetime.datetime.now().isoformat(timespec="seconds"), python=platform.python_version(),
+        jax=jax.__version__, jaxlib=jaxlib.__version__, quadjax=qj.__version__, devices=[str(d) for d in jax.devices()],
+        os_cpu_count=os.cpu_count(), git_head=head, quadjax_dirty=dirty,
+    )
+
+
+def table(rows) -> list[str]:
+    out = ["| dtype | mechanism | P | preset J | tuned J (exact) | gradient = r forward runs | budget [simulations] | "
+           "random best J, median of 4 [min, max] | winner | tune vs median random | tune wall [s] | sweep wall [s] | "
+           f"tune with lr {ALT_LR:g} | forward-mode r, budget, random best (median) |",
+           "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        rnd = r["random"]["cpu"]
+        out.append(
+            f"| {r['dtype']} | {r['mechanism']} | {len(r['keys'])} | {r['tune']['initial_cost']:.4f} | {r['tune']['tuned_cost']:.4f} | "
+            f"{r['ratio']['ratio_cpu']:.1f} (wall {r['ratio']['ratio_wall']:.1f}) | {r['budget_simulations']['cpu']:.0f} | "
+            f"{rnd['median_best']:.4f} [{rnd['min_best']:.4f}, {rnd['max_best']:.4f}] | {r['winner']} | "
+            f"{100 * r['margin_vs_median_random']:+.1f} % | {r['tune']['wall_s']:.0f} | {r['random_sweep_wall_s']:.0f} | "
+            f"{r['tune_alt']['tuned_cost']:.4f} | {r['ratio']['forward_mode_ratio_cpu']:.1f}, {r['forward_mode_budget']['simulations']:.0f}, "
+            f"{r['forward_mode_budget']['random_median_best']:.4f} |"
+        )
+    return out
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--dtype", choices=("float32", "float64", "both"), default="both")
+    ap.add_argument("--quick", action="store_true", help="smoke run: 1 s horizon, 6 steps, two mechanisms")
+    ap.add_argument("--out", default=str(HERE / "results"))
+    ap.add_argument("--no-pin", action="store_true", help="do not pin the worker to one CPU")
+    ap.add_argument("--worker", nargs="+", help=argparse.SUPPRESS)
+    args = ap.parse_args(argv)
+    if args.worker:
+        dt, mechs, horizon, steps = args.worker[0], args.worker[1].split(","), float(args.worker[2]), int(args.worker[3])
+        print("RESULT " + json.dumps(worker(dt, mechs, horizon, steps, args.worker[4] == "pin"), default=float), flush=True)
+        return 0
+
+    quick = args.quick
+    horizon = QUICK["horizon"] if quick else HORIZON
+    steps = QUICK["steps"] if quick else TUNE["steps"]
+    mechs = QUICK["mechanisms"] if quick else MECHANISMS
+    dtypes = ("float32", "float64") if args.dtype == "both" else (args.dtype,)
+    env = environment()
+    log("quadjax: gradient tuning vs random search at an equal simulation budget" + (" (QUICK)" if quick else ""))
+    for k in ("jax", "jaxlib", "devices", "os_cpu_count", "git_head", "quadjax_dirty"):
+        log(f"  {k}: {env[k]}")
+    log(f"  paper preset, sim.duration = {horizon:g} s (dt = 1 ms) for every method; ranges x/÷{FACTOR:g} around the preset; "
+        f"cost qj.tuning_cost(CostWeights()); tune {dict(TUNE, steps=steps)}; dtypes {dtypes}")
+    t_all = time.perf_counter()
+    rows = []
+    for dt in dtypes:
+        cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", dt, ",".join(mechs), str(horizon), str(steps),
+               "nopin" if args.no_pin else "pin"]
+        p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=str(ROOT))
+        result = None
+        for line in p.stdout:
+            if line.startswith("RESULT "):
+                result = json.loads(line[len("RESULT "):])
+            else:
+                log(line.rstrip())
+        err = p.stderr.read()
+        if p.wait() != 0 or result is None:
+            log(err[-3000:])
+            return 1
+        rows += result["rows"]
+        log(f"  ({dt}: worker pinned to CPU {result.get('pinned_cpu')})")
+    log("")
+    for line in table(rows):
+        log(line)
+    res = dict(kind="quadjax-tuning-vs-random", quick=quick, env=env,
+               setup=dict(horizon_s=horizon, factor=FACTOR, params=PARAMS, tune={**TUNE, "steps": steps}, replicates=REPLICATES,
+                          seed=SEED, design="loguniform", cost="qj.tuning_cost(CostWeights())",
+                          budget="steps*starts*r + exact evaluations, r = median CPU time of value_and_grad / forward at the tuner's batch"),
+               rows=rows, wall_s=time.perf_counter() - t_all)
+    res["summary"] = {f"{r['dtype']}/{r['mechanism']}": dict(winner=r["winner"], tuned=r["tune"]["tuned_cost"],
+                                                           random_median_best=r["random"]["cpu"]["median_best"],
+                                                           margin=r["margin_vs_median_random"]) for r in rows}
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / ("tuning_vs_random_quick.json" if quick else "tuning_vs_random.json")
+    path.write_text(json.dumps(res, indent=1, default=float))
+    log(f"wrote {path}  (total {res['wall_s']:.0f} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
