@@ -44,7 +44,6 @@ import argparse
 import contextlib
 import datetime
 import json
-import math
 import os
 import platform
 import resource
@@ -419,10 +418,11 @@ def environment() -> dict:
         head, dirty = "", None
     cpu = platform.processor()
     try:
-        for line in open("/proc/cpuinfo"):
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    cpu = line.split(":", 1)[1].strip()
+                    break
     except OSError:
         pass
     return dict(
@@ -483,7 +483,6 @@ def goals(res: dict) -> list[dict]:
             measured=f"{r['ratio_wall']:.2f}x wall, {r['ratio_cpu']:.2f}x CPU",
         ))
     mem = [r for r in res["memory"] if "peak_rss_bytes" in r]
-    hmax = max(r["horizon_s"] for r in mem) if mem else None
     for dt in DTYPES:
         lib = sorted((r for r in mem if r["dtype"] == dt and r["method"] == "library"), key=lambda r: r["horizon_s"])
         if not lib:

@@ -24,13 +24,15 @@ of simulations, for each mechanism, on the paper preset.
   members.  Four disjoint random searches of that size are drawn (one i.i.d. log-uniform
   sample, split in four blocks) to show the spread; the verdict uses their median.
   The worker is pinned to one CPU (the machine is shared; see ``pin_to_one_cpu``).
-* Context, not the verdict: the same tuner with learning rate 0.2, and the random
-  search at the smaller budget a forward-mode gradient would give (``r`` of
-  ``jax.jvp`` over the P basis vectors, timed in the same rounds).
+* Context, not the verdict: the tuner with other settings (``ALTS``: learning rate 0.2;
+  exact-mode gradients, ``smoothing = (0, 0)``), each against the random search at its
+  own measured budget; and the random search at the smaller budget a forward-mode
+  gradient would give (``r`` of ``jax.jvp`` over the P basis vectors, timed in the same
+  rounds).
 
 Usage::
 
-    python benchmarks/tuning_vs_random.py                 # float32 and float64 (~5 min)
+    python benchmarks/tuning_vs_random.py                 # float32 and float64 (~8 min)
     python benchmarks/tuning_vs_random.py --dtype float32 --quick
 
 Writes ``benchmarks/results/tuning_vs_random[_quick].json`` and prints the table.
@@ -66,7 +68,12 @@ HORIZON = 10.0
 FACTOR = 10.0  # search range: preset value ×/÷ FACTOR
 REPLICATES = 4
 TUNE = dict(steps=50, starts=1, learning_rate=0.05, smoothing=(1e-2, 1e-5), eval_every=5)
-ALT_LR = 0.2  # sensitivity check only
+#: Sensitivity checks only (the verdict is for the defaults above).
+ALTS = (
+    dict(learning_rate=0.2, smoothing=(1e-2, 1e-5)),
+    dict(learning_rate=0.05, smoothing=(0.0, 0.0)),
+    dict(learning_rate=0.2, smoothing=(0.0, 0.0)),
+)
 QUICK = dict(horizon=1.0, steps=6, mechanisms=("mit", "mit_hosm"))
 RATIO_ROUNDS = 7
 SEED = 1
@@ -88,7 +95,9 @@ def machine_busy_seconds() -> float:
 def cost_from_columns(res, keys_u_weight, c2, weights) -> np.ndarray:
     """``qj.tuning_cost`` from a ``SweepResult``'s metric columns (float64)."""
     ax = ("roll", "pitch", "yaw")
-    col = lambda n: np.asarray(res.column(n), dtype=np.float64)  # noqa: E731
+    def col(n):
+        return np.asarray(res.column(n), dtype=np.float64)
+
     j = weights.e * sum(col(f"l2_e_{a}") for a in ax)
     j = j + weights.ec * sum(col(f"l2_ec_{a}") for a in ax)
     j = j + weights.pos * col("pos_rms_total")
@@ -98,10 +107,14 @@ def cost_from_columns(res, keys_u_weight, c2, weights) -> np.ndarray:
     return j + np.where(ok, 0.0, weights.diverged)
 
 
-def measure_ratio(qj, jax, jnp, cfg, keys, x0, starts, dtype, weights, rounds) -> dict:
-    """CPU and wall time of the tuner's value-and-gradient against a forward run, same batch."""
+def measure_ratio(qj, jax, jnp, cfg, keys, x0, starts, dtype, weights, rounds, smooth: bool = True) -> dict:
+    """CPU and wall time of the tuner's value-and-gradient against a forward run, same batch.
 
-    cfg = qj.apply_overrides(cfg, {"sim.smooth": True})  # the tuner's gradients use the smooth laws
+    ``smooth``: the tuner's gradients with ``smoothing[0] > 0`` use the smooth laws
+    (``sim.smooth``); with ``smoothing = (0, 0)`` they use the exact laws.
+    """
+
+    cfg = qj.apply_overrides(cfg, {"sim.smooth": smooth})
 
     def one_cost(theta, eps):
         c = cfg
@@ -112,7 +125,7 @@ def measure_ratio(qj, jax, jnp, cfg, keys, x0, starts, dtype, weights, rounds) -
         m = qj.simulate(c, log=False, dtype=dtype).metrics
         return qj.tuning_cost(m, c, weights)
 
-    eps = jnp.asarray(TUNE["smoothing"][0], dtype)
+    eps = jnp.asarray(TUNE["smoothing"][0] if smooth else 0.0, dtype)
     th = jnp.asarray(np.tile(x0, (starts, 1)), dtype)
     fwd = jax.jit(jax.vmap(lambda t: one_cost(t, eps)))
     vg = jax.jit(jax.vmap(jax.value_and_grad(lambda t: one_cost(t, eps))))
@@ -219,17 +232,28 @@ def worker(dtype_name: str, mechanisms, horizon: float, steps: int, pin: bool = 
         log(f"  [{dtype_name} {mech}] tune: preset J {tr.initial_cost:.6f} -> tuned J {tr.tuned_cost:.6f} (exact; re-simulated {tuned_check:.6f}) "
             f"in {tune_wall:.1f} s; budget {budget['cpu']:.0f} simulations ({grads} gradients + {n_exact} exact evaluations)")
 
-        # 2b. sensitivity check (not the verdict): the same tuner with a larger step
-        t0 = time.perf_counter()
-        tr_alt = qj.tune(cfg, list(PARAMS[mech]), steps=steps, starts=TUNE["starts"], learning_rate=ALT_LR,
-                         smoothing=TUNE["smoothing"], eval_every=TUNE["eval_every"], bounds=bounds, weights=weights,
+        # 2b. sensitivity checks (not the verdict): other tuner settings, each with its own
+        #     measured budget (exact-mode gradients have their own cost ratio)
+        ratio_exact = None
+        alts = []
+        for alt in ALTS:
+            smooth = alt["smoothing"][0] > 0 or alt["smoothing"][1] > 0
+            if not smooth and ratio_exact is None:
+                ratio_exact = measure_ratio(qj, jax, jnp, cfg, keys, np.log(x0), TUNE["starts"], dtype, weights, RATIO_ROUNDS, smooth=False)
+            r_alt = ratio if smooth else ratio_exact
+            t0 = time.perf_counter()
+            ta = qj.tune(cfg, list(PARAMS[mech]), steps=steps, starts=TUNE["starts"], learning_rate=alt["learning_rate"],
+                         smoothing=alt["smoothing"], eval_every=TUNE["eval_every"], bounds=bounds, weights=weights,
                          dtype=dtype, progress=False)
-        alt_wall = time.perf_counter() - t0
-        log(f"  [{dtype_name} {mech}] tune with learning rate {ALT_LR:g} (sensitivity check): tuned J {tr_alt.tuned_cost:.6f}")
+            alts.append(dict(**alt, tuned_cost=ta.tuned_cost, tuned_values=ta.tuned_values, ratio_cpu=r_alt["ratio_cpu"],
+                             budget=grads * r_alt["ratio_cpu"] + len(ta.history["exact_candidates"]),
+                             exact_candidates=[c["cost"] for c in ta.history["exact_candidates"]], wall_s=time.perf_counter() - t0))
+            log(f"  [{dtype_name} {mech}] sensitivity: tune lr {alt['learning_rate']:g}, smoothing {alt['smoothing']}: tuned J {ta.tuned_cost:.6f} "
+                f"(gradient = {r_alt['ratio_cpu']:.1f} forward runs, budget {alts[-1]['budget']:.0f})")
         budget_fm = grads * ratio["forward_mode_ratio_cpu"] + n_exact
 
         # 3. random search: REPLICATES disjoint searches of the same size
-        m_rep = max(members.values())
+        m_rep = max(max(members.values()), *(int(math.ceil(a["budget"])) for a in alts))
         spec = qj.SweepSpec(
             params=tuple(qj.SweepParam(key=k, low=lo, high=hi, scale="log") for k, (lo, hi) in bounds.items()),
             design="loguniform", samples=m_rep * REPLICATES, seed=SEED, mechanisms=(mech,),
@@ -248,8 +272,26 @@ def worker(dtype_name: str, mechanisms, horizon: float, steps: int, pin: bool = 
                 c = c.set(k, np.asarray(pts[i, j]))
             m = qj.simulate(c, log=False, dtype=dtype).metrics
             jf = float(qj.tuning_cost(m, c, weights))
-            checks.append(dict(member=i, column_cost=float(J[i]), tuning_cost=jf, abs_diff=abs(jf - float(J[i])),
+            checks.append(dict(member=i, kind="fresh simulation", column_cost=float(J[i]), tuning_cost=jf, abs_diff=abs(jf - float(J[i])),
                                rel_diff=abs(jf - float(J[i])) / abs(jf)))
+
+        # ... and, exactly, the formula: qj.tuning_cost of the members' own table metrics
+        ax = ("roll", "pitch", "yaw")
+        rows_m = [int(np.argmin(J)), 0]
+        def colv(n, i):
+            return float(np.asarray(sw.column(n))[i])
+
+        for i in rows_m:
+            m = qj.Metrics(
+                l2_e=np.asarray([colv(f"l2_e_{a}", i) for a in ax]), l2_ec=np.asarray([colv(f"l2_ec_{a}", i) for a in ax]),
+                l2_u=np.asarray([colv(f"l2_u_{a}", i) for a in ax]), pos_rms=np.asarray([colv(f"pos_rms_{a}", i) for a in "xyz"]),
+                pos_rms_total=np.asarray(colv("pos_rms_total", i)), max_angle=np.asarray(colv("max_angle_deg", i)),
+                ok=np.asarray(np.asarray(sw.column("status"))[i] == "ok"), fail_time=np.asarray(colv("fail_time", i)),
+                saturated_fraction=np.asarray(colv("saturated_fraction", i)),
+            )
+            jt = float(qj.tuning_cost(m, cfg, weights))  # in the worker's dtype
+            checks.append(dict(member=i, kind="formula", column_cost=float(J[i]), tuning_cost=jt, abs_diff=abs(jt - float(J[i])),
+                               rel_diff=abs(jt - float(J[i])) / abs(jt)))
 
         reps = {}
         for basis, m_b in members.items():
@@ -265,12 +307,19 @@ def worker(dtype_name: str, mechanisms, horizon: float, steps: int, pin: bool = 
         m_fm = int(math.ceil(budget_fm))
         fm_best = [float(np.min(J[r * m_rep: r * m_rep + m_fm])) for r in range(REPLICATES)]
         rnd = reps["cpu"]
+        for a in alts:
+            m_a = int(math.ceil(a["budget"]))
+            best_a = [float(np.min(J[r * m_rep: r * m_rep + m_a])) for r in range(REPLICATES)]
+            a.update(members=m_a, random_best=best_a, random_median_best=float(np.median(best_a)),
+                     winner="tune" if a["tuned_cost"] < float(np.median(best_a)) else "random",
+                     beats_all_replicates=bool(a["tuned_cost"] < min(best_a)))
         tuned = tr.tuned_cost
         winner = "tune" if tuned < rnd["median_best"] else "random"
         margin = (rnd["median_best"] - tuned) / rnd["median_best"]
         log(f"  [{dtype_name} {mech}] random search ({rnd['members']} members x {REPLICATES}): best J median {rnd['median_best']:.6f} "
             f"[{rnd['min_best']:.6f} .. {rnd['max_best']:.6f}] in {sweep_wall:.1f} s -> {winner} "
-            f"({100 * margin:+.1f} % vs the median random best); column-cost check max rel diff {max(c['rel_diff'] for c in checks):.1e}")
+            f"({100 * margin:+.1f} % vs the median random best); column cost vs qj.tuning_cost: formula max rel diff "
+            f"{max(c['rel_diff'] for c in checks if c['kind'] == 'formula'):.1e}, fresh simulation {max(c['rel_diff'] for c in checks if c['kind'] != 'formula'):.1e}")
         # best-so-far of the whole i.i.d. sample against the number of members (for context)
         sizes = sorted({int(s) for s in np.unique(np.geomspace(1, J.size, 25).astype(int))})
         curve = [dict(members=s, best=float(np.min(J[:s]))) for s in sizes]
@@ -282,9 +331,7 @@ def worker(dtype_name: str, mechanisms, horizon: float, steps: int, pin: bool = 
                       smoothed_cost_first_last=[tr.history["smoothed_cost"][0], tr.history["smoothed_cost"][-1]],
                       exact_candidates=[c["cost"] for c in tr.history["exact_candidates"]],
                       gradients=grads, exact_evaluations=n_exact, wall_s=tune_wall, compiles=tr.history["compiles"]),
-            tune_alt=dict(learning_rate=ALT_LR, tuned_cost=tr_alt.tuned_cost, tuned_values=tr_alt.tuned_values,
-                          exact_candidates=[c["cost"] for c in tr_alt.history["exact_candidates"]], wall_s=alt_wall,
-                          beats_median_random=bool(tr_alt.tuned_cost < rnd["median_best"])),
+            sensitivity=alts, ratio_exact_mode_gradients=ratio_exact,
             forward_mode_budget=dict(simulations=budget_fm, members=m_fm, random_best=fm_best,
                                      random_median_best=float(np.median(fm_best)),
                                      tune_beats_median_random=bool(tuned < float(np.median(fm_best)))),
@@ -319,8 +366,8 @@ def environment() -> dict:
 def table(rows) -> list[str]:
     out = ["| dtype | mechanism | P | preset J | tuned J (exact) | gradient = r forward runs | budget [simulations] | "
            "random best J, median of 4 [min, max] | winner | tune vs median random | tune wall [s] | sweep wall [s] | "
-           f"tune with lr {ALT_LR:g} | forward-mode r, budget, random best (median) |",
-           "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+           "forward-mode r, budget, random best (median) |",
+           "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         rnd = r["random"]["cpu"]
         out.append(
@@ -328,9 +375,22 @@ def table(rows) -> list[str]:
             f"{r['ratio']['ratio_cpu']:.1f} (wall {r['ratio']['ratio_wall']:.1f}) | {r['budget_simulations']['cpu']:.0f} | "
             f"{rnd['median_best']:.4f} [{rnd['min_best']:.4f}, {rnd['max_best']:.4f}] | {r['winner']} | "
             f"{100 * r['margin_vs_median_random']:+.1f} % | {r['tune']['wall_s']:.0f} | {r['random_sweep_wall_s']:.0f} | "
-            f"{r['tune_alt']['tuned_cost']:.4f} | {r['ratio']['forward_mode_ratio_cpu']:.1f}, {r['forward_mode_budget']['simulations']:.0f}, "
+            f"{r['ratio']['forward_mode_ratio_cpu']:.1f}, {r['forward_mode_budget']['simulations']:.0f}, "
             f"{r['forward_mode_budget']['random_median_best']:.4f} |"
         )
+    return out
+
+
+def sensitivity_table(rows) -> list[str]:
+    out = ["| dtype | mechanism | learning rate | smoothing (start, end) | tuned J (exact) | gradient = r forward runs | "
+           "budget [simulations] | random best J at that budget, median of 4 [min] | winner |",
+           "|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        for a in r["sensitivity"]:
+            out.append(
+                f"| {r['dtype']} | {r['mechanism']} | {a['learning_rate']:g} | {tuple(a['smoothing'])} | {a['tuned_cost']:.4f} | "
+                f"{a['ratio_cpu']:.1f} | {a['budget']:.0f} | {a['random_median_best']:.4f} [{min(a['random_best']):.4f}] | {a['winner']} |"
+            )
     return out
 
 
@@ -378,6 +438,10 @@ def main(argv=None) -> int:
         log(f"  ({dt}: worker pinned to CPU {result.get('pinned_cpu')})")
     log("")
     for line in table(rows):
+        log(line)
+    log("")
+    log("Sensitivity checks (not the verdict):")
+    for line in sensitivity_table(rows):
         log(line)
     res = dict(kind="quadjax-tuning-vs-random", quick=quick, env=env,
                setup=dict(horizon_s=horizon, factor=FACTOR, params=PARAMS, tune={**TUNE, "steps": steps}, replicates=REPLICATES,
