@@ -1,6 +1,6 @@
 """quadjax: differentiable batch simulation of adaptive robust quadrotor control."""
 
-from ._config import PRESETS, Config, os4, paper
+from ._config import PAPER_TUNED, PRESETS, Config, os4, paper, paper_tuned
 from ._params import (
     HOSM,
     INTEGRATORS,
@@ -37,7 +37,7 @@ from ._trajectory import TRAJECTORIES, Circle, Custom, Helix, Hover, Lemniscate,
 __version__ = "0.1.0"
 
 __all__ = [
-    "Config", "paper", "os4", "PRESETS",
+    "Config", "paper", "os4", "paper_tuned", "PAPER_TUNED", "PRESETS",
     "Quad", "Reference", "Adaptation", "SlidingMode", "Twisting", "HOSM",
     "Differentiator1", "Differentiator2", "Planner", "Initial", "Sim",
     "MECHANISMS", "MODELS", "INTEGRATORS", "c2", "hover_speed", "num_steps",

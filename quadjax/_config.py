@@ -22,7 +22,7 @@ from ._params import (
 from ._disturbance import NoDisturbance, NoNoise
 from ._trajectory import Circle
 
-__all__ = ["Config", "paper", "os4", "PRESETS", "SECTIONS"]
+__all__ = ["Config", "paper", "os4", "paper_tuned", "PAPER_TUNED", "PRESETS", "SECTIONS"]
 
 
 @pytree_dataclass
@@ -115,4 +115,32 @@ def os4() -> Config:
     return Config(quad=q)
 
 
-PRESETS = {"paper": paper, "os4": os4}
+#: Found by the reproduction study (docs/reproduction.md): the paper preset with
+#: per-mechanism, per-axis gains under which all eight of the paper's ordering claims
+#: hold in the exact 40 s reduced-model run.  It reproduces the orderings, not the
+#: magnitudes, and tracks worse than ``paper`` in absolute terms.
+PAPER_TUNED = {
+    "adapt.gamma_p": 418800.0,
+    "adapt.gamma_d": 441500.0,
+    "adapt.kp0_scale": 0.264,
+    "adapt.kd0_scale": 0.1195,
+    "adapt.k_theta": 12.16,
+    "sm.beta_p": [0.01774, 0.001121, 0.4924],
+    "sm.beta_v": [0.01977, 0.02092, 0.0166],
+    "twisting.beta_x": [0.02558, 0.02384, 0.0001787],
+    "twisting.alpha_x": [0.01293, 8.496e-06, 0.01866],
+    "twisting.s_x": [0.001128, 0.8501, 0.1261],
+    "hosm.alpha_p": [0.06984, 0.00043, 0.08866],
+    "hosm.alpha_v": [0.007857, 0.001577, 5.976e-06],
+}
+
+
+def paper_tuned() -> Config:
+    """The paper preset tuned so that the paper's ordering claims hold (see
+    docs/reproduction.md): orderings, not magnitudes."""
+    from ._io import apply_overrides
+
+    return apply_overrides(paper(), PAPER_TUNED)
+
+
+PRESETS = {"paper": paper, "os4": os4, "paper-tuned": paper_tuned}

@@ -97,3 +97,14 @@ def test_config_command_prints_toml(capsys):
 
     d = tomllib.loads(capsys.readouterr().out)
     assert d["quad"]["mass"] == 1.5 and d["trajectory"]["kind"] == "circle"
+
+
+def test_paper_tuned_preset_reproduces_the_orderings():
+    """docs/reproduction.md: under the paper-tuned preset all eight ordering claims hold
+    in the exact 40 s run (float64 here; the study checked float32 and float64)."""
+    import quadjax as qj
+
+    results, _ = qj.run_paper(qj.paper_tuned())
+    claims = qj.ordering_claims(results)
+    assert len(claims) == 8
+    assert all(c["holds"] for c in claims), [c["id"] for c in claims if not c["holds"]]
