@@ -173,9 +173,9 @@ def tune(
     *,
     steps: int = 50,
     optimizer=None,
-    learning_rate: float = 0.05,
+    learning_rate: float = 0.2,
     weights: CostWeights = CostWeights(),
-    smoothing: tuple[float, float] = (1e-2, 1e-5),
+    smoothing: tuple[float, float] = (0.0, 0.0),
     starts: int = 1,
     spread: float = 0.5,
     seed: int = 0,
@@ -197,8 +197,10 @@ def tune(
       optimizer: an optax ``GradientTransformation`` (default ``optax.adam``).
       learning_rate: of the default optimizer, in log-parameter units per step.
       weights: the cost (see ``CostWeights``).
-      smoothing: ``(ε_start, ε_end)``; ε decays geometrically over the steps (set both to
-        0 for exact-mode gradients throughout).
+      smoothing: ``(ε_start, ε_end)``; ε decays geometrically over the steps.  The
+        default ``(0, 0)`` uses exact-mode gradients throughout: in
+        ``benchmarks/tuning_vs_random.py`` they (with learning rate 0.2) beat random
+        search for every mechanism, while annealing to ε = 1e-5 stalled Twisting and HOSM.
       starts: number of initial guesses, ``vmap``-ed; the first is ``cfg``'s values, the
         others log-normal perturbations of it with standard deviation ``spread``.
       bounds: optional ``{key: (low, high)}``; the start must lie inside.
