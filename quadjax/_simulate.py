@@ -299,10 +299,10 @@ def _step(cfg: Config, carry: Carry):
         cost=0.5 * e * e,
         rotor=rotor,
     )
-    # A diverged run stops accumulating (its sums keep the values up to the failure;
-    # NaN never reaches them); its states may run on to NaN, which no index reads.
-    stop = already | ~healthy
-    acc_next = jax.tree_util.tree_map(lambda a, b: jnp.where(stop, a, b), acc._replace(fail_time=acc_next.fail_time), acc_next)
+    # A diverged run stops accumulating (its sums cover [t0, fail_time); NaN never
+    # reaches them); its states may run on to NaN, which no index reads.
+    # The sample at t_k is finite (the state was healthy); only later samples are dropped.
+    acc_next = jax.tree_util.tree_map(lambda a, b: jnp.where(already, a, b), acc._replace(fail_time=acc_next.fail_time), acc_next)
     return Carry(k + 1, plant_next, ctrl_next, mech_next, acc_next), out
 
 
@@ -342,19 +342,23 @@ def _to_log(o: _Out) -> Log:
     )
 
 
-def _scan_checkpointed(f, carry, n: int):
+def _scan_checkpointed(f, carry, n: int, seg: int):
     """``n`` applications of ``f`` as a scan of ``jax.checkpoint``-ed segments.
 
-    Segments of about ``sqrt(n)`` steps: reverse mode stores one carry per segment plus
-    one segment's residuals, O(sqrt(n)) memory instead of O(n), for about one extra
-    forward pass.  Without differentiation it is an ordinary (nested) scan.
+    Reverse mode stores one carry per segment and recomputes each segment (step by step,
+    each step itself checkpointed) during the backward pass: memory O(n / seg) carries
+    plus one step's residuals, for about one extra forward pass.  ``seg`` is short
+    (40 steps in float32, 20 in float64): benchmarks/gradients.py measured a segment's
+    backward pass getting about twice as slow once its stored residuals exceed about 512
+    bytes per array.  Without differentiation it is an ordinary (nested) scan.
     """
-    seg = max(1, int(math.isqrt(n)))
+    seg = max(1, min(seg, n))
     n_seg, rest = divmod(n, seg)
+    step = jax.checkpoint(f, prevent_cse=False)
 
-    @jax.checkpoint
+    @functools.partial(jax.checkpoint, prevent_cse=False)
     def segment(c):
-        return jax.lax.scan(lambda cc, _: (f(cc), None), c, None, length=seg)[0]
+        return jax.lax.scan(lambda cc, _: (step(cc), None), c, None, length=seg)[0]
 
     carry = jax.lax.scan(lambda c, _: (segment(c), None), carry, None, length=n_seg)[0]
     if rest:
@@ -368,7 +372,8 @@ def _run(cfg: Config, log: bool, dtype) -> Result:
     carry = _init(cfg, dtype)
     step = functools.partial(_step, cfg)
     if not log:
-        carry = _scan_checkpointed(lambda c: step(c)[0], carry, n_steps)
+        seg = 40 if jnp.dtype(dtype).itemsize <= 4 else 20
+        carry = _scan_checkpointed(lambda c: step(c)[0], carry, n_steps, seg)
         return Result(_metrics(carry.acc), None, carry)
     every = cfg.sim.log_every
     n_blocks, rest = divmod(n_steps, every)
