@@ -809,6 +809,8 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=str(HERE / "results"), help="results directory")
     ap.add_argument("--no-readme", action="store_true", help="do not rewrite benchmarks/README.md")
     ap.add_argument("--skip-extras", action="store_true", help="skip the subprocess extras")
+    ap.add_argument("--goals-only", action="store_true",
+                    help="only the interleaved goal rounds at batch 4096 (writes <stem>_goals.json)")
     ap.add_argument("--wait-quiet", type=float, default=None,
                     help="seconds the run may wait in total for other processes to go quiet before timed "
                          "cells (default 900, quick 0)")
@@ -908,49 +910,73 @@ def main(argv=None) -> int:
         log(f"python {nb_py} members T={h_py:g}s  run {row['run_s']:.3f}s  {row['member_steps_per_s'] / 1e3:.1f} k "
             f"member-steps/s  max rel. diff {row['check']['max_rel']:.1e}  others {row['others_cpus']:.2f}")
 
-    # ---- 1. the goal contenders first, interleaved in rounds (see goal_rounds)
-    n_rounds = 2 if quick else 5
-    py_m, py_h = (2, 0.2) if quick else (4, 2.0)
-    log(f"-- goal contenders (batch {bq}, {plan[bq]:g} s), {n_rounds} interleaved rounds")
-    gr = goal_rounds(bq, plan[bq], n_rounds, py_m, py_h, cap_s=60.0)
-    outs = gr.pop("outs")
-    res["goal_rounds"] = gr
-    ref64[bq], ref32[bq] = metrics_np(outs["quadjax_f64"]), metrics_np(outs["quadjax_f32"])
-    numba_compile["s"] = gr["summary"]["numba"]["compile_s"]
-    for key, (model, dt) in {"quadjax_f64": ("reduced", "float64"), "quadjax_f32": ("reduced", "float32"),
-                             "quadjax_full_f32": ("full", "float32")}.items():
-        sm = gr["summary"][key]
-        n_steps = sm["member_steps"] // bq
-        qcells[(model, "mit_hosm", dt, bq)] = dict(
-            mechanism="mit_hosm", model=model, dtype=dt, batch=bq, horizon_s=plan[bq], n_steps=n_steps,
-            sweep_key=SWEEP_KEYS["mit_hosm"][0], compile_s=sm["compile_s"], first_run_s=sm["first_run_s"],
+    def finish_goals_only():
+        res["goal_batch"] = bq
+        res["quadjax"] = list(qcells.values())
+        res["baselines"] = list(bcells.values())
+        f = dict(batch=bq, horizon_s=plan[bq], **compare(ref32[bq], ref64[bq]))
+        f["within_1pct"] = f["max_rel"] <= 0.01
+        res["checks"]["float32_vs_float64"] = f
+        res["wall_time_s"] = time.perf_counter() - t_start
+        res["goals"] = [g for g in goals(res) if g["id"] != "memory_100k"]
+        for g in res["goals"]:
+            log(f"goal {g['id']:14s} {'MET' if g['met'] else 'NOT MET':8s} measured {g['measured']}  ({g['detail']})")
+        jp = out_dir / f"{stem}_goals.json"
+        jp.write_text(json.dumps(res, indent=1, default=float))
+        log(f"wrote {jp}")
+        return 0
+
+    def goal_phase(label):
+        """Interleaved goal rounds; installs their medians as the goal cells."""
+        n_rounds = 2 if quick else 5
+        py_m, py_h = (2, 0.2) if quick else (4, 2.0)
+        log(f"-- goal contenders{label} (batch {bq}, {plan[bq]:g} s), {n_rounds} interleaved rounds")
+        gr = goal_rounds(bq, plan[bq], n_rounds, py_m, py_h, cap_s=60.0)
+        outs = gr.pop("outs")
+        res.setdefault("goal_rounds_all", []).append(gr)
+        res["goal_rounds"] = gr
+        ref64[bq], ref32[bq] = metrics_np(outs["quadjax_f64"]), metrics_np(outs["quadjax_f32"])
+        numba_compile["s"] = gr["summary"]["numba"]["compile_s"]
+        for key, (model, dt) in {"quadjax_f64": ("reduced", "float64"), "quadjax_f32": ("reduced", "float32"),
+                                 "quadjax_full_f32": ("full", "float32")}.items():
+            sm = gr["summary"][key]
+            n_steps = sm["member_steps"] // bq
+            qcells[(model, "mit_hosm", dt, bq)] = dict(
+                mechanism="mit_hosm", model=model, dtype=dt, batch=bq, horizon_s=plan[bq], n_steps=n_steps,
+                sweep_key=SWEEP_KEYS["mit_hosm"][0], compile_s=sm["compile_s"], first_run_s=sm["first_run_s"],
+                run_s=float(np.median(sm["run_s_all"])), run_s_all=sm["run_s_all"], member_steps_per_s=sm["median_rate"],
+                member_steps_per_cpu_s=sm["median_rate"] / sm["cpu_per_wall"] if sm["cpu_per_wall"] > 0 else None,
+                cpu_per_wall=sm["cpu_per_wall"], others_cpus=sm["others_cpus"], attempts=n_rounds,
+                method="interleaved goal rounds (median)")
+        for name in ("numba", "numpy"):
+            sm = gr["summary"][name]
+            bcells[(name, bq)] = dict(
+                baseline=name, batch=bq, horizon_s=plan[bq], n_steps=sm["member_steps"] // bq,
+                run_s=float(np.median(sm["run_s_all"])), run_s_all=sm["run_s_all"], member_steps_per_s=sm["median_rate"],
+                cpu_per_wall=sm["cpu_per_wall"], others_cpus=sm["others_cpus"],
+                member_steps_per_cpu_s=sm["median_rate"] / sm["cpu_per_wall"] if sm["cpu_per_wall"] > 0 else None,
+                attempts=n_rounds, method="interleaved goal rounds (median)", check=compare(outs[name], ref64[bq]))
+            if name == "numba":
+                bcells[(name, bq)]["compile_s"] = numba_compile["s"]
+        sm = gr["summary"]["python"]
+        call, _, _, _ = make_runner("mit_hosm", "reduced", "float64", bq, py_h)
+        ref_py = metrics_np(call())
+        pick = np.asarray(gr["python_members"])
+        bcells[("python", py_m)] = dict(
+            baseline="python", batch=py_m, horizon_s=py_h, n_steps=sm["member_steps"] // py_m,
             run_s=float(np.median(sm["run_s_all"])), run_s_all=sm["run_s_all"], member_steps_per_s=sm["median_rate"],
-            member_steps_per_cpu_s=sm["median_rate"] / sm["cpu_per_wall"] if sm["cpu_per_wall"] > 0 else None,
             cpu_per_wall=sm["cpu_per_wall"], others_cpus=sm["others_cpus"], attempts=n_rounds,
-            method="interleaved goal rounds (median)")
-    for name in ("numba", "numpy"):
-        sm = gr["summary"][name]
-        bcells[(name, bq)] = dict(
-            baseline=name, batch=bq, horizon_s=plan[bq], n_steps=sm["member_steps"] // bq,
-            run_s=float(np.median(sm["run_s_all"])), run_s_all=sm["run_s_all"], member_steps_per_s=sm["median_rate"],
-            cpu_per_wall=sm["cpu_per_wall"], others_cpus=sm["others_cpus"],
             member_steps_per_cpu_s=sm["median_rate"] / sm["cpu_per_wall"] if sm["cpu_per_wall"] > 0 else None,
-            attempts=n_rounds, method="interleaved goal rounds (median)", check=compare(outs[name], ref64[bq]))
-        if name == "numba":
-            bcells[(name, bq)]["compile_s"] = numba_compile["s"]
-    sm = gr["summary"]["python"]
-    call, _, _, _ = make_runner("mit_hosm", "reduced", "float64", bq, py_h)
-    ref_py = metrics_np(call())
-    pick = np.asarray(gr["python_members"])
-    bcells[("python", py_m)] = dict(
-        baseline="python", batch=py_m, horizon_s=py_h, n_steps=sm["member_steps"] // py_m,
-        run_s=float(np.median(sm["run_s_all"])), run_s_all=sm["run_s_all"], member_steps_per_s=sm["median_rate"],
-        cpu_per_wall=sm["cpu_per_wall"], others_cpus=sm["others_cpus"], attempts=n_rounds,
-        member_steps_per_cpu_s=sm["median_rate"] / sm["cpu_per_wall"] if sm["cpu_per_wall"] > 0 else None,
-        method="interleaved goal rounds (median)", note=f"members {pick.tolist()} of the batch-{bq} sweep; rate per member-step",
-        check=compare(outs["python"], {k: ref_py[k][pick] for k in bl.METRIC_NAMES}))
-    for k, v in gr["ratios"].items():
-        log(f"  ratio {k}: median {v['median']:.2f} (rounds {v['min']:.2f}-{v['max']:.2f})")
+            method="interleaved goal rounds (median)", note=f"members {pick.tolist()} of the batch-{bq} sweep; rate per member-step",
+            check=compare(outs["python"], {k: ref_py[k][pick] for k in bl.METRIC_NAMES}))
+        for k, v in gr["ratios"].items():
+            log(f"  ratio {k}: median {v['median']:.2f} (rounds {v['min']:.2f}-{v['max']:.2f})")
+        return float(np.median([v["others_cpus"] for v in gr["summary"].values()]))
+
+    # ---- 1. the goal contenders first, interleaved in rounds (see goal_rounds)
+    busy_goal = goal_phase("")
+    if args.goals_only:
+        return finish_goals_only()
     # ---- 2. the quadjax matrix
     log("-- quadjax matrix")
     for model in MODELS:
@@ -963,6 +989,19 @@ def main(argv=None) -> int:
     for name in ("numba", "numpy"):
         for b in plan:
             b_cell(name, b, 15)
+    if busy_goal > QUIET["threshold"]:
+        # the machine was busy during the goal rounds: try once more, keep the quieter set
+        first = (res["goal_rounds"], {k: v for k, v in qcells.items()}, {k: v for k, v in bcells.items()},
+                 dict(ref64), dict(ref32))
+        busy2 = goal_phase(" (again: the first rounds ran on a busy machine)")
+        if busy2 >= busy_goal:
+            res["goal_rounds"], qc, bc, r64, r32 = first
+            qcells.update(qc)
+            bcells.update(bc)
+            ref64.update(r64)
+            ref32.update(r32)
+        log(f"  goal rounds kept: median other-process load {min(busy_goal, busy2):.2f} CPUs "
+            f"(first {busy_goal:.2f}, second {busy2:.2f})")
     res["quadjax"] = [qcells[(model, mech, dt, b)] for model in MODELS for mech in MECHANISMS for dt in DTYPES for b in plan]
     res["baselines"] = [bcells[(n, b)] for n in ("numba", "numpy") for b in plan] + [
         v for k, v in bcells.items() if k[0] == "python"]
