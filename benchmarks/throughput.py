@@ -609,8 +609,8 @@ def goals(res: dict) -> list[dict]:
     add("f32_vs_numba", "quadjax float32 ≥ 2× numba float64, every index within 1% of float64", 2.0, r,
         r is not None and r >= 2.0 and f32ok,
         f"{fmt_rate(q32)} vs {fmt_rate(nb)}{spread('quadjax_f32', 'numba')}; float32 max rel. diff {f32.get('max_rel', float('nan')):.2e} "
-        f"at batch {GOAL_BATCH} ({f32.get('horizon_s')} s), {f32_40.get('max_rel', float('nan')):.2e} over "
-        f"{f32_40.get('members')} members at {f32_40.get('horizon_s', 0):g} s")
+        f"at batch {GOAL_BATCH} ({f32.get('horizon_s')} s)"
+        + (f", {f32_40['max_rel']:.2e} over {f32_40['members']} members at {f32_40['horizon_s']:g} s" if f32_40 else ""))
     r, r32 = ratio("quadjax_f64", "numpy"), ratio("quadjax_f32", "numpy")
     add("vs_numpy", "≥ 20× the NumPy version", 20.0, r, r is not None and r >= 20.0,
         f"float64 {r:.1f}×{spread('quadjax_f64', 'numpy')}, float32 {r32:.1f}× ({fmt_rate(npy)} member-steps/s)" if r else "")
@@ -750,9 +750,29 @@ def markdown(res: dict) -> str:
     return "\n".join(L) + "\n"
 
 
-def update_readme(table: str) -> None:
+def goals_markdown(res: dict) -> str:
+    """The goals table and the per-round rates of a ``--goals-only`` run."""
+    env, gr = res["env"], res["goal_rounds"]
+    L = [f"Goals-only run {env['date']} (quadjax at {env['git_head'][:10]}"
+         f"{' + uncommitted changes' if env['quadjax_dirty'] else ''}), batch {gr['batch']}, {gr['horizon_s']:g} s, "
+         f"{len(gr['rounds'])} interleaved rounds; wall time {res['wall_time_s'] / 60:.1f} min.", ""]
+    L += ["| goal | target | measured | met | detail |", "|---|---|---|---|---|"]
+    for g in res["goals"]:
+        m = g["measured"]
+        ms = fmt_rate(m) if g["id"] == "full_f32" else (f"{m:.2f}×" if m is not None else "—")
+        ts = fmt_rate(g["target"]) if g["id"] == "full_f32" else f"≥ {g['target']:g}×"
+        L.append(f"| {g['goal']} | {ts} | {ms} | {'yes' if g['met'] else '**NO**'} | {g['detail']} |")
+    names = list(gr["summary"])
+    L += ["", "| round | " + " | ".join(names) + " |", "|---|" + "---|" * len(names)]
+    for i, rd in enumerate(gr["rounds"]):
+        L.append(f"| {i + 1} | " + " | ".join(f"{fmt_rate(rd[k]['rate'])} (others {rd[k]['others_cpus']:.1f})" for k in names) + " |")
+    L.append("")
+    L.append("Rates in member-steps/s; *others* is the CPU load of other processes during that call (2 = both CPUs).")
+    return "\n".join(L) + "\n"
+
+
+def update_readme(table: str, start: str = "<!-- results:start -->", end: str = "<!-- results:end -->") -> None:
     path = HERE / "README.md"
-    start, end = "<!-- results:start -->", "<!-- results:end -->"
     text = path.read_text() if path.exists() else f"# Benchmarks\n\n{start}\n{end}\n"
     if start not in text:
         text += f"\n{start}\n{end}\n"
@@ -923,6 +943,10 @@ def main(argv=None) -> int:
             log(f"goal {g['id']:14s} {'MET' if g['met'] else 'NOT MET':8s} measured {g['measured']}  ({g['detail']})")
         jp = out_dir / f"{stem}_goals.json"
         jp.write_text(json.dumps(res, indent=1, default=float))
+        md = goals_markdown(res)
+        (out_dir / f"{stem}_goals.md").write_text(md)
+        if not quick and not args.no_readme:
+            update_readme(md, "<!-- goals:start -->", "<!-- goals:end -->")
         log(f"wrote {jp}")
         return 0
 
