@@ -53,6 +53,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from _machine import log, machine_busy_seconds  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
@@ -84,21 +85,9 @@ QUICK = dict(timing_horizon=1.0, mem_horizons=(0.5, 1.0, 2.0), repeats=3, mem_me
 SHORT_SEGMENT_BYTES = 480
 
 
-def log(msg: str = "") -> None:
-    print(msg, flush=True)
-
-
 # ------------------------------------------------------------------------ machine load
 
 
-def machine_busy_seconds() -> float:
-    """CPU-seconds spent by everything on the machine, from /proc/stat."""
-    try:
-        with open("/proc/stat") as f:
-            v = [int(x) for x in f.readline().split()[1:9]]
-    except OSError:
-        return float("nan")
-    return (sum(v) - v[3] - v[4]) / os.sysconf("SC_CLK_TCK")
 
 
 def others_load(seconds: float = 1.0) -> float:

@@ -51,6 +51,7 @@ ROOT = HERE.parent
 sys.path.insert(0, str(HERE))
 
 import baselines as bl  # noqa: E402
+from _machine import machine_busy_seconds  # noqa: E402
 
 MECHANISMS = ("mit", "mit_sm", "mit_twisting", "mit_hosm")
 MODELS = ("reduced", "full")
@@ -115,14 +116,6 @@ def cpu_seconds() -> float:
     return r.ru_utime + r.ru_stime
 
 
-def machine_busy_seconds() -> float:
-    """CPU-seconds spent by everything on the machine (all CPUs), from /proc/stat."""
-    try:
-        with open("/proc/stat") as f:
-            v = [int(x) for x in f.readline().split()[1:9]]
-    except OSError:
-        return float("nan")
-    return (sum(v) - v[3] - v[4]) / os.sysconf("SC_CLK_TCK")
 
 
 #: Largest CPU load (in CPUs) seen from other processes during any timed call.

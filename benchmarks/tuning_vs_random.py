@@ -52,6 +52,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from _machine import log, machine_busy_seconds  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
@@ -79,17 +80,6 @@ RATIO_ROUNDS = 7
 SEED = 1
 
 
-def log(msg: str = "") -> None:
-    print(msg, flush=True)
-
-
-def machine_busy_seconds() -> float:
-    try:
-        with open("/proc/stat") as f:
-            v = [int(x) for x in f.readline().split()[1:9]]
-    except OSError:
-        return float("nan")
-    return (sum(v) - v[3] - v[4]) / os.sysconf("SC_CLK_TCK")
 
 
 def cost_from_columns(res, keys_u_weight, c2, weights) -> np.ndarray:

@@ -100,9 +100,7 @@ def _check(cfg: Config, perturbs: Sequence[Perturbation]):
             raise ConfigError(f"--perturb {p.key}", p.text(), "is perturbed twice")
         seen.add(p.key)
         check = meta.get("check")
-        lo = {"relative": None, "uniform": p.a, "loguniform": p.a, "normal": None}[p.dist]
-        if p.dist == "relative":
-            lo = _nominal(cfg, p.key) * (1 - p.a)
+        lo = _nominal(cfg, p.key) * (1 - p.a) if p.dist == "relative" else p.a  # lowest value drawn (normal: unbounded)
         if p.dist == "normal" and check in ("positive", "nonneg"):
             raise ConfigError(f"--perturb {p.key}", p.text(), f"{p.key} must stay {'> 0' if check == 'positive' else '>= 0'}: use a bounded (relative, uniform or loguniform) range")
         if check == "positive" and not lo > 0:
@@ -182,7 +180,7 @@ def summarise(result, mechanisms, keys, bound: float, worst: int = 5) -> dict:
         sel = mech == m
         n = int(sel.sum())
         s = dict(samples=n, stable=float(ok[sel].mean()), within_bound=float((ok[sel] & (pos[sel] <= bound)).mean()), bound_m=bound, indices={})
-        for idx in _INDICES + ("saturated_fraction",) if "saturated_fraction" in result.columns else _INDICES:
+        for idx in _INDICES + ("saturated_fraction",):
             v = result.column(idx).astype(float)[sel & ok]
             if v.size:
                 s["indices"][idx] = dict(median=float(np.median(v)), p90=float(np.quantile(v, 0.9)), max=float(v.max()), mean=float(v.mean()))

@@ -1,0 +1,17 @@
+"""Helpers shared by the benchmark scripts."""
+
+import os
+
+
+def log(msg: str = "") -> None:
+    print(msg, flush=True)
+
+
+def machine_busy_seconds() -> float:
+    """CPU-seconds spent by everything on the machine (all CPUs), from /proc/stat."""
+    try:
+        with open("/proc/stat") as f:
+            v = [int(x) for x in f.readline().split()[1:9]]
+    except OSError:
+        return float("nan")
+    return (sum(v) - v[3] - v[4]) / os.sysconf("SC_CLK_TCK")
