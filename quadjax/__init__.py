@@ -1,56 +1,78 @@
-"""quadjax: differentiable batch simulation of adaptive robust quadrotor control."""
+"""quadjax: differentiable batch simulation of adaptive robust quadrotor control.
 
-from ._config import PAPER_TUNED, PRESETS, Config, os4, paper, paper_tuned
-from ._params import (
-    HOSM,
-    INTEGRATORS,
-    MECHANISMS,
-    MODELS,
-    Adaptation,
-    Differentiator1,
-    Differentiator2,
-    Initial,
-    Planner,
-    Quad,
-    Reference,
-    Sim,
-    SlidingMode,
-    Twisting,
-    c2,
-    hover_speed,
-    num_steps,
-)
-from ._io import ConfigError, apply_overrides, config_to_dict, config_to_toml, load_config
-from ._paper import CLAIMS, PAPER_TABLES, convergence_time, ordering_claims, run_paper, tables_markdown
-from ._plots import plot_paper, plot_run
-from ._simulate import Log, Metrics, Result, simulate
-from ._tune import ALIASES, CostWeights, Robust, TuneResult, expand_params, tune, tuning_cost
-from ._disturbance import (
-    DISTURBANCES, NOISES, ConstantDisturbance, GustDisturbance, NoDisturbance, NoNoise,
-    SensorNoise, SinusoidDisturbance, StepDisturbance, Turbulence, turbulence_psd,
-)
-from ._robust import Perturbation, RobustnessReport, parse_perturbation, robustness, sample_perturbations
-from ._plots import plot_robustness, plot_sweep, plot_tune
-from ._sweep import DESIGNS, SweepParam, SweepResult, SweepSpec, design_points, load_sweep_spec, sweep
-from ._trajectory import TRAJECTORIES, Circle, Custom, Helix, Hover, Lemniscate, TrajectoryPoint, Waypoints
+Read top-down, the modules follow the paper's Fig. 3: ``_trajectory`` → ``_planner``
+(Eqs 8–12) → ``_reference`` (Eq 15) → ``_adaptive`` (Eqs 13, 16–21) → ``_mechanisms`` and
+``_differentiator`` (Eqs 20–29) → ``_models`` and ``_dynamics`` (Eqs 1–7) →
+``_integrators`` → ``_metrics``; ``_loop`` chains them into one step.
+"""
 
-__version__ = "0.1.0"
+from ._adaptive import Adaptation, PaperRegressor, TextbookRegressor
+from ._config import PAPER_TUNED, PRESETS, Config, Initial, Sim, num_steps, os4, paper, paper_tuned
+from ._configfile import apply_overrides, config_to_dict, config_to_toml, load_config, load_paper_configs
+from ._differentiator import Levant1, Levant2
+from ._disturbance import (ConstantDisturbance, GustDisturbance, NoDisturbance, NoNoise, SensorNoise,
+                           SinusoidDisturbance, StepDisturbance, Turbulence, turbulence_psd)
+from ._errors import ConfigError
+from ._integrators import RK4, Euler
+from ._keys import field_meta, get_value, leaf_keys, set_many, set_value
+from ._legacy import QuadjaxDeprecationWarning
+from ._loop import Record, State
+from ._mechanisms import MIT, MITHOSM, MITSM, MITTwisting
+from ._metrics import Metrics
+from ._models import Full, Reduced
+from ._planner import Planner
+from ._reference import Reference
+from ._registry import FAMILIES, register, unregister
+from ._simulate import Checkpoint, Log, Result, float_dtype, init_state, rollout, simulate, step_state
+from ._smoothing import Exact, Smooth
+from ._trajectory import Circle, Custom, Helix, Hover, Lemniscate, TrajectoryPoint, Waypoints
+from ._validate import validate
+from ._vehicle import Quad, c2, hover_speed
+
+__version__ = "0.2.0"
 
 __all__ = [
-    "Config", "paper", "os4", "paper_tuned", "PAPER_TUNED", "PRESETS",
-    "Quad", "Reference", "Adaptation", "SlidingMode", "Twisting", "HOSM",
-    "Differentiator1", "Differentiator2", "Planner", "Initial", "Sim",
-    "MECHANISMS", "MODELS", "INTEGRATORS", "c2", "hover_speed", "num_steps",
-    "simulate", "Result", "Metrics", "Log",
-    "ConfigError", "load_config", "apply_overrides", "config_to_dict", "config_to_toml",
-    "run_paper", "ordering_claims", "tables_markdown", "convergence_time", "PAPER_TABLES", "CLAIMS",
-    "plot_run", "plot_paper",
-    "tune", "TuneResult", "CostWeights", "Robust", "expand_params", "tuning_cost", "ALIASES",
-    "DISTURBANCES", "NOISES", "NoDisturbance", "ConstantDisturbance", "StepDisturbance",
-    "SinusoidDisturbance", "GustDisturbance", "Turbulence", "turbulence_psd", "NoNoise", "SensorNoise",
-    "robustness", "Perturbation", "parse_perturbation", "sample_perturbations", "RobustnessReport",
-    "plot_robustness", "plot_sweep", "plot_tune",
-    "sweep", "SweepSpec", "SweepParam", "SweepResult", "design_points", "load_sweep_spec", "DESIGNS",
-    "TRAJECTORIES", "TrajectoryPoint", "Circle", "Hover", "Lemniscate", "Helix", "Waypoints", "Custom",
+    # configuration
+    "Config", "Sim", "Initial", "num_steps", "paper", "os4", "paper_tuned", "PAPER_TUNED", "PRESETS",
+    "load_config", "load_paper_configs", "apply_overrides", "config_to_dict", "config_to_toml", "validate",
+    "get_value", "set_value", "set_many", "field_meta", "leaf_keys", "ConfigError", "QuadjaxDeprecationWarning",
+    "FAMILIES", "register", "unregister",
+    # blocks and their variants (Fig. 3)
+    "Circle", "Hover", "Lemniscate", "Helix", "Waypoints", "Custom", "TrajectoryPoint",
+    "Planner", "Reference", "Adaptation", "PaperRegressor", "TextbookRegressor",
+    "MIT", "MITSM", "MITTwisting", "MITHOSM", "Levant1", "Levant2",
+    "Quad", "c2", "hover_speed", "Reduced", "Full", "Euler", "RK4", "Exact", "Smooth",
+    "NoDisturbance", "ConstantDisturbance", "StepDisturbance", "SinusoidDisturbance", "GustDisturbance",
+    "Turbulence", "turbulence_psd", "NoNoise", "SensorNoise",
+    # running
+    "simulate", "rollout", "init_state", "step_state", "State", "Record", "Result", "Log", "Metrics",
+    "Checkpoint", "float_dtype",
     "__version__",
 ]
+
+# --- transition: the layers above the core, ported one by one (guards removed at the end)
+try:
+    from ._paper import CLAIMS, PAPER_TABLES, convergence_time, ordering_claims, run_paper, tables_markdown
+    __all__ += ["run_paper", "ordering_claims", "tables_markdown", "convergence_time", "PAPER_TABLES", "CLAIMS"]
+except ImportError:  # pragma: no cover
+    pass
+try:
+    from ._plots import plot_paper, plot_robustness, plot_run, plot_sweep, plot_tune
+    __all__ += ["plot_run", "plot_paper", "plot_sweep", "plot_tune", "plot_robustness"]
+except ImportError:  # pragma: no cover
+    pass
+try:
+    from ._sweep import DESIGNS, SweepParam, SweepResult, SweepSpec, design_points, load_sweep_spec, sweep
+    __all__ += ["sweep", "SweepSpec", "SweepParam", "SweepResult", "design_points", "load_sweep_spec", "DESIGNS"]
+except ImportError:  # pragma: no cover
+    pass
+try:
+    from ._tune import ALIASES, CostWeights, Robust, TuneResult, expand_params, tune, tuning_cost
+    __all__ += ["tune", "TuneResult", "CostWeights", "Robust", "expand_params", "tuning_cost", "ALIASES"]
+except ImportError:  # pragma: no cover
+    pass
+try:
+    from ._robust import Perturbation, RobustnessReport, parse_perturbation, robustness, sample_perturbations
+    __all__ += ["robustness", "Perturbation", "parse_perturbation", "sample_perturbations", "RobustnessReport"]
+except ImportError:  # pragma: no cover
+    pass

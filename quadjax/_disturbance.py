@@ -18,7 +18,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._params import leaf, pytree_dataclass, static
+from ._fields import key_leaf, leaf, pytree_dataclass, static
 
 __all__ = [
     "NoDisturbance",
@@ -29,24 +29,15 @@ __all__ = [
     "Turbulence",
     "NoNoise",
     "SensorNoise",
-    "DISTURBANCES",
-    "NOISES",
     "turbulence_psd",
 ]
-
-
-def key_leaf(seed: int = 0):
-    import dataclasses
-
-    return dataclasses.field(
-        default_factory=lambda: np.asarray(jax.random.key_data(jax.random.key(seed))),
-        metadata=dict(kind="key", doc="PRNG key data (set it with the `seed` key in config files)", unit="-", shape=(2,), check="any"),
-    )
 
 
 @pytree_dataclass
 class NoDisturbance:
     """No disturbance (the default; compiled away)."""
+
+    name = "none"
 
     def __call__(self, t):
         return None
@@ -55,6 +46,8 @@ class NoDisturbance:
 @pytree_dataclass
 class ConstantDisturbance:
     """A constant force (world) and torque (body)."""
+
+    name = "constant"
 
     force: Any = leaf(0.0, "force, world x, y, z", "N", shape=(3,))
     torque: Any = leaf(0.0, "torque, body x, y, z", "N m", shape=(3,))
@@ -66,6 +59,8 @@ class ConstantDisturbance:
 @pytree_dataclass
 class StepDisturbance:
     """Force and torque switched on at ``start``."""
+
+    name = "step"
 
     force: Any = leaf(0.0, "force after the step, world", "N", shape=(3,))
     torque: Any = leaf(0.0, "torque after the step, body", "N m", shape=(3,))
@@ -79,6 +74,8 @@ class StepDisturbance:
 @pytree_dataclass
 class SinusoidDisturbance:
     """``amplitude · sin(2π f t + phase)`` on force and torque."""
+
+    name = "sinusoid"
 
     force: Any = leaf(0.0, "force amplitude, world", "N", shape=(3,))
     torque: Any = leaf(0.0, "torque amplitude, body", "N m", shape=(3,))
@@ -94,6 +91,8 @@ class SinusoidDisturbance:
 class GustDisturbance:
     """A (1 − cos) gust: ``peak · (1 − cos(2π (t − start)/duration)) / 2`` on
     ``[start, start + duration]``, zero elsewhere."""
+
+    name = "gust"
 
     force: Any = leaf((1.0, 0.0, 0.0), "peak force, world", "N", shape=(3,))
     torque: Any = leaf(0.0, "peak torque, body", "N m", shape=(3,))
@@ -124,6 +123,8 @@ class Turbulence:
     ``f_max``.  A pure function of ``t`` and ``key``: no state in the scan.
     """
 
+    name = "turbulence"
+
     force_std: Any = leaf((0.3, 0.3, 0.0), "force standard deviation per world axis", "N", shape=(3,), check="nonneg")
     torque_std: Any = leaf(0.0, "torque standard deviation per body axis", "N m", shape=(3,), check="nonneg")
     time_constant: Any = leaf(0.5, "correlation time τ of the spectrum", "s", check="positive")
@@ -150,6 +151,11 @@ class Turbulence:
 class NoNoise:
     """Perfect sensors (the default; compiled away)."""
 
+    name = "none"
+
+    def measure(self, k, pos, vel, ang, rate):
+        return pos, vel, ang, rate
+
 
 @pytree_dataclass
 class SensorNoise:
@@ -164,7 +170,13 @@ class SensorNoise:
     rate_std: Any = leaf(0.0, "body-rate noise", "rad/s", shape=(3,), check="nonneg")
     position_std: Any = leaf(0.0, "position noise", "m", shape=(3,), check="nonneg")
     velocity_std: Any = leaf(0.0, "velocity noise", "m/s", shape=(3,), check="nonneg")
+    name = "gaussian"
     key: Any = key_leaf(1)
+
+    def measure(self, k, pos, vel, ang, rate):
+        """What the controller sees: the true values plus sample ``k`` of the noise."""
+        n_ang, n_rate, n_pos, n_vel = self.sample(k, pos.dtype)
+        return pos + n_pos, vel + n_vel, ang + n_ang, rate + n_rate
 
     def sample(self, k, dtype):
         kk = jax.random.fold_in(jax.random.wrap_key_data(jnp.asarray(self.key, dtype=jnp.uint32)), k)
@@ -175,14 +187,3 @@ class SensorNoise:
             z[2] * self.position_std,
             z[3] * self.velocity_std,
         )
-
-
-DISTURBANCES = {
-    "none": NoDisturbance,
-    "constant": ConstantDisturbance,
-    "step": StepDisturbance,
-    "sinusoid": SinusoidDisturbance,
-    "gust": GustDisturbance,
-    "turbulence": Turbulence,
-}
-NOISES = {"none": NoNoise, "gaussian": SensorNoise}

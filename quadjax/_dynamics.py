@@ -1,9 +1,9 @@
-"""Plant models (SPEC §2–§3) and their integrators (SPEC §8).
+"""Equations of motion (paper Eqs 1–7, ``docs/model.md``): pure right-hand sides.
 
 Both models share one state record, ``PlantState``; the reduced model leaves ``rotor``
-unused (zeros) and keeps ``pos[2]`` and ``vel[2]`` constant (altitude is not simulated:
-reports use ``z = z_d``).  The right-hand sides are pure functions
-``f(quad, state, inputs) -> d state / dt`` with the inputs held over the step.
+unused (zeros) and keeps ``pos[2]`` and ``vel[2]`` constant (altitude is not simulated).
+A right-hand side is ``f(quad, state, inputs) -> d state / dt`` with the inputs held over
+the step.
 """
 
 from __future__ import annotations
@@ -14,18 +14,9 @@ import jax
 import jax.numpy as jnp
 
 from ._math import spow
-from ._params import Quad, c2
+from ._vehicle import Quad
 
-__all__ = [
-    "PlantState",
-    "FullInputs",
-    "reduced_rhs",
-    "full_rhs",
-    "rotation",
-    "euler_rates",
-    "mix",
-    "integrate",
-]
+__all__ = ["PlantState", "reduced_rhs", "full_rhs", "rotation", "euler_rates", "mix", "forces_torques"]
 
 
 class PlantState(NamedTuple):
@@ -36,12 +27,6 @@ class PlantState(NamedTuple):
     ang: jax.Array  # (3,) Euler angles roll φ, pitch θ, yaw ψ (ZYX) [rad]
     rate: jax.Array  # (3,) full: body rates wx, wy, wz; reduced: Euler rates [rad/s]
     rotor: jax.Array  # (4,) rotor speeds w1..w4 [rad/s] (full model; zeros when reduced)
-
-
-class FullInputs(NamedTuple):
-    """Inputs held over one control step of the full model."""
-
-    rotor_sq: jax.Array  # (4,) rotor speeds squared after saturation [rad^2/s^2]
 
 
 def rotation(ang):
@@ -64,9 +49,7 @@ def euler_rates(ang, omega):
     phi, th = ang[0], ang[1]
     cf, sf, ct, tt = jnp.cos(phi), jnp.sin(phi), jnp.cos(th), jnp.tan(th)
     wx, wy, wz = omega[0], omega[1], omega[2]
-    return jnp.stack(
-        [wx + wy * sf * tt + wz * cf * tt, wy * cf - wz * sf, (wy * sf + wz * cf) / ct]
-    )
+    return jnp.stack([wx + wy * sf * tt + wz * cf * tt, wy * cf - wz * sf, (wy * sf + wz * cf) / ct])
 
 
 def reduced_rhs(quad: Quad, state: PlantState, accel_cmd, dist=None, force_acc=None):
@@ -80,43 +63,26 @@ def reduced_rhs(quad: Quad, state: PlantState, accel_cmd, dist=None, force_acc=N
     g = quad.g
     ax = g * (th * jnp.cos(psi) + phi * jnp.sin(psi))
     ay = g * (th * jnp.sin(psi) - phi * jnp.cos(psi))
-    zero = jnp.zeros_like(ax)
-    acc = jnp.stack([ax, ay, zero])
+    acc = jnp.stack([ax, ay, jnp.zeros_like(ax)])
     if force_acc is not None:
         acc = acc + force_acc.at[2].set(0.0)
     ang_acc = -quad.c1 * state.rate + accel_cmd
     if dist is not None:
         ang_acc = ang_acc + dist
-    return PlantState(
-        pos=state.vel.at[2].set(0.0),
-        vel=acc,
-        ang=state.rate,
-        rate=ang_acc,
-        rotor=jnp.zeros_like(state.rotor),
-    )
+    return PlantState(pos=state.vel.at[2].set(0.0), vel=acc, ang=state.rate, rate=ang_acc,
+                      rotor=jnp.zeros_like(state.rotor))
 
 
 def mix(quad: Quad, thrust, u):
-    """Rotor mixing (SPEC §4), before saturation.
+    """Rotor mixing, before saturation: (4,) commanded squared rotor speeds.
 
     Args:
       thrust: total thrust T [N].
       u: (3,) paper-unit inputs (u_φ, u_θ, u_ψ) [rad²/s²].
-
-    Returns:
-      (4,) commanded squared rotor speeds (clip them to ``[0, w_max²]``).
     """
     s = thrust / quad.b
     uf, ut, up = u[0], u[1], u[2]
-    w_sq = jnp.stack(
-        [
-            s / 4 - ut / 2 - up / 4,
-            s / 4 - uf / 2 + up / 4,
-            s / 4 + ut / 2 - up / 4,
-            s / 4 + uf / 2 + up / 4,
-        ]
-    )
-    return w_sq
+    return jnp.stack([s / 4 - ut / 2 - up / 4, s / 4 - uf / 2 + up / 4, s / 4 + ut / 2 - up / 4, s / 4 + uf / 2 + up / 4])
 
 
 def forces_torques(quad: Quad, w_sq):
@@ -147,54 +113,12 @@ def full_rhs(quad: Quad, state: PlantState, w_sq, force_dist=None, torque_dist=N
     if force_dist is not None:
         f = f + force_dist
     acc = f / m
-
     wx, wy, wz = state.rate[0], state.rate[1], state.rate[2]
     ix, iy, iz = quad.ix, quad.iy, quad.iz
     om_r = -w[0] + w[1] - w[2] + w[3]
-    tq = tau
-    if torque_dist is not None:
-        tq = tq + torque_dist
+    tq = tau if torque_dist is None else tau + torque_dist
     dwx = (tq[0] - (iz - iy) * wy * wz - quad.iw * wy * om_r) / ix - quad.c1 * wx
     dwy = (tq[1] - (ix - iz) * wx * wz + quad.iw * wx * om_r) / iy - quad.c1 * wy
     dwz = (tq[2] - (iy - ix) * wx * wy) / iz - quad.c1 * wz
-    return PlantState(
-        pos=state.vel,
-        vel=acc,
-        ang=euler_rates(state.ang, state.rate),
-        rate=jnp.stack([dwx, dwy, dwz]),
-        rotor=jnp.zeros_like(state.rotor),
-    )
-
-
-def _axpy(a, x, y):
-    return jax.tree_util.tree_map(lambda xi, yi: yi + a * xi, x, y)
-
-
-def integrate(rhs, state, h, substeps: int, method: str):
-    """Advance ``state`` by ``h`` with ``substeps`` equal steps of Euler or RK4.
-
-    ``rhs(state) -> derivative`` (a pytree like ``state``); ``method`` and ``substeps``
-    are static.
-    """
-    hs = h / substeps
-
-    def euler(y):
-        return _axpy(hs, rhs(y), y)
-
-    def rk4(y):
-        k1 = rhs(y)
-        k2 = rhs(_axpy(hs / 2, k1, y))
-        k3 = rhs(_axpy(hs / 2, k2, y))
-        k4 = rhs(_axpy(hs, k3, y))
-        incr = jax.tree_util.tree_map(lambda a, b, c, d: (a + 2 * b + 2 * c + d) / 6, k1, k2, k3, k4)
-        return _axpy(hs, incr, y)
-
-    one = {"euler": euler, "rk4": rk4}[method]
-    if substeps == 1:
-        return one(state)
-    return jax.lax.fori_loop(0, substeps, lambda _, y: one(y), state)
-
-
-def control_effectiveness(quad: Quad):
-    """Alias of ``c2`` for readability in the controller."""
-    return c2(quad)
+    return PlantState(pos=state.vel, vel=acc, ang=euler_rates(state.ang, state.rate),
+                      rate=jnp.stack([dwx, dwy, dwz]), rotor=jnp.zeros_like(state.rotor))

@@ -13,7 +13,7 @@ from typing import Any, Callable, NamedTuple
 import jax
 import jax.numpy as jnp
 
-from ._params import leaf, pytree_dataclass, static
+from ._fields import leaf, pytree_dataclass, static
 
 __all__ = [
     "TrajectoryPoint",
@@ -23,7 +23,6 @@ __all__ = [
     "Helix",
     "Waypoints",
     "Custom",
-    "TRAJECTORIES",
 ]
 
 
@@ -51,6 +50,8 @@ def _from_position(fn, t):
 class Circle:
     """The paper preset: ``x = R cos Ωt, y = R sin Ωt, z = z0``, constant yaw."""
 
+    name = "circle"
+
     radius: Any = leaf(2.0, "circle radius R", "m", check="positive")
     omega: Any = leaf(0.5, "angular rate Ω", "rad/s", check="any")
     altitude: Any = leaf(1.0, "altitude z_d", "m")
@@ -70,6 +71,8 @@ class Circle:
 class Hover:
     """Hold ``position``; at ``step_time`` jump by ``step`` (a step input)."""
 
+    name = "hover"
+
     position: Any = leaf((0.0, 0.0, 1.0), "hover position", "m", shape=(3,))
     step: Any = leaf(0.0, "position step added at step_time", "m", shape=(3,))
     step_time: Any = leaf(1.0, "time of the step", "s", check="nonneg")
@@ -84,6 +87,8 @@ class Hover:
 @pytree_dataclass
 class Lemniscate:
     """Figure-eight (lemniscate of Gerono): ``x = a sin Ωt, y = a sin Ωt cos Ωt``."""
+
+    name = "lemniscate"
 
     size: Any = leaf(2.0, "half-width a", "m", check="positive")
     omega: Any = leaf(0.5, "rate Ω", "rad/s")
@@ -102,6 +107,8 @@ class Lemniscate:
 @pytree_dataclass
 class Helix:
     """Circle in x-y with z rising at ``climb_rate``."""
+
+    name = "helix"
 
     radius: Any = leaf(2.0, "radius R", "m", check="positive")
     omega: Any = leaf(0.5, "angular rate Ω", "rad/s")
@@ -124,6 +131,8 @@ class Waypoints:
     acceleration are continuous and zero at every waypoint.  Before ``times[0]`` the
     first point is held; after ``times[-1]`` the last.
     """
+
+    name = "waypoints"
 
     points: Any = leaf(
         ((0.0, 0.0, 1.0), (2.0, 0.0, 1.0), (2.0, 2.0, 1.0), (0.0, 2.0, 1.0), (0.0, 0.0, 1.0)),
@@ -158,18 +167,10 @@ class Custom:
     pytree of your own to sweep its numbers.
     """
 
+    name = "custom"
+
     fn: Callable = static(None, "pure function t -> (position (3,), yaw)")
 
     def __call__(self, t):
         pos, vel, acc = _from_position(lambda tt: self.fn(tt)[0], t)
         return TrajectoryPoint(pos, vel, acc, jnp.asarray(self.fn(t)[1], dtype=pos.dtype))
-
-
-#: Registry for config files and the CLI (edge only).
-TRAJECTORIES = {
-    "circle": Circle,
-    "hover": Hover,
-    "lemniscate": Lemniscate,
-    "helix": Helix,
-    "waypoints": Waypoints,
-}

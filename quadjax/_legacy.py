@@ -1,0 +1,129 @@
+"""Configs written by quadjax 0.1.0 still load: their keys are translated to the current
+ones with one warning per old section, naming the new keys.
+
+0.1.0 kept every mechanism's numbers in every config (``sm.*``, ``twisting.*``,
+``hosm.*``, ``diff1.*``, ``diff2.*``) and the variant choices as strings in ``adapt`` and
+``sim``.  Now a config holds the one mechanism it runs (``mechanism.*``, with its
+differentiator as ``mechanism.diff.*``) and each choice is its own section.  The numbers
+of a mechanism the config does not run are dropped (with a warning when they differ from
+that mechanism's defaults), or collected for the caller (``quadjax paper``).
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+
+from ._registry import FAMILIES, name_of
+
+__all__ = ["QuadjaxDeprecationWarning", "is_legacy", "translate", "selects_variant"]
+
+
+class QuadjaxDeprecationWarning(UserWarning):
+    """A 0.1.0 key or setting was translated (shown by default, unlike DeprecationWarning)."""
+
+
+#: old mechanism section -> (the mechanism it belongs to, new key prefix)
+_MECH_SECTIONS = {
+    "sm": ("mit_sm", "mechanism."),
+    "twisting": ("mit_twisting", "mechanism."),
+    "hosm": ("mit_hosm", "mechanism."),
+    "diff1": ("mit_twisting", "mechanism.diff."),
+    "diff2": ("mit_hosm", "mechanism.diff."),
+}
+_RENAMES = {"adapt.mechanism": "mechanism", "sim.model": "model", "sim.integrator": "integrator",
+            "sim.substeps": "integrator.substeps"}
+_ALTITUDE = {"planner.kp_z": "model.kp_z", "planner.kd_z": "model.kd_z"}
+_SMOOTH = ("sim.smoothing", "sim.smooth")
+_VARIANTS = ("mechanism", "model", "integrator", "smoothing", "trajectory", "disturbance", "noise", "adapt.regressor")
+
+
+def _base(key: str) -> str:
+    return key.split("[", 1)[0]
+
+
+def is_legacy(key: str) -> bool:
+    b = _base(key) if isinstance(key, str) else ""
+    return b.split(".")[0] in _MECH_SECTIONS or b in _RENAMES or b in _ALTITUDE or b in _SMOOTH
+
+
+def selects_variant(key: str) -> bool:
+    return key in _VARIANTS or (key.endswith(".kind") and key[: -len(".kind")] in _VARIANTS)
+
+
+def _selected(items, cfg, family: str, old: str) -> str:
+    for k, v in items:
+        if k in (family, f"{family}.kind", old) and isinstance(v, str):
+            return v
+    return name_of(getattr(cfg, family))
+
+
+def _is_default(mech: str, new_key: str, value) -> bool:
+    cls = FAMILIES["mechanism"].get(mech)
+    if cls is None:
+        return False
+    obj = cls()
+    for part in _base(new_key).split(".")[1:]:
+        obj = getattr(obj, part, None)
+    try:
+        return obj is not None and np.allclose(np.asarray(value, dtype=float), np.asarray(obj, dtype=float), rtol=1e-12, atol=0)
+    except (TypeError, ValueError):
+        return False
+
+
+def _smoothing_items(items):
+    d = dict(items)
+    eps, smooth = d.get("sim.smoothing"), d.get("sim.smooth")
+    if smooth is False or (smooth is None and eps is not None and not _traced(eps) and not np.all(np.asarray(eps) > 0)):
+        return [("smoothing.kind", "exact")]
+    if eps is None:
+        return [("smoothing.kind", "smooth"), ("smoothing.eps", 0.0)] if smooth is True else []
+    return ([] if _traced(eps) else [("smoothing.kind", "smooth")]) + [("smoothing.eps", eps)]
+
+
+def _traced(x) -> bool:
+    import jax
+
+    return isinstance(x, jax.core.Tracer)
+
+
+def translate(cfg, items, others=None):
+    """The items with 0.1.0 keys replaced by current ones (see the module docstring)."""
+    if not any(is_legacy(k) for k, _ in items):
+        return items
+    mech = _selected(items, cfg, "mechanism", "adapt.mechanism")
+    model = _selected(items, cfg, "model", "sim.model")
+    out, notes = [], {}
+    for k, v in items:
+        b = _base(k)
+        sec = b.split(".")[0]
+        if b in _RENAMES:
+            new = _RENAMES[b] + k[len(b):]
+            out.append((new, v))
+            notes.setdefault(b, []).append(f"{k} is now {new}")
+        elif sec in _MECH_SECTIONS:
+            owner, prefix = _MECH_SECTIONS[sec]
+            new = prefix + k[len(sec) + 1:]
+            if owner == mech:
+                out.append((new, v))
+                notes.setdefault(sec, []).append(f"{k} is now {new}")
+            elif others is not None:
+                others.setdefault(owner, []).append((new, v))
+            elif not _is_default(owner, new, v):
+                notes.setdefault(sec, []).append(f"{k} (now {new} of mechanism {owner!r}) is ignored: this config runs {mech!r}")
+        elif b in _ALTITUDE:
+            if model == "full":
+                out.append((_ALTITUDE[b] + k[len(b):], v))
+                notes.setdefault("planner", []).append(f"{k} is now {_ALTITUDE[b]}")
+            elif not np.allclose(np.asarray(v, dtype=float), 4.0):
+                notes.setdefault("planner", []).append(f"{k} (now {_ALTITUDE[b]} of the full model) is ignored: this config runs the {model!r} model")
+        elif b not in _SMOOTH:
+            out.append((k, v))
+    if any(_base(k) in _SMOOTH for k, _ in items):
+        new = _smoothing_items(items)
+        out += new
+        notes.setdefault("sim", []).append("sim.smoothing/sim.smooth are now smoothing.kind = 'exact' | 'smooth' and smoothing.eps")
+    for sec, msgs in notes.items():
+        warnings.warn("quadjax 0.1.0 keys: " + "; ".join(msgs), QuadjaxDeprecationWarning, stacklevel=4)
+    return out

@@ -1,0 +1,101 @@
+"""Plant models: the reduced model (the paper's simulation model) and the full 6-DOF model
+with its altitude loop, rotor mixer, saturation and motor lag (``docs/model.md``).
+
+A model is a record with the protocol::
+
+    init(plant, initial, zeros) -> PlantState
+    observe(state, tp) -> (pos, vel)                  # the true position and velocity
+    angle_rates(ang, rate) -> Θ̇                       # what the PD law differentiates
+    advance(cfg, state, a, u, tp, meas, dist, dt) -> (state, rotor, saturated)
+
+where ``a = C2 u`` is the controller's normalised input, designed with the nominal
+vehicle ``cfg.quad`` and applied to the simulated vehicle ``cfg.plant``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import jax.numpy as jnp
+
+from ._dynamics import PlantState, euler_rates, full_rhs, mix, reduced_rhs
+from ._fields import leaf, pytree_dataclass
+from ._math import spow
+from ._vehicle import c2, hover_speed, max_rotor_speed_sq
+
+__all__ = ["Reduced", "Full"]
+
+
+def _initial_state(ini, zeros, rotor) -> PlantState:
+    return PlantState(ini.position + zeros, ini.velocity + zeros, ini.angles + zeros, ini.rates + zeros, rotor)
+
+
+@pytree_dataclass
+class Reduced:
+    """Reduced model: ``Θ̈ = −C1 Θ̇ + C2 u`` per axis and the small-angle Eqs 6–7 for x, y;
+    altitude is not simulated (``z ≡ z_d``)."""
+
+    name = "reduced"
+    #: plant (``quad``/``plant``) fields this model reads; the others cannot act
+    reads = ("arm", "ix", "iy", "iz", "b", "d", "g", "c1", "mass")
+
+    def init(self, plant, ini, zeros) -> PlantState:
+        return _initial_state(ini, zeros, jnp.zeros(4, zeros.dtype))
+
+    def observe(self, state: PlantState, tp):
+        return state.pos.at[2].set(tp.pos[2]), state.vel.at[2].set(tp.vel[2])
+
+    def angle_rates(self, ang, rate):
+        return rate
+
+    def advance(self, cfg, state: PlantState, a, u, tp, meas, dist, dt):
+        qp = cfg.plant
+        # the plant's own effectiveness acts on the nominal controller's input: C2p u
+        accel = a * (c2(qp) / c2(cfg.quad))
+        ang_d = acc_d = None
+        if dist is not None:
+            ang_d = dist[1] / jnp.stack([qp.ix, qp.iy, qp.iz])
+            acc_d = dist[0] / qp.mass
+        nxt = cfg.integrator(lambda s: reduced_rhs(qp, s, accel, ang_d, acc_d), state, dt)
+        return nxt, state.rotor, jnp.zeros((), a.dtype)
+
+
+@pytree_dataclass
+class Full:
+    """Full 6-DOF model (Eqs 1–5) with rotor speeds, gyroscopic and Coriolis terms, C1
+    damping, an altitude PD loop, rotor mixing, saturation to ``[0, w_max]`` and an
+    optional first-order motor lag."""
+
+    name = "full"
+    reads = ("mass", "arm", "ix", "iy", "iz", "iw", "b", "d", "g", "c1", "k_rd", "thrust_to_weight", "tau_m")
+    kp_z: Any = leaf(4.0, "altitude loop kpz", "1/s^2", check="positive")
+    kd_z: Any = leaf(4.0, "altitude loop kdz", "1/s", check="positive")
+
+    def init(self, plant, ini, zeros) -> PlantState:
+        return _initial_state(ini, zeros, jnp.full(4, hover_speed(plant), zeros.dtype))
+
+    def observe(self, state: PlantState, tp):
+        return state.pos, state.vel
+
+    def angle_rates(self, ang, rate):
+        return euler_rates(ang, rate)
+
+    def thrust(self, q, tp, m_pos, m_vel, m_ang):
+        """Altitude loop: total thrust [N] for ``z̈ = z̈d + kpz (zd − z) + kdz (żd − ż)``."""
+        cf, ct = jnp.cos(m_ang[0]), jnp.cos(m_ang[1])
+        return q.mass * (q.g + tp.acc[2] + self.kp_z * (tp.pos[2] - m_pos[2]) + self.kd_z * (tp.vel[2] - m_vel[2])) / (cf * ct)
+
+    def advance(self, cfg, state: PlantState, a, u, tp, meas, dist, dt):
+        q, qp = cfg.quad, cfg.plant
+        m_pos, m_vel, m_ang = meas
+        w_sq_cmd = mix(q, self.thrust(q, tp, m_pos, m_vel, m_ang), u)
+        w_sq_sat = jnp.clip(w_sq_cmd, 0.0, max_rotor_speed_sq(qp))
+        saturated = jnp.any(w_sq_sat != w_sq_cmd).astype(a.dtype)
+        w_cmd = spow(w_sq_sat, 0.5)  # sqrt with a finite derivative at a rotor clipped to 0
+        tau_safe = jnp.where(qp.tau_m > 0, qp.tau_m, 1.0)
+        lag = jnp.where(qp.tau_m > 0, jnp.exp(-dt / tau_safe), 0.0)
+        rotor = w_cmd + (state.rotor - w_cmd) * lag
+        w_sq = rotor * rotor
+        f_d, t_d = (None, None) if dist is None else dist
+        nxt = cfg.integrator(lambda s: full_rhs(qp, s, w_sq, f_d, t_d), state._replace(rotor=rotor), dt)
+        return nxt._replace(rotor=rotor), rotor, saturated

@@ -1,0 +1,74 @@
+"""Checks of a whole ``Config`` before anything is compiled: every concrete leaf in its
+range and shape, every variant an object of its family, and the cross-field rules.
+Traced values are skipped (their static shape was checked when they were set)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from ._errors import ConfigError
+from ._keys import check_range, is_traced
+from ._mechanisms import validate_twisting
+from ._registry import FAMILIES, PROTOCOLS
+from ._trajectory import Waypoints
+
+__all__ = ["validate"]
+
+
+def _check_object(prefix: str, obj) -> None:
+    for f in dataclasses.fields(obj):
+        key, v, meta = f"{prefix}{f.name}", getattr(obj, f.name), f.metadata
+        kind = meta.get("kind")
+        if kind == "choice":
+            family = meta["family"]
+            if isinstance(v, (str, type)) or any(not hasattr(v, m) for m in PROTOCOLS[family]):
+                raise ConfigError(key, v if isinstance(v, str) else repr(v),
+                                  f"must be a {family} object, e.g. one of " + ", ".join(map(repr, FAMILIES[family])) + " (set names with Config.set)")
+        if dataclasses.is_dataclass(v):
+            _check_object(key + ".", v)
+        elif kind == "leaf" and v is not None and not is_traced(v):
+            arr = np.asarray(v, dtype=np.float64)
+            shape = tuple(meta.get("shape", ()))
+            if arr.shape != shape and not (len(shape) == 2 and arr.ndim == 2 and arr.shape[1:] == shape[1:]) and not (
+                    len(shape) == 1 and arr.ndim == 1 and prefix.startswith("trajectory")):
+                if arr.ndim <= len(shape):  # a batch axis (vmap in_axes) is allowed on top
+                    raise ConfigError(key, arr.tolist(), f"must have shape {shape}")
+            check_range(key, arr, meta)
+
+
+def _sim(cfg) -> None:
+    sim = cfg.sim
+    from ._config import num_steps
+
+    if sim.duration < sim.dt:
+        raise ConfigError("sim.duration", sim.duration, f"must be >= sim.dt = {sim.dt}")
+    if num_steps(sim) < sim.log_every:
+        raise ConfigError("sim.log_every", sim.log_every, f"must be <= the number of steps ({num_steps(sim)})")
+    if not is_traced(sim.t0) and np.ndim(sim.t0) == 0 and float(np.asarray(sim.t0)) >= sim.duration:
+        raise ConfigError("sim.t0", float(np.asarray(sim.t0)), f"must be < sim.duration = {sim.duration}")
+
+
+def _waypoints(traj) -> None:
+    if not isinstance(traj, Waypoints) or is_traced(traj):
+        return
+    pts, times = np.asarray(traj.points), np.asarray(traj.times)
+    if pts.ndim != 2 or pts.shape[1] != 3 or pts.shape[0] < 2:
+        raise ConfigError("trajectory.points", pts.tolist(), "must be at least 2 rows of x, y, z")
+    if times.shape != (pts.shape[0],):
+        raise ConfigError("trajectory.times", times.tolist(), f"must have one time per point ({pts.shape[0]})")
+    if not np.all(np.diff(times) > 0):
+        raise ConfigError("trajectory.times", times.tolist(), "must be strictly increasing")
+
+
+def validate(cfg) -> None:
+    """Raise ``ConfigError`` for the first bad concrete value of ``cfg``."""
+    _check_object("", cfg)
+    _sim(cfg)
+    if not is_traced(cfg.mechanism):
+        validate_twisting(cfg.mechanism)
+    _waypoints(cfg.trajectory)
+    ttw = cfg.plant.thrust_to_weight
+    if getattr(cfg.model, "name", "") == "full" and not is_traced(ttw) and np.any(np.asarray(ttw) < 1.0):
+        raise ConfigError("plant.thrust_to_weight", np.asarray(ttw).tolist(), "must be >= 1 (the vehicle must be able to hover)")
