@@ -48,6 +48,8 @@ class Sim:
     t0: Any = leaf(0.0, "start of the L2 window [t0, T]", "s", check="nonneg")
     angle_limit: Any = leaf(80.0, "a run is marked diverged when |roll| or |pitch| exceeds this", "deg", check="positive")
     position_limit: Any = leaf(50.0, "a run is marked diverged when the position error norm exceeds this", "m", check="positive")
+    rate_limit: Any = leaf(20.0, "a run is marked diverged when a body rate (reduced model: Euler rate) exceeds this", "rad/s", check="positive")
+    saturation_limit: Any = leaf(0.5, "a run is marked diverged when a rotor command stays clipped this long (full model)", "s", check="positive")
 
 
 def num_steps(sim: Sim) -> int:

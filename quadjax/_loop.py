@@ -19,7 +19,7 @@ import jax.numpy as jnp
 
 from ._adaptive import AdaptiveState, adaptive_init, pd_law, sliding_variable, update_gains
 from ._dynamics import PlantState
-from ._metrics import Accum, accum_init, accumulate
+from ._metrics import Accum, accum_init, accumulate, gain_runaway
 from ._planner import PlannerState, plan, planner_init
 from ._reference import ReferenceState, reference_init, reference_step
 from ._vehicle import c2
@@ -99,7 +99,9 @@ def step(cfg, s: State):
     plant, rotor, saturated = cfg.model.advance(cfg, s.plant, a, u, tp, (m_pos, m_vel, m_ang), cfg.disturbance(t), dt)
     ang = s.plant.ang
     e, ec, pos_err = s.reference.theta_mc - ang, theta_c - ang, tp.pos - pos
-    acc = accumulate(cfg.sim, s.acc, t, dt, e, ec, u, pos_err, ang, saturated, plant, (adaptive.kappa_p, adaptive.kappa_d))
+    ratio = c2(cfg.plant) / C2  # the plant's effective gains are κ C2,plant / C2
+    runaway = gain_runaway(adaptive.kappa_p * ratio, adaptive.kappa_d * ratio, cfg.plant.c1, dt)
+    acc = accumulate(cfg.sim, s.acc, t, dt, e, ec, u, pos_err, ang, saturated, plant, (adaptive.kappa_p, adaptive.kappa_d), runaway)
     record = Record(t, pos, tp.pos, ang, theta_c, s.reference.theta_mc, u, s.adaptive.kappa_p / C2,
                     s.adaptive.kappa_d / C2, sigma, 0.5 * e * e, rotor)
     return State(s.k + 1, plant, planner, reference, adaptive, mechanism, acc), record

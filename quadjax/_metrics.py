@@ -5,6 +5,18 @@ carry so that a sweep never stores a trajectory (``docs/model.md``, metrics).
 when a state becomes non-finite, ``|roll|`` or ``|pitch|`` exceeds ``sim.angle_limit`` or
 the position error exceeds ``sim.position_limit``.  From then on its sums are frozen, so
 its indices cover ``[t0, fail_time)`` and stay finite.
+
+The criteria, checked on the state after each step, in this order (``fail_reason``):
+
+1. ``nonfinite``: an angle, position, rate or gain is NaN or infinite;
+2. ``angle``: ``|roll|`` or ``|pitch|`` exceeds ``sim.angle_limit`` [deg];
+3. ``position``: the position-error norm exceeds ``sim.position_limit`` [m];
+4. ``gain``: gain runaway past the discrete stability bound of the Euler-discretised
+   attitude loop, ``4 − 2 dt (C1 + κd) + dt² κp ≤ 0`` on an axis (the plant's effective
+   gains ``κ C2,plant / C2``): the sampled loop then amplifies its fastest mode every step;
+5. ``rate``: a body (reduced model: Euler) rate exceeds ``sim.rate_limit`` [rad/s];
+6. ``saturation``: a rotor command has been clipped at every step for
+   ``sim.saturation_limit`` seconds (sustained bang-bang; full model).
 """
 
 from __future__ import annotations
@@ -17,7 +29,10 @@ import jax.numpy as jnp
 
 from ._math import spow
 
-__all__ = ["Accum", "Metrics", "accum_init", "accumulate", "finalize", "RAD2DEG"]
+__all__ = ["Accum", "Metrics", "accum_init", "accumulate", "finalize", "RAD2DEG", "FAIL_REASONS", "gain_runaway"]
+
+#: ``Metrics.fail_reason`` codes.
+FAIL_REASONS = ("none", "nonfinite", "angle", "position", "gain", "rate", "saturation")
 
 RAD2DEG = 180.0 / math.pi
 
@@ -33,6 +48,8 @@ class Accum(NamedTuple):
     max_angle: jax.Array  # () max |φ|, |θ| seen [rad]
     fail_time: jax.Array  # () time the run diverged (inf if never) [s]
     sat: jax.Array  # () steps in the window with a rotor command clipped (full model)
+    sat_run: jax.Array  # () consecutive steps with a rotor command clipped, up to now
+    reason: jax.Array  # () int32 code of the first failure (FAIL_REASONS; 0: none)
 
 
 class Metrics(NamedTuple):
@@ -47,22 +64,41 @@ class Metrics(NamedTuple):
     ok: jax.Array  # () bool: the run never diverged
     fail_time: jax.Array  # () time it diverged (inf if never) [s]
     saturated_fraction: jax.Array  # () fraction of window steps with a rotor saturated (full model)
+    fail_reason: jax.Array  # () int32 code of the first failure criterion, FAIL_REASONS[code]
 
 
 def accum_init(zeros) -> Accum:
     zero = jnp.zeros((), zeros.dtype)
-    return Accum(zeros, zeros, zeros, zeros, zero, zero, jnp.asarray(jnp.inf, zeros.dtype), zero)
+    return Accum(zeros, zeros, zeros, zeros, zero, zero, jnp.asarray(jnp.inf, zeros.dtype), zero, zero,
+                 jnp.zeros((), jnp.int32))
 
 
-def _healthy(sim, plant_next, gains_next, pos_err):
-    finite = [jnp.all(jnp.isfinite(x)) for x in (plant_next.ang, plant_next.pos, plant_next.rate, *gains_next)]
-    ok = finite[0]
-    for f in finite[1:]:
-        ok = ok & f
-    return ok & (jnp.max(jnp.abs(plant_next.ang[:2])) <= sim.angle_limit / RAD2DEG) & (jnp.sum(pos_err * pos_err) <= sim.position_limit**2)
+def gain_runaway(kappa_p, kappa_d, c1, dt):
+    """True where ``4 − 2 dt (C1 + κd) + dt² κp ≤ 0``: the Euler-discretised loop
+    ``θ̈ = −(C1 + κd) θ̇ − κp θ`` has an eigenvalue at or beyond −1."""
+    return jnp.any(4.0 - 2.0 * dt * (c1 + kappa_d) + dt * dt * kappa_p <= 0.0)
 
 
-def accumulate(sim, acc: Accum, t, dt, e, ec, u, pos_err, ang, saturated, plant_next, gains_next) -> Accum:
+def _failure(sim, plant_next, gains_next, pos_err, sat_run, runaway, dt):
+    """The code of the first failed criterion (0 if healthy)."""
+    finite = jnp.all(jnp.isfinite(plant_next.ang))
+    for x in (plant_next.pos, plant_next.rate, *gains_next):
+        finite = finite & jnp.all(jnp.isfinite(x))
+    checks = (
+        ~finite,
+        ~(jnp.max(jnp.abs(plant_next.ang[:2])) <= sim.angle_limit / RAD2DEG),
+        ~(jnp.sum(pos_err * pos_err) <= sim.position_limit**2),
+        runaway,
+        ~(jnp.max(jnp.abs(plant_next.rate)) <= sim.rate_limit),
+        sat_run * dt >= sim.saturation_limit,
+    )
+    code = jnp.zeros((), jnp.int32)
+    for i, bad in reversed(list(enumerate(checks, start=1))):
+        code = jnp.where(bad, i, code)
+    return code
+
+
+def accumulate(sim, acc: Accum, t, dt, e, ec, u, pos_err, ang, saturated, plant_next, gains_next, runaway) -> Accum:
     """Add step ``t``'s sample (the true state at ``t``) and check the next state's health.
 
     A diverged run stops accumulating (NaN never reaches the sums); its sample at ``t``
@@ -70,7 +106,9 @@ def accumulate(sim, acc: Accum, t, dt, e, ec, u, pos_err, ang, saturated, plant_
     """
     dtype = e.dtype
     w_in = (t >= sim.t0 - 0.25 * dt).astype(dtype)
-    healthy = _healthy(sim, plant_next, gains_next, pos_err)
+    sat_run = (acc.sat_run + 1.0) * saturated
+    code = _failure(sim, plant_next, gains_next, pos_err, sat_run, runaway, dt)
+    healthy = code == 0
     already = acc.fail_time < jnp.inf
     nxt = Accum(
         e2=acc.e2 + w_in * e * e,
@@ -81,8 +119,11 @@ def accumulate(sim, acc: Accum, t, dt, e, ec, u, pos_err, ang, saturated, plant_
         max_angle=jnp.maximum(acc.max_angle, jnp.max(jnp.abs(ang[:2]))),
         fail_time=jnp.where(healthy | already, acc.fail_time, t + dt),
         sat=acc.sat + w_in * saturated,
+        sat_run=sat_run,
+        reason=jnp.where(healthy | already, acc.reason, code),
     )
-    return jax.tree_util.tree_map(lambda a, b: jnp.where(already, a, b), acc._replace(fail_time=nxt.fail_time), nxt)
+    kept = acc._replace(fail_time=nxt.fail_time, reason=nxt.reason)
+    return jax.tree_util.tree_map(lambda a, b: jnp.where(already, a, b), kept, nxt)
 
 
 def finalize(acc: Accum) -> Metrics:
@@ -102,4 +143,5 @@ def finalize(acc: Accum) -> Metrics:
         ok=~(acc.fail_time < jnp.inf),
         fail_time=acc.fail_time,
         saturated_fraction=acc.sat / n,
+        fail_reason=acc.reason,
     )
