@@ -53,8 +53,8 @@ def init_state(cfg: Config, dtype=None) -> State:
     """The state at ``t = 0`` for ``step_state``; ``dtype`` as in ``simulate``."""
     from ._validate import validate
 
-    validate(cfg)
     dtype = jnp.dtype(dtype or float_dtype())
+    validate(cfg, dtype)
     return _loop.init(_loop.cast(cfg, dtype), dtype)
 
 
@@ -130,8 +130,8 @@ def simulate(cfg: Config, *, log: bool = True, dtype=None, jit: bool = True, che
     """
     from ._validate import validate
 
-    validate(cfg)
     dtype = jnp.dtype(dtype or float_dtype())
+    validate(cfg, dtype)
     if jit:
         return _run_jit(cfg, log=log, dtype=dtype, checkpoint=checkpoint)
     return _run(cfg, log, dtype, checkpoint)

@@ -62,9 +62,43 @@ def _waypoints(traj) -> None:
         raise ConfigError("trajectory.times", times.tolist(), "must be strictly increasing")
 
 
-def validate(cfg) -> None:
-    """Raise ``ConfigError`` for the first bad concrete value of ``cfg``."""
+MAX_STEPS = 2**31 - 1  # the step counter is int32
+
+
+def _representable(prefix: str, obj, dtype) -> None:
+    """Every concrete float leaf survives the cast to ``dtype`` (no overflow to inf, no
+    underflow of a non-zero value to 0)."""
+    info = np.finfo(dtype)
+    for f in dataclasses.fields(obj):
+        key, v = f"{prefix}{f.name}", getattr(obj, f.name)
+        if dataclasses.is_dataclass(v):
+            _representable(key + ".", v, dtype)
+        elif f.metadata.get("kind") in ("leaf", "static") and v is not None and not is_traced(v) and not isinstance(v, (bool, str)):
+            try:
+                a = np.abs(np.asarray(v, dtype=np.float64))
+            except (TypeError, ValueError):
+                continue
+            if np.any(a > info.max) or np.any((a > 0) & (a < info.tiny)):
+                big = bool(np.any(a > info.max))
+                bound = f"|x| > {info.max:.3g}" if big else f"0 < |x| < {info.tiny:.3g}"
+                raise ConfigError(key, np.asarray(v).tolist(), f"is not representable in {np.dtype(dtype).name}, the run's dtype "
+                                  f"({bound}); use float64 (--x64) or another value")
+
+
+def validate(cfg, dtype=None) -> None:
+    """Raise ``ConfigError`` for the first bad concrete value of ``cfg`` (and, given the
+    run's ``dtype``, for values that do not survive the cast to it)."""
     _check_object("", cfg)
+    from ._config import num_steps
+
+    ratio = cfg.sim.duration / cfg.sim.dt
+    if not ratio <= MAX_STEPS:
+        key, val = ("sim.dt", cfg.sim.dt) if cfg.sim.dt < 1e-6 else ("sim.duration", cfg.sim.duration)
+        raise ConfigError(key, val, f"gives {ratio:.3g} steps of sim.dt = {cfg.sim.dt:g}; at most {MAX_STEPS} steps")
+    if num_steps(cfg.sim) < 1:
+        raise ConfigError("sim.duration", cfg.sim.duration, f"must be >= sim.dt = {cfg.sim.dt}")
+    if dtype is not None:
+        _representable("", cfg, dtype)
     _sim(cfg)
     if not is_traced(cfg.mechanism):
         validate_twisting(cfg.mechanism)
