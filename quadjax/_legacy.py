@@ -37,6 +37,8 @@ _RENAMES = {"adapt.mechanism": "mechanism", "sim.model": "model", "sim.integrato
 _ALTITUDE = {"planner.kp_z": "model.kp_z", "planner.kd_z": "model.kd_z"}
 _SMOOTH = ("sim.smoothing", "sim.smooth")
 _VARIANTS = ("mechanism", "model", "integrator", "smoothing", "trajectory", "disturbance", "noise", "adapt.regressor")
+#: The translation tables, read-only, for the generated docs/config.md (quadjax._docgen).
+TABLES = dict(renames=_RENAMES, altitude=_ALTITUDE, smoothing=_SMOOTH, mechanism_sections=_MECH_SECTIONS)
 
 
 def _base(key: str) -> str:

@@ -1,16 +1,25 @@
-"""The paper's comparison (Tables 1–3, Figs 4–26) and its ordering claims (SPEC §11)."""
+"""The paper's comparison (Tables 1–3, Figs 4–26) and its ordering claims.
+
+Mechanisms are objects; their names key the results and their classes give the labels
+(``quadjax._registry.label_of``).  The paper's own numbers (``PAPER_TABLES``) and claims
+(``CLAIMS``) name the paper's four mechanisms; any other registered mechanism still gets
+a row (with "—" for the paper's value) and its curves, and a claim is only checked when
+every mechanism it names was run.
+"""
 
 from __future__ import annotations
 
 import time
-from typing import Callable, Mapping
+from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
 from ._config import Config
-from ._params import MECHANISMS
+from ._registry import label_of, name_of, names
 
-__all__ = ["PAPER_TABLES", "CLAIMS", "run_paper", "ordering_claims", "convergence_time", "tables_markdown"]
+__all__ = ["PAPER_TABLES", "CLAIMS", "TABLE_ORDER", "PAPER_MECHANISMS", "CONVERGENCE_TOL", "run_paper",
+           "paper_configs", "ordering_claims", "convergence_time", "tables_markdown", "metrics_dict",
+           "paper_values"]
 
 #: The paper's Tables 1–3 (L2[e] in degrees, L2[u] in unknown units).
 PAPER_TABLES = {
@@ -35,9 +44,10 @@ PAPER_TABLES = {
 }
 AXIS_INDEX = {"roll": 0, "pitch": 1, "yaw": 2}
 TABLE_ORDER = ("pitch", "roll", "yaw")  # the paper's tables
-LABELS = {"mit": "MIT", "mit_sm": "MIT-SM", "mit_twisting": "MIT-Twisting", "mit_hosm": "MIT-HOSM"}
+#: The mechanisms the paper compares (its tables' rows).
+PAPER_MECHANISMS = ("mit", "mit_sm", "mit_twisting", "mit_hosm")
 
-_DEC = ("mit", "mit_sm", "mit_twisting", "mit_hosm")
+_DEC = PAPER_MECHANISMS
 #: (id, text, axis, index, order from largest to smallest)
 CLAIMS = (
     ("pitch_error", "pitch L2[e]: MIT > MIT-SM > MIT-Twisting > MIT-HOSM", "pitch", "l2_e", _DEC),
@@ -47,8 +57,10 @@ CLAIMS = (
     ("yaw_error", "yaw L2[e]: MIT-Twisting > MIT-HOSM > MIT > MIT-SM", "yaw", "l2_e", ("mit_twisting", "mit_hosm", "mit", "mit_sm")),
     ("yaw_effort", "yaw L2[u]: MIT-HOSM > MIT-Twisting > MIT-SM > MIT", "yaw", "l2_u", ("mit_hosm", "mit_twisting", "mit_sm", "mit")),
 )
+#: The paper's "MIT-HOSM converges fastest" claim (in x and in y).
+FASTEST = "mit_hosm"
 
-#: Position tolerance defining convergence in x and y (SPEC §11's "converges fastest").
+#: Position tolerance defining convergence in x and y (the paper's "converges fastest").
 CONVERGENCE_TOL = 0.05  # [m]
 
 
@@ -59,11 +71,29 @@ def convergence_time(time_s, err, tol: float = CONVERGENCE_TOL) -> float:
     if above.size == 0:
         return 0.0
     i = above[-1]
-    return float(time_s[min(i + 1, len(time_s) - 1)]) if i + 1 < len(time_s) else float(time_s[-1])
+    return float(time_s[i + 1]) if i + 1 < len(time_s) else float(time_s[-1])
+
+
+def _convergence_claims(results: Mapping[str, dict]) -> list[dict]:
+    rivals = [m for m in PAPER_MECHANISMS if m in results]
+    out = []
+    for axis in ("x", "y"):
+        key = f"t_conv_{axis}"
+        if FASTEST not in results or not all(key in results[m] for m in rivals):
+            continue
+        holds = all(results[FASTEST][key] < results[m][key] for m in rivals if m != FASTEST)
+        ours = ", ".join(f"{label_of(m)} {results[m][key]:.2f} s" for m in rivals)
+        out.append(dict(id=f"hosm_fastest_{axis}", holds=bool(holds), ours=ours,
+                        claim=f"{label_of(FASTEST)} converges fastest in {axis} (|e_{axis}| < {CONVERGENCE_TOL} m)"))
+    return out
 
 
 def ordering_claims(results: Mapping[str, dict]) -> list[dict]:
-    """Check each of the paper's orderings against our metrics (and convergence times)."""
+    """Check each of the paper's orderings against our metrics (and convergence times).
+
+    A claim is checked only when every mechanism it names is in ``results``; the
+    convergence claims compare MIT-HOSM with the paper's other mechanisms present.
+    """
     out = []
     for cid, text, axis, idx, order in CLAIMS:
         if not all(m in results for m in order):
@@ -71,27 +101,19 @@ def ordering_claims(results: Mapping[str, dict]) -> list[dict]:
         vals = [results[m][idx][axis] for m in order]
         holds = all(a > b for a, b in zip(vals, vals[1:]))
         ours = sorted(order, key=lambda m: -results[m][idx][axis])
-        out.append(dict(id=cid, claim=text, holds=bool(holds), ours=" > ".join(LABELS[m] for m in ours)))
-    for axis in ("x", "y"):
-        key = f"t_conv_{axis}"
-        if all(key in r for r in results.values()) and "mit_hosm" in results:
-            best = min(results, key=lambda m: results[m][key])
-            holds = best == "mit_hosm" and all(
-                results["mit_hosm"][key] < results[m][key] for m in results if m != "mit_hosm"
-            )
-            ours = ", ".join(f"{LABELS[m]} {results[m][key]:.2f} s" for m in results)
-            out.append(dict(id=f"hosm_fastest_{axis}", claim=f"MIT-HOSM converges fastest in {axis} (|e_{axis}| < {CONVERGENCE_TOL} m)", holds=bool(holds), ours=ours))
-    return out
+        out.append(dict(id=cid, claim=text, holds=bool(holds), ours=" > ".join(label_of(m) for m in ours)))
+    return out + _convergence_claims(results)
 
 
-def _metrics_dict(m) -> dict:
+def metrics_dict(m) -> dict:
+    """``Metrics`` as plain floats: angles per axis name (degrees), positions per x, y, z."""
     axes = ("roll", "pitch", "yaw")
-    f = lambda a: {ax: float(v) for ax, v in zip(axes, np.asarray(a, dtype=np.float64))}  # noqa: E731
+    f = lambda a, keys=axes: {k: float(v) for k, v in zip(keys, np.asarray(a, dtype=np.float64))}  # noqa: E731
     return dict(
         l2_e=f(m.l2_e),
         l2_ec=f(m.l2_ec),
         l2_u=f(m.l2_u),
-        pos_rms={ax: float(v) for ax, v in zip("xyz", np.asarray(m.pos_rms, dtype=np.float64))},
+        pos_rms=f(m.pos_rms, "xyz"),
         pos_rms_total=float(m.pos_rms_total),
         max_angle_deg=float(m.max_angle),
         ok=bool(m.ok),
@@ -99,67 +121,101 @@ def _metrics_dict(m) -> dict:
     )
 
 
+def paper_configs(cfg: Config, mechanisms: Sequence | None = None) -> dict[str, Config]:
+    """``{name: Config}``: ``cfg`` with each mechanism (names or objects; default every
+    registered one).  The mechanism ``cfg`` runs keeps its own numbers; a name gets that
+    mechanism's defaults, an object is used as given."""
+    own = name_of(cfg.mechanism)
+    out = {}
+    for m in (names("mechanism") if mechanisms is None else mechanisms):
+        name = m if isinstance(m, str) else name_of(m)
+        out[name] = cfg if (isinstance(m, str) and m == own) else cfg.with_mechanism(m)
+    return out
+
+
+def _one_run(cfg: Config, simulate_fn) -> tuple[dict, object]:
+    t_start = time.perf_counter()
+    r = simulate_fn(cfg, log=True)
+    res = metrics_dict(r.metrics)
+    t = np.asarray(r.log.time)
+    err = np.asarray(r.log.position_desired) - np.asarray(r.log.position)
+    res["t_conv_x"] = convergence_time(t, err[:, 0])
+    res["t_conv_y"] = convergence_time(t, err[:, 1])
+    res["wall_s"] = time.perf_counter() - t_start
+    return res, r.log
+
+
 def run_paper(
-    cfg: Config,
-    mechanisms=MECHANISMS,
+    configs: Mapping[str, Config] | Config,
+    mechanisms: Sequence | None = None,
     progress: Callable[[str], None] | None = None,
     simulate_fn=None,
 ) -> tuple[dict, dict]:
-    """Run every mechanism on ``cfg``; return ``(results, logs)``.
+    """Run the paper's comparison; return ``(results, logs)`` keyed by mechanism name.
 
-    ``results[mech]`` holds the metrics (degrees for angles) and convergence times;
-    ``logs[mech]`` the decimated time series.
+    ``configs`` is ``{name: Config}`` (``quadjax.load_paper_configs``: each mechanism
+    with its own numbers, e.g. under the ``paper-tuned`` preset) or one ``Config``, run
+    with each of ``mechanisms`` (see ``paper_configs``).  ``results[name]`` holds the
+    metrics (degrees for angles), the convergence times and the wall time;
+    ``logs[name]`` the decimated time series.
     """
     from ._simulate import simulate
 
+    if isinstance(configs, Config):
+        configs = paper_configs(configs, mechanisms)
+    elif mechanisms is not None:
+        raise TypeError("run_paper: give mechanisms only with a single Config (a mapping names its own)")
     simulate_fn = simulate_fn or simulate
     results, logs = {}, {}
-    for i, m in enumerate(mechanisms):
-        t_start = time.perf_counter()
-        r = simulate_fn(cfg.with_mechanism(m), log=True)
-        res = _metrics_dict(r.metrics)
-        log = r.log
-        t = np.asarray(log.time)
-        err = np.asarray(log.position_desired) - np.asarray(log.position)
-        res["t_conv_x"] = convergence_time(t, err[:, 0])
-        res["t_conv_y"] = convergence_time(t, err[:, 1])
-        res["wall_s"] = time.perf_counter() - t_start
-        results[m], logs[m] = res, log
+    for i, (name, cfg) in enumerate(configs.items()):
+        res, log = _one_run(cfg, simulate_fn)
+        results[name], logs[name] = res, log
         if progress:
             progress(
-                f"[{i + 1}/{len(mechanisms)}] {LABELS[m]:<13} pitch L2[e] {res['l2_e']['pitch']:.4f} deg  "
+                f"[{i + 1}/{len(configs)}] {label_of(name):<13} pitch L2[e] {res['l2_e']['pitch']:.4f} deg  "
                 f"roll {res['l2_e']['roll']:.4f}  yaw {res['l2_e']['yaw']:.4f}  ({res['wall_s']:.1f} s)"
             )
     return results, logs
+
+
+def paper_values(axis: str, name: str) -> tuple[str, str]:
+    """The paper's ``(L2[e], L2[u])`` on ``axis`` for mechanism ``name``, formatted
+    (``"—"`` for a mechanism the paper does not have)."""
+    v = PAPER_TABLES[axis].get(name)
+    return ("—", "—") if v is None else (f"{v[0]:.4f}", f"{v[1]:.4f}")
+
+
+def _axis_table(n: int, axis: str, results: Mapping[str, dict]) -> list[str]:
+    lines = [
+        f"## Table {n}: {axis} angle",
+        "",
+        "| controller | L2[e] ours [deg] | L2[e_c] ours [deg] | L2[u] ours [rad²/s²] | L2[e] paper [deg] | L2[u] paper [?] |",
+        "|---|---|---|---|---|---|",
+    ]
+    for m, r in results.items():
+        pe, pu = paper_values(axis, m)
+        lines.append(f"| {label_of(m)} | {r['l2_e'][axis]:.4f} | {r['l2_ec'][axis]:.4f} | {r['l2_u'][axis]:.4g} | {pe} | {pu} |")
+    return lines + [""]
 
 
 def tables_markdown(results: Mapping[str, dict], claims: list[dict], header: str = "") -> str:
     """Tables 1–3 in the paper's layout, ours beside the paper's, then the claims."""
     lines = [header] if header else []
     for n, axis in enumerate(TABLE_ORDER, start=1):
-        lines += [
-            f"## Table {n}: {axis} angle",
-            "",
-            "| controller | L2[e] ours [deg] | L2[e_c] ours [deg] | L2[u] ours [rad²/s²] | L2[e] paper [deg] | L2[u] paper [?] |",
-            "|---|---|---|---|---|---|",
-        ]
-        for m, r in results.items():
-            pe, pu = PAPER_TABLES[axis][m]
-            lines.append(
-                f"| {LABELS[m]} | {r['l2_e'][axis]:.4f} | {r['l2_ec'][axis]:.4f} | {r['l2_u'][axis]:.4g} | {pe:.4f} | {pu:.4f} |"
-            )
-        lines.append("")
+        lines += _axis_table(n, axis, results)
     lines += ["## Position", "", "| controller | RMS x [m] | RMS y [m] | t_conv x [s] | t_conv y [s] |", "|---|---|---|---|---|"]
     for m, r in results.items():
-        lines.append(f"| {LABELS[m]} | {r['pos_rms']['x']:.4f} | {r['pos_rms']['y']:.4f} | {r['t_conv_x']:.2f} | {r['t_conv_y']:.2f} |")
+        lines.append(f"| {label_of(m)} | {r['pos_rms']['x']:.4f} | {r['pos_rms']['y']:.4f} | {r['t_conv_x']:.2f} | {r['t_conv_y']:.2f} |")
     lines += ["", "## The paper's ordering claims in this run", "", "| claim | holds here | our order |", "|---|---|---|"]
     for c in claims:
-        lines.append(f"| {c['claim']} | {'yes' if c['holds'] else 'no'} | {c['ours']} |")
+        claim = c["claim"].replace("|", "\\|")  # |e_x| would end the cell
+        lines.append(f"| {claim} | {'yes' if c['holds'] else 'no'} | {c['ours']} |")
     lines += [
         "",
         "The paper's L2[u] units are unknown (they cannot be rad²/s²), so only orderings of",
         "L2[u] are comparable. The paper's tables head the error column L2[e_θc]; the text",
-        "defines L2[e_Θmc]: both are given here (e = Θmc − Θ, e_c = Θc − Θ).",
+        "defines L2[e_Θmc]: both are given here (e = Θmc − Θ, e_c = Θc − Θ). A mechanism the",
+        "paper does not have shows — for the paper's values.",
         "",
     ]
     return "\n".join(lines)

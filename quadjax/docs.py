@@ -3,7 +3,7 @@
 import sys
 from pathlib import Path
 
-from ._io import field_table
+from ._docgen import field_table
 
 if __name__ == "__main__":
     path = Path(sys.argv[1] if len(sys.argv) > 1 else "docs/config.md")

@@ -1,0 +1,210 @@
+"""The single-run commands of the command line (``simulate``, ``paper``, ``config``) and
+the helpers every command shares: resolving a config from the arguments, atomic output
+files, the float dtype.
+
+Every name and value is checked (``ConfigError``) before anything is compiled or
+written.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import sys
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from ._configfile import config_to_dict, config_to_toml, load_config, load_paper_configs
+from ._errors import ConfigError
+from ._models import Reduced
+from ._registry import label_of, lookup, name_of
+from ._vehicle import c2
+
+__all__ = ["cmd_simulate", "cmd_paper", "cmd_config", "front_sets", "resolve", "enable_x64", "atomic_write",
+           "atomic_npz", "npz_arrays", "check_name"]
+
+_AXES = ("roll", "pitch", "yaw")
+
+
+def check_name(family: str, name: str, option: str) -> str:
+    """``name`` if it is registered in ``family``, else the one-line ``ConfigError``."""
+    lookup(family, name, option)
+    return name
+
+
+def front_sets(args) -> list[str]:
+    """The variant choices from the options, as ``--set`` items that go first (so that
+    ``--mechanism mit_sm --set mechanism.beta_p=0.01`` sets the new mechanism's number)."""
+    out = []
+    for option, family, key in (("mechanism", "mechanism", "mechanism"), ("model", "model", "model"),
+                                ("disturbance", "disturbance", "disturbance.kind"), ("noise", "noise", "noise.kind")):
+        value = getattr(args, option, None)
+        if value is not None:
+            out.append(f"{key}={json.dumps(check_name(family, value, '--' + option))}")
+    return out
+
+
+def resolve(args):
+    """The validated ``Config`` of a command's CONFIG, ``--preset``, options and ``--set``."""
+    sets = front_sets(args) + list(getattr(args, "set", []) or [])
+    return load_config(getattr(args, "config", None), sets, preset=getattr(args, "preset", None))
+
+
+def enable_x64(on: bool) -> str:
+    """Turn on float64 if asked; the name of the float dtype the runs will use."""
+    import jax
+
+    from ._simulate import float_dtype
+
+    if on:
+        jax.config.update("jax_enable_x64", True)
+    return np.dtype(float_dtype()).name
+
+
+def atomic_write(path: Path, data: bytes | str) -> None:
+    """Write ``path`` whole or not at all (a temporary file, then a rename)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    tmp.write_bytes(data.encode() if isinstance(data, str) else data)
+    tmp.replace(path)
+
+
+def atomic_npz(path: Path, arrays: dict) -> None:
+    buf = io.BytesIO()
+    np.savez_compressed(buf, **arrays)
+    atomic_write(path, buf.getvalue())
+
+
+def npz_arrays(log, model) -> dict:
+    """A run's log as arrays; the reduced model has no rotor speeds to keep."""
+    arrays = {k: np.asarray(v) for k, v in log._asdict().items()}
+    if isinstance(model, Reduced):
+        arrays.pop("rotor_speeds")
+    return arrays
+
+
+def _per_axis(v) -> dict:
+    return {a: float(x) for a, x in zip(_AXES, np.asarray(v, dtype=np.float64))}
+
+
+def _run_metrics(cfg, r, dtype: str, wall: float) -> dict:
+    from ._paper import metrics_dict
+
+    C2 = np.asarray(c2(cfg.quad), dtype=np.float64)
+    m = metrics_dict(r.metrics)
+    m.update(
+        mechanism=name_of(cfg.mechanism),
+        model=name_of(cfg.model),
+        dtype=dtype,
+        wall_s=wall,
+        gamma1_paper_units=_per_axis(np.asarray(cfg.adapt.gamma_p) / C2**2),
+        gamma2_paper_units=_per_axis(np.asarray(cfg.adapt.gamma_d) / C2**2),
+        units=dict(l2_e="deg", l2_ec="deg", l2_u="rad^2/s^2", pos_rms="m", max_angle_deg="deg"),
+    )
+    return m
+
+
+def cmd_simulate(args) -> int:
+    cfg = resolve(args)
+    out = Path(args.out)
+    dtype = enable_x64(args.x64)
+    from ._simulate import simulate
+
+    mech, model = name_of(cfg.mechanism), name_of(cfg.model)
+    print(f"quadjax simulate: {mech}, {model} model, {cfg.sim.duration:g} s at dt={cfg.sim.dt:g} s, {dtype}", flush=True)
+    t0 = time.perf_counter()
+    r = simulate(cfg, log=True)
+    r.metrics.l2_e.block_until_ready()
+    m = _run_metrics(cfg, r, dtype, time.perf_counter() - t0)
+    atomic_write(out / "config.toml", config_to_toml(cfg))
+    atomic_npz(out / "run.npz", npz_arrays(r.log, cfg.model))
+    atomic_write(out / "metrics.json", json.dumps(m, indent=2))
+    if not args.no_plots:
+        from ._plots import plot_run
+
+        plot_run(r.log, out, title=label_of(cfg.mechanism))
+    print(
+        "L2[e] deg  roll {roll:.4f}  pitch {pitch:.4f}  yaw {yaw:.4f}".format(**m["l2_e"])
+        + f"   position RMS {m['pos_rms_total']:.4f} m   ({m['wall_s']:.2f} s)"
+    )
+    print(f"wrote {out}/run.npz, metrics.json, config.toml" + ("" if args.no_plots else ", figures"))
+    return 0
+
+
+def _paper_main(args, sets, configs) -> str:
+    """The mechanism the file or preset names: whose config is written as config.toml."""
+    try:
+        with warnings.catch_warnings():  # the same keys were loaded (and warned about) already
+            warnings.simplefilter("ignore")
+            own = name_of(load_config(args.config, sets, preset=args.preset).mechanism)
+    except ConfigError:  # only picks which of the resolved configs is shown as config.toml
+        own = None
+    return own if own in configs else next(iter(configs))
+
+
+def _paper_json(configs, main: str, results, claims, dtype: str) -> str:
+    from ._paper import PAPER_TABLES
+
+    paper = {a: {m: dict(l2_e=v[0], l2_u=v[1]) for m, v in t.items()} for a, t in PAPER_TABLES.items()}
+    cfg = configs[main]
+    return json.dumps(dict(model=name_of(cfg.model), dtype=dtype, ours=results, paper=paper, claims=claims,
+                           config=config_to_dict(cfg), configs={m: config_to_dict(c) for m, c in configs.items()}), indent=2)
+
+
+def _paper_summary(results, claims, out: Path, last_fig: int) -> None:
+    from ._paper import TABLE_ORDER
+
+    print()
+    print(f"{'L2[e] deg':<14}" + "".join(f"{a:>10}" for a in TABLE_ORDER) + f"{'  L2[u] pitch':>14}{'roll':>10}{'yaw':>10}")
+    for m, r in results.items():
+        print(f"{label_of(m):<14}" + "".join(f"{r['l2_e'][a]:>10.4f}" for a in TABLE_ORDER)
+              + f"{r['l2_u']['pitch']:>14.4g}{r['l2_u']['roll']:>10.4g}{r['l2_u']['yaw']:>10.4g}")
+    print()
+    print(f"paper's ordering claims holding here: {sum(c['holds'] for c in claims)}/{len(claims)}")
+    for c in claims:
+        print(f"  [{'holds' if c['holds'] else 'fails'}] {c['claim']}   (ours: {c['ours']})")
+    print(f"\nwrote {out}/tables.md, tables.json, config.toml, config_*.toml, run_*.npz and figures fig04-fig{last_fig:02d}")
+
+
+def _paper_header(cfg, dtype: str) -> str:
+    return (
+        "# quadjax reproduction of Espinoza-Fraire et al. (2021), Tables 1–3\n\n"
+        f"Model: {name_of(cfg.model)}; dtype: {dtype}; horizon {cfg.sim.duration:g} s; dt {cfg.sim.dt:g} s; "
+        f"integrator {name_of(cfg.integrator)}. Resolved configuration in `config.toml`, each mechanism's in "
+        "`config_<mechanism>.toml`.\n"
+    )
+
+
+def cmd_paper(args) -> int:
+    sets = front_sets(args) + list(args.set)
+    configs = load_paper_configs(args.config, sets, preset=args.preset)
+    main = _paper_main(args, sets, configs)
+    cfg, out = configs[main], Path(args.out)
+    dtype = enable_x64(args.x64)
+    from ._paper import ordering_claims, run_paper, tables_markdown
+    from ._plots import plot_paper
+
+    print(f"quadjax paper: {len(configs)} mechanisms, {name_of(cfg.model)} model, {cfg.sim.duration:g} s at dt={cfg.sim.dt:g} s, {dtype}", flush=True)
+    results, logs = run_paper(configs, progress=lambda s: print(s, flush=True))
+    claims = ordering_claims(results)
+    atomic_write(out / "config.toml", config_to_toml(cfg))
+    for m, c in configs.items():
+        atomic_write(out / f"config_{m}.toml", config_to_toml(c))
+    atomic_write(out / "tables.md", tables_markdown(results, claims, _paper_header(cfg, dtype)))
+    atomic_write(out / "tables.json", _paper_json(configs, main, results, claims, dtype))
+    for m, log in logs.items():
+        atomic_npz(out / f"run_{m}.npz", npz_arrays(log, configs[m].model))
+    print("writing figures ...", flush=True)
+    plot_paper(logs, out)
+    _paper_summary(results, claims, out, 10 + 4 * len(logs))
+    return 0
+
+
+def cmd_config(args) -> int:
+    sys.stdout.write(config_to_toml(resolve(args)))
+    return 0
