@@ -78,10 +78,30 @@ def _base_and_items(path, sets: Sequence[str], preset: str | None):
     if not isinstance(base, str) or base not in PRESETS:
         raise ConfigError("preset", base, "must be one of " + ", ".join(map(repr, PRESETS)))
     items = dict(data)
-    for s in sets:
-        k, v = parse_set(s)
-        items[k] = v
+    over = dict(parse_set(s) for s in sets)
+    _drop_other_mechanism(items, over)
+    items.update(over)
     return base, items
+
+
+_PICKS = ("mechanism", "mechanism.kind", "adapt.mechanism")
+
+
+def _drop_other_mechanism(items: dict, over: dict) -> None:
+    """An override that picks another mechanism than the file's drops the file's
+    ``mechanism.*`` numbers (they belong to the file's mechanism), with a warning."""
+    import warnings
+
+    picked = next((v for k, v in over.items() if k in _PICKS), None)
+    own = next((v for k, v in items.items() if k in _PICKS), None)
+    if picked is None or picked == own:
+        return
+    dropped = [k for k in items if k.startswith("mechanism.") and k != "mechanism.kind"]
+    for k in dropped + [k for k in items if k in _PICKS]:
+        items.pop(k)
+    if dropped:
+        warnings.warn(f"the file's {', '.join(dropped)} belong to its mechanism {own or 'the preset default'!r}; "
+                      f"{picked!r} runs with its own defaults", UserWarning, stacklevel=4)
 
 
 def load_config(path: str | Path | None = None, sets: Iterable[str] = (), preset: str | None = None) -> Config:

@@ -23,15 +23,18 @@ import numpy as np
 __all__ = ["leaf", "static", "child", "choice", "key_leaf", "pytree_dataclass"]
 
 
-def leaf(default, doc: str, unit: str = "-", shape=(), check: str = "any"):
-    """A numeric (traced) field, stored as a float64 NumPy array by default."""
+def leaf(default, doc: str, unit: str = "-", shape=(), check: str = "any", variable_rows: bool = False):
+    """A numeric (traced) field, stored as a float64 NumPy array by default.
+
+    ``variable_rows``: the leading dimension of ``shape`` is only the default's (a list
+    of waypoints may be longer or shorter)."""
     if shape == ():
         factory = lambda: np.asarray(default, dtype=np.float64)  # noqa: E731
     else:
         factory = lambda: np.broadcast_to(np.asarray(default, dtype=np.float64), shape).copy()  # noqa: E731
     return dataclasses.field(
         default_factory=factory,
-        metadata=dict(kind="leaf", doc=doc, unit=unit, shape=tuple(shape), check=check),
+        metadata=dict(kind="leaf", doc=doc, unit=unit, shape=tuple(shape), check=check, variable_rows=variable_rows),
     )
 
 

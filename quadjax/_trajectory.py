@@ -139,8 +139,9 @@ class Waypoints:
         "waypoints, one row x, y, z each",
         "m",
         shape=(5, 3),
+        variable_rows=True,
     )
-    times: Any = leaf((0.0, 8.0, 16.0, 24.0, 32.0), "arrival times, increasing", "s", shape=(5,))
+    times: Any = leaf((0.0, 8.0, 16.0, 24.0, 32.0), "arrival times, increasing", "s", shape=(5,), variable_rows=True)
     yaw: Any = leaf(math.radians(5.0), "desired yaw ψd", "rad")
 
     def __call__(self, t):

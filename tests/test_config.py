@@ -98,8 +98,6 @@ def test_waypoint_times_must_increase():
         load_config(sets=["trajectory.kind=waypoints", "trajectory.times=[0,2,2,3,4]"])
 
 
-@pytest.mark.xfail(strict=True, reason="core: Waypoints.points/times need the variable_rows metadata that _keys supports "
-                   "(0.1.0 took any number of waypoints)")
 def test_waypoints_of_any_count():
     ok = load_config(sets=["trajectory.kind=waypoints", "trajectory.points=[[0,0,1],[1,0,1],[1,1,1]]", "trajectory.times=[0,2,4]"])
     assert ok.trajectory.points.shape == (3, 3)
@@ -333,3 +331,22 @@ def test_defaults_match_the_derivations():
     cfg = qj.paper()
     np.testing.assert_allclose(np.asarray(qj.c2(cfg.quad)), [1.606e-3, 1.606e-3, 7.746e-5], rtol=1e-3)
     np.testing.assert_allclose(float(qj.hover_speed(cfg.quad)), 212.7, rtol=1e-3)
+
+
+def test_file_mechanism_numbers_dropped_when_another_mechanism_is_picked(tmp_path):
+    """A written config names its mechanism's numbers; --mechanism picks another: those
+    numbers do not apply to it (a warning says so) and the run uses its defaults."""
+    import warnings
+
+    import quadjax as qj
+
+    p = tmp_path / "c.toml"
+    p.write_text(qj.config_to_toml(qj.paper("mit_hosm").set("mechanism.alpha_p", 0.02)))
+    with warnings.catch_warnings(record=True) as w:
+        warnings.simplefilter("always")
+        cfg = load_config(p, ["mechanism=mit_sm"])
+    assert cfg.mechanism.name == "mit_sm"
+    assert np.array_equal(cfg.mechanism.beta_p, qj.MITSM().beta_p)
+    assert any("mechanism.alpha_p" in str(x.message) for x in w)
+    # the same mechanism keeps the file's numbers
+    assert np.allclose(load_config(p, ["mechanism=mit_hosm"]).mechanism.alpha_p, 0.02)
