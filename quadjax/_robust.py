@@ -12,15 +12,20 @@ from typing import Sequence
 import numpy as np
 
 from ._config import Config
-from ._io import ConfigError
-from ._params import MECHANISMS
+from ._designs import SweepParam, SweepSpec, check_mechanism_names, sweepable_meta
+from ._errors import ConfigError
+from ._keys import field_meta, fold_stream, scalar_value
+from ._registry import label_of, names
+from ._sweep import sweep
+from ._vehicle import Quad
 
-__all__ = ["Perturbation", "parse_perturbation", "sample_perturbations", "robustness", "RobustnessReport", "summarise"]
+__all__ = ["Perturbation", "parse_perturbation", "sample_perturbations", "robustness", "RobustnessReport", "summarise",
+           "report_markdown", "seeded_streams", "stream_keys"]
 
 _NUM = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
 _REL = re.compile(rf"^(?:±|\+-|\+/-)\s*({_NUM})\s*%$")
 _DIST = ("relative", "uniform", "loguniform", "normal")
-_SHORT = {"mass", "arm", "ix", "iy", "iz", "iw", "b", "d", "c1", "k_rd", "thrust_to_weight", "tau_m"}
+_SHORT = frozenset(f.name for f in dataclasses.fields(Quad))  # bare vehicle fields mean the plant's
 
 
 @dataclasses.dataclass(frozen=True)
@@ -76,31 +81,17 @@ def parse_perturbation(text: str) -> Perturbation:
     return Perturbation(key, parts[0], a, b)
 
 
-def _nominal(cfg: Config, key: str) -> float:
-    from ._sweep import _KEY
-
-    m = _KEY.match(key)
-    sec, name, idx = m.group(1), m.group(2), m.group(3)
-    obj = getattr(cfg, sec)
-    if obj is None and sec == "plant":
-        obj = cfg.quad
-    v = np.asarray(getattr(obj, name), dtype=np.float64)
-    return float(v[int(idx)] if idx is not None else v.ravel()[0])
-
-
 def _check(cfg: Config, perturbs: Sequence[Perturbation]):
-    from ._sweep import _field_meta
-
     seen = set()
     for p in perturbs:
-        meta = _field_meta(cfg, p.key)
+        meta = sweepable_meta(cfg, p.key)
         if meta.get("kind") == "key":
             raise ConfigError(f"--perturb {p.key}", p.dist, "random keys are varied per sample automatically")
         if p.key in seen:
             raise ConfigError(f"--perturb {p.key}", p.text(), "is perturbed twice")
         seen.add(p.key)
         check = meta.get("check")
-        lo = _nominal(cfg, p.key) * (1 - p.a) if p.dist == "relative" else p.a  # lowest value drawn (normal: unbounded)
+        lo = scalar_value(cfg, p.key) * (1 - p.a) if p.dist == "relative" else p.a  # lowest value drawn (normal: unbounded)
         if p.dist == "normal" and check in ("positive", "nonneg"):
             raise ConfigError(f"--perturb {p.key}", p.text(), f"{p.key} must stay {'> 0' if check == 'positive' else '>= 0'}: use a bounded (relative, uniform or loguniform) range")
         if check == "positive" and not lo > 0:
@@ -109,21 +100,23 @@ def _check(cfg: Config, perturbs: Sequence[Perturbation]):
             raise ConfigError(f"--perturb {p.key}", p.text(), f"{p.key} must stay >= 0 over the range")
 
 
-def _has_key(obj) -> bool:
-    return any(f.name == "key" for f in dataclasses.fields(obj))
+def stream_keys(cfg: Config) -> list[str]:
+    """The PRNG keys of ``cfg``'s random disturbance and noise (``disturbance.key``, ...)."""
+    out = []
+    for sec in ("disturbance", "noise"):
+        try:
+            if field_meta(cfg, f"{sec}.key").get("kind") == "key":
+                out.append(f"{sec}.key")
+        except ConfigError:
+            pass
+    return out
 
 
 def seeded_streams(cfg: Config, seed: int) -> Config:
     """Fold ``seed`` into the base PRNG key of every random disturbance and noise, so
     that different seeds give different streams for the same sample index."""
-    import jax
-
-    for sec in ("disturbance", "noise"):
-        obj = getattr(cfg, sec)
-        if _has_key(obj):
-            k = jax.random.wrap_key_data(np.asarray(obj.key, dtype=np.uint32))
-            new = np.asarray(jax.random.key_data(jax.random.fold_in(k, seed)))
-            cfg = dataclasses.replace(cfg, **{sec: dataclasses.replace(obj, key=new)})
+    for key in stream_keys(cfg):
+        cfg = fold_stream(cfg, key, seed)
     return cfg
 
 
@@ -131,14 +124,16 @@ def sample_perturbations(cfg: Config, perturbs: Sequence[Perturbation], samples:
     """The (samples, keys) table of seeded draws, plus a per-sample stream index for
     every random disturbance or noise in ``cfg`` (so each sample sees its own gust of
     turbulence and its own noise, the same for every mechanism)."""
-    if not isinstance(samples, int) or samples < 1:
+    if not isinstance(samples, int) or isinstance(samples, bool) or samples < 1:
         raise ConfigError("--samples", samples, "must be an integer >= 1")
+    if samples > 2**24:
+        raise ConfigError("--samples", samples, "must be at most 2**24 (stream indices are exact in float32)")
     _check(cfg, perturbs)
     rng = np.random.default_rng(seed)
     keys, cols = [], []
     for p in perturbs:
         if p.dist == "relative":
-            col = _nominal(cfg, p.key) * (1 + rng.uniform(-p.a, p.a, samples))
+            col = scalar_value(cfg, p.key) * (1 + rng.uniform(-p.a, p.a, samples))
         elif p.dist == "uniform":
             col = rng.uniform(p.a, p.b, samples)
         elif p.dist == "loguniform":
@@ -147,14 +142,11 @@ def sample_perturbations(cfg: Config, perturbs: Sequence[Perturbation], samples:
             col = rng.normal(p.a, p.b, samples)
         keys.append(p.key)
         cols.append(col)
-    if samples > 2**24:
-        raise ConfigError("--samples", samples, "must be at most 2**24 (stream indices are exact in float32)")
-    for sec in ("disturbance", "noise"):
-        if _has_key(getattr(cfg, sec)):
-            # stream index = sample index (exact in float32); the seed is folded into the
-            # base key by seeded_streams()
-            keys.append(f"{sec}.key")
-            cols.append(np.arange(samples, dtype=np.float64))
+    for key in stream_keys(cfg):
+        # stream index = sample index (exact in float32); the seed is folded into the
+        # base key by seeded_streams()
+        keys.append(key)
+        cols.append(np.arange(samples, dtype=np.float64))
     if not keys:
         raise ConfigError("--perturb", [], "nothing is random: give at least one --perturb or a random disturbance/noise")
     return keys, np.stack(cols, axis=1)
@@ -201,7 +193,7 @@ def robustness(
     perturbs: Sequence[Perturbation],
     samples: int,
     *,
-    mechanisms: Sequence[str] = MECHANISMS,
+    mechanisms: Sequence[str] | None = None,
     seed: int = 0,
     bound: float = 1.0,
     out: str | Path | None = None,
@@ -209,43 +201,45 @@ def robustness(
     chunk: int | None = None,
     progress: bool = True,
 ) -> RobustnessReport:
-    """Run every mechanism over the same ``samples`` seeded draws of ``perturbs``.
+    """Run every mechanism (default: every registered one) over the same ``samples``
+    seeded draws of ``perturbs``.
 
     A run counts as *stable* if it never diverged (non-finite state, angle or position
     limits of ``cfg.sim``), and *within bound* if it is stable with an RMS position error
     of at most ``bound`` metres.
     """
-    from ._sweep import SweepParam, SweepSpec, sweep
-
-    for m in mechanisms:
-        if m not in MECHANISMS:
-            raise ConfigError("--mechanisms", m, "must be among " + ", ".join(map(repr, MECHANISMS)))
+    mechanisms = check_mechanism_names(names("mechanism") if mechanisms is None else tuple(mechanisms), "--mechanisms")
     if not (bound > 0 and math.isfinite(bound)):
         raise ConfigError("--bound", bound, "must be a finite number > 0")
     keys, points = sample_perturbations(cfg, perturbs, samples, seed)
     cfg = seeded_streams(cfg, seed)
-    spec = SweepSpec(tuple(SweepParam(k, values=(0.0,)) for k in keys), design="grid", seed=seed, mechanisms=tuple(mechanisms))
+    spec = SweepSpec(tuple(SweepParam(k, values=(0.0,)) for k in keys), design="grid", seed=seed, mechanisms=mechanisms)
     res = sweep(cfg, spec, out, resume=resume, chunk=chunk, progress=progress, points=points)
-    summary = summarise(res, mechanisms, keys, bound)
-    return RobustnessReport(res, summary, keys)
+    return RobustnessReport(res, summarise(res, mechanisms, keys, bound), keys)
+
+
+def _nan(d: dict, what: str) -> float:
+    return d.get(what, float("nan"))
 
 
 def report_markdown(report: RobustnessReport, perturbs, header: str = "") -> str:
-    from ._paper import LABELS
-
+    """The report: one summary row per mechanism, then each one's worst cases."""
     lines = [header] if header else []
-    lines += ["| mechanism | samples | stable | within bound | median pitch L2[e] [deg] | p90 | median position RMS [m] | p90 |", "|---|---|---|---|---|---|---|---|"]
+    lines += ["| mechanism | samples | stable | within bound | median pitch L2[e] [deg] | p90 | median position RMS [m] | p90 |",
+              "|---|---|---|---|---|---|---|---|"]
     for m, s in report.summary.items():
-        ix = s["indices"]
-        pe, pp = ix.get("l2_e_pitch", {}), ix.get("pos_rms_total", {})
+        pe, pp = s["indices"].get("l2_e_pitch", {}), s["indices"].get("pos_rms_total", {})
         lines.append(
-            f"| {LABELS[m]} | {s['samples']} | {100 * s['stable']:.1f}% | {100 * s['within_bound']:.1f}% | "
-            f"{pe.get('median', float('nan')):.4f} | {pe.get('p90', float('nan')):.4f} | {pp.get('median', float('nan')):.4f} | {pp.get('p90', float('nan')):.4f} |"
+            f"| {label_of(m)} | {s['samples']} | {100 * s['stable']:.1f}% | {100 * s['within_bound']:.1f}% | "
+            f"{_nan(pe, 'median'):.4f} | {_nan(pe, 'p90'):.4f} | {_nan(pp, 'median'):.4f} | {_nan(pp, 'p90'):.4f} |"
         )
-    lines += ["", f"Within bound: stable and RMS position error ≤ {next(iter(report.summary.values()))['bound_m']} m.", "", "## Worst cases", ""]
+    bound = next(iter(report.summary.values()))["bound_m"]
+    lines += ["", f"Within bound: stable and RMS position error ≤ {bound} m.", "", "## Worst cases", ""]
     for m, s in report.summary.items():
-        lines += [f"### {LABELS[m]}", "", "| member | status | fail time [s] | position RMS [m] | " + " | ".join(report.keys) + " |", "|---" * (4 + len(report.keys)) + "|"]
+        lines += [f"### {label_of(m)}", "", "| member | status | fail time [s] | position RMS [m] | " + " | ".join(report.keys) + " |",
+                  "|---" * (4 + len(report.keys)) + "|"]
         for w in s["worst"]:
-            lines.append(f"| {w['member']} | {w['status']} | {w['fail_time']:.3g} | {w['pos_rms_total']:.4g} | " + " | ".join(f"{w['params'][k]:.4g}" for k in report.keys) + " |")
+            lines.append(f"| {w['member']} | {w['status']} | {w['fail_time']:.3g} | {w['pos_rms_total']:.4g} | "
+                         + " | ".join(f"{w['params'][k]:.4g}" for k in report.keys) + " |")
         lines.append("")
     return "\n".join(lines)

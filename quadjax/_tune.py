@@ -1,11 +1,11 @@
 """Gradient-based tuning of mechanism and reference-model parameters with optax.
 
 Parameters are optimised in log space (they are all positive), through the whole
-closed-loop simulation, with the sign/abs smoothing ``ε`` annealed towards exact.  The
-update step — cost, gradient, optimizer update, projection on the bounds — is one
-jitted function ``vmap``-ed over the multi-start guesses; ``ε`` is a traced argument, so
-annealing never recompiles.  Every recorded candidate is finally evaluated in exact mode
-(ε = 0) and the best exact one is returned.
+closed-loop simulation, optionally with the sign/abs smoothing ``ε`` annealed towards
+exact (``Smooth(eps)``).  The update step — cost, gradient, optimizer update, projection
+on the bounds — is one jitted function ``vmap``-ed over the multi-start guesses; ``ε`` is
+a traced argument, so annealing never recompiles.  Every recorded candidate is finally
+evaluated in exact mode (``Exact()``) and the best exact one is returned.
 """
 
 from __future__ import annotations
@@ -19,19 +19,24 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 
 from ._config import Config
-from ._io import ConfigError
-from ._params import c2
+from ._designs import apply_row, translate_key
+from ._errors import ConfigError
+from ._keys import field_meta, parse, scalar_value
+from ._registry import name_of
+from ._smoothing import Exact, Smooth
+from ._vehicle import c2
 
-__all__ = ["CostWeights", "Robust", "TuneResult", "tune", "expand_params", "ALIASES", "tuning_cost"]
+__all__ = ["CostWeights", "Robust", "TuneResult", "tune", "expand_params", "ALIASES", "tuning_cost",
+           "perturbed_plants", "start_points"]
 
-#: Short names accepted by ``--params``, per mechanism (None: applies to all).
+#: Short names accepted by ``--params``, per mechanism name (None: applies to all).
 ALIASES: dict[str, dict[str | None, tuple[str, ...]]] = {
     "gamma": {None: ("adapt.gamma_p", "adapt.gamma_d")},
-    "beta": {"mit_sm": ("sm.beta_p", "sm.beta_v"), "mit_twisting": ("twisting.beta_x",)},
-    "alpha": {"mit_hosm": ("hosm.alpha_p", "hosm.alpha_v"), "mit_twisting": ("twisting.alpha_x",)},
+    "beta": {"mit_sm": ("mechanism.beta_p", "mechanism.beta_v"), "mit_twisting": ("mechanism.beta_x",)},
+    "alpha": {"mit_hosm": ("mechanism.alpha_p", "mechanism.alpha_v"), "mit_twisting": ("mechanism.alpha_x",)},
     "lambda": {
-        "mit_twisting": ("diff1.lambda0", "diff1.lambda1"),
-        "mit_hosm": ("diff2.lambda0", "diff2.lambda1", "diff2.lambda2"),
+        "mit_twisting": ("mechanism.diff.lambda0", "mechanism.diff.lambda1"),
+        "mit_hosm": ("mechanism.diff.lambda0", "mechanism.diff.lambda1", "mechanism.diff.lambda2"),
     },
     "zeta": {None: ("reference.zeta",)},
     "omega_n": {None: ("reference.omega_n",)},
@@ -64,10 +69,10 @@ class CostWeights:
 class Robust:
     """Robust tuning: the cost over a fixed, seeded batch of perturbed plants.
 
-    Each plant has mass × (1 + U(−mass, mass)), each inertia × (1 + U(−inertia,
-    inertia)) and C1 ~ U(c1_low, c1_high); the controller keeps the nominal values.
-    ``risk = "mean"`` averages the costs, ``"cvar"`` averages the worst
-    ``(1 − alpha)`` fraction.
+    Each plant is the config's simulated vehicle with mass × (1 + U(−mass, mass)), each
+    inertia × (1 + U(−inertia, inertia)) and C1 ~ U(c1_low, c1_high); the controller keeps
+    the nominal values.  ``risk = "mean"`` averages the costs, ``"cvar"`` averages the
+    worst ``(1 − alpha)`` fraction.
     """
 
     samples: int = 8
@@ -84,7 +89,7 @@ class Robust:
 class TuneResult:
     """What ``tune`` returns."""
 
-    config: Config  # the tuned configuration (exact mode, smoothing 0)
+    config: Config  # the tuned configuration (exact mode: smoothing = Exact())
     keys: list[str]  # tuned leaves
     initial_values: dict[str, float]
     tuned_values: dict[str, float]
@@ -93,13 +98,19 @@ class TuneResult:
     history: dict[str, Any]  # per-step smoothed costs per start, ε, parameters, exact evaluations
 
 
-def expand_params(names: Sequence[str], mechanism: str) -> list[str]:
-    """Map ``--params`` names (aliases or dotted keys) to dotted leaf keys."""
-    from ._sweep import _KEY
+def _dotted(n: str) -> bool:
+    try:
+        parse(n)
+    except ConfigError:
+        return False
+    return "." in n
 
+
+def expand_params(names: Sequence[str], mechanism: str) -> list[str]:
+    """Map ``--params`` names (aliases or dotted keys) to dotted leaf keys for the
+    mechanism named ``mechanism`` (0.1.0 keys are translated with a warning)."""
     keys: list[str] = []
-    for n in names:
-        n = n.strip()
+    for n in (n.strip() for n in names):
         if not n:
             continue
         if n in ALIASES:
@@ -109,50 +120,71 @@ def expand_params(names: Sequence[str], mechanism: str) -> list[str]:
                 applies = ", ".join(m for m in table if m)
                 raise ConfigError("--params", n, f"does not apply to mechanism {mechanism!r} (it applies to {applies})")
             keys += [k for k in got if k not in keys]
-        elif _KEY.match(n):
-            if n not in keys:
-                keys.append(n)
+        elif _dotted(n):
+            n = translate_key(n, (mechanism,), "--params")
+            keys += [n] if n not in keys else []
         else:
-            raise ConfigError("--params", n, "unknown parameter; use one of " + ", ".join(ALIASES) + " or a dotted key such as hosm.alpha_p")
+            raise ConfigError("--params", n, "unknown parameter; use one of " + ", ".join(ALIASES) + " or a dotted key such as mechanism.alpha_p")
     if not keys:
         raise ConfigError("--params", list(names), "name at least one parameter")
     return keys
 
 
-def _validate_keys(cfg: Config, keys: Sequence[str]):
-    from ._sweep import _field_meta
-
+def _check_request(cfg: Config, keys: Sequence[str], steps, starts, robust: Robust | None) -> np.ndarray:
+    """Every check before compiling; returns the start values."""
     for k in keys:
-        meta = _field_meta(cfg, k)
+        meta = field_meta(cfg, k)
+        if meta.get("kind") != "leaf" or len(meta.get("shape", ())) > 1:
+            raise ConfigError("--params", k, "not a numeric leaf (tune numbers such as mechanism.alpha_p or reference.omega_n[1])")
         if meta.get("check") not in ("positive", "nonneg"):
             raise ConfigError("--params", k, "only positive parameters can be tuned (they are optimised in log space)")
+    if not isinstance(steps, int) or isinstance(steps, bool) or steps <= 0:
+        raise ConfigError("--steps", steps, "must be an integer > 0")
+    if not isinstance(starts, int) or isinstance(starts, bool) or starts < 1:
+        raise ConfigError("--starts", starts, "must be an integer >= 1")
+    if robust is not None and robust.risk not in ("mean", "cvar"):
+        raise ConfigError("robust.risk", robust.risk, "must be 'mean' or 'cvar'")
+    x0 = np.asarray([scalar_value(cfg, k) for k in keys])
+    if np.any(x0 <= 0):
+        bad = keys[int(np.argmin(x0))]
+        raise ConfigError("--params", bad, f"starts at {x0.min()}: tuning in log space needs a start > 0")
+    return x0
 
 
-def _current(cfg: Config, key: str) -> float:
-    from ._sweep import _KEY
+def _log_bounds(keys: Sequence[str], x0: np.ndarray, bounds, mechanism: str) -> tuple[np.ndarray, np.ndarray]:
+    lo, hi = np.full(len(keys), -np.inf), np.full(len(keys), np.inf)
+    for k, (b_lo, b_hi) in (bounds or {}).items():
+        k = translate_key(k, (mechanism,), "--bounds") if _dotted(k) else k
+        if k not in keys:
+            raise ConfigError("--bounds", k, "is not a tuned parameter (tuned: " + ", ".join(keys) + ")")
+        if not (0 < b_lo < b_hi):
+            raise ConfigError("--bounds", f"{k}={b_lo}:{b_hi}", "needs 0 < low < high")
+        i = keys.index(k)
+        if not (b_lo <= x0[i] <= b_hi):
+            raise ConfigError("--bounds", f"{k}={b_lo}:{b_hi}", f"excludes the start {x0[i]:g}")
+        lo[i], hi[i] = math.log(b_lo), math.log(b_hi)
+    return lo, hi
 
-    m = _KEY.match(key)
-    v = np.asarray(cfg.get(f"{m.group(1)}.{m.group(2)}"), dtype=np.float64)
-    if m.group(3) is not None:
-        return float(v[int(m.group(3))])
-    if v.ndim and not np.all(v == v.flat[0]):
-        raise ConfigError("--params", key, f"has different values per axis ({v.tolist()}); tune one axis at a time with {key}[i]")
-    return float(v.flat[0])
+
+def start_points(x0: np.ndarray, lo: np.ndarray, hi: np.ndarray, starts: int, spread: float, seed: int) -> np.ndarray:
+    """(starts, P) log-space guesses: ``log x0`` first, then log-normal perturbations of it."""
+    rng = np.random.default_rng(seed)
+    noise = spread * rng.standard_normal((starts - 1, len(x0)))
+    return np.clip(np.log(x0)[None, :] + np.concatenate([np.zeros((1, len(x0))), noise]), lo, hi)
 
 
-def _perturbed_plants(cfg: Config, rb: Robust):
+def perturbed_plants(cfg: Config, rb: Robust):
+    """A batched ``Quad`` (leading axis ``rb.samples``): ``cfg.plant`` perturbed as ``rb`` says."""
+    import jax
 
     rng = np.random.default_rng(rb.seed)
-    n = rb.samples
-    q = cfg.quad
+    n, q = rb.samples, cfg.plant
     f = lambda lo, hi: rng.uniform(lo, hi, n)  # noqa: E731
     mass = np.asarray(q.mass) * (1 + f(-rb.mass, rb.mass))
     ix = np.asarray(q.ix) * (1 + f(-rb.inertia, rb.inertia))
     iy = np.asarray(q.iy) * (1 + f(-rb.inertia, rb.inertia))
     iz = np.asarray(q.iz) * (1 + f(-rb.inertia, rb.inertia))
     c1 = f(rb.c1_low, rb.c1_high)
-    import jax
-
     base = jax.tree_util.tree_map(lambda x: np.broadcast_to(np.asarray(x), (n,) + np.shape(x)).copy(), q)
     return dataclasses.replace(base, mass=mass, ix=ix, iy=iy, iz=iz, c1=c1)
 
@@ -167,40 +199,134 @@ def tuning_cost(metrics, cfg: Config, weights: CostWeights):
     return j + jnp.where(m.ok, 0.0, weights.diverged)
 
 
-def tune(
-    cfg: Config,
-    params: Sequence[str],
-    *,
-    steps: int = 50,
-    optimizer=None,
-    learning_rate: float = 0.2,
-    weights: CostWeights = CostWeights(),
-    smoothing: tuple[float, float] = (0.0, 0.0),
-    starts: int = 1,
-    spread: float = 0.5,
-    seed: int = 0,
-    bounds: Mapping[str, tuple[float, float]] | None = None,
-    robust: Robust | None = None,
-    eval_every: int = 5,
-    dtype=None,
-    progress: bool | Callable[[int, float, float], None] = True,
-) -> TuneResult:
+def _cost_fn(keys, weights: CostWeights, robust: Robust | None, plants, dtype) -> Callable:
+    """``cost(theta, eps, base)``: the (robust) cost at log-parameters ``theta``;
+    ``eps=None`` keeps ``base``'s smoothing, a value sets ``smoothing.eps``."""
+    import jax
+    import jax.numpy as jnp
+
+    from ._simulate import simulate
+
+    def one(theta, eps, plant, base):
+        c = apply_row(base, keys, jnp.exp(theta))
+        c = c if eps is None else c.set("smoothing.eps", eps)
+        c = c if plant is None else c.replace(plant=plant)
+        return tuning_cost(simulate(c, log=False, dtype=dtype).metrics, c, weights)
+
+    def cost(theta, eps, base):
+        if plants is None:
+            return one(theta, eps, None, base)
+        cs = jax.vmap(lambda p: one(theta, eps, p, base))(plants)
+        if robust.risk == "mean":
+            return jnp.mean(cs)
+        k = max(1, int(math.ceil((1 - robust.alpha) * cs.shape[0])))
+        return jnp.mean(jnp.sort(cs)[-k:])
+
+    return cost
+
+
+def _build_update(cost, base: Config, smooth: bool, opt, lo, hi, dtype):
+    """The jitted, start-vmapped update ``(theta, opt_state, eps) -> (theta, opt_state,
+    cost, grad)`` and a counter of its traces."""
+    import jax
+    import jax.numpy as jnp
+    import optax
+
+    lo_j, hi_j = jnp.asarray(lo, dtype), jnp.asarray(hi, dtype)
+    traces = {"n": 0}
+
+    def update(theta, opt_state, eps):
+        traces["n"] += 1  # runs only when (re)traced
+        val, g = jax.value_and_grad(cost)(theta, eps if smooth else None, base)
+        g = jnp.where(jnp.isfinite(g), g, 0.0)
+        upd, opt_state = opt.update(g, opt_state, theta)
+        theta = jnp.clip(optax.apply_updates(theta, upd), lo_j, hi_j)
+        return theta, opt_state, val, g
+
+    return jax.jit(jax.vmap(update, in_axes=(0, 0, None))), traces
+
+
+def _eps_at(smoothing: tuple[float, float], i: int, steps: int) -> float:
+    eps0, eps1 = smoothing
+    if eps0 > 0 and eps1 > 0:
+        return eps0 * (eps1 / eps0) ** (i / max(1, steps - 1))
+    return eps0 if i < steps - 1 else eps1
+
+
+def _show(progress, i: int, steps: int, vals: np.ndarray, eps: float, t_start: float) -> None:
+    if callable(progress):
+        progress(i + 1, float(vals.min()), eps)
+    elif progress:
+        el = time.perf_counter() - t_start
+        left = el / (i + 1) * (steps - i - 1)
+        bar = "#" * int(30 * (i + 1) / steps)
+        sys.stderr.write(f"\r[{bar:<30}] step {i + 1}/{steps}  cost {vals.min():.5g} (smoothed, ε={eps:.1e})  left {left:5.0f} s")
+        sys.stderr.flush()
+
+
+def _descend(step_fn, opt, theta0, steps: int, smoothing, eval_every: int, dtype, progress) -> dict:
+    """The optimisation loop: per-step history and the candidates for the exact evaluation."""
+    import jax
+    import jax.numpy as jnp
+
+    theta = jnp.asarray(theta0, dtype)
+    opt_state = jax.vmap(opt.init)(theta)
+    hist = dict(smoothed_cost=[], smoothing=[], values=[])
+    recorded = [np.asarray(theta)]
+    t_start = time.perf_counter()
+    for i in range(steps):
+        eps = _eps_at(smoothing, i, steps)
+        theta, opt_state, val, _ = step_fn(theta, opt_state, jnp.asarray(eps, dtype))
+        vals = np.asarray(val, dtype=np.float64)
+        hist["smoothed_cost"].append(vals.tolist())
+        hist["smoothing"].append(float(eps))
+        hist["values"].append(np.exp(np.asarray(theta, dtype=np.float64)).tolist())
+        if (i + 1) % eval_every == 0 or i == steps - 1:
+            recorded.append(np.asarray(theta))
+        _show(progress, i, steps, vals, eps, t_start)
+    if progress is True:
+        sys.stderr.write("\n")
+    hist["candidates"] = np.concatenate(recorded, axis=0)  # (R*starts, P); row 0 is the start
+    hist["t_start"] = t_start
+    return hist
+
+
+def _exact_best(cost, exact_base: Config, cand: np.ndarray, x0: np.ndarray, dtype):
+    """Exact-mode costs of every candidate; the best one (the start unless beaten)."""
+    import jax
+    import jax.numpy as jnp
+
+    exact = np.asarray(jax.jit(jax.vmap(lambda th: cost(th, None, exact_base)))(jnp.asarray(cand, dtype)), dtype=np.float64)
+    exact = np.where(np.isfinite(exact), exact, np.inf)
+    best = int(np.argmin(exact))
+    values = np.exp(cand[best].astype(np.float64))
+    if exact[best] >= exact[0]:  # nothing beat the start in exact mode: keep it
+        best, values = 0, x0
+    return exact, best, values
+
+
+def tune(cfg: Config, params: Sequence[str], *, steps: int = 50, optimizer=None, learning_rate: float = 0.2,
+         weights: CostWeights = CostWeights(), smoothing: tuple[float, float] = (0.0, 0.0), starts: int = 1,
+         spread: float = 0.5, seed: int = 0, bounds: Mapping[str, tuple[float, float]] | None = None,
+         robust: Robust | None = None, eval_every: int = 5, dtype=None,
+         progress: bool | Callable[[int, float, float], None] = True) -> TuneResult:
     """Tune positive leaves of ``cfg`` by gradient descent on the closed-loop cost.
 
     Args:
-      cfg: the starting configuration (its mechanism is the one tuned).
+      cfg: the starting configuration (its mechanism object is the one tuned).
       params: aliases (``gamma``, ``beta``, ``alpha``, ``lambda``, ``zeta``, ``omega_n``,
-        ``k_theta``, ``kp0``, ``kd0``) or dotted keys (``hosm.alpha_p``,
+        ``k_theta``, ``kp0``, ``kd0``) or dotted keys (``mechanism.alpha_p``,
         ``reference.omega_n[1]``).  A per-axis field is tuned as one value for all axes
         unless indexed.
       steps: optimizer steps (> 0).
       optimizer: an optax ``GradientTransformation`` (default ``optax.adam``).
       learning_rate: of the default optimizer, in log-parameter units per step.
       weights: the cost (see ``CostWeights``).
-      smoothing: ``(ε_start, ε_end)``; ε decays geometrically over the steps.  The
-        default ``(0, 0)`` uses exact-mode gradients throughout: in
-        ``benchmarks/tuning_vs_random.py`` they (with learning rate 0.2) beat random
-        search for every mechanism, while annealing to ε = 1e-5 stalled Twisting and HOSM.
+      smoothing: ``(ε_start, ε_end)``; ε decays geometrically over the steps, with
+        ``Smooth(eps)`` laws.  The default ``(0, 0)`` uses exact-mode gradients
+        (``Exact()``) throughout: in ``benchmarks/tuning_vs_random.py`` they (with
+        learning rate 0.2) beat random search for every mechanism, while annealing to
+        ε = 1e-5 stalled Twisting and HOSM.
       starts: number of initial guesses, ``vmap``-ed; the first is ``cfg``'s values, the
         others log-normal perturbations of it with standard deviation ``spread``.
       bounds: optional ``{key: (low, high)}``; the start must lie inside.
@@ -208,156 +334,34 @@ def tune(
       eval_every: record candidates every this many steps for the final exact evaluation.
 
     Returns:
-      ``TuneResult``.
+      ``TuneResult``; its config and costs are exact mode (``smoothing = Exact()``).
     """
-    import jax
-    import jax.numpy as jnp
     import optax
 
-    from ._simulate import float_dtype, simulate
-    from ._sweep import _apply
+    from ._simulate import float_dtype
 
-    mech = cfg.adapt.mechanism
+    mech = name_of(cfg.mechanism)
     keys = expand_params(params, mech)
-    _validate_keys(cfg, keys)
-    if not isinstance(steps, int) or steps <= 0:
-        raise ConfigError("--steps", steps, "must be an integer > 0")
-    if not isinstance(starts, int) or starts < 1:
-        raise ConfigError("--starts", starts, "must be an integer >= 1")
-    if robust is not None and robust.risk not in ("mean", "cvar"):
-        raise ConfigError("robust.risk", robust.risk, "must be 'mean' or 'cvar'")
-    x0 = np.asarray([_current(cfg, k) for k in keys])
-    if np.any(x0 <= 0):
-        bad = keys[int(np.argmin(x0))]
-        raise ConfigError("--params", bad, f"starts at {x0.min()}: tuning in log space needs a start > 0")
-    lo = np.full(len(keys), -np.inf)
-    hi = np.full(len(keys), np.inf)
-    for k, (b_lo, b_hi) in (bounds or {}).items():
-        if k not in keys:
-            raise ConfigError("--bounds", k, "is not a tuned parameter (tuned: " + ", ".join(keys) + ")")
-        if not (0 < b_lo < b_hi):
-            raise ConfigError("--bounds", f"{k}={b_lo}:{b_hi}", "needs 0 < low < high")
-        i = keys.index(k)
-        if not (b_lo <= x0[i] <= b_hi):
-            raise ConfigError("--bounds", f"{k}={b_lo}:{b_hi}", f"excludes the start {x0[i]:g}")
-        lo[i], hi[i] = math.log(b_lo), math.log(b_hi)
-
+    x0 = _check_request(cfg, keys, steps, starts, robust)
+    lo, hi = _log_bounds(keys, x0, bounds, mech)
     dtype = np.dtype(dtype or float_dtype())
     opt = optimizer or optax.adam(learning_rate)
-    rng = np.random.default_rng(seed)
-    theta0 = np.log(x0)[None, :] + np.concatenate([np.zeros((1, len(keys))), spread * rng.standard_normal((starts - 1, len(keys)))])
-    theta0 = np.clip(theta0, lo, hi)
-    plants = _perturbed_plants(cfg, robust) if robust is not None else None
-
+    plants = perturbed_plants(cfg, robust) if robust is not None else None
     smooth = smoothing[0] > 0 or smoothing[1] > 0
-    base = dataclasses.replace(cfg, sim=dataclasses.replace(cfg.sim, smooth=smooth))
-    exact_base = dataclasses.replace(cfg, sim=dataclasses.replace(cfg.sim, smooth=False))
-
-    def one_cost(theta, eps, plant, base=base):
-        c = _apply(base, keys, jnp.exp(theta)).set("sim.smoothing", eps)
-        if plant is not None:
-            c = dataclasses.replace(c, plant=plant)
-        m = simulate(c, log=False, dtype=dtype).metrics
-        return tuning_cost(m, c, weights)
-
-    def cost(theta, eps, base=base):
-        if plants is None:
-            return one_cost(theta, eps, None, base)
-        cs = jax.vmap(lambda p: one_cost(theta, eps, p, base))(plants)
-        if robust.risk == "mean":
-            return jnp.mean(cs)
-        k = max(1, int(math.ceil((1 - robust.alpha) * cs.shape[0])))
-        return jnp.mean(jnp.sort(cs)[-k:])
-
-    lo_j, hi_j = jnp.asarray(lo, dtype), jnp.asarray(hi, dtype)
-    trace_count = {"n": 0}
-
-    def update(theta, opt_state, eps):
-        trace_count["n"] += 1  # runs only when (re)traced
-        val, g = jax.value_and_grad(cost)(theta, eps)
-        g = jnp.where(jnp.isfinite(g), g, 0.0)
-        upd, opt_state = opt.update(g, opt_state, theta)
-        theta = jnp.clip(optax.apply_updates(theta, upd), lo_j, hi_j)
-        return theta, opt_state, val, g
-
-    step_fn = jax.jit(jax.vmap(update, in_axes=(0, 0, None)))
-    exact_fn = jax.jit(jax.vmap(lambda th: cost(th, jnp.zeros((), dtype), exact_base)))
-
-    theta = jnp.asarray(theta0, dtype)
-    opt_state = jax.vmap(opt.init)(theta)
-    eps0, eps1 = smoothing
-    hist_cost, hist_eps, hist_theta = [], [], []
-    recorded = [np.asarray(theta)]
-    t_start = time.perf_counter()
-    for i in range(steps):
-        if eps0 > 0 and eps1 > 0:
-            eps = eps0 * (eps1 / eps0) ** (i / max(1, steps - 1))
-        else:
-            eps = eps0 if i < steps - 1 else eps1
-        theta, opt_state, val, _ = step_fn(theta, opt_state, jnp.asarray(eps, dtype))
-        vals = np.asarray(val, dtype=np.float64)
-        hist_cost.append(vals.tolist())
-        hist_eps.append(float(eps))
-        hist_theta.append(np.exp(np.asarray(theta, dtype=np.float64)).tolist())
-        if (i + 1) % eval_every == 0 or i == steps - 1:
-            recorded.append(np.asarray(theta))
-        if callable(progress):
-            progress(i + 1, float(vals.min()), eps)
-        elif progress:
-            el = time.perf_counter() - t_start
-            left = el / (i + 1) * (steps - i - 1)
-            bar = "#" * int(30 * (i + 1) / steps)
-            sys.stderr.write(f"\r[{bar:<30}] step {i + 1}/{steps}  cost {vals.min():.5g} (smoothed, ε={eps:.1e})  left {left:5.0f} s")
-            sys.stderr.flush()
-    if progress is True:
-        sys.stderr.write("\n")
-
-    cand = np.concatenate(recorded, axis=0)  # (R*starts, P); row 0 is the start
-    exact = np.asarray(exact_fn(jnp.asarray(cand, dtype)), dtype=np.float64)
-    exact = np.where(np.isfinite(exact), exact, np.inf)
-    best = int(np.argmin(exact))
-    values = np.exp(cand[best].astype(np.float64))
-    if exact[best] >= exact[0]:  # nothing beat the start in exact mode: keep it
-        best, values = 0, x0
-    tuned = cfg
+    exact_base = cfg.replace(smoothing=Exact())
+    base = cfg.replace(smoothing=Smooth()) if smooth else exact_base
+    cost = _cost_fn(keys, weights, robust, plants, dtype)
+    step_fn, traces = _build_update(cost, base, smooth, opt, lo, hi, dtype)
+    hist = _descend(step_fn, opt, start_points(x0, lo, hi, starts, spread, seed), steps, smoothing, eval_every, dtype, progress)
+    cand, t_start = hist.pop("candidates"), hist.pop("t_start")
+    exact, best, values = _exact_best(cost, exact_base, cand, x0, dtype)
+    tuned = exact_base
     for k, v in zip(keys, values):
-        tuned = _set_value(tuned, k, float(v))
-    tuned = tuned.set("sim.smoothing", np.asarray(0.0))
-    tuned = dataclasses.replace(tuned, sim=dataclasses.replace(tuned.sim, smooth=False))
+        tuned = tuned.set(k, float(v))  # float64 NumPy leaves: config files round-trip exactly
     history = dict(
-        keys=keys,
-        steps=steps,
-        starts=starts,
-        smoothed_cost=hist_cost,
-        smoothing=hist_eps,
-        values=hist_theta,
+        keys=keys, steps=steps, starts=starts, **hist, compiles=traces["n"], wall_s=time.perf_counter() - t_start,
         exact_candidates=[dict(values=np.exp(c.astype(np.float64)).tolist(), cost=float(e)) for c, e in zip(cand, exact)],
-        compiles=trace_count["n"],
-        wall_s=time.perf_counter() - t_start,
-        weights=dataclasses.asdict(weights),
-        robust=None if robust is None else dataclasses.asdict(robust),
-    )
-    return TuneResult(
-        config=tuned,
-        keys=keys,
-        initial_values=dict(zip(keys, x0.tolist())),
-        tuned_values=dict(zip(keys, [float(v) for v in values])),
-        initial_cost=float(exact[0]),
-        tuned_cost=float(exact[best]),
-        history=history,
-    )
-
-
-def _set_value(cfg: Config, key: str, value: float) -> Config:
-    """Set a tuned value as a float64 numpy leaf (so config files round-trip exactly)."""
-    from ._sweep import _KEY
-
-    m = _KEY.match(key)
-    base = f"{m.group(1)}.{m.group(2)}"
-    cur = np.array(cfg.get(base), dtype=np.float64)
-    if m.group(3) is None:
-        new = np.full_like(cur, value) if cur.ndim else np.asarray(value)
-    else:
-        new = cur.copy()
-        new[int(m.group(3))] = value
-    return cfg.set(base, new)
+        weights=dataclasses.asdict(weights), robust=None if robust is None else dataclasses.asdict(robust))
+    return TuneResult(config=tuned, keys=keys, initial_values=dict(zip(keys, x0.tolist())),
+                      tuned_values=dict(zip(keys, [float(v) for v in values])), initial_cost=float(exact[0]),
+                      tuned_cost=float(exact[best]), history=history)

@@ -8,7 +8,6 @@ import numpy as np
 import pytest
 
 import quadjax as qj
-from quadjax._sweep import _apply
 
 COMMON = [
     "adapt.gamma_p", "adapt.gamma_d", "adapt.k_theta", "adapt.kp0_scale", "adapt.kd0_scale",
@@ -16,19 +15,19 @@ COMMON = [
 ]
 SPECIFIC = {
     "mit": [],
-    "mit_sm": ["sm.beta_p", "sm.beta_v"],
-    "mit_twisting": ["twisting.beta_x", "twisting.alpha_x", "diff1.lambda0", "diff1.lambda1"],
-    "mit_hosm": ["hosm.alpha_p", "hosm.alpha_v", "diff2.lambda0", "diff2.lambda1", "diff2.lambda2"],
+    "mit_sm": ["mechanism.beta_p", "mechanism.beta_v"],
+    "mit_twisting": ["mechanism.beta_x", "mechanism.alpha_x", "mechanism.diff.lambda0", "mechanism.diff.lambda1"],
+    "mit_hosm": ["mechanism.alpha_p", "mechanism.alpha_v", "mechanism.diff.lambda0", "mechanism.diff.lambda1", "mechanism.diff.lambda2"],
 }
 # Larger adaptation rates than the preset so every leaf visibly moves the cost in 0.4 s.
 SHORT = {"sim.duration": 0.4, "adapt.gamma_p": 5e6, "adapt.gamma_d": 5e6}
 
 
 def _cost_fn(mech, keys, eps):
-    cfg = qj.apply_overrides(qj.paper(), {**SHORT, "adapt.mechanism": mech, "sim.smoothing": eps})
+    cfg = qj.apply_overrides(qj.paper(), {**SHORT, "mechanism": mech, "smoothing": "smooth", "smoothing.eps": eps})
 
     def cost(log_x):
-        c = _apply(cfg, keys, jnp.exp(log_x))
+        c = qj.set_many(cfg, dict(zip(keys, jnp.exp(log_x))))
         m = qj.simulate(c, log=False, dtype=jnp.float64).metrics
         return jnp.sum(m.l2_e) + jnp.sum(m.l2_ec) + m.pos_rms_total
 
@@ -58,18 +57,18 @@ def test_smooth_gradients_match_finite_differences(mech):
 
 @pytest.mark.parametrize(
     "mech,forms",
-    [("mit", {}), ("mit_sm", {}), ("mit_twisting", {"twisting.form": "paper"}), ("mit_twisting", {"twisting.form": "classic"}),
-     ("mit_hosm", {"hosm.form": "paper"}), ("mit_hosm", {"hosm.form": "nested"}), ("mit_hosm", {"adapt.regressor": "textbook"})],
+    [("mit", {}), ("mit_sm", {}), ("mit_twisting", {"mechanism.form": "paper"}), ("mit_twisting", {"mechanism.form": "classic"}),
+     ("mit_hosm", {"mechanism.form": "paper"}), ("mit_hosm", {"mechanism.form": "nested"}), ("mit_hosm", {"adapt.regressor": "textbook"})],
 )
 @pytest.mark.parametrize("steps", [300])
 def test_exact_gradients_are_finite(mech, forms, steps):
     """At t = 0 every sliding variable and differentiator error is exactly 0, and a NaN
     produced there would reach the total gradient, so the whole horizon covers it."""
     keys = COMMON + SPECIFIC[mech]
-    cfg = qj.apply_overrides(qj.paper(), {"sim.duration": steps * 1e-3, "sim.log_every": 1, "adapt.mechanism": mech, **forms})
+    cfg = qj.apply_overrides(qj.paper(), {"sim.duration": steps * 1e-3, "sim.log_every": 1, "mechanism": mech, **forms})
 
     def cost(log_x):
-        m = qj.simulate(_apply(cfg, keys, jnp.exp(log_x)), log=False, dtype=jnp.float64).metrics
+        m = qj.simulate(qj.set_many(cfg, dict(zip(keys, jnp.exp(log_x)))), log=False, dtype=jnp.float64).metrics
         return jnp.sum(m.l2_e) + jnp.sum(m.l2_ec) + jnp.sum(m.l2_u) + m.pos_rms_total
 
     x0 = jnp.log(jnp.asarray([float(np.asarray(cfg.get(k)).ravel()[0]) for k in keys]))
@@ -78,6 +77,6 @@ def test_exact_gradients_are_finite(mech, forms, steps):
 
 
 def test_gradient_through_full_model_is_finite():
-    cfg = qj.apply_overrides(qj.paper(), {"sim.duration": 0.3, "sim.model": "full", "adapt.mechanism": "mit_hosm"})
-    g = jax.grad(lambda a: qj.simulate(cfg.set("hosm.alpha_p", a), log=False, dtype=jnp.float64).metrics.l2_e[1])(0.005)
+    cfg = qj.apply_overrides(qj.paper(), {"sim.duration": 0.3, "model": "full", "mechanism": "mit_hosm"})
+    g = jax.grad(lambda a: qj.simulate(cfg.set("mechanism.alpha_p", a), log=False, dtype=jnp.float64).metrics.l2_e[1])(0.005)
     assert np.isfinite(float(g))

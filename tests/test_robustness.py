@@ -1,8 +1,10 @@
 """Robustness: disturbances against closed forms, seeded randomness, null objects,
 the turbulence spectrum, motor saturation and lag, and the Monte Carlo command."""
 
+import dataclasses
 import json
 import math
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -11,12 +13,13 @@ import pytest
 
 import quadjax as qj
 from quadjax._cli import main
+from quadjax._robust import report_markdown
 
 
 def _hover_yaw(model, duration=12.0, extra=None):
     items = {
         "trajectory.kind": "hover", "trajectory.yaw": 0.1, "trajectory.step_time": 0.0,
-        "adapt.gamma_p": 0.0, "adapt.gamma_d": 0.0, "sim.duration": duration, "sim.model": model, "sim.log_every": 1,
+        "adapt.gamma_p": 0.0, "adapt.gamma_d": 0.0, "sim.duration": duration, "model": model, "sim.log_every": 1,
     }
     items.update(extra or {})
     return qj.apply_overrides(qj.paper(), items)
@@ -39,7 +42,7 @@ def test_constant_torque_shifts_yaw_as_closed_form(model):
 
 @pytest.mark.parametrize("model", ["reduced", "full"])
 def test_zero_and_disabled_are_bit_identical(model):
-    base = qj.apply_overrides(qj.paper(), {"sim.duration": 2.0, "sim.model": model})
+    base = qj.apply_overrides(qj.paper(), {"sim.duration": 2.0, "model": model})
     zero_d = qj.apply_overrides(base, {"disturbance.kind": "constant"})
     zero_n = qj.apply_overrides(base, {"noise.kind": "gaussian"})  # all standard deviations 0
     a, b, c = (qj.simulate(x, log=False).metrics for x in (base, zero_d, zero_n))
@@ -96,7 +99,7 @@ def test_sensor_noise_is_seeded_and_matters():
 
 def _climb(tau_m):
     return qj.apply_overrides(qj.paper(), {
-        "sim.model": "full", "sim.duration": 0.2, "sim.log_every": 1,
+        "model": "full", "sim.duration": 0.2, "sim.log_every": 1,
         "trajectory.kind": "hover", "trajectory.yaw": 0.0, "trajectory.step": [0.0, 0.0, 5.0], "trajectory.step_time": 0.0,
         "quad.tau_m": tau_m,
     })
@@ -114,7 +117,7 @@ def test_saturation_closed_form_on_a_step():
     w_max = math.sqrt(2.0 * 1.0 * g / (4 * 54.2e-6))
     np.testing.assert_allclose(w, w_max, rtol=1e-12)
     assert float(r.metrics.saturated_fraction) == 1.0
-    full = qj.simulate(qj.apply_overrides(qj.paper(), {"sim.model": "full", "sim.duration": 5.0}), log=False)
+    full = qj.simulate(qj.apply_overrides(qj.paper(), {"model": "full", "sim.duration": 5.0}), log=False)
     assert float(full.metrics.saturated_fraction) == 0.0
 
 
@@ -139,7 +142,9 @@ BAD = [
     (["--perturb", "mass=gauss:1:2"], "must be ±P%"),
     (["--perturb", "c1=normal:0.5:0.1"], "bounded"),
     (["--perturb", "c1=loguniform:0:1"], "LO > 0"),
-    (["--perturb", "plant.mas=±10%"], "not a numeric leaf"),
+    (["--perturb", "plant.mas=±10%"], "unknown key; valid keys: plant.mass"),
+    (["--perturb", "model=±10%"], "not a numeric leaf"),
+    (["--perturb", "hosm.alpha_p=±10%"], "now mechanism.alpha_p"),
     (["--perturb", "mass=uniform:-1:2"], "must stay > 0"),
     (["--perturb", "mass=±10%", "--perturb", "plant.mass=±5%"], "perturbed twice"),
     (["--perturb", "mass=±10%", "--samples", "0"], "--samples"),
@@ -211,3 +216,42 @@ def test_plant_mismatch_changes_only_the_plant():
     m = qj.simulate(heavy_inertia, log=False).metrics
     assert float(m.l2_e[1]) > 1.2 * float(base.l2_e[1])  # pitch suffers from the mismatch
     np.testing.assert_allclose(float(m.l2_e[2]), float(base.l2_e[2]), rtol=1e-3)  # yaw does not care
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class HalfMIT:
+    """A toy mechanism defined only here: s_p = s_d = gain · e."""
+
+    name = "half_mit_robust_test"
+    label = "Half-MIT"
+    color = "tab:gray"
+    gain: Any = dataclasses.field(default_factory=lambda: np.full(3, 0.5), metadata=dict(kind="leaf", shape=(3,), check="positive", doc="gain"))
+
+    def init(self, zeros):
+        return ()
+
+    def update(self, state, sigma, e, dt, smoothing):
+        return (self.gain * e, self.gain * e), state
+
+
+def test_default_mechanisms_are_the_registered_ones_at_call_time():
+    cfg = qj.apply_overrides(qj.paper(), {"sim.duration": 0.2})
+    perturbs = [qj.parse_perturbation("mass=±10%")]
+    qj.register("mechanism", HalfMIT)
+    try:
+        rep = qj.robustness(cfg, perturbs, 2, seed=1, progress=False)
+        assert list(rep.summary) == list(qj.FAMILIES["mechanism"]) and HalfMIT.name in rep.summary
+        mech = np.asarray([r[0] for r in rep.result.rows])
+        for name in (HalfMIT.name, "mit"):
+            rows = np.nonzero(mech == name)[0]
+            for i in rows:
+                mass = float(rep.result.column("plant.mass")[i])
+                ref = qj.simulate(cfg.with_mechanism(name).set("plant.mass", mass), log=False).metrics
+                np.testing.assert_allclose(rep.result.column("l2_e_pitch")[i], float(ref.l2_e[1]), rtol=1e-12)
+        text = report_markdown(rep, perturbs, "# t")
+        assert "| Half-MIT | 2 |" in text and "### MIT-HOSM" in text
+    finally:
+        qj.unregister("mechanism", HalfMIT.name)
+    with pytest.raises(qj.ConfigError, match="--mechanisms"):
+        qj.robustness(cfg, perturbs, 2, mechanisms=(HalfMIT.name,), progress=False)

@@ -15,8 +15,7 @@ import numpy as np
 import pytest
 
 import quadjax as qj
-from quadjax._io import ConfigError
-from quadjax._sweep import SweepParam, SweepSpec, design_points, load_sweep_spec, sweep
+from quadjax import ConfigError, SweepParam, SweepSpec, design_points, load_sweep_spec, sweep
 
 SHORT = {"sim.duration": 0.5}
 
@@ -26,7 +25,7 @@ def _cfg():
 
 
 def test_grid_is_cartesian_product():
-    spec = SweepSpec((SweepParam("hosm.alpha_p", 1e-3, 1e-1, "log", 3), SweepParam("quad.mass", values=(0.9, 1.1))))
+    spec = SweepSpec((SweepParam("mechanism.alpha_p", 1e-3, 1e-1, "log", 3), SweepParam("quad.mass", values=(0.9, 1.1))))
     pts = design_points(spec)
     assert pts.shape == (6, 2)
     np.testing.assert_allclose(sorted(set(pts[:, 0])), [1e-3, 1e-2, 1e-1])
@@ -35,7 +34,7 @@ def test_grid_is_cartesian_product():
 
 @pytest.mark.parametrize("design", ["uniform", "loguniform", "lhs"])
 def test_random_designs_are_seeded_and_in_range(design):
-    params = (SweepParam("hosm.alpha_p", 1e-4, 1e-1, "log"), SweepParam("quad.c1", 0.1, 1.0))
+    params = (SweepParam("mechanism.alpha_p", 1e-4, 1e-1, "log"), SweepParam("quad.c1", 0.1, 1.0))
     a = design_points(SweepSpec(params, design=design, samples=200, seed=3))
     b = design_points(SweepSpec(params, design=design, samples=200, seed=3))
     c = design_points(SweepSpec(params, design=design, samples=200, seed=4))
@@ -59,18 +58,26 @@ BAD_SPECS = [
     ('[params."quad.weight"]\nlow = 1\nhigh = 2\nnum = 2', "quad.weight"),
     ('[params."quad.mass"]\nlow = 2\nhigh = 1\nnum = 2', "empty range"),
     ('[params."quad.mass"]\nlow = 1\nhigh = 1\nnum = 2', "empty range"),
-    ('[params."hosm.alpha_p"]\nlow = 0\nhigh = 1\nscale = "log"\nnum = 2', "log scale needs low > 0"),
+    ('[params."mechanism.alpha_p"]\nlow = 0\nhigh = 1\nscale = "log"\nnum = 2', "log scale needs low > 0"),
     ('design = "lhs"\nsamples = -5\n[params."quad.mass"]\nlow = 1\nhigh = 2', "samples"),
     ('design = "sobol"\n[params."quad.mass"]\nlow = 1\nhigh = 2\nnum = 2', "'lhs'"),
     ('mechanisms = ["pid"]\n[params."quad.mass"]\nlow = 1\nhigh = 2\nnum = 2', "'mit_hosm'"),
     ('[params."quad.mass"]\nlow = 1\nhigh = 2\nnum = 0', "num"),
     ('[params."quad.mass"]\nlow = -1\nhigh = 2\nnum = 3', "must be > 0"),
     ('[params."quad.mass"]\nvalues = []', "is empty"),
-    ('[params."sim.model"]\nlow = 1\nhigh = 2\nnum = 2', "not a numeric leaf"),
+    ('[params."model"]\nlow = 1\nhigh = 2\nnum = 2', "not a numeric leaf"),
+    ('[params."integrator.substeps"]\nlow = 1\nhigh = 2\nnum = 2', "not a numeric leaf"),
     ('[params."reference.zeta[5]"]\nlow = 1\nhigh = 2\nnum = 2', "no axis index"),
     ('sets = 1\n[params."quad.mass"]\nlow = 1\nhigh = 2\nnum = 2', "unknown sweep-spec key"),
     ("design = 'grid'", "at least one swept key"),
     ('[set]\n"quad.mass" = 0\n[params."quad.c1"]\nlow = 0.1\nhigh = 1\nnum = 2', "quad.mass"),
+    # every swept or fixed key must exist for every mechanism of the spec
+    ('mechanisms = ["mit", "mit_hosm"]\n[params."mechanism.alpha_p"]\nvalues = [0.01]', "mechanism 'mit' has no such key"),
+    ('mechanisms = ["mit_sm"]\n[set]\n"mechanism.alpha_p" = 0.1\n[params."quad.c1"]\nvalues = [0.5]', "valid keys of 'mit_sm': mechanism.beta_p, mechanism.beta_v"),
+    ('mechanisms = ["mit_twisting", "mit_hosm"]\n[params."mechanism.diff.lambda2"]\nvalues = [1.0]', "mechanism 'mit_twisting' has no such key"),
+    # a 0.1.0 mechanism key is only translated when every mechanism of the spec owns it
+    ('mechanisms = ["mit", "mit_hosm"]\n[params."hosm.alpha_p"]\nvalues = [0.01]', "mechanism.alpha_p"),
+    ('mechanisms = ["mit_sm"]\n[set]\n"hosm.alpha_p" = 0.1\n[params."quad.c1"]\nvalues = [0.5]', "mechanism.alpha_p of mechanism 'mit_hosm' only"),
 ]
 
 
@@ -101,16 +108,28 @@ def test_sweep_matches_individual_runs_and_axis_index():
     assert len(res.rows) == 4
     for row in res.rows:
         wn, mass = row[2], row[3]
-        c = qj.apply_overrides(cfg, {"reference.omega_n": [5.0, wn, 5.0], "quad.mass": mass, "adapt.mechanism": "mit_sm"})
+        c = qj.apply_overrides(cfg, {"reference.omega_n": [5.0, wn, 5.0], "quad.mass": mass, "mechanism": "mit_sm"})
         m = qj.simulate(c, log=False).metrics
         got = [res.column(f"l2_e_{a}")[row[1]] for a in ("roll", "pitch", "yaw")]
         np.testing.assert_allclose(got, np.asarray(m.l2_e), rtol=1e-9)
 
 
+def test_nominal_and_plant_keys_sweep_independently_in_any_order():
+    cfg = qj.apply_overrides(qj.paper("mit"), {"sim.duration": 0.3})
+    spec = SweepSpec((SweepParam("plant.mass", values=(0.8, 1.3)), SweepParam("quad.mass", values=(0.9, 1.1))), mechanisms=("mit",))
+    res = sweep(cfg, spec, None, chunk=4, progress=False)
+    for i, (p, q) in enumerate(zip(res.column("plant.mass"), res.column("quad.mass"))):
+        ref = cfg.set("quad.mass", float(q)).set("plant.mass", float(p))
+        assert float(ref.plant.mass) == p and float(ref.quad.mass) == q
+        np.testing.assert_allclose(res.column("l2_e_pitch")[i], float(qj.simulate(ref, log=False).metrics.l2_e[1]), rtol=1e-12)
+    with pytest.raises(ConfigError, match=r"0\.1\.0 key \(now mechanism\.alpha_p\)"):
+        sweep(cfg, SweepSpec((SweepParam("hosm.alpha_p", values=(0.01,)),)), progress=False)
+
+
 def test_diverging_member_is_flagged_and_others_unaffected():
     cfg = qj.apply_overrides(qj.paper(), {"sim.duration": 3.0})
     alphas = (0.005, 50.0, 0.01)  # α = 50 blows the HOSM gains up within a second
-    spec = SweepSpec((SweepParam("hosm.alpha_p", values=alphas),), mechanisms=("mit_hosm",))
+    spec = SweepSpec((SweepParam("mechanism.alpha_p", values=alphas),), mechanisms=("mit_hosm",))
     res = sweep(cfg, spec, None, chunk=3, progress=False)
     status = list(res.column("status"))
     assert status == ["ok", "diverged", "ok"]
@@ -118,10 +137,44 @@ def test_diverging_member_is_flagged_and_others_unaffected():
     assert np.isinf(ft[0]) and np.isinf(ft[2]) and 0 < ft[1] < 3.0
     for col in res.columns[3:-2]:  # every index but fail_time and status
         assert np.all(np.isfinite(res.column(col).astype(float)[[0, 2]])), col
-    alone = sweep(cfg, SweepSpec((SweepParam("hosm.alpha_p", values=(0.005, 0.01, 0.01)),), mechanisms=("mit_hosm",)), None, chunk=3, progress=False)
+    alone = sweep(cfg, SweepSpec((SweepParam("mechanism.alpha_p", values=(0.005, 0.01, 0.01)),), mechanisms=("mit_hosm",)), None, chunk=3, progress=False)
     for col in ("l2_e_pitch", "l2_u_roll", "pos_rms_total"):
         v, w = res.column(col).astype(float), alone.column(col).astype(float)
         assert v[0] == w[0] and v[2] == w[1], col
+
+
+def test_spec_file_keys_of_0_1_0_translate_with_one_warning_each(tmp_path):
+    p = tmp_path / "old.toml"
+    p.write_text('mechanisms = ["mit_hosm"]\n[set]\n"sim.duration" = 0.3\n"hosm.alpha_v" = 0.007\n'
+                 '[params."hosm.alpha_p"]\nvalues = [0.004, 0.02]\n')
+    with pytest.warns(qj.QuadjaxDeprecationWarning) as rec:
+        cfg, spec = load_sweep_spec(p)
+    msgs = [str(w.message) for w in rec if issubclass(w.category, qj.QuadjaxDeprecationWarning)]
+    assert len(msgs) == 2 and any("mechanism.alpha_p" in m for m in msgs) and any("mechanism.alpha_v" in m for m in msgs)
+    assert [q.key for q in spec.params] == ["mechanism.alpha_p"] and spec.fixed == (("mechanism.alpha_v", 0.007),)
+    res = sweep(cfg, spec, None, chunk=2, progress=False)
+    for i, a in enumerate((0.004, 0.02)):
+        ref = qj.simulate(cfg.set("mechanism.alpha_v", 0.007).set("mechanism.alpha_p", a), log=False).metrics
+        np.testing.assert_allclose(res.column("l2_e_pitch")[i], float(ref.l2_e[1]), rtol=1e-12)  # vmap: last-bit rounding
+
+
+def test_each_mechanism_runs_its_own_object_with_the_fixed_keys(tmp_path):
+    """A spec name equal to the base config's mechanism runs that object (its numbers);
+    another name runs the registered defaults; [set] mechanism.* keys apply to each."""
+    p = tmp_path / "spec.toml"
+    p.write_text('preset = "paper"\nmechanisms = ["mit_twisting", "mit_hosm"]\n[set]\n"sim.duration" = 0.3\n'
+                 '"mechanism.diff.lambda0" = 2.5\n[params."quad.c1"]\nvalues = [0.2, 0.9]\n')
+    with pytest.raises(ConfigError, match="mechanism 'mit_twisting' has no such key"):
+        load_sweep_spec(p, ["mechanism.alpha_v=0.02"])  # alpha_v is HOSM's only
+    cfg, spec = load_sweep_spec(p)
+    assert spec.mechanisms == ("mit_twisting", "mit_hosm") and spec.fixed == (("mechanism.diff.lambda0", 2.5),)
+    base = cfg.set("mechanism.alpha_v", 0.02)  # the base config's own (HOSM) object
+    res = sweep(base, spec, None, chunk=2, progress=False)
+    refs = {"mit_hosm": base, "mit_twisting": qj.paper("mit_twisting").set("sim.duration", 0.3)}
+    for row in res.rows:
+        c = refs[row[0]].set("mechanism.diff.lambda0", 2.5).set("quad.c1", row[2])
+        m = qj.simulate(c, log=False).metrics
+        np.testing.assert_allclose(res.column("l2_e_pitch")[res.rows.index(row)], float(m.l2_e[1]), rtol=1e-12)
 
 
 SPEC_TEXT = """
@@ -132,9 +185,9 @@ samples = 24
 seed = 7
 [set]
 "sim.duration" = 0.4
-[params."hosm.alpha_p"]
-low = 1e-4
-high = 1e-2
+[params."adapt.gamma_p"]
+low = 1e3
+high = 1e5
 scale = "log"
 [params."quad.c1"]
 low = 0.1
@@ -221,7 +274,7 @@ def test_two_process_distributed_matches_one(tmp_path):
         import sys, jax
         jax.config.update("jax_cpu_collectives_implementation", "gloo")
         jax.distributed.initialize(coordinator_address="127.0.0.1:{port}", num_processes=2, process_id=int(sys.argv[1]))
-        from quadjax._sweep import load_sweep_spec, sweep
+        from quadjax import load_sweep_spec, sweep
         cfg, spec = load_sweep_spec({str(spec)!r})
         res = sweep(cfg, spec, {str(tmp_path / 'multi')!r}, chunk=4, progress=False)
         print("rows", len(res.rows), "process", jax.process_index(), "of", jax.process_count())

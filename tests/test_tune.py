@@ -8,13 +8,13 @@ import pytest
 
 import quadjax as qj
 from quadjax._cli import main
-from quadjax._io import ConfigError
+from quadjax import ConfigError
 
 SHORT = {"sim.duration": 1.0}
 
 
 def _cfg(mech):
-    return qj.apply_overrides(qj.paper(), {**SHORT, "adapt.mechanism": mech})
+    return qj.apply_overrides(qj.paper(), {**SHORT, "mechanism": mech})
 
 
 def test_tune_lowers_cost_and_compiles_once():
@@ -25,17 +25,34 @@ def test_tune_lowers_cost_and_compiles_once():
     # the returned config's exact cost is what the tuner reports
     m = qj.simulate(res.config, log=False).metrics
     assert float(qj.tuning_cost(m, res.config, qj.CostWeights())) == pytest.approx(res.tuned_cost, rel=1e-4)
-    assert float(np.asarray(res.config.sim.smoothing)) == 0.0
-    assert res.tuned_values["hosm.alpha_p"] != res.initial_values["hosm.alpha_p"]
+    assert isinstance(res.config.smoothing, qj.Exact)
+    assert res.keys == ["mechanism.alpha_p", "mechanism.alpha_v", "reference.omega_n"]
+    assert res.tuned_values["mechanism.alpha_p"] != res.initial_values["mechanism.alpha_p"]
+    np.testing.assert_array_equal(res.config.get("mechanism.alpha_p"), np.full(3, res.tuned_values["mechanism.alpha_p"]))
 
 
 def test_multistart_robust_and_bounds():
     cfg = _cfg("mit_sm")
-    res = qj.tune(cfg, ["beta"], steps=3, starts=3, robust=qj.Robust(samples=3, risk="cvar", alpha=0.5), bounds={"sm.beta_p": (1e-3, 2e-2)}, progress=False)
+    res = qj.tune(cfg, ["beta"], steps=3, starts=3, robust=qj.Robust(samples=3, risk="cvar", alpha=0.5), bounds={"mechanism.beta_p": (1e-3, 2e-2)}, progress=False)
     cost = np.asarray(res.history["smoothed_cost"])
     assert cost.shape == (3, 3) and np.all(np.isfinite(cost))
     vals = np.asarray(res.history["values"])[:, :, 0]
     assert np.all((vals >= 1e-3 * (1 - 1e-6)) & (vals <= 2e-2 * (1 + 1e-6)))
+    assert res.tuned_cost <= res.initial_cost
+
+
+def test_smoothed_tuning_anneals_and_returns_exact_mode():
+    cfg = _cfg("mit_twisting")
+    res = qj.tune(cfg, ["lambda"], steps=3, smoothing=(1e-2, 1e-4), progress=False)
+    assert res.keys == ["mechanism.diff.lambda0", "mechanism.diff.lambda1"]
+    np.testing.assert_allclose(res.history["smoothing"], [1e-2, 1e-3, 1e-4], rtol=1e-12)
+    assert res.history["compiles"] == 1  # ε is traced: annealing never recompiles
+    # the first smoothed cost is the start's cost with Smooth(ε = 1e-2), computed here independently
+    m = qj.simulate(cfg.set("smoothing", "smooth").set("smoothing.eps", 1e-2), log=False).metrics
+    assert res.history["smoothed_cost"][0][0] == pytest.approx(float(qj.tuning_cost(m, cfg, qj.CostWeights())), rel=1e-9)
+    assert isinstance(res.config.smoothing, qj.Exact) and isinstance(cfg.smoothing, qj.Exact)
+    m = qj.simulate(res.config, log=False).metrics
+    assert float(qj.tuning_cost(m, res.config, qj.CostWeights())) == pytest.approx(res.tuned_cost, rel=1e-4)
     assert res.tuned_cost <= res.initial_cost
 
 
@@ -45,12 +62,15 @@ def test_multistart_robust_and_bounds():
         (dict(params=["beta"], mech="mit"), "does not apply to mechanism 'mit'"),
         (dict(params=["lambda"], mech="mit_sm"), "does not apply"),
         (dict(params=["gama"], mech="mit"), "unknown parameter"),
-        (dict(params=["sim.model"], mech="mit"), "not a numeric leaf"),
+        (dict(params=["model"], mech="mit"), "unknown parameter"),
+        (dict(params=["integrator.substeps"], mech="mit"), "not a numeric leaf"),
+        (dict(params=["mechanism.alpha_p"], mech="mit_sm"), "valid keys: mechanism.beta_p, mechanism.beta_v"),
+        (dict(params=["hosm.alpha_p"], mech="mit_sm"), "mechanism.alpha_p of mechanism 'mit_hosm' only"),
         (dict(params=["init.angles"], mech="mit"), "only positive parameters"),
         (dict(params=["gamma"], mech="mit", steps=0), "--steps"),
         (dict(params=["gamma"], mech="mit", steps=-3), "--steps"),
         (dict(params=["gamma"], mech="mit", bounds={"adapt.gamma_p": (1e5, 1e6)}), "excludes the start"),
-        (dict(params=["gamma"], mech="mit", bounds={"hosm.alpha_p": (1e-5, 1e-1)}), "not a tuned parameter"),
+        (dict(params=["gamma"], mech="mit", bounds={"mechanism.alpha_p": (1e-5, 1e-1)}), "not a tuned parameter"),
     ],
 )
 def test_bad_requests(kwargs, words):
@@ -67,8 +87,8 @@ def test_bad_requests(kwargs, words):
     [
         (["--mechanism", "mit", "--params", "beta", "--steps", "3"], "does not apply"),
         (["--mechanism", "mit_hosm", "--params", "alpha", "--steps", "0"], "--steps"),
-        (["--mechanism", "mit_hosm", "--params", "alpha", "--steps", "3", "--bounds", "hosm.alpha_p=0.1:1"], "excludes the start"),
-        (["--mechanism", "mit_hosm", "--params", "alpha", "--bounds", "hosm.alpha_p"], "KEY=LOW:HIGH"),
+        (["--mechanism", "mit_hosm", "--params", "alpha", "--steps", "3", "--bounds", "mechanism.alpha_p=0.1:1"], "excludes the start"),
+        (["--mechanism", "mit_hosm", "--params", "alpha", "--bounds", "mechanism.alpha_p"], "KEY=LOW:HIGH"),
         (["--mechanism", "mit_hosm", "--params", "alpha", "--weights", "x=1"], "--weights"),
         (["--mechanism", "mit_hosm", "--params", "wobble"], "unknown parameter"),
     ],
