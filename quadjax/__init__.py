@@ -50,29 +50,18 @@ __all__ = [
     "__version__",
 ]
 
-# --- transition: the layers above the core, ported one by one (guards removed at the end)
-try:
-    from ._paper import CLAIMS, PAPER_TABLES, convergence_time, ordering_claims, run_paper, tables_markdown
-    __all__ += ["run_paper", "ordering_claims", "tables_markdown", "convergence_time", "PAPER_TABLES", "CLAIMS"]
-except ImportError:  # pragma: no cover
-    pass
-try:
-    from ._plots import plot_paper, plot_robustness, plot_run, plot_sweep, plot_tune
-    __all__ += ["plot_run", "plot_paper", "plot_sweep", "plot_tune", "plot_robustness"]
-except ImportError:  # pragma: no cover
-    pass
-try:
-    from ._sweep import DESIGNS, SweepParam, SweepResult, SweepSpec, design_points, load_sweep_spec, sweep
-    __all__ += ["sweep", "SweepSpec", "SweepParam", "SweepResult", "design_points", "load_sweep_spec", "DESIGNS"]
-except ImportError:  # pragma: no cover
-    pass
-try:
-    from ._tune import ALIASES, CostWeights, Robust, TuneResult, expand_params, tune, tuning_cost
-    __all__ += ["tune", "TuneResult", "CostWeights", "Robust", "expand_params", "tuning_cost", "ALIASES"]
-except ImportError:  # pragma: no cover
-    pass
-try:
-    from ._robust import Perturbation, RobustnessReport, parse_perturbation, robustness, sample_perturbations
-    __all__ += ["robustness", "Perturbation", "parse_perturbation", "sample_perturbations", "RobustnessReport"]
-except ImportError:  # pragma: no cover
-    pass
+from ._designs import apply_row
+from ._paper import CLAIMS, PAPER_TABLES, convergence_time, metrics_dict, ordering_claims, run_paper, tables_markdown
+from ._plots import plot_paper, plot_robustness, plot_run, plot_sweep, plot_tune
+from ._robust import Perturbation, RobustnessReport, parse_perturbation, report_markdown, robustness, sample_perturbations
+from ._sweep import DESIGNS, METRIC_COLUMNS, SweepParam, SweepResult, SweepSpec, design_points, load_sweep_spec, sweep
+from ._tune import ALIASES, CostWeights, Robust, TuneResult, expand_params, tune, tuning_cost
+
+__all__ += [
+    "run_paper", "ordering_claims", "tables_markdown", "convergence_time", "metrics_dict", "PAPER_TABLES", "CLAIMS",
+    "plot_run", "plot_paper", "plot_sweep", "plot_tune", "plot_robustness",
+    "sweep", "SweepSpec", "SweepParam", "SweepResult", "design_points", "load_sweep_spec", "apply_row", "DESIGNS",
+    "METRIC_COLUMNS",
+    "tune", "TuneResult", "CostWeights", "Robust", "expand_params", "tuning_cost", "ALIASES",
+    "robustness", "Perturbation", "parse_perturbation", "sample_perturbations", "RobustnessReport", "report_markdown",
+]
