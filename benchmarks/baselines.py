@@ -1,7 +1,10 @@
 """Three independent re-implementations of quadjax's reduced-model MIT-HOSM closed loop.
 
-They are written from ``docs/model.md`` and ``SPEC.md`` (not by calling quadjax) and do
-the same arithmetic as ``quadjax._simulate._step`` in the same order, so that in float64
+They are written from ``docs/model.md`` and the paper's equations (not by calling
+quadjax) and do the same arithmetic as one control step of quadjax (``step`` in
+``quadjax/_loop.py``, which chains the blocks of ``_planner``, ``_adaptive``,
+``_mechanisms``, ``_differentiator``, ``_reference``, ``_models`` and ``_metrics``) in the
+same order, so that in float64
 they give the same L2 indices (checked by ``throughput.py``; see the README for the level
 that holds):
 
@@ -11,17 +14,17 @@ that holds):
 * :func:`run_numba`: numba ``parallel=True``, ``prange`` over members, each member's whole
   horizon in compiled scalar code: the hand-compiled reference.
 
-Scope: the paper preset of SPEC §10 (circle trajectory, Bresciani vehicle), reduced model
+Scope: the paper preset ``qj.paper()`` (circle trajectory, Bresciani vehicle), reduced model
 (Eqs 6–7 and ``Θ̈ = −C1 Θ̇ + C2 u``, ``z ≡ z_d``), the planner of Eqs 8–12, the adaptive PD
 law (Eq 13) with the reference model and the ``paper`` sensitivity filter
 (``r = Θ − Θmc``), the MIT-HOSM mechanism in its ``paper`` form (``s = α H``, Eq 29) on the
 second-order Levant differentiator (Eq 28), forward Euler for everything with one
 sub-step, and the L2 accumulators of Eqs 30–31 over ``t_k ≥ t0``.  Exact mode only
-(``sign(0) = 0``, ``|0|^p = 0``).  Members differ by ``hosm.alpha_p`` (one value per
+(``sign(0) = 0``, ``|0|^p = 0``).  Members differ by ``mechanism.alpha_p`` (one value per
 member, the same on the three axes); every other number is shared.
 
-Step order (SPEC §8, "everything advances together from the values at t_k"), per control
-step ``k`` with ``t_k = k dt``:
+Step order (``docs/model.md``, time stepping: "everything advances together from the
+values at t_k"; ``quadjax/_loop.py``, ``step``), per control step ``k`` with ``t_k = k dt``:
 
 1. desired motion ``p_d, v_d, a_d, ψ_d`` at ``t_k``; planner → ``Θc``; ``Θ̇c`` is the
    backward difference ``(Θc − Θc_prev)/dt`` (0 at ``k = 0``);
@@ -48,12 +51,12 @@ __all__ = ["Params", "paper_params", "run_numpy", "run_python", "run_numba", "ME
 
 METRIC_NAMES = ("l2_e", "l2_ec", "l2_u", "pos_rms")
 RAD2DEG = 180.0 / math.pi
-_L = 20.0  # Lipschitz bound behind the default differentiator gains (SPEC §7)
+_L = 20.0  # Lipschitz bound behind the default differentiator gains (docs/model.md, Levant differentiators)
 
 
 @dataclasses.dataclass(frozen=True)
 class Params:
-    """The numbers the baselines need (SPEC §10 defaults), primitives only.
+    """The numbers the baselines need (the defaults of ``qj.paper()``), primitives only.
 
     Per-axis quantities are the same on the three axes in the paper preset, except the
     control effectiveness ``C2``, which is derived in :meth:`c2`.

@@ -4,10 +4,10 @@ peak memory of a batch-64 gradient against the horizon.
 
 The scalar is the tuning cost ``qj.tuning_cost`` (default ``CostWeights``) of the paper
 preset with MIT-HOSM, differentiated with respect to six leaves in log space, as
-``qj.tune`` does (``adapt.gamma_p``, ``adapt.gamma_d``, ``hosm.alpha_p``,
-``hosm.alpha_v``, ``reference.omega_n``, ``reference.zeta``; per-axis fields set to one
-value on all axes), with the smoothing ``sim.smoothing = 1e-2`` (``qj.tune``'s starting
-ε).  Batch 64 is ``jax.vmap`` over 64 parameter sets (log-normal spread 0.1 around the
+``qj.tune`` does (``adapt.gamma_p``, ``adapt.gamma_d``, ``mechanism.alpha_p``,
+``mechanism.alpha_v``, ``reference.omega_n``, ``reference.zeta``; per-axis fields set to
+one value on all axes), with the smooth laws ``smoothing.kind = "smooth"``,
+``smoothing.eps = 1e-2`` (the starting ε of the tuner's annealed mode).  Batch 64 is ``jax.vmap`` over 64 parameter sets (log-normal spread 0.1 around the
 preset).
 
 Timing (one subprocess per dtype, so that x64 is switched on only for float64): every
@@ -17,12 +17,18 @@ see the same machine load; the table gives medians of the wall time and of the p
 CPU time.  The machine is shared: the CPU used by other processes during each block is
 recorded (``others_cpus``) and the CPU-time ratio is the one to trust when it is high.
 
-Besides the library's gradient (``jax.grad`` through ``quadjax``'s checkpointed scan,
-segments of ``isqrt(N)`` steps), the same gradient is timed with the scan swapped at run
-time (``quadjax._simulate._scan_checkpointed`` patched in this process only; the library
-files are not changed) for a plain ``lax.scan`` (no checkpoints) and for short segments
-(``480 // (3 * itemsize)`` steps: 40 in float32, 20 in float64), and with forward-mode
-differentiation (``jax.jvp`` over the six basis vectors, one scan).
+Besides the library's gradient (``library``: ``jax.grad`` through ``qj.simulate``'s
+default ``checkpoint=qj.Checkpoint()``, segments of 40 steps in float32 and 20 in float64,
+each step rematerialised inside its segment), the same gradient is timed with the other
+scan schemes that ``qj.simulate(cfg, log=False, checkpoint=...)`` offers: ``plain``
+(``checkpoint=None``, one ``lax.scan``, no checkpoints), ``short_segments``
+(``qj.Checkpoint(segment=480 // (3 * itemsize), per_step=False)``: the same short segments
+without the per-step remat) and ``sqrt_segments`` (``qj.Checkpoint(segment=isqrt(N),
+per_step=False)``: the segment length of quadjax 0.1.0 up to commit 284c1ce, which the
+``library`` rows of the committed 0.1.0 results measured; both checkpoints now use
+``prevent_cse=False`` and the step includes the later changes, so it is not that code's
+timing); and with forward-mode
+differentiation (``forward_mode``: ``jax.jvp`` over the six basis vectors, one scan).
 
 Memory (one fresh subprocess per configuration, since the resident set never shrinks):
 peak RSS (``ru_maxrss``) after compiling and running one batch-64 gradient, at horizons
@@ -41,9 +47,9 @@ Writes ``benchmarks/results/gradients[_quick].json`` and prints the tables.
 from __future__ import annotations
 
 import argparse
-import contextlib
 import datetime
 import json
+import math
 import os
 import platform
 import resource
@@ -62,8 +68,8 @@ MECHANISM = "mit_hosm"
 KEYS = (
     "adapt.gamma_p",
     "adapt.gamma_d",
-    "hosm.alpha_p",
-    "hosm.alpha_v",
+    "mechanism.alpha_p",
+    "mechanism.alpha_v",
     "reference.omega_n",
     "reference.zeta",
 )
@@ -144,23 +150,30 @@ def _setup_jax(dtype_name: str):
     return jax
 
 
-def make_cost(horizon: float, dtype, *, jit_inner: bool = True):
-    """The tuning cost as a function of the log-parameters (public API only)."""
+def base_config(horizon: float):
+    import quadjax as qj
+
+    return qj.apply_overrides(qj.paper(), {"sim.duration": horizon, "mechanism": MECHANISM,
+                                           "smoothing.kind": "smooth", "smoothing.eps": SMOOTHING})
+
+
+def make_cost(horizon: float, dtype, checkpoint="default"):
+    """The tuning cost as a function of the log-parameters (public API only); the forward
+    run inside uses ``checkpoint`` (``"default"``: ``qj.simulate``'s own default)."""
     import jax.numpy as jnp
 
     import quadjax as qj
 
-    cfg = qj.apply_overrides(
-        qj.paper(), {"sim.duration": horizon, "adapt.mechanism": MECHANISM, "sim.smoothing": SMOOTHING}
-    )
+    cfg = base_config(horizon)
     weights = qj.CostWeights()
+    kw = {} if isinstance(checkpoint, str) else dict(checkpoint=checkpoint)
 
     def cost(theta):
         c = cfg
         vals = jnp.exp(theta)
         for j, k in enumerate(KEYS):
             c = c.set(k, vals[j])
-        m = qj.simulate(c, log=False, dtype=dtype, jit=jit_inner).metrics
+        m = qj.simulate(c, log=False, dtype=dtype, **kw).metrics
         return qj.tuning_cost(m, c, weights)
 
     x0 = np.log(np.asarray([float(np.asarray(cfg.get(k)).ravel()[0]) for k in KEYS]))
@@ -176,45 +189,20 @@ def thetas(x0: np.ndarray, batch: int, dtype):
     return jnp.asarray(th if batch > 1 else th[0], dtype)
 
 
-def plain_scan(f, carry, n: int):
-    """Baseline: one ``lax.scan`` over all steps, no checkpoints (O(N) residuals)."""
-    import jax
+def checkpoint_for(method: str, horizon: float, dtype):
+    """The ``checkpoint`` argument of ``qj.simulate`` for a reverse-mode ``method``."""
+    import quadjax as qj
 
-    return jax.lax.scan(lambda c, _: (f(c), None), carry, None, length=n)[0]
-
-
-def segment_scan(seg: int):
-    """quadjax's checkpointed scan with a given segment length (``seg`` steps)."""
-    import jax
-
-    def scan(f, carry, n: int):
-        s = max(1, min(seg, n))
-        n_seg, rest = divmod(n, s)
-
-        @jax.checkpoint
-        def segment(c):
-            return jax.lax.scan(lambda cc, _: (f(cc), None), c, None, length=s)[0]
-
-        carry = jax.lax.scan(lambda c, _: (segment(c), None), carry, None, length=n_seg)[0]
-        if rest:
-            carry = jax.lax.scan(lambda c, _: (f(c), None), carry, None, length=rest)[0]
-        return carry
-
-    return scan
-
-
-@contextlib.contextmanager
-def patched_scan(fn):
-    """Swap quadjax's time scan in this process while a program is traced."""
-    from quadjax import _simulate as S
-
-    old = S._scan_checkpointed
-    if fn is not None:
-        S._scan_checkpointed = fn
-    try:
-        yield
-    finally:
-        S._scan_checkpointed = old
+    itemsize = np.dtype(dtype).itemsize
+    if method == "library":
+        return "default"
+    if method == "plain":  # one lax.scan over all steps, no checkpoints (O(N) residuals)
+        return None
+    if method == "short_segments":
+        return qj.Checkpoint(segment=SHORT_SEGMENT_BYTES // (3 * itemsize), per_step=False)
+    if method == "sqrt_segments":  # the 0.1.0 scheme up to commit 284c1ce
+        return qj.Checkpoint(segment=math.isqrt(qj.num_steps(base_config(horizon).sim)), per_step=False)
+    raise ValueError(method)
 
 
 def forward_mode_value_and_grad(cost):
@@ -231,38 +219,28 @@ def forward_mode_value_and_grad(cost):
 
 
 def build(method: str, horizon: float, batch: int, dtype):
-    """(python function of theta, scan patch) for ``method``."""
+    """(jitted function of theta, x0) for ``method``."""
     import jax
 
-    itemsize = np.dtype(dtype).itemsize
     if method == "forward":
         cost, x0 = make_cost(horizon, dtype)
-        fn, patch = cost, None
-    elif method == "library":
-        cost, x0 = make_cost(horizon, dtype)
-        fn, patch = jax.grad(cost), None
-    elif method == "plain":
-        cost, x0 = make_cost(horizon, dtype, jit_inner=False)
-        fn, patch = jax.grad(cost), plain_scan
-    elif method == "short_segments":
-        cost, x0 = make_cost(horizon, dtype, jit_inner=False)
-        fn, patch = jax.grad(cost), segment_scan(SHORT_SEGMENT_BYTES // (3 * itemsize))
+        fn = cost
     elif method == "forward_mode":
         cost, x0 = make_cost(horizon, dtype)
-        fn, patch = forward_mode_value_and_grad(cost), None
+        fn = forward_mode_value_and_grad(cost)
     else:
-        raise ValueError(method)
+        cost, x0 = make_cost(horizon, dtype, checkpoint_for(method, horizon, dtype))
+        fn = jax.grad(cost)
     if batch > 1:
         fn = jax.vmap(fn)
-    return jax.jit(fn), patch, x0
+    return jax.jit(fn), x0
 
 
 def compile_program(method, horizon, batch, dtype):
-    prog, patch, x0 = build(method, horizon, batch, dtype)
+    prog, x0 = build(method, horizon, batch, dtype)
     arg = thetas(x0, batch, dtype)
     t0 = time.perf_counter()
-    with patched_scan(patch):
-        compiled = prog.lower(arg).compile()
+    compiled = prog.lower(arg).compile()
     return compiled, arg, time.perf_counter() - t0
 
 
@@ -528,7 +506,7 @@ def main(argv=None) -> int:
     repeats = args.repeats or (QUICK["repeats"] if quick else 7)
     mem_h = QUICK["mem_horizons"] if quick else MEM_HORIZONS
     mem_methods = QUICK["mem_methods"] if quick else MEM_METHODS
-    methods = ("library", "plain", "short_segments", "forward_mode")
+    methods = ("library", "plain", "short_segments", "sqrt_segments", "forward_mode")
     out_dir = Path(args.out)
     out_dir.mkdir(parents=True, exist_ok=True)
     stem = "gradients_quick" if quick else "gradients"
@@ -538,7 +516,7 @@ def main(argv=None) -> int:
     log("quadjax gradient benchmark" + (" (QUICK)" if quick else ""))
     for k in ("cpu", "os_cpu_count", "jax", "jaxlib", "devices", "xla_flags", "git_head", "quadjax_dirty"):
         log(f"  {k}: {env[k]}")
-    log(f"  mechanism {MECHANISM}, cost qj.tuning_cost(default CostWeights), sim.smoothing {SMOOTHING:g}, d/d log of {', '.join(KEYS)}")
+    log(f"  mechanism {MECHANISM}, cost qj.tuning_cost(default CostWeights), smoothing.eps {SMOOTHING:g}, d/d log of {', '.join(KEYS)}")
     log(f"  timing: dtypes {DTYPES}, batches {BATCHES}, horizon {horizon:g} s at dt = 1 ms, {repeats} interleaved rounds after a warm-up")
     log(f"  memory: batch {MEM_BATCH}, horizons {mem_h} s, methods {mem_methods}; other processes now use {others_load():.2f} CPUs")
     res: dict = dict(
@@ -546,6 +524,8 @@ def main(argv=None) -> int:
         setup=dict(mechanism=MECHANISM, keys=list(KEYS), smoothing=SMOOTHING, spread=SPREAD, cost="qj.tuning_cost, CostWeights()",
                    timing_horizon_s=horizon, batches=list(BATCHES), repeats=repeats, dt_s=1e-3,
                    short_segment_steps={dt: SHORT_SEGMENT_BYTES // (3 * np.dtype(dt).itemsize) for dt in DTYPES},
+                   sqrt_segment_steps=math.isqrt(int(round(horizon / 1e-3))),
+                   library_checkpoint="qj.Checkpoint() (segments of 40 steps in float32, 20 in float64, per-step remat)",
                    mem_batch=MEM_BATCH, mem_horizons_s=list(mem_h), methods=list(methods), mem_methods=list(mem_methods)),
         timing=[], grads_b1={}, memory=[], idle={},
     )

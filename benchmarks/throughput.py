@@ -10,7 +10,7 @@ depend on the horizon; the horizon is shortened for the big batches to keep the 
 within ~15 minutes (see ``PLAN`` and the JSON's ``plan``).
 
 In the same process three baselines of ``benchmarks/baselines.py`` do the same math
-(reduced model, MIT-HOSM, members differing by ``hosm.alpha_p``): NumPy vectorised over
+(reduced model, MIT-HOSM, members differing by ``mechanism.alpha_p``): NumPy vectorised over
 members, a plain per-member Python loop and numba ``parallel=True``.  Each timed baseline
 run is checked against quadjax float64 on the same members and horizon (1e-9 relative on
 every L2 index), plus a 40 s check at default XLA flags and one with XLA's FMA
@@ -31,7 +31,6 @@ rewrites the results section of ``benchmarks/README.md``.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import datetime
 import hashlib
 import json
@@ -68,9 +67,9 @@ REPEATS = 3
 #: default, so members differ in a parameter the mechanism actually uses).
 SWEEP_KEYS = {
     "mit": ("adapt.gamma_p", 2.5e4, 1e5),
-    "mit_sm": ("sm.beta_p", 1.5e-3, 1.5e-2),
-    "mit_twisting": ("twisting.beta_x", 1.5e-3, 1.5e-2),
-    "mit_hosm": ("hosm.alpha_p", 10**-3.5, 10**-1.5),
+    "mit_sm": ("mechanism.beta_p", 1.5e-3, 1.5e-2),
+    "mit_twisting": ("mechanism.beta_x", 1.5e-3, 1.5e-2),
+    "mit_hosm": ("mechanism.alpha_p", 10**-3.5, 10**-1.5),
 }
 
 # Settings for the two checks that need IEEE-faithful XLA: no FMA contraction (max ISA
@@ -205,12 +204,11 @@ def _jax():
 
 def quadjax_config(mech: str, model: str, horizon: float):
     _, _, qj = _jax()
-    cfg = qj.paper().with_mechanism(mech).with_model(model)
-    return cfg.replace(sim=dataclasses.replace(cfg.sim, duration=float(horizon)))
+    return qj.apply_overrides(qj.paper(), {"mechanism": mech, "model": model, "sim.duration": float(horizon)})
 
 
 def check_params_match(p: bl.Params) -> list[str]:
-    """The baselines hard-code SPEC §10; confirm quadjax's paper preset has the same."""
+    """The baselines hard-code the paper preset's numbers; confirm ``qj.paper()`` has the same."""
     _, _, qj = _jax()
     cfg = qj.paper()
     pairs = {
@@ -218,17 +216,20 @@ def check_params_match(p: bl.Params) -> list[str]:
         "quad.b": p.b, "quad.d": p.d, "quad.g": p.g, "quad.c1": p.c1,
         "reference.zeta": p.zeta, "reference.omega_n": p.omega_n,
         "adapt.gamma_p": p.gamma_p, "adapt.gamma_d": p.gamma_d, "adapt.k_theta": p.k_theta,
-        "adapt.kp0_scale": p.kp0_scale, "adapt.kd0_scale": p.kd0_scale, "hosm.alpha_v": p.alpha_v,
-        "diff2.lambda0": p.lambda0, "diff2.lambda1": p.lambda1, "diff2.lambda2": p.lambda2,
+        "adapt.kp0_scale": p.kp0_scale, "adapt.kd0_scale": p.kd0_scale, "mechanism.alpha_v": p.alpha_v,
+        "mechanism.diff.lambda0": p.lambda0, "mechanism.diff.lambda1": p.lambda1, "mechanism.diff.lambda2": p.lambda2,
         "planner.kp_x": p.kp_x, "planner.kd_x": p.kd_x, "planner.kp_y": p.kp_y, "planner.kd_y": p.kd_y,
         "trajectory.radius": p.radius, "trajectory.omega": p.omega, "trajectory.altitude": p.altitude,
         "trajectory.yaw": p.yaw, "sim.t0": p.t0,
     }
     bad = [k for k, v in pairs.items() if not np.all(np.asarray(cfg.get(k), np.float64) == v)]
-    if cfg.sim.dt != p.dt or cfg.sim.integrator != "euler" or cfg.sim.substeps != 1:
-        bad.append("sim.dt/integrator/substeps")
-    if type(cfg.trajectory).__name__ != "Circle" or np.any(np.asarray(cfg.init.position) != (0, 0, 1)):
-        bad.append("trajectory/init")
+    if cfg.sim.dt != p.dt or cfg.get("integrator.kind") != "euler" or cfg.get("integrator.substeps") != 1:
+        bad.append("sim.dt/integrator/integrator.substeps")
+    kinds = {k: cfg.get(f"{k}.kind") for k in ("mechanism", "model", "smoothing", "trajectory")}
+    if kinds != dict(mechanism="mit_hosm", model="reduced", smoothing="exact", trajectory="circle") or cfg.get("mechanism.form") != "paper":
+        bad.append(f"variants {kinds}")
+    if cfg.get("adapt.regressor.kind") != "paper" or np.any(np.asarray(cfg.get("init.position")) != (0, 0, 1)):
+        bad.append("adapt.regressor/init")
     return bad
 
 
@@ -435,7 +436,7 @@ def worker_memory(members: int, chunk: int, horizon: float, mode: str) -> dict:
         if hasattr(qj, "sweep") and hasattr(qj, "SweepSpec") and hasattr(qj, "SweepParam"):
             try:
                 spec = qj.SweepSpec(
-                    params=(qj.SweepParam("hosm.alpha_p", values=tuple(float(v) for v in vals)),),
+                    params=(qj.SweepParam("mechanism.alpha_p", values=tuple(float(v) for v in vals)),),
                     design="grid", mechanisms=("mit_hosm",),
                 )
                 res = qj.sweep(cfg, spec, None, chunk=chunk, dtype=jnp.float64, progress=False)
@@ -450,7 +451,7 @@ def worker_memory(members: int, chunk: int, horizon: float, mode: str) -> dict:
             mode = "chunks"
     if mode == "chunks":
         used = "python loop over fixed-size chunks of jit(vmap)"
-        fn = jax.jit(jax.vmap(lambda a: qj.simulate(cfg.set("hosm.alpha_p", a), log=False, dtype=jnp.float64).metrics))
+        fn = jax.jit(jax.vmap(lambda a: qj.simulate(cfg.set("mechanism.alpha_p", a), log=False, dtype=jnp.float64).metrics))
         l2 = []
         for lo in range(0, members, chunk):
             blk = vals[lo:lo + chunk]
@@ -460,7 +461,7 @@ def worker_memory(members: int, chunk: int, horizon: float, mode: str) -> dict:
         n_ok = int(np.sum(np.all(np.isfinite(np.concatenate(l2)[:members]), axis=1)))
     elif mode == "unchunked":
         used = "one jit(vmap) over all members"
-        fn = jax.jit(jax.vmap(lambda a: qj.simulate(cfg.set("hosm.alpha_p", a), log=False, dtype=jnp.float64).metrics))
+        fn = jax.jit(jax.vmap(lambda a: qj.simulate(cfg.set("mechanism.alpha_p", a), log=False, dtype=jnp.float64).metrics))
         out = fn(jnp.asarray(vals))
         n_ok = int(np.sum(np.all(np.isfinite(np.asarray(out.l2_e)), axis=1)))
     wall = time.perf_counter() - t0

@@ -12,10 +12,12 @@ of simulations, for each mechanism, on the paper preset.
   L2[e_c] in degrees summed over the axes + ``pos_rms_total``, + 1000 if the run diverged).
   For the sweep it is computed from the result table's metric columns; the script checks
   that this reproduces ``qj.tuning_cost`` of a fresh ``qj.simulate`` of two members.
-* ``qj.tune`` runs with its defaults (50 Adam steps, learning rate 0.05 in log space,
-  one start at the preset, ε annealed 1e-2 → 1e-5, candidates every 5 steps re-evaluated
-  in exact mode); its returned cost is the exact-mode cost (ε = 0), re-checked here with a
-  fresh ``qj.simulate`` of the returned config.
+* ``qj.tune`` runs with the settings in ``TUNE`` (50 Adam steps, learning rate 0.05 in log
+  space, one start at the preset, ε annealed 1e-2 → 1e-5, candidates every 5 steps
+  re-evaluated in exact mode): the tuner's defaults when this benchmark was first run.
+  Its defaults are now exact-mode gradients and learning rate 0.2 (commit 7f51bc2, from
+  this benchmark), the last of ``ALTS``.  The returned cost is the exact-mode cost
+  (ε = 0), re-checked here with a fresh ``qj.simulate`` of the returned config.
 * Budget: one gradient step of ``tune`` costs ``r`` forward simulations, where ``r`` is
   measured in this run for this mechanism and dtype (median CPU time of the compiled
   ``vmap(value_and_grad(cost))`` over median CPU time of the compiled ``vmap(cost)``, at
@@ -101,17 +103,19 @@ def measure_ratio(qj, jax, jnp, cfg, keys, x0, starts, dtype, weights, rounds, s
     """CPU and wall time of the tuner's value-and-gradient against a forward run, same batch.
 
     ``smooth``: the tuner's gradients with ``smoothing[0] > 0`` use the smooth laws
-    (``sim.smooth``); with ``smoothing = (0, 0)`` they use the exact laws.
+    (``smoothing.kind = "smooth"``, ε = ``smoothing.eps``); with ``smoothing = (0, 0)``
+    they use the exact laws (``smoothing.kind = "exact"``).
     """
 
-    cfg = qj.apply_overrides(cfg, {"sim.smooth": smooth})
+    cfg = qj.apply_overrides(cfg, {"smoothing.kind": "smooth" if smooth else "exact"})
 
     def one_cost(theta, eps):
         c = cfg
         vals = jnp.exp(theta)
         for j, k in enumerate(keys):
             c = c.set(k, vals[j])
-        c = c.set("sim.smoothing", eps)
+        if smooth:
+            c = c.set("smoothing.eps", eps)
         m = qj.simulate(c, log=False, dtype=dtype).metrics
         return qj.tuning_cost(m, c, weights)
 
@@ -196,7 +200,7 @@ def worker(dtype_name: str, mechanisms, horizon: float, steps: int, pin: bool = 
     out = []
     for mech in mechanisms:
         t_mech = time.perf_counter()
-        cfg = qj.apply_overrides(qj.paper(), {"sim.duration": horizon, "adapt.mechanism": mech})
+        cfg = qj.apply_overrides(qj.paper(), {"sim.duration": horizon, "mechanism": mech})
         keys = qj.expand_params(PARAMS[mech], mech)
         x0 = np.asarray([float(np.asarray(cfg.get(k)).ravel()[0]) for k in keys])
         bounds = {k: (v / FACTOR, v * FACTOR) for k, v in zip(keys, x0)}
@@ -272,13 +276,15 @@ def worker(dtype_name: str, mechanisms, horizon: float, steps: int, pin: bool = 
             return float(np.asarray(sw.column(n))[i])
 
         for i in rows_m:
-            m = qj.Metrics(
+            fields = dict(
                 l2_e=np.asarray([colv(f"l2_e_{a}", i) for a in ax]), l2_ec=np.asarray([colv(f"l2_ec_{a}", i) for a in ax]),
                 l2_u=np.asarray([colv(f"l2_u_{a}", i) for a in ax]), pos_rms=np.asarray([colv(f"pos_rms_{a}", i) for a in "xyz"]),
                 pos_rms_total=np.asarray(colv("pos_rms_total", i)), max_angle=np.asarray(colv("max_angle_deg", i)),
                 ok=np.asarray(np.asarray(sw.column("status"))[i] == "ok"), fail_time=np.asarray(colv("fail_time", i)),
                 saturated_fraction=np.asarray(colv("saturated_fraction", i)),
             )
+            # fields the cost does not read (e.g. fail_reason): a neutral value
+            m = qj.Metrics(**{f: fields.get(f, np.asarray(0)) for f in qj.Metrics._fields})
             jt = float(qj.tuning_cost(m, cfg, weights))  # in the worker's dtype
             checks.append(dict(member=i, kind="formula", column_cost=float(J[i]), tuning_cost=jt, abs_diff=abs(jt - float(J[i])),
                                rel_diff=abs(jt - float(J[i])) / abs(jt)))
