@@ -167,6 +167,8 @@ def _as_array(key, value, meta) -> np.ndarray:
 
 
 def _plain(value):
+    if is_traced(value):  # shown in messages only: never convert a tracer
+        return f"<traced {jnp.shape(value)}>"
     return np.asarray(value).tolist() if isinstance(value, (np.ndarray, jax.Array)) else value
 
 
