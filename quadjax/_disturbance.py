@@ -44,66 +44,65 @@ class NoDisturbance:
 
 
 @pytree_dataclass
-class ConstantDisturbance:
-    """A constant force (world) and torque (body)."""
+class _ForceTorque:
+    """A force (world) and a torque (body) scaled by a scalar time profile ``shape(t)``."""
 
-    name = "constant"
-
-    force: Any = leaf(0.0, "force, world x, y, z", "N", shape=(3,))
-    torque: Any = leaf(0.0, "torque, body x, y, z", "N m", shape=(3,))
+    force: Any = leaf(0.0, "force, world x, y, z (times the profile)", "N", shape=(3,))
+    torque: Any = leaf(0.0, "torque, body x, y, z (times the profile)", "N m", shape=(3,))
 
     def __call__(self, t):
-        return self.force + 0.0 * t, self.torque + 0.0 * t
-
-
-@pytree_dataclass
-class StepDisturbance:
-    """Force and torque switched on at ``start``."""
-
-    name = "step"
-
-    force: Any = leaf(0.0, "force after the step, world", "N", shape=(3,))
-    torque: Any = leaf(0.0, "torque after the step, body", "N m", shape=(3,))
-    start: Any = leaf(5.0, "switch-on time", "s", check="nonneg")
-
-    def __call__(self, t):
-        on = (t >= self.start).astype(jnp.result_type(t))
-        return on * self.force, on * self.torque
-
-
-@pytree_dataclass
-class SinusoidDisturbance:
-    """``amplitude · sin(2π f t + phase)`` on force and torque."""
-
-    name = "sinusoid"
-
-    force: Any = leaf(0.0, "force amplitude, world", "N", shape=(3,))
-    torque: Any = leaf(0.0, "torque amplitude, body", "N m", shape=(3,))
-    frequency: Any = leaf(0.5, "frequency f", "Hz", check="nonneg")
-    phase: Any = leaf(0.0, "phase", "rad")
-
-    def __call__(self, t):
-        s = jnp.sin(2 * math.pi * self.frequency * t + self.phase)
+        s = self.shape(t)
         return s * self.force, s * self.torque
 
 
 @pytree_dataclass
-class GustDisturbance:
+class ConstantDisturbance(_ForceTorque):
+    """A constant force (world) and torque (body)."""
+
+    name = "constant"
+
+    def shape(self, t):
+        return 1.0 + 0.0 * t
+
+
+@pytree_dataclass
+class StepDisturbance(_ForceTorque):
+    """Force and torque switched on at ``start``."""
+
+    name = "step"
+    start: Any = leaf(5.0, "switch-on time", "s", check="nonneg")
+
+    def shape(self, t):
+        return (t >= self.start).astype(jnp.result_type(t))
+
+
+@pytree_dataclass
+class SinusoidDisturbance(_ForceTorque):
+    """``amplitude · sin(2π f t + phase)`` on force and torque (``force``, ``torque`` are
+    the amplitudes)."""
+
+    name = "sinusoid"
+    frequency: Any = leaf(0.5, "frequency f", "Hz", check="nonneg")
+    phase: Any = leaf(0.0, "phase", "rad")
+
+    def shape(self, t):
+        return jnp.sin(2 * math.pi * self.frequency * t + self.phase)
+
+
+@pytree_dataclass
+class GustDisturbance(_ForceTorque):
     """A (1 − cos) gust: ``peak · (1 − cos(2π (t − start)/duration)) / 2`` on
-    ``[start, start + duration]``, zero elsewhere."""
+    ``[start, start + duration]``, zero elsewhere (``force``, ``torque`` are the peaks)."""
 
     name = "gust"
-
-    force: Any = leaf((1.0, 0.0, 0.0), "peak force, world", "N", shape=(3,))
-    torque: Any = leaf(0.0, "peak torque, body", "N m", shape=(3,))
+    force: Any = leaf((1.0, 0.0, 0.0), "peak force, world x, y, z", "N", shape=(3,))
     start: Any = leaf(10.0, "gust start", "s", check="nonneg")
     duration: Any = leaf(2.0, "gust length", "s", check="positive")
 
-    def __call__(self, t):
+    def shape(self, t):
         tau = (t - self.start) / self.duration
         inside = ((tau >= 0) & (tau <= 1)).astype(jnp.result_type(t))
-        shape = inside * 0.5 * (1 - jnp.cos(2 * math.pi * tau))
-        return shape * self.force, shape * self.torque
+        return inside * 0.5 * (1 - jnp.cos(2 * math.pi * tau))
 
 
 def turbulence_psd(f, sigma, tau):

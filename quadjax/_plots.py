@@ -40,25 +40,31 @@ def _run_tracking(plt, L, out, title):
     return paths + [save_figure(fig, out / "top_view.png")]
 
 
+def _three_axes(plt, t, draw, ylabel, title, path):
+    """One panel per axis (roll, pitch, yaw): ``draw(ax, i)`` plots axis ``i``."""
+    fig, ax = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
+    for i, name in enumerate(AXES):
+        draw(ax[i], i)
+        ax[i].set_ylabel(ylabel.format(name))
+    ax[2].set_xlabel("t [s]")
+    fig.suptitle(title)
+    return save_figure(fig, path)
+
+
 def _run_attitude(plt, L, out, title):
     t = L["time"]
-    fig, ax = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
-    for i, name in enumerate(AXES):
-        ax[i].plot(t, np.degrees(L["angles_command"][:, i]), "k--", lw=1, label="commanded Θc")
-        ax[i].plot(t, np.degrees(L["angles_reference"][:, i]), ":", lw=1.5, label="reference Θmc")
-        ax[i].plot(t, np.degrees(L["angles"][:, i]), lw=1, label="Θ")
-        ax[i].set_ylabel(f"{name} [deg]")
-    ax[0].legend(loc="upper right", fontsize=8)
-    ax[2].set_xlabel("t [s]")
-    fig.suptitle(f"{title} attitude")
-    paths = [save_figure(fig, out / "angles.png")]
-    fig, ax = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
-    for i, name in enumerate(AXES):
-        ax[i].plot(t, L["u"][:, i], lw=0.8)
-        ax[i].set_ylabel(f"u_{name} [rad²/s²]")
-    ax[2].set_xlabel("t [s]")
-    fig.suptitle(f"{title} control inputs")
-    return paths + [save_figure(fig, out / "control.png")]
+
+    def angles(a, i):
+        a.plot(t, np.degrees(L["angles_command"][:, i]), "k--", lw=1, label="commanded Θc")
+        a.plot(t, np.degrees(L["angles_reference"][:, i]), ":", lw=1.5, label="reference Θmc")
+        a.plot(t, np.degrees(L["angles"][:, i]), lw=1, label="Θ")
+        if i == 0:
+            a.legend(loc="upper right", fontsize=8)
+
+    return [
+        _three_axes(plt, t, angles, "{} [deg]", f"{title} attitude", out / "angles.png"),
+        _three_axes(plt, t, lambda a, i: a.plot(t, L["u"][:, i], lw=0.8), "u_{} [rad²/s²]", f"{title} control inputs", out / "control.png"),
+    ]
 
 
 def _run_gains(plt, L, out, title):

@@ -105,19 +105,14 @@ class Lemniscate:
 
 
 @pytree_dataclass
-class Helix:
-    """Circle in x-y with z rising at ``climb_rate``."""
+class Helix(Circle):
+    """Circle in x-y with z rising at ``climb_rate`` from ``altitude``."""
 
     name = "helix"
-
-    radius: Any = leaf(2.0, "radius R", "m", check="positive")
-    omega: Any = leaf(0.5, "angular rate Ω", "rad/s")
-    altitude: Any = leaf(1.0, "starting altitude", "m")
     climb_rate: Any = leaf(0.1, "vertical speed", "m/s")
-    yaw: Any = leaf(math.radians(5.0), "desired yaw ψd", "rad")
 
     def __call__(self, t):
-        base = Circle(self.radius, self.omega, self.altitude, self.yaw)(t)
+        base = Circle.__call__(self, t)
         pos = base.pos.at[2].add(self.climb_rate * t)
         vel = base.vel.at[2].add(self.climb_rate)
         return TrajectoryPoint(pos, vel, base.acc, base.yaw)
