@@ -13,6 +13,7 @@ from ._differentiator import Levant1, Levant2
 from ._disturbance import (ConstantDisturbance, GustDisturbance, NoDisturbance, NoNoise, SensorNoise,
                            SinusoidDisturbance, StepDisturbance, Turbulence, turbulence_psd)
 from ._errors import ConfigError
+from ._fields import child, choice, key_leaf, leaf, pytree_dataclass, static
 from ._integrators import RK4, Euler
 from ._keys import field_meta, get_value, leaf_keys, set_many, set_value
 from ._legacy import QuadjaxDeprecationWarning
@@ -37,6 +38,8 @@ __all__ = [
     "load_config", "load_paper_configs", "apply_overrides", "config_to_dict", "config_to_toml", "validate",
     "get_value", "set_value", "set_many", "field_meta", "leaf_keys", "ConfigError", "QuadjaxDeprecationWarning",
     "FAMILIES", "register", "unregister",
+    # records of your own (a new mechanism, trajectory, ...): numbers are leaves, choices static
+    "pytree_dataclass", "leaf", "static", "child", "choice", "key_leaf",
     # blocks and their variants (Fig. 3)
     "Circle", "Hover", "Lemniscate", "Helix", "Waypoints", "Custom", "TrajectoryPoint",
     "Planner", "Reference", "Adaptation", "PaperRegressor", "TextbookRegressor",
