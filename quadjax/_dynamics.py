@@ -115,7 +115,8 @@ def full_rhs(quad: Quad, state: PlantState, w_sq, force_dist=None, torque_dist=N
     acc = f / m
     wx, wy, wz = state.rate[0], state.rate[1], state.rate[2]
     ix, iy, iz = quad.ix, quad.iy, quad.iz
-    om_r = -w[0] + w[1] - w[2] + w[3]
+    # net rotor speed: τz = d (w2² + w4² − w1² − w3²) spins rotors 1 and 3 about +z
+    om_r = w[0] - w[1] + w[2] - w[3]
     tq = tau if torque_dist is None else tau + torque_dist
     dwx = (tq[0] - (iz - iy) * wy * wz - quad.iw * wy * om_r) / ix - quad.c1 * wx
     dwy = (tq[1] - (ix - iz) * wx * wz + quad.iw * wx * om_r) / iy - quad.c1 * wy
