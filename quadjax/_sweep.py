@@ -1,11 +1,13 @@
 """Sweeps over thousands of settings: chunked ``jit(vmap(...))`` execution sharded over
-local devices (and over processes with ``jax.distributed``), atomic per-chunk results on
-disk, ``--resume``, and a CSV table.  Designs and their checks: ``_designs``; spec files:
-``_sweepspec``.
+local devices (and over processes with ``jax.distributed``), verified per-chunk results
+on disk (``_store``: lock, manifest first, self-describing chunks), ``--resume``, and a CSV
+table.  Designs and their checks: ``_designs``; spec files: ``_sweepspec``.
 
-The numbers of one member never depend on the others: members are independent lanes of
-a ``vmap``, every chunk has the same static shape (the last one is padded), and a member
-that diverges is frozen and flagged (``status = diverged``, ``fail_time``).
+The numbers of one member never depend on the others nor on the batching: members are
+independent lanes of a ``vmap``, every compiled call is padded to a per-device batch that
+is a multiple of ``LANE`` (XLA's CPU code then rounds every lane the same way), and a
+member that diverges is frozen and flagged (``status = diverged``, ``fail_time``).
+See ``docs/reliability.md``.
 """
 
 from __future__ import annotations
@@ -30,11 +32,15 @@ from ._configfile import config_to_dict
 from ._designs import (DESIGNS, SweepParam, SweepSpec, apply_row, check_design, check_keys, design_points,
                        mechanism_configs, validate_spec)
 from ._errors import ConfigError
+from ._store import atomic_write, chunk_header, deferred_sigint, load_or_none, locked, open_store, read_manifest, same_work, work_hash, write_chunk
 from ._sweepspec import load_sweep_spec
 
 __all__ = ["SweepParam", "SweepSpec", "sweep", "design_points", "load_sweep_spec", "SweepResult", "DESIGNS",
            "METRIC_COLUMNS", "apply_row", "validate_spec", "choose_chunk"]
 
+#: Every compiled call's per-device batch is a multiple of this many members: XLA's CPU
+#: code then rounds each member identically whatever the batch (docs/reliability.md).
+LANE = 8
 _THROTTLE = float(os.environ.get("QUADJAX_SWEEP_THROTTLE", "0") or 0)
 _AX = ("roll", "pitch", "yaw")
 #: The metric columns of a sweep table, in order.
@@ -155,43 +161,16 @@ def _manifest(cfg: Config, spec: SweepSpec, chunk: int, dtype, points: np.ndarra
     return json.loads(json.dumps(m))  # compare as it will be read back
 
 
-def _same_work(a: dict, b: dict) -> list[str]:
-    """Keys of the manifest that differ in a way that changes results."""
-    return [k for k in ("base_config", "spec", "chunk", "dtype", "members", "points_sha256") if a.get(k) != b.get(k)]
-
-
-def _atomic_write(path: Path, data: bytes) -> None:
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    with open(tmp, "wb") as f:
-        f.write(data)
-        f.flush()
-        os.fsync(f.fileno())
-    tmp.replace(path)
-
-
-def _check_existing(outp: Path, manifest: dict) -> None:
-    diff = _same_work(json.loads((outp / "manifest.json").read_text()), manifest)
-    if diff:
-        raise ConfigError("--resume", str(outp), "the existing sweep differs in " + ", ".join(diff)
-                          + "; resume needs the identical spec, base config, chunk and dtype")
-
-
 def _open_out(outp: Path | None, manifest: dict, resume: bool, pidx: int, pcount: int) -> int:
-    """Write or check ``manifest.json`` (process 0 owns it); returns the token all
-    processes share for their completion markers."""
+    """Write or check ``manifest.json`` (process 0 owns it, under the lock); returns the
+    token all processes share for their completion markers."""
     import jax
 
     if outp is None:
         return 0
     mpath = outp / "manifest.json"
     if pidx == 0:
-        if mpath.exists():
-            if not resume:
-                raise ConfigError("--out", str(outp), "holds a sweep already: pass --resume to continue it, or choose another directory")
-            _check_existing(outp, manifest)
-        else:
-            (outp / "chunks").mkdir(parents=True, exist_ok=True)
-            _atomic_write(mpath, json.dumps(manifest, indent=2).encode())
+        open_store(outp, manifest, resume)
     token = 0
     if pcount > 1 and jax.process_count() > 1:  # also a barrier: process 0 has written (or checked) the manifest
         from jax.experimental import multihost_utils
@@ -203,7 +182,7 @@ def _open_out(outp: Path | None, manifest: dict, resume: bool, pidx: int, pcount
             if time.monotonic() > deadline:
                 raise TimeoutError("sweep: process 0 wrote no manifest")
             time.sleep(0.05)
-        _check_existing(outp, manifest)
+        same_work(read_manifest(mpath), manifest, outp)
     (outp / "chunks").mkdir(parents=True, exist_ok=True)
     return token
 
@@ -220,58 +199,88 @@ class _Plan:
     outp: Path | None
     pidx: int
     pcount: int
+    work: str = ""
+    interrupt: Any = None
 
     @property
     def n_chunks(self) -> int:
         return math.ceil(self.points.shape[0] / self.chunk)
 
+    @property
+    def batch(self) -> int:
+        """The compiled batch: the chunk padded to a multiple of LANE per device."""
+        step = LANE * len(_devices())
+        return (self.chunk + step - 1) // step * step
+
+    def bounds(self, ci: int) -> tuple[int, int]:
+        return ci * self.chunk, min(self.points.shape[0], (ci + 1) * self.chunk)
+
     def chunk_path(self, mech: str, ci: int) -> Path | None:
         return self.outp / "chunks" / f"{mech}_{ci:06d}.npy" if self.outp is not None else None
 
+    def expect(self, mech: str, ci: int) -> dict:
+        lo, hi = self.bounds(ci)
+        return chunk_header(self.work, mech, ci, lo, hi, str(self.dtype), np.zeros((hi - lo, len(METRIC_COLUMNS))))
 
-def _run_mechanism(mcfg: Config, mech: str, plan: _Plan, bar: _Progress) -> list[np.ndarray | None]:
-    """This process's chunks of one mechanism (finished chunks on disk are read back)."""
-    members, chunk = plan.points.shape[0], plan.chunk
-    runner, out = None, [None] * plan.n_chunks
-    for ci in range(plan.n_chunks):
-        lo, hi = ci * chunk, min(members, (ci + 1) * chunk)
-        cpath = plan.chunk_path(mech, ci)
-        if cpath is not None and cpath.exists():
-            out[ci] = np.load(cpath)
-            bar.update(hi - lo, computed=False, label=mech)
-            continue
-        if ci % plan.pcount != plan.pidx:
-            continue
-        runner = runner or _compile_runner(mcfg, plan.keys, chunk, plan.dtype)
-        block = plan.points[lo:hi]
-        if hi - lo < chunk:  # pad to the compiled shape with copies of the first row
-            block = np.concatenate([block, np.repeat(block[:1], chunk - (hi - lo), axis=0)])
-        out[ci] = _metrics_matrix(runner(block))[: hi - lo]
+    def load(self, mech: str, ci: int) -> np.ndarray | None:
+        cpath = self.chunk_path(mech, ci)
+        return None if cpath is None else load_or_none(cpath, self.expect(mech, ci), METRIC_COLUMNS.index("fail_time"))
+
+
+class _Runner:
+    """Computes (and stores) chunks of one mechanism; compiles on first use."""
+
+    def __init__(self, mcfg: Config, mech: str, plan: _Plan):
+        self.mcfg, self.mech, self.plan, self.fn = mcfg, mech, plan, None
+
+    def __call__(self, ci: int) -> np.ndarray:
+        plan = self.plan
+        self.fn = self.fn or _compile_runner(self.mcfg, plan.keys, plan.batch, plan.dtype)
+        lo, hi = plan.bounds(ci)
+        block = plan.points[lo:hi]  # pad to the compiled shape with copies of the first row
+        block = np.concatenate([block, np.repeat(block[:1], plan.batch - (hi - lo), axis=0)])
+        data = np.ascontiguousarray(_metrics_matrix(self.fn(block))[: hi - lo], dtype="<f8")
+        cpath = plan.chunk_path(self.mech, ci)
         if cpath is not None:
-            buf = io.BytesIO()
-            np.save(buf, out[ci])
-            _atomic_write(cpath, buf.getvalue())
-        bar.update(hi - lo, label=mech)
+            write_chunk(cpath, data, chunk_header(plan.work, self.mech, ci, lo, hi, str(plan.dtype), data))
         if _THROTTLE:  # testing aid: slow chunks down so a kill lands mid-sweep
             time.sleep(_THROTTLE)
+        return data
+
+
+def _run_mechanism(mcfg: Config, mech: str, plan: _Plan, bar: _Progress) -> list[np.ndarray | None]:
+    """This process's chunks of one mechanism (verified finished chunks on disk are reused)."""
+    run, out = _Runner(mcfg, mech, plan), [None] * plan.n_chunks
+    for ci in range(plan.n_chunks):
+        lo, hi = plan.bounds(ci)
+        out[ci] = plan.load(mech, ci)
+        if out[ci] is not None:
+            bar.update(hi - lo, computed=False, label=mech)
+        elif ci % plan.pcount == plan.pidx:
+            out[ci] = run(ci)
+            bar.update(hi - lo, label=mech)
+        if plan.interrupt is not None:
+            plan.interrupt.check()
     return out
 
 
-def _gather(results: dict, plan: _Plan, token: int, wait_timeout: float) -> None:
+def _gather(results: dict, mcfgs: dict, plan: _Plan, token: int, wait_timeout: float) -> None:
     """Wait for the other processes and read their chunks.  Completion markers in the
     shared output directory, named by a token all processes agreed on at the start: no
     long-running collective can time out while a slower process is still computing."""
     chunks = plan.outp / "chunks"
-    _atomic_write(chunks / f".done_{token}_{plan.pidx}", b"")
+    atomic_write(chunks / f".done_{token}_{plan.pidx}", b"")
     deadline = time.monotonic() + wait_timeout
     while not all((chunks / f".done_{token}_{i}").exists() for i in range(plan.pcount)):
         if time.monotonic() > deadline:
             raise TimeoutError(f"sweep: other processes did not finish within {wait_timeout} s")
         time.sleep(0.1)
     for mech, parts in results.items():
+        run = _Runner(mcfgs[mech], mech, plan)
         for ci, part in enumerate(parts):
             if part is None:
-                parts[ci] = np.load(plan.chunk_path(mech, ci))
+                parts[ci] = plan.load(mech, ci)
+                parts[ci] = run(ci) if parts[ci] is None else parts[ci]
 
 
 def _table(results: dict, plan: _Plan) -> SweepResult:
@@ -310,8 +319,6 @@ def _plan(cfg, spec, points, out, chunk, memory_budget, dtype, process_index, pr
     chunk = chunk or choose_chunk(points.shape[0], cfg, dtype, memory_budget)
     if chunk < 1:
         raise ConfigError("chunk", chunk, "must be an integer >= 1")
-    ndev = len(_devices())
-    chunk = (chunk + ndev - 1) // ndev * ndev
     pidx = jax.process_index() if process_index is None else process_index
     pcount = jax.process_count() if process_count is None else process_count
     if pcount > 1 and out is None:
@@ -331,10 +338,11 @@ def sweep(cfg: Config, spec: SweepSpec, out: str | Path | None = None, *, resume
       spec: the design (see ``SweepSpec``).
       out: directory for ``manifest.json``, ``chunks/`` and ``results.csv``; ``None``
         keeps everything in memory.
-      resume: continue a killed sweep in ``out`` from its finished chunks.  Refused if
-        the spec, base config, chunk or dtype differ.
-      chunk: members per compiled call (default from ``memory_budget``, a multiple of
-        the local device count).
+      resume: continue a killed sweep in ``out`` from its finished chunks (each is
+        verified; a bad one is named, deleted and recomputed).  Refused if the spec, base
+        config, chunk or dtype differ.  ``out`` is locked for the whole run.
+      chunk: members per chunk file (default from ``memory_budget``); the compiled call
+        is padded to a multiple of ``LANE`` members per device, so rows do not depend on it.
       dtype: float dtype (default: float64 with x64 enabled, else float32).
       progress: show a progress bar on stderr.
       process_index, process_count: for multi-process runs (default from
@@ -348,14 +356,19 @@ def sweep(cfg: Config, spec: SweepSpec, out: str | Path | None = None, *, resume
     """
     mcfgs, points = _points(cfg, spec, points)
     plan = _plan(cfg, spec, points, out, chunk, memory_budget, dtype, process_index, process_count)
-    token = _open_out(plan.outp, _manifest(cfg, spec, plan.chunk, plan.dtype, points), resume, plan.pidx, plan.pcount)
-    bar = _Progress(points.shape[0] * len(mcfgs), num_steps(cfg.sim), progress and plan.pidx == 0)
-    results = {mech: _run_mechanism(mcfg, mech, plan, bar) for mech, mcfg in mcfgs.items()}
-    bar.close()
-    if plan.pcount > 1:
-        _gather(results, plan, token, wait_timeout)
-    res = _table(results, plan)
-    if plan.outp is not None and plan.pidx == 0:
-        res.path = plan.outp / "results.csv"
-        _atomic_write(res.path, res.to_csv().encode())
+    manifest = _manifest(cfg, spec, plan.chunk, plan.dtype, points)
+    plan.work = work_hash(manifest)
+    with deferred_sigint() as plan.interrupt, locked(plan.outp if plan.pidx == 0 else None):
+        token = _open_out(plan.outp, manifest, resume, plan.pidx, plan.pcount)
+        bar = _Progress(points.shape[0] * len(mcfgs), num_steps(cfg.sim), progress and plan.pidx == 0)
+        try:
+            results = {mech: _run_mechanism(mcfg, mech, plan, bar) for mech, mcfg in mcfgs.items()}
+        finally:
+            bar.close()
+        if plan.pcount > 1:
+            _gather(results, mcfgs, plan, token, wait_timeout)
+        res = _table(results, plan)
+        if plan.outp is not None and plan.pidx == 0:
+            res.path = plan.outp / "results.csv"
+            atomic_write(res.path, res.to_csv().encode())
     return res
