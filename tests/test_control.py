@@ -7,8 +7,6 @@
 * Levant's differentiators on a sinusoid, with the accuracy orders of the theory.
 """
 
-import dataclasses
-
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -16,8 +14,6 @@ import pytest
 import scipy.signal
 
 import quadjax as qj
-from quadjax import _simulate
-from quadjax._control import hosm_H, levant1_step, levant2_step
 
 ZETA, WN = 0.8, 5.0  # paper preset reference model (SPEC §10)
 C1 = 0.5
@@ -25,13 +21,11 @@ C1 = 0.5
 
 def _no_adaptation(cfg, dt, duration, trajectory):
     """Adaptation off (γ = 0) at the ideal gains kp* = ωn²/C2, kd* = (2ζωn − C1)/C2."""
-    return cfg.replace(
-        trajectory=trajectory,
-        adapt=dataclasses.replace(
-            cfg.adapt, gamma_p=np.zeros(3), gamma_d=np.zeros(3), kp0_scale=np.ones(3), kd0_scale=np.ones(3)
-        ),
-        sim=dataclasses.replace(cfg.sim, dt=dt, duration=duration, log_every=1),
-    )
+    return qj.set_many(cfg, {
+        "trajectory": trajectory,
+        "adapt.gamma_p": 0.0, "adapt.gamma_d": 0.0, "adapt.kp0_scale": 1.0, "adapt.kd0_scale": 1.0,
+        "sim.dt": dt, "sim.duration": duration, "sim.log_every": 1,
+    })
 
 
 # ------------------------------------------------- reference model step (Eq 15)
@@ -170,9 +164,11 @@ def _np_H(s0, s1, s2, eps):
     return s2 + 2 * (a1**3 + a0**2) ** (1 / 6) * _np_sign(s1 + _np_spow(s0, 2 / 3, eps), eps)
 
 
-def _np_step(cfg, k, plant, ctrl, mech, eps):
-    """One reduced-model control step transcribed from SPEC §3–§8, in paper units."""
-    q, ad, ref, pl, traj = cfg.quad, cfg.adapt, cfg.reference, cfg.planner, cfg.trajectory
+def _np_step(cfg, k, st, eps):
+    """One reduced-model control step transcribed from SPEC §3–§8, in paper units.
+
+    ``st`` is a ``qj.State``; only its numbers are read (as float64 NumPy arrays)."""
+    q, ad, ref, pl, traj, mc = cfg.quad, cfg.adapt, cfg.reference, cfg.planner, cfg.trajectory, cfg.mechanism
     f = lambda x: np.asarray(x, dtype=np.float64)  # noqa: E731
     g, c1 = float(q.g), float(q.c1)
     C2 = np.array([q.arm * q.b / q.ix, q.arm * q.b / q.iy, q.d / q.iz], dtype=np.float64)
@@ -183,7 +179,7 @@ def _np_step(cfg, k, plant, ctrl, mech, eps):
     pd = np.array([R * np.cos(W * t), R * np.sin(W * t)])
     vd = np.array([-R * W * np.sin(W * t), R * W * np.cos(W * t)])
     ad_ = -W**2 * pd
-    x, v = f(plant.pos), f(plant.vel)
+    x, v = f(st.plant.pos), f(st.plant.vel)
     axc = float(pl.kp_x) * (pd[0] - x[0]) + float(pl.kd_x) * (vd[0] - v[0]) + ad_[0]
     ayc = float(pl.kp_y) * (pd[1] - x[1]) + float(pl.kd_y) * (vd[1] - v[1]) + ad_[1]
     th_c = np.array(
@@ -193,147 +189,171 @@ def _np_step(cfg, k, plant, ctrl, mech, eps):
             psi_d,
         ]
     )
-    dth_c = (th_c - f(ctrl.prev_theta_c)) / dt  # k > 0
-    ang, rate = f(plant.ang), f(plant.rate)
-    th_mc, dth_mc, xi, dxi = f(ctrl.theta_mc), f(ctrl.dtheta_mc), f(ctrl.xi), f(ctrl.dxi)
-    kp_hat, kd_hat = f(ctrl.kappa_p) / C2, f(ctrl.kappa_d) / C2  # paper units
+    dth_c = (th_c - f(st.planner.prev_theta_c)) / dt  # k > 0
+    ang, rate = f(st.plant.ang), f(st.plant.rate)
+    th_mc, dth_mc = f(st.reference.theta_mc), f(st.reference.dtheta_mc)
+    xi, dxi = f(st.adaptive.xi), f(st.adaptive.dxi)
+    kp_hat, kd_hat = f(st.adaptive.kappa_p) / C2, f(st.adaptive.kappa_d) / C2  # paper units
     gamma1, gamma2 = f(ad.gamma_p) / C2**2, f(ad.gamma_d) / C2**2  # paper units
 
     u = kp_hat * (th_c - ang) + kd_hat * (dth_c - rate)  # Eq 13
     e = th_mc - ang
     sigma = dth_mc - rate + f(ad.k_theta) * e  # reduced model: w = Θ̇
-    name = ad.mechanism
+    name = cfg.get("mechanism.kind")
     new_mech = None
     if name == "mit":
         sp = sd = e
     elif name == "mit_sm":
-        sp, sd = f(cfg.sm.beta_p) * _np_sign(sigma, eps), f(cfg.sm.beta_v) * _np_sign(sigma, eps)
+        sp, sd = f(mc.beta_p) * _np_sign(sigma, eps), f(mc.beta_v) * _np_sign(sigma, eps)
     elif name == "mit_twisting":
-        tw, df = cfg.twisting, cfg.diff1
-        x0, x1, dx = (f(a) for a in mech)
-        if tw.form == "paper":
-            delta = f(tw.beta_x) * _np_sign(x0, eps) + dx
-            ddx = np.where(_np_abs(x0, eps) > f(tw.s_x), -delta, f(tw.alpha_x) * _np_sign(x0, eps))
+        df = mc.diff
+        x0, x1, dx = f(st.mechanism.diff.x0), f(st.mechanism.diff.x1), f(st.mechanism.delta_x)
+        if mc.form == "paper":
+            delta = f(mc.beta_x) * _np_sign(x0, eps) + dx
+            ddx = np.where(_np_abs(x0, eps) > f(mc.s_x), -delta, f(mc.alpha_x) * _np_sign(x0, eps))
             dx = dx + dt * ddx
         else:
-            delta = f(tw.r1) * _np_sign(x0, eps) + f(tw.r2) * _np_sign(x1, eps)
+            delta = f(mc.r1) * _np_sign(x0, eps) + f(mc.r2) * _np_sign(x1, eps)
         sp = sd = delta
-        new_mech = (*_np_levant1(f(df.lambda0), f(df.lambda1), x0, x1, sigma, dt, eps), dx)
+        x0n, x1n = _np_levant1(f(df.lambda0), f(df.lambda1), x0, x1, sigma, dt, eps)
+        new_mech = dict(x0=x0n, x1=x1n, delta_x=dx)
     else:
-        ho, df = cfg.hosm, cfg.diff2
-        x0, x1, x2 = (f(a) for a in mech)
+        df = mc.diff
+        x0, x1, x2 = f(st.mechanism.x0), f(st.mechanism.x1), f(st.mechanism.x2)
         H = _np_H(x0, x1, x2, eps)
-        if ho.form == "nested":
+        if mc.form == "nested":
             H = _np_sign(H, eps)
-        sp, sd = f(ho.alpha_p) * H, f(ho.alpha_v) * H
-        new_mech = _np_levant2(f(df.lambda0), f(df.lambda1), f(df.lambda2), x0, x1, x2, sigma, dt, eps)
+        sp, sd = f(mc.alpha_p) * H, f(mc.alpha_v) * H
+        new_mech = dict(zip(("x0", "x1", "x2"),
+                            _np_levant2(f(df.lambda0), f(df.lambda1), f(df.lambda2), x0, x1, x2, sigma, dt, eps)))
 
-    r = ang - (th_mc if ad.regressor == "paper" else th_c)
+    r = ang - (th_mc if cfg.get("adapt.regressor.kind") == "paper" else th_c)
     Fp, Fd = C2 * xi, C2 * dxi
     zw, wn = f(ref.zeta), f(ref.omega_n)
-    ctrl_next = dict(
-        theta_mc=th_mc + dt * dth_mc,
-        dtheta_mc=dth_mc + dt * (wn**2 * (th_c - th_mc) - 2 * zw * wn * dth_mc),
-        xi=xi + dt * dxi,
-        dxi=dxi + dt * (-2 * zw * wn * dxi - wn**2 * xi + r),
-        kappa_p=C2 * (kp_hat + dt * (-gamma1 * Fp * sp)),
-        kappa_d=C2 * (kd_hat + dt * (-gamma2 * Fd * sd)),
-        prev_theta_c=th_c,
+    expected = dict(
+        reference=dict(
+            theta_mc=th_mc + dt * dth_mc,
+            dtheta_mc=dth_mc + dt * (wn**2 * (th_c - th_mc) - 2 * zw * wn * dth_mc),
+        ),
+        adaptive=dict(
+            xi=xi + dt * dxi,
+            dxi=dxi + dt * (-2 * zw * wn * dxi - wn**2 * xi + r),
+            kappa_p=C2 * (kp_hat + dt * (-gamma1 * Fp * sp)),
+            kappa_d=C2 * (kd_hat + dt * (-gamma2 * Fd * sd)),
+        ),
+        planner=dict(prev_theta_c=th_c),
     )
     phi, th, psi = ang
     acc = g * np.array([th * np.cos(psi) + phi * np.sin(psi), th * np.sin(psi) - phi * np.cos(psi), 0.0])
-    plant_next = dict(
+    expected["plant"] = dict(
         pos=x + dt * np.array([v[0], v[1], 0.0]),
         vel=v + dt * acc,
         ang=ang + dt * rate,
         rate=rate + dt * (-c1 * rate + C2 * u),
     )
-    return plant_next, ctrl_next, new_mech, dict(u=u, sigma=sigma, theta_c=th_c)
+    return expected, new_mech, dict(u=u, sigma=sigma, angles_command=th_c)
 
 
 CASES = [
     ("mit", {}, "paper"),
     ("mit", {}, "textbook"),
     ("mit_sm", {}, "paper"),
-    ("mit_twisting", {"twisting": "paper"}, "paper"),
-    ("mit_twisting", {"twisting": "classic"}, "paper"),
-    ("mit_hosm", {"hosm": "paper"}, "paper"),
-    ("mit_hosm", {"hosm": "nested"}, "paper"),
+    ("mit_twisting", {"mechanism.form": "paper"}, "paper"),
+    ("mit_twisting", {"mechanism.form": "classic"}, "paper"),
+    ("mit_hosm", {"mechanism.form": "paper"}, "paper"),
+    ("mit_hosm", {"mechanism.form": "nested"}, "paper"),
 ]
+#: smoothing object -> the ε of the transcription (Smooth(0) falls back to the exact laws)
+SMOOTHINGS = {"exact": (qj.Exact(), 0.0), "smooth": (qj.Smooth(eps=0.05), 0.05), "smooth0": (qj.Smooth(eps=0.0), 0.0)}
 
 
-@pytest.mark.parametrize("eps", [0.0, 0.05])
+def _assert_close(got, want, what):
+    np.testing.assert_allclose(np.asarray(got), want, rtol=1e-12, atol=1e-15, err_msg=what)
+
+
+@pytest.mark.parametrize("smoothing", list(SMOOTHINGS))
 @pytest.mark.parametrize("mechanism, forms, regressor", CASES)
-def test_one_step_matches_hand_computation(mechanism, forms, regressor, eps):
-    cfg = qj.paper().with_mechanism(mechanism)
-    cfg = cfg.replace(
-        adapt=dataclasses.replace(
-            cfg.adapt, regressor=regressor, gamma_p=np.array([3e4, 5e4, 7e4]), gamma_d=np.array([6e4, 2e4, 4e4])
-        ),
-        sim=dataclasses.replace(cfg.sim, smoothing=np.asarray(eps), smooth=eps > 0),
-    )
-    if "twisting" in forms:
-        cfg = cfg.replace(twisting=dataclasses.replace(cfg.twisting, form=forms["twisting"]))
-    if "hosm" in forms:
-        cfg = cfg.replace(hosm=dataclasses.replace(cfg.hosm, form=forms["hosm"]))
-    cfg = _simulate._cast(cfg, jnp.float64)
+def test_one_step_matches_hand_computation(mechanism, forms, regressor, smoothing):
+    """``qj.step_state`` from a hand-made state vs the NumPy transcription."""
+    smooth, eps = SMOOTHINGS[smoothing]
+    cfg = qj.set_many(qj.paper().with_mechanism(mechanism), {
+        **forms,
+        "adapt.regressor": regressor,
+        "adapt.gamma_p": [3e4, 5e4, 7e4],
+        "adapt.gamma_d": [6e4, 2e4, 4e4],
+        "smoothing": smooth,
+    })
 
     # A state away from every special point (k > 0 so Θ̇c is a real backward difference).
     k = 1234
     a = lambda *v: jnp.asarray(v, dtype=jnp.float64)  # noqa: E731
-    base = _simulate._init(cfg, jnp.float64)
-    plant = base.plant._replace(
-        pos=a(1.3, 0.9, 1.0), vel=a(-0.4, 0.6, 0.0), ang=a(0.03, -0.05, 0.07), rate=a(0.2, -0.1, 0.05)
-    )
-    ctrl = _simulate.ControllerState(
-        theta_mc=a(0.025, -0.06, 0.08),
-        dtheta_mc=a(0.15, -0.05, 0.02),
-        xi=a(2e-3, -1e-3, 5e-4),
-        dxi=a(-4e-3, 3e-3, 1e-3),
-        kappa_p=a(0.7, 0.6, 0.9) * WN**2,
-        kappa_d=a(0.4, 0.8, 0.5) * (2 * ZETA * WN - C1),
-        prev_theta_c=a(0.02, -0.04, np.radians(5.0)),
-    )
+    base = qj.init_state(cfg, jnp.float64)
+    mech = base.mechanism
     # differentiator states chosen so that |x0| > Sx on roll only and signs differ per axis
     if mechanism == "mit_twisting":
-        mech = type(base.mech)(a(0.3, -0.05, 0.02), a(-0.4, 0.2, 0.1), a(1e-3, -2e-3, 5e-4))
+        mech = mech._replace(diff=mech.diff._replace(x0=a(0.3, -0.05, 0.02), x1=a(-0.4, 0.2, 0.1)),
+                             delta_x=a(1e-3, -2e-3, 5e-4))
     elif mechanism == "mit_hosm":
-        mech = type(base.mech)(a(0.04, -0.02, 0.01), a(-0.3, 0.1, 0.05), a(0.5, -2.0, 1.0))
-    else:
-        mech = base.mech
-    carry = base._replace(k=jnp.asarray(k, jnp.int32), plant=plant, ctrl=ctrl, mech=mech)
-    nxt, out = _simulate._step(cfg, carry)
+        mech = mech._replace(x0=a(0.04, -0.02, 0.01), x1=a(-0.3, 0.1, 0.05), x2=a(0.5, -2.0, 1.0))
+    st = base._replace(
+        k=jnp.asarray(k, jnp.int32),
+        plant=base.plant._replace(pos=a(1.3, 0.9, 1.0), vel=a(-0.4, 0.6, 0.0), ang=a(0.03, -0.05, 0.07),
+                                  rate=a(0.2, -0.1, 0.05)),
+        planner=base.planner._replace(prev_theta_c=a(0.02, -0.04, np.radians(5.0))),
+        reference=base.reference._replace(theta_mc=a(0.025, -0.06, 0.08), dtheta_mc=a(0.15, -0.05, 0.02)),
+        adaptive=base.adaptive._replace(
+            xi=a(2e-3, -1e-3, 5e-4),
+            dxi=a(-4e-3, 3e-3, 1e-3),
+            kappa_p=a(0.7, 0.6, 0.9) * WN**2,
+            kappa_d=a(0.4, 0.8, 0.5) * (2 * ZETA * WN - C1),
+        ),
+        mechanism=mech,
+    )
+    nxt, rec = qj.step_state(cfg, st)
 
-    p_exp, c_exp, m_exp, o_exp = _np_step(cfg, k, plant, ctrl, mech, eps)
-    for name, v in p_exp.items():
-        np.testing.assert_allclose(np.asarray(getattr(nxt.plant, name)), v, rtol=1e-12, atol=1e-15, err_msg=name)
-    for name, v in c_exp.items():
-        np.testing.assert_allclose(np.asarray(getattr(nxt.ctrl, name)), v, rtol=1e-12, atol=1e-15, err_msg=name)
-    if m_exp is not None:
-        for name, got, v in zip(nxt.mech._fields, nxt.mech, m_exp):
-            np.testing.assert_allclose(np.asarray(got), v, rtol=1e-12, atol=1e-15, err_msg=name)
-    for name, v in o_exp.items():
-        np.testing.assert_allclose(np.asarray(getattr(out, name)), v, rtol=1e-12, atol=1e-15, err_msg=name)
+    expected, m_exp, rec_exp = _np_step(cfg, k, st, eps)
+    assert int(nxt.k) == k + 1
+    for block, fields in expected.items():
+        for name, v in fields.items():
+            _assert_close(getattr(getattr(nxt, block), name), v, f"{block}.{name}")
+    if mechanism == "mit_twisting":
+        for name in ("x0", "x1"):
+            _assert_close(getattr(nxt.mechanism.diff, name), m_exp[name], f"mechanism.diff.{name}")
+        _assert_close(nxt.mechanism.delta_x, m_exp["delta_x"], "mechanism.delta_x")
+    elif m_exp is not None:
+        for name, v in m_exp.items():
+            _assert_close(getattr(nxt.mechanism, name), v, f"mechanism.{name}")
+    for name, v in rec_exp.items():
+        _assert_close(getattr(rec, name), v, f"record.{name}")
     # the adaptation did something on every axis (the comparison is not 0 = 0)
-    assert np.all(np.abs(np.asarray(nxt.ctrl.kappa_p - ctrl.kappa_p)) > 1e-8)
-    assert np.all(np.abs(np.asarray(nxt.ctrl.kappa_d - ctrl.kappa_d)) > 1e-8)
+    assert np.all(np.abs(np.asarray(nxt.adaptive.kappa_p - st.adaptive.kappa_p)) > 1e-8)
+    assert np.all(np.abs(np.asarray(nxt.adaptive.kappa_d - st.adaptive.kappa_d)) > 1e-8)
 
 
-@pytest.mark.parametrize("eps", [0.0, 0.05])
-def test_differentiator_and_H_formulas(rng, eps):
-    """levant1_step, levant2_step and hosm_H against the Eq 24, 28, 29 transcriptions,
-    on random points of every sign combination."""
+@pytest.mark.parametrize("smoothing", list(SMOOTHINGS))
+def test_differentiator_and_H_formulas(rng, smoothing):
+    """qj.Levant1/Levant2 ``step`` and MIT-HOSM's bracket H (read off ``update`` with
+    αp = 1, αv = 2) against the Eq 24, 28, 29 transcriptions, on random points of every
+    sign combination."""
+    smooth, eps = SMOOTHINGS[smoothing]
+    s = lambda v: jnp.asarray(v, dtype=jnp.float64)  # noqa: E731
     for _ in range(20):
         x = rng.normal(size=5) * rng.choice([0.01, 1.0, 10.0], 5)
         lam = rng.uniform(0.5, 30.0, 3)
         dt = 1e-3
-        got1 = levant1_step(lam[0], lam[1], x[0], x[1], x[4], dt, eps)
+        d1 = qj.Levant1(lambda0=s(lam[0]), lambda1=s(lam[1]))
+        got1 = d1.step(d1.init(s(0.0))._replace(x0=s(x[0]), x1=s(x[1])), s(x[4]), dt, smooth)
         np.testing.assert_allclose(np.asarray(got1), _np_levant1(lam[0], lam[1], x[0], x[1], x[4], dt, eps), rtol=1e-13)
-        got2 = levant2_step(lam[0], lam[1], lam[2], x[0], x[1], x[2], x[4], dt, eps)
-        np.testing.assert_allclose(
-            np.asarray(got2), _np_levant2(lam[0], lam[1], lam[2], x[0], x[1], x[2], x[4], dt, eps), rtol=1e-13
-        )
-        np.testing.assert_allclose(float(hosm_H(x[0], x[1], x[2], eps)), _np_H(x[0], x[1], x[2], eps), rtol=1e-13)
+        d2 = qj.Levant2(lambda0=s(lam[0]), lambda1=s(lam[1]), lambda2=s(lam[2]))
+        st2 = d2.init(s(0.0))._replace(x0=s(x[0]), x1=s(x[1]), x2=s(x[2]))
+        got2 = d2.step(st2, s(x[4]), dt, smooth)
+        want2 = _np_levant2(lam[0], lam[1], lam[2], x[0], x[1], x[2], x[4], dt, eps)
+        np.testing.assert_allclose(np.asarray(got2), want2, rtol=1e-13)
+        hosm = qj.MITHOSM(alpha_p=s(1.0), alpha_v=s(2.0), diff=d2)
+        (h, h2), st_next = hosm.update(st2, s(x[4]), s(x[3]), dt, smooth)
+        np.testing.assert_allclose(float(h), _np_H(x[0], x[1], x[2], eps), rtol=1e-13)
+        np.testing.assert_allclose(float(h2), 2 * _np_H(x[0], x[1], x[2], eps), rtol=1e-13)
+        np.testing.assert_allclose(np.asarray(st_next), want2, rtol=1e-13)  # the mechanism steps its differentiator
 
 
 # ---------------------------------------------------------------- differentiators
@@ -345,15 +365,14 @@ def _run_levant(order, L, dt, T, amp, freq):
     n = int(round(T / dt))
     t = np.arange(n) * dt
     f = jnp.asarray(amp * np.sin(freq * t))
+    s = lambda v: jnp.asarray(v, dtype=jnp.float64)  # noqa: E731
     if order == 1:
-        lam = (1.5 * np.sqrt(L), 1.1 * L)
-        step = lambda c, ft: (levant1_step(*lam, *c, ft, dt), jnp.stack(c))  # noqa: E731
-        init = (jnp.zeros(()), jnp.zeros(()))
+        diff = qj.Levant1(lambda0=s(1.5 * np.sqrt(L)), lambda1=s(1.1 * L))
     else:
-        lam = (2 * L ** (1 / 3), 1.5 * np.sqrt(L), 1.1 * L)
-        step = lambda c, ft: (levant2_step(*lam, *c, ft, dt), jnp.stack(c))  # noqa: E731
-        init = (jnp.zeros(()), jnp.zeros(()), jnp.zeros(()))
-    _, xs = jax.jit(lambda f: jax.lax.scan(step, init, f))(f)
+        diff = qj.Levant2(lambda0=s(2 * L ** (1 / 3)), lambda1=s(1.5 * np.sqrt(L)), lambda2=s(1.1 * L))
+    exact = qj.Exact()
+    step = lambda c, ft: (diff.step(c, ft, dt, exact), jnp.stack(c))  # noqa: E731
+    _, xs = jax.jit(lambda f: jax.lax.scan(step, diff.init(s(0.0)), f))(f)
     return t, np.asarray(xs)
 
 

@@ -5,8 +5,6 @@ come from elementary rotations, Euler's rigid-body equations in vector form, the
 small-angle expansions of SPEC Eqs 6–7, free-fall kinematics, and SciPy's DOP853.
 """
 
-import dataclasses
-
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -15,7 +13,8 @@ import scipy.integrate
 from jax.flatten_util import ravel_pytree
 
 import quadjax as qj
-from quadjax._dynamics import PlantState, euler_rates, full_rhs, integrate, reduced_rhs, rotation
+# The plant right-hand sides are the physics under test; they have no public name.
+from quadjax._dynamics import PlantState, euler_rates, full_rhs, reduced_rhs, rotation
 
 QUAD = qj.paper().quad
 M, G, L_ARM, B, D = (float(getattr(QUAD, k)) for k in ("mass", "g", "arm", "b", "d"))
@@ -96,13 +95,11 @@ def test_closed_loop_full_model_holds_hover_position():
     """Full model, Hover at the start position: the planner asks for zero roll and pitch,
     the 5° yaw command turns the vehicle in place (the mixer keeps T and τx, τy exactly),
     so the position must not move (rounding only) while yaw does."""
-    cfg = qj.paper().with_model("full")
     start = np.array([0.3, -0.2, 1.5])
-    cfg = cfg.replace(
-        trajectory=qj.Hover(position=start, yaw=np.asarray(np.radians(5.0))),
-        init=dataclasses.replace(cfg.init, position=start),
-        sim=dataclasses.replace(cfg.sim, duration=3.0, log_every=50),
-    )
+    cfg = qj.set_many(qj.paper().with_model("full"), {
+        "trajectory": "hover", "trajectory.position": start.tolist(), "trajectory.yaw": np.radians(5.0),
+        "init.position": start.tolist(), "sim.duration": 3.0, "sim.log_every": 50,
+    })
     r = qj.simulate(cfg, log=True)
     pos = np.asarray(r.log.position)
     assert np.abs(pos - start).max() < 1e-9
@@ -115,7 +112,7 @@ def test_closed_loop_full_model_holds_hover_position():
 
 def test_free_fall_with_rotors_off(rng):
     """Rotors off: p̈ = −g e3 at any attitude, velocity and rate (drag ∝ Σw vanishes)."""
-    quad = dataclasses.replace(QUAD, k_rd=np.asarray(0.3))
+    quad = qj.paper().set("quad.k_rd", 0.3).quad
     for _ in range(4):
         s = _state(vel=rng.normal(size=3), ang=rng.uniform(-1, 1, 3), rate=rng.normal(size=3))
         d = full_rhs(quad, s, jnp.zeros(4))
@@ -124,7 +121,7 @@ def test_free_fall_with_rotors_off(rng):
     # Integrated: RK4 is exact on a quadratic, so z(t) = z0 + vz0 t − g t²/2 to rounding.
     s0 = _state(pos=(1.0, 2.0, 10.0), vel=(0.5, -0.2, 3.0), ang=(0.2, -0.1, 0.4), rate=(0.5, 0.3, -0.2))
     T = 1.3
-    s1 = integrate(lambda s: full_rhs(QUAD, s, jnp.zeros(4)), s0, T, 13, "rk4")
+    s1 = qj.RK4(substeps=13)(lambda s: full_rhs(QUAD, s, jnp.zeros(4)), s0, T)
     expect = np.array([1.0 + 0.5 * T, 2.0 - 0.2 * T, 10.0 + 3.0 * T - 0.5 * G * T**2])
     np.testing.assert_allclose(np.asarray(s1.pos), expect, atol=1e-12)
     np.testing.assert_allclose(np.asarray(s1.vel), [0.5, -0.2, 3.0 - G * T], atol=1e-12)
@@ -134,17 +131,22 @@ def test_free_fall_with_rotors_off(rng):
 
 
 def test_rotational_dynamics_are_euler_equations(rng):
-    """Eq 5 in vector form: I ω̇ = τ − ω × (I ω + Iw Ω_r e3) − C1 I ω, with Eq 4 torques and
-    Ω_r = −w1 + w2 − w3 + w4; and the energy identity ωᵀ I ω̇ = ω·τ − C1 ωᵀ I ω (neither
+    """Eq 5 in vector form: I ω̇ = τ − ω × (I ω + h) − C1 I ω with Eq 4 torques and h the
+    rotors' angular momentum Iw Σ s_i w_i e3.  The spin directions s_i follow from Eq 4
+    itself: a rotor's reaction torque on the body opposes its spin, so
+    τz = d (w2² + w4² − w1² − w3²) means rotors 1, 3 spin about +z and 2, 4 about −z
+    (Ω_r = w1 − w2 + w3 − w4).  And the energy identity ωᵀ I ω̇ = ω·τ − C1 ωᵀ I ω (neither
     the inertial cross terms nor the gyroscopic term does work)."""
     I = np.diag(I_DIAG)
+    spins = -np.array([_eq4(np.eye(4)[i])[1][2] for i in range(4)]) / D  # −∂τz/∂wi² / d
+    np.testing.assert_array_equal(spins, [1.0, -1.0, 1.0, -1.0])
     for _ in range(5):
         w = np.sqrt(HOVER) * rng.uniform(0.8, 1.2, 4)
         om = rng.normal(size=3) * 3.0
         s = _state(ang=rng.uniform(-0.5, 0.5, 3), rate=om)
         d = np.asarray(full_rhs(QUAD, s, jnp.asarray(w**2)).rate)
         _, tau = _eq4(w**2)
-        om_r = -w[0] + w[1] - w[2] + w[3]
+        om_r = spins @ w
         expect = np.linalg.solve(I, tau - np.cross(om, I @ om + IW * om_r * np.array([0, 0, 1.0])) - C1 * I @ om)
         np.testing.assert_allclose(d, expect, rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(om @ I @ d, om @ tau - C1 * om @ I @ om, rtol=1e-10, atol=1e-12)
@@ -189,7 +191,7 @@ def test_rotor_drag_at_level_attitude():
     """k_rd > 0, level attitude, hover thrust: the drag −k_rd Σw [vx_b, vy_b, 0] rotated back
     to the world is −k_rd Σw (vx, vy, 0) for any yaw (Rz keeps the horizontal plane)."""
     k_rd = 2e-3
-    quad = dataclasses.replace(QUAD, k_rd=np.asarray(k_rd))
+    quad = qj.paper().set("quad.k_rd", k_rd).quad
     v = np.array([0.8, -0.5, 0.3])
     for psi in (0.0, 1.1):
         acc = np.asarray(full_rhs(quad, _state(vel=v, ang=(0, 0, psi)), jnp.full(4, HOVER)).vel)
@@ -207,7 +209,7 @@ def test_full_rotation_small_rate_limit_is_reduced_model():
     are quadratic in the rates: the error must fall like rate²."""
     h, a, c = np.sqrt(HOVER), 4.0, 6.0
     w = np.array([h, h + a / 2 + c, h + a, h + a / 2 - c])
-    assert abs(-w[0] + w[1] - w[2] + w[3]) < 1e-12
+    assert abs(w[0] - w[1] + w[2] - w[3]) < 1e-12
     w_sq = w**2
     u = np.array([w_sq[3] - w_sq[1], w_sq[2] - w_sq[0], w_sq[1] + w_sq[3] - w_sq[0] - w_sq[2]])
     assert np.all(np.abs(u) > 10)
@@ -240,7 +242,7 @@ def test_full_rotation_small_rate_limit_is_reduced_model():
 @pytest.fixture(scope="module")
 def tumbling():
     """Rotor speeds held slightly off hover: a smooth 3-D tumble over T = 1 s, with the
-    reference from SciPy's DOP853 at rtol = atol = 1e-13 (independent of ``integrate``)."""
+    reference from SciPy's DOP853 at rtol = atol = 1e-13 (independent of the integrators)."""
     w = np.sqrt(HOVER) * np.array([1.01, 0.995, 1.0, 1.008])
     s0 = _state(vel=(0.1, 0.0, 0.0), ang=(0.05, -0.03, 0.2), rate=(0.3, -0.2, 0.5))
     s0 = s0._replace(rotor=jnp.asarray(w))
@@ -256,15 +258,15 @@ def tumbling():
 
 
 @pytest.mark.parametrize(
-    "method, substeps, order, tol", [("euler", (25, 50, 100, 200), 1.0, 0.15), ("rk4", (8, 16, 32, 64), 4.0, 0.3)]
+    "method, substeps, order, tol", [(qj.Euler, (25, 50, 100, 200), 1.0, 0.15), (qj.RK4, (8, 16, 32, 64), 4.0, 0.3)]
 )
 def test_integrator_convergence_order(tumbling, method, substeps, order, tol):
     """Global error at T vs step size T/n, fitted log-log slope (cf. diffrax test_ode_order)."""
     rhs, s0, T, ref = tumbling
     errs = []
     for n in substeps:
-        y = jax.jit(lambda s: integrate(rhs, s, T, n, method))(s0)  # noqa: B023
+        y = jax.jit(lambda s: method(substeps=n)(rhs, s, T))(s0)  # noqa: B023
         errs.append(np.abs(np.asarray(ravel_pytree(y)[0]) - ref).max())
     h = T / np.array(substeps)
     assert abs(_slope(h, np.array(errs)) - order) < tol, errs
-    assert errs[-1] < (1e-1 if method == "euler" else 1e-7)
+    assert errs[-1] < (1e-1 if method is qj.Euler else 1e-7)

@@ -9,13 +9,14 @@ import numpy as np
 import pytest
 
 import quadjax as qj
-from quadjax import _simulate
+
+MECHANISMS = tuple(qj.FAMILIES["mechanism"])  # every registered mechanism, at collection
 
 
 def _short(cfg, duration, **sim):
     # Durations give N = round(T/dt) a perfect square: the checkpointed scan of log=False
     # runs then has no remainder scan, i.e. one copy of the step to compile, not two.
-    return cfg.replace(sim=dataclasses.replace(cfg.sim, duration=duration, **sim))
+    return qj.set_many(cfg, {"sim.duration": duration, **{f"sim.{k}": v for k, v in sim.items()}})
 
 
 def _assert_trees_close(a, b, rtol, atol=0.0):
@@ -38,7 +39,7 @@ def _assert_trees_close(a, b, rtol, atol=0.0):
 def test_jit_equals_eager(mechanism, model):
     """The compiled scan vs the same Python code run op by op (``jax.disable_jit`` turns
     ``lax.scan`` into a Python loop); every mechanism, and the full model once.  The final
-    carry holds every state and every running sum, so comparing it and the metrics
+    state holds every state and every running sum, so comparing it and the metrics
     compares the whole run.  Only rounding may differ (XLA fusion and reassociation)."""
     cfg = _short(qj.paper().with_mechanism(mechanism).with_model(model), 0.016)
     fast = qj.simulate(cfg, log=False)
@@ -47,7 +48,7 @@ def test_jit_equals_eager(mechanism, model):
     _assert_trees_close(fast.metrics, slow.metrics, rtol=1e-11)
     _assert_trees_close(fast.final, slow.final, rtol=1e-10, atol=1e-13)
     # the run is not trivially at rest: the gains have adapted
-    assert np.all(np.asarray(fast.final.ctrl.kappa_p) != np.asarray(_simulate._init(cfg, jnp.float64).ctrl.kappa_p))
+    assert np.all(np.asarray(fast.final.adaptive.kappa_p) != np.asarray(qj.init_state(cfg).adaptive.kappa_p))
 
 
 # ------------------------------------------------------------------ vmap vs loop
@@ -65,30 +66,69 @@ def _batch_vs_loop(cfgs):
     return batched
 
 
+class _CompileCounter:
+    """Counts XLA backend compilations (``jax.monitoring`` events) inside a ``with``."""
+
+    EVENT = "/jax/core/compile/backend_compile_duration"
+
+    def __enter__(self):
+        self.n = 0
+        jax.monitoring.register_event_duration_secs_listener(self._on)
+        return self
+
+    def _on(self, event, duration, **kwargs):
+        if event == self.EVENT:
+            self.n += 1
+
+    def __exit__(self, *exc):
+        jax.monitoring.unregister_event_duration_listener(self._on)
+
+
 def test_vmap_equals_loop_and_numbers_do_not_recompile():
     """MIT-SM with three (βp, βv, ωn) triples: vmap over the stacked configs vs one run each.
-    The three single runs differ only in leaves, so they share one compiled program."""
+    The single runs differ only in leaves, so after the first one compiles, the others
+    compile nothing; a new static choice (the twisting form) does compile (the counter
+    works)."""
     base = _short(qj.paper().with_mechanism("mit_sm"), 0.9)
     cfgs = [
-        base.replace(
-            sm=dataclasses.replace(base.sm, beta_p=np.full(3, bp), beta_v=np.full(3, bv)),
-            reference=dataclasses.replace(base.reference, omega_n=np.full(3, wn)),
-        )
+        qj.set_many(base, {"mechanism.beta_p": bp, "mechanism.beta_v": bv, "reference.omega_n": wn})
         for bp, bv, wn in [(0.005, 0.005, 5.0), (0.02, 0.001, 4.0), (0.001, 0.03, 6.5)]
     ]
-    before = _simulate._run_jit._cache_size()
-    batched = _batch_vs_loop(cfgs)
-    # the three single runs differ only in leaves: at most one new compiled program (the
-    # vmapped call is traced through, it adds no entry of its own)
-    assert _simulate._run_jit._cache_size() - before <= 1
+    batched = _batch_vs_loop(cfgs)  # compiles the single run once
+    with _CompileCounter() as numbers:
+        for c in cfgs:
+            qj.simulate(qj.set_many(c, {"adapt.gamma_p": 6e4, "quad.c1": 0.4}), log=False)
+    assert numbers.n == 0
+    with _CompileCounter() as choice:
+        qj.simulate(cfgs[0].set("adapt.regressor", "textbook"), log=False)
+    assert choice.n >= 1
     l2 = np.asarray(batched.l2_e)
     assert np.all(np.abs(np.diff(l2, axis=0)) > 1e-6)  # the three cases really differ
+
+
+def test_numbers_are_traced_leaves_under_jit():
+    """A jitted function of the numbers (set through the key paths under tracing) is
+    traced once for any values; the values do reach the result."""
+    traces = []
+    base = _short(qj.paper().with_mechanism("mit_sm"), 0.9)
+
+    @jax.jit
+    def run(beta_p, omega_n):
+        traces.append(1)  # a Python side effect: runs only while tracing
+        cfg = base.set("mechanism.beta_p", beta_p).set("reference.omega_n", omega_n)
+        return qj.simulate(cfg, log=False).metrics.l2_e
+
+    outs = [np.asarray(run(jnp.full(3, bp), jnp.asarray(wn))) for bp, wn in [(0.005, 5.0), (0.02, 4.0), (0.001, 6.5)]]
+    assert len(traces) == 1
+    assert np.all(np.abs(np.diff(np.stack(outs), axis=0)) > 1e-6)
+    direct = qj.simulate(qj.set_many(base, {"mechanism.beta_p": 0.02, "reference.omega_n": 4.0}), log=False)
+    np.testing.assert_allclose(outs[1], np.asarray(direct.metrics.l2_e), rtol=1e-12)
 
 
 # ---------------------------------------------------------------- float32 vs float64
 
 
-@pytest.mark.parametrize("mechanism", qj.MECHANISMS)
+@pytest.mark.parametrize("mechanism", MECHANISMS)
 def test_float32_matches_float64_paper_preset(mechanism):
     """The paper preset, full 40 s horizon, reduced model: thanks to the normalised gains
     (SPEC §12) every L2 index in float32 is within 1 % of float64."""
@@ -117,6 +157,10 @@ def _loss(cfg):
 # the finite-gradient and finite-difference tests of a mechanism share one compile.
 _grad = jax.jit(jax.grad(_loss))
 
+#: the mechanism's own gain whose gradient must be non-zero (MIT has none: its rate)
+OWN_GAIN = {"mit": "adapt.gamma_p", "mit_sm": "mechanism.beta_p", "mit_twisting": "mechanism.beta_x",
+            "mit_hosm": "mechanism.alpha_p"}
+
 
 def _grad_cfg(mechanism, duration=0.4):
     cfg = _short(qj.paper().with_mechanism(mechanism), duration)
@@ -124,18 +168,18 @@ def _grad_cfg(mechanism, duration=0.4):
         # MIT itself is smooth; its case carries the full model's own square roots instead:
         # a 2 rad yaw step makes the mixer ask for negative w² on two rotors, clipped to 0
         # (w = √0), while roll and pitch errors stay exactly 0 (L2 = √0).
-        cfg = cfg.with_model("full").replace(trajectory=qj.Hover(position=np.array([0.0, 0.0, 1.0]), yaw=np.asarray(2.0)))
+        cfg = cfg.with_model("full").set("trajectory", qj.Hover(position=np.array([0.0, 0.0, 1.0]), yaw=np.asarray(2.0)))
     return cfg
 
 
-@pytest.mark.parametrize("mechanism", qj.MECHANISMS)
+@pytest.mark.parametrize("mechanism", MECHANISMS)
 def test_exact_mode_gradients_are_finite(mechanism):
-    """smoothing = 0: exact sign and |x|^p, hit exactly at 0 at t = 0 (σ(0) = 0, the
+    """Exact smoothing: exact sign and |x|^p, hit exactly at 0 at t = 0 (σ(0) = 0, the
     differentiators start at 0), and √ of identically-zero indices (z RMS of the reduced
     model).  The gradient w.r.t. *every* leaf of the config must be finite, and the
     mechanism's own gain must have a non-zero gradient (the path is not cut)."""
     cfg = _grad_cfg(mechanism)
-    assert float(cfg.sim.smoothing) == 0.0
+    assert isinstance(cfg.smoothing, qj.Exact)
     if mechanism == "mit":
         r = qj.simulate(cfg, log=True)
         assert float(np.min(np.asarray(r.log.rotor_speeds))) == 0.0  # a rotor really is at 0
@@ -143,12 +187,7 @@ def test_exact_mode_gradients_are_finite(mechanism):
     g = _grad(cfg)
     bad = [jax.tree_util.keystr(p) for p, x in jax.tree_util.tree_leaves_with_path(g) if not np.all(np.isfinite(x))]
     assert not bad, bad
-    own = {
-        "mit": g.adapt.gamma_p,
-        "mit_sm": g.sm.beta_p,
-        "mit_twisting": g.twisting.beta_x,
-        "mit_hosm": g.hosm.alpha_p,
-    }[mechanism]
+    own = qj.get_value(g, OWN_GAIN.get(mechanism, "adapt.gamma_p"))
     assert np.any(np.abs(np.asarray(own)) > 0), own
     assert np.any(np.abs(np.asarray(g.reference.omega_n)) > 0)
 
@@ -160,7 +199,8 @@ def _directional_fd(cfg, direction, h):
 
 
 def _direction(cfg, scales):
-    """A direction along a few leaves, each scaled to its own magnitude."""
+    """A tangent along a few leaves, each scaled to its own magnitude (a tangent is not a
+    config: its entries may be negative, so it is built with dataclasses.replace)."""
     d = jax.tree_util.tree_map(lambda x: np.zeros_like(np.asarray(x)), cfg)
     for (section, field), s in scales.items():
         sec = getattr(d, section)
@@ -170,11 +210,11 @@ def _direction(cfg, scales):
 
 def test_gradient_equals_central_differences():
     """Reverse-mode directional derivative vs central finite differences along a direction
-    mixing ωn, ζ, the adaptation rate, C1 and the outer-loop kp, for MIT-HOSM with the
-    smooth surrogates (ε > 0, the tuning setting; exact mode is only piecewise smooth).
-    (The smooth surrogates are a static choice, so this compiles its own gradient.)"""
-    cfg = _grad_cfg("mit_hosm")
-    cfg = cfg.replace(sim=dataclasses.replace(cfg.sim, smoothing=np.asarray(0.05), smooth=True))
+    mixing ωn, ζ, the adaptation rate, C1 (nominal and simulated vehicle) and the
+    outer-loop kp, for MIT-HOSM with the smooth surrogates (ε > 0, the tuning setting;
+    exact mode is only piecewise smooth).  (The smooth surrogates are a static choice, so
+    this compiles its own gradient.)"""
+    cfg = _grad_cfg("mit_hosm").set("smoothing", "smooth").set("smoothing.eps", 0.05)
     direction = _direction(
         cfg,
         {
@@ -182,6 +222,7 @@ def test_gradient_equals_central_differences():
             ("reference", "zeta"): np.array([0.05, 0.03, -0.04]),
             ("adapt", "gamma_p"): np.array([1e4, -5e3, 2e4]),
             ("quad", "c1"): 0.1,
+            ("plant", "c1"): 0.1,
             ("planner", "kp_x"): 0.2,
         },
     )
