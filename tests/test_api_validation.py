@@ -228,7 +228,7 @@ def test_bad_numbers_are_refused(base, key, bad):
 
 
 def test_bad_numbers_in_a_replaced_record_are_refused_by_simulate(base):
-    ref = base.reference.__class__(zeta=np.full(3, 0.8), omega_n=np.array([5.0, -5.0, 5.0]))
+    ref = qj.Reference(zeta=np.full(3, 0.8), omega_n=np.array([5.0, -5.0, 5.0]))
     err = _error(qj.simulate, base.replace(reference=ref))
     assert err.key == "reference.omega_n"
 
