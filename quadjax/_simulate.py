@@ -46,7 +46,9 @@ class Checkpoint:
 
 def float_dtype():
     """The default float dtype (float64 if ``jax_enable_x64`` is on, else float32)."""
-    return jnp.asarray(1.0).dtype
+    import numpy as np
+
+    return jnp.dtype(jax.dtypes.canonicalize_dtype(np.float64))
 
 
 def init_state(cfg: Config, dtype=None) -> State:
