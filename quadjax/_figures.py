@@ -1,7 +1,8 @@
-"""Shared figure helpers: the Agg pyplot, atomic saving, logs as arrays, and the label and
-colour of each mechanism (from its class: ``label_of``, ``color_of``; a mechanism without
-a colour takes the next colour of matplotlib's cycle that no other mechanism in the figure
-uses)."""
+"""Shared figure helpers: the Agg pyplot, atomic saving in PNG, PDF or SVG, logs as arrays,
+the label and colour of each mechanism (from its class: ``label_of``, ``color_of``; a
+mechanism without a colour takes the next colour of matplotlib's cycle that no other
+mechanism in the figure uses), and a description of each saved figure (axis labels, scales,
+line z-orders, colour limits) that the tests and callers can inspect."""
 
 from __future__ import annotations
 
@@ -10,11 +11,37 @@ from typing import Iterable
 
 import numpy as np
 
+from ._errors import ConfigError
 from ._registry import color_of, label_of, name_of
 
-__all__ = ["pyplot", "save_figure", "log_arrays", "mechanism_styles", "AXES"]
+__all__ = ["pyplot", "save_figure", "log_arrays", "mechanism_styles", "AXES", "FORMATS", "Figures",
+           "describe_figure", "check_format"]
 
 AXES = ("roll", "pitch", "yaw")
+FORMATS = ("png", "pdf", "svg")
+DPI = 120  # raster resolution of PNGs (vector formats ignore it)
+
+
+class Figures(list):
+    """The saved files (a ``list`` of ``Path``) and, in ``info``, one ``describe_figure``
+    dict per file (same order)."""
+
+    def __init__(self, paths=(), info=()):
+        super().__init__(paths)
+        self.info = list(info)
+
+    def __add__(self, other):
+        return Figures(list(self) + list(other), self.info + list(getattr(other, "info", [{}] * len(other))))
+
+    def __iadd__(self, other):
+        return self + other
+
+
+def check_format(fmt: str) -> str:
+    """``fmt`` if it is one of ``FORMATS``, else the one-line ``ConfigError``."""
+    if fmt not in FORMATS:
+        raise ConfigError("--format", fmt, "must be one of " + ", ".join(FORMATS))
+    return fmt
 
 
 def pyplot():
@@ -27,20 +54,38 @@ def pyplot():
     return plt
 
 
-def save_figure(fig, path: Path) -> Path:
-    """Write ``fig`` to ``path`` atomically (a temporary file, then a rename) and close it."""
-    path = Path(path)
+def _describe_axes(ax) -> dict:
+    d = dict(xlabel=ax.get_xlabel(), ylabel=ax.get_ylabel(), title=ax.get_title(), xscale=ax.get_xscale(),
+             yscale=ax.get_yscale(), lines=[(ln.get_label(), ln.get_zorder(), ln.get_linestyle()) for ln in ax.get_lines()])
+    if hasattr(ax, "get_zlabel"):
+        d.update(zlabel=ax.get_zlabel(), zlim=tuple(ax.get_zlim()))
+    d["clim"] = [tuple(float(c) for c in im.get_clim()) for im in ax.collections + ax.images if im.get_array() is not None]
+    return d
+
+
+def describe_figure(fig) -> dict:
+    """``{"suptitle", "axes": [per-axes dict]}`` of a matplotlib figure (colour bars excluded)."""
+    axes = [a for a in fig.axes if a.get_label() != "<colorbar>"]
+    return dict(suptitle=fig.get_suptitle(), axes=[_describe_axes(a) for a in axes])
+
+
+def save_figure(fig, path: Path, fmt: str = "png") -> Figures:
+    """Write ``fig`` to ``path`` with the extension of ``fmt`` atomically (a temporary file,
+    then a rename) and close it; a one-element ``Figures``."""
+    path = Path(path).with_suffix("." + check_format(fmt))
     path.parent.mkdir(parents=True, exist_ok=True)
+    info = describe_figure(fig)
     tmp = path.with_name(path.stem + ".tmp" + path.suffix)
-    fig.savefig(tmp, dpi=110, bbox_inches="tight")
+    fig.savefig(tmp, dpi=DPI, bbox_inches="tight", format=fmt)
     tmp.replace(path)
     pyplot().close(fig)
-    return path
+    return Figures([path], [info])
 
 
 def log_arrays(log) -> dict[str, np.ndarray]:
-    """A ``Log`` as ``{field: NumPy array}``."""
-    return {k: np.asarray(v) for k, v in log._asdict().items()}
+    """A ``Log`` (or a mapping of arrays) as ``{field: NumPy array}``."""
+    items = log.items() if isinstance(log, dict) else log._asdict().items()
+    return {k: np.asarray(v) for k, v in items}
 
 
 def mechanism_styles(mechanisms: Iterable) -> dict[str, tuple[str, str]]:

@@ -1,7 +1,11 @@
-"""Figures and tables of the studies: sweeps (heatmaps, ECDFs, best members), tuning
-(convergence, before/after) and robustness (ECDFs, box plots, stable fraction).
+"""Figures and tables of the studies: sweeps (heatmaps on one colour scale per index,
+index-vs-parameter scatter plots, ECDFs, best members), tuning (convergence, before/after)
+and robustness (ECDFs, box plots, stable fraction).
 
 Mechanisms are given by name (or as objects); labels and colours come from their classes.
+Axes carry units: a metric column through ``plot.index_label``, a swept key through
+``plot.key_label`` (its unit from the field metadata of ``cfg``).  Every plotting function
+takes ``fmt`` (``"png"``, ``"pdf"``, ``"svg"``) and returns a ``Figures`` list.
 """
 
 from __future__ import annotations
@@ -11,10 +15,11 @@ from typing import Sequence
 
 import numpy as np
 
-from ._figures import log_arrays, mechanism_styles, pyplot, save_figure
+from ._figures import Figures, log_arrays, mechanism_styles, pyplot, save_figure
 from ._registry import name_of
+from .plot import ecdf_line, heatmap, index_label, key_label, mark_diverged, scatter_index, shared_norm, wants_log
 
-__all__ = ["plot_sweep", "best_table", "plot_tune", "plot_robustness", "ROBUST_INDICES"]
+__all__ = ["plot_sweep", "best_table", "plot_tune", "plot_robustness", "ROBUST_INDICES", "grid_of"]
 
 ROBUST_INDICES = ("l2_e_pitch", "l2_e_roll", "l2_e_yaw", "l2_ec_pitch", "pos_rms_total", "l2_u_pitch")
 
@@ -27,8 +32,9 @@ def _row_mechanisms(result) -> np.ndarray:
     return np.asarray([r[0] for r in result.rows])
 
 
-def _grid(x, y, v):
-    """Values on the grid of the unique x, y (the minimum where other keys vary)."""
+def grid_of(x, y, v):
+    """``(xs, ys, grid)``: ``v`` on the grid of the unique ``x``, ``y`` (the minimum where other
+    keys vary; NaN where every member diverged)."""
     xs, ys = np.unique(x), np.unique(y)
     grid = np.full((ys.size, xs.size), np.nan)
     for xi, yi, vi in zip(np.searchsorted(xs, x), np.searchsorted(ys, y), v):
@@ -37,57 +43,89 @@ def _grid(x, y, v):
     return xs, ys, grid
 
 
-def _heatmap(plt, result, spec, m, label, index, out):
-    keys = [p.key for p in spec.params]
-    k1, k2 = keys[0], keys[1]
-    sel = _row_mechanisms(result) == m
-    ok = result.column("status") == "ok"
-    v = np.where(ok[sel], result.column(index).astype(float)[sel], np.nan)
-    xs, ys, grid = _grid(result.column(k1)[sel].astype(float), result.column(k2)[sel].astype(float), v)
-    fig, ax = plt.subplots(figsize=(6, 4.8))
-    mesh = ax.pcolormesh(xs, ys, grid, shading="nearest", cmap="viridis")
-    fig.colorbar(mesh, ax=ax, label=index + (" (min over other keys)" if len(keys) > 2 else ""))
-    bad = np.isnan(grid)
-    if bad.any():
-        yy, xx = np.nonzero(bad)
-        ax.plot(xs[xx], ys[yy], "rx", ms=5, label="diverged")
-        ax.legend(loc="upper right", fontsize=8)
-    for p_, setter in ((spec.params[0], ax.set_xscale), (spec.params[1], ax.set_yscale)):
-        if p_.scale == "log" or spec.design == "loguniform":
-            setter("log")
-    ax.set_xlabel(k1)
-    ax.set_ylabel(k2)
-    ax.set_title(f"{label}: {index}")
-    return save_figure(fig, out / f"heatmap_{m}_{index}.png")
+def _sweep_grids(result, spec, mechs, index):
+    k1, k2 = spec.params[0].key, spec.params[1].key
+    mech, ok = _row_mechanisms(result), result.column("status") == "ok"
+    val = np.where(ok, result.column(index).astype(float), np.nan)
+    x, y = result.column(k1).astype(float), result.column(k2).astype(float)
+    return {m: grid_of(x[mech == m], y[mech == m], val[mech == m]) for m in mechs}
 
 
-def _ecdf(plt, result, mechs, styles, index, out):
+def _heatmaps(plt, result, spec, mechs, styles, index, cfg, out, fmt):
+    """One heatmap per mechanism over the first two swept keys, all on one colour scale."""
+    grids = _sweep_grids(result, spec, mechs, index)
+    norm = shared_norm([g for _, _, g in grids.values()])
+    labels = [key_label(cfg, p.key, mechs) for p in spec.params[:2]]
+    extra = " (min over the other keys)" if len(spec.params) > 2 else ""
+    figs = Figures()
+    for m in mechs:
+        xs, ys, grid = grids[m]
+        fig, ax = plt.subplots(figsize=(6, 4.8), layout="constrained")
+        fig.colorbar(heatmap(ax, xs, ys, grid, norm), ax=ax, label=index_label(index) + extra)
+        yy, xx = np.nonzero(np.isnan(grid))
+        mark_diverged(ax, xs[xx], ys[yy])
+        if yy.size:
+            ax.legend(loc="upper right", fontsize=8)
+        for p_, setter in ((spec.params[0], ax.set_xscale), (spec.params[1], ax.set_yscale)):
+            if p_.scale == "log" or spec.design == "loguniform":
+                setter("log")
+        ax.set(xlabel=labels[0], ylabel=labels[1], title=f"{styles[m][0]}: {index_label(index)}")
+        figs += save_figure(fig, out / f"heatmap_{m}_{index}.png", fmt)
+    return figs
+
+
+def _ecdf(plt, result, mechs, styles, index, out, fmt):
     mech, val = _row_mechanisms(result), result.column(index).astype(float)
     ok = result.column("status") == "ok"
-    fig, ax = plt.subplots(figsize=(6.5, 4.5))
+    fig, ax = plt.subplots(figsize=(6.5, 4.5), layout="constrained")
     for m in mechs:
-        v = np.sort(val[(mech == m) & ok])
-        if v.size:
-            label, colour = styles[m]
-            ax.step(v, np.arange(1, v.size + 1) / v.size, where="post", color=colour, label=f"{label} ({v.size} ok)")
-    ax.set_xlabel(index)
-    ax.set_ylabel("fraction of members ≤ x")
-    ax.set_xscale("log")
-    ax.grid(alpha=0.3)
+        n_ok, n = int(((mech == m) & ok).sum()), int((mech == m).sum())
+        ecdf_line(ax, val[(mech == m) & ok], color=styles[m][1], label=f"{styles[m][0]} ({n_ok} of {n} stable)")
+    ax.set(xlabel=index_label(index), ylabel="fraction of stable members ≤ x", title=f"ECDF of {index_label(index)}")
+    if wants_log(val[ok]):
+        ax.set_xscale("log")
+    ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)
-    ax.set_title(f"ECDF of {index}")
-    return save_figure(fig, out / f"ecdf_{index}.png")
+    return save_figure(fig, out / f"ecdf_{index}.png", fmt)
 
 
-def plot_sweep(result, spec, out: Path, index: str = "l2_e_pitch") -> list[Path]:
-    """Sweep figures: a heatmap of ``index`` per mechanism over the first two swept keys
-    of a grid; ECDFs of ``index`` per mechanism for random designs."""
+def _scatter(plt, result, spec, mechs, styles, index, cfg, out, fmt):
+    """The index against each swept key (one panel per key), diverged members marked."""
+    mech, val = _row_mechanisms(result), result.column(index).astype(float)
+    ok = result.column("status") == "ok"
+    n = len(spec.params)
+    cols = min(n, 3)
+    rows = -(-n // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(4.6 * cols, 3.8 * rows), squeeze=False, sharey=True, layout="constrained")
+    for ax, p in zip(axes.ravel(), spec.params):
+        x = result.column(p.key).astype(float)
+        for m in mechs:
+            sel = mech == m
+            scatter_index(ax, x[sel], val[sel], ok[sel], color=styles[m][1], label=styles[m][0])
+        if p.scale == "log" or spec.design == "loguniform":
+            ax.set_xscale("log")
+        ax.set_xlabel(key_label(cfg, p.key, mechs))
+        ax.grid(alpha=0.3, which="both")
+    for ax in axes[:, 0]:
+        ax.set_ylabel(index_label(index))
+    for ax in axes.ravel()[n:]:
+        ax.set_visible(False)
+    axes[0, 0].legend(fontsize=7)
+    fig.suptitle(f"{index_label(index)} against each swept key ({spec.design} design; ×: diverged)")
+    return save_figure(fig, out / f"scatter_{index}.png", fmt)
+
+
+def plot_sweep(result, spec, out: Path, index: str = "l2_e_pitch", cfg=None, fmt: str = "png") -> Figures:
+    """Sweep figures: for a grid over two or more keys a heatmap of ``index`` per mechanism
+    (one colour scale for all); otherwise the index against each swept key and its ECDF per
+    mechanism.  ``cfg`` (the sweep's base configuration) gives the keys' units."""
     plt, out = pyplot(), Path(out)
     mechs = _names(spec.mechanisms)
     styles = mechanism_styles(mechs)
     if spec.design == "grid" and len(spec.params) >= 2:
-        return [_heatmap(plt, result, spec, m, styles[m][0], index, out) for m in mechs]
-    return [_ecdf(plt, result, mechs, styles, index, out)]
+        return _heatmaps(plt, result, spec, mechs, styles, index, cfg, out, fmt)
+    return (_scatter(plt, result, spec, mechs, styles, index, cfg, out, fmt)
+            + _ecdf(plt, result, mechs, styles, index, out, fmt))
 
 
 def best_table(result, spec, index: str = "l2_e_pitch", top: int = 10) -> str:
@@ -109,90 +147,90 @@ def best_table(result, spec, index: str = "l2_e_pitch", top: int = 10) -> str:
     return "\n".join(lines)
 
 
-def _tune_convergence(plt, history, out):
+def _tune_convergence(plt, history, out, fmt):
     cost = np.asarray(history["smoothed_cost"])  # (steps, starts)
     steps = np.arange(1, cost.shape[0] + 1)
-    fig, ax = plt.subplots(1, 2, figsize=(11, 4))
+    fig, ax = plt.subplots(1, 2, figsize=(11, 4), layout="constrained")
     for j in range(cost.shape[1]):
         ax[0].plot(steps, cost[:, j], lw=1, label=f"start {j}" if cost.shape[1] <= 8 else None)
-    ax[0].set_xlabel("step")
-    ax[0].set_ylabel("cost (smoothed)")
-    ax[0].set_title("tuning cost")
+    ax[0].set(xlabel="optimiser step", ylabel="cost J (smoothed) [weighted sum of indices]", title="tuning cost")
+    if wants_log(cost):
+        ax[0].set_yscale("log")
     if cost.shape[1] <= 8:
         ax[0].legend(fontsize=8)
     eps = np.asarray(history["smoothing"], dtype=float)
     (ax[1].semilogy if np.any(eps > 0) else ax[1].plot)(steps, eps)  # exact-mode tuning: ε = 0 throughout
-    ax[1].set_xlabel("step")
-    ax[1].set_ylabel("ε")
-    ax[1].set_title("smoothing schedule")
-    return save_figure(fig, out / "convergence.png")
+    ax[1].set(xlabel="optimiser step", ylabel="smoothing ε [-]", title="smoothing schedule")
+    return save_figure(fig, out / "convergence.png", fmt)
 
 
-def plot_tune(history: dict, before_log, after_log, out: Path) -> list[Path]:
+def plot_tune(history: dict, before_log, after_log, out: Path, fmt: str = "png") -> Figures:
     """Convergence of the tuner and the tracking before and after."""
+    from .plot import error_line, reference_line
+
     plt, out = pyplot(), Path(out)
-    paths = [_tune_convergence(plt, history, out)]
+    paths = _tune_convergence(plt, history, out, fmt)
     B, A = log_arrays(before_log), log_arrays(after_log)
-    fig, ax = plt.subplots(1, 3, figsize=(15, 4.5))
-    ax[0].plot(B["position_desired"][:, 0], B["position_desired"][:, 1], "k--", label="desired")
+    fig, ax = plt.subplots(1, 3, figsize=(15, 4.5), layout="constrained")
     ax[0].plot(B["position"][:, 0], B["position"][:, 1], label="before")
     ax[0].plot(A["position"][:, 0], A["position"][:, 1], label="after")
-    ax[0].set_aspect("equal")
+    reference_line(ax[0], B["position_desired"][:, 0], B["position_desired"][:, 1], label="desired")
+    ax[0].set(aspect="equal", xlabel="x [m]", ylabel="y [m]", title="top view")
     ax[0].legend(fontsize=8)
-    ax[0].set_title("top view")
     for k, (i, name) in enumerate(((1, "pitch"), (0, "roll"))):
         a = ax[k + 1]
-        a.plot(B["time"], np.degrees(B["angles_command"][:, i] - B["angles"][:, i]), label="before", lw=0.8)
-        a.plot(A["time"], np.degrees(A["angles_command"][:, i] - A["angles"][:, i]), label="after", lw=0.8)
-        a.set_xlabel("t [s]")
-        a.set_ylabel(f"{name} command error Θc − Θ [deg]")
+        for L, label in ((B, "before"), (A, "after")):
+            error_line(a, L["time"], np.degrees(L["angles_command"][:, i] - L["angles"][:, i]), label=label, lw=0.8)
+        a.set(xlabel="t [s]", ylabel=f"|Θc − Θ| {name} [deg]", title=f"{name} command error")
+        a.grid(alpha=0.3, which="both")
         a.legend(fontsize=8)
-    return paths + [save_figure(fig, out / "before_after.png")]
+    return paths + save_figure(fig, out / "before_after.png", fmt)
 
 
-def _robust_ecdf(plt, result, styles, out):
+def _robust_ecdf(plt, result, styles, out, fmt):
     mech, ok = _row_mechanisms(result), result.column("status") == "ok"
-    fig, axes = plt.subplots(2, 3, figsize=(14, 7.5))
+    fig, axes = plt.subplots(2, 3, figsize=(14, 7.5), layout="constrained")
     for ax, idx in zip(axes.ravel(), ROBUST_INDICES):
         v_all = result.column(idx).astype(float)
         for m, (label, colour) in styles.items():
-            v = np.sort(v_all[(mech == m) & ok])
-            if v.size:
-                ax.step(v, np.arange(1, v.size + 1) / v.size, where="post", color=colour, label=label)
-        ax.set_xlabel(idx)
-        ax.set_ylabel("fraction ≤ x")
-        ax.grid(alpha=0.3)
+            ecdf_line(ax, v_all[(mech == m) & ok], color=colour, label=label)
+        if wants_log(v_all[ok]):
+            ax.set_xscale("log")
+        ax.set(xlabel=index_label(idx), ylabel="fraction of stable runs ≤ x")
+        ax.grid(alpha=0.3, which="both")
     axes[0, 0].legend(fontsize=8)
     fig.suptitle("ECDF over the Monte Carlo samples (stable runs)")
-    return save_figure(fig, out / "ecdf.png")
+    return save_figure(fig, out / "ecdf.png", fmt)
 
 
-def _robust_boxes(plt, result, styles, out):
+def _robust_boxes(plt, result, styles, out, fmt):
     mech, ok = _row_mechanisms(result), result.column("status") == "ok"
     labels = [label for label, _ in styles.values()]
-    fig, axes = plt.subplots(2, 3, figsize=(14, 7.5))
+    fig, axes = plt.subplots(2, 3, figsize=(14, 7.5), layout="constrained")
     for ax, idx in zip(axes.ravel(), ROBUST_INDICES):
         v_all = result.column(idx).astype(float)
         data = [v_all[(mech == m) & ok] for m in styles]
         ax.boxplot([d if d.size else np.array([np.nan]) for d in data], showfliers=True)
         ax.set_xticks(range(1, len(labels) + 1), labels, rotation=20, fontsize=8)
-        ax.set_ylabel(idx)
+        if wants_log(v_all[ok]):
+            ax.set_yscale("log")
+        ax.set_ylabel(index_label(idx))
+        ax.grid(alpha=0.3, which="both", axis="y")
     fig.suptitle("Distribution of each index per mechanism (stable runs)")
-    return save_figure(fig, out / "boxplots.png")
+    return save_figure(fig, out / "boxplots.png", fmt)
 
 
-def plot_robustness(result, mechanisms: Sequence, out: Path) -> list[Path]:
+def plot_robustness(result, mechanisms: Sequence, out: Path, fmt: str = "png") -> Figures:
     """ECDFs and box plots of each index per mechanism (stable runs), and the stable
     fraction."""
     plt, out = pyplot(), Path(out)
     styles = mechanism_styles(_names(mechanisms))
-    paths = [_robust_ecdf(plt, result, styles, out), _robust_boxes(plt, result, styles, out)]
+    paths = _robust_ecdf(plt, result, styles, out, fmt) + _robust_boxes(plt, result, styles, out, fmt)
     mech, ok = _row_mechanisms(result), result.column("status") == "ok"
-    fig, ax = plt.subplots(figsize=(6, 3.5))
+    fig, ax = plt.subplots(figsize=(6, 3.5), layout="constrained")
     frac = [float(ok[mech == m].mean()) for m in styles]
     ax.bar([s[0] for s in styles.values()], frac, color=[s[1] for s in styles.values()])
-    ax.set_ylim(0, 1.05)
-    ax.set_ylabel("stable fraction")
+    ax.set(ylim=(0, 1.1), ylabel="stable fraction [-]", title="runs that stayed stable")
     for i, f in enumerate(frac):
         ax.text(i, f + 0.01, f"{100 * f:.1f}%", ha="center", fontsize=8)
-    return paths + [save_figure(fig, out / "stable_fraction.png")]
+    return paths + save_figure(fig, out / "stable_fraction.png", fmt)

@@ -1,0 +1,226 @@
+"""Plotting and statistics helpers (public): what the CLI figures and the notebooks draw with.
+
+Axes-level drawing (each takes a matplotlib ``Axes``): ``reference_line`` (dashed, drawn on top
+of the coloured curves), ``error_line`` (|error| on a log scale), ``two_spans`` (a whole-run
+panel and a panel after the start-up transient, each with its own y range), ``ecdf_line``,
+``scatter_index`` (index against a parameter, diverged members marked at the top),
+``heatmap`` (one colour scale given by ``shared_norm``), ``mark_diverged``, ``set_min_span``.
+
+Numbers: ``gain_ratios`` (k̂/k*, dimensionless, from the run's configuration), ``ecdf``,
+``quantile_summary``, ``shared_norm`` (one vmin/vmax for several arrays), ``steady_start``.
+
+Labels with units: ``index_label`` (a metric column such as ``l2_e_pitch``) and ``key_label``
+(a config key, its unit from the field metadata).
+"""
+
+from __future__ import annotations
+
+from typing import Iterable, Sequence
+
+import numpy as np
+
+__all__ = ["index_label", "key_label", "gain_ratios", "ideal_gain_values", "reference_line", "error_line",
+           "steady_start", "two_spans", "ecdf", "ecdf_line", "quantile_summary", "shared_norm", "heatmap",
+           "mark_diverged", "scatter_index", "set_min_span", "focus_log_axis", "gain_label", "wants_log", "ERROR_FLOOR", "INDEX_UNITS"]
+
+#: Unit of each metric column (``quadjax.METRIC_COLUMNS``) by its prefix.
+INDEX_UNITS = {"l2_e_": "deg", "l2_ec_": "deg", "l2_u_": "rad²/s²", "pos_rms_": "m", "max_angle_deg": "deg",
+               "saturated_fraction": "-", "fail_time": "s"}
+_INDEX_NAMES = {"l2_e_": "L2[e]", "l2_ec_": "L2[e_c]", "l2_u_": "L2[u]", "pos_rms_": "position RMS"}
+#: Smallest error drawn on a log axis (an exact zero would vanish).
+ERROR_FLOOR = 1e-9
+
+
+def index_label(index: str) -> str:
+    """``"pitch L2[e] [deg]"`` for ``"l2_e_pitch"``; any metric column with its unit."""
+    for prefix, name in _INDEX_NAMES.items():
+        if index.startswith(prefix):
+            return f"{index[len(prefix):]} {name} [{INDEX_UNITS[prefix]}]"
+    unit = INDEX_UNITS.get(index)
+    return f"{index.replace('_', ' ')} [{unit}]" if unit else index
+
+
+def key_label(cfg, key: str, mechanisms: Sequence = ()) -> str:
+    """``key [unit]`` with the unit from the field metadata (``quadjax._keys.field_meta``);
+    a ``mechanism.*`` key is looked up on each of ``mechanisms`` in turn.  ``key`` alone when
+    no configuration knows it."""
+    from ._keys import field_meta
+
+    if cfg is None:
+        return key
+    cands = [cfg] + [cfg.with_mechanism(m) for m in mechanisms]
+    for c in cands:
+        try:
+            unit = field_meta(c, key).get("unit")
+        except Exception:  # noqa: BLE001 - a key of another mechanism: try the next
+            continue
+        return f"{key} [{unit}]" if unit else key
+    return key
+
+
+def ideal_gain_values(cfg) -> tuple[np.ndarray, np.ndarray]:
+    """``(kp*, kd*)`` per axis in the logged (paper) units: ``κp*/C2 = ωn²/C2`` and
+    ``κd*/C2 = (2ζωn − C1)/C2``."""
+    from ._adaptive import ideal_gains
+    from ._vehicle import c2
+
+    kp, kd = ideal_gains(cfg.reference, cfg.quad.c1)
+    C2 = np.asarray(c2(cfg.quad), dtype=float)
+    return np.broadcast_to(np.asarray(kp, float) / C2, (3,)), np.broadcast_to(np.asarray(kd, float) / C2, (3,))
+
+
+def gain_ratios(log, cfg) -> tuple[np.ndarray, np.ndarray]:
+    """``(k̂p/kp*, k̂d/kd*)``, each ``(n, 3)`` and dimensionless (1 = the reference model
+    matched exactly); ``log`` a ``Log`` or a mapping with ``kp``, ``kd``."""
+    kp_star, kd_star = ideal_gain_values(cfg)
+    get = log.get if isinstance(log, dict) else lambda k: getattr(log, k)
+    return np.asarray(get("kp"), float) / kp_star, np.asarray(get("kd"), float) / kd_star
+
+
+def gain_label(which: str, axis: str = "", normalised: bool = True) -> str:
+    """Axis label of a gain: ``k̂p/kp* roll [-]`` (mathtext) or ``k̂p roll [paper units]``."""
+    sym = rf"\hat k_{which}/k_{which}^*" if normalised else rf"\hat k_{which}"
+    return f"${sym}$ {axis} " + ("[-]" if normalised else "[paper units]")
+
+
+def reference_line(ax, x, y, *more, label: str = "reference", **kw):
+    """The reference as a black dashed line drawn above the coloured curves (``zorder=10``)."""
+    style = dict(color="k", ls="--", lw=1.2, zorder=10, label=label)
+    return ax.plot(x, y, *more, **{**style, **kw})
+
+
+def error_line(ax, t, err, floor: float = ERROR_FLOOR, **kw):
+    """``|err|`` on a log y axis (values below ``floor`` drawn at ``floor``)."""
+    ax.set_yscale("log")
+    lines = ax.plot(t, np.maximum(np.abs(np.asarray(err, float)), floor), **{"lw": 0.9, **kw})
+    focus_log_axis(ax)
+    return lines
+
+
+def focus_log_axis(ax, decades: float = 5.0, q: float = 0.01):
+    """Bottom of a log y axis at the ``q`` quantile of its lines' data, at most ``decades``
+    below the top, so an isolated near-zero sample (e.g. the start) does not flatten the rest."""
+    ys = [np.asarray(ln.get_ydata(), float) for ln in ax.get_lines()]
+    y = np.concatenate(ys) if ys else np.array([])
+    y = y[np.isfinite(y) & (y > 0)]
+    if y.size:
+        top = float(y.max())
+        ax.set_ylim(max(float(np.quantile(y, q)), top * 10.0**-decades), top * 2.0)
+
+
+def steady_start(t, fraction: float = 0.1, t0: float = 0.0, settle: float = 3.0) -> float:
+    """Start of the "after the start-up" panel: ``t0`` or ``fraction`` of the horizon, or
+    ``settle`` seconds (at most half the horizon), whichever is latest."""
+    t = np.asarray(t, float)
+    horizon = t[-1] - t[0]
+    return float(max(t0, t[0] + max(fraction * horizon, min(settle, 0.5 * horizon))))
+
+
+def _padded(lo, hi, pad=0.05):
+    span = hi - lo if hi > lo else max(abs(hi), 1e-12)
+    return lo - pad * span, hi + pad * span
+
+
+def two_spans(ax_all, ax_steady, t, curves: Iterable, t_s: float):
+    """Draw ``curves`` (``(y, plot kwargs)``) on the whole run (``ax_all``) and after ``t_s``
+    (``ax_steady``, its y range from the data after ``t_s`` only), so a start-up transient
+    does not hide the steady state."""
+    t = np.asarray(t, float)
+    late = t >= t_s
+    lo, hi = np.inf, -np.inf
+    for y, kw in curves:
+        y = np.asarray(y, float)
+        ax_all.plot(t, y, **kw)
+        ax_steady.plot(t[late], y[late], **kw)
+        fin = y[late][np.isfinite(y[late])]
+        if fin.size:
+            lo, hi = min(lo, fin.min()), max(hi, fin.max())
+    if late.any():
+        ax_steady.set_xlim(t[late][0], t[-1])
+    if np.isfinite(lo):
+        ax_steady.set_ylim(*_padded(lo, hi))
+
+
+def ecdf(values) -> tuple[np.ndarray, np.ndarray]:
+    """``(x, F)``: the sorted finite values and the fraction of values ≤ each."""
+    v = np.sort(np.asarray(values, float)[np.isfinite(np.asarray(values, float))])
+    return v, np.arange(1, v.size + 1) / max(v.size, 1)
+
+
+def ecdf_line(ax, values, **kw):
+    """The empirical CDF of ``values`` as a step line (nothing when no value is finite)."""
+    x, f = ecdf(values)
+    return ax.step(x, f, where="post", **kw) if x.size else []
+
+
+def quantile_summary(values, qs: Sequence[float] = (0.1, 0.5, 0.9)) -> dict:
+    """``{"n", "mean", "p10", "p50", "p90", ...}`` of the finite ``values`` (NaN when none)."""
+    v = np.asarray(values, float)
+    v = v[np.isfinite(v)]
+    out = {"n": int(v.size), "mean": float(v.mean()) if v.size else float("nan")}
+    for q in qs:
+        out[f"p{round(100 * q):d}"] = float(np.quantile(v, q)) if v.size else float("nan")
+    return out
+
+
+def shared_norm(arrays: Iterable, log: bool | None = None):
+    """One colour scale (``Normalize`` or ``LogNorm``) spanning the finite values of all
+    ``arrays``; ``log=None`` picks a log scale when every value is > 0 and they span more
+    than a factor of 20."""
+    from matplotlib.colors import LogNorm, Normalize
+
+    vals = np.concatenate([np.ravel(np.asarray(a, float)) for a in arrays] or [np.array([np.nan])])
+    vals = vals[np.isfinite(vals)]
+    if not vals.size:
+        return Normalize(0.0, 1.0)
+    lo, hi = float(vals.min()), float(vals.max())
+    if log is None:
+        log = wants_log(vals)
+    if log and lo > 0:
+        return LogNorm(lo, hi if hi > lo else lo * 10)
+    return Normalize(lo, hi if hi > lo else lo + 1.0)
+
+
+def heatmap(ax, xs, ys, grid, norm, cmap: str = "viridis"):
+    """``grid`` (``(len(ys), len(xs))``) on the cell centres ``xs``, ``ys`` with ``norm``."""
+    return ax.pcolormesh(xs, ys, grid, shading="nearest", cmap=cmap, norm=norm)
+
+
+def mark_diverged(ax, x, y, label: str = "diverged"):
+    """Red crosses at the diverged members ``(x, y)`` (with one legend entry)."""
+    if len(x):
+        ax.plot(x, y, "x", color="red", ms=6, mew=1.5, ls="none", label=label, zorder=11)
+
+
+def wants_log(values, ratio: float = 20.0) -> bool:
+    """True when the finite values are all > 0 and span more than ``ratio`` (a log axis helps)."""
+    v = np.asarray(values, float)
+    v = v[np.isfinite(v)]
+    return bool(v.size) and bool(v.min() > 0) and float(v.max() / v.min()) > ratio
+
+
+def scatter_index(ax, x, y, ok, color=None, label: str | None = None, logy: bool | None = None):
+    """Index ``y`` against a parameter ``x``: stable members as dots, diverged ones as red
+    crosses along the top of the axes (``logy=None``: a log y axis when ``wants_log``)."""
+    from matplotlib.transforms import blended_transform_factory
+
+    x, y, ok = np.asarray(x, float), np.asarray(y, float), np.asarray(ok, bool)
+    good = ok & np.isfinite(y)
+    ax.plot(x[good], y[good], ".", ms=3.5, alpha=0.7, color=color, label=label, ls="none")
+    if wants_log(y[good]) if logy is None else logy:
+        ax.set_yscale("log")
+    if (~ok).any():
+        top = blended_transform_factory(ax.transData, ax.transAxes)
+        ax.plot(x[~ok], np.full((~ok).sum(), 0.97), "x", color="red", ms=4, transform=top, ls="none",
+                label=f"diverged ({label})" if label else "diverged")
+
+
+def set_min_span(ax, values, span: float, axis: str = "z"):
+    """Limits of ``axis`` covering ``values`` and at least ``span`` wide (centred)."""
+    v = np.asarray(values, float)
+    v = v[np.isfinite(v)]
+    lo, hi = (float(v.min()), float(v.max())) if v.size else (-span / 2, span / 2)
+    if hi - lo < span:
+        mid = 0.5 * (lo + hi)
+        lo, hi = mid - span / 2, mid + span / 2
+    getattr(ax, f"set_{axis}lim")(lo, hi)
