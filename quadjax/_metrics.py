@@ -26,15 +26,30 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from ._math import spow
 
-__all__ = ["Accum", "Metrics", "accum_init", "accumulate", "finalize", "RAD2DEG", "FAIL_REASONS", "gain_runaway"]
+__all__ = ["Accum", "Metrics", "accum_init", "accumulate", "finalize", "RAD2DEG", "FAIL_REASONS", "gain_runaway",
+           "METRIC_COLUMNS", "metrics_table", "metrics_matrix"]
 
 #: ``Metrics.fail_reason`` codes.
 FAIL_REASONS = ("none", "nonfinite", "angle", "position", "gain", "rate", "saturation")
 
 RAD2DEG = 180.0 / math.pi
+AXES = ("roll", "pitch", "yaw")
+#: The names of the indices everywhere (Python ``metrics_table``, the sweep CSV/Parquet,
+#: JSON outputs, plots' ``--index``), in the sweep table's order.  Units: ``l2_e_*``,
+#: ``l2_ec_*``, ``max_angle_deg`` deg; ``l2_u_*`` rad²/s²; ``pos_rms_*`` m;
+#: ``saturated_fraction`` 1; ``fail_time`` s (inf: never diverged); ``fail_reason`` a
+#: name of ``FAIL_REASONS``.
+METRIC_COLUMNS = (
+    tuple(f"l2_e_{a}" for a in AXES)
+    + tuple(f"l2_ec_{a}" for a in AXES)
+    + tuple(f"l2_u_{a}" for a in AXES)
+    + ("pos_rms_x", "pos_rms_y", "pos_rms_z", "pos_rms_total", "max_angle_deg", "saturated_fraction", "fail_time",
+       "fail_reason")
+)
 
 
 class Accum(NamedTuple):
@@ -53,7 +68,8 @@ class Accum(NamedTuple):
 
 
 class Metrics(NamedTuple):
-    """Performance indices; angles per axis (roll, pitch, yaw)."""
+    """Performance indices; angles per axis (roll, pitch, yaw).  ``to_dict()`` (=
+    ``metrics_table``) gives them flat under the ``METRIC_COLUMNS`` names."""
 
     l2_e: jax.Array  # (3,) L2[e], e = Θmc − Θ [deg]
     l2_ec: jax.Array  # (3,) L2[e_c], e_c = Θc − Θ [deg]
@@ -61,10 +77,14 @@ class Metrics(NamedTuple):
     pos_rms: jax.Array  # (3,) RMS position error per world axis x, y, z [m]
     pos_rms_total: jax.Array  # () RMS of the position-error norm [m]
     max_angle: jax.Array  # () largest |roll| or |pitch| [deg]
-    ok: jax.Array  # () bool: the run never diverged
+    ok: jax.Array  # () bool: the run never diverged [-]
     fail_time: jax.Array  # () time it diverged (inf if never) [s]
-    saturated_fraction: jax.Array  # () fraction of window steps with a rotor saturated (full model)
-    fail_reason: jax.Array  # () int32 code of the first failure criterion, FAIL_REASONS[code]
+    saturated_fraction: jax.Array  # () fraction of window steps with a rotor saturated (full model) [-, 0..1]
+    fail_reason: jax.Array  # () int32 code of the first failure criterion, FAIL_REASONS[code] [-]
+
+    def to_dict(self) -> dict:
+        """The flat view, ``metrics_table(self)``."""
+        return metrics_table(self)
 
 
 def accum_init(zeros) -> Accum:
@@ -129,14 +149,17 @@ def accumulate(sim, acc: Accum, t, dt, e, ec, u, pos_err, ang, saturated, plant_
 def finalize(acc: Accum) -> Metrics:
     """The indices from the sums."""
     n = jnp.maximum(acc.n, 1.0)
-    pos_ms = acc.pos2 / n
+    # times the reciprocal, written out: XLA makes that rewrite itself in a one-device
+    # program but not always in a sharded one, and the last bit must not depend on it
+    inv = 1.0 / n
+    pos_ms = acc.pos2 * inv
     # spow(·, 0.5), not sqrt: an index that is identically 0 (z in the reduced model, roll
     # in a pure yaw manoeuvre) would otherwise send 0·inf = NaN back into the whole carry.
     rms = lambda ms: spow(ms, 0.5)  # noqa: E731
     return Metrics(
-        l2_e=rms(acc.e2 / n) * RAD2DEG,
-        l2_ec=rms(acc.ec2 / n) * RAD2DEG,
-        l2_u=rms(acc.u2 / n),
+        l2_e=rms(acc.e2 * inv) * RAD2DEG,
+        l2_ec=rms(acc.ec2 * inv) * RAD2DEG,
+        l2_u=rms(acc.u2 * inv),
         pos_rms=rms(pos_ms),
         pos_rms_total=rms(jnp.sum(pos_ms)),
         max_angle=acc.max_angle * RAD2DEG,
@@ -145,3 +168,33 @@ def finalize(acc: Accum) -> Metrics:
         saturated_fraction=acc.sat / n,
         fail_reason=acc.reason,
     )
+
+
+def metrics_matrix(m: Metrics) -> np.ndarray:
+    """``(members, len(METRIC_COLUMNS))`` float64, leading (vmap) axes flattened;
+    ``fail_reason`` as its code."""
+    vec = [np.asarray(x, dtype=np.float64) for x in (m.l2_e, m.l2_ec, m.l2_u, m.pos_rms)]
+    rest = [np.asarray(x, dtype=np.float64) for x in (m.pos_rms_total, m.max_angle, m.saturated_fraction, m.fail_time,
+                                                      m.fail_reason)]
+    cols = [v.reshape(-1, 3) for v in vec] + [r.reshape(-1, 1) for r in rest]
+    return np.concatenate(cols, axis=1)
+
+
+def metrics_table(m: Metrics) -> dict:
+    """The indices as a flat dict under the ``METRIC_COLUMNS`` names, plus ``status``
+    (``"ok"``/``"diverged"``); ``fail_reason`` is the name (``FAIL_REASONS``).
+
+    One run: floats and strings.  Batched (vmapped) metrics: every value a 1-D array
+    over the members (leading axes flattened, C order), so that
+    ``pandas.DataFrame(metrics_table(m))`` is the table.
+    """
+    mat = metrics_matrix(m)
+    fr = METRIC_COLUMNS.index("fail_reason")
+    codes = mat[:, fr].astype(np.int64)
+    status = np.where(np.isposinf(mat[:, METRIC_COLUMNS.index("fail_time")]), "ok", "diverged")
+    out = {c: mat[:, i] for i, c in enumerate(METRIC_COLUMNS)}
+    out["fail_reason"] = np.asarray(FAIL_REASONS)[codes]
+    out["status"] = status
+    if np.ndim(m.fail_time) == 0:  # one run: plain Python values
+        return {k: (str(v[0]) if v.dtype.kind == "U" else float(v[0])) for k, v in out.items()}
+    return out

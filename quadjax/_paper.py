@@ -15,6 +15,7 @@ from typing import Callable, Mapping, Sequence
 import numpy as np
 
 from ._config import Config
+from ._metrics import metrics_table
 from ._registry import label_of, name_of, names
 
 __all__ = ["PAPER_TABLES", "CLAIMS", "TABLE_ORDER", "PAPER_MECHANISMS", "CONVERGENCE_TOL", "run_paper",
@@ -106,19 +107,15 @@ def ordering_claims(results: Mapping[str, dict]) -> list[dict]:
 
 
 def metrics_dict(m) -> dict:
-    """``Metrics`` as plain floats: angles per axis name (degrees), positions per x, y, z."""
-    axes = ("roll", "pitch", "yaw")
-    f = lambda a, keys=axes: {k: float(v) for k, v in zip(keys, np.asarray(a, dtype=np.float64))}  # noqa: E731
-    return dict(
-        l2_e=f(m.l2_e),
-        l2_ec=f(m.l2_ec),
-        l2_u=f(m.l2_u),
-        pos_rms=f(m.pos_rms, "xyz"),
-        pos_rms_total=float(m.pos_rms_total),
-        max_angle_deg=float(m.max_angle),
-        ok=bool(m.ok),
-        fail_time=float(m.fail_time),
-    )
+    """One run's ``Metrics`` as plain values, grouped: ``l2_e``, ``l2_ec``, ``l2_u`` per
+    axis name (roll, pitch, yaw; degrees, degrees, rad²/s²), ``pos_rms`` per x, y, z [m],
+    then the scalars.  The names are ``METRIC_COLUMNS``'s (``metrics_table``): group
+    ``l2_e`` axis ``pitch`` is column ``l2_e_pitch``; plus ``status`` and ``ok``.
+    ``fail_time`` is ``inf`` if the run never diverged (``null`` in the JSON files)."""
+    flat = metrics_table(m)
+    groups = {g: {k[len(g) + 1:]: flat.pop(k) for k in list(flat) if k.rsplit("_", 1)[0] == g and k != "pos_rms_total"}
+              for g in ("l2_e", "l2_ec", "l2_u", "pos_rms")}
+    return dict(groups, **flat, ok=flat["status"] == "ok")
 
 
 def paper_configs(cfg: Config, mechanisms: Sequence | None = None) -> dict[str, Config]:

@@ -12,10 +12,9 @@ See ``docs/reliability.md``.
 
 from __future__ import annotations
 
-import csv
 import dataclasses
 import hashlib
-import io
+import importlib.util
 import json
 import math
 import os
@@ -32,8 +31,11 @@ from ._configfile import config_to_dict
 from ._designs import (DESIGNS, SweepParam, SweepSpec, apply_row, check_design, check_keys, design_points,
                        mechanism_configs, validate_spec)
 from ._errors import ConfigError
+from ._jsonio import dumps_strict
+from ._metrics import FAIL_REASONS, METRIC_COLUMNS, metrics_matrix
 from ._store import atomic_write, chunk_header, deferred_sigint, load_or_none, locked, open_store, read_manifest, same_work, work_hash, write_chunk
 from ._sweepspec import load_sweep_spec
+from ._table import SweepResult
 
 __all__ = ["SweepParam", "SweepSpec", "sweep", "design_points", "load_sweep_spec", "SweepResult", "DESIGNS",
            "METRIC_COLUMNS", "apply_row", "validate_spec", "choose_chunk"]
@@ -42,43 +44,6 @@ __all__ = ["SweepParam", "SweepSpec", "sweep", "design_points", "load_sweep_spec
 #: code then rounds each member identically whatever the batch (docs/reliability.md).
 LANE = 8
 _THROTTLE = float(os.environ.get("QUADJAX_SWEEP_THROTTLE", "0") or 0)
-_AX = ("roll", "pitch", "yaw")
-#: The metric columns of a sweep table, in order.
-METRIC_COLUMNS = (
-    [f"l2_e_{a}" for a in _AX]
-    + [f"l2_ec_{a}" for a in _AX]
-    + [f"l2_u_{a}" for a in _AX]
-    + ["pos_rms_x", "pos_rms_y", "pos_rms_z", "pos_rms_total", "max_angle_deg", "saturated_fraction", "fail_time"]
-)
-
-
-def _metrics_matrix(m) -> np.ndarray:
-    cols = [np.asarray(c, dtype=np.float64) for c in (m.l2_e, m.l2_ec, m.l2_u, m.pos_rms)]
-    rest = [np.asarray(x, dtype=np.float64)[:, None] for x in (m.pos_rms_total, m.max_angle, m.saturated_fraction, m.fail_time)]
-    return np.concatenate(cols + rest, axis=1)
-
-
-@dataclasses.dataclass
-class SweepResult:
-    """The sweep table: one row per (mechanism, member)."""
-
-    columns: list[str]
-    rows: list[list[Any]]
-    path: Path | None = None
-
-    def column(self, name: str) -> np.ndarray:
-        i = self.columns.index(name)
-        return np.asarray([r[i] for r in self.rows])
-
-    def to_csv(self) -> str:
-        buf = io.StringIO()
-        w = csv.writer(buf, lineterminator="\n")
-        w.writerow(self.columns)
-        for r in self.rows:
-            w.writerow([repr(float(x)) if isinstance(x, (float, np.floating)) else x for x in r])
-        return buf.getvalue()
-
-
 # ----------------------------------------------------------------------- execution
 
 
@@ -158,7 +123,7 @@ def _manifest(cfg: Config, spec: SweepSpec, chunk: int, dtype, points: np.ndarra
     m = dict(kind="quadjax-sweep", base_config=config_to_dict(cfg), spec=spec.to_dict(), seed=spec.seed, chunk=chunk,
              dtype=str(np.dtype(dtype)), members=int(points.shape[0]), versions=_versions(),
              points_sha256=hashlib.sha256(np.ascontiguousarray(points).tobytes()).hexdigest())
-    return json.loads(json.dumps(m))  # compare as it will be read back
+    return json.loads(dumps_strict(m))  # compare as it will be read back (strict JSON: inf/NaN -> null)
 
 
 def _open_out(outp: Path | None, manifest: dict, resume: bool, pidx: int, pcount: int) -> int:
@@ -239,7 +204,7 @@ class _Runner:
         lo, hi = plan.bounds(ci)
         block = plan.points[lo:hi]  # pad to the compiled shape with copies of the first row
         block = np.concatenate([block, np.repeat(block[:1], plan.batch - (hi - lo), axis=0)])
-        data = np.ascontiguousarray(_metrics_matrix(self.fn(block))[: hi - lo], dtype="<f8")
+        data = np.ascontiguousarray(metrics_matrix(self.fn(block))[: hi - lo], dtype="<f8")
         cpath = plan.chunk_path(self.mech, ci)
         if cpath is not None:
             write_chunk(cpath, data, chunk_header(plan.work, self.mech, ci, lo, hi, str(plan.dtype), data))
@@ -285,13 +250,15 @@ def _gather(results: dict, mcfgs: dict, plan: _Plan, token: int, wait_timeout: f
 
 def _table(results: dict, plan: _Plan) -> SweepResult:
     columns = ["mechanism", "member", *plan.keys, *METRIC_COLUMNS, "status"]
-    fi = METRIC_COLUMNS.index("fail_time")
+    fi, fr = METRIC_COLUMNS.index("fail_time"), METRIC_COLUMNS.index("fail_reason")
     rows = []
     for mech, parts in results.items():
         mat = np.concatenate(parts, axis=0)
         for i in range(plan.points.shape[0]):
             status = "ok" if math.isinf(mat[i, fi]) else "diverged"
-            rows.append([mech, i, *plan.points[i].tolist(), *mat[i].tolist(), status])
+            metrics = mat[i].tolist()
+            metrics[fr] = FAIL_REASONS[int(metrics[fr])]
+            rows.append([mech, i, *plan.points[i].tolist(), *metrics, status])
     return SweepResult(columns, rows)
 
 
@@ -336,8 +303,8 @@ def sweep(cfg: Config, spec: SweepSpec, out: str | Path | None = None, *, resume
         ``cfg``'s own mechanism object if it has that name, else with the registered
         class's defaults; ``spec.fixed`` applies to each.
       spec: the design (see ``SweepSpec``).
-      out: directory for ``manifest.json``, ``chunks/`` and ``results.csv``; ``None``
-        keeps everything in memory.
+      out: directory for ``manifest.json``, ``chunks/``, ``results.csv`` and (with
+        pyarrow installed) ``results.parquet``; ``None`` keeps everything in memory.
       resume: continue a killed sweep in ``out`` from its finished chunks (each is
         verified; a bad one is named, deleted and recomputed).  Refused if the spec, base
         config, chunk or dtype differ.  ``out`` is locked for the whole run.
@@ -352,7 +319,8 @@ def sweep(cfg: Config, spec: SweepSpec, out: str | Path | None = None, *, resume
       points: a given (members, params) design instead of ``design_points(spec)``.
 
     Returns:
-      ``SweepResult`` with columns ``mechanism, member, <swept keys>, <metrics>, status``.
+      ``SweepResult`` with columns ``mechanism, member, <swept keys>, <METRIC_COLUMNS>, status``
+      (``.to_pandas()``, ``.to_polars()``, ``.to_arrow()``, ``.to_csv()``).
     """
     mcfgs, points = _points(cfg, spec, points)
     plan = _plan(cfg, spec, points, out, chunk, memory_budget, dtype, process_index, process_count)
@@ -371,4 +339,6 @@ def sweep(cfg: Config, spec: SweepSpec, out: str | Path | None = None, *, resume
         if plan.outp is not None and plan.pidx == 0:
             res.path = plan.outp / "results.csv"
             atomic_write(res.path, res.to_csv().encode())
+            if importlib.util.find_spec("pyarrow") is not None:  # Parquet beside the CSV
+                atomic_write(plan.outp / "results.parquet", res.parquet_bytes())
     return res

@@ -135,7 +135,7 @@ def test_diverging_member_is_flagged_and_others_unaffected():
     assert status == ["ok", "diverged", "ok"]
     ft = res.column("fail_time").astype(float)
     assert np.isinf(ft[0]) and np.isinf(ft[2]) and 0 < ft[1] < 3.0
-    for col in res.columns[3:-2]:  # every index but fail_time and status
+    for col in res.columns[3:-3]:  # every index but fail_time, fail_reason and status
         assert np.all(np.isfinite(res.column(col).astype(float)[[0, 2]])), col
     alone = sweep(cfg, SweepSpec((SweepParam("mechanism.alpha_p", values=(0.005, 0.01, 0.01)),), mechanisms=("mit_hosm",)), None, chunk=3, progress=False)
     for col in ("l2_e_pitch", "l2_u_roll", "pos_rms_total"):
