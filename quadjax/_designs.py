@@ -25,10 +25,13 @@ from ._registry import lookup, name_of, names
 from ._validate import validate
 
 __all__ = ["DESIGNS", "SweepParam", "SweepSpec", "validate_spec", "design_points", "apply_row", "sweepable_meta",
-           "mechanism_config", "mechanism_configs", "legacy_target", "translate_key", "check_mechanism_names",
+           "mechanism_config", "mechanism_configs", "unit_design", "legacy_target", "translate_key", "check_mechanism_names",
            "check_design", "check_keys"]
 
-DESIGNS = ("grid", "uniform", "loguniform", "lhs")
+#: Design names: a grid, i.i.d. uniform (or log-uniform) samples, and the scrambled,
+#: seeded quasi-random designs of ``scipy.stats.qmc``: Latin hypercube (one sample per
+#: stratum per key), Sobol' (balanced for a power-of-two sample count) and Halton.
+DESIGNS = ("grid", "uniform", "loguniform", "lhs", "sobol", "halton")
 
 
 def _default_mechanisms() -> tuple[str, ...]:
@@ -263,17 +266,26 @@ def _from_unit(spec: SweepSpec, p: SweepParam, u: np.ndarray) -> np.ndarray:
     return p.low + u * (p.high - p.low)
 
 
+def unit_design(design: str, n: int, d: int, seed: int) -> np.ndarray:
+    """``n`` points of ``design`` in the unit cube ``[0, 1)^d``, seeded: ``uniform`` /
+    ``loguniform`` are i.i.d. (NumPy's generator), ``lhs``, ``sobol`` and ``halton`` the
+    scrambled ``scipy.stats.qmc`` designs."""
+    from scipy.stats import qmc
+
+    if design in ("uniform", "loguniform"):
+        return np.random.default_rng(seed).random((n, d))
+    engine = {"lhs": qmc.LatinHypercube, "sobol": qmc.Sobol, "halton": qmc.Halton}[design](d, scramble=True, rng=seed)
+    with warnings.catch_warnings():  # Sobol': a sample count that is not a power of 2 only loses the balance
+        warnings.filterwarnings("ignore", message=".*balance properties.*", category=UserWarning)
+        return engine.random(n)
+
+
 def design_points(spec: SweepSpec) -> np.ndarray:
     """The (members, params) table of swept values in float64, seeded and reproducible."""
     if spec.design == "grid":
         mesh = np.meshgrid(*[_grid_axis(spec, p) for p in spec.params], indexing="ij")
         return np.stack([m.ravel() for m in mesh], axis=1)
-    n, n_par = spec.samples, len(spec.params)
-    rng = np.random.default_rng(spec.seed)
-    if spec.design in ("uniform", "loguniform"):
-        u = rng.random((n, n_par))
-    else:  # Latin hypercube: one sample per stratum per dimension
-        u = (np.stack([rng.permutation(n) for _ in range(n_par)], axis=1) + rng.random((n, n_par))) / n
+    u = unit_design(spec.design, spec.samples, len(spec.params), spec.seed)
     return np.stack([_from_unit(spec, p, u[:, j]) for j, p in enumerate(spec.params)], axis=1)
 
 

@@ -32,7 +32,7 @@ def test_grid_is_cartesian_product():
     assert {tuple(r) for r in pts} == {(a, m) for a in (1e-3, 1e-2, 1e-1) for m in (0.9, 1.1)}
 
 
-@pytest.mark.parametrize("design", ["uniform", "loguniform", "lhs"])
+@pytest.mark.parametrize("design", ["uniform", "loguniform", "lhs", "sobol", "halton"])
 def test_random_designs_are_seeded_and_in_range(design):
     params = (SweepParam("mechanism.alpha_p", 1e-4, 1e-1, "log"), SweepParam("quad.c1", 0.1, 1.0))
     a = design_points(SweepSpec(params, design=design, samples=200, seed=3))
@@ -60,7 +60,7 @@ BAD_SPECS = [
     ('[params."quad.mass"]\nlow = 1\nhigh = 1\nnum = 2', "empty range"),
     ('[params."mechanism.alpha_p"]\nlow = 0\nhigh = 1\nscale = "log"\nnum = 2', "log scale needs low > 0"),
     ('design = "lhs"\nsamples = -5\n[params."quad.mass"]\nlow = 1\nhigh = 2', "samples"),
-    ('design = "sobol"\n[params."quad.mass"]\nlow = 1\nhigh = 2\nnum = 2', "'lhs'"),
+    ('design = "latin"\n[params."quad.mass"]\nlow = 1\nhigh = 2\nnum = 2', "'halton'"),
     ('mechanisms = ["pid"]\n[params."quad.mass"]\nlow = 1\nhigh = 2\nnum = 2', "'mit_hosm'"),
     ('[params."quad.mass"]\nlow = 1\nhigh = 2\nnum = 0', "num"),
     ('[params."quad.mass"]\nlow = -1\nhigh = 2\nnum = 3', "must be > 0"),

@@ -1,0 +1,299 @@
+"""Sensitivity of the L2 indices to the tunable parameters of a config.
+
+Two views, both in log-parameter space (every parameter here is positive):
+
+* ``elasticities``: local log-sensitivities ``∂ log L / ∂ log p`` of every L2 index ``L``
+  (the sweep's ``l2_e_*``, ``l2_ec_*``, ``l2_u_*``, ``pos_rms_*`` columns) at the config's
+  values, from one forward- or reverse-mode Jacobian (whichever needs fewer passes)
+  through ``simulate(log=False)``.  Exact mode unless the config says otherwise.
+* ``sobol``: variance-based global indices, first order ``S1`` and total ``ST``, with each
+  parameter log-uniform over a range around its value (default ``× [1/2, 2]``), estimated
+  by ``scipy.stats.sobol_indices`` (Saltelli 2010, scrambled Sobol' design) from one
+  ``jit(vmap(simulate))`` batch per mechanism.
+
+A per-axis field without an index (``reference.omega_n``) is one parameter: all axes are
+scaled by the same factor.  ``reference.omega_n[1]`` scales pitch only.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from typing import Callable, Mapping, Sequence
+
+import numpy as np
+
+from ._config import Config
+from ._errors import ConfigError
+from ._keys import field_meta, get_value, leaf_keys, set_value
+from ._metrics import METRIC_COLUMNS
+from ._registry import name_of
+
+__all__ = ["INDEX_NAMES", "DEFAULT_ADAPT_KEYS", "default_params", "check_params", "index_vector", "elasticities",
+           "sobol", "sobol_uniform", "sensitivity", "check_samples", "check_ranges"]
+
+#: The L2 indices, in the order of ``index_vector``: the sweep's columns (``METRIC_COLUMNS``)
+#: ``l2_e_*``, ``l2_ec_*``, ``l2_u_*`` (roll, pitch, yaw) and ``pos_rms_*`` (x, y, z, total).
+INDEX_NAMES = tuple(c for c in METRIC_COLUMNS if c.startswith(("l2_e_", "l2_ec_", "l2_u_", "pos_rms_")))
+#: The adaptive-law and reference-model keys every mechanism has.
+DEFAULT_ADAPT_KEYS = ("adapt.gamma_p", "adapt.gamma_d", "adapt.k_theta", "adapt.kp0_scale", "adapt.kd0_scale",
+                      "reference.zeta", "reference.omega_n")
+
+
+def index_vector(metrics):
+    """The L2 indices of ``Metrics`` as one vector, in ``INDEX_NAMES`` order."""
+    import jax.numpy as jnp
+
+    m = metrics
+    return jnp.concatenate([m.l2_e, m.l2_ec, m.l2_u, m.pos_rms, jnp.reshape(m.pos_rms_total, (1,))])
+
+
+def _base(cfg: Config, key: str) -> np.ndarray:
+    return np.asarray(get_value(cfg, key), dtype=np.float64)
+
+
+def default_params(cfg: Config) -> list[str]:
+    """``DEFAULT_ADAPT_KEYS`` and every positive numeric leaf under ``mechanism.*``
+    (``mechanism.diff.*`` included), keeping those whose value is > 0."""
+    mech = [k for k in leaf_keys(cfg) if k.startswith("mechanism.") and field_meta(cfg, k).get("check") == "positive"
+            and len(field_meta(cfg, k).get("shape", ())) <= 1]
+    return [k for k in (*DEFAULT_ADAPT_KEYS, *mech) if np.all(_base(cfg, k) > 0)]
+
+
+def check_params(cfg: Config, params: Sequence[str] | None) -> list[str]:
+    """The parameter keys (``None``: ``default_params``), each a positive numeric leaf
+    of ``cfg`` with a value > 0 (aliases such as ``gamma`` or ``lambda`` as in ``tune``)."""
+    from ._tune import expand_params
+
+    if params is None:
+        return default_params(cfg)
+    if isinstance(params, str):
+        params = params.split(",")
+    keys = expand_params(list(params), name_of(cfg.mechanism))
+    for k in keys:
+        meta = field_meta(cfg, k)
+        if meta.get("kind") != "leaf" or len(meta.get("shape", ())) > 1:
+            raise ConfigError("--params", k, "not a numeric leaf (name numbers such as mechanism.alpha_p or reference.omega_n[1])")
+        if meta.get("check") not in ("positive", "nonneg"):
+            raise ConfigError("--params", k, "only positive parameters have log-sensitivities")
+        if not np.all(_base(cfg, k) > 0):
+            raise ConfigError("--params", k, f"is {_base(cfg, k).tolist()}: a log-sensitivity needs a value > 0")
+    return keys
+
+
+def _scaled(cfg: Config, keys: Sequence[str], bases: Sequence[np.ndarray], s):
+    """``cfg`` with parameter ``j`` at ``bases[j] · exp(s[j])`` (``s`` may be traced)."""
+    import jax.numpy as jnp
+
+    for j, (k, b) in enumerate(zip(keys, bases)):
+        cfg = set_value(cfg, k, jnp.asarray(b, dtype=s.dtype) * jnp.exp(s[j]))
+    return cfg
+
+
+def _index_fn(cfg: Config, keys: Sequence[str], dtype) -> Callable:
+    from ._simulate import simulate
+
+    bases = [_base(cfg, k) for k in keys]
+
+    def f(s):
+        m = simulate(_scaled(cfg, keys, bases, s), log=False, dtype=dtype).metrics
+        return index_vector(m), m.ok
+
+    return f
+
+
+def _meta_rows(cfg: Config, keys: Sequence[str]) -> list[dict]:
+    rows = []
+    for k in keys:
+        meta, v = field_meta(cfg, k), _base(cfg, k)
+        value = float(v.flat[0]) if v.size and np.all(v == v.flat[0]) else v.tolist()
+        rows.append(dict(key=k, value=value, unit=meta.get("unit", ""), doc=meta.get("doc", "")))
+    return rows
+
+
+def elasticities(cfg: Config, params: Sequence[str] | None = None, *, dtype=None) -> dict:
+    """Local log-sensitivities ``E[i, j] = ∂ log L_i / ∂ log p_j`` at ``cfg``.
+
+    One Jacobian of the index vector with respect to the log parameters: forward mode
+    (``jax.jacfwd``) when there are fewer parameters than indices, else reverse mode
+    (``jax.jacrev``), through ``simulate(log=False)``.  An index that is 0 at ``cfg`` has
+    no log-sensitivity (NaN).
+
+    Returns a dict: ``mechanism``, ``params`` (rows with key, value, unit, doc),
+    ``indices`` (``INDEX_NAMES``), ``values`` (the indices at ``cfg``), ``elasticity``
+    (indices × params, a nested list), ``mode`` (``"forward"`` / ``"reverse"``), ``ok``
+    (the run did not diverge).
+    """
+    import jax
+    import jax.numpy as jnp
+
+    from ._simulate import float_dtype
+    from ._validate import validate
+
+    validate(cfg)
+    keys = check_params(cfg, params)
+    dtype = jnp.dtype(dtype or float_dtype())
+    f = _index_fn(cfg, keys, dtype)
+
+    def g(s):  # the indices (differentiated) and, as aux, their values and the health flag
+        out = f(s)
+        return out[0], out
+    mode = "forward" if len(keys) < len(INDEX_NAMES) else "reverse"
+    jac = (jax.jacfwd if mode == "forward" else jax.jacrev)(g, has_aux=True)
+    J, (y, ok) = jax.jit(jac)(jnp.zeros(len(keys), dtype))
+    J, y = np.asarray(J, dtype=np.float64), np.asarray(y, dtype=np.float64)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        E = np.where(y[:, None] > 0, J / y[:, None], np.nan)
+    return dict(mechanism=name_of(cfg.mechanism), params=_meta_rows(cfg, keys), indices=list(INDEX_NAMES),
+                values=y.tolist(), elasticity=E.tolist(), mode=mode, ok=bool(ok), dtype=str(dtype))
+
+
+def check_samples(samples) -> int:
+    """``samples`` for a Sobol' estimate: an integer power of two >= 2."""
+    if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or samples < 2 or samples & (samples - 1):
+        raise ConfigError("--samples", samples, "must be a power of two >= 2 (Sobol' design), e.g. 64, 256 or 1024")
+    return int(samples)
+
+
+def check_ranges(keys: Sequence[str], ranges) -> dict[str, tuple[float, float]]:
+    """Factor ranges per key: ``None`` (``× [1/2, 2]``), one ``(lo, hi)`` for all, or
+    ``{key: (lo, hi)}`` (keys not named keep the default); ``0 < lo < hi``, finite."""
+    out = {k: (0.5, 2.0) for k in keys}
+    if ranges is None:
+        return out
+    given = dict(ranges) if isinstance(ranges, Mapping) else {k: ranges for k in keys}
+    for k, r in given.items():
+        if k not in out:
+            raise ConfigError("ranges", k, "is not one of the parameters: " + ", ".join(keys))
+        try:
+            lo, hi = (float(x) for x in r)
+        except (TypeError, ValueError):
+            raise ConfigError(f"ranges.{k}", r, "must be a pair (low factor, high factor)") from None
+        if not (np.isfinite(lo) and np.isfinite(hi) and 0 < lo < hi):
+            raise ConfigError(f"ranges.{k}", [lo, hi], "factors must be finite with 0 < low < high")
+        out[k] = (lo, hi)
+    return out
+
+
+def sobol_uniform(func: Callable, low, high, samples: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """First-order and total Sobol' indices ``(S1, ST)``, each (outputs, inputs), of a
+    vectorised ``func`` (``x`` of shape (inputs, n) -> (outputs, n)) with independent
+    inputs uniform on ``[low_j, high_j]``: ``scipy.stats.sobol_indices`` on a seeded,
+    scrambled Sobol' design of ``samples · (inputs + 2)`` evaluations.  An output that is
+    constant over the design has no indices (NaN)."""
+    from scipy import stats
+
+    low, high = np.asarray(low, dtype=np.float64), np.asarray(high, dtype=np.float64)
+    dists = [stats.uniform(loc=lo, scale=hi - lo) for lo, hi in zip(low, high)]
+    seen: list[np.ndarray] = []
+
+    def wrapped(x):
+        y = np.atleast_2d(np.asarray(func(x), dtype=np.float64))
+        seen.append(y)
+        return y
+
+    res = stats.sobol_indices(func=wrapped, n=check_samples(samples), dists=dists, rng=np.random.default_rng(seed))
+    s1, st = np.atleast_2d(res.first_order).copy(), np.atleast_2d(res.total_order).copy()
+    allv = np.concatenate(seen, axis=1)
+    constant = np.ptp(allv, axis=1) <= 1e-12 * np.maximum(1.0, np.max(np.abs(allv), axis=1))
+    s1[constant], st[constant] = np.nan, np.nan
+    return s1, st
+
+
+class _Batch:
+    """``func`` for ``sobol_uniform``: a compiled ``jit(vmap)`` of fixed batch ``chunk``
+    over the design columns, with progress lines.  Its outputs are the L2 indices and,
+    last, the divergence indicator (1 for a run that diverged)."""
+
+    def __init__(self, cfg: Config, keys, chunk: int, total: int, dtype, progress: bool):
+        import jax
+
+        self.fn = jax.jit(jax.vmap(_index_fn(cfg, keys, dtype)))
+        self.chunk, self.total, self.dtype, self.progress = chunk, total, dtype, progress
+        self.done, self.diverged, self.t0 = 0, 0, time.perf_counter()
+        self.shown = self.t0
+        self.label = name_of(cfg.mechanism)
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        pts, out = np.asarray(x, dtype=np.float64).T, []
+        for lo in range(0, pts.shape[0], self.chunk):
+            block = pts[lo:lo + self.chunk]
+            pad = np.concatenate([block, np.repeat(block[:1], self.chunk - block.shape[0], axis=0)])
+            y, ok = self.fn(np.asarray(pad, dtype=self.dtype))
+            bad = ~np.asarray(ok)[: block.shape[0]]
+            out.append(np.concatenate([np.asarray(y, dtype=np.float64)[: block.shape[0]], bad[:, None]], axis=1))
+            self.diverged += int(bad.sum())
+            self.done += block.shape[0]
+            last = lo + self.chunk >= pts.shape[0]
+            if self.progress and (last or time.perf_counter() - self.shown > 5.0):
+                self.shown = time.perf_counter()
+                print(f"  sobol {self.label}: {self.done}/{self.total} runs, {self.shown - self.t0:.1f} s",
+                      file=sys.stderr, flush=True)
+        return np.concatenate(out, axis=0).T
+
+
+def sobol(cfg: Config, params: Sequence[str] | None = None, samples: int = 256, ranges=None, seed: int = 0, *,
+          dtype=None, progress: bool = False) -> dict:
+    """Global Sobol' indices of every L2 index over log-uniform parameter ranges.
+
+    Each parameter ``p_j`` is ``value_j · f`` with ``log f`` uniform on
+    ``[log lo_j, log hi_j]`` (``ranges``: see ``check_ranges``; default ``[1/2, 2]``).
+    ``samples`` (a power of two) sets the design: ``samples · (params + 2)`` runs, one
+    compiled batch.  Diverged runs keep their (frozen, finite) indices and are counted.
+
+    A diverged run's indices cover only ``[t0, fail_time)``: when runs diverge, much of
+    the variance is the divergence itself (``S1 ≪ ST``, estimates of ``ST`` beyond 1), so
+    the indices of the divergence indicator are returned too (``divergence``: which
+    parameters decide whether the loop diverges; NaN if no run or every run diverged).
+
+    Returns a dict: ``mechanism``, ``params`` (rows with key, value, unit, doc, range),
+    ``indices``, ``first_order`` and ``total_order`` (indices × params), ``divergence``
+    (``first_order``, ``total_order``: one per param), ``samples``, ``runs``,
+    ``diverged``, ``seed``.
+    """
+    import jax.numpy as jnp
+
+    from ._simulate import float_dtype
+    from ._validate import validate
+
+    validate(cfg)
+    keys = check_params(cfg, params)
+    n, rng_ = check_samples(samples), check_ranges(keys, ranges)
+    dtype = jnp.dtype(dtype or float_dtype())
+    total = n * (len(keys) + 2)
+    batch = _Batch(cfg, keys, min(n, 256), total, dtype, progress)
+    low = np.log([rng_[k][0] for k in keys])
+    high = np.log([rng_[k][1] for k in keys])
+    s1, st = sobol_uniform(batch, low, high, n, seed)
+    rows = [dict(r, range=list(rng_[r["key"]])) for r in _meta_rows(cfg, keys)]
+    return dict(mechanism=name_of(cfg.mechanism), params=rows, indices=list(INDEX_NAMES), first_order=s1[:-1].tolist(),
+                total_order=st[:-1].tolist(), divergence=dict(first_order=s1[-1].tolist(), total_order=st[-1].tolist()),
+                samples=n, runs=total, diverged=batch.diverged, seed=seed, dtype=str(dtype))
+
+
+def sensitivity(cfg: Config, mechanisms: Sequence[str] | None = None, params: Sequence[str] | None = None,
+                samples: int = 256, ranges=None, seed: int = 0, *, dtype=None, progress: bool = False) -> dict:
+    """``elasticities`` and ``sobol`` for each of ``mechanisms`` (registered names;
+    default: every registered mechanism), each run on ``cfg`` with that mechanism (its
+    own object if ``cfg`` has it, else the class defaults).  Every check is done for
+    every mechanism before anything compiles.  Returns ``{name: {"elasticities": ...,
+    "sobol": ...}}``."""
+    from ._designs import check_mechanism_names, mechanism_config
+    from ._registry import names
+    from ._validate import validate
+
+    mechs = check_mechanism_names(list(names("mechanism")) if mechanisms is None else list(mechanisms), "--mechanisms")
+    check_samples(samples)
+    mcfgs = {m: mechanism_config(cfg, m) for m in mechs}
+    for mcfg in mcfgs.values():
+        validate(mcfg)
+        check_ranges(check_params(mcfg, params), ranges)
+    out = {}
+    for m, mcfg in mcfgs.items():
+        t0 = time.perf_counter()
+        el = elasticities(mcfg, params, dtype=dtype)
+        if progress:
+            print(f"  {m}: elasticities ({el['mode']} mode, {len(el['params'])} parameters) in "
+                  f"{time.perf_counter() - t0:.1f} s", file=sys.stderr, flush=True)
+        out[m] = dict(elasticities=el, sobol=sobol(mcfg, params, samples, ranges, seed, dtype=dtype, progress=progress))
+    return out
