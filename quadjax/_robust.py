@@ -6,13 +6,15 @@ from __future__ import annotations
 import dataclasses
 import math
 import re
+import warnings
 from pathlib import Path
 from typing import Sequence
 
 import numpy as np
 
+from ._advice import QuadjaxInertSettingWarning, disturbance_text, plant_field_acts, warn_inert
 from ._config import Config
-from ._designs import SweepParam, SweepSpec, check_mechanism_names, sweepable_meta
+from ._designs import SweepParam, SweepSpec, check_mechanism_names, mechanism_configs, sweepable_meta
 from ._errors import ConfigError
 from ._keys import field_meta, fold_stream, scalar_value
 from ._registry import label_of, names
@@ -20,7 +22,7 @@ from ._sweep import sweep
 from ._vehicle import Quad
 
 __all__ = ["Perturbation", "parse_perturbation", "sample_perturbations", "robustness", "RobustnessReport", "summarise",
-           "report_markdown", "seeded_streams", "stream_keys"]
+           "report_markdown", "seeded_streams", "stream_keys", "default_perturbations"]
 
 _NUM = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
 _REL = re.compile(rf"^(?:±|\+-|\+/-)\s*({_NUM})\s*%$")
@@ -152,11 +154,27 @@ def sample_perturbations(cfg: Config, perturbs: Sequence[Perturbation], samples:
     return keys, np.stack(cols, axis=1)
 
 
+def default_perturbations(cfg: Config) -> list[Perturbation]:
+    """What a robustness study perturbs by default: what the model reads of the vehicle.
+
+    Inertias ±30 %, arm length, thrust and drag coefficients ±10 % (together with the
+    inertias they set C2), C1 ~ U(0, 1), and the mass ±20 % where it acts (the full
+    model; the reduced model only through a disturbance force)."""
+    out = [Perturbation(f"plant.{k}", "relative", 0.3) for k in ("ix", "iy", "iz")]
+    out += [Perturbation(f"plant.{k}", "relative", 0.1) for k in ("arm", "b", "d")]
+    out.append(Perturbation("plant.c1", "uniform", 0.0, 1.0))
+    if plant_field_acts(cfg, "mass"):
+        out.insert(0, Perturbation("plant.mass", "relative", 0.2))
+    return [p for p in out if plant_field_acts(cfg, p.key.split(".", 1)[1])]
+
+
 @dataclasses.dataclass
 class RobustnessReport:
     result: object  # SweepResult
     summary: dict
     keys: list[str]
+    advice: list[str] = dataclasses.field(default_factory=list)  # settings that cannot act (quadjax.advice)
+    disturbance: str = ""  # when the disturbance acts, in words ("gust acts on [10, 12] s")
 
 
 _INDICES = ("l2_e_roll", "l2_e_pitch", "l2_e_yaw", "l2_ec_pitch", "l2_ec_roll", "l2_u_pitch", "l2_u_roll", "pos_rms_total")
@@ -190,7 +208,7 @@ def summarise(result, mechanisms, keys, bound: float, worst: int = 5) -> dict:
 
 def robustness(
     cfg: Config,
-    perturbs: Sequence[Perturbation],
+    perturbs: Sequence[Perturbation] | None,
     samples: int,
     *,
     mechanisms: Sequence[str] | None = None,
@@ -202,7 +220,8 @@ def robustness(
     progress: bool = True,
 ) -> RobustnessReport:
     """Run every mechanism (default: every registered one) over the same ``samples``
-    seeded draws of ``perturbs``.
+    seeded draws of ``perturbs`` (``None``: ``default_perturbations(cfg)``).  Settings
+    that cannot act (``quadjax.advice``) are warned about once and kept in the report.
 
     A run counts as *stable* if it never diverged (non-finite state, angle or position
     limits of ``cfg.sim``), and *within bound* if it is stable with an RMS position error
@@ -211,11 +230,15 @@ def robustness(
     mechanisms = check_mechanism_names(names("mechanism") if mechanisms is None else tuple(mechanisms), "--mechanisms")
     if not (bound > 0 and math.isfinite(bound)):
         raise ConfigError("--bound", bound, "must be a finite number > 0")
+    perturbs = default_perturbations(cfg) if perturbs is None else perturbs
     keys, points = sample_perturbations(cfg, perturbs, samples, seed)
     cfg = seeded_streams(cfg, seed)
     spec = SweepSpec(tuple(SweepParam(k, values=(0.0,)) for k in keys), design="grid", seed=seed, mechanisms=mechanisms)
-    res = sweep(cfg, spec, out, resume=resume, chunk=chunk, progress=progress, points=points)
-    return RobustnessReport(res, summarise(res, mechanisms, keys, bound), keys)
+    notes = warn_inert(list(mechanism_configs(cfg, spec).values()), perturbed_keys=[p.key for p in perturbs])
+    with warnings.catch_warnings():  # said once above, as perturbations
+        warnings.simplefilter("ignore", QuadjaxInertSettingWarning)
+        res = sweep(cfg, spec, out, resume=resume, chunk=chunk, progress=progress, points=points)
+    return RobustnessReport(res, summarise(res, mechanisms, keys, bound), keys, notes, disturbance_text(cfg))
 
 
 def _nan(d: dict, what: str) -> float:
@@ -234,7 +257,12 @@ def report_markdown(report: RobustnessReport, perturbs, header: str = "") -> str
             f"{_nan(pe, 'median'):.4f} | {_nan(pe, 'p90'):.4f} | {_nan(pp, 'median'):.4f} | {_nan(pp, 'p90'):.4f} |"
         )
     bound = next(iter(report.summary.values()))["bound_m"]
-    lines += ["", f"Within bound: stable and RMS position error ≤ {bound} m.", "", "## Worst cases", ""]
+    lines += ["", f"Within bound: stable and RMS position error ≤ {bound} m."]
+    if report.disturbance:
+        lines += ["", f"Disturbance: {report.disturbance}."]
+    if report.advice:
+        lines += ["", "## Advice: settings that cannot act in this run", ""] + [f"- {a}" for a in report.advice]
+    lines += ["", "## Worst cases", ""]
     for m, s in report.summary.items():
         lines += [f"### {label_of(m)}", "", "| member | status | fail time [s] | position RMS [m] | " + " | ".join(report.keys) + " |",
                   "|---" * (4 + len(report.keys)) + "|"]

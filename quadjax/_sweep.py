@@ -19,13 +19,13 @@ import json
 import math
 import os
 import platform
-import sys
 import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from ._advice import warn_inert
 from ._config import Config, num_steps
 from ._configfile import config_to_dict
 from ._designs import (DESIGNS, SweepParam, SweepSpec, apply_row, check_design, check_keys, design_points,
@@ -33,6 +33,7 @@ from ._designs import (DESIGNS, SweepParam, SweepSpec, apply_row, check_design, 
 from ._errors import ConfigError
 from ._jsonio import dumps_strict
 from ._metrics import FAIL_REASONS, METRIC_COLUMNS, metrics_matrix
+from ._progress import Progress
 from ._store import atomic_write, chunk_header, deferred_sigint, load_or_none, locked, open_store, read_manifest, same_work, work_hash, write_chunk
 from ._sweepspec import load_sweep_spec
 from ._table import SweepResult
@@ -82,30 +83,15 @@ def _compile_runner(cfg: Config, keys, chunk: int, dtype):
     return lambda x: fn(jnp.asarray(x, dtype=dtype))
 
 
-class _Progress:
-    def __init__(self, total: int, steps: int, enabled: bool, stream=None):
-        self.total, self.steps, self.enabled = total, steps, enabled
-        self.stream = stream or sys.stderr
-        self.done = self.run_done = 0
-        self.t0 = time.perf_counter()
-
-    def update(self, n: int, computed: bool = True, label: str = ""):
-        self.done += n
-        self.run_done += n if computed else 0
-        if not self.enabled:
-            return
-        el = time.perf_counter() - self.t0
-        rate = self.run_done * self.steps / el if el > 0 else 0.0
-        eta = (self.total - self.done) * self.steps / rate if rate > 0 else float("nan")
-        filled = int(30 * self.done / self.total)
-        self.stream.write(f"\r[{'#' * filled}{'-' * (30 - filled)}] {self.done}/{self.total} members  "
-                          f"{rate / 1e6:7.2f} M member-steps/s  left {eta:6.0f} s {label:<14}")
-        self.stream.flush()
-
-    def close(self):
-        if self.enabled:
-            self.stream.write("\n")
-            self.stream.flush()
+def _bar(plan: "_Plan", mechs, steps: int, enabled: bool, resume: bool) -> Progress:
+    """The sweep's progress bar; on resume it first says how many chunks are on disk."""
+    bar = Progress(plan.points.shape[0] * len(mechs), desc="sweep", unit="members", per_unit=steps,
+                   rate_unit="M member-steps/s", rate_scale=1e6, enabled=enabled)
+    if resume and plan.outp is not None:
+        n = plan.n_chunks * len(mechs)
+        k = sum(plan.chunk_path(m, ci).is_file() for m in mechs for ci in range(plan.n_chunks))
+        bar.note(f"resuming: {k} of {n} chunks done")
+    return bar
 
 
 # ------------------------------------------------------------------------ manifest
@@ -213,17 +199,18 @@ class _Runner:
         return data
 
 
-def _run_mechanism(mcfg: Config, mech: str, plan: _Plan, bar: _Progress) -> list[np.ndarray | None]:
+def _run_mechanism(mcfg: Config, mech: str, plan: _Plan, bar: Progress) -> list[np.ndarray | None]:
     """This process's chunks of one mechanism (verified finished chunks on disk are reused)."""
     run, out = _Runner(mcfg, mech, plan), [None] * plan.n_chunks
     for ci in range(plan.n_chunks):
         lo, hi = plan.bounds(ci)
         out[ci] = plan.load(mech, ci)
         if out[ci] is not None:
-            bar.update(hi - lo, computed=False, label=mech)
+            bar.update(hi - lo, computed=False, desc=mech)
         elif ci % plan.pcount == plan.pidx:
+            compiles = run.fn is None  # this chunk's time includes compiling: not in the rate
             out[ci] = run(ci)
-            bar.update(hi - lo, label=mech)
+            bar.update(hi - lo, compiled=compiles, desc=mech)
         if plan.interrupt is not None:
             plan.interrupt.check()
     return out
@@ -323,12 +310,13 @@ def sweep(cfg: Config, spec: SweepSpec, out: str | Path | None = None, *, resume
       (``.to_pandas()``, ``.to_polars()``, ``.to_arrow()``, ``.to_csv()``).
     """
     mcfgs, points = _points(cfg, spec, points)
+    warn_inert(list(mcfgs.values()), swept_keys=[p.key for p in spec.params])
     plan = _plan(cfg, spec, points, out, chunk, memory_budget, dtype, process_index, process_count)
     manifest = _manifest(cfg, spec, plan.chunk, plan.dtype, points)
     plan.work = work_hash(manifest)
     with deferred_sigint() as plan.interrupt, locked(plan.outp if plan.pidx == 0 else None):
         token = _open_out(plan.outp, manifest, resume, plan.pidx, plan.pcount)
-        bar = _Progress(points.shape[0] * len(mcfgs), num_steps(cfg.sim), progress and plan.pidx == 0)
+        bar = _bar(plan, list(mcfgs), num_steps(cfg.sim), progress and plan.pidx == 0, resume)
         try:
             results = {mech: _run_mechanism(mcfg, mech, plan, bar) for mech, mcfg in mcfgs.items()}
         finally:

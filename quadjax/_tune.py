@@ -12,16 +12,17 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import sys
 import time
 from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
+from ._advice import plant_field_acts, warn_inert
 from ._config import Config
 from ._designs import apply_row, translate_key
 from ._errors import ConfigError
 from ._keys import field_meta, parse, scalar_value
+from ._progress import Progress
 from ._registry import name_of
 from ._smoothing import Exact, Smooth
 from ._vehicle import c2
@@ -69,10 +70,13 @@ class CostWeights:
 class Robust:
     """Robust tuning: the cost over a fixed, seeded batch of perturbed plants.
 
-    Each plant is the config's simulated vehicle with mass × (1 + U(−mass, mass)), each
-    inertia × (1 + U(−inertia, inertia)) and C1 ~ U(c1_low, c1_high); the controller keeps
-    the nominal values.  ``risk = "mean"`` averages the costs, ``"cvar"`` averages the
-    worst ``(1 − alpha)`` fraction.
+    Each plant is the config's simulated vehicle with each inertia × (1 + U(−inertia,
+    inertia)), the arm length, thrust and drag coefficients × (1 + U(−arm, arm)),
+    (1 + U(−b, b)), (1 + U(−d, d)) (with the inertias they set C2), C1 ~ U(c1_low,
+    c1_high), and the mass × (1 + U(−mass, mass)) where the model reads it (the full
+    model; the reduced one only through a disturbance force: without one it stays
+    nominal).  The controller keeps the nominal values.  ``risk = "mean"`` averages the
+    costs, ``"cvar"`` averages the worst ``(1 − alpha)`` fraction.
     """
 
     samples: int = 8
@@ -80,6 +84,9 @@ class Robust:
     inertia: float = 0.3
     c1_low: float = 0.0
     c1_high: float = 1.0
+    arm: float = 0.1
+    b: float = 0.1
+    d: float = 0.1
     risk: str = "mean"
     alpha: float = 0.75
     seed: int = 0
@@ -96,6 +103,7 @@ class TuneResult:
     initial_cost: float  # exact-mode cost of the starting config
     tuned_cost: float  # exact-mode cost of the tuned config
     history: dict[str, Any]  # per-step smoothed costs per start, ε, parameters, exact evaluations
+    advice: list[str] = dataclasses.field(default_factory=list)  # settings that cannot act (quadjax.advice)
 
 
 def _dotted(n: str) -> bool:
@@ -185,8 +193,19 @@ def perturbed_plants(cfg: Config, rb: Robust):
     iy = np.asarray(q.iy) * (1 + f(-rb.inertia, rb.inertia))
     iz = np.asarray(q.iz) * (1 + f(-rb.inertia, rb.inertia))
     c1 = f(rb.c1_low, rb.c1_high)
+    coef = {k: np.asarray(getattr(q, k)) * (1 + f(-getattr(rb, k), getattr(rb, k))) for k in ("arm", "b", "d")}
+    if not plant_field_acts(cfg, "mass"):  # drawn all the same: the other draws do not depend on the model
+        mass = np.full(n, np.asarray(q.mass, dtype=np.float64))
     base = jax.tree_util.tree_map(lambda x: np.broadcast_to(np.asarray(x), (n,) + np.shape(x)).copy(), q)
-    return dataclasses.replace(base, mass=mass, ix=ix, iy=iy, iz=iz, c1=c1)
+    return dataclasses.replace(base, mass=mass, ix=ix, iy=iy, iz=iz, c1=c1, **coef)
+
+
+def _robust_keys(rb: Robust | None) -> list[str]:
+    """The plant keys a robust tuning perturbs (for ``advice``)."""
+    if rb is None:
+        return []
+    rel = dict(mass=rb.mass, ix=rb.inertia, iy=rb.inertia, iz=rb.inertia, arm=rb.arm, b=rb.b, d=rb.d)
+    return [f"plant.{k}" for k, v in rel.items() if v > 0 and k != "mass"] + ["plant.c1"]
 
 
 def tuning_cost(metrics, cfg: Config, weights: CostWeights):
@@ -225,6 +244,28 @@ def _cost_fn(keys, weights: CostWeights, robust: Robust | None, plants, dtype) -
     return cost
 
 
+def check_optimizer(opt) -> None:
+    """An optax ``GradientTransformation`` (``init``, ``update``), or a ``ConfigError``."""
+    if not (callable(getattr(opt, "init", None)) and callable(getattr(opt, "update", None))):
+        raise ConfigError("optimizer", type(opt).__name__, "must be an optax GradientTransformation (optax.adam(0.2), "
+                          "optax.sgd(...), optax.lbfgs(), ...) with init and update")
+
+
+def optimizer_update(opt, g, state, theta, value, value_fn):
+    """``opt.update`` with what it may need: optimizers with extra arguments (optax's
+    ``GradientTransformationExtraArgs``: ``optax.lbfgs``, line searches,
+    ``reduce_on_plateau``) also get ``value=``, ``grad=`` and ``value_fn=``."""
+    import optax
+
+    if not isinstance(opt, optax.GradientTransformationExtraArgs):
+        return opt.update(g, state, theta)
+    try:
+        return opt.update(g, state, theta, value=value, grad=g, value_fn=value_fn)
+    except TypeError as exc:
+        raise ConfigError("optimizer", type(opt).__name__, "its update needs arguments quadjax cannot give: supported are "
+                          f"optax transformations whose update takes at most value=, grad=, value_fn= ({exc})") from None
+
+
 def _build_update(cost, base: Config, smooth: bool, opt, lo, hi, dtype):
     """The jitted, start-vmapped update ``(theta, opt_state, eps) -> (theta, opt_state,
     cost, grad)`` and a counter of its traces."""
@@ -237,9 +278,10 @@ def _build_update(cost, base: Config, smooth: bool, opt, lo, hi, dtype):
 
     def update(theta, opt_state, eps):
         traces["n"] += 1  # runs only when (re)traced
-        val, g = jax.value_and_grad(cost)(theta, eps if smooth else None, base)
+        e = eps if smooth else None
+        val, g = jax.value_and_grad(cost)(theta, e, base)
         g = jnp.where(jnp.isfinite(g), g, 0.0)
-        upd, opt_state = opt.update(g, opt_state, theta)
+        upd, opt_state = optimizer_update(opt, g, opt_state, theta, val, lambda th: cost(th, e, base))
         theta = jnp.clip(optax.apply_updates(theta, upd), lo_j, hi_j)
         return theta, opt_state, val, g
 
@@ -253,15 +295,33 @@ def _eps_at(smoothing: tuple[float, float], i: int, steps: int) -> float:
     return eps0 if i < steps - 1 else eps1
 
 
-def _show(progress, i: int, steps: int, vals: np.ndarray, eps: float, t_start: float) -> None:
+def mode_text(smooth: bool, eps: float) -> str:
+    """How the cost is computed at this step: ``"exact"`` or ``"smoothed, ε=1.0e-03"``."""
+    return f"smoothed, ε={eps:.1e}" if smooth else "exact"
+
+
+def _show(progress, bar, i: int, vals: np.ndarray, eps: float, smooth: bool) -> None:
     if callable(progress):
         progress(i + 1, float(vals.min()), eps)
-    elif progress:
-        el = time.perf_counter() - t_start
-        left = el / (i + 1) * (steps - i - 1)
-        bar = "#" * int(30 * (i + 1) / steps)
-        sys.stderr.write(f"\r[{bar:<30}] step {i + 1}/{steps}  cost {vals.min():.5g} (smoothed, ε={eps:.1e})  left {left:5.0f} s")
-        sys.stderr.flush()
+    elif bar is not None:  # the first step compiles: not in the rate
+        bar.update(1, compiled=i == 0, info=f"cost {vals.min():.5g} ({mode_text(smooth, eps)})")
+
+
+def _initial_state(opt, theta):
+    """``opt.init`` per start, cast to the dtypes its ``update`` returns (found on a cheap
+    quadratic): otherwise an optimizer such as ``optax.lbfgs`` retraces the whole
+    simulation at the second step."""
+    import jax
+    import jax.numpy as jnp
+
+    state = jax.vmap(opt.init)(theta)
+    p = theta[0]
+    quad = lambda q: jnp.sum(q * q)  # noqa: E731
+    try:
+        out = jax.eval_shape(lambda: optimizer_update(opt, 2 * p, opt.init(p), p, quad(p), quad)[1])
+        return jax.tree.map(lambda x, o: x if o.weak_type else jnp.asarray(x, o.dtype), state, out)
+    except (ValueError, TypeError, ConfigError):  # another structure: keep init's
+        return state
 
 
 def _descend(step_fn, opt, theta0, steps: int, smoothing, eval_every: int, dtype, progress) -> dict:
@@ -270,9 +330,11 @@ def _descend(step_fn, opt, theta0, steps: int, smoothing, eval_every: int, dtype
     import jax.numpy as jnp
 
     theta = jnp.asarray(theta0, dtype)
-    opt_state = jax.vmap(opt.init)(theta)
+    opt_state = _initial_state(opt, theta)
     hist = dict(smoothed_cost=[], smoothing=[], values=[])
     recorded = [np.asarray(theta)]
+    smooth = smoothing[0] > 0 or smoothing[1] > 0
+    bar = Progress(steps, desc="tune", unit="steps", rate_unit="steps/s", enabled=bool(progress) and not callable(progress))
     t_start = time.perf_counter()
     for i in range(steps):
         eps = _eps_at(smoothing, i, steps)
@@ -283,9 +345,8 @@ def _descend(step_fn, opt, theta0, steps: int, smoothing, eval_every: int, dtype
         hist["values"].append(np.exp(np.asarray(theta, dtype=np.float64)).tolist())
         if (i + 1) % eval_every == 0 or i == steps - 1:
             recorded.append(np.asarray(theta))
-        _show(progress, i, steps, vals, eps, t_start)
-    if progress is True:
-        sys.stderr.write("\n")
+        _show(progress, bar, i, vals, eps, smooth)
+    bar.close()
     hist["candidates"] = np.concatenate(recorded, axis=0)  # (R*starts, P); row 0 is the start
     hist["t_start"] = t_start
     return hist
@@ -343,9 +404,11 @@ def tune(cfg: Config, params: Sequence[str], *, steps: int = 50, optimizer=None,
     mech = name_of(cfg.mechanism)
     keys = expand_params(params, mech)
     x0 = _check_request(cfg, keys, steps, starts, robust)
+    notes = warn_inert(cfg, tuned_keys=keys, perturbed_keys=_robust_keys(robust))
     lo, hi = _log_bounds(keys, x0, bounds, mech)
     dtype = np.dtype(dtype or float_dtype())
     opt = optimizer or optax.adam(learning_rate)
+    check_optimizer(opt)
     plants = perturbed_plants(cfg, robust) if robust is not None else None
     smooth = smoothing[0] > 0 or smoothing[1] > 0
     exact_base = cfg.replace(smoothing=Exact())
@@ -364,4 +427,4 @@ def tune(cfg: Config, params: Sequence[str], *, steps: int = 50, optimizer=None,
         weights=dataclasses.asdict(weights), robust=None if robust is None else dataclasses.asdict(robust))
     return TuneResult(config=tuned, keys=keys, initial_values=dict(zip(keys, x0.tolist())),
                       tuned_values=dict(zip(keys, [float(v) for v in values])), initial_cost=float(exact[0]),
-                      tuned_cost=float(exact[best]), history=history)
+                      tuned_cost=float(exact[best]), history=history, advice=notes)
