@@ -17,9 +17,10 @@ import numpy as np
 
 from ._figures import Figures, log_arrays, mechanism_styles, pyplot, save_figure
 from ._registry import name_of
-from .plot import ecdf_line, heatmap, index_label, key_label, mark_diverged, scatter_index, shared_norm, wants_log
+from .plot import (ecdf_line, heatmap, index_label, key_label, log_colorbar, result_grid, scatter_index, shared_norm,
+                   wants_log)
 
-__all__ = ["plot_sweep", "best_table", "plot_tune", "plot_robustness", "ROBUST_INDICES", "grid_of"]
+__all__ = ["plot_sweep", "best_table", "plot_tune", "plot_robustness", "ROBUST_INDICES"]
 
 ROBUST_INDICES = ("l2_e_pitch", "l2_e_roll", "l2_e_yaw", "l2_ec_pitch", "pos_rms_total", "l2_u_pitch")
 
@@ -32,43 +33,23 @@ def _row_mechanisms(result) -> np.ndarray:
     return np.asarray([r[0] for r in result.rows])
 
 
-def grid_of(x, y, v):
-    """``(xs, ys, grid)``: ``v`` on the grid of the unique ``x``, ``y`` (the minimum where other
-    keys vary; NaN where every member diverged)."""
-    xs, ys = np.unique(x), np.unique(y)
-    grid = np.full((ys.size, xs.size), np.nan)
-    for xi, yi, vi in zip(np.searchsorted(xs, x), np.searchsorted(ys, y), v):
-        cur = grid[yi, xi]
-        grid[yi, xi] = vi if np.isnan(cur) else np.nanmin([cur, vi])
-    return xs, ys, grid
-
-
-def _sweep_grids(result, spec, mechs, index):
-    k1, k2 = spec.params[0].key, spec.params[1].key
-    mech, ok = _row_mechanisms(result), result.column("status") == "ok"
-    val = np.where(ok, result.column(index).astype(float), np.nan)
-    x, y = result.column(k1).astype(float), result.column(k2).astype(float)
-    return {m: grid_of(x[mech == m], y[mech == m], val[mech == m]) for m in mechs}
-
-
 def _heatmaps(plt, result, spec, mechs, styles, index, cfg, out, fmt):
-    """One heatmap per mechanism over the first two swept keys, all on one colour scale."""
-    grids = _sweep_grids(result, spec, mechs, index)
-    norm = shared_norm([g for _, _, g in grids.values()])
-    labels = [key_label(cfg, p.key, mechs) for p in spec.params[:2]]
+    """One heatmap per mechanism over the first two swept keys, all on one colour scale
+    (diverged cells grey with a red ×)."""
+    k1, k2 = spec.params[0].key, spec.params[1].key
+    mech = _row_mechanisms(result)
+    grids = {m: result_grid(result, k1, k2, index, select=mech == m) for m in mechs}
+    norm = shared_norm([np.where(ok, z, np.nan) for _, _, z, ok in grids.values()])
+    labels = [key_label(cfg, k, mechs) for k in (k1, k2)]
+    logs = tuple(p.scale == "log" or spec.design == "loguniform" for p in spec.params[:2])
     extra = " (min over the other keys)" if len(spec.params) > 2 else ""
     figs = Figures()
     for m in mechs:
-        xs, ys, grid = grids[m]
+        xs, ys, grid, ok = grids[m]
         fig, ax = plt.subplots(figsize=(6, 4.8), layout="constrained")
-        fig.colorbar(heatmap(ax, xs, ys, grid, norm), ax=ax, label=index_label(index) + extra)
-        yy, xx = np.nonzero(np.isnan(grid))
-        mark_diverged(ax, xs[xx], ys[yy])
-        if yy.size:
+        log_colorbar(fig, heatmap(ax, xs, ys, grid, norm, ok=ok, log=logs), ax, label=index_label(index) + extra)
+        if not ok.all():
             ax.legend(loc="upper right", fontsize=8)
-        for p_, setter in ((spec.params[0], ax.set_xscale), (spec.params[1], ax.set_yscale)):
-            if p_.scale == "log" or spec.design == "loguniform":
-                setter("log")
         ax.set(xlabel=labels[0], ylabel=labels[1], title=f"{styles[m][0]}: {index_label(index)}")
         figs += save_figure(fig, out / f"heatmap_{m}_{index}.png", fmt)
     return figs

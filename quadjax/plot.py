@@ -21,7 +21,8 @@ import numpy as np
 
 __all__ = ["index_label", "key_label", "gain_ratios", "ideal_gain_values", "reference_line", "error_line",
            "steady_start", "two_spans", "ecdf", "ecdf_line", "quantile_summary", "shared_norm", "heatmap",
-           "mark_diverged", "scatter_index", "set_min_span", "focus_log_axis", "gain_label", "wants_log", "ERROR_FLOOR", "INDEX_UNITS"]
+           "mark_diverged", "scatter_index", "cell_edges", "log_colorbar", "result_grid", "result_table",
+           "join_labels", "distributions", "set_min_span", "focus_log_axis", "gain_label", "wants_log", "ERROR_FLOOR", "INDEX_UNITS"]
 
 #: Unit of each metric column (``quadjax.METRIC_COLUMNS``) by its prefix.
 INDEX_UNITS = {"l2_e_": "deg", "l2_ec_": "deg", "l2_u_": "rad²/s²", "pos_rms_": "m", "max_angle_deg": "deg",
@@ -181,9 +182,98 @@ def shared_norm(arrays: Iterable, log: bool | None = None):
     return Normalize(lo, hi if hi > lo else lo + 1.0)
 
 
-def heatmap(ax, xs, ys, grid, norm, cmap: str = "viridis"):
-    """``grid`` (``(len(ys), len(xs))``) on the cell centres ``xs``, ``ys`` with ``norm``."""
-    return ax.pcolormesh(xs, ys, grid, shading="nearest", cmap=cmap, norm=norm)
+def cell_edges(v, log: bool = True) -> np.ndarray:
+    """Edges of the cells centred on the sorted values ``v`` (midpoints in log space when ``log``)."""
+    v = np.asarray(v, float)
+    f, g = (np.log, np.exp) if log else (lambda x: x, lambda x: x)
+    lv = f(v)
+    if lv.size == 1:
+        return g(lv + np.array([-0.5, 0.5]))
+    mid = 0.5 * (lv[1:] + lv[:-1])
+    return g(np.concatenate([[2 * lv[0] - mid[0]], mid, [2 * lv[-1] - mid[-1]]]))
+
+
+def heatmap(ax, xs, ys, grid, norm, ok=None, cmap: str = "viridis", star=None, log=(False, False), ticks: bool = False):
+    """``grid`` (``(len(ys), len(xs))``) on the cells centred at ``xs``, ``ys`` with ``norm``;
+    cells where ``ok`` is False (or the value is NaN) are grey with a red ×; ``star=(x, y)``
+    marks a point (e.g. the preset); ``log`` = (x log, y log) scales and cell edges;
+    ``ticks``: label the grid values themselves."""
+    grid = np.asarray(grid, float)
+    ok = np.isfinite(grid) if ok is None else np.asarray(ok, bool) & np.isfinite(grid)
+    ax.set_facecolor("0.8")
+    mesh = ax.pcolormesh(cell_edges(xs, log[0]), cell_edges(ys, log[1]), np.ma.masked_where(~ok, grid),
+                         norm=norm, cmap=cmap, shading="flat")
+    yy, xx = np.nonzero(~ok)
+    mark_diverged(ax, np.asarray(xs)[xx], np.asarray(ys)[yy])
+    if star is not None:
+        ax.plot(*star, marker="*", color="gold", mec="black", ms=13, ls="", label="preset", zorder=12)
+    ax.set_xscale("log" if log[0] else "linear")
+    ax.set_yscale("log" if log[1] else "linear")
+    if ticks:
+        ax.set_xticks(xs, [f"{v:.2g}" for v in xs], fontsize=7, rotation=45)
+        ax.set_yticks(ys, [f"{v:.2g}" for v in ys], fontsize=7)
+        ax.minorticks_off()
+    return mesh
+
+
+def log_colorbar(fig, mesh, ax, label: str | None = None, ticks: int = 5, **kw):
+    """A colour bar with ``ticks`` plainly labelled ticks (log-spaced for a ``LogNorm``)."""
+    from matplotlib.colors import LogNorm
+    from matplotlib.ticker import NullLocator
+
+    cb = fig.colorbar(mesh, ax=ax, label=label, **kw)
+    n = mesh.norm
+    cb.set_ticks(np.geomspace(n.vmin, n.vmax, ticks) if isinstance(n, LogNorm) else np.linspace(n.vmin, n.vmax, ticks))
+    cb.ax.yaxis.set_minor_locator(NullLocator())
+    cb.ax.set_yticklabels([f"{t:.4g}" for t in cb.get_ticks()])
+    return cb
+
+
+def result_grid(result, kx: str, ky: str, value, select=None, sx: float = 1.0, sy: float = 1.0):
+    """``(xs, ys, Z, OK)``: column ``value`` (a name or an array over the rows) of a sweep
+    result on the grid of the unique ``kx`` (columns) and ``ky`` (rows) values, divided by
+    ``sx``, ``sy``; where several members share a cell (other keys vary) the smallest stable
+    value.  ``OK``: some member of the cell is stable; ``select``: a boolean row mask."""
+    sel = np.ones(len(result.rows), bool) if select is None else np.asarray(select, bool)
+    x = result.column(kx)[sel].astype(float) / sx
+    y = result.column(ky)[sel].astype(float) / sy
+    v = np.asarray(value, float)[sel] if not isinstance(value, str) else result.column(value)[sel].astype(float)
+    ok = result.column("status")[sel] == "ok"
+    xs, ys = np.unique(x), np.unique(y)
+    Z, OK = np.full((ys.size, xs.size), np.nan), np.zeros((ys.size, xs.size), bool)
+    for xi, yi, vi, oi in zip(np.searchsorted(xs, x), np.searchsorted(ys, y), v, ok):
+        if oi:
+            Z[yi, xi] = vi if not OK[yi, xi] else min(Z[yi, xi], vi)
+            OK[yi, xi] = True
+    return xs, ys, Z, OK
+
+
+def _as_column(v, text: bool) -> np.ndarray:
+    if not text:
+        try:
+            return np.asarray(v, dtype=float)
+        except (TypeError, ValueError):  # a text column (e.g. fail_reason)
+            pass
+    return np.asarray(v).astype(str)
+
+
+def result_table(result, select=None) -> dict:
+    """A sweep or robustness result as ``{column: array}`` (``mechanism``, ``status`` and other
+    text columns as text, the rest as floats) plus ``ok`` (status ``"ok"``); ``select``: a mask over the members."""
+    cols = {c: result.column(c) for c in result.columns}
+    member = np.asarray(cols["member"]).astype(int)
+    keep = np.ones(len(member), bool) if select is None else np.asarray(select, bool)[member]
+    out = {c: _as_column(v, c in ("mechanism", "status"))[keep] for c, v in cols.items()}
+    out["ok"] = out["status"] == "ok"
+    return out
+
+
+def join_labels(mechanisms) -> str:
+    """``"MIT, MIT-SM and MIT-HOSM"``: the mechanisms' labels joined for a sentence."""
+    from ._registry import label_of
+
+    ms = [label_of(m) for m in mechanisms]
+    return ms[0] if len(ms) == 1 else ", ".join(ms[:-1]) + " and " + ms[-1]
 
 
 def mark_diverged(ax, x, y, label: str = "diverged"):
@@ -224,3 +314,42 @@ def set_min_span(ax, values, span: float, axis: str = "z"):
         mid = 0.5 * (lo + hi)
         lo, hi = mid - span / 2, mid + span / 2
     getattr(ax, f"set_{axis}lim")(lo, hi)
+
+
+def distributions(tab, indices, mechanisms, nominal=None, bound=None, title: str = ""):
+    """ECDFs over all samples (top; a diverged run counts as +inf, so a curve ending below 1
+    shows the diverged fraction) and box plots of the stable runs (bottom), one column per
+    ``(column, label)`` of ``indices``; ``tab`` from ``result_table``; ``nominal``:
+    ``{mechanism: {column: value}}`` drawn dotted / as ×; ``bound``: a dashed limit on
+    ``pos_rms_total``.  Returns the figure."""
+    from ._figures import mechanism_styles, pyplot
+
+    styles, plt = mechanism_styles(mechanisms), pyplot()
+    fig, axs = plt.subplots(2, len(indices), figsize=(3.2 * len(indices), 6.2), squeeze=False, layout="constrained")
+    for j, (c, label) in enumerate(indices):
+        data = []
+        for m, (lab, colour) in styles.items():
+            sel = tab["mechanism"] == m
+            v = np.sort(tab[c][sel & tab["ok"]])
+            data.append(v)
+            if v.size:
+                axs[0, j].step(v, np.arange(1, v.size + 1) / sel.sum(), where="post", color=colour, lw=1.2, label=lab)
+            if nominal is not None:
+                axs[0, j].axvline(nominal[m][c], color=colour, ls=":", lw=0.8)
+        if wants_log(np.concatenate(data + [np.array([np.nan])])):
+            axs[0, j].set_xscale("log")
+            axs[1, j].set_yscale("log")
+        if bound is not None and c == "pos_rms_total":
+            axs[0, j].axvline(bound, color="k", ls="--", lw=1, label=f"bound {bound:g} m")
+        axs[0, j].set(xlabel=label, ylim=(0, 1.02))
+        axs[1, j].boxplot([d if d.size else [np.nan] for d in data], showfliers=True, flierprops={"markersize": 2})
+        axs[1, j].set_xticks(range(1, len(styles) + 1), [s[0] for s in styles.values()], rotation=30, fontsize=8)
+        if nominal is not None:
+            axs[1, j].plot(range(1, len(styles) + 1), [nominal[m][c] for m in styles], "kx", ms=6, label="nominal")
+        axs[1, j].set_ylabel(label)
+    axs[0, 0].set_ylabel("fraction of samples ≤ x")
+    axs[0, 0].legend(loc="lower right", fontsize=7)
+    if nominal is not None:
+        axs[1, 0].legend(loc="upper left", fontsize=7)
+    fig.suptitle(title)
+    return fig
