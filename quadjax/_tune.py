@@ -22,6 +22,7 @@ from ._config import Config
 from ._designs import apply_row, translate_key
 from ._errors import ConfigError
 from ._keys import field_meta, parse, scalar_value
+from ._optimizers import check_optimizer, initial_state, mode_text, optimizer_update
 from ._progress import Progress
 from ._registry import name_of
 from ._smoothing import Exact, Smooth
@@ -244,28 +245,6 @@ def _cost_fn(keys, weights: CostWeights, robust: Robust | None, plants, dtype) -
     return cost
 
 
-def check_optimizer(opt) -> None:
-    """An optax ``GradientTransformation`` (``init``, ``update``), or a ``ConfigError``."""
-    if not (callable(getattr(opt, "init", None)) and callable(getattr(opt, "update", None))):
-        raise ConfigError("optimizer", type(opt).__name__, "must be an optax GradientTransformation (optax.adam(0.2), "
-                          "optax.sgd(...), optax.lbfgs(), ...) with init and update")
-
-
-def optimizer_update(opt, g, state, theta, value, value_fn):
-    """``opt.update`` with what it may need: optimizers with extra arguments (optax's
-    ``GradientTransformationExtraArgs``: ``optax.lbfgs``, line searches,
-    ``reduce_on_plateau``) also get ``value=``, ``grad=`` and ``value_fn=``."""
-    import optax
-
-    if not isinstance(opt, optax.GradientTransformationExtraArgs):
-        return opt.update(g, state, theta)
-    try:
-        return opt.update(g, state, theta, value=value, grad=g, value_fn=value_fn)
-    except TypeError as exc:
-        raise ConfigError("optimizer", type(opt).__name__, "its update needs arguments quadjax cannot give: supported are "
-                          f"optax transformations whose update takes at most value=, grad=, value_fn= ({exc})") from None
-
-
 def _build_update(cost, base: Config, smooth: bool, opt, lo, hi, dtype):
     """The jitted, start-vmapped update ``(theta, opt_state, eps) -> (theta, opt_state,
     cost, grad)`` and a counter of its traces."""
@@ -295,33 +274,11 @@ def _eps_at(smoothing: tuple[float, float], i: int, steps: int) -> float:
     return eps0 if i < steps - 1 else eps1
 
 
-def mode_text(smooth: bool, eps: float) -> str:
-    """How the cost is computed at this step: ``"exact"`` or ``"smoothed, ε=1.0e-03"``."""
-    return f"smoothed, ε={eps:.1e}" if smooth else "exact"
-
-
 def _show(progress, bar, i: int, vals: np.ndarray, eps: float, smooth: bool) -> None:
     if callable(progress):
         progress(i + 1, float(vals.min()), eps)
     elif bar is not None:  # the first step compiles: not in the rate
         bar.update(1, compiled=i == 0, info=f"cost {vals.min():.5g} ({mode_text(smooth, eps)})")
-
-
-def _initial_state(opt, theta):
-    """``opt.init`` per start, cast to the dtypes its ``update`` returns (found on a cheap
-    quadratic): otherwise an optimizer such as ``optax.lbfgs`` retraces the whole
-    simulation at the second step."""
-    import jax
-    import jax.numpy as jnp
-
-    state = jax.vmap(opt.init)(theta)
-    p = theta[0]
-    quad = lambda q: jnp.sum(q * q)  # noqa: E731
-    try:
-        out = jax.eval_shape(lambda: optimizer_update(opt, 2 * p, opt.init(p), p, quad(p), quad)[1])
-        return jax.tree.map(lambda x, o: x if o.weak_type else jnp.asarray(x, o.dtype), state, out)
-    except (ValueError, TypeError, ConfigError):  # another structure: keep init's
-        return state
 
 
 def _descend(step_fn, opt, theta0, steps: int, smoothing, eval_every: int, dtype, progress) -> dict:
@@ -330,7 +287,7 @@ def _descend(step_fn, opt, theta0, steps: int, smoothing, eval_every: int, dtype
     import jax.numpy as jnp
 
     theta = jnp.asarray(theta0, dtype)
-    opt_state = _initial_state(opt, theta)
+    opt_state = initial_state(opt, theta)
     hist = dict(smoothed_cost=[], smoothing=[], values=[])
     recorded = [np.asarray(theta)]
     smooth = smoothing[0] > 0 or smoothing[1] > 0
