@@ -41,13 +41,19 @@ def test_constant_torque_shifts_yaw_as_closed_form(model):
 
 
 @pytest.mark.parametrize("model", ["reduced", "full"])
-def test_zero_and_disabled_are_bit_identical(model):
+def test_zero_and_disabled_agree(model):
+    """A zero disturbance or zero-std noise changes nothing but rounding.  Adding the zero
+    force/torque is exact, but it is a different XLA program, and XLA's CPU backend may
+    contract a*b + c into a fused multiply-add in one program and not the other: in the
+    full model that shows at ~1e-15 (the reduced model happens to be bit-identical)."""
     base = qj.apply_overrides(qj.paper(), {"sim.duration": 2.0, "model": model})
     zero_d = qj.apply_overrides(base, {"disturbance.kind": "constant"})
     zero_n = qj.apply_overrides(base, {"noise.kind": "gaussian"})  # all standard deviations 0
     a, b, c = (qj.simulate(x, log=False).metrics for x in (base, zero_d, zero_n))
     for f in ("l2_e", "l2_ec", "l2_u", "pos_rms"):
-        assert np.array_equal(np.asarray(getattr(a, f)), np.asarray(getattr(b, f))), f
+        if model == "reduced":
+            assert np.array_equal(np.asarray(getattr(a, f)), np.asarray(getattr(b, f))), f
+        np.testing.assert_allclose(np.asarray(getattr(a, f)), np.asarray(getattr(b, f)), rtol=1e-13, atol=1e-15)
         # zero-std noise goes through other fused arithmetic: equal to rounding only
         np.testing.assert_allclose(np.asarray(getattr(a, f)), np.asarray(getattr(c, f)), rtol=1e-12, atol=1e-15)
 
