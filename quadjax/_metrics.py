@@ -149,17 +149,14 @@ def accumulate(sim, acc: Accum, t, dt, e, ec, u, pos_err, ang, saturated, plant_
 def finalize(acc: Accum) -> Metrics:
     """The indices from the sums."""
     n = jnp.maximum(acc.n, 1.0)
-    # times the reciprocal, written out: XLA makes that rewrite itself in a one-device
-    # program but not always in a sharded one, and the last bit must not depend on it
-    inv = 1.0 / n
-    pos_ms = acc.pos2 * inv
+    pos_ms = acc.pos2 / n
     # spow(·, 0.5), not sqrt: an index that is identically 0 (z in the reduced model, roll
     # in a pure yaw manoeuvre) would otherwise send 0·inf = NaN back into the whole carry.
     rms = lambda ms: spow(ms, 0.5)  # noqa: E731
     return Metrics(
-        l2_e=rms(acc.e2 * inv) * RAD2DEG,
-        l2_ec=rms(acc.ec2 * inv) * RAD2DEG,
-        l2_u=rms(acc.u2 * inv),
+        l2_e=rms(acc.e2 / n) * RAD2DEG,
+        l2_ec=rms(acc.ec2 / n) * RAD2DEG,
+        l2_u=rms(acc.u2 / n),
         pos_rms=rms(pos_ms),
         pos_rms_total=rms(jnp.sum(pos_ms)),
         max_angle=acc.max_angle * RAD2DEG,

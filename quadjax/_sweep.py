@@ -28,6 +28,7 @@ import numpy as np
 from ._advice import warn_inert
 from ._config import Config, num_steps
 from ._configfile import config_to_dict
+from ._devices import LANE, batch_sharding, device_count, padded_size
 from ._designs import (DESIGNS, SweepParam, SweepSpec, apply_row, check_design, check_keys, design_points,
                        mechanism_configs, validate_spec)
 from ._errors import ConfigError
@@ -41,17 +42,10 @@ from ._table import SweepResult
 __all__ = ["SweepParam", "SweepSpec", "sweep", "design_points", "load_sweep_spec", "SweepResult", "DESIGNS",
            "METRIC_COLUMNS", "apply_row", "validate_spec", "choose_chunk"]
 
-#: Every compiled call's per-device batch is a multiple of this many members: XLA's CPU
-#: code then rounds each member identically whatever the batch (docs/reliability.md).
-LANE = 8
 _THROTTLE = float(os.environ.get("QUADJAX_SWEEP_THROTTLE", "0") or 0)
+
+
 # ----------------------------------------------------------------------- execution
-
-
-def _devices():
-    import jax
-
-    return jax.local_devices()
 
 
 def choose_chunk(members: int, cfg: Config, dtype, memory_budget: float = 512e6, max_chunk: int = 4096) -> int:
@@ -59,28 +53,33 @@ def choose_chunk(members: int, cfg: Config, dtype, memory_budget: float = 512e6,
 
     One member's carry and per-step temporaries are a few hundred floats; 4096 floats
     leave slack for XLA's buffers (the scan stores no trajectory)."""
-    ndev = len(_devices())
+    ndev = device_count()
     fit = int(memory_budget // (4096 * np.dtype(dtype).itemsize))
     chunk = max(1, min(members, fit, max_chunk))
     return max(ndev, (chunk + ndev - 1) // ndev * ndev)
 
 
 def _compile_runner(cfg: Config, keys, chunk: int, dtype):
+    """``block -> metrics`` for a (``chunk``, params) block (``chunk`` is already a multiple
+    of ``LANE`` per device), split over the local devices (``batch_sharding``)."""
     import jax
     import jax.numpy as jnp
-    from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
+    from ._metrics import finalize
     from ._simulate import simulate
 
     def one(row):
         return simulate(apply_row(cfg, keys, row), log=False, dtype=dtype).metrics
 
-    devs = _devices()
-    fn = jax.jit(jax.vmap(one))
-    if len(devs) > 1 and chunk % len(devs) == 0 and jax.process_count() == 1:
-        sharding = NamedSharding(Mesh(np.asarray(devs), ("batch",)), PartitionSpec("batch"))
-        return lambda x: fn(jax.device_put(jnp.asarray(x, dtype=dtype), sharding))
-    return lambda x: fn(jnp.asarray(x, dtype=dtype))
+    sharding = batch_sharding()
+    if sharding is None or chunk % sharding.mesh.devices.size:
+        fn = jax.jit(jax.vmap(one))
+        return lambda x: fn(jnp.asarray(x, dtype=dtype))
+    # the scan sharded, the metrics after it in a one-device program: a sharded program
+    # may round ``x / n`` differently (``_devices``), and the rows must not depend on it
+    scan = jax.jit(jax.vmap(lambda row: simulate(apply_row(cfg, keys, row), log=False, dtype=dtype).final.acc))
+    fin, dev0 = jax.jit(jax.vmap(finalize)), sharding.mesh.devices.flat[0]
+    return lambda x: fin(jax.device_put(scan(jax.device_put(jnp.asarray(x, dtype=dtype), sharding)), dev0))
 
 
 def _bar(plan: "_Plan", mechs, steps: int, enabled: bool, resume: bool) -> Progress:
@@ -160,8 +159,7 @@ class _Plan:
     @property
     def batch(self) -> int:
         """The compiled batch: the chunk padded to a multiple of LANE per device."""
-        step = LANE * len(_devices())
-        return (self.chunk + step - 1) // step * step
+        return padded_size(self.chunk)
 
     def bounds(self, ci: int) -> tuple[int, int]:
         return ci * self.chunk, min(self.points.shape[0], (ci + 1) * self.chunk)

@@ -21,6 +21,7 @@ from ._advice import plant_field_acts, warn_inert
 from ._config import Config
 from ._designs import apply_row, translate_key
 from ._errors import ConfigError
+from ._gradients import gradient_mode, value_and_grad
 from ._keys import field_meta, parse, scalar_value
 from ._optimizers import check_optimizer, initial_state, mode_text, optimizer_update
 from ._progress import Progress
@@ -245,7 +246,7 @@ def _cost_fn(keys, weights: CostWeights, robust: Robust | None, plants, dtype) -
     return cost
 
 
-def _build_update(cost, base: Config, smooth: bool, opt, lo, hi, dtype):
+def _build_update(cost, base: Config, smooth: bool, opt, lo, hi, dtype, grad_mode: str = "reverse"):
     """The jitted, start-vmapped update ``(theta, opt_state, eps) -> (theta, opt_state,
     cost, grad)`` and a counter of its traces."""
     import jax
@@ -258,7 +259,7 @@ def _build_update(cost, base: Config, smooth: bool, opt, lo, hi, dtype):
     def update(theta, opt_state, eps):
         traces["n"] += 1  # runs only when (re)traced
         e = eps if smooth else None
-        val, g = jax.value_and_grad(cost)(theta, e, base)
+        val, g = value_and_grad(cost, grad_mode)(theta, e, base)
         g = jnp.where(jnp.isfinite(g), g, 0.0)
         upd, opt_state = optimizer_update(opt, g, opt_state, theta, val, lambda th: cost(th, e, base))
         theta = jnp.clip(optax.apply_updates(theta, upd), lo_j, hi_j)
@@ -326,7 +327,7 @@ def _exact_best(cost, exact_base: Config, cand: np.ndarray, x0: np.ndarray, dtyp
 def tune(cfg: Config, params: Sequence[str], *, steps: int = 50, optimizer=None, learning_rate: float = 0.2,
          weights: CostWeights = CostWeights(), smoothing: tuple[float, float] = (0.0, 0.0), starts: int = 1,
          spread: float = 0.5, seed: int = 0, bounds: Mapping[str, tuple[float, float]] | None = None,
-         robust: Robust | None = None, eval_every: int = 5, dtype=None,
+         robust: Robust | None = None, eval_every: int = 5, dtype=None, grad_mode: str = "auto",
          progress: bool | Callable[[int, float, float], None] = True) -> TuneResult:
     """Tune positive leaves of ``cfg`` by gradient descent on the closed-loop cost.
 
@@ -350,6 +351,8 @@ def tune(cfg: Config, params: Sequence[str], *, steps: int = 50, optimizer=None,
       bounds: optional ``{key: (low, high)}``; the start must lie inside.
       robust: optimise the mean or CVaR of the cost over perturbed plants.
       eval_every: record candidates every this many steps for the final exact evaluation.
+      grad_mode: ``"forward"``, ``"reverse"`` or ``"auto"`` (``quadjax.value_and_grad``:
+        forward mode for a few keys and few starts x robust plants).
 
     Returns:
       ``TuneResult``; its config and costs are exact mode (``smoothing = Exact()``).
@@ -371,7 +374,8 @@ def tune(cfg: Config, params: Sequence[str], *, steps: int = 50, optimizer=None,
     exact_base = cfg.replace(smoothing=Exact())
     base = cfg.replace(smoothing=Smooth()) if smooth else exact_base
     cost = _cost_fn(keys, weights, robust, plants, dtype)
-    step_fn, traces = _build_update(cost, base, smooth, opt, lo, hi, dtype)
+    mode = gradient_mode(grad_mode, len(keys), starts * (robust.samples if robust is not None else 1))
+    step_fn, traces = _build_update(cost, base, smooth, opt, lo, hi, dtype, mode)
     hist = _descend(step_fn, opt, start_points(x0, lo, hi, starts, spread, seed), steps, smoothing, eval_every, dtype, progress)
     cand, t_start = hist.pop("candidates"), hist.pop("t_start")
     exact, best, values = _exact_best(cost, exact_base, cand, x0, dtype)
