@@ -3,6 +3,7 @@
     .venv/bin/python notebooks/run_all.py                 # every notebook, in place
     .venv/bin/python notebooks/run_all.py 01_paper 03     # names (or prefixes) to run
     .venv/bin/python notebooks/run_all.py --fast --out /tmp/nb   # the test suite's fast mode, elsewhere
+    .venv/bin/python notebooks/run_all.py --mode full 03  # 03's whole study (the stored outputs are "moderate")
 
 Each notebook runs in a fresh kernel on this interpreter (a throw-away kernelspec pointing at
 ``sys.executable``), with its working directory in a temporary directory, so nothing but the
@@ -36,7 +37,7 @@ def kernel_manager(tmp: Path):
     return KernelManager(kernel_name="python3", kernel_spec_manager=ksm)
 
 
-def execute(path: Path, out: Path, fast: bool, timeout: int) -> float:
+def execute(path: Path, out: Path, fast: bool, timeout: int, mode: str = "moderate") -> float:
     """Run ``path`` and write the executed notebook to ``out``; the wall time in seconds."""
     import nbclient
     import nbformat
@@ -45,6 +46,7 @@ def execute(path: Path, out: Path, fast: bool, timeout: int) -> float:
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         os.environ["QUADJAX_NOTEBOOK_FAST"] = "1" if fast else "0"
+        os.environ["QUADJAX_NOTEBOOK_MODE"] = mode
         os.environ["MPLCONFIGDIR"] = str(tmp / "mpl")
         os.environ.pop("MPLBACKEND", None)
         (tmp / "cwd").mkdir()
@@ -66,6 +68,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("names", nargs="*", help="notebook names or prefixes (default: all)")
     ap.add_argument("--fast", action="store_true", help="QUADJAX_NOTEBOOK_FAST=1 (short horizons: a smoke test)")
+    ap.add_argument("--mode", choices=("moderate", "full"), default="moderate",
+                    help="QUADJAX_NOTEBOOK_MODE: a notebook with a long study (03) runs it whole only in full mode")
     ap.add_argument("--out", help="directory for the executed notebooks (default: in place)")
     ap.add_argument("--timeout", type=int, default=3600, help="per cell [s]")
     args = ap.parse_args(argv)
@@ -74,7 +78,7 @@ def main(argv=None) -> int:
         paths = [p for p in paths if any(p.stem.startswith(n) or p.name == n for n in args.names)]
     for p in paths:
         out = Path(args.out) / p.name if args.out else p
-        wall = execute(p, out, args.fast, args.timeout)
+        wall = execute(p, out, args.fast, args.timeout, args.mode)
         print(f"{p.name}: {wall:.0f} s, {out.stat().st_size / 1e6:.2f} MB -> {out}", flush=True)
     return 0
 

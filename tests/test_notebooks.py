@@ -4,7 +4,9 @@ The kernel is pinned to the interpreter running the tests: a throw-away kernelsp
 ``python3`` pointing at ``sys.executable`` is written to a temporary directory and handed to
 the kernel manager, so no installed kernelspec (user-level or system-wide) is consulted.
 Each notebook runs with ``QUADJAX_NOTEBOOK_FAST=1`` and its working directory in
-``tmp_path``, so nothing is written into the repository.
+``tmp_path``, and the executed notebook stays in memory, so nothing is written into the
+repository.  The stored notebooks (executed by ``notebooks/run_all.py``) must open with
+what they show and close with a conclusion, and stay small.
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ from jupyter_client.manager import KernelManager  # noqa: E402
 NOTEBOOK_DIR = Path(__file__).resolve().parent.parent / "notebooks"
 NOTEBOOKS = sorted(NOTEBOOK_DIR.glob("*.ipynb"))
 CELL_TIMEOUT = 600  # [s] per cell
+MAX_TOTAL_BYTES = 5_000_000  # the stored notebooks with their outputs
 KERNEL_NAME = "python3"
 
 # Appended (in memory only) to every notebook: report which interpreter and cwd the kernel has.
@@ -73,3 +76,17 @@ def test_notebook_runs(path: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPat
     exe, cwd = ast.literal_eval(probe.strip())
     assert exe == os.path.realpath(sys.executable), (exe, sys.executable)
     assert cwd == os.path.realpath(work), (cwd, work)
+
+
+@pytest.mark.skipif(not NOTEBOOKS, reason="no notebooks under notebooks/")
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.name for p in NOTEBOOKS])
+def test_notebook_opens_and_closes_in_words(path: Path):
+    nb = nbformat.read(path, as_version=4)
+    first, last = nb.cells[0], nb.cells[-1]
+    assert first.cell_type == "markdown" and first.source.lstrip().startswith("#"), "opens with a titled description"
+    assert last.cell_type == "markdown" and "conclusion" in last.source.lower(), "closes with a conclusion in words"
+
+
+def test_stored_notebooks_are_small():
+    total = sum(p.stat().st_size for p in NOTEBOOKS)
+    assert total < MAX_TOTAL_BYTES, f"{total / 1e6:.1f} MB of notebooks"
