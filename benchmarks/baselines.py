@@ -13,6 +13,10 @@ that holds):
   way a paper script is usually written.
 * :func:`run_numba`: numba ``parallel=True``, ``prange`` over members, each member's whole
   horizon in compiled scalar code: the hand-compiled reference.
+* :func:`run_numba_explog`: the same kernel with the fractional powers ``|x|^p`` computed
+  as quadjax does, ``exp(p log x)`` (``sqrt`` for p = 1/2) instead of libm's ``pow``
+  (still ``fastmath=False``): a baseline that does the same arithmetic, so the faster of
+  the two numba kernels is the one to beat.
 
 Scope: the paper preset ``qj.paper()`` (circle trajectory, Bresciani vehicle), reduced model
 (Eqs 6–7 and ``Θ̈ = −C1 Θ̇ + C2 u``, ``z ≡ z_d``), the planner of Eqs 8–12, the adaptive PD
@@ -47,7 +51,8 @@ import math
 
 import numpy as np
 
-__all__ = ["Params", "paper_params", "run_numpy", "run_python", "run_numba", "METRIC_NAMES"]
+__all__ = ["Params", "paper_params", "run_numpy", "run_python", "run_numba", "run_numba_explog", "METRIC_NAMES",
+           "NUMBA_VARIANTS"]
 
 METRIC_NAMES = ("l2_e", "l2_ec", "l2_u", "pos_rms")
 RAD2DEG = 180.0 / math.pi
@@ -306,10 +311,12 @@ def run_python(p: Params, alpha_p) -> dict:
 
 # ============================================================================ numba
 
-_numba_kernel = None
+_numba_kernels: dict = {}
+#: name -> fractional-power rule of each numba kernel (``pow``: libm; ``explog``: quadjax's).
+NUMBA_VARIANTS = {"numba": "pow", "numba_explog": "explog"}
 
 
-def _build_numba():
+def _build_numba(powers: str = "pow"):
     import numba
     from numba import njit, prange
 
@@ -317,9 +324,16 @@ def _build_numba():
     def sgn(x):
         return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)
 
-    @njit(inline="always")
-    def spow(a, q):  # a >= 0; pow(0, q) = 0 for q > 0
-        return math.pow(a, q)
+    if powers == "explog":
+        @njit(inline="always")
+        def spow(a, q):  # a >= 0; quadjax's _math.spow: sqrt for 1/2, else exp(q log a); 0 at 0
+            if q == 0.5:
+                return math.sqrt(a)
+            return math.exp(q * math.log(a)) if a > 0.0 else 0.0
+    else:
+        @njit(inline="always")
+        def spow(a, q):  # a >= 0; pow(0, q) = 0 for q > 0
+            return math.pow(a, q)
 
     @njit(parallel=True, fastmath=False, error_model="numpy", cache=False)
     def kernel(alpha_p, c2, cst, n_steps, out):
@@ -435,22 +449,32 @@ def _numba_constants(p: Params):
     )
 
 
-def numba_compile():
-    """Compile the numba kernel (once per process); returns the numba module."""
-    global _numba_kernel
-    if _numba_kernel is None:
-        numba, kernel = _build_numba()
-        out = np.zeros((4, 2, 3))
-        kernel(np.full(2, 0.005), np.asarray(paper_params().c2()), _numba_constants(paper_params()), 2, out)
-        _numba_kernel = (numba, kernel)
-    return _numba_kernel[0]
+def numba_compile(powers: str | None = None):
+    """Compile the numba kernel(s) (once per process); returns the numba module.
+    ``powers=None`` compiles both variants (``NUMBA_VARIANTS``)."""
+    for pw in ((powers,) if powers else tuple(NUMBA_VARIANTS.values())):
+        if pw not in _numba_kernels:
+            numba, kernel = _build_numba(pw)
+            out = np.zeros((4, 2, 3))
+            kernel(np.full(2, 0.005), np.asarray(paper_params().c2()), _numba_constants(paper_params()), 2, out)
+            _numba_kernels[pw] = (numba, kernel)
+    return next(iter(_numba_kernels.values()))[0]
 
 
-def run_numba(p: Params, alpha_p) -> dict:
-    """numba ``parallel=True``: ``prange`` over members, compiled scalar code per member."""
-    numba_compile()
-    kernel = _numba_kernel[1]
+def _run_kernel(powers: str, p: Params, alpha_p) -> dict:
+    numba_compile(powers)
+    kernel = _numba_kernels[powers][1]
     alpha_p = np.ascontiguousarray(np.asarray(alpha_p, dtype=np.float64))
     out = np.zeros((4, alpha_p.shape[0], 3))
     kernel(alpha_p, np.asarray(p.c2(), np.float64), _numba_constants(p), p.n_steps, out)
     return {name: out[i] for i, name in enumerate(METRIC_NAMES)}
+
+
+def run_numba(p: Params, alpha_p) -> dict:
+    """numba ``parallel=True``: ``prange`` over members, compiled scalar code per member."""
+    return _run_kernel("pow", p, alpha_p)
+
+
+def run_numba_explog(p: Params, alpha_p) -> dict:
+    """As :func:`run_numba`, with quadjax's fractional powers ``exp(p log x)``."""
+    return _run_kernel("explog", p, alpha_p)

@@ -29,6 +29,10 @@ per_step=False)``: the segment length of quadjax 0.1.0 up to commit 284c1ce, whi
 ``prevent_cse=False`` and the step includes the later changes, so it is not that code's
 timing); and with forward-mode
 differentiation (``forward_mode``: ``jax.jvp`` over the six basis vectors, one scan).
+The library's own ``quadjax.value_and_grad(cost, mode)`` is timed in both of its modes,
+``vg_forward`` (``mode="forward"``, what ``mode="auto"`` and ``qj.tune`` pick for up to 8
+keys and 8 vmapped members) and ``vg_reverse`` (``mode="reverse"``: ``jax.value_and_grad``
+through the default checkpointed scan).
 
 Memory (one fresh subprocess per configuration, since the resident set never shrinks):
 peak RSS (``ru_maxrss``) after compiling and running one batch-64 gradient, at horizons
@@ -218,11 +222,22 @@ def forward_mode_value_and_grad(cost):
     return vg
 
 
+def library_value_and_grad():
+    try:
+        from quadjax import value_and_grad
+    except ImportError:  # until quadjax/__init__.py exports it
+        from quadjax._gradients import value_and_grad
+    return value_and_grad
+
+
 def build(method: str, horizon: float, batch: int, dtype):
     """(jitted function of theta, x0) for ``method``."""
     import jax
 
-    if method == "forward":
+    if method in ("vg_forward", "vg_reverse"):
+        cost, x0 = make_cost(horizon, dtype)
+        fn = library_value_and_grad()(cost, method.removeprefix("vg_"))
+    elif method == "forward":
         cost, x0 = make_cost(horizon, dtype)
         fn = cost
     elif method == "forward_mode":
@@ -246,7 +261,7 @@ def compile_program(method, horizon, batch, dtype):
 
 def grad_of(method, out):
     """The gradient array of a program's output."""
-    if method == "forward_mode":
+    if method in ("forward_mode", "vg_forward", "vg_reverse"):
         return np.asarray(out[1], dtype=np.float64)
     return np.asarray(out, dtype=np.float64)
 
@@ -506,7 +521,7 @@ def main(argv=None) -> int:
     repeats = args.repeats or (QUICK["repeats"] if quick else 7)
     mem_h = QUICK["mem_horizons"] if quick else MEM_HORIZONS
     mem_methods = QUICK["mem_methods"] if quick else MEM_METHODS
-    methods = ("library", "plain", "short_segments", "sqrt_segments", "forward_mode")
+    methods = ("library", "plain", "short_segments", "sqrt_segments", "forward_mode", "vg_forward", "vg_reverse")
     out_dir = Path(args.out)
     out_dir.mkdir(parents=True, exist_ok=True)
     stem = "gradients_quick" if quick else "gradients"

@@ -289,7 +289,7 @@ def bench_cell(mech, model, dtype_name, batch, horizon, repeats=REPEATS, shardin
 
 
 def bench_baseline(name, batch, horizon, alphas, repeats=REPEATS, cap_s=45.0, attempts=3):
-    fn = {"numpy": bl.run_numpy, "python": bl.run_python, "numba": bl.run_numba}[name]
+    fn = {"numpy": bl.run_numpy, "python": bl.run_python, "numba": bl.run_numba, "numba_explog": bl.run_numba_explog}[name]
     p = bl.paper_params(horizon)
     out, times, cpu_wall, others, attempts = measure(lambda: fn(p, alphas), repeats, attempts, cap_s)
     run_s = float(np.median(times))
@@ -311,6 +311,9 @@ def equal_work_check_40s(n_numba=512, n_numpy=64, n_python=2, horizon=40.0, leve
     # the per-member loop on the members the other baselines find hardest
     out_nb = bl.run_numba(p, vals)
     res["numba"] = compare(out_nb, ref)
+    out_ne = bl.run_numba_explog(p, vals)  # quadjax's exp(p log x) powers
+    res["numba_explog"] = compare(out_ne, ref)
+    res["numba_explog_vs_numba"] = compare(out_ne, out_nb)
     worst = np.argsort(
         np.max([rel_err(out_nb[k], ref[k]).reshape(n_numba, -1).max(axis=1) for k in bl.METRIC_NAMES], axis=0)
     )[-n_python:]
@@ -361,6 +364,8 @@ def goal_rounds(bq: int, horizon: float, rounds: int, py_members: int, py_horizo
         cont[key] = dict(fn=call, member_steps=bq * n_steps, compile_s=comp, first_run_s=time.perf_counter() - t1,
                          model=model, dtype=dt)
     cont["numba"] = dict(fn=lambda: bl.run_numba(p, vals), member_steps=bq * p.n_steps, compile_s=numba_compile_s)
+    cont["numba_explog"] = dict(fn=lambda: bl.run_numba_explog(p, vals), member_steps=bq * p.n_steps,
+                                compile_s=numba_compile_s)
     cont["numpy"] = dict(fn=lambda: bl.run_numpy(p, vals), member_steps=bq * p.n_steps)
     cont["python"] = dict(fn=lambda: bl.run_python(p_py, vals[pick]), member_steps=py_members * p_py.n_steps)
     outs = {k: c["fn"]() for k, c in cont.items()}  # warm-up (and the outputs for the checks)
@@ -380,9 +385,12 @@ def goal_rounds(bq: int, horizon: float, rounds: int, py_members: int, py_horizo
             others = (machine_busy_seconds() - b0 - cpu) / w if w >= 0.5 else others_load(0.3)
             row[k] = dict(run_s=w, rate=c["member_steps"] / w, cpu_per_wall=cpu / w,
                           others_cpus=float(min(max(others, 0.0), os.cpu_count() or 1)))
+        best = max(("numba", "numba_explog"), key=lambda k: row[k]["rate"])
+        row["numba_best"] = dict(row[best], kernel=best)  # the faster numba kernel of this round
         per_round.append(row)
         log(f"  round {r + 1}/{rounds}: " + ", ".join(f"{k} {v['rate'] / 1e6:.2f} M (others {v['others_cpus']:.1f})" for k, v in row.items()))
     summary = {}
+    cont["numba_best"] = dict(member_steps=bq * p.n_steps, compile_s=numba_compile_s)
     for k, c in cont.items():
         rates = [row[k]["rate"] for row in per_round]
         summary[k] = dict(
@@ -393,15 +401,18 @@ def goal_rounds(bq: int, horizon: float, rounds: int, py_members: int, py_horizo
             member_steps=c["member_steps"], compile_s=c.get("compile_s"), first_run_s=c.get("first_run_s"),
         )
     ratios = {}
-    for num, den in (("quadjax_f64", "numba"), ("quadjax_f32", "numba"), ("quadjax_f64", "numpy"),
+    for num, den in (("quadjax_f64", "numba_best"), ("quadjax_f32", "numba_best"), ("quadjax_f64", "numba"),
+                     ("quadjax_f64", "numba_explog"), ("quadjax_f64", "numpy"),
                      ("quadjax_f32", "numpy"), ("quadjax_f64", "python"), ("quadjax_f32", "python")):
         rr = [row[num]["rate"] / row[den]["rate"] for row in per_round]
         ratios[f"{num}/{den}"] = dict(median=float(np.median(rr)), min=float(min(rr)), max=float(max(rr)), per_round=rr)
     for row in per_round:
         for v in row.values():
             OTHERS["max"] = max(OTHERS["max"], v["others_cpus"])
+    outs.pop("numba_best", None)
     return dict(batch=bq, horizon_s=horizon, python_members=pick.tolist(), python_horizon_s=py_horizon,
-                rounds=per_round, summary=summary, ratios=ratios, outs=outs)
+                rounds=per_round, summary=summary, ratios=ratios, outs=outs,
+                numba_explog_vs_numba=compare(outs["numba_explog"], outs["numba"]))
 
 
 # -------------------------------------------------------------------- subprocesses
@@ -573,11 +584,12 @@ def goals(res: dict) -> list[dict]:
         return None
 
     q64, q32, full32 = q("reduced", "float64"), q("reduced", "float32"), q("full", "float32")
-    nb, npy, py = b("numba"), b("numpy"), b("python", None)
+    nbs = [x for x in (b("numba"), b("numba_explog")) if x is not None]
+    nb, npy, py = (max(nbs) if nbs else None), b("numpy"), b("python", None)  # nb: the faster numba kernel
     f32 = res["checks"].get("float32_vs_float64", {})
     f32_40 = res["checks"].get("float32_vs_float64_40s", {})
     gr = res.get("goal_rounds", {}).get("ratios", {})
-    rates = {"quadjax_f64": q64, "quadjax_f32": q32, "numba": nb, "numpy": npy, "python": py}
+    rates = {"quadjax_f64": q64, "quadjax_f32": q32, "numba_best": nb, "numpy": npy, "python": py}
 
     def ratio(num, den):
         """Median of the per-round ratios when the goal rounds ran, else ratio of rates."""
@@ -595,14 +607,14 @@ def goals(res: dict) -> list[dict]:
     def add(gid, text, target, measured, met, detail):
         out.append(dict(id=gid, goal=text, target=target, measured=measured, met=met, detail=detail))
 
-    r = ratio("quadjax_f64", "numba")
-    add("f64_vs_numba", "quadjax float64 ≥ 1.0× numba (float64)", 1.0, r, r is not None and r >= 1.0,
-        f"{fmt_rate(q64)} vs {fmt_rate(nb)} member-steps/s{spread('quadjax_f64', 'numba')}")
-    r = ratio("quadjax_f32", "numba")
+    r = ratio("quadjax_f64", "numba_best")
+    add("f64_vs_numba", "quadjax float64 ≥ 1.0× numba (float64, the faster of its two kernels)", 1.0, r, r is not None and r >= 1.0,
+        f"{fmt_rate(q64)} vs {fmt_rate(nb)} member-steps/s{spread('quadjax_f64', 'numba_best')}")
+    r = ratio("quadjax_f32", "numba_best")
     f32ok = bool(f32.get("within_1pct", False))
     add("f32_vs_numba", "quadjax float32 ≥ 2× numba float64, every index within 1% of float64", 2.0, r,
         r is not None and r >= 2.0 and f32ok,
-        f"{fmt_rate(q32)} vs {fmt_rate(nb)}{spread('quadjax_f32', 'numba')}; float32 max rel. diff {f32.get('max_rel', float('nan')):.2e} "
+        f"{fmt_rate(q32)} vs {fmt_rate(nb)}{spread('quadjax_f32', 'numba_best')}; float32 max rel. diff {f32.get('max_rel', float('nan')):.2e} "
         f"at batch {GOAL_BATCH} ({f32.get('horizon_s')} s)"
         + (f", {f32_40['max_rel']:.2e} over {f32_40['members']} members at {f32_40['horizon_s']:g} s" if f32_40 else ""))
     r, r32 = ratio("quadjax_f64", "numpy"), ratio("quadjax_f32", "numpy")
@@ -681,7 +693,7 @@ def markdown(res: dict) -> str:
     bb = sorted({r["batch"] for r in res["baselines"] if r["baseline"] != "python"})
     L.append("| baseline | " + " | ".join(f"B={b}" for b in bb) + " | same L2 as quadjax (max rel. diff) |")
     L.append("|---|" + "---|" * len(bb) + "---|")
-    for name in ("numba", "numpy"):
+    for name in ("numba", "numba_explog", "numpy"):
         cells, worst = [], 0.0
         for b in bb:
             r = next((x for x in res["baselines"] if x["baseline"] == name and x["batch"] == b), None)
@@ -896,7 +908,7 @@ def main(argv=None) -> int:
     def b_cell(name, b, cap):
         if (name, b) in bcells:
             return
-        if name == "numba" and not numba_compile:
+        if name.startswith("numba") and not numba_compile:
             t0 = time.perf_counter()
             nb = bl.numba_compile()
             numba_compile["s"] = time.perf_counter() - t0
@@ -904,7 +916,7 @@ def main(argv=None) -> int:
         _, vals = member_values("mit_hosm", b)
         row, out = bench_baseline(name, b, plan[b], vals, repeats, cap_s=cap, attempts=5 if cap > 60 else 2)
         row["check"] = compare(out, ref64[b])
-        if name == "numba":
+        if name.startswith("numba"):
             row["compile_s"] = numba_compile["s"]
         bcells[(name, b)] = row
         log(f"{name:6s} B={b:<5d} T={plan[b]:g}s  run {row['run_s']:7.3f}s  {row['member_steps_per_s'] / 1e6:7.3f} M "
@@ -966,7 +978,7 @@ def main(argv=None) -> int:
                 member_steps_per_cpu_s=sm["median_rate"] / sm["cpu_per_wall"] if sm["cpu_per_wall"] > 0 else None,
                 cpu_per_wall=sm["cpu_per_wall"], others_cpus=sm["others_cpus"], attempts=n_rounds,
                 method="interleaved goal rounds (median)")
-        for name in ("numba", "numpy"):
+        for name in ("numba", "numba_explog", "numpy"):
             sm = gr["summary"][name]
             bcells[(name, bq)] = dict(
                 baseline=name, batch=bq, horizon_s=plan[bq], n_steps=sm["member_steps"] // bq,
@@ -974,7 +986,7 @@ def main(argv=None) -> int:
                 cpu_per_wall=sm["cpu_per_wall"], others_cpus=sm["others_cpus"],
                 member_steps_per_cpu_s=sm["median_rate"] / sm["cpu_per_wall"] if sm["cpu_per_wall"] > 0 else None,
                 attempts=n_rounds, method="interleaved goal rounds (median)", check=compare(outs[name], ref64[bq]))
-            if name == "numba":
+            if name.startswith("numba"):
                 bcells[(name, bq)]["compile_s"] = numba_compile["s"]
         sm = gr["summary"]["python"]
         call, _, _, _ = make_runner("mit_hosm", "reduced", "float64", bq, py_h)
@@ -1004,7 +1016,7 @@ def main(argv=None) -> int:
                     q_cell(model, mech, dt, b, 15)
     # ---- 3. baselines at the other batches, checked against quadjax float64 on the same members
     log("-- baselines")
-    for name in ("numba", "numpy"):
+    for name in ("numba", "numba_explog", "numpy"):
         for b in plan:
             b_cell(name, b, 15)
     if busy_goal > QUIET["threshold"]:
@@ -1021,7 +1033,7 @@ def main(argv=None) -> int:
         log(f"  goal rounds kept: median other-process load {min(busy_goal, busy2):.2f} CPUs "
             f"(first {busy_goal:.2f}, second {busy2:.2f})")
     res["quadjax"] = [qcells[(model, mech, dt, b)] for model in MODELS for mech in MECHANISMS for dt in DTYPES for b in plan]
-    res["baselines"] = [bcells[(n, b)] for n in ("numba", "numpy") for b in plan] + [
+    res["baselines"] = [bcells[(n, b)] for n in ("numba", "numba_explog", "numpy") for b in plan] + [
         v for k, v in bcells.items() if k[0] == "python"]
 
     res["goal_batch"] = bq
@@ -1036,7 +1048,8 @@ def main(argv=None) -> int:
     res["checks"]["equal_work_40s"] = equal_work_check_40s(
         n40, 16 if quick else 64, 2, h40, levels_at=(1.0, 2.0) if quick else (4.0, 10.0, 20.0))
     d = res["checks"]["equal_work_40s"]
-    log(f"equal work at {h40:g} s (default XLA flags): numba {d['numba']['max_rel']:.1e}, numpy {d['numpy']['max_rel']:.1e}, "
+    log(f"equal work at {h40:g} s (default XLA flags): numba {d['numba']['max_rel']:.1e}, "
+        f"numba_explog {d['numba_explog']['max_rel']:.1e} (vs numba {d['numba_explog_vs_numba']['max_rel']:.1e}), numpy {d['numpy']['max_rel']:.1e}, "
         f"python {d['python']['max_rel']:.1e}; numba by horizon {d['numba_max_rel_by_horizon']}")
     if not args.skip_extras:
         s = run_worker("strict", {"XLA_FLAGS": STRICT_XLA_FLAGS}, (n40, 16 if quick else 64, 2, h40))

@@ -25,7 +25,7 @@ import os
 
 import numpy as np
 
-__all__ = ["LANE", "use_all_cores", "available_cores", "device_count", "padded_size", "batch_sharding", "shard_batch", "run_batch"]
+__all__ = ["LANE", "use_all_cores", "setup_devices", "available_cores", "device_count", "padded_size", "batch_sharding", "shard_batch", "run_batch"]
 
 #: Every compiled call's per-device batch is a multiple of this many members: XLA's CPU
 #: code then rounds each member identically whatever the batch (docs/reliability.md).
@@ -87,6 +87,20 @@ def use_all_cores(n: int | None = None) -> int:
                                "call quadjax.use_all_cores() before any JAX computation "
                                f"(or set {_ENV}={n} / XLA_FLAGS=--xla_force_host_platform_device_count={n})") from None
     return n
+
+
+def setup_devices(n: int | None = None) -> int:
+    """What the command line does first (``--devices N``): ``use_all_cores(n)``.  Without
+    an explicit ``n``, a JAX backend that has already started (``quadjax.main`` called
+    from a program that computed something) is left as it is."""
+    if n is not None:
+        return use_all_cores(n)
+    try:
+        return use_all_cores()
+    except RuntimeError:
+        import jax
+
+        return len(jax.devices("cpu"))
 
 
 def _env_devices() -> int:
