@@ -36,8 +36,9 @@ def test_gust_after_the_end_warns_and_really_does_nothing():
     assert disturbance_text(cfg).startswith("gust never acts")
     with_gust = qj.simulate(cfg, log=False).metrics
     without = qj.simulate(cfg.set("disturbance", "none"), log=False).metrics
-    np.testing.assert_array_equal(np.asarray(with_gust.l2_e), np.asarray(without.l2_e))
-    np.testing.assert_array_equal(np.asarray(with_gust.pos_rms), np.asarray(without.pos_rms))
+    # the same up to rounding (adding the zero force is exact, but it is another XLA program)
+    np.testing.assert_allclose(np.asarray(with_gust.l2_e), np.asarray(without.l2_e), rtol=1e-13)
+    np.testing.assert_allclose(np.asarray(with_gust.pos_rms), np.asarray(without.pos_rms), rtol=1e-13)
 
 
 def test_disturbance_windows_in_words():
