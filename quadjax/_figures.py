@@ -45,10 +45,14 @@ def check_format(fmt: str) -> str:
 
 
 def pyplot():
-    """``matplotlib.pyplot`` on the non-interactive Agg backend."""
+    """``matplotlib.pyplot``, on the non-interactive Agg backend unless pyplot is already in use
+    (a notebook's inline backend is kept)."""
+    import sys
+
     import matplotlib
 
-    matplotlib.use("Agg")
+    if "matplotlib.pyplot" not in sys.modules:
+        matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     return plt

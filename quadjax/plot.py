@@ -322,9 +322,11 @@ def distributions(tab, indices, mechanisms, nominal=None, bound=None, title: str
     ``(column, label)`` of ``indices``; ``tab`` from ``result_table``; ``nominal``:
     ``{mechanism: {column: value}}`` drawn dotted / as ×; ``bound``: a dashed limit on
     ``pos_rms_total``.  Returns the figure."""
-    from ._figures import mechanism_styles, pyplot
+    import matplotlib.pyplot as plt
 
-    styles, plt = mechanism_styles(mechanisms), pyplot()
+    from ._figures import mechanism_styles
+
+    styles = mechanism_styles(mechanisms)
     fig, axs = plt.subplots(2, len(indices), figsize=(3.2 * len(indices), 6.2), squeeze=False, layout="constrained")
     for j, (c, label) in enumerate(indices):
         data = []

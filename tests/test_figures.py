@@ -149,3 +149,14 @@ def test_statistics_helpers():
     norm = qp.shared_norm([np.array([1.0, 2.0]), np.array([[np.nan, 500.0]])])
     assert (norm.vmin, norm.vmax) == (1.0, 500.0) and type(norm).__name__ == "LogNorm"
     assert qp.index_label("l2_u_roll") == "roll L2[u] [rad²/s²]"
+
+
+def test_cli_format_svg(tmp_path):
+    from quadjax._cli import main
+
+    out = tmp_path / "run"
+    assert main(["simulate", "--set", "sim.duration=0.5", "--out", str(out), "--format", "svg"]) == 0
+    names = {p.name for p in out.iterdir()}
+    assert {"tracking.svg", "top_view.svg", "angles.svg", "control.svg", "gains.svg"} <= names
+    assert not any(n.endswith(".png") for n in names)
+    assert "<svg" in (out / "gains.svg").read_text()[:3000]
