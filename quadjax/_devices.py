@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import functools
 import os
+import re
 
 import numpy as np
 
@@ -51,29 +52,33 @@ def _accelerator_requested() -> bool:
     return first not in ("", "cpu")
 
 
-def _forced_by_flags() -> bool:
-    return "xla_force_host_platform_device_count" in os.environ.get("XLA_FLAGS", "")
+def _forced_by_flags() -> int:
+    """The device count an explicit ``--xla_force_host_platform_device_count`` asks for (0: none)."""
+    m = re.search(r"xla_force_host_platform_device_count=(\d+)", os.environ.get("XLA_FLAGS", ""))
+    return int(m.group(1)) if m else 0
 
 
 def use_all_cores(n: int | None = None) -> int:
-    """One JAX CPU device per core (or ``n`` devices); returns the CPU device count.
+    """One JAX CPU device per core (or ``n`` devices); returns the CPU device count asked for.
 
     ``n=None`` takes ``$QUADJAX_DEVICES`` if set, else the available cores; it leaves an
     explicit ``XLA_FLAGS=--xla_force_host_platform_device_count=...`` or an earlier
-    ``jax_num_cpu_devices`` setting alone.  When the platform is a GPU/TPU
-    (``JAX_PLATFORMS``) it does nothing.  JAX fixes the device count when its backend
-    starts (the first array or ``jax.devices()``): after that, asking for a different
-    count raises ``RuntimeError``; asking for the current one is fine.
+    ``jax_num_cpu_devices`` setting alone (and returns that count).  When the platform is
+    a GPU/TPU (``JAX_PLATFORMS``) it does nothing and returns 0.  It never starts JAX's
+    backend itself.  JAX fixes the device count when its backend starts (the first array
+    or ``jax.devices()``): after that, asking for a different count raises
+    ``RuntimeError``; asking for the current one is fine.
     """
     import jax
 
     if n is None and os.environ.get(_ENV, "").strip():
         n = _env_devices()
     if _accelerator_requested():
-        return len(jax.devices("cpu")) if n is None else n
+        return 0
     if n is None:
-        if _forced_by_flags() or jax.config.jax_num_cpu_devices > 0:
-            return len(jax.devices("cpu"))
+        preset = _forced_by_flags() or max(0, int(jax.config.jax_num_cpu_devices))
+        if preset:
+            return preset
         n = available_cores()
     if int(n) < 1:
         raise ValueError(f"use_all_cores: n = {n!r}, must be an integer >= 1")

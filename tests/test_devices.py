@@ -128,3 +128,44 @@ def test_devices_env_checked(monkeypatch):
     monkeypatch.setenv("QUADJAX_DEVICES", "zero")
     with pytest.raises(ValueError, match="QUADJAX_DEVICES"):
         use_all_cores()
+
+
+def test_two_processes_with_two_devices_each(tmp_path):
+    # jax.distributed: each process shards its own chunks over its own two local devices
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    spec = tmp_path / "spec.toml"
+    spec.write_text(SPEC)
+    script = tmp_path / "dist.py"
+    script.write_text(textwrap.dedent(f"""
+        import sys, jax
+        import quadjax as qj
+        try:
+            from quadjax import use_all_cores
+        except ImportError:
+            from quadjax._devices import use_all_cores
+        use_all_cores(2)
+        jax.config.update("jax_cpu_collectives_implementation", "gloo")
+        jax.distributed.initialize(coordinator_address="127.0.0.1:{port}", num_processes=2, process_id=int(sys.argv[1]))
+        cfg, spec = qj.load_sweep_spec({str(spec)!r})
+        res = qj.sweep(cfg, spec, {str(tmp_path / 'multi')!r}, chunk=6, dtype="float32", progress=False)
+        print("local", len(jax.local_devices()), "global", len(jax.devices()))
+    """))
+    env = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS", "QUADJAX_DEVICES")}
+    procs = [subprocess.Popen([sys.executable, str(script), str(i)], env=env, stdout=subprocess.PIPE,
+                              stderr=subprocess.PIPE, text=True) for i in range(2)]
+    outs = []
+    try:
+        outs = [p.communicate(timeout=400) for p in procs]
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.kill()
+    for p, (o, e) in zip(procs, outs):
+        assert p.returncode == 0, e[-3000:]
+        assert "local 2 global 4" in o
+    _, single, _ = _worker(tmp_path, 1)  # one process, one device
+    assert (tmp_path / "multi" / "results.csv").read_bytes() == single
