@@ -201,8 +201,9 @@ def sobol_uniform(func: Callable, low, high, samples: int, seed: int = 0) -> tup
 
 
 class _Batch:
-    """``func`` for ``sobol_uniform``: a compiled ``jit(vmap)`` of fixed batch ``chunk``
-    over the design columns, with progress lines.  Its outputs are the L2 indices and,
+    """``func`` for ``sobol_uniform``: a compiled ``jit(vmap)`` over the design columns in
+    blocks of ``chunk``, each padded to one fixed batch split over the devices
+    (``shard_batch``), with progress lines.  Its outputs are the L2 indices and,
     last, the divergence indicator (1 for a run that diverged)."""
 
     def __init__(self, cfg: Config, keys, chunk: int, total: int, dtype, progress: bool):
@@ -215,11 +216,12 @@ class _Batch:
         self.label = name_of(cfg.mechanism)
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
+        from ._devices import padded_size, shard_batch
+
         pts, out = np.asarray(x, dtype=np.float64).T, []
         for lo in range(0, pts.shape[0], self.chunk):
             block = pts[lo:lo + self.chunk]
-            pad = np.concatenate([block, np.repeat(block[:1], self.chunk - block.shape[0], axis=0)])
-            y, ok = self.fn(np.asarray(pad, dtype=self.dtype))
+            y, ok = self.fn(shard_batch(np.asarray(block, dtype=self.dtype), padded_size(self.chunk))[0])
             bad = ~np.asarray(ok)[: block.shape[0]]
             out.append(np.concatenate([np.asarray(y, dtype=np.float64)[: block.shape[0]], bad[:, None]], axis=1))
             self.diverged += int(bad.sum())
