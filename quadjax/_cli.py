@@ -1,28 +1,88 @@
 """Command line: ``quadjax simulate | paper | sweep | tune | robustness | config``.
 
-Names (mechanisms, models, disturbance and noise kinds) are checked against the registry
-when a command runs, so a mechanism registered by the caller is accepted; a bad name is
-one ``quadjax: error: ...`` line and exit status 2, before anything is compiled or
-written.  0.1.0 keys still load; each translation warning is printed once, as one
-``quadjax: warning: ...`` line on stderr.  The commands are in ``_commands`` and
-``_commands_study``.
+Every bad input is one ``quadjax: error: KEY = VALUE: what is allowed`` line on stderr and
+exit status 2, before anything is compiled or written: option values are checked by the
+parser's types below, names (mechanisms, models, disturbance and noise kinds) against the
+registry when a command runs (so a mechanism registered by the caller is accepted), and
+``--out`` before any computation (``_outdir``).  Ctrl-C prints ``quadjax: interrupted``
+and exits 130, leaving the previous output directory or the new complete one.  0.1.0
+keys still load; each translation warning is printed once, as one ``quadjax: warning:``
+line.  The commands are in ``_commands`` and ``_commands_study``.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import math
+import os
+import re
+import signal
 import sys
+import threading
 import warnings
 
 from ._commands import cmd_config, cmd_paper, cmd_simulate
 from ._commands_study import cmd_robustness, cmd_sweep, cmd_tune
 from ._errors import ConfigError
 from ._legacy import QuadjaxDeprecationWarning
+from ._outdir import check_interrupt, interrupt_guard
 
-__all__ = ["main", "build_parser", "COMMANDS"]
+__all__ = ["main", "build_parser", "COMMANDS", "UsageError", "MAX_BATCH", "MAX_CHUNK"]
 
 COMMANDS = {"simulate": cmd_simulate, "paper": cmd_paper, "sweep": cmd_sweep, "tune": cmd_tune,
             "robustness": cmd_robustness, "config": cmd_config}
+MAX_BATCH = 10**5  # --starts, --robust: vmapped lanes of a gradient run
+MAX_CHUNK = 2**16  # members per compiled call
+MAX_STEPS = 10**6  # tuning steps
+
+
+class UsageError(Exception):
+    """A command-line syntax error (unknown option, missing or malformed value)."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):
+        raise UsageError(message)
+
+
+def _bad(text, allowed: str):
+    return argparse.ArgumentTypeError(f"= {text!r}: {allowed}")
+
+
+def integer(lo: int, hi: int):
+    """An argparse type: an integer in ``[lo, hi]``."""
+    def parse(text: str) -> int:
+        try:
+            v = int(text, 10)
+        except ValueError:
+            raise _bad(text, f"must be an integer in [{lo}, {hi}]") from None
+        if not lo <= v <= hi:
+            raise _bad(text, f"must be an integer in [{lo}, {hi}]")
+        return v
+    return parse
+
+
+def positive(text: str) -> float:
+    """An argparse type: a finite number > 0."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise _bad(text, "must be a finite number > 0") from None
+    if not (math.isfinite(v) and v > 0):
+        raise _bad(text, "must be a finite number > 0")
+    return v
+
+
+def one_of(*choices: str):
+    def parse(text: str) -> str:
+        if text not in choices:
+            raise _bad(text, "must be one of " + ", ".join(map(repr, choices)))
+        return text
+    return parse
+
+
+SEED = integer(0, 2**32 - 1)
 
 
 def _common(p: argparse.ArgumentParser) -> None:
@@ -38,14 +98,14 @@ def _add_simulate(sub) -> None:
     s = sub.add_parser("simulate", help="run one closed-loop simulation and write run.npz, metrics.json, config.toml and figures")
     _common(s)
     s.add_argument("--mechanism", metavar="NAME", help="adjustment mechanism, a registered name such as mit_sm (applied before --set)")
-    s.add_argument("--out", required=True, help="output directory")
+    s.add_argument("--out", required=True, help="output directory (replaced as a whole when the run is complete)")
     s.add_argument("--no-plots", action="store_true", help="skip the figures")
 
 
 def _add_paper(sub) -> None:
     p = sub.add_parser("paper", help="the main job: every registered mechanism on the paper preset, Tables 1-3 and Figs 4-26")
     _common(p)
-    p.add_argument("--out", default="quadjax-paper", help="output directory (default: ./quadjax-paper)")
+    p.add_argument("--out", default="quadjax-paper", help="output directory (default: ./quadjax-paper; replaced as a whole when complete)")
 
 
 def _add_sweep(sub) -> None:
@@ -53,7 +113,7 @@ def _add_sweep(sub) -> None:
     w.add_argument("spec", help="sweep spec TOML (base config, mechanisms, swept keys with ranges)")
     w.add_argument("--out", required=True, help="output directory")
     w.add_argument("--resume", action="store_true", help="continue an interrupted sweep in --out")
-    w.add_argument("--chunk", type=int, default=None, help="members per compiled call (default: from a memory budget)")
+    w.add_argument("--chunk", type=integer(1, MAX_CHUNK), default=None, help="members per compiled call (default: from a memory budget)")
     w.add_argument("--index", default="l2_e_pitch", help="index for the plots and the best-members table (default l2_e_pitch)")
     w.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a base-config key")
     w.add_argument("--x64", action="store_true", help="compute in float64")
@@ -65,31 +125,32 @@ def _add_tune(sub) -> None:
     _common(t)
     t.add_argument("--mechanism", metavar="NAME", help="adjustment mechanism to tune, a registered name (applied before --set)")
     t.add_argument("--params", required=True, help="comma-separated: gamma, beta, alpha, lambda, zeta, omega_n, k_theta, kp0, kd0, or dotted keys")
-    t.add_argument("--steps", type=int, default=50, help="optimizer steps (default 50)")
-    t.add_argument("--out", required=True, help="output directory")
-    t.add_argument("--lr", type=float, default=0.2, help="Adam learning rate in log-parameter units (default 0.2)")
-    t.add_argument("--starts", type=int, default=1, help="multi-start: number of vmapped initial guesses (default 1)")
+    t.add_argument("--steps", type=integer(1, MAX_STEPS), default=50, help="optimizer steps (default 50)")
+    t.add_argument("--out", required=True, help="output directory (replaced as a whole when complete)")
+    t.add_argument("--lr", type=positive, default=0.2, help="Adam learning rate in log-parameter units (default 0.2)")
+    t.add_argument("--starts", type=integer(1, MAX_BATCH), default=1, help="multi-start: number of vmapped initial guesses (default 1)")
     t.add_argument("--smoothing", default="0:0", help="ε annealed FROM:TO, e.g. 1e-2:1e-4 (default 0:0, exact-mode gradients)")
     t.add_argument("--bounds", action="append", default=[], metavar="KEY=LO:HI", help="bounds on a tuned key (repeatable)")
     t.add_argument("--weights", default="", help="cost weights, e.g. e=1,ec=1,pos=1,u=0 (the defaults)")
-    t.add_argument("--robust", type=int, default=0, metavar="N", help="optimise over N perturbed plants (mass ±20%%, inertias ±30%%, C1 in [0, 1])")
-    t.add_argument("--risk", choices=("mean", "cvar"), default="mean", help="robust aggregate (default mean)")
-    t.add_argument("--seed", type=int, default=0, help="seed of the multi-start guesses and the robust plants")
+    t.add_argument("--robust", type=integer(0, MAX_BATCH), default=0, metavar="N",
+                   help="optimise over N perturbed plants (mass ±20%%, inertias ±30%%, C1 in [0, 1])")
+    t.add_argument("--risk", type=one_of("mean", "cvar"), default="mean", help="robust aggregate: mean or cvar (default mean)")
+    t.add_argument("--seed", type=SEED, default=0, help="seed of the multi-start guesses and the robust plants, in [0, 2**32)")
 
 
 def _add_robustness(sub) -> None:
     r = sub.add_parser("robustness", help="Monte Carlo over perturbed plants, disturbances and noise for every mechanism")
     _common(r)
-    r.add_argument("--samples", type=int, default=1000, help="Monte Carlo samples per mechanism (default 1000)")
+    r.add_argument("--samples", type=integer(1, 2**24), default=1000, help="Monte Carlo samples per mechanism (default 1000)")
     r.add_argument("--perturb", action="append", default=[], metavar="KEY=SPEC", help="e.g. mass=±20%%, ix=+-30%%, c1=uniform:0:1, disturbance.force[0]=uniform:0:2 (repeatable)")
     r.add_argument("--disturbance", metavar="KIND", help="disturbance kind, e.g. constant, step, sinusoid, gust, turbulence (its numbers via --set disturbance.*)")
     r.add_argument("--noise", metavar="KIND", help="sensor noise kind, e.g. gaussian (its numbers via --set noise.*)")
     r.add_argument("--mechanisms", default=None, help="comma-separated registered names (default: every registered mechanism)")
-    r.add_argument("--bound", type=float, default=1.0, help="RMS position error [m] a stable run must stay within (default 1.0; the paper preset starts 2 m off the circle)")
-    r.add_argument("--seed", type=int, default=0, help="seed of the samples (default 0)")
+    r.add_argument("--bound", type=positive, default=1.0, help="RMS position error [m] a stable run must stay within (default 1.0; the paper preset starts 2 m off the circle)")
+    r.add_argument("--seed", type=SEED, default=0, help="seed of the samples, in [0, 2**32) (default 0)")
     r.add_argument("--out", required=True, help="output directory")
     r.add_argument("--resume", action="store_true", help="continue an interrupted study in --out")
-    r.add_argument("--chunk", type=int, default=None, help="members per compiled call")
+    r.add_argument("--chunk", type=integer(1, MAX_CHUNK), default=None, help="members per compiled call")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -100,11 +161,44 @@ def _add_config(sub) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="quadjax", description="Adaptive robust quadrotor control, simulated in JAX.")
-    sub = ap.add_subparsers(dest="cmd", required=True)
+    ap = _Parser(prog="quadjax", description="Adaptive robust quadrotor control, simulated in JAX.")
+    sub = ap.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for add in (_add_simulate, _add_paper, _add_sweep, _add_tune, _add_robustness, _add_config):
         add(sub)
     return ap
+
+
+_NEGATIVE = re.compile(r"^-(\d|\.\d)")
+
+
+def _join_negative(argv: list[str]) -> list[str]:
+    """``--smoothing -1:0`` as ``--smoothing=-1:0``: argparse takes only plain negative
+    numbers as values, anything else starting with ``-`` for an option."""
+    out: list[str] = []
+    for a in argv:
+        if out and out[-1].startswith("--") and "=" not in out[-1] and _NEGATIVE.match(a):
+            out[-1] = f"{out[-1]}={a}"
+        else:
+            out.append(a)
+    return out
+
+
+def usage_line(message: str) -> str:
+    """An argparse message as ``KEY = VALUE: what is allowed`` (or ``KEY: problem``)."""
+    m = re.match(r"^unrecognized arguments: (.*)$", message)
+    if m:
+        return f"{m.group(1).split()[0]}: unrecognized argument (in {m.group(1)!r}); see quadjax COMMAND --help"
+    m = re.match(r"^the following arguments are required: (.*)$", message)
+    if m:
+        return f"{m.group(1)}: required"
+    m = re.match(r"^argument ([^:]+): (.*)$", message)
+    if not m:
+        return message
+    key, rest = m.group(1).split("/")[0], m.group(2)
+    choice = re.match(r"^invalid choice: (.*) \(choose from (.*)\)$", rest)
+    if choice:
+        return f"{key} = {choice.group(1)}: must be one of {choice.group(2)}"
+    return f"{key} {rest}" if rest.startswith("= ") else f"{key}: {rest}"
 
 
 def _warning_printer(original):
@@ -122,19 +216,52 @@ def _warning_printer(original):
     return show
 
 
+def _error(text: str, status: int) -> int:
+    print(f"quadjax: error: {' '.join(text.split())}", file=sys.stderr, flush=True)
+    return status
+
+
+def _dispatch(argv: list[str] | None) -> int:
+    try:
+        args = build_parser().parse_args(_join_negative(list(sys.argv[1:] if argv is None else argv)))
+        with warnings.catch_warnings():
+            warnings.simplefilter("always", QuadjaxDeprecationWarning)
+            warnings.showwarning = _warning_printer(warnings.showwarning)
+            status = COMMANDS[args.command](args)
+        check_interrupt()  # one swallowed on the way (see interrupt_guard)
+        return status
+    except UsageError as exc:
+        return _error(usage_line(str(exc)), 2)
+    except ConfigError as exc:
+        return _error(str(exc), 2)
+    except KeyboardInterrupt:
+        print("quadjax: interrupted", file=sys.stderr, flush=True)
+        return 130
+    except OSError as exc:  # the environment, not the input: a full disk, a vanished directory
+        return _error(f"{exc.filename or 'output'}: {exc.strerror or exc}", 1)
+
+
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    with warnings.catch_warnings():
-        warnings.simplefilter("always", QuadjaxDeprecationWarning)
-        warnings.showwarning = _warning_printer(warnings.showwarning)
-        try:
-            return COMMANDS[args.cmd](args)
-        except ConfigError as exc:
-            print(f"quadjax: error: {exc}", file=sys.stderr)
-            return 2
-        except KeyboardInterrupt:
-            print("quadjax: interrupted", file=sys.stderr)
-            return 130
+    """Run one command; its exit status (0, 1 environment, 2 bad input, 130 interrupted).
+
+    ``main()`` without ``argv`` is the program (the console script, ``python -m``): once
+    the command is over, a late Ctrl-C can change nothing, so it is ignored while the
+    interpreter shuts down (the exit status stays the command's); after an interrupt
+    the process ends at once (``os._exit``), as a compilation or computation cut short
+    can leave XLA's native state unfit for the interpreter's normal teardown."""
+    program = argv is None and threading.current_thread() is threading.main_thread()
+    try:
+        with interrupt_guard() if program else contextlib.nullcontext():
+            status = _dispatch(argv)
+    except KeyboardInterrupt:  # a second Ctrl-C while the first was being reported
+        status = 130
+    if program:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        if status == 130:
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os._exit(130)
+    return status
 
 
 if __name__ == "__main__":  # pragma: no cover

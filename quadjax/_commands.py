@@ -1,9 +1,11 @@
 """The single-run commands of the command line (``simulate``, ``paper``, ``config``) and
-the helpers every command shares: resolving a config from the arguments, atomic output
-files, the float dtype.
+the helpers every command shares: resolving a config from the arguments, the float dtype,
+atomic output files.
 
 Every name and value is checked (``ConfigError``) before anything is compiled or
-written.
+written: the config, the options, ``--out`` (``check_out``) and that every number
+survives the cast to the run's dtype.  The results are computed first and then written
+into a staged directory that replaces ``--out`` only when complete (``staged_output``).
 """
 
 from __future__ import annotations
@@ -21,11 +23,13 @@ import numpy as np
 from ._configfile import config_to_dict, config_to_toml, load_config, load_paper_configs
 from ._errors import ConfigError
 from ._models import Reduced
+from ._outdir import check_out, staged_output
 from ._registry import label_of, lookup, name_of
+from ._validate import validate
 from ._vehicle import c2
 
 __all__ = ["cmd_simulate", "cmd_paper", "cmd_config", "front_sets", "resolve", "enable_x64", "atomic_write",
-           "atomic_npz", "npz_arrays", "check_name"]
+           "atomic_npz", "npz_arrays", "check_name", "run_dtype"]
 
 _AXES = ("roll", "pitch", "yaw")
 
@@ -52,6 +56,14 @@ def resolve(args):
     """The validated ``Config`` of a command's CONFIG, ``--preset``, options and ``--set``."""
     sets = front_sets(args) + list(getattr(args, "set", []) or [])
     return load_config(getattr(args, "config", None), sets, preset=getattr(args, "preset", None))
+
+
+def run_dtype(args, *configs) -> str:
+    """The run's float dtype (float64 with ``--x64``), every config checked against it."""
+    dtype = enable_x64(getattr(args, "x64", False))
+    for cfg in configs:
+        validate(cfg, np.dtype(dtype))
+    return dtype
 
 
 def enable_x64(on: bool) -> str:
@@ -111,8 +123,8 @@ def _run_metrics(cfg, r, dtype: str, wall: float) -> dict:
 
 def cmd_simulate(args) -> int:
     cfg = resolve(args)
-    out = Path(args.out)
-    dtype = enable_x64(args.x64)
+    out = check_out(args.out)
+    dtype = run_dtype(args, cfg)
     from ._simulate import simulate
 
     mech, model = name_of(cfg.mechanism), name_of(cfg.model)
@@ -121,13 +133,14 @@ def cmd_simulate(args) -> int:
     r = simulate(cfg, log=True)
     r.metrics.l2_e.block_until_ready()
     m = _run_metrics(cfg, r, dtype, time.perf_counter() - t0)
-    atomic_write(out / "config.toml", config_to_toml(cfg))
-    atomic_npz(out / "run.npz", npz_arrays(r.log, cfg.model))
-    atomic_write(out / "metrics.json", json.dumps(m, indent=2))
-    if not args.no_plots:
-        from ._plots import plot_run
+    with staged_output(out, "simulate") as tmp:
+        atomic_write(tmp / "config.toml", config_to_toml(cfg))
+        atomic_npz(tmp / "run.npz", npz_arrays(r.log, cfg.model))
+        atomic_write(tmp / "metrics.json", json.dumps(m, indent=2))
+        if not args.no_plots:
+            from ._plots import plot_run
 
-        plot_run(r.log, out, title=label_of(cfg.mechanism))
+            plot_run(r.log, tmp, title=label_of(cfg.mechanism))
     print(
         "L2[e] deg  roll {roll:.4f}  pitch {pitch:.4f}  yaw {yaw:.4f}".format(**m["l2_e"])
         + f"   position RMS {m['pos_rms_total']:.4f} m   ({m['wall_s']:.2f} s)"
@@ -180,31 +193,41 @@ def _paper_header(cfg, dtype: str) -> str:
     )
 
 
+def _paper_files(tmp: Path, configs, main: str, results, logs, claims, dtype: str) -> None:
+    from ._paper import tables_markdown
+    from ._plots import plot_paper
+
+    cfg = configs[main]
+    atomic_write(tmp / "config.toml", config_to_toml(cfg))
+    for m, c in configs.items():
+        atomic_write(tmp / f"config_{m}.toml", config_to_toml(c))
+    atomic_write(tmp / "tables.md", tables_markdown(results, claims, _paper_header(cfg, dtype)))
+    atomic_write(tmp / "tables.json", _paper_json(configs, main, results, claims, dtype))
+    for m, log in logs.items():
+        atomic_npz(tmp / f"run_{m}.npz", npz_arrays(log, configs[m].model))
+    print("writing figures ...", flush=True)
+    plot_paper(logs, tmp)
+
+
 def cmd_paper(args) -> int:
     sets = front_sets(args) + list(args.set)
     configs = load_paper_configs(args.config, sets, preset=args.preset)
     main = _paper_main(args, sets, configs)
-    cfg, out = configs[main], Path(args.out)
-    dtype = enable_x64(args.x64)
-    from ._paper import ordering_claims, run_paper, tables_markdown
-    from ._plots import plot_paper
+    cfg, out = configs[main], check_out(args.out)
+    dtype = run_dtype(args, *configs.values())
+    from ._paper import ordering_claims, run_paper
 
     print(f"quadjax paper: {len(configs)} mechanisms, {name_of(cfg.model)} model, {cfg.sim.duration:g} s at dt={cfg.sim.dt:g} s, {dtype}", flush=True)
     results, logs = run_paper(configs, progress=lambda s: print(s, flush=True))
     claims = ordering_claims(results)
-    atomic_write(out / "config.toml", config_to_toml(cfg))
-    for m, c in configs.items():
-        atomic_write(out / f"config_{m}.toml", config_to_toml(c))
-    atomic_write(out / "tables.md", tables_markdown(results, claims, _paper_header(cfg, dtype)))
-    atomic_write(out / "tables.json", _paper_json(configs, main, results, claims, dtype))
-    for m, log in logs.items():
-        atomic_npz(out / f"run_{m}.npz", npz_arrays(log, configs[m].model))
-    print("writing figures ...", flush=True)
-    plot_paper(logs, out)
+    with staged_output(out, "paper") as tmp:
+        _paper_files(tmp, configs, main, results, logs, claims, dtype)
     _paper_summary(results, claims, out, 10 + 4 * len(logs))
     return 0
 
 
 def cmd_config(args) -> int:
-    sys.stdout.write(config_to_toml(resolve(args)))
+    cfg = resolve(args)
+    run_dtype(args, cfg)  # the printed config runs as it is (float32 unless --x64)
+    sys.stdout.write(config_to_toml(cfg))
     return 0

@@ -1,7 +1,9 @@
 """The study commands of the command line: ``sweep``, ``tune`` and ``robustness``.
 
-Their options are checked here (one ``ConfigError`` each) and the studies themselves run
-in ``_sweep``, ``_tune`` and ``_robust``.
+Their options are checked here (one ``ConfigError`` each), with ``--out`` and the run's
+dtype, before anything compiles; the studies themselves run in ``_sweep``, ``_tune`` and
+``_robust``.  Sweeps and robustness studies write into ``--out`` as they go (resumable);
+``tune`` computes first and then replaces ``--out`` as a whole (``staged_output``).
 """
 
 from __future__ import annotations
@@ -12,36 +14,46 @@ from pathlib import Path
 
 import numpy as np
 
-from ._commands import atomic_write, check_name, enable_x64, resolve
+from ._commands import atomic_write, check_name, resolve, run_dtype
 from ._configfile import config_to_dict, config_to_toml
 from ._errors import ConfigError
+from ._outdir import check_out, staged_output
 from ._registry import label_of, name_of, names
+from ._validate import check_representable
 
 __all__ = ["cmd_sweep", "cmd_tune", "cmd_robustness", "parse_float", "parse_smoothing", "parse_bounds",
            "parse_weights"]
 
 
-def _check_chunk(chunk) -> None:
-    if chunk is not None and chunk < 1:
-        raise ConfigError("--chunk", chunk, "must be an integer >= 1")
+def check_columns(keys, points, dtype, prefix: str = "") -> None:
+    """Every drawn or swept value (a column per key) is finite and survives the cast to
+    ``dtype``."""
+    info = np.finfo(dtype)
+    for j, key in enumerate(keys):
+        col = np.asarray(points[:, j], dtype=np.float64)
+        bad = np.nonzero(~np.isfinite(col) | (np.abs(col) > info.max) | ((col != 0) & (np.abs(col) < info.tiny)))[0]
+        if bad.size and not np.isfinite(col[bad[0]]):
+            raise ConfigError(prefix + key, float(col[bad[0]]), "must be a finite number")
+        if bad.size:
+            check_representable(prefix + key, float(col[bad[0]]), dtype)
 
 
 def cmd_sweep(args) -> int:
+    from ._designs import design_points, mechanism_configs
     from ._plots import best_table, plot_sweep
-    from ._designs import design_points
     from ._sweep import METRIC_COLUMNS, sweep
     from ._sweepspec import load_sweep_spec
 
     cfg, spec = load_sweep_spec(args.spec, args.set)
     if args.index not in METRIC_COLUMNS:
         raise ConfigError("--index", args.index, "must be one of " + ", ".join(METRIC_COLUMNS))
-    _check_chunk(args.chunk)
-    dtype = enable_x64(args.x64)
-    n = design_points(spec).shape[0]
-    print(f"quadjax sweep: {n} members x {len(spec.mechanisms)} mechanisms ({spec.design}), {name_of(cfg.model)} model, "
-          f"{cfg.sim.duration:g} s, {dtype}", flush=True)
-    res = sweep(cfg, spec, args.out, resume=args.resume, chunk=args.chunk, progress=not args.quiet)
-    out = Path(args.out)
+    out = check_out(args.out, replace=False)
+    dtype = run_dtype(args, *mechanism_configs(cfg, spec).values())
+    points = design_points(spec)
+    check_columns([p.key for p in spec.params], points, dtype, "params.")
+    print(f"quadjax sweep: {points.shape[0]} members x {len(spec.mechanisms)} mechanisms ({spec.design}), "
+          f"{name_of(cfg.model)} model, {cfg.sim.duration:g} s, {dtype}", flush=True)
+    res = sweep(cfg, spec, out, resume=args.resume, chunk=args.chunk, progress=not args.quiet)
     plot_sweep(res, spec, out, args.index)
     atomic_write(out / "best.md", best_table(res, spec, args.index))
     status = res.column("status")
@@ -50,25 +62,28 @@ def cmd_sweep(args) -> int:
     return 0
 
 
-def parse_float(key: str, text: str) -> float:
-    """A finite number from an option's text, or a ``ConfigError`` naming the option."""
+def parse_float(key: str, text: str, shown: str | None = None) -> float:
+    """A finite number from an option's text, or a ``ConfigError`` naming the option and
+    ``shown`` (the whole option value; default ``text``)."""
+    shown = text if shown is None else shown
     try:
         v = float(text)
     except ValueError:
-        raise ConfigError(key, text, "must be a number") from None
+        raise ConfigError(key, shown, f"{text.strip() or 'an empty field'} is not a number") from None
     if not np.isfinite(v):
-        raise ConfigError(key, text, "must be finite")
+        raise ConfigError(key, shown, f"{text.strip()} is not a finite number")
     return v
 
 
 def parse_smoothing(text: str) -> tuple[float, float]:
     """``--smoothing FROM:TO``: both >= 0, and both > 0 or both 0."""
+    allowed = "must be FROM:TO with both >= 0: both > 0 (ε annealed, e.g. 1e-2:1e-5) or both 0 (exact mode)"
     parts = text.split(":")
     if len(parts) != 2:
-        raise ConfigError("--smoothing", text, "must look like FROM:TO, e.g. 1e-2:1e-5")
-    sm = (parse_float("--smoothing", parts[0]), parse_float("--smoothing", parts[1]))
+        raise ConfigError("--smoothing", text, allowed)
+    sm = (parse_float("--smoothing", parts[0], text), parse_float("--smoothing", parts[1], text))
     if min(sm) < 0 or (sm[0] > 0) != (sm[1] > 0):
-        raise ConfigError("--smoothing", text, "both >= 0, and both > 0 or both 0")
+        raise ConfigError("--smoothing", text, allowed)
     return sm
 
 
@@ -76,53 +91,74 @@ def parse_bounds(items) -> dict[str, tuple[float, float]]:
     """``--bounds KEY=LOW:HIGH`` (repeatable)."""
     bounds = {}
     for b in items:
-        if "=" not in b or ":" not in b.split("=", 1)[1]:
-            raise ConfigError("--bounds", b, "must look like KEY=LOW:HIGH")
-        k, r = b.split("=", 1)
-        lo, hi = r.split(":", 1)
-        bounds[k.strip()] = (parse_float("--bounds", lo), parse_float("--bounds", hi))
+        k, _, r = b.partition("=")
+        if not k.strip() or r.count(":") != 1:
+            raise ConfigError("--bounds", b, "must look like KEY=LOW:HIGH, e.g. mechanism.alpha_p=1e-4:1e-1")
+        lo, hi = r.split(":")
+        if k.strip() in bounds:
+            raise ConfigError("--bounds", b, f"{k.strip()} is bounded twice")
+        bounds[k.strip()] = (parse_float("--bounds", lo, b), parse_float("--bounds", hi, b))
     return bounds
 
 
 def parse_weights(text: str) -> dict[str, float]:
-    """``--weights e=1,ec=1,pos=1,u=0``."""
+    """``--weights e=1,ec=1,pos=1,u=0``: each >= 0 (the defaults for names not given),
+    not all zero."""
+    from ._tune import CostWeights
+
     w = {}
-    for item in filter(None, text.split(",")):
-        if "=" not in item:
-            raise ConfigError("--weights", item, "must look like name=value with name in e, ec, pos, u")
-        k, v = (x.strip() for x in item.split("=", 1))
-        if k not in ("e", "ec", "pos", "u"):
-            raise ConfigError("--weights", k, "must be one of e, ec, pos, u")
-        w[k] = parse_float("--weights", v)
+    for item in filter(None, (i.strip() for i in text.split(","))):
+        k, eq, v = (x.strip() for x in item.partition("="))
+        if not eq or k not in ("e", "ec", "pos", "u"):
+            raise ConfigError("--weights", item, "must look like NAME=VALUE with NAME one of e, ec, pos, u")
+        w[k] = parse_float("--weights", v, item)
         if w[k] < 0:
             raise ConfigError("--weights", item, "must be >= 0")
+    full = dataclasses.asdict(CostWeights(**w))
+    if not any(full[k] > 0 for k in ("e", "ec", "pos", "u")):
+        raise ConfigError("--weights", text, "at least one of e, ec, pos, u must be > 0 (the cost would be 0)")
     return w
 
 
 def _tune_request(args, cfg):
-    """Every tuning option checked, before anything compiles."""
+    """Every tuning option checked, before anything compiles (the parser checked the
+    ranges of the numbers)."""
     from ._tune import CostWeights, Robust, expand_params
 
     names_ = [n for n in args.params.split(",") if n.strip()]
     expand_params(names_, name_of(cfg.mechanism))
-    if args.steps <= 0:
-        raise ConfigError("--steps", args.steps, "must be an integer > 0")
-    if args.starts < 1:
-        raise ConfigError("--starts", args.starts, "must be an integer >= 1")
-    if args.lr <= 0:
-        raise ConfigError("--lr", args.lr, "must be > 0")
     smoothing, bounds = parse_smoothing(args.smoothing), parse_bounds(args.bounds)
     weights = CostWeights(**parse_weights(args.weights))
-    if args.robust < 0:
-        raise ConfigError("--robust", args.robust, "must be an integer >= 0")
     robust = Robust(samples=args.robust, risk=args.risk, seed=args.seed) if args.robust else None
     return names_, dict(steps=args.steps, learning_rate=args.lr, weights=weights, smoothing=smoothing,
                         starts=args.starts, seed=args.seed, bounds=bounds, robust=robust)
 
 
-def _tune_outputs(out: Path, cfg, res, weights, dtype: str) -> tuple[dict, dict]:
-    from ._paper import metrics_dict
+def _tune_dtype(args, cfg, options) -> str:
+    """The run's dtype, with the config and the option numbers checked against it."""
+    dtype = run_dtype(args, cfg)
+    check_representable("--lr", options["learning_rate"], dtype)
+    check_representable("--smoothing", list(options["smoothing"]), dtype)
+    for name in ("e", "ec", "pos", "u"):
+        check_representable(f"--weights {name}", getattr(options["weights"], name), dtype)
+    return dtype
+
+
+def _tune_outputs(tmp: Path, cfg, res, before, after, mb, ma, weights, dtype: str) -> None:
     from ._plots import plot_tune
+
+    atomic_write(tmp / "config.toml", config_to_toml(res.config))
+    atomic_write(tmp / "config_initial.toml", config_to_toml(cfg))
+    history = dict(res.history, initial_values=res.initial_values, tuned_values=res.tuned_values,
+                   initial_cost=res.initial_cost, tuned_cost=res.tuned_cost)
+    atomic_write(tmp / "history.json", json.dumps(history, indent=2))
+    atomic_write(tmp / "metrics.json", json.dumps(dict(mechanism=name_of(cfg.mechanism), dtype=dtype, before=mb, after=ma,
+                                                       weights=dataclasses.asdict(weights)), indent=2))
+    plot_tune(res.history, before.log, after.log, tmp)
+
+
+def _before_after(cfg, res, weights):
+    from ._paper import metrics_dict
     from ._simulate import simulate
     from ._tune import tuning_cost
 
@@ -130,15 +166,7 @@ def _tune_outputs(out: Path, cfg, res, weights, dtype: str) -> tuple[dict, dict]
     mb, ma = metrics_dict(before.metrics), metrics_dict(after.metrics)
     mb["cost"] = float(tuning_cost(before.metrics, cfg, weights))
     ma["cost"] = float(tuning_cost(after.metrics, res.config, weights))
-    atomic_write(out / "config.toml", config_to_toml(res.config))
-    atomic_write(out / "config_initial.toml", config_to_toml(cfg))
-    history = dict(res.history, initial_values=res.initial_values, tuned_values=res.tuned_values,
-                   initial_cost=res.initial_cost, tuned_cost=res.tuned_cost)
-    atomic_write(out / "history.json", json.dumps(history, indent=2))
-    atomic_write(out / "metrics.json", json.dumps(dict(mechanism=name_of(cfg.mechanism), dtype=dtype, before=mb, after=ma,
-                                                       weights=dataclasses.asdict(weights)), indent=2))
-    plot_tune(res.history, before.log, after.log, out)
-    return mb, ma
+    return before, after, mb, ma
 
 
 def cmd_tune(args) -> int:
@@ -146,13 +174,15 @@ def cmd_tune(args) -> int:
 
     cfg = resolve(args)
     names_, options = _tune_request(args, cfg)
-    out = Path(args.out)
-    dtype = enable_x64(args.x64)
+    out = check_out(args.out)
+    dtype = _tune_dtype(args, cfg, options)
     # Checks of the parameters against the config happen inside tune() before compiling.
     print(f"quadjax tune: {name_of(cfg.mechanism)}, {name_of(cfg.model)} model, {cfg.sim.duration:g} s, {dtype}; "
           f"params {args.params}; {args.steps} steps x {args.starts} start(s)", flush=True)
     res = tune(cfg, names_, **options)
-    mb, ma = _tune_outputs(out, cfg, res, options["weights"], dtype)
+    before, after, mb, ma = _before_after(cfg, res, options["weights"])
+    with staged_output(out, "tune") as tmp:
+        _tune_outputs(tmp, cfg, res, before, after, mb, ma, options["weights"], dtype)
     print(f"cost (exact mode): {mb['cost']:.5g} -> {ma['cost']:.5g}")
     for k in res.keys:
         print(f"  {k:<22} {res.initial_values[k]:.6g} -> {res.tuned_values[k]:.6g}")
@@ -160,21 +190,31 @@ def cmd_tune(args) -> int:
     return 0
 
 
+def _mechanism_list(text: str | None) -> list[str]:
+    if text is None:
+        return list(names("mechanism"))
+    mechs = [m.strip() for m in text.split(",") if m.strip()]
+    if not mechs:
+        raise ConfigError("--mechanisms", text, "must name at least one of " + ", ".join(map(repr, names("mechanism"))))
+    for m in mechs:
+        check_name("mechanism", m, "--mechanisms")
+        if mechs.count(m) > 1:
+            raise ConfigError("--mechanisms", text, f"names {m!r} twice")
+    return mechs
+
+
 def _robust_request(args):
+    """The config, perturbations and mechanisms, every option checked (the draws too)."""
     from ._robust import parse_perturbation, sample_perturbations
 
     cfg = resolve(args)  # --disturbance and --noise go first, so --set disturbance.* applies to the new kind
     perturbs = [parse_perturbation(p) for p in args.perturb]
-    mechs = list(names("mechanism")) if args.mechanisms is None else [m.strip() for m in args.mechanisms.split(",") if m.strip()]
-    for m in mechs:
-        check_name("mechanism", m, "--mechanisms")
-    if not mechs:
-        raise ConfigError("--mechanisms", args.mechanisms, "must name at least one of " + ", ".join(map(repr, names("mechanism"))))
-    if not (args.bound > 0 and np.isfinite(args.bound)):
-        raise ConfigError("--bound", args.bound, "must be a finite number > 0")
-    _check_chunk(args.chunk)
-    sample_perturbations(cfg, perturbs, args.samples, args.seed)  # all checks, before compiling
-    return cfg, perturbs, mechs
+    mechs = _mechanism_list(args.mechanisms)
+    _, points = sample_perturbations(cfg, perturbs, args.samples, args.seed)  # all checks, before compiling
+    out = check_out(args.out, replace=False)
+    dtype = run_dtype(args, cfg)
+    check_columns([p.key for p in perturbs], points[:, : len(perturbs)], dtype, "--perturb ")
+    return cfg, perturbs, mechs, out, dtype
 
 
 def _robust_report(args, cfg, perturbs, rep, out: Path) -> None:
@@ -196,13 +236,11 @@ def cmd_robustness(args) -> int:
     from ._plots import plot_robustness
     from ._robust import robustness
 
-    cfg, perturbs, mechs = _robust_request(args)
-    dtype = enable_x64(args.x64)
+    cfg, perturbs, mechs, out, dtype = _robust_request(args)
     print(f"quadjax robustness: {args.samples} samples x {len(mechs)} mechanisms, {name_of(cfg.model)} model, {cfg.sim.duration:g} s, {dtype}; "
           + ", ".join(p.text() for p in perturbs), flush=True)
-    rep = robustness(cfg, perturbs, args.samples, mechanisms=mechs, seed=args.seed, bound=args.bound, out=args.out,
+    rep = robustness(cfg, perturbs, args.samples, mechanisms=mechs, seed=args.seed, bound=args.bound, out=out,
                      resume=args.resume, chunk=args.chunk, progress=not args.quiet)
-    out = Path(args.out)
     _robust_report(args, cfg, perturbs, rep, out)
     plot_robustness(rep.result, mechs, out)
     nan = float("nan")

@@ -39,6 +39,8 @@ def parse_set(item: str) -> tuple[str, Any]:
     """Parse one ``key=value`` override; the value is read as TOML, else as a string."""
     if not isinstance(item, str) or "=" not in item:
         raise ConfigError(str(item), None, "an override must look like key=value, e.g. sim.dt=0.002")
+    if not item.split("=", 1)[0].strip():
+        raise ConfigError("--set", item, "an override must look like key=value, e.g. sim.dt=0.002")
     key, raw = (x.strip() for x in item.split("=", 1))
     try:
         value = tomllib.loads(f"v = {raw}")["v"]
@@ -111,7 +113,7 @@ def load_config(path: str | Path | None = None, sets: Iterable[str] = (), preset
     """
     base, items = _base_and_items(path, list(sets), preset)
     mech = next((v for k, v in items.items() if k in ("mechanism", "mechanism.kind", "adapt.mechanism")), None)
-    start = PRESETS[base](mech if mech in FAMILIES["mechanism"] else None)
+    start = PRESETS[base](mech if isinstance(mech, str) and mech in FAMILIES["mechanism"] else None)
     return apply_overrides(start, items)
 
 

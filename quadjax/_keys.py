@@ -29,6 +29,7 @@ __all__ = ["KeyPath", "parse", "get_value", "set_value", "set_many", "field_meta
            "scalar_value", "is_traced", "fold_stream"]
 
 _KEY = re.compile(r"^([a-z_][a-z0-9_]*(?:\.[a-z_][a-z0-9_]*)*)(?:\[(\d+)\])?$")
+MAX_INT = 2**31 - 1  # static sizes are int32 under jit
 _CHECK_TEXT = {
     "positive": "must be a finite number > 0",
     "nonneg": "must be a finite number >= 0",
@@ -215,8 +216,8 @@ def _coerce_static(key, value, meta):
         return value
     check = meta.get("check", "any")
     if check == "ge1":
-        if not (isinstance(value, (int, np.integer)) and not isinstance(value, bool)) or value < 1:
-            raise ConfigError(key, value, _CHECK_TEXT["ge1"])
+        if not (isinstance(value, (int, np.integer)) and not isinstance(value, bool)) or not 1 <= value <= MAX_INT:
+            raise ConfigError(key, value, _CHECK_TEXT["ge1"] + f" and <= {MAX_INT} (int32)")
         return int(value)
     if not _is_number(value) or not np.isfinite(value) or (check == "positive" and not value > 0):
         raise ConfigError(key, value, _CHECK_TEXT.get(check, "must be a finite number"))

@@ -15,6 +15,7 @@ import warnings
 
 import numpy as np
 
+from ._errors import ConfigError
 from ._registry import FAMILIES, name_of
 
 __all__ = ["QuadjaxDeprecationWarning", "is_legacy", "translate", "selects_variant"]
@@ -74,9 +75,25 @@ def _is_default(mech: str, new_key: str, value) -> bool:
         return False
 
 
+def _check_smoothing(eps, smooth) -> None:
+    """The 0.1.0 values: ``sim.smooth`` a bool, ``sim.smoothing`` a finite number >= 0."""
+    if smooth is not None and not isinstance(smooth, (bool, np.bool_)):
+        raise ConfigError("sim.smooth", smooth, "must be true or false (0.1.0 key; now smoothing.kind)")
+    if eps is None or _traced(eps):
+        return
+    try:
+        a = np.asarray(eps, dtype=np.float64)
+        ok = not isinstance(eps, (bool, str, np.bool_)) and bool(np.all(np.isfinite(a) & (a >= 0)))
+    except (TypeError, ValueError):
+        ok = False
+    if not ok:
+        raise ConfigError("sim.smoothing", eps, "must be a finite number >= 0 (0.1.0 key; now smoothing.eps, 0 = exact)")
+
+
 def _smoothing_items(items):
     d = dict(items)
     eps, smooth = d.get("sim.smoothing"), d.get("sim.smooth")
+    _check_smoothing(eps, smooth)
     if smooth is False or (smooth is None and eps is not None and not _traced(eps) and not np.all(np.asarray(eps) > 0)):
         return [("smoothing.kind", "exact")]
     if eps is None:

@@ -14,7 +14,7 @@ from ._mechanisms import validate_twisting
 from ._registry import FAMILIES, PROTOCOLS
 from ._trajectory import Waypoints
 
-__all__ = ["validate"]
+__all__ = ["validate", "check_representable"]
 
 
 def _check_object(prefix: str, obj) -> None:
@@ -65,24 +65,30 @@ def _waypoints(traj) -> None:
 MAX_STEPS = 2**31 - 1  # the step counter is int32
 
 
-def _representable(prefix: str, obj, dtype) -> None:
-    """Every concrete float leaf survives the cast to ``dtype`` (no overflow to inf, no
-    underflow of a non-zero value to 0)."""
+def check_representable(key: str, value, dtype) -> None:
+    """``ConfigError`` unless every number of ``value`` survives the cast to ``dtype`` (no
+    overflow to inf, no underflow of a non-zero value to 0)."""
     info = np.finfo(dtype)
+    a = np.abs(np.asarray(value, dtype=np.float64))
+    if np.any(a > info.max) or np.any((a > 0) & (a < info.tiny)):
+        big = bool(np.any(a > info.max))
+        bound = f"|x| > {info.max:.3g}" if big else f"0 < |x| < {info.tiny:.3g}"
+        raise ConfigError(key, np.asarray(value).tolist(), f"is not representable in {np.dtype(dtype).name}, the run's dtype "
+                          f"({bound}); use float64 (--x64) or another value")
+
+
+def _representable(prefix: str, obj, dtype) -> None:
+    """Every concrete float leaf of ``obj`` survives the cast to ``dtype``."""
     for f in dataclasses.fields(obj):
         key, v = f"{prefix}{f.name}", getattr(obj, f.name)
         if dataclasses.is_dataclass(v):
             _representable(key + ".", v, dtype)
         elif f.metadata.get("kind") in ("leaf", "static") and v is not None and not is_traced(v) and not isinstance(v, (bool, str)):
             try:
-                a = np.abs(np.asarray(v, dtype=np.float64))
+                np.asarray(v, dtype=np.float64)
             except (TypeError, ValueError):
                 continue
-            if np.any(a > info.max) or np.any((a > 0) & (a < info.tiny)):
-                big = bool(np.any(a > info.max))
-                bound = f"|x| > {info.max:.3g}" if big else f"0 < |x| < {info.tiny:.3g}"
-                raise ConfigError(key, np.asarray(v).tolist(), f"is not representable in {np.dtype(dtype).name}, the run's dtype "
-                                  f"({bound}); use float64 (--x64) or another value")
+            check_representable(key, v, dtype)
 
 
 def validate(cfg, dtype=None) -> None:
