@@ -94,18 +94,24 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--x64", action="store_true", help="compute in float64 (default float32)")
 
 
+def _figure_format(p) -> None:
+    p.add_argument("--format", type=one_of("png", "pdf", "svg"), default="png", help="figure file format: png (default), or vector pdf, svg")
+
+
 def _add_simulate(sub) -> None:
     s = sub.add_parser("simulate", help="run one closed-loop simulation and write run.npz, metrics.json, config.toml and figures")
     _common(s)
     s.add_argument("--mechanism", metavar="NAME", help="adjustment mechanism, a registered name such as mit_sm (applied before --set)")
     s.add_argument("--out", required=True, help="output directory (replaced as a whole when the run is complete)")
     s.add_argument("--no-plots", action="store_true", help="skip the figures")
+    _figure_format(s)
 
 
 def _add_paper(sub) -> None:
     p = sub.add_parser("paper", help="the main job: every registered mechanism on the paper preset, Tables 1-3 and Figs 4-26")
     _common(p)
     p.add_argument("--out", default="quadjax-paper", help="output directory (default: ./quadjax-paper; replaced as a whole when complete)")
+    _figure_format(p)
 
 
 def _add_sweep(sub) -> None:
@@ -118,6 +124,7 @@ def _add_sweep(sub) -> None:
     w.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a base-config key")
     w.add_argument("--x64", action="store_true", help="compute in float64")
     w.add_argument("--quiet", action="store_true", help="no progress bar")
+    _figure_format(w)
 
 
 def _add_tune(sub) -> None:
@@ -136,6 +143,7 @@ def _add_tune(sub) -> None:
                    help="optimise over N perturbed plants (mass ±20%%, inertias ±30%%, C1 in [0, 1])")
     t.add_argument("--risk", type=one_of("mean", "cvar"), default="mean", help="robust aggregate: mean or cvar (default mean)")
     t.add_argument("--seed", type=SEED, default=0, help="seed of the multi-start guesses and the robust plants, in [0, 2**32)")
+    _figure_format(t)
 
 
 def _add_robustness(sub) -> None:
@@ -152,6 +160,7 @@ def _add_robustness(sub) -> None:
     r.add_argument("--resume", action="store_true", help="continue an interrupted study in --out")
     r.add_argument("--chunk", type=integer(1, MAX_CHUNK), default=None, help="members per compiled call")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
+    _figure_format(r)
 
 
 def _add_config(sub) -> None:

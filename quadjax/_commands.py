@@ -140,7 +140,7 @@ def cmd_simulate(args) -> int:
         if not args.no_plots:
             from ._plots import plot_run
 
-            plot_run(r.log, tmp, title=label_of(cfg.mechanism))
+            plot_run(r.log, tmp, title=label_of(cfg.mechanism), cfg=cfg, fmt=args.format)
     print(
         "L2[e] deg  roll {roll:.4f}  pitch {pitch:.4f}  yaw {yaw:.4f}".format(**m["l2_e"])
         + f"   position RMS {m['pos_rms_total']:.4f} m   ({m['wall_s']:.2f} s)"
@@ -193,7 +193,7 @@ def _paper_header(cfg, dtype: str) -> str:
     )
 
 
-def _paper_files(tmp: Path, configs, main: str, results, logs, claims, dtype: str) -> None:
+def _paper_files(tmp: Path, configs, main: str, results, logs, claims, dtype: str, fmt: str = "png") -> None:
     from ._paper import tables_markdown
     from ._plots import plot_paper
 
@@ -206,7 +206,7 @@ def _paper_files(tmp: Path, configs, main: str, results, logs, claims, dtype: st
     for m, log in logs.items():
         atomic_npz(tmp / f"run_{m}.npz", npz_arrays(log, configs[m].model))
     print("writing figures ...", flush=True)
-    plot_paper(logs, tmp)
+    plot_paper(logs, tmp, configs=configs, fmt=fmt)
 
 
 def cmd_paper(args) -> int:
@@ -221,7 +221,7 @@ def cmd_paper(args) -> int:
     results, logs = run_paper(configs, progress=lambda s: print(s, flush=True))
     claims = ordering_claims(results)
     with staged_output(out, "paper") as tmp:
-        _paper_files(tmp, configs, main, results, logs, claims, dtype)
+        _paper_files(tmp, configs, main, results, logs, claims, dtype, args.format)
     _paper_summary(results, claims, out, 10 + 4 * len(logs))
     return 0
 

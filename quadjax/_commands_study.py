@@ -54,7 +54,7 @@ def cmd_sweep(args) -> int:
     print(f"quadjax sweep: {points.shape[0]} members x {len(spec.mechanisms)} mechanisms ({spec.design}), "
           f"{name_of(cfg.model)} model, {cfg.sim.duration:g} s, {dtype}", flush=True)
     res = sweep(cfg, spec, out, resume=args.resume, chunk=args.chunk, progress=not args.quiet)
-    plot_sweep(res, spec, out, args.index)
+    plot_sweep(res, spec, out, args.index, cfg=cfg, fmt=args.format)
     atomic_write(out / "best.md", best_table(res, spec, args.index))
     status = res.column("status")
     print(f"{int((status == 'diverged').sum())} of {len(status)} runs diverged")
@@ -144,7 +144,7 @@ def _tune_dtype(args, cfg, options) -> str:
     return dtype
 
 
-def _tune_outputs(tmp: Path, cfg, res, before, after, mb, ma, weights, dtype: str) -> None:
+def _tune_outputs(tmp: Path, cfg, res, before, after, mb, ma, weights, dtype: str, fmt: str = "png") -> None:
     from ._plots import plot_tune
 
     atomic_write(tmp / "config.toml", config_to_toml(res.config))
@@ -154,7 +154,7 @@ def _tune_outputs(tmp: Path, cfg, res, before, after, mb, ma, weights, dtype: st
     atomic_write(tmp / "history.json", json.dumps(history, indent=2))
     atomic_write(tmp / "metrics.json", json.dumps(dict(mechanism=name_of(cfg.mechanism), dtype=dtype, before=mb, after=ma,
                                                        weights=dataclasses.asdict(weights)), indent=2))
-    plot_tune(res.history, before.log, after.log, tmp)
+    plot_tune(res.history, before.log, after.log, tmp, fmt=fmt)
 
 
 def _before_after(cfg, res, weights):
@@ -182,7 +182,7 @@ def cmd_tune(args) -> int:
     res = tune(cfg, names_, **options)
     before, after, mb, ma = _before_after(cfg, res, options["weights"])
     with staged_output(out, "tune") as tmp:
-        _tune_outputs(tmp, cfg, res, before, after, mb, ma, options["weights"], dtype)
+        _tune_outputs(tmp, cfg, res, before, after, mb, ma, options["weights"], dtype, args.format)
     print(f"cost (exact mode): {mb['cost']:.5g} -> {ma['cost']:.5g}")
     for k in res.keys:
         print(f"  {k:<22} {res.initial_values[k]:.6g} -> {res.tuned_values[k]:.6g}")
@@ -242,7 +242,7 @@ def cmd_robustness(args) -> int:
     rep = robustness(cfg, perturbs, args.samples, mechanisms=mechs, seed=args.seed, bound=args.bound, out=out,
                      resume=args.resume, chunk=args.chunk, progress=not args.quiet)
     _robust_report(args, cfg, perturbs, rep, out)
-    plot_robustness(rep.result, mechs, out)
+    plot_robustness(rep.result, mechs, out, fmt=args.format)
     nan = float("nan")
     print(f"{'mechanism':<14}{'stable':>9}{'within':>9}{'med pitch L2[e]':>17}{'p90':>9}{'med pos RMS':>13}")
     for m, s in rep.summary.items():
