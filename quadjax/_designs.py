@@ -114,6 +114,9 @@ def translate_key(key: str, mechanisms: Sequence[str], where: str = "params") ->
     if new is None:
         raise ConfigError(f"{where}.{key}", None, "is a quadjax 0.1.0 key with no single numeric equivalent now")
     lacking = [m for m in mechanisms if owner is not None and m != owner]
+    if lacking and where.startswith("--"):
+        raise ConfigError(where, key, f"the 0.1.0 key {key} is now {new}, a number of mechanism {owner!r} only, "
+                          f"not of {', '.join(map(repr, lacking))}")
     if lacking:
         raise ConfigError(new, key, f"the 0.1.0 key {key} is now {new} of mechanism {owner!r} only, but this spec also "
                           f"runs {', '.join(map(repr, lacking))}; use {new} with mechanisms = [{owner!r}]")
@@ -126,11 +129,13 @@ def translate_key(key: str, mechanisms: Sequence[str], where: str = "params") ->
 
 def check_mechanism_names(mechanisms: Sequence[str], key: str = "mechanisms") -> tuple[str, ...]:
     """The names as a tuple, each checked against the registry (at call time)."""
-    if isinstance(mechanisms, str) or not mechanisms:
-        raise ConfigError(key, mechanisms if isinstance(mechanisms, str) else list(mechanisms),
-                          "must be a non-empty list of " + ", ".join(map(repr, names("mechanism"))))
+    allowed = "must be a non-empty list of distinct names from " + ", ".join(map(repr, names("mechanism")))
+    if isinstance(mechanisms, str) or not isinstance(mechanisms, (list, tuple)) or not mechanisms:
+        raise ConfigError(key, mechanisms if not isinstance(mechanisms, tuple) else list(mechanisms), allowed)
     for m in mechanisms:
         lookup("mechanism", m, key)
+    if len(set(mechanisms)) != len(mechanisms):
+        raise ConfigError(key, list(mechanisms), allowed)
     return tuple(mechanisms)
 
 
@@ -198,10 +203,36 @@ def check_design(spec: SweepSpec) -> None:
         raise ConfigError("samples", spec.samples, "must be an integer >= 0")
     if spec.design != "grid" and spec.samples < 1:
         raise ConfigError("samples", spec.samples, f"design {spec.design!r} needs samples >= 1")
+    if not isinstance(spec.seed, int) or isinstance(spec.seed, bool) or not 0 <= spec.seed < 2**32:
+        raise ConfigError("seed", spec.seed, "must be an integer in [0, 2**32)")
     keys = [p.key for p in spec.params]
     for k in keys:
         if keys.count(k) > 1:
             raise ConfigError(f"params.{k}", None, "is swept twice")
+        base = k.split("[", 1)[0]
+        if base != k and base in keys or any(o != k and o.split("[", 1)[0] == base and "[" not in o for o in keys):
+            raise ConfigError(f"params.{k}", None, f"overlaps another swept key of {base}: sweep {base} or its axes {base}[i], not both")
+    _check_members(spec)
+
+
+#: The most members one sweep may have (a larger design is refused before it is built).
+MAX_MEMBERS = 10**8
+
+
+def _check_members(spec: SweepSpec) -> None:
+    allowed = f"at most {MAX_MEMBERS:.0e} members per sweep"
+    if spec.design != "grid":
+        if spec.samples > MAX_MEMBERS:
+            raise ConfigError("samples", spec.samples, allowed)
+        return
+    n = 1
+    for p in spec.params:
+        m = len(p.values) if p.values is not None else (p.num if isinstance(p.num, int) and p.num > 0 else 1)
+        if m > MAX_MEMBERS:
+            raise ConfigError(f"params.{p.key}.num", m, allowed)
+        n *= m
+    if n > MAX_MEMBERS:
+        raise ConfigError("params", n, f"the grid has {n:.3g} members; {allowed}")
 
 
 def _param_values(spec: SweepSpec, p: SweepParam) -> np.ndarray:
@@ -213,14 +244,17 @@ def _param_values(spec: SweepSpec, p: SweepParam) -> np.ndarray:
         vals = np.asarray(p.values, dtype=float)
         if vals.size == 0:
             raise ConfigError(f"{k}.values", list(p.values), "is empty")
+        if not np.all(np.isfinite(vals)):
+            raise ConfigError(f"{k}.values", list(p.values), "must be finite numbers")
         if spec.design != "grid":
             raise ConfigError(f"{k}.values", list(p.values), "explicit values need design = 'grid'")
         return vals
     if p.low is None or p.high is None:
         raise ConfigError(k, None, "needs low and high (or values)")
     vals = np.asarray([p.low, p.high], dtype=float)
-    if not np.all(np.isfinite(vals)):
-        raise ConfigError(f"{k}.low", p.low, "low and high must be finite")
+    for name, v in (("low", p.low), ("high", p.high)):
+        if not np.isfinite(v):
+            raise ConfigError(f"{k}.{name}", v, "low and high must be finite")
     if not p.high > p.low:
         raise ConfigError(f"{k}.high", p.high, f"empty range: high must be > low = {p.low}")
     if (spec.design == "loguniform" or p.scale == "log") and not p.low > 0:
@@ -245,6 +279,10 @@ def validate_spec(cfg: Config, spec: SweepSpec) -> None:
             raise ConfigError(k, vals.tolist(), f"{p.key} must be > 0: the range must stay positive")
         if check == "nonneg" and not np.all(vals >= 0):
             raise ConfigError(k, vals.tolist(), f"{p.key} must be >= 0: the range must stay non-negative")
+        if meta.get("kind") == "key" and not (np.all(vals >= 0) and np.all(vals < 2**32) and np.all(vals == np.round(vals))):
+            raise ConfigError(k, f"{float(vals.max()):g}", "a swept PRNG key is a stream index: integers in [0, 2**32)")
+        if p.key.split("[", 1)[0] == "sim.t0" and not np.all(vals < cfg.sim.duration):
+            raise ConfigError(k, float(vals.max()), f"must stay < sim.duration = {cfg.sim.duration} (the L2 window would be empty)")
 
 
 # ---------------------------------------------------------------------- designs

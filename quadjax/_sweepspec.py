@@ -77,8 +77,15 @@ def _check_top(d: dict) -> None:
         if k not in SPEC_KEYS:
             raise ConfigError(k, d[k], "unknown sweep-spec key; valid keys: " + ", ".join(sorted(SPEC_KEYS)))
     seed = d.get("seed", 0)
-    if not isinstance(seed, int) or isinstance(seed, bool):
-        raise ConfigError("seed", seed, "must be an integer")
+    if not isinstance(seed, int) or isinstance(seed, bool) or not 0 <= seed < 2**32:
+        raise ConfigError("seed", seed, "must be an integer in [0, 2**32)")
+    if "base" in d and not (isinstance(d["base"], str) and d["base"]):
+        raise ConfigError("base", d["base"], "must be the path of a config file (a string), relative to the spec")
+    if "preset" in d and not isinstance(d["preset"], str):
+        raise ConfigError("preset", d["preset"], "must be a preset name (a string)")
+    samples = d.get("samples", 0)
+    if not isinstance(samples, int) or isinstance(samples, bool) or samples < 0:
+        raise ConfigError("samples", samples, "must be an integer >= 0")
     params = d.get("params", {})
     if not isinstance(params, Mapping) or not params:
         raise ConfigError("params", params, 'needs at least one swept key, e.g. [params."mechanism.alpha_p"] low = 1e-4, high = 1e-1')

@@ -291,9 +291,7 @@ TUNE = [
     )],
     case("tune --params beta --mechanism mit --out {out}", "--params", "'beta'"),
     case("tune --params adapt.gamma_p --set adapt.gamma_p=0 --out {out}", "--params", "'adapt.gamma_p'"),
-    case("tune --params hosm.alpha_p --mechanism mit --out {out}", "--params", "hosm.alpha_p",
-         bug="_designs.translate_key (used by tune.expand_params): a 0.1.0 key of another mechanism is reported as "
-             "'mechanism.alpha_p = 'hosm.alpha_p': ... this spec also runs 'mit' ... mechanisms = [...]' (sweep-spec wording, key not --params)"),
+    case("tune --params hosm.alpha_p --mechanism mit --out {out}", "--params", "hosm.alpha_p"),
     case("tune --params gamma --out {out}", "--out", files={"out/notes.txt": "x"}),
 ]
 
@@ -383,30 +381,25 @@ SWEEP_SPECS = [case("sweep {tmp}/s.toml --out {out} --quiet", key, shown, files=
     (spec(params=param("reference.zeta", "values = [true]")), "params.reference.zeta.values", "True", None),
     (spec(params=param("reference.zeta", "values = [0.5, nan]")), "params.reference.zeta", "nan", None),
     (spec(params=ZETA + param("reference.zeta", "values = [1.0]")), "SPEC", None, None),  # a TOML error: the table twice
-    # known bugs of _sweepspec / _designs (the CLI cannot see them before these modules do)
-    (spec("base = 5"), "base", "5", "_sweepspec.load_sweep_spec: base = 5 -> TypeError (PosixPath / int)"),
-    (spec("mechanisms = 5"), "mechanisms", "5", "_sweepspec._mechanisms/_designs.check_mechanism_names: mechanisms = 5 -> TypeError ('int' object is not iterable)"),
-    (spec('mechanisms = ["mit", "mit"]'), "mechanisms", "'mit'", "_designs.check_mechanism_names accepts a mechanism listed twice (runs it once)"),
-    (spec("seed = -1"), "seed", "-1", "_sweepspec._check_top accepts seed = -1 (numpy refuses it later for random designs)"),
-    (spec("seed = 4294967296"), "seed", "4294967296", "_sweepspec._check_top accepts seeds >= 2**32"),
-    (spec(params=param("reference.zeta", "low = 0.5\nhigh = 1.0\nnum = 10000000000")), "params.reference.zeta.num", "10000000000",
-     "_designs: no cap on the members; design_points allocates 74.5 GiB -> MemoryError"),
+    # refused by _sweepspec / _designs themselves, before any design is built
+    (spec("base = 5"), "base", "5", None),
+    (spec("mechanisms = 5"), "mechanisms", "5", None),
+    (spec('mechanisms = ["mit", "mit"]'), "mechanisms", "'mit'", None),
+    (spec("seed = -1"), "seed", "-1", None),
+    (spec("seed = 4294967296"), "seed", "4294967296", None),
+    (spec(params=param("reference.zeta", "low = 0.5\nhigh = 1.0\nnum = 10000000000")), "params.reference.zeta.num", "10000000000", None),
     (spec(params=param("reference.zeta", "low = 0.5\nhigh = 1.0\nnum = 100000") + param("adapt.gamma_p", "low = 0.5\nhigh = 1.0\nnum = 100000")),
-     "params", None, "_designs: a grid of 10**10 members is not refused before design_points allocates it -> MemoryError"),
-    (spec('design = "lhs"\nsamples = 10000000000'), "samples", "10000000000", "_designs: samples not capped -> MemoryError in design_points"),
-    # caught by the command's check of the design against the run's dtype; sweep() itself accepts them (bug)
+     "params", None, None),
+    (spec('design = "lhs"\nsamples = 10000000000'), "samples", "10000000000", None),
+    # non-finite values and bounds, overlapping keys, empty L2 windows, stream indices out of range
     (spec(params=param("reference.zeta", "values = [0.5, inf]")), "params.reference.zeta", "inf", None),
     (spec(params=param("init.position", "values = [0.5, nan]")), "params.init.position", "nan", None),
-    (spec(params=param("reference.zeta", "low = 0.5\nhigh = inf\nnum = 2")), "params.reference.zeta.high", "inf",
-     "_designs._param_values: high = inf is reported as 'params.reference.zeta.low = 0.5: low and high must be finite'"),
-    (spec(params=param("reference.zeta", "low = 0.5\nhigh = nan\nnum = 2")), "params.reference.zeta.high", "nan",
-     "_designs._param_values: high = nan is reported as 'params.reference.zeta.low = 0.5: low and high must be finite'"),
+    (spec(params=param("reference.zeta", "low = 0.5\nhigh = inf\nnum = 2")), "params.reference.zeta.high", "inf", None),
+    (spec(params=param("reference.zeta", "low = 0.5\nhigh = nan\nnum = 2")), "params.reference.zeta.high", "nan", None),
     (spec(params=param("adapt.gamma_p", "low = 1.0\nhigh = 2.0\nnum = 2") + param("adapt.gamma_p[1]", "low = 1.0\nhigh = 2.0\nnum = 2")),
-     "params.adapt.gamma_p[1]", None, "_designs.check_design: overlapping swept keys (adapt.gamma_p and adapt.gamma_p[1]) are accepted"),
-    (spec(params=param("sim.t0", "low = 0.0\nhigh = 100.0\nnum = 2")), "params.sim.t0", "100",
-     "_designs.validate_spec: a swept sim.t0 beyond sim.duration (an empty L2 window) is accepted"),
-    (spec(sets=SHORT + '"noise.kind" = "gaussian"\n', params=param("noise.key", "low = 0.0\nhigh = 1e12\nnum = 2")), "params.noise.key", "1e+12",
-     "_designs: a swept stream index beyond 2**32 (or not an integer) is accepted and wraps in the uint32 fold_in"),
+     "params.adapt.gamma_p[1]", None, None),
+    (spec(params=param("sim.t0", "low = 0.0\nhigh = 100.0\nnum = 2")), "params.sim.t0", "100", None),
+    (spec(sets=SHORT + '"noise.kind" = "gaussian"\n', params=param("noise.key", "low = 0.0\nhigh = 1e12\nnum = 2")), "params.noise.key", "1e+12", None),
 )]
 
 CASES = GENERATED + FLOAT32 + SIMULATE + OUTPUTS + FILES + PAPER + CONFIG + TUNE + ROBUST + SWEEP_OPTIONS + SWEEP_SPECS

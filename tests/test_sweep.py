@@ -207,7 +207,7 @@ def test_kill_and_resume_gives_identical_table(tmp_path):
     assert p.wait(timeout=300) == 0, p.stderr.read()
 
     part = tmp_path / "part"
-    env = dict(os.environ, QUADJAX_SWEEP_THROTTLE="0.4")
+    env = dict(os.environ, QUADJAX_SWEEP_THROTTLE="1.0")
     p = _run_cli(["sweep", str(spec), "--out", str(part), "--chunk", "4", "--quiet"], env=env)
     chunks = part / "chunks"
     deadline = time.time() + 240
