@@ -128,7 +128,7 @@ class Turbulence:
     torque_std: Any = leaf(0.0, "torque standard deviation per body axis", "N m", shape=(3,), check="nonneg")
     time_constant: Any = leaf(0.5, "correlation time τ of the spectrum", "s", check="positive")
     f_max: Any = leaf(5.0, "highest represented frequency", "Hz", check="positive")
-    modes: int = static(128, "number of sinusoids per channel", check="ge1")
+    modes: int = static(128, "number of sinusoids per channel", check="ge1", maximum=65536)
     key: Any = key_leaf(0)
 
     def _phases(self):

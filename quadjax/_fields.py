@@ -38,11 +38,11 @@ def leaf(default, doc: str, unit: str = "-", shape=(), check: str = "any", varia
     )
 
 
-def static(default, doc: str, choices=None, check: str = "any", unit: str = "-"):
-    """A static (compile-time) field: a choice or a size."""
+def static(default, doc: str, choices=None, check: str = "any", unit: str = "-", maximum: int | None = None):
+    """A static (compile-time) field: a choice or a size (``maximum``: the largest size)."""
     return dataclasses.field(
         default=default,
-        metadata=dict(kind="static", doc=doc, choices=choices, check=check, unit=unit, static=True),
+        metadata=dict(kind="static", doc=doc, choices=choices, check=check, unit=unit, static=True, maximum=maximum),
     )
 
 

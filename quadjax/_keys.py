@@ -216,8 +216,9 @@ def _coerce_static(key, value, meta):
         return value
     check = meta.get("check", "any")
     if check == "ge1":
-        if not (isinstance(value, (int, np.integer)) and not isinstance(value, bool)) or not 1 <= value <= MAX_INT:
-            raise ConfigError(key, value, _CHECK_TEXT["ge1"] + f" and <= {MAX_INT} (int32)")
+        top = meta.get("maximum") or MAX_INT
+        if not (isinstance(value, (int, np.integer)) and not isinstance(value, bool)) or not 1 <= value <= top:
+            raise ConfigError(key, value, _CHECK_TEXT["ge1"] + f" and <= {top}" + (" (int32)" if top == MAX_INT else ""))
         return int(value)
     if not _is_number(value) or not np.isfinite(value) or (check == "positive" and not value > 0):
         raise ConfigError(key, value, _CHECK_TEXT.get(check, "must be a finite number"))
