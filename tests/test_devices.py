@@ -130,6 +130,37 @@ def test_devices_env_checked(monkeypatch):
         use_all_cores()
 
 
+def _cli(args, env_extra=None, **kw):
+    env = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS", "QUADJAX_DEVICES")}
+    env.update(env_extra or {})
+    return subprocess.run([sys.executable, *args], env=env, capture_output=True, text=True, timeout=600, **kw)
+
+
+def test_cli_devices_option(tmp_path):
+    # --devices N takes effect before anything runs (any subcommand), also from the environment
+    code = "import sys, jax, quadjax._cli as c; s = c.main(); print('DEVICES', len(jax.devices()), s)"  # as the program
+    p = _cli(["-c", code, "config", "--devices", "3"])
+    assert p.returncode == 0, p.stderr[-2000:]
+    assert p.stdout.strip().splitlines()[-1] == "DEVICES 3 0"
+    p = _cli(["-c", code, "config"], {"QUADJAX_DEVICES": "2"})
+    assert p.stdout.strip().splitlines()[-1] == "DEVICES 2 0"
+    # a caller's main(argv) leaves JAX alone unless --devices is given
+    p = _cli(["-c", code.replace("c.main()", "c.main(sys.argv[1:])"), "config"], {"QUADJAX_DEVICES": "2"})
+    assert p.stdout.strip().splitlines()[-1] == "DEVICES 1 0"
+    bad = _cli(["-m", "quadjax._cli", "config", "--devices", "0"])
+    assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1 and "--devices" in bad.stderr
+    # and a sweep through the CLI writes the same table on 1 and 2 devices
+    spec = tmp_path / "spec.toml"
+    spec.write_text(SPEC)
+    tables = []
+    for n in (1, 2):
+        out = tmp_path / f"o{n}"
+        p = _cli(["-m", "quadjax._cli", "sweep", str(spec), "--out", str(out), "--chunk", "6", "--quiet", "--devices", str(n)])
+        assert p.returncode == 0, p.stderr[-2000:]
+        tables.append((out / "results.csv").read_bytes())
+    assert tables[0] == tables[1]
+
+
 def test_two_processes_with_two_devices_each(tmp_path):
     # jax.distributed: each process shards its own chunks over its own two local devices
     import socket
