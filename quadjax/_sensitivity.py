@@ -30,7 +30,7 @@ from ._metrics import METRIC_COLUMNS
 from ._registry import name_of
 
 __all__ = ["INDEX_NAMES", "DEFAULT_ADAPT_KEYS", "default_params", "check_params", "index_vector", "elasticities",
-           "sobol", "sobol_uniform", "sensitivity", "check_samples", "check_ranges"]
+           "sobol", "sobol_uniform", "sensitivity", "check_request", "check_samples", "check_ranges"]
 
 #: The L2 indices, in the order of ``index_vector``: the sweep's columns (``METRIC_COLUMNS``)
 #: ``l2_e_*``, ``l2_ec_*``, ``l2_u_*`` (roll, pitch, yaw) and ``pos_rms_*`` (x, y, z, total).
@@ -71,7 +71,14 @@ def check_params(cfg: Config, params: Sequence[str] | None) -> list[str]:
         params = params.split(",")
     keys = expand_params(list(params), name_of(cfg.mechanism))
     for k in keys:
-        meta = field_meta(cfg, k)
+        try:
+            meta = field_meta(cfg, k)
+        except ConfigError as exc:
+            if not k.startswith("mechanism."):
+                raise ConfigError("--params", k, exc.allowed) from None
+            own = [x for x in leaf_keys(cfg) if x.startswith("mechanism.")]
+            raise ConfigError("--params", k, f"mechanism {name_of(cfg.mechanism)!r} has no such key; its keys: "
+                              + (", ".join(own) or "none")) from None
         if meta.get("kind") != "leaf" or len(meta.get("shape", ())) > 1:
             raise ConfigError("--params", k, "not a numeric leaf (name numbers such as mechanism.alpha_p or reference.omega_n[1])")
         if meta.get("check") not in ("positive", "nonneg"):
@@ -273,13 +280,9 @@ def sobol(cfg: Config, params: Sequence[str] | None = None, samples: int = 256, 
                 samples=n, runs=total, diverged=batch.diverged, seed=seed, dtype=str(dtype))
 
 
-def sensitivity(cfg: Config, mechanisms: Sequence[str] | None = None, params: Sequence[str] | None = None,
-                samples: int = 256, ranges=None, seed: int = 0, *, dtype=None, progress: bool = False) -> dict:
-    """``elasticities`` and ``sobol`` for each of ``mechanisms`` (registered names;
-    default: every registered mechanism), each run on ``cfg`` with that mechanism (its
-    own object if ``cfg`` has it, else the class defaults).  Every check is done for
-    every mechanism before anything compiles.  Returns ``{name: {"elasticities": ...,
-    "sobol": ...}}``."""
+def check_request(cfg: Config, mechanisms, params, samples, ranges) -> dict[str, Config]:
+    """Every check of a ``sensitivity`` request, for every mechanism, before anything
+    compiles; the config of each mechanism."""
     from ._designs import check_mechanism_names, mechanism_config
     from ._registry import names
     from ._validate import validate
@@ -290,6 +293,17 @@ def sensitivity(cfg: Config, mechanisms: Sequence[str] | None = None, params: Se
     for mcfg in mcfgs.values():
         validate(mcfg)
         check_ranges(check_params(mcfg, params), ranges)
+    return mcfgs
+
+
+def sensitivity(cfg: Config, mechanisms: Sequence[str] | None = None, params: Sequence[str] | None = None,
+                samples: int = 256, ranges=None, seed: int = 0, *, dtype=None, progress: bool = False) -> dict:
+    """``elasticities`` and ``sobol`` for each of ``mechanisms`` (registered names;
+    default: every registered mechanism), each run on ``cfg`` with that mechanism (its
+    own object if ``cfg`` has it, else the class defaults).  Every check is done for
+    every mechanism before anything compiles.  Returns ``{name: {"elasticities": ...,
+    "sobol": ...}}``."""
+    mcfgs = check_request(cfg, mechanisms, params, samples, ranges)
     out = {}
     for m, mcfg in mcfgs.items():
         t0 = time.perf_counter()
