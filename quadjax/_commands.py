@@ -22,6 +22,7 @@ import numpy as np
 
 from ._configfile import config_to_dict, config_to_toml, load_config, load_paper_configs
 from ._errors import ConfigError
+from ._jsonio import dumps_strict
 from ._models import Reduced
 from ._outdir import check_out, staged_output
 from ._registry import label_of, lookup, name_of
@@ -136,7 +137,7 @@ def cmd_simulate(args) -> int:
     with staged_output(out, "simulate") as tmp:
         atomic_write(tmp / "config.toml", config_to_toml(cfg))
         atomic_npz(tmp / "run.npz", npz_arrays(r.log, cfg.model))
-        atomic_write(tmp / "metrics.json", json.dumps(m, indent=2))
+        atomic_write(tmp / "metrics.json", dumps_strict(m, indent=2))
         if not args.no_plots:
             from ._plots import plot_run
 
@@ -165,7 +166,7 @@ def _paper_json(configs, main: str, results, claims, dtype: str) -> str:
 
     paper = {a: {m: dict(l2_e=v[0], l2_u=v[1]) for m, v in t.items()} for a, t in PAPER_TABLES.items()}
     cfg = configs[main]
-    return json.dumps(dict(model=name_of(cfg.model), dtype=dtype, ours=results, paper=paper, claims=claims,
+    return dumps_strict(dict(model=name_of(cfg.model), dtype=dtype, ours=results, paper=paper, claims=claims,
                            config=config_to_dict(cfg), configs={m: config_to_dict(c) for m, c in configs.items()}), indent=2)
 
 

@@ -9,7 +9,6 @@ dtype, before anything compiles; the studies themselves run in ``_sweep``, ``_tu
 from __future__ import annotations
 
 import dataclasses
-import json
 from pathlib import Path
 
 import numpy as np
@@ -17,6 +16,7 @@ import numpy as np
 from ._commands import atomic_write, check_name, resolve, run_dtype
 from ._configfile import config_to_dict, config_to_toml
 from ._errors import ConfigError
+from ._jsonio import dumps_strict
 from ._outdir import check_out, staged_output
 from ._registry import label_of, name_of, names
 from ._validate import check_representable
@@ -151,8 +151,8 @@ def _tune_outputs(tmp: Path, cfg, res, before, after, mb, ma, weights, dtype: st
     atomic_write(tmp / "config_initial.toml", config_to_toml(cfg))
     history = dict(res.history, initial_values=res.initial_values, tuned_values=res.tuned_values,
                    initial_cost=res.initial_cost, tuned_cost=res.tuned_cost)
-    atomic_write(tmp / "history.json", json.dumps(history, indent=2))
-    atomic_write(tmp / "metrics.json", json.dumps(dict(mechanism=name_of(cfg.mechanism), dtype=dtype, before=mb, after=ma,
+    atomic_write(tmp / "history.json", dumps_strict(history, indent=2))
+    atomic_write(tmp / "metrics.json", dumps_strict(dict(mechanism=name_of(cfg.mechanism), dtype=dtype, before=mb, after=ma,
                                                        weights=dataclasses.asdict(weights)), indent=2))
     plot_tune(res.history, before.log, after.log, tmp, fmt=fmt)
 
@@ -228,7 +228,7 @@ def _robust_report(args, cfg, perturbs, rep, out: Path) -> None:
         f"{name_of(cfg.model)} model, {cfg.sim.duration:g} s. Per-sample table: `results.csv`.\n"
     )
     atomic_write(out / "report.md", report_markdown(rep, perturbs, header))
-    atomic_write(out / "report.json", json.dumps(dict(summary=rep.summary, perturbations=[p.text() for p in perturbs], samples=args.samples,
+    atomic_write(out / "report.json", dumps_strict(dict(summary=rep.summary, perturbations=[p.text() for p in perturbs], samples=args.samples,
                                                       seed=args.seed, config=config_to_dict(cfg)), indent=2))
 
 
