@@ -25,6 +25,7 @@ import warnings
 from ._commands import cmd_config, cmd_paper, cmd_simulate
 from ._commands_study import cmd_robustness, cmd_sweep, cmd_tune
 from ._commands_sensitivity import cmd_sensitivity
+from ._devices import setup_devices
 from ._errors import ConfigError
 from ._legacy import QuadjaxDeprecationWarning
 from ._outdir import check_interrupt, interrupt_guard
@@ -187,6 +188,10 @@ def build_parser() -> argparse.ArgumentParser:
     sub = ap.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for add in (_add_simulate, _add_paper, _add_sweep, _add_tune, _add_robustness, _add_sensitivity, _add_config):
         add(sub)
+    for p in sub.choices.values():  # global: JAX CPU devices, set before anything runs
+        p.add_argument("--devices", type=int, default=None, metavar="N",
+                       help="JAX CPU devices to split batches over (default: $QUADJAX_DEVICES, else one per core; "
+                            "nothing changes on GPU/TPU)")
     return ap
 
 
@@ -246,6 +251,12 @@ def _error(text: str, status: int) -> int:
 def _dispatch(argv: list[str] | None) -> int:
     try:
         args = build_parser().parse_args(_join_negative(list(sys.argv[1:] if argv is None else argv)))
+        try:  # the program (argv None) takes every core; a caller's main(argv) only an explicit --devices
+            if argv is None or args.devices is not None:
+                setup_devices(args.devices)
+        except (ValueError, RuntimeError) as exc:
+            bad_value = args.devices is not None and isinstance(exc, ValueError)
+            return _error(f"--devices = {args.devices}: must be an integer >= 1" if bad_value else str(exc), 2)
         with warnings.catch_warnings():
             warnings.simplefilter("always", QuadjaxDeprecationWarning)
             warnings.showwarning = _warning_printer(warnings.showwarning)
