@@ -23,7 +23,7 @@ from ._registry import FAMILIES, label_of, name_of
 from ._vehicle import Quad
 
 __all__ = ["QuadjaxInertSettingWarning", "advice", "warn_inert", "disturbance_window", "disturbance_text",
-           "ignored_keys", "plant_field_acts", "index_advice", "default_index", "CONTROLLER_READS"]
+           "ignored_keys", "plant_field_acts", "index_advice", "advice_markdown", "default_index", "CONTROLLER_READS"]
 
 #: Nominal-vehicle (``quad``) fields the controller itself reads: C2 = (l b/Ix, l b/Iy,
 #: d/Iz), C1 for the initial gains and g for the planner.
@@ -122,8 +122,8 @@ def _force_acts(cfg, varied: set[str]) -> bool:
     """Does a horizontal disturbance force reach the plant (the reduced model drops z)?"""
     if any(k.startswith("disturbance.force") for k in varied):
         return True
-    dist = cfg.disturbance
-    if disturbance_window(dist) is None:
+    dist, w = cfg.disturbance, disturbance_window(cfg.disturbance)
+    if w is None or w[0] >= float(cfg.sim.duration):  # none, or only after the run
         return False
     f = _concrete(getattr(dist, "force", getattr(dist, "force_std", 0.0)))
     return f is None or bool(np.any(np.atleast_1d(f)[:2] != 0))
@@ -240,6 +240,13 @@ def index_advice(swept_keys: Sequence[str], index: str) -> list[str]:
         return [f"--index {index}: ranking a sweep of {', '.join(ref)} by {index} is degenerate (the error to the reference "
                 f"model is small when the reference model is slow); rank by l2_ec_{index[5:]} or pos_rms_total"]
     return []
+
+
+def advice_markdown(notes: Sequence[str]) -> str:
+    """An "Advice" section for a report (empty without notes)."""
+    if not notes:
+        return ""
+    return "\n## Advice: settings that cannot act in this run\n\n" + "".join(f"- {m}\n" for m in notes)
 
 
 def warn_inert(cfg, swept_keys: Iterable[str] = (), tuned_keys: Iterable[str] = (), perturbed_keys: Iterable[str] = (),

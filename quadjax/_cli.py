@@ -1,4 +1,4 @@
-"""Command line: ``quadjax simulate | paper | sweep | tune | robustness | sensitivity | config``.
+"""Command line: ``quadjax simulate | paper | sweep | tune | robustness | config``.
 
 Every bad input is one ``quadjax: error: KEY = VALUE: what is allowed`` line on stderr and
 exit status 2, before anything is compiled or written: option values are checked by the
@@ -22,10 +22,9 @@ import sys
 import threading
 import warnings
 
+from ._advice import QuadjaxInertSettingWarning
 from ._commands import cmd_config, cmd_paper, cmd_simulate
 from ._commands_study import cmd_robustness, cmd_sweep, cmd_tune
-from ._commands_sensitivity import cmd_sensitivity
-from ._devices import setup_devices
 from ._errors import ConfigError
 from ._legacy import QuadjaxDeprecationWarning
 from ._outdir import check_interrupt, interrupt_guard
@@ -33,7 +32,7 @@ from ._outdir import check_interrupt, interrupt_guard
 __all__ = ["main", "build_parser", "COMMANDS", "UsageError", "MAX_BATCH", "MAX_CHUNK"]
 
 COMMANDS = {"simulate": cmd_simulate, "paper": cmd_paper, "sweep": cmd_sweep, "tune": cmd_tune,
-            "robustness": cmd_robustness, "sensitivity": cmd_sensitivity, "config": cmd_config}
+            "robustness": cmd_robustness, "config": cmd_config}
 MAX_BATCH = 10**5  # --starts, --robust: vmapped lanes of a gradient run
 MAX_CHUNK = 2**16  # members per compiled call
 MAX_STEPS = 10**6  # tuning steps
@@ -122,7 +121,8 @@ def _add_sweep(sub) -> None:
     w.add_argument("--out", required=True, help="output directory")
     w.add_argument("--resume", action="store_true", help="continue an interrupted sweep in --out")
     w.add_argument("--chunk", type=integer(1, MAX_CHUNK), default=None, help="members per compiled call (default: from a memory budget)")
-    w.add_argument("--index", default="l2_e_pitch", help="index for the plots and the best-members table (default l2_e_pitch)")
+    w.add_argument("--index", default=None, help="index for the plots and the best-members table (default l2_e_pitch; "
+                   "pos_rms_total when the reference model is swept: L2[e] rewards a slow reference model)")
     w.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a base-config key")
     w.add_argument("--x64", action="store_true", help="compute in float64")
     w.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -142,7 +142,8 @@ def _add_tune(sub) -> None:
     t.add_argument("--bounds", action="append", default=[], metavar="KEY=LO:HI", help="bounds on a tuned key (repeatable)")
     t.add_argument("--weights", default="", help="cost weights, e.g. e=1,ec=1,pos=1,u=0 (the defaults)")
     t.add_argument("--robust", type=integer(0, MAX_BATCH), default=0, metavar="N",
-                   help="optimise over N perturbed plants (mass ±20%%, inertias ±30%%, C1 in [0, 1])")
+                   help="optimise over N perturbed plants (inertias ±30%%, arm, b, d ±10%%, C1 in [0, 1]; "
+                   "mass ±20%% where the model reads it)")
     t.add_argument("--risk", type=one_of("mean", "cvar"), default="mean", help="robust aggregate: mean or cvar (default mean)")
     t.add_argument("--seed", type=SEED, default=0, help="seed of the multi-start guesses and the robust plants, in [0, 2**32)")
     _figure_format(t)
@@ -152,7 +153,9 @@ def _add_robustness(sub) -> None:
     r = sub.add_parser("robustness", help="Monte Carlo over perturbed plants, disturbances and noise for every mechanism")
     _common(r)
     r.add_argument("--samples", type=integer(1, 2**24), default=1000, help="Monte Carlo samples per mechanism (default 1000)")
-    r.add_argument("--perturb", action="append", default=[], metavar="KEY=SPEC", help="e.g. mass=±20%%, ix=+-30%%, c1=uniform:0:1, disturbance.force[0]=uniform:0:2 (repeatable)")
+    r.add_argument("--perturb", action="append", default=[], metavar="KEY=SPEC", help="e.g. mass=±20%%, ix=+-30%%, c1=uniform:0:1, disturbance.force[0]=uniform:0:2 (repeatable; "
+                   "default without a random disturbance or noise: inertias ±30%%, arm, b, d ±10%%, C1 in [0, 1], "
+                   "mass ±20%% where the model reads it)")
     r.add_argument("--disturbance", metavar="KIND", help="disturbance kind, e.g. constant, step, sinusoid, gust, turbulence (its numbers via --set disturbance.*)")
     r.add_argument("--noise", metavar="KIND", help="sensor noise kind, e.g. gaussian (its numbers via --set noise.*)")
     r.add_argument("--mechanisms", default=None, help="comma-separated registered names (default: every registered mechanism)")
@@ -165,18 +168,6 @@ def _add_robustness(sub) -> None:
     _figure_format(r)
 
 
-def _add_sensitivity(sub) -> None:
-    e = sub.add_parser("sensitivity", help="elasticities and Sobol' indices of the L2 indices w.r.t. the tunable parameters, per mechanism")
-    _common(e)
-    e.add_argument("--mechanisms", default=None, help="comma-separated registered names (default: every registered mechanism)")
-    e.add_argument("--params", default=None, help="comma-separated keys or aliases (default: adapt.*, reference.zeta, reference.omega_n and every positive mechanism.* number)")
-    e.add_argument("--samples", type=integer(1, 2**20), default=256, help="Sobol' base samples, a power of two (default 256; samples x (params + 2) runs)")
-    e.add_argument("--range", default=None, metavar="LO:HI", help="factor range of every parameter around its value (default 0.5:2, log-uniform)")
-    e.add_argument("--seed", type=SEED, default=0, help="seed of the Sobol' design, in [0, 2**32) (default 0)")
-    e.add_argument("--out", required=True, help="output directory (replaced as a whole when complete)")
-    e.add_argument("--quiet", action="store_true", help="no progress lines")
-
-
 def _add_config(sub) -> None:
     c = sub.add_parser("config", help="print the fully resolved configuration as TOML")
     _common(c)
@@ -186,12 +177,8 @@ def _add_config(sub) -> None:
 def build_parser() -> argparse.ArgumentParser:
     ap = _Parser(prog="quadjax", description="Adaptive robust quadrotor control, simulated in JAX.")
     sub = ap.add_subparsers(dest="command", metavar="COMMAND", required=True)
-    for add in (_add_simulate, _add_paper, _add_sweep, _add_tune, _add_robustness, _add_sensitivity, _add_config):
+    for add in (_add_simulate, _add_paper, _add_sweep, _add_tune, _add_robustness, _add_config):
         add(sub)
-    for p in sub.choices.values():  # global: JAX CPU devices, set before anything runs
-        p.add_argument("--devices", type=int, default=None, metavar="N",
-                       help="JAX CPU devices to split batches over (default: $QUADJAX_DEVICES, else one per core; "
-                            "nothing changes on GPU/TPU)")
     return ap
 
 
@@ -233,7 +220,7 @@ def _warning_printer(original):
     seen: set[str] = set()
 
     def show(message, category, filename, lineno, file=None, line=None):
-        if not issubclass(category, QuadjaxDeprecationWarning):
+        if not issubclass(category, (QuadjaxDeprecationWarning, QuadjaxInertSettingWarning)):
             return original(message, category, filename, lineno, file, line)
         text = " ".join(str(message).split())
         if text not in seen:
@@ -251,14 +238,9 @@ def _error(text: str, status: int) -> int:
 def _dispatch(argv: list[str] | None) -> int:
     try:
         args = build_parser().parse_args(_join_negative(list(sys.argv[1:] if argv is None else argv)))
-        try:  # the program (argv None) takes every core; a caller's main(argv) only an explicit --devices
-            if argv is None or args.devices is not None:
-                setup_devices(args.devices)
-        except (ValueError, RuntimeError) as exc:
-            bad_value = args.devices is not None and isinstance(exc, ValueError)
-            return _error(f"--devices = {args.devices}: must be an integer >= 1" if bad_value else str(exc), 2)
         with warnings.catch_warnings():
             warnings.simplefilter("always", QuadjaxDeprecationWarning)
+            warnings.simplefilter("always", QuadjaxInertSettingWarning)  # each printed once by the printer
             warnings.showwarning = _warning_printer(warnings.showwarning)
             status = COMMANDS[args.command](args)
         check_interrupt()  # one swallowed on the way (see interrupt_guard)

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ._advice import advice, advice_markdown, default_index, index_advice, warn_inert
 from ._commands import atomic_write, check_name, resolve, run_dtype
 from ._configfile import config_to_dict, config_to_toml
 from ._errors import ConfigError
@@ -45,17 +46,21 @@ def cmd_sweep(args) -> int:
     from ._sweepspec import load_sweep_spec
 
     cfg, spec = load_sweep_spec(args.spec, args.set)
-    if args.index not in METRIC_COLUMNS:
-        raise ConfigError("--index", args.index, "must be one of " + ", ".join(METRIC_COLUMNS))
+    keys = [p.key for p in spec.params]
+    index = args.index or default_index(keys)
+    if index not in METRIC_COLUMNS:
+        raise ConfigError("--index", index, "must be one of " + ", ".join(METRIC_COLUMNS))
     out = check_out(args.out, replace=False)
     dtype = run_dtype(args, *mechanism_configs(cfg, spec).values())
     points = design_points(spec)
-    check_columns([p.key for p in spec.params], points, dtype, "params.")
+    check_columns(keys, points, dtype, "params.")
     print(f"quadjax sweep: {points.shape[0]} members x {len(spec.mechanisms)} mechanisms ({spec.design}), "
-          f"{name_of(cfg.model)} model, {cfg.sim.duration:g} s, {dtype}", flush=True)
+          f"{name_of(cfg.model)} model, {cfg.sim.duration:g} s, {dtype}; ranked by {index}", flush=True)
+    notes = warn_inert([], extra=index_advice(keys, index))  # sweep() says the settings' own advice
+    notes = list(dict.fromkeys([m for c in mechanism_configs(cfg, spec).values() for m in advice(c, keys)] + notes))
     res = sweep(cfg, spec, out, resume=args.resume, chunk=args.chunk, progress=not args.quiet)
-    plot_sweep(res, spec, out, args.index, cfg=cfg, fmt=args.format)
-    atomic_write(out / "best.md", best_table(res, spec, args.index))
+    plot_sweep(res, spec, out, index, cfg=cfg, fmt=args.format)
+    atomic_write(out / "best.md", best_table(res, spec, index) + advice_markdown(notes))
     status = res.column("status")
     print(f"{int((status == 'diverged').sum())} of {len(status)} runs diverged")
     print(f"wrote {out}/results.csv, manifest.json, best.md and plots")
@@ -153,7 +158,7 @@ def _tune_outputs(tmp: Path, cfg, res, before, after, mb, ma, weights, dtype: st
                    initial_cost=res.initial_cost, tuned_cost=res.tuned_cost)
     atomic_write(tmp / "history.json", dumps_strict(history, indent=2))
     atomic_write(tmp / "metrics.json", dumps_strict(dict(mechanism=name_of(cfg.mechanism), dtype=dtype, before=mb, after=ma,
-                                                       weights=dataclasses.asdict(weights)), indent=2))
+                                                       weights=dataclasses.asdict(weights), advice=res.advice), indent=2))
     plot_tune(res.history, before.log, after.log, tmp, fmt=fmt)
 
 
@@ -205,10 +210,12 @@ def _mechanism_list(text: str | None) -> list[str]:
 
 def _robust_request(args):
     """The config, perturbations and mechanisms, every option checked (the draws too)."""
-    from ._robust import parse_perturbation, sample_perturbations
+    from ._robust import default_perturbations, parse_perturbation, sample_perturbations, stream_keys
 
     cfg = resolve(args)  # --disturbance and --noise go first, so --set disturbance.* applies to the new kind
     perturbs = [parse_perturbation(p) for p in args.perturb]
+    if not perturbs and not stream_keys(cfg):  # nothing random given: what the model reads of the vehicle
+        perturbs = default_perturbations(cfg)
     mechs = _mechanism_list(args.mechanisms)
     _, points = sample_perturbations(cfg, perturbs, args.samples, args.seed)  # all checks, before compiling
     out = check_out(args.out, replace=False)
@@ -229,7 +236,8 @@ def _robust_report(args, cfg, perturbs, rep, out: Path) -> None:
     )
     atomic_write(out / "report.md", report_markdown(rep, perturbs, header))
     atomic_write(out / "report.json", dumps_strict(dict(summary=rep.summary, perturbations=[p.text() for p in perturbs], samples=args.samples,
-                                                      seed=args.seed, config=config_to_dict(cfg)), indent=2))
+                                                      seed=args.seed, config=config_to_dict(cfg), disturbance=rep.disturbance,
+                                                      advice=rep.advice), indent=2))
 
 
 def cmd_robustness(args) -> int:

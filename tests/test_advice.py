@@ -1,6 +1,7 @@
 """Settings that cannot act in a run are said, once, as a QuadjaxInertSettingWarning; and
 the warnings are true: each "inert" setting is checked to change nothing in the run."""
 
+import json
 import warnings
 from pathlib import Path
 
@@ -172,3 +173,32 @@ def test_warnings_are_silent_when_nothing_is_inert():
     with warnings.catch_warnings():
         warnings.simplefilter("error", Warn)
         assert warn_inert(qj.paper(), swept_keys=["mechanism.alpha_p", "reference.zeta"]) == []
+
+
+# ------------------------------------------------------------------ command line
+
+
+def test_cli_prints_each_advice_once_and_records_it(tmp_path, capsys):
+    from quadjax._cli import main  # the command line has no public Python entry besides main
+
+    spec = tmp_path / "spec.toml"
+    spec.write_text('preset = "paper"\nmechanisms = ["mit"]\n[set]\n"sim.duration" = 0.2\n'
+                    '[params."reference.omega_n"]\nvalues = [4.0, 6.0]\n[params."adapt.k_theta"]\nvalues = [1.0, 3.0]\n')
+    out = tmp_path / "sweep"
+    assert main(["sweep", str(spec), "--out", str(out), "--quiet", "--format", "png"]) == 0
+    err = capsys.readouterr().err
+    lines = [ln for ln in err.splitlines() if ln.startswith("quadjax: warning: ")]
+    assert sum("adapt.k_theta: MIT ignores it" in ln for ln in lines) == 1, err
+    best = (out / "best.md").read_text()
+    assert best.startswith("# Best members by pos_rms_total") and "## Advice" in best and "adapt.k_theta" in best
+
+    rob = tmp_path / "rob"
+    argv = ["robustness", "--mechanisms", "mit", "--samples", "2", "--set", "sim.duration=0.2", "--disturbance", "gust",
+            "--out", str(rob), "--quiet"]
+    assert main(argv) == 0
+    err = capsys.readouterr().err
+    assert sum("gust starts at 10 s" in ln for ln in err.splitlines() if ln.startswith("quadjax: warning: ")) == 1, err
+    rep = json.loads((rob / "report.json").read_text())
+    assert rep["disturbance"].startswith("gust never acts") and any("gust starts at 10 s" in a for a in rep["advice"])
+    assert "plant.mass=±20%" not in rep["perturbations"] and "plant.ix=±30%" in rep["perturbations"]  # the defaults
+    assert "Disturbance: gust never acts" in (rob / "report.md").read_text()
