@@ -53,7 +53,14 @@ __all__ = [
     "__version__",
 ]
 
+from . import claimsearch, plot
+from ._advice import QuadjaxInertSettingWarning, advice
 from ._designs import apply_row
+from ._devices import run_batch, shard_batch, use_all_cores
+from ._gradients import value_and_grad
+from ._jsonio import dumps_strict
+from ._metrics import FAIL_REASONS, metrics_table
+from ._sensitivity import elasticities, sensitivity, sobol
 from ._paper import CLAIMS, PAPER_TABLES, convergence_time, metrics_dict, ordering_claims, run_paper, tables_markdown
 from ._plots import plot_paper, plot_robustness, plot_run, plot_sweep, plot_tune
 from ._robust import Perturbation, RobustnessReport, parse_perturbation, report_markdown, robustness, sample_perturbations
@@ -67,4 +74,9 @@ __all__ += [
     "METRIC_COLUMNS",
     "tune", "TuneResult", "CostWeights", "Robust", "expand_params", "tuning_cost", "ALIASES",
     "robustness", "Perturbation", "parse_perturbation", "sample_perturbations", "RobustnessReport", "report_markdown",
+    # the researcher's loop: tables, strict JSON, advice, sensitivity, figures
+    "metrics_table", "FAIL_REASONS", "dumps_strict", "advice", "QuadjaxInertSettingWarning",
+    "elasticities", "sobol", "sensitivity", "plot", "claimsearch",
+    # the whole machine
+    "use_all_cores", "shard_batch", "run_batch", "value_and_grad",
 ]
