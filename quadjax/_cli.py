@@ -1,4 +1,4 @@
-"""Command line: ``quadjax simulate | paper | sweep | tune | robustness | config``.
+"""Command line: ``quadjax simulate | paper | sweep | tune | robustness | sensitivity | config``.
 
 Every bad input is one ``quadjax: error: KEY = VALUE: what is allowed`` line on stderr and
 exit status 2, before anything is compiled or written: option values are checked by the
@@ -25,6 +25,8 @@ import warnings
 from ._advice import QuadjaxInertSettingWarning
 from ._commands import cmd_config, cmd_paper, cmd_simulate
 from ._commands_study import cmd_robustness, cmd_sweep, cmd_tune
+from ._commands_sensitivity import cmd_sensitivity
+from ._devices import setup_devices
 from ._errors import ConfigError
 from ._legacy import QuadjaxDeprecationWarning
 from ._outdir import check_interrupt, interrupt_guard
@@ -32,7 +34,7 @@ from ._outdir import check_interrupt, interrupt_guard
 __all__ = ["main", "build_parser", "COMMANDS", "UsageError", "MAX_BATCH", "MAX_CHUNK"]
 
 COMMANDS = {"simulate": cmd_simulate, "paper": cmd_paper, "sweep": cmd_sweep, "tune": cmd_tune,
-            "robustness": cmd_robustness, "config": cmd_config}
+            "robustness": cmd_robustness, "sensitivity": cmd_sensitivity, "config": cmd_config}
 MAX_BATCH = 10**5  # --starts, --robust: vmapped lanes of a gradient run
 MAX_CHUNK = 2**16  # members per compiled call
 MAX_STEPS = 10**6  # tuning steps
@@ -168,6 +170,18 @@ def _add_robustness(sub) -> None:
     _figure_format(r)
 
 
+def _add_sensitivity(sub) -> None:
+    e = sub.add_parser("sensitivity", help="elasticities and Sobol' indices of the L2 indices w.r.t. the tunable parameters, per mechanism")
+    _common(e)
+    e.add_argument("--mechanisms", default=None, help="comma-separated registered names (default: every registered mechanism)")
+    e.add_argument("--params", default=None, help="comma-separated keys or aliases (default: adapt.*, reference.zeta, reference.omega_n and every positive mechanism.* number)")
+    e.add_argument("--samples", type=integer(1, 2**20), default=256, help="Sobol' base samples, a power of two (default 256; samples x (params + 2) runs)")
+    e.add_argument("--range", default=None, metavar="LO:HI", help="factor range of every parameter around its value (default 0.5:2, log-uniform)")
+    e.add_argument("--seed", type=SEED, default=0, help="seed of the Sobol' design, in [0, 2**32) (default 0)")
+    e.add_argument("--out", required=True, help="output directory (replaced as a whole when complete)")
+    e.add_argument("--quiet", action="store_true", help="no progress lines")
+
+
 def _add_config(sub) -> None:
     c = sub.add_parser("config", help="print the fully resolved configuration as TOML")
     _common(c)
@@ -177,8 +191,12 @@ def _add_config(sub) -> None:
 def build_parser() -> argparse.ArgumentParser:
     ap = _Parser(prog="quadjax", description="Adaptive robust quadrotor control, simulated in JAX.")
     sub = ap.add_subparsers(dest="command", metavar="COMMAND", required=True)
-    for add in (_add_simulate, _add_paper, _add_sweep, _add_tune, _add_robustness, _add_config):
+    for add in (_add_simulate, _add_paper, _add_sweep, _add_tune, _add_robustness, _add_sensitivity, _add_config):
         add(sub)
+    for p in sub.choices.values():  # global: JAX CPU devices, set before anything runs
+        p.add_argument("--devices", type=int, default=None, metavar="N",
+                       help="JAX CPU devices to split batches over (default: $QUADJAX_DEVICES, else one per core; "
+                            "nothing changes on GPU/TPU)")
     return ap
 
 
@@ -238,6 +256,12 @@ def _error(text: str, status: int) -> int:
 def _dispatch(argv: list[str] | None) -> int:
     try:
         args = build_parser().parse_args(_join_negative(list(sys.argv[1:] if argv is None else argv)))
+        try:  # the program (argv None) takes every core; a caller's main(argv) only an explicit --devices
+            if argv is None or args.devices is not None:
+                setup_devices(args.devices)
+        except (ValueError, RuntimeError) as exc:
+            bad_value = args.devices is not None and isinstance(exc, ValueError)
+            return _error(f"--devices = {args.devices}: must be an integer >= 1" if bad_value else str(exc), 2)
         with warnings.catch_warnings():
             warnings.simplefilter("always", QuadjaxDeprecationWarning)
             warnings.simplefilter("always", QuadjaxInertSettingWarning)  # each printed once by the printer
