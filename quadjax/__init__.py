@@ -60,7 +60,11 @@ from ._devices import run_batch, shard_batch, use_all_cores
 from ._gradients import value_and_grad
 from ._jsonio import dumps_strict
 from ._metrics import FAIL_REASONS, metrics_table
-from ._sensitivity import elasticities, sensitivity, sobol
+from ._commands_sensitivity import plot_sensitivity, sensitivity_markdown
+from ._progress import Progress
+from ._robust import default_perturbations
+from ._sensitivity import elasticities, sensitivity, sobol, sobol_uniform
+from ._advice import advice_markdown, disturbance_text, warn_inert
 from ._paper import CLAIMS, PAPER_TABLES, convergence_time, metrics_dict, ordering_claims, run_paper, tables_markdown
 from ._plots import plot_paper, plot_robustness, plot_run, plot_sweep, plot_tune
 from ._robust import Perturbation, RobustnessReport, parse_perturbation, report_markdown, robustness, sample_perturbations
@@ -76,7 +80,8 @@ __all__ += [
     "robustness", "Perturbation", "parse_perturbation", "sample_perturbations", "RobustnessReport", "report_markdown",
     # the researcher's loop: tables, strict JSON, advice, sensitivity, figures
     "metrics_table", "FAIL_REASONS", "dumps_strict", "advice", "QuadjaxInertSettingWarning",
-    "elasticities", "sobol", "sensitivity", "plot", "claimsearch",
+    "elasticities", "sobol", "sobol_uniform", "sensitivity", "sensitivity_markdown", "plot_sensitivity", "plot",
+    "claimsearch", "warn_inert", "disturbance_text", "advice_markdown", "default_perturbations", "Progress",
     # the whole machine
     "use_all_cores", "shard_batch", "run_batch", "value_and_grad",
 ]
