@@ -101,20 +101,26 @@ def _figure_format(p) -> None:
     p.add_argument("--format", type=one_of("png", "pdf", "svg"), default="png", help="figure file format: png (default), or vector pdf, svg")
 
 
+def _staged_command(sub, name: str, text: str, out_default: str | None = None):
+    """A command with the common config options, a figure format and an ``--out`` that is
+    replaced as a whole when the run is complete."""
+    p = sub.add_parser(name, help=text)
+    _common(p)
+    where = f" (default: ./{out_default})" if out_default else ""
+    p.add_argument("--out", required=out_default is None, default=out_default,
+                   help=f"output directory{where}; replaced as a whole when the run is complete")
+    _figure_format(p)
+    return p
+
+
 def _add_simulate(sub) -> None:
-    s = sub.add_parser("simulate", help="run one closed-loop simulation and write run.npz, metrics.json, config.toml and figures")
-    _common(s)
+    s = _staged_command(sub, "simulate", "run one closed-loop simulation and write run.npz, metrics.json, config.toml and figures")
     s.add_argument("--mechanism", metavar="NAME", help="adjustment mechanism, a registered name such as mit_sm (applied before --set)")
-    s.add_argument("--out", required=True, help="output directory (replaced as a whole when the run is complete)")
     s.add_argument("--no-plots", action="store_true", help="skip the figures")
-    _figure_format(s)
 
 
 def _add_paper(sub) -> None:
-    p = sub.add_parser("paper", help="the main job: every registered mechanism on the paper preset, Tables 1-3 and Figs 4-26")
-    _common(p)
-    p.add_argument("--out", default="quadjax-paper", help="output directory (default: ./quadjax-paper; replaced as a whole when complete)")
-    _figure_format(p)
+    _staged_command(sub, "paper", "the main job: every registered mechanism on the paper preset, Tables 1-3 and Figs 4-26", "quadjax-paper")
 
 
 def _add_sweep(sub) -> None:

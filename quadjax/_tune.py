@@ -324,6 +324,17 @@ def _exact_best(cost, exact_base: Config, cand: np.ndarray, x0: np.ndarray, dtyp
     return exact, best, values
 
 
+def _result(exact_base, keys, x0, values, cand, exact, best, history, notes) -> TuneResult:
+    """The tuned config (float64 NumPy leaves: config files round-trip exactly) and record."""
+    tuned = exact_base
+    for k, v in zip(keys, values):
+        tuned = tuned.set(k, float(v))
+    history["exact_candidates"] = [dict(values=np.exp(c.astype(np.float64)).tolist(), cost=float(e)) for c, e in zip(cand, exact)]
+    return TuneResult(config=tuned, keys=keys, initial_values=dict(zip(keys, x0.tolist())),
+                      tuned_values=dict(zip(keys, [float(v) for v in values])), initial_cost=float(exact[0]),
+                      tuned_cost=float(exact[best]), history=history, advice=notes)
+
+
 def tune(cfg: Config, params: Sequence[str], *, steps: int = 50, optimizer=None, learning_rate: float = 0.2,
          weights: CostWeights = CostWeights(), smoothing: tuple[float, float] = (0.0, 0.0), starts: int = 1,
          spread: float = 0.5, seed: int = 0, bounds: Mapping[str, tuple[float, float]] | None = None,
@@ -379,13 +390,6 @@ def tune(cfg: Config, params: Sequence[str], *, steps: int = 50, optimizer=None,
     hist = _descend(step_fn, opt, start_points(x0, lo, hi, starts, spread, seed), steps, smoothing, eval_every, dtype, progress)
     cand, t_start = hist.pop("candidates"), hist.pop("t_start")
     exact, best, values = _exact_best(cost, exact_base, cand, x0, dtype)
-    tuned = exact_base
-    for k, v in zip(keys, values):
-        tuned = tuned.set(k, float(v))  # float64 NumPy leaves: config files round-trip exactly
-    history = dict(
-        keys=keys, steps=steps, starts=starts, **hist, compiles=traces["n"], wall_s=time.perf_counter() - t_start,
-        exact_candidates=[dict(values=np.exp(c.astype(np.float64)).tolist(), cost=float(e)) for c, e in zip(cand, exact)],
-        weights=dataclasses.asdict(weights), robust=None if robust is None else dataclasses.asdict(robust))
-    return TuneResult(config=tuned, keys=keys, initial_values=dict(zip(keys, x0.tolist())),
-                      tuned_values=dict(zip(keys, [float(v) for v in values])), initial_cost=float(exact[0]),
-                      tuned_cost=float(exact[best]), history=history, advice=notes)
+    history = dict(keys=keys, steps=steps, starts=starts, **hist, compiles=traces["n"], wall_s=time.perf_counter() - t_start,
+                   weights=dataclasses.asdict(weights), robust=None if robust is None else dataclasses.asdict(robust))
+    return _result(exact_base, keys, x0, values, cand, exact, best, history, notes)
