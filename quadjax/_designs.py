@@ -115,7 +115,7 @@ def translate_key(key: str, mechanisms: Sequence[str], where: str = "params") ->
         raise ConfigError(f"{where}.{key}", None, "is a quadjax 0.1.0 key with no single numeric equivalent now")
     lacking = [m for m in mechanisms if owner is not None and m != owner]
     if lacking and where.startswith("--"):
-        raise ConfigError(where, key, f"the 0.1.0 key {key} is now {new}, a number of mechanism {owner!r} only, "
+        raise ConfigError(where, key, f"the 0.1.0 key {key} is now {new} of mechanism {owner!r} only, "
                           f"not of {', '.join(map(repr, lacking))}")
     if lacking:
         raise ConfigError(new, key, f"the 0.1.0 key {key} is now {new} of mechanism {owner!r} only, but this spec also "
