@@ -6,7 +6,7 @@ gradients with NaN.  The helpers here give finite gradients everywhere.
 
 ``eps=None`` is the exact mode: only the exact branch is built (the cheap path every
 sweep uses).  With an array ``eps`` (a traced leaf, so it can be annealed without
-recompiling) the smooth surrogates of SPEC §12 are used where ``eps > 0``::
+recompiling) the smooth surrogates of ``docs/model.md`` (smoothing) are used where ``eps > 0``::
 
     sign(x) -> tanh(x / eps)
     |x|     -> sqrt(x**2 + eps**2)
