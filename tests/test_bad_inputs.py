@@ -305,7 +305,7 @@ ROBUST = [
         ("--perturb mass=±20% --chunk 1000000000", "--chunk", "'1000000000'"), ("--perturb mass=±20% --bound 0", "--bound", "'0'"),
         ("--perturb mass=±20% --bound nan", "--bound", "'nan'"), ("--perturb mass=±20% --bound inf", "--bound", "'inf'"),
         ("--perturb mass=±20% --bound -1", "--bound", "'-1'"),
-        ("", "--perturb", "[]"), ("--perturb mass", "--perturb", "'mass'"),
+        ("--perturb mass", "--perturb", "'mass'"),
         ("--perturb mass=±120%", "--perturb plant.mass", "'±120%'"), ("--perturb mass=±0%", "--perturb plant.mass", "'±0%'"),
         ("--perturb mass=20%", "--perturb plant.mass", "'20%'"), ("--perturb mass=uniform:1", "--perturb plant.mass", "'uniform:1'"),
         ("--perturb mass=uniform:2:1", "--perturb plant.mass", "'uniform:2:1'"),

@@ -79,7 +79,7 @@ def test_interrupt_while_writing_keeps_the_old_directory(tmp_path, monkeypatch, 
     old = _snapshot(out)
     capsys.readouterr()
 
-    def half_written(log, where, title=""):
+    def half_written(log, where, title="", **kwargs):
         (where / "tracking.png").write_bytes(b"half a figure")
         raise fail(28, "No space left on device") if fail is OSError else fail()
 

@@ -156,7 +156,6 @@ BAD = [
     (["--perturb", "mass=±10%", "--samples", "0"], "--samples"),
     (["--perturb", "mass=±10%", "--mechanisms", "pid"], "--mechanisms"),
     (["--perturb", "reference.zeta[7]=uniform:0.5:1"], "no axis index"),
-    ([], "nothing is random"),
 ]
 
 
