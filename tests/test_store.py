@@ -204,3 +204,32 @@ def test_sigint_exits_130_and_resume_completes(tmp_path, cli_reference):
     p = _cli(spec, out, "--resume")
     assert p.wait(timeout=300) == 0, p.stderr.read()
     assert (out / "results.csv").read_text() == full
+
+
+def test_sigint_at_20_random_moments_never_crashes(tmp_path, cli_reference):
+    """SIGINT at 20 seeded random moments of a sweep (0–4 s after it took its directory's
+    lock: the first compile and the chunks; four processes at a time): every one ends with
+    exit 130 (or 0 if it had finished), never a crash (a negative exit code: a signal such
+    as SIGSEGV) and never a traceback; whatever it left is a store a resume accepts.
+    (Before the sweep starts — while Python imports JAX — an interrupt is Python's own.)"""
+    spec, full = cli_reference
+    rng = np.random.default_rng(20)
+    moments = rng.uniform(0.0, 4.0, 20)
+    for batch in range(5):
+        procs = []
+        for j in range(4):
+            out = tmp_path / f"s{batch}_{j}"
+            procs.append((out, _cli(spec, out, throttle=0.3), moments[4 * batch + j]))
+        for out, p, at in procs:
+            _wait_locked(out, p)
+        t0 = time.time()
+        for out, p, at in sorted(procs, key=lambda x: x[2]):
+            time.sleep(max(0.0, at - (time.time() - t0)))
+            p.send_signal(signal.SIGINT)
+        for out, p, at in procs:
+            _, err = p.communicate(timeout=120)
+            assert p.returncode in (0, 130), (at, p.returncode, err[-2000:])
+            assert "Traceback" not in err, (at, err[-2000:])
+    p = _cli(spec, tmp_path / "s4_3", "--resume")  # the last interrupted store resumes to the right table
+    assert p.wait(timeout=300) == 0, p.stderr.read()
+    assert (tmp_path / "s4_3" / "results.csv").read_text() == full
