@@ -30,7 +30,7 @@ from ._trajectory import Circle, Custom, Helix, Hover, Lemniscate, TrajectoryPoi
 from ._validate import validate
 from ._vehicle import Quad, c2, hover_speed
 
-__version__ = "0.2.0"
+from ._version import __version__
 
 __all__ = [
     # configuration

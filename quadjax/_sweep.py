@@ -99,9 +99,9 @@ def _bar(plan: "_Plan", mechs, steps: int, enabled: bool, resume: bool) -> Progr
 def _versions() -> dict:
     import jax
 
-    import quadjax
+    from ._version import __version__
 
-    return dict(quadjax=quadjax.__version__, jax=jax.__version__, numpy=np.__version__, python=platform.python_version())
+    return dict(quadjax=__version__, jax=jax.__version__, numpy=np.__version__, python=platform.python_version())
 
 
 def _manifest(cfg: Config, spec: SweepSpec, chunk: int, dtype, points: np.ndarray) -> dict:
