@@ -136,3 +136,15 @@ def test_sweep_result_still_importable_from_sweep_module():
     from quadjax._sweep import SweepResult as Old
 
     assert Old is SweepResult is qj.SweepResult
+
+
+def test_a_1000_member_vmapped_run_is_one_dataframe_in_one_line():
+    """The notebook pattern: 1000 gain sets in one vmapped run, then one line to a DataFrame."""
+    cfg = qj.paper("mit_hosm").set("sim.duration", 0.2)
+    gammas = np.geomspace(1e4, 1e6, 1000)
+    m = jax.jit(jax.vmap(lambda g: qj.simulate(cfg.set("adapt.gamma_p", g), log=False).metrics))(gammas)
+    df = pd.DataFrame(qj.metrics_table(m))
+    assert df.shape == (1000, len(COLUMNS)) and list(df.columns) == COLUMNS
+    one = qj.metrics_table(qj.simulate(cfg.set("adapt.gamma_p", gammas[417]), log=False).metrics)
+    assert df.loc[417, "status"] == one["status"]
+    np.testing.assert_allclose(df.loc[417, "l2_e_pitch"], one["l2_e_pitch"], rtol=1e-6)
