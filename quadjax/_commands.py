@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import io
 import json
-import os
 import sys
 import time
 import warnings
@@ -26,6 +25,7 @@ from ._jsonio import dumps_strict
 from ._models import Reduced
 from ._outdir import check_out, staged_output
 from ._registry import label_of, lookup, name_of
+from ._store import atomic_write
 from ._validate import validate
 from ._vehicle import c2
 
@@ -76,15 +76,6 @@ def enable_x64(on: bool) -> str:
     if on:
         jax.config.update("jax_enable_x64", True)
     return np.dtype(float_dtype()).name
-
-
-def atomic_write(path: Path, data: bytes | str) -> None:
-    """Write ``path`` whole or not at all (a temporary file, then a rename)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    tmp.write_bytes(data.encode() if isinstance(data, str) else data)
-    tmp.replace(path)
 
 
 def atomic_npz(path: Path, arrays: dict) -> None:

@@ -34,6 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from ._errors import ConfigError
+from ._jsonio import dumps_strict
 
 __all__ = ["WORK_KEYS", "work_hash", "atomic_write", "locked", "open_store", "chunk_header", "encode_chunk",
            "write_chunk", "read_chunk", "read_manifest", "same_work", "verify_chunk", "load_or_none", "chunk_files", "deferred_sigint"]
@@ -50,11 +51,14 @@ def work_hash(manifest: dict) -> str:
     return hashlib.sha256(json.dumps(work, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
 
 
-def atomic_write(path: Path, data: bytes) -> None:
-    """Write ``data`` to a temporary file, fsync it and rename it over ``path``."""
+def atomic_write(path: Path, data: bytes | str) -> None:
+    """Write ``path`` whole or not at all: a temporary file, fsync-ed, renamed over ``path``
+    (the parent directory is created)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
     with open(tmp, "wb") as f:
-        f.write(data)
+        f.write(data.encode() if isinstance(data, str) else data)
         f.flush()
         os.fsync(f.fileno())
     tmp.replace(path)
@@ -151,7 +155,7 @@ def open_store(outp: Path, manifest: dict, resume: bool) -> None:
         if orphans:
             raise ConfigError("--out", str(outp), f"holds {len(orphans)} chunk files but no manifest.json: they cannot "
                               "be checked against this sweep; choose another directory or remove its chunks/")
-        atomic_write(mpath, json.dumps(manifest, indent=2).encode())
+        atomic_write(mpath, dumps_strict(manifest).encode())
     (outp / "chunks").mkdir(parents=True, exist_ok=True)
 
 
