@@ -56,7 +56,7 @@ __all__ = [
 from . import claimsearch, plot
 from ._advice import QuadjaxInertSettingWarning, advice
 from ._designs import apply_row
-from ._devices import LANE, available_cores, batch_sharding, device_count, padded_size, run_batch, setup_devices, shard_batch, use_all_cores
+from ._devices import BLOCK, LANE, available_cores, batch_sharding, batched, device_count, padded_size, run_batch, setup_devices, shard_batch, use_all_cores
 from ._gradients import GRAD_MODES, gradient_mode, value_and_grad
 from ._jsonio import dumps_strict
 from ._metrics import FAIL_REASONS, metrics_table
@@ -84,5 +84,5 @@ __all__ += [
     "claimsearch", "warn_inert", "disturbance_text", "advice_markdown", "default_perturbations", "Progress",
     # the whole machine
     "use_all_cores", "setup_devices", "available_cores", "device_count", "padded_size", "batch_sharding",
-    "shard_batch", "run_batch", "LANE", "value_and_grad", "gradient_mode", "GRAD_MODES",
+    "shard_batch", "run_batch", "batched", "BLOCK", "LANE", "value_and_grad", "gradient_mode", "GRAD_MODES",
 ]

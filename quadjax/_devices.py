@@ -26,11 +26,16 @@ import re
 
 import numpy as np
 
-__all__ = ["LANE", "use_all_cores", "setup_devices", "available_cores", "device_count", "padded_size", "batch_sharding", "shard_batch", "run_batch"]
+__all__ = ["LANE", "BLOCK", "batched", "use_all_cores", "setup_devices", "available_cores", "device_count", "padded_size", "batch_sharding", "shard_batch", "run_batch"]
 
 #: Every compiled call's per-device batch is a multiple of this many members: XLA's CPU
 #: code then rounds each member identically whatever the batch (docs/reliability.md).
 LANE = 8
+
+#: On a CPU each device runs its members in blocks of this many (a multiple of ``LANE``),
+#: one block after the other: a block's per-step working set stays in the core's cache.
+#: Measured +10-15 % at batch 4096 (``benchmarks/README.md``), bit-identical (tested).
+BLOCK = 512
 
 _ENV = "QUADJAX_DEVICES"
 
@@ -173,6 +178,41 @@ def shard_batch(x, size: int | None = None):
     return jax.device_put(padded, sharding), n
 
 
+def _per_device(fn, block: int, on_cpu: bool):
+    """``vmap(fn)`` over one device's members; on a CPU in blocks of ``block``."""
+    import jax
+
+    def local(*xs):
+        n = int(np.shape(jax.tree_util.tree_leaves(xs)[0])[0])
+        if on_cpu and block and n > block:
+            return jax.lax.map(lambda a: fn(*a), xs, batch_size=block)
+        return jax.vmap(fn)(*xs)
+
+    return local
+
+
+@functools.lru_cache(maxsize=64)
+def batched(fn, block: int | None = None):
+    """``jit(vmap(fn))`` split over this process's devices (``shard_map`` over the 1-D
+    ``("batch",)`` mesh of ``batch_sharding``), each device running its members in
+    blocks of ``block`` (default ``BLOCK``) on a CPU.  The arguments' leading axis is the
+    members, a multiple of ``LANE`` per device (``shard_batch`` pads it); every output
+    leaf has the members first.  The numbers are those of ``jax.jit(jax.vmap(fn))``, bit
+    for bit (``tests/test_devices.py``)."""
+    import jax
+
+    block = BLOCK if block is None else int(block)
+    if block % LANE:
+        raise ValueError(f"batched: block = {block}, must be a multiple of LANE = {LANE}")
+    devs = _devices()
+    local = _per_device(fn, block, devs[0].platform == "cpu")
+    sharding = batch_sharding()
+    if sharding is None:
+        return jax.jit(local)
+    spec = sharding.spec
+    return jax.jit(jax.shard_map(local, mesh=sharding.mesh, in_specs=spec, out_specs=spec, check_vma=False))
+
+
 @functools.lru_cache(maxsize=64)
 def _compiled(fn):
     import jax
@@ -194,7 +234,7 @@ def run_batch(fn, *batched_args, finish=None):
     import jax
 
     args, n = shard_batch(batched_args)
-    out = _compiled(fn)(*args)
+    out = batched(fn)(*args)
     if finish is not None:
         out = _compiled(finish)(jax.device_put(out, _devices()[0]))
     return jax.tree_util.tree_map(lambda a: a[:n], out)

@@ -28,7 +28,7 @@ import numpy as np
 from ._advice import warn_inert
 from ._config import Config, num_steps
 from ._configfile import config_to_dict
-from ._devices import LANE, batch_sharding, device_count, padded_size
+from ._devices import LANE, batch_sharding, batched, device_count, padded_size
 from ._designs import (DESIGNS, SweepParam, SweepSpec, apply_row, check_design, check_keys, design_points,
                        mechanism_configs, validate_spec)
 from ._errors import ConfigError
@@ -72,14 +72,21 @@ def _compile_runner(cfg: Config, keys, chunk: int, dtype):
         return simulate(apply_row(cfg, keys, row), log=False, dtype=dtype).metrics
 
     sharding = batch_sharding()
-    if sharding is None or chunk % sharding.mesh.devices.size:
+    ndev = 1 if sharding is None else sharding.mesh.devices.size
+    if chunk % (LANE * ndev):
         fn = jax.jit(jax.vmap(one))
         return lambda x: fn(jnp.asarray(x, dtype=dtype))
-    # the scan sharded, the metrics after it in a one-device program: a sharded program
-    # may round ``x / n`` differently (``_devices``), and the rows must not depend on it
-    scan = jax.jit(jax.vmap(lambda row: simulate(apply_row(cfg, keys, row), log=False, dtype=dtype).final.acc))
-    fin, dev0 = jax.jit(jax.vmap(finalize)), sharding.mesh.devices.flat[0]
-    return lambda x: fin(jax.device_put(scan(jax.device_put(jnp.asarray(x, dtype=dtype), sharding)), dev0))
+    # the scan split over the devices (in cache-sized blocks on a CPU), the metrics after
+    # it in a one-device program, as ``run_batch`` does: the rows must not depend on how a
+    # program was partitioned (``_devices``)
+    scan = batched(lambda row: simulate(apply_row(cfg, keys, row), log=False, dtype=dtype).final.acc)
+    fin, dev0 = jax.jit(jax.vmap(finalize)), jax.local_devices()[0]
+
+    def run(x):
+        x = jnp.asarray(x, dtype=dtype)
+        return fin(jax.device_put(scan(x if sharding is None else jax.device_put(x, sharding)), dev0))
+
+    return run
 
 
 def _bar(plan: "_Plan", mechs, steps: int, enabled: bool, resume: bool) -> Progress:

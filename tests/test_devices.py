@@ -52,7 +52,12 @@ base = qj.paper().set("sim.duration", 0.3).with_mechanism("mit_hosm")
 run = lambda a: qj.simulate(base.set("mechanism.alpha_p", a), log=False).final
 alphas = np.geomspace(1e-3, 1e-1, 13)
 fin = run_batch(run, alphas)
-np.save(sys.argv[3], np.concatenate([np.asarray(x, dtype=np.float64).reshape(13, -1) for x in jax.tree_util.tree_leaves(fin)], axis=1))
+# the same 13 members padded to 48, in blocks of 8 per device (qj.batched: 3 blocks per device on 2)
+xs, _ = qj.shard_batch(alphas, 48)
+blk = qj.batched(run, block=8)(xs)
+flat = lambda t, n: np.concatenate([np.asarray(x, dtype=np.float64).reshape(n, -1) for x in jax.tree_util.tree_leaves(t)], axis=1)
+np.save(sys.argv[3], np.concatenate([flat(fin, 13), flat(blk, 48)[:13]], axis=1))
+np.save(sys.argv[3] + ".blk.npy", flat(blk, 48))
 print(json.dumps(dict(n=n, devices=len(jax.devices()), local=len(jax.local_devices()))))
 """
 
@@ -79,13 +84,36 @@ def test_two_devices_bit_identical_to_one(tmp_path):
     assert info2 == dict(n=2, devices=2, local=2)
     assert csv1 == csv2  # the sweep table, byte for byte
     assert b1.shape[0] == 13 and b1.tobytes() == b2.tobytes()  # run_batch's final states, bit for bit
+    blk1, blk2 = np.load(str(tmp_path / "batch1.npy") + ".blk.npy"), np.load(str(tmp_path / "batch2.npy") + ".blk.npy")
+    assert blk1.shape[0] == 48 and blk1.tobytes() == blk2.tobytes()  # blocks of 8 per device: 6 on one, 3 + 3 on two
+    half = b1.shape[1] // 2
+    assert b1[:, :half].tobytes() == b1[:, half:].tobytes()  # blocked (48 padded) = run_batch (16 padded)
     # and they are the final states of each member's own simulate (this process, one device)
     base = qj.paper().set("sim.duration", 0.3).with_mechanism("mit_hosm")
     for i in (0, 6, 12):
         a = np.geomspace(1e-3, 1e-1, 13)[i]
         fin = qj.simulate(base.set("mechanism.alpha_p", a), log=False).final
         ref = np.concatenate([np.asarray(x, dtype=np.float64).ravel() for x in jax.tree_util.tree_leaves(fin)])
-        np.testing.assert_allclose(b1[i], ref, rtol=1e-12, atol=1e-300)
+        np.testing.assert_allclose(b1[i, :half], ref, rtol=1e-12, atol=1e-300)
+
+
+@pytest.mark.parametrize("dtype", ["float32", "float64"])
+def test_blocks_bit_identical_to_one_vmap(dtype):
+    # qj.batched runs each device's members in blocks (lax.map over vmapped blocks); every
+    # block size that is a multiple of LANE gives the bits of one jit(vmap) over all members
+    base = qj.paper().set("sim.duration", 0.2).with_mechanism("mit_twisting")
+
+    def run(b):
+        return qj.simulate(base.set("mechanism.beta_x", b), log=False, dtype=dtype).final
+
+    x, _ = qj.shard_batch(np.geomspace(1e-3, 2e-2, 40))
+    ref = jax.jit(jax.vmap(run))(x)
+    for block in (8, 16, 24, 512):
+        out = qj.batched(run, block=block)(x)
+        for a, b in zip(jax.tree_util.tree_leaves(out), jax.tree_util.tree_leaves(ref)):
+            assert np.asarray(a).tobytes() == np.asarray(b).tobytes(), block
+    with pytest.raises(ValueError, match="multiple of LANE"):
+        qj.batched(run, block=12)
 
 
 def test_use_all_cores_after_start():
