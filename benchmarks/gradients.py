@@ -85,7 +85,7 @@ TIMING_HORIZON = 10.0
 MEM_BATCH = 64
 MEM_HORIZONS = (2.5, 5.0, 10.0, 20.0, 40.0)
 MEM_METHODS = ("library", "plain", "forward_mode")
-GOAL_RATIO = 4.0
+GOAL_RATIO = 3.0  # issue 9: the gradient (six leaves) at most 3x a forward run, batch 1 and 64
 GOAL_MEM_BYTES = 2 * 1024**3
 
 QUICK = dict(timing_horizon=1.0, mem_horizons=(0.5, 1.0, 2.0), repeats=3, mem_methods=("library", "plain"))
@@ -234,9 +234,9 @@ def build(method: str, horizon: float, batch: int, dtype):
     """(jitted function of theta, x0) for ``method``."""
     import jax
 
-    if method in ("vg_forward", "vg_reverse"):
+    if method in ("vg_forward", "vg_reverse", "vg_auto"):
         cost, x0 = make_cost(horizon, dtype)
-        fn = library_value_and_grad()(cost, method.removeprefix("vg_"))
+        fn = library_value_and_grad()(cost, method.removeprefix("vg_"), batch=batch)
     elif method == "forward":
         cost, x0 = make_cost(horizon, dtype)
         fn = cost
@@ -261,7 +261,7 @@ def compile_program(method, horizon, batch, dtype):
 
 def grad_of(method, out):
     """The gradient array of a program's output."""
-    if method in ("forward_mode", "vg_forward", "vg_reverse"):
+    if method in ("forward_mode", "vg_forward", "vg_reverse", "vg_auto"):
         return np.asarray(out[1], dtype=np.float64)
     return np.asarray(out, dtype=np.float64)
 
@@ -455,13 +455,16 @@ def memory_table(mem, idle) -> list[str]:
 
 
 def goals(res: dict) -> list[dict]:
+    """``gradient_cost``: ``qj.value_and_grad(cost, "auto")`` (what ``qj.tune`` uses) at
+    most ``GOAL_RATIO`` forward runs at every measured dtype and batch, and the
+    reverse-mode (checkpointed) memory clearly sublinear in the horizon; the other
+    entries are its parts and the 0.1.0 memory goal."""
     g = []
-    for r in res["timing"]:
-        if r["method"] != "library":
-            continue
+    auto = [r for r in res["timing"] if r["method"] == "vg_auto"]
+    for r in auto:
         g.append(dict(
-            id=f"grad_ratio_{r['dtype']}_B{r['batch']}", goal=f"gradient <= {GOAL_RATIO:g}x forward",
-            met=bool(r["ratio_cpu"] <= GOAL_RATIO and r["ratio_wall"] <= GOAL_RATIO),
+            id=f"grad_ratio_{r['dtype']}_B{r['batch']}", goal=f"value_and_grad(auto) <= {GOAL_RATIO:g}x forward",
+            met=bool(r["ratio_wall"] <= GOAL_RATIO), others_cpus=r["others_cpus"],
             measured=f"{r['ratio_wall']:.2f}x wall, {r['ratio_cpu']:.2f}x CPU",
         ))
     mem = [r for r in res["memory"] if "peak_rss_bytes" in r]
@@ -483,6 +486,20 @@ def goals(res: dict) -> list[dict]:
             id=f"memory_growth_{dt}", goal="clearly sublinear growth in the horizon",
             met=bool(growth < 0.5 * hs[-1] / hs[0]),
             measured=f"RSS above idle x{growth:.2f} for horizon x{hs[-1] / hs[0]:g}; XLA temp bytes ~ T^{fit_exponent(hs, temp):.2f}",
+        ))
+    if auto:
+        worst = max(auto, key=lambda r: r["ratio_wall"])
+        growth = [x for x in g if x["id"].startswith("memory_growth_")]
+        reached = all(r["ratio_wall"] <= GOAL_RATIO for r in auto) and bool(growth) and all(x["met"] for x in growth)
+        others = max(r["others_cpus"] for r in auto)
+        g.append(dict(
+            id="gradient_cost", goal=f"gradient w.r.t. six leaves ≤ {GOAL_RATIO:g}× a forward run at batch 1 and 64, "
+                                     "reverse-mode memory sublinear in the horizon",
+            target=GOAL_RATIO, measured=worst["ratio_wall"], reached=reached, others_cpus=others,
+            met=bool(reached and others <= 0.15 and not res.get("quick")),
+            detail="value_and_grad(auto) / forward (wall, one pinned CPU): "
+                   + ", ".join(f"{r['dtype']} B={r['batch']} {r['ratio_wall']:.2f}× (picks {'forward' if r['batch'] <= 8 else 'reverse'})" for r in auto)
+                   + "; memory: " + ("; ".join(x["measured"] for x in growth) if growth else "not measured in this run"),
         ))
     return g
 
@@ -521,7 +538,7 @@ def main(argv=None) -> int:
     repeats = args.repeats or (QUICK["repeats"] if quick else 7)
     mem_h = QUICK["mem_horizons"] if quick else MEM_HORIZONS
     mem_methods = QUICK["mem_methods"] if quick else MEM_METHODS
-    methods = ("library", "plain", "short_segments", "sqrt_segments", "forward_mode", "vg_forward", "vg_reverse")
+    methods = ("library", "plain", "short_segments", "sqrt_segments", "forward_mode", "vg_forward", "vg_reverse", "vg_auto")
     out_dir = Path(args.out)
     out_dir.mkdir(parents=True, exist_ok=True)
     stem = "gradients_quick" if quick else "gradients"
@@ -615,7 +632,7 @@ def main(argv=None) -> int:
     res["goals"] = goals(res)
     log("")
     for g in res["goals"]:
-        log(f"goal {g['id']:28s} {'MET' if g['met'] else 'NOT MET':8s} {g['measured']}")
+        log(f"goal {g['id']:28s} {'MET' if g['met'] else 'NOT MET':8s} {g['measured']}" + (f"  ({g['detail']})" if "detail" in g else ""))
     res["wall_s"] = time.perf_counter() - t_all
     path.write_text(json.dumps(res, indent=1, default=float))
     log(f"wrote {path}  (total {res['wall_s']:.0f} s)")

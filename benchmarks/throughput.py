@@ -56,6 +56,8 @@ MECHANISMS = ("mit", "mit_sm", "mit_twisting", "mit_hosm")
 MODELS = ("reduced", "full")
 DTYPES = ("float32", "float64")
 GOAL_BATCH = 4096
+#: The small-batch goal cell (quadjax float64 against NumPy at batch 64).
+SMALL_BATCH, SMALL_HORIZON = 64, 4.0
 
 #: batch -> horizon [s] of one timed call (full run).  Throughput is per member-step, so
 #: the big batches use short horizons; 40 s is used for the equal-work checks.
@@ -233,8 +235,18 @@ def check_params_match(p: bl.Params) -> list[str]:
     return bad
 
 
+#: Set by ``main``: time quadjax on its default batch path (every core, ``qj.batched``).
+DEFAULT_PATH = {"on": False}
+
+
 def make_runner(mech, model, dtype_name, batch, horizon, sharding=None):
-    """Compile ``jit(vmap(simulate))`` for one cell; returns (call, compile_s, n_steps)."""
+    """Compile one cell; returns (call, compile_s, n_steps, vals).
+
+    In the main process quadjax runs the way a sweep runs it (``DEFAULT_PATH``): one CPU
+    device per core (``qj.use_all_cores``), the batch padded and split over them
+    (``qj.shard_batch``) and each device's members in cache-sized blocks (``qj.batched``).
+    Batches smaller than ``LANE`` members per device run as one ``jit(vmap)`` on one device.
+    ``sharding`` (the sharded-extras worker) is an explicit ``jit(..., in_shardings)``."""
     jax, jnp, qj = _jax()
     dtype = jnp.dtype(dtype_name)
     cfg = quadjax_config(mech, model, horizon)
@@ -244,9 +256,13 @@ def make_runner(mech, model, dtype_name, batch, horizon, sharding=None):
         return qj.simulate(cfg.set(key, v), log=False, dtype=dtype).metrics
 
     x = jnp.asarray(vals, dtype)
+    n = len(vals)
     if sharding is not None:
         x = jax.device_put(x, sharding)
         fn = jax.jit(jax.vmap(one), in_shardings=sharding)
+    elif DEFAULT_PATH["on"] and n >= qj.LANE * qj.device_count():
+        x = qj.shard_batch(np.asarray(vals, dtype))[0]
+        fn = qj.batched(one)
     else:
         fn = jax.jit(jax.vmap(one))
     t0 = time.perf_counter()
@@ -254,7 +270,7 @@ def make_runner(mech, model, dtype_name, batch, horizon, sharding=None):
     compile_s = time.perf_counter() - t0
 
     def call():
-        return jax.block_until_ready(compiled(x))
+        return jax.tree_util.tree_map(lambda a: a[:n], jax.block_until_ready(compiled(x)))
 
     return call, compile_s, qj.num_steps(cfg.sim), vals
 
@@ -356,17 +372,21 @@ def goal_rounds(bq: int, horizon: float, rounds: int, py_members: int, py_horizo
     bl.numba_compile()
     numba_compile_s = time.perf_counter() - t0
     cont = {}
-    for key, (model, dt) in {"quadjax_f64": ("reduced", "float64"), "quadjax_f32": ("reduced", "float32"),
-                             "quadjax_full_f32": ("full", "float32")}.items():
-        call, comp, n_steps, _ = make_runner("mit_hosm", model, dt, bq, horizon)
+    for key, (model, dt, b, h) in {"quadjax_f64": ("reduced", "float64", bq, horizon),
+                                   "quadjax_f32": ("reduced", "float32", bq, horizon),
+                                   "quadjax_full_f32": ("full", "float32", bq, horizon),
+                                   "quadjax_f64_b64": ("reduced", "float64", SMALL_BATCH, SMALL_HORIZON)}.items():
+        call, comp, n_steps, _ = make_runner("mit_hosm", model, dt, b, h)
         t1 = time.perf_counter()
         call()
-        cont[key] = dict(fn=call, member_steps=bq * n_steps, compile_s=comp, first_run_s=time.perf_counter() - t1,
-                         model=model, dtype=dt)
+        cont[key] = dict(fn=call, member_steps=b * n_steps, compile_s=comp, first_run_s=time.perf_counter() - t1,
+                         model=model, dtype=dt, batch=b)
     cont["numba"] = dict(fn=lambda: bl.run_numba(p, vals), member_steps=bq * p.n_steps, compile_s=numba_compile_s)
     cont["numba_explog"] = dict(fn=lambda: bl.run_numba_explog(p, vals), member_steps=bq * p.n_steps,
                                 compile_s=numba_compile_s)
     cont["numpy"] = dict(fn=lambda: bl.run_numpy(p, vals), member_steps=bq * p.n_steps)
+    p64, (_, vals64) = bl.paper_params(SMALL_HORIZON), member_values("mit_hosm", SMALL_BATCH)
+    cont["numpy_b64"] = dict(fn=lambda: bl.run_numpy(p64, vals64), member_steps=SMALL_BATCH * p64.n_steps)
     cont["python"] = dict(fn=lambda: bl.run_python(p_py, vals[pick]), member_steps=py_members * p_py.n_steps)
     outs = {k: c["fn"]() for k, c in cont.items()}  # warm-up (and the outputs for the checks)
     per_round = []
@@ -403,16 +423,50 @@ def goal_rounds(bq: int, horizon: float, rounds: int, py_members: int, py_horizo
     ratios = {}
     for num, den in (("quadjax_f64", "numba_best"), ("quadjax_f32", "numba_best"), ("quadjax_f64", "numba"),
                      ("quadjax_f64", "numba_explog"), ("quadjax_f64", "numpy"),
-                     ("quadjax_f32", "numpy"), ("quadjax_f64", "python"), ("quadjax_f32", "python")):
+                     ("quadjax_f32", "numpy"), ("quadjax_f64", "python"), ("quadjax_f32", "python"),
+                     ("quadjax_f64_b64", "numpy_b64")):
         rr = [row[num]["rate"] / row[den]["rate"] for row in per_round]
         ratios[f"{num}/{den}"] = dict(median=float(np.median(rr)), min=float(min(rr)), max=float(max(rr)), per_round=rr)
     for row in per_round:
         for v in row.values():
             OTHERS["max"] = max(OTHERS["max"], v["others_cpus"])
     outs.pop("numba_best", None)
+    outs["quadjax_f64_b64_vs_numpy_b64"] = compare(metrics_np(outs["quadjax_f64_b64"]), outs["numpy_b64"])
     return dict(batch=bq, horizon_s=horizon, python_members=pick.tolist(), python_horizon_s=py_horizon,
+                small_batch=SMALL_BATCH, small_horizon_s=SMALL_HORIZON, devices=_jax()[2].device_count(),
                 rounds=per_round, summary=summary, ratios=ratios, outs=outs,
                 numba_explog_vs_numba=compare(outs["numba_explog"], outs["numba"]))
+
+
+def compile_and_paper_run(bq: int, horizon: float, repeats: int = 7) -> dict:
+    """Two goal cells outside the rounds: ``lower().compile()`` of the batch-``bq``
+    default-path program for every mechanism (float32 and float64, reduced model), and the
+    40 s paper run at batch 1 after compile (``qj.simulate(qj.paper())``, with and without
+    its logs), median of ``repeats`` calls; each records the other processes' load."""
+    jax, jnp, qj = _jax()
+    comp = []
+    for mech in MECHANISMS:
+        for dt in DTYPES:
+            settle(30.0)
+            b0, c0, t0 = machine_busy_seconds(), cpu_seconds(), time.perf_counter()
+            _, cs, _, _ = make_runner(mech, "reduced", dt, bq, horizon)
+            w = time.perf_counter() - t0
+            others = (machine_busy_seconds() - b0 - (cpu_seconds() - c0)) / w if w >= 0.5 else others_load(0.3)
+            comp.append(dict(mechanism=mech, dtype=dt, batch=bq, compile_s=cs, others_cpus=max(0.0, others)))
+            log(f"  compile {mech:12s} {dt}: {cs:.2f} s (others {others:.2f})")
+    runs = []
+    cfg = qj.paper()
+    for dt in DTYPES:
+        for lg in (True, False):
+            t0 = time.perf_counter()
+            jax.block_until_ready(qj.simulate(cfg, log=lg, dtype=dt))
+            first = time.perf_counter() - t0
+            settle(30.0)
+            out, times, cpu_wall, others = timed(lambda: jax.block_until_ready(qj.simulate(cfg, log=lg, dtype=dt)), repeats)
+            runs.append(dict(dtype=dt, log=lg, horizon_s=float(cfg.sim.duration), first_call_s=first,
+                             run_s=float(np.median(times)), run_s_all=times, others_cpus=others))
+            log(f"  paper run 40 s, batch 1, {dt}, log={lg}: {np.median(times) * 1e3:.1f} ms (others {others:.2f})")
+    return dict(compile=comp, paper_run=runs)
 
 
 # -------------------------------------------------------------------- subprocesses
@@ -567,71 +621,112 @@ def fmt_rate(r):
     return f"{r / 1e3:.1f} k"
 
 
+def _gradient_goal() -> dict | None:
+    """The gradient goal as ``benchmarks/gradients.py`` last measured it (its JSON)."""
+    path = HERE / "results" / "gradients.json"
+    try:
+        g = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    return next((x for x in g.get("goals", []) if x.get("id") == "gradient_cost"), None)
+
+
 def goals(res: dict) -> list[dict]:
-    qrows = res["quadjax"]
-    GOAL_BATCH = res["goal_batch"]  # 4096 (the quick run uses its largest batch)
-
-    def q(model, dtype, mech="mit_hosm", batch=GOAL_BATCH):
-        for r in qrows:
-            if (r["model"], r["dtype"], r["mechanism"], r["batch"]) == (model, dtype, mech, batch):
-                return r["member_steps_per_s"]
-        return None
-
-    def b(name, batch=GOAL_BATCH):
-        for r in res["baselines"]:
-            if r["baseline"] == name and (batch is None or r["batch"] == batch):
-                return r["member_steps_per_s"]
-        return None
-
-    q64, q32, full32 = q("reduced", "float64"), q("reduced", "float32"), q("full", "float32")
-    nbs = [x for x in (b("numba"), b("numba_explog")) if x is not None]
-    nb, npy, py = (max(nbs) if nbs else None), b("numpy"), b("python", None)  # nb: the faster numba kernel
-    f32 = res["checks"].get("float32_vs_float64", {})
-    f32_40 = res["checks"].get("float32_vs_float64_40s", {})
-    gr = res.get("goal_rounds", {}).get("ratios", {})
-    rates = {"quadjax_f64": q64, "quadjax_f32": q32, "numba_best": nb, "numpy": npy, "python": py}
-
-    def ratio(num, den):
-        """Median of the per-round ratios when the goal rounds ran, else ratio of rates."""
-        if f"{num}/{den}" in gr:
-            return gr[f"{num}/{den}"]["median"]
-        x, y = rates[num], rates[den]
-        return None if (x is None or y is None) else x / y
-
-    def spread(num, den):
-        g = gr.get(f"{num}/{den}")
-        return f" (per-round {g['min']:.2f}–{g['max']:.2f})" if g else ""
-
+    """Issue 9's goals, from the interleaved goal rounds (``goal_rounds``: ratios are
+    medians of per-round ratios), the float32 checks and ``compile_and_paper_run``.
+    ``quiet``: the other processes' CPU use (median over the rounds of each contender
+    involved) stayed at or below ``QUIET['threshold']``; only a quiet goal counts as met."""
+    gr = res.get("goal_rounds", {})
+    sm, rt = gr.get("summary", {}), gr.get("ratios", {})
+    th = QUIET["threshold"]
     out = []
 
-    def add(gid, text, target, measured, met, detail):
-        out.append(dict(id=gid, goal=text, target=target, measured=measured, met=met, detail=detail))
+    def load(*keys):
+        xs = [sm[k]["others_cpus"] for k in keys if k in sm]
+        return max(xs) if xs else None
 
-    r = ratio("quadjax_f64", "numba_best")
-    add("f64_vs_numba", "quadjax float64 ≥ 1.0× numba (float64, the faster of its two kernels)", 1.0, r, r is not None and r >= 1.0,
-        f"{fmt_rate(q64)} vs {fmt_rate(nb)} member-steps/s{spread('quadjax_f64', 'numba_best')}")
-    r = ratio("quadjax_f32", "numba_best")
-    f32ok = bool(f32.get("within_1pct", False))
-    add("f32_vs_numba", "quadjax float32 ≥ 2× numba float64, every index within 1% of float64", 2.0, r,
-        r is not None and r >= 2.0 and f32ok,
-        f"{fmt_rate(q32)} vs {fmt_rate(nb)}{spread('quadjax_f32', 'numba_best')}; float32 max rel. diff {f32.get('max_rel', float('nan')):.2e} "
-        f"at batch {GOAL_BATCH} ({f32.get('horizon_s')} s)"
-        + (f", {f32_40['max_rel']:.2e} over {f32_40['members']} members at {f32_40['horizon_s']:g} s" if f32_40 else ""))
-    r, r32 = ratio("quadjax_f64", "numpy"), ratio("quadjax_f32", "numpy")
-    add("vs_numpy", "≥ 20× the NumPy version", 20.0, r, r is not None and r >= 20.0,
-        f"float64 {r:.1f}×{spread('quadjax_f64', 'numpy')}, float32 {r32:.1f}× ({fmt_rate(npy)} member-steps/s)" if r else "")
-    r, r32 = ratio("quadjax_f64", "python"), ratio("quadjax_f32", "python")
-    add("vs_python", "≥ 1000× the per-member Python loop", 1000.0, r, r is not None and r >= 1000.0,
-        f"float64 {r:.0f}×{spread('quadjax_f64', 'python')}, float32 {r32:.0f}× ({fmt_rate(py)} member-steps/s)" if r else "")
-    best_full = max((x["member_steps_per_s"] for x in qrows if x["model"] == "full" and x["dtype"] == "float32"), default=None)
-    add("full_f32", "full model ≥ 2.5 M member-steps/s in float32", 2.5e6, full32, full32 is not None and full32 >= 2.5e6,
-        f"MIT-HOSM batch {GOAL_BATCH}: {fmt_rate(full32)}; best full-model float32 cell {fmt_rate(best_full)}")
+    def add(gid, text, target, unit, measured, ok, others, detail):
+        quiet = others is not None and others <= th
+        out.append(dict(id=gid, goal=text, target=target, unit=unit, measured=measured,
+                        met=bool(ok) and quiet, reached=bool(ok), quiet=quiet, others_cpus=others, detail=detail))
+
+    def rate(k):
+        return sm.get(k, {}).get("median_rate")
+
+    def ratio(num, den):
+        g = rt.get(f"{num}/{den}")
+        return (g["median"], f" (per-round {g['min']:.2f}–{g['max']:.2f})") if g else (None, "")
+
+    f32 = res["checks"].get("float32_vs_float64", {})
+    f32_40 = res["checks"].get("float32_vs_float64_40s", {})
+    worst = max([x.get("max_rel", math.inf) for x in (f32, f32_40) if x] or [math.inf])
+    q32, nb = rate("quadjax_f32"), rate("numba_best")
+    r, sp = ratio("quadjax_f32", "numba_best")
+    ok = q32 is not None and r is not None and q32 >= 40e6 and r >= 4.5 and worst <= 1e-3
+    add("f32_rate", "float32 ≥ 40 M member-steps/s and ≥ 4.5× the faster numba kernel; every index within 1e-3 of float64",
+        40e6, "rate", q32, ok, load("quadjax_f32", "numba_best"),
+        f"{fmt_rate(q32)} member-steps/s, {r or float('nan'):.2f}× numba ({fmt_rate(nb)}){sp}; float32 vs float64 max rel. "
+        f"diff {f32.get('max_rel', float('nan')):.1e} (batch {f32.get('batch')}, {f32.get('horizon_s')} s)"
+        + (f", {f32_40['max_rel']:.1e} over {f32_40['members']} members at {f32_40['horizon_s']:g} s" if f32_40 else ""))
+    r, sp = ratio("quadjax_f64", "numba_best")
+    add("f64_vs_numba", "float64 ≥ 2× the faster numba kernel", 2.0, "ratio", r, r is not None and r >= 2.0,
+        load("quadjax_f64", "numba_best"), f"{fmt_rate(rate('quadjax_f64'))} vs {fmt_rate(nb)} member-steps/s{sp}")
+    r, sp = ratio("quadjax_f64", "numpy")
+    add("vs_numpy_4096", f"≥ 10× NumPy (float64) at batch {gr.get('batch')}", 10.0, "ratio", r, r is not None and r >= 10.0,
+        load("quadjax_f64", "numpy"), f"{fmt_rate(rate('quadjax_f64'))} vs {fmt_rate(rate('numpy'))}{sp}")
+    r, sp = ratio("quadjax_f64_b64", "numpy_b64")
+    add("vs_numpy_64", f"≥ 100× NumPy (float64) at batch {gr.get('small_batch')}", 100.0, "ratio", r,
+        r is not None and r >= 100.0, load("quadjax_f64_b64", "numpy_b64"),
+        f"{fmt_rate(rate('quadjax_f64_b64'))} vs {fmt_rate(rate('numpy_b64'))} ({gr.get('small_horizon_s')} s horizon){sp}")
+    full = rate("quadjax_full_f32")
+    add("full_f32", "full model float32 ≥ 12 M member-steps/s", 12e6, "rate", full, full is not None and full >= 12e6,
+        load("quadjax_full_f32"), f"MIT-HOSM batch {gr.get('batch')}: {fmt_rate(full)}")
+    gg = _gradient_goal()
+    if gg:
+        add("gradient_cost", gg["goal"], gg["target"], "ratio", gg["measured"], gg.get("reached", gg.get("met")),
+            gg.get("others_cpus"), "from benchmarks/gradients.py (results/gradients.json): " + gg["detail"])
+    ex = res.get("goal_extras", {})
+    comp = ex.get("compile", [])
+    if comp:
+        worst_c = max(comp, key=lambda c: c["compile_s"])
+        add("compile", "compile ≤ 2 s per mechanism", 2.0, "s", worst_c["compile_s"], worst_c["compile_s"] <= 2.0,
+            max(c["others_cpus"] for c in comp),
+            f"slowest {worst_c['mechanism']} {worst_c['dtype']} (batch {worst_c['batch']}); all: "
+            + ", ".join(f"{c['mechanism']}/{c['dtype'][-2:]} {c['compile_s']:.2f}" for c in comp))
+    runs = ex.get("paper_run", [])
+    if runs:
+        main_run = next(x for x in runs if x["log"] and x["dtype"] == "float64")
+        add("paper_run_b1", "a 40 s paper run at batch 1 ≤ 25 ms after compile", 0.025, "s", main_run["run_s"],
+            main_run["run_s"] <= 0.025, max(x["others_cpus"] for x in runs),
+            "qj.simulate(qj.paper()) float64 with logs; all: "
+            + ", ".join(f"{x['dtype']} log={x['log']} {x['run_s'] * 1e3:.1f} ms" for x in runs))
     mem = res["extras"].get("memory", {}).get("chunked", {})
     pk = mem.get("peak_rss_gib")
-    add("memory_100k", "100k-member sweep peak RSS < 2 GiB", 2.0, pk, None if pk is None else pk < 2.0,
-        f"{pk:.2f} GiB via {mem.get('method')} (chunk {mem.get('chunk')}, {mem.get('horizon_s')} s horizon)" if pk else
-        str(mem.get("error", "")))
+    if pk is not None:
+        add("memory_100k", "100k-member sweep peak RSS < 2 GiB", 2.0, "GiB", pk, pk < 2.0, 0.0,
+            f"{pk:.2f} GiB via {mem.get('method')} (chunk {mem.get('chunk')}, {mem.get('horizon_s')} s horizon)")
     return out
+
+
+def fmt_goal(g: dict, key: str) -> str:
+    v, u = g[key], g["unit"]
+    if v is None:
+        return "—"
+    if u == "rate":
+        return fmt_rate(v)
+    if u == "ratio":
+        return f"{v:.2f}×"
+    if u == "s":
+        return f"{v * 1e3:.1f} ms" if v < 0.1 else f"{v:.2f} s"
+    return f"{v:.2f} {u}"
+
+
+def met_label(g: dict) -> str:
+    if g["met"]:
+        return "yes"
+    if not g["quiet"]:
+        return ("reached, but " if g["reached"] else "**NO**; ") + "machine loaded (not counted)"
+    return "**NO**"
 
 
 def markdown(res: dict) -> str:
@@ -659,18 +754,11 @@ def markdown(res: dict) -> str:
     L.append("")
     L.append("### Goals (batch 4096, paper preset, reduced model, MIT-HOSM, one run)")
     L.append("")
-    L.append("| goal | target | measured | met | detail |")
-    L.append("|---|---|---|---|---|")
+    L.append("| goal | target | measured | met | others' CPU | detail |")
+    L.append("|---|---|---|---|---|---|")
     for g in res["goals"]:
-        m = g["measured"]
-        if g["id"] == "full_f32":
-            ms, ts = fmt_rate(m), fmt_rate(g["target"])
-        elif g["id"] == "memory_100k":
-            ms, ts = (f"{m:.2f} GiB" if m is not None else "—"), f"< {g['target']:g} GiB"
-        else:
-            ms, ts = (f"{m:.2f}×" if m is not None else "—"), f"≥ {g['target']:g}×"
-        met = "not measured" if m is None else ("yes" if g["met"] else "**NO**")
-        L.append(f"| {g['goal']} | {ts} | {ms} | {met} | {g['detail']} |")
+        oth = "—" if g["others_cpus"] is None else f"{g['others_cpus']:.2f}"
+        L.append(f"| {g['goal']} | {fmt_goal(g, 'target')} | {fmt_goal(g, 'measured')} | {met_label(g)} | {oth} | {g['detail']} |")
     L.append("")
     L.append("### quadjax, member-steps per second")
     L.append("")
@@ -762,12 +850,10 @@ def goals_markdown(res: dict) -> str:
     L = [f"Goals-only run {env['date']} (quadjax at {env['git_head'][:10]}"
          f"{' + uncommitted changes' if env['quadjax_dirty'] else ''}), batch {gr['batch']}, {gr['horizon_s']:g} s, "
          f"{len(gr['rounds'])} interleaved rounds; wall time {res['wall_time_s'] / 60:.1f} min.", ""]
-    L += ["| goal | target | measured | met | detail |", "|---|---|---|---|---|"]
+    L += ["| goal | target | measured | met | others' CPU | detail |", "|---|---|---|---|---|---|"]
     for g in res["goals"]:
-        m = g["measured"]
-        ms = fmt_rate(m) if g["id"] == "full_f32" else (f"{m:.2f}×" if m is not None else "—")
-        ts = fmt_rate(g["target"]) if g["id"] == "full_f32" else f"≥ {g['target']:g}×"
-        L.append(f"| {g['goal']} | {ts} | {ms} | {'yes' if g['met'] else '**NO**'} | {g['detail']} |")
+        oth = "—" if g["others_cpus"] is None else f"{g['others_cpus']:.2f}"
+        L.append(f"| {g['goal']} | {fmt_goal(g, 'target')} | {fmt_goal(g, 'measured')} | {met_label(g)} | {oth} | {g['detail']} |")
     names = list(gr["summary"])
     L += ["", "| round | " + " | ".join(names) + " |", "|---|" + "---|" * len(names)]
     for i, rd in enumerate(gr["rounds"]):
@@ -840,6 +926,8 @@ def main(argv=None) -> int:
     ap.add_argument("--wait-quiet", type=float, default=None,
                     help="seconds the run may wait in total for other processes to go quiet before timed "
                          "cells (default 900, quick 0)")
+    ap.add_argument("--devices", type=int, default=None,
+                    help="CPU devices for quadjax's default path (default: one per core, as the command line)")
     ap.add_argument("--worker", help=argparse.SUPPRESS)
     ap.add_argument("worker_args", nargs="*", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
@@ -862,6 +950,10 @@ def main(argv=None) -> int:
         print(json.dumps(r))
         return 0
 
+    import quadjax as qj
+
+    qj.use_all_cores(args.devices)  # before JAX starts: the default path of the command line and the sweep
+    DEFAULT_PATH["on"] = True
     t_start = time.perf_counter()
     quick = args.quick
     QUIET["budget_s"] = args.wait_quiet if args.wait_quiet is not None else (0.0 if quick else 900.0)
@@ -946,7 +1038,7 @@ def main(argv=None) -> int:
         res["wall_time_s"] = time.perf_counter() - t_start
         res["goals"] = [g for g in goals(res) if g["id"] != "memory_100k"]
         for g in res["goals"]:
-            log(f"goal {g['id']:14s} {'MET' if g['met'] else 'NOT MET':8s} measured {g['measured']}  ({g['detail']})")
+            log(f"goal {g['id']:14s} {met_label(g)}: measured {fmt_goal(g, 'measured')}  ({g['detail']})")
         jp = out_dir / f"{stem}_goals.json"
         jp.write_text(json.dumps(res, indent=1, default=float))
         md = goals_markdown(res)
@@ -963,6 +1055,11 @@ def main(argv=None) -> int:
         log(f"-- goal contenders{label} (batch {bq}, {plan[bq]:g} s), {n_rounds} interleaved rounds")
         gr = goal_rounds(bq, plan[bq], n_rounds, py_m, py_h, cap_s=60.0)
         outs = gr.pop("outs")
+        log("-- compile per mechanism and the 40 s paper run at batch 1")
+        res["goal_extras"] = compile_and_paper_run(bq, plan[bq], 3 if quick else 7)
+        res["checks"]["float32_vs_float64_40s"] = f32_check_40s(64 if quick else 512, 4.0 if quick else 40.0)
+        log(f"  float32 vs float64 at {res['checks']['float32_vs_float64_40s']['horizon_s']:g} s: "
+            f"max rel. diff {res['checks']['float32_vs_float64_40s']['max_rel']:.2e}")
         res.setdefault("goal_rounds_all", []).append(gr)
         res["goal_rounds"] = gr
         ref64[bq], ref32[bq] = metrics_np(outs["quadjax_f64"]), metrics_np(outs["quadjax_f32"])
@@ -1094,8 +1191,7 @@ def main(argv=None) -> int:
     )
     res["goals"] = goals(res)
     for g in res["goals"]:
-        st = "n/a" if g["met"] is None else ("MET" if g["met"] else "NOT MET")
-        log(f"goal {g['id']:14s} {st:8s} measured {g['measured']}  ({g['detail']})")
+        log(f"goal {g['id']:14s} {met_label(g)}: measured {fmt_goal(g, 'measured')}  ({g['detail']})")
     jpath = out_dir / f"{stem}.json"
     jpath.write_text(json.dumps(res, indent=1, default=float))
     try:
