@@ -557,7 +557,7 @@ def main(argv=None) -> int:
                    timing_horizon_s=horizon, batches=list(BATCHES), repeats=repeats, dt_s=1e-3,
                    short_segment_steps={dt: SHORT_SEGMENT_BYTES // (3 * np.dtype(dt).itemsize) for dt in DTYPES},
                    sqrt_segment_steps=math.isqrt(int(round(horizon / 1e-3))),
-                   library_checkpoint="qj.Checkpoint() (segments of 40 steps in float32, 20 in float64, per-step remat)",
+                   library_checkpoint="qj.Checkpoint() (segments of 40 steps in float32, 20 in float64, per-step remat; grouped isqrt(#segments) at a time beyond 512 segments)",
                    mem_batch=MEM_BATCH, mem_horizons_s=list(mem_h), methods=list(methods), mem_methods=list(mem_methods)),
         timing=[], grads_b1={}, memory=[], idle={},
     )

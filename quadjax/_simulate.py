@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import math
 from typing import NamedTuple
 
 import jax
@@ -38,10 +39,22 @@ class Checkpoint:
     ``segment`` steps (default: 40 in float32, 20 in float64), each ``jax.checkpoint``-ed,
     and with ``per_step`` each step inside a segment too.  Reverse mode then stores one
     carry per segment plus one step's residuals, for about one extra forward pass.
-    ``checkpoint=None`` in ``simulate`` is a plain scan (O(N) residuals)."""
+    When that would be more than ``max_stored`` segment carries (long horizons), the
+    segments are grouped ``isqrt(#segments)`` at a time into checkpointed super-segments,
+    so the stored carries grow as the square root of the horizon (one more forward pass
+    over those horizons); ``max_stored=None`` never groups.  The forward values are the
+    same bits whatever the scheme (tested).  ``checkpoint=None`` in ``simulate`` is a
+    plain scan (O(N) residuals)."""
 
     segment: int | None = None
     per_step: bool = True
+    max_stored: int | None = 512
+
+    def __post_init__(self):
+        for name in ("segment", "max_stored"):
+            v = getattr(self, name)
+            if v is not None and (not isinstance(v, int) or isinstance(v, bool) or v < 1):
+                raise ValueError(f"Checkpoint.{name} = {v!r}: must be a positive integer or None")
 
 
 def float_dtype():
@@ -65,20 +78,22 @@ def step_state(cfg: Config, state: State):
     return _loop.step(_loop.cast(cfg, state.plant.pos.dtype), state)
 
 
+def _scan(f, carry, n: int):
+    return jax.lax.scan(lambda c, _: (f(c), None), carry, None, length=n)[0] if n else carry
+
+
 def _segments(f, carry, n: int, ck: Checkpoint, dtype):
     seg = ck.segment or (40 if jnp.dtype(dtype).itemsize <= 4 else 20)
     seg = max(1, min(seg, n))
     n_seg, rest = divmod(n, seg)
     inner = jax.checkpoint(f, prevent_cse=False) if ck.per_step else f
-
-    @functools.partial(jax.checkpoint, prevent_cse=False)
-    def segment(c):
-        return jax.lax.scan(lambda cc, _: (inner(cc), None), c, None, length=seg)[0]
-
-    carry = jax.lax.scan(lambda c, _: (segment(c), None), carry, None, length=n_seg)[0]
-    if rest:
-        carry = jax.lax.scan(lambda c, _: (f(c), None), carry, None, length=rest)[0]
-    return carry
+    segment = jax.checkpoint(lambda c: _scan(inner, c, seg), prevent_cse=False)
+    if ck.max_stored is not None and n_seg > ck.max_stored:
+        group = math.isqrt(n_seg)  # super-segments of ~sqrt(#segments) segments: O(sqrt N) carries stored
+        n_sup, n_seg = divmod(n_seg, group)
+        carry = _scan(jax.checkpoint(lambda c: _scan(segment, c, group), prevent_cse=False), carry, n_sup)
+    carry = _scan(segment, carry, n_seg)
+    return _scan(f, carry, rest)
 
 
 def rollout(cfg: Config, state: State, steps: int, *, log_every: int | None = None, checkpoint=Checkpoint()):
