@@ -184,6 +184,9 @@ def _per_device(fn, block: int, on_cpu: bool):
 
     def local(*xs):
         n = int(np.shape(jax.tree_util.tree_leaves(xs)[0])[0])
+        if n % LANE:
+            raise ValueError(f"batched: {n} members on a device, not a multiple of LANE = {LANE}; "
+                             "pad the batch with quadjax.shard_batch (run_batch does)")
         if on_cpu and block and n > block:
             return jax.lax.map(lambda a: fn(*a), xs, batch_size=block)
         return jax.vmap(fn)(*xs)

@@ -5,9 +5,9 @@ through ``simulate``'s default ``Checkpoint()``) costs about one forward pass to
 rematerialise the residuals plus the backward pass, whatever the number P of tuned
 leaves; forward mode (``jax.jvp`` along the P basis vectors, vmapped) is one scan that
 carries P tangents, no residuals.  Measured (``benchmarks/gradients.py``, 10 s horizon,
-six leaves; ``benchmarks/README_gradients.md``): at batch 1 forward mode costs ~2.5
-forward runs and reverse mode ~4.5-5; at batch 64 reverse mode ~4.2-4.7 and forward mode
-~4.8.  So ``mode="auto"`` takes forward mode when P
+six leaves; ``benchmarks/README.md``): at batch 1 forward mode costs ~2.6-2.8 forward
+runs and reverse mode ~4.6-4.8; at batch 64 reverse mode ~4.3-4.9 and forward mode
+~4.7 (float64) to ~8.3 (float32).  So ``mode="auto"`` takes forward mode when P
 is small (``FORWARD_MAX_LEAVES``) and the batch the cost is vmapped over is small
 (``FORWARD_MAX_BATCH``), reverse mode otherwise.
 """

@@ -114,6 +114,8 @@ def test_blocks_bit_identical_to_one_vmap(dtype):
             assert np.asarray(a).tobytes() == np.asarray(b).tobytes(), block
     with pytest.raises(ValueError, match="multiple of LANE"):
         qj.batched(run, block=12)
+    with pytest.raises(ValueError, match="shard_batch"):  # an unpadded batch is refused, not run
+        qj.batched(run)(np.geomspace(1e-3, 2e-2, 13 * len(jax.local_devices())))
 
 
 def test_use_all_cores_after_start():
