@@ -14,9 +14,10 @@ that holds):
 * :func:`run_numba`: numba ``parallel=True``, ``prange`` over members, each member's whole
   horizon in compiled scalar code: the hand-compiled reference.
 * :func:`run_numba_explog`: the same kernel with the fractional powers ``|x|^p`` computed
-  as quadjax does, ``exp(p log x)`` (``sqrt`` for p = 1/2) instead of libm's ``pow``
-  (still ``fastmath=False``): a baseline that does the same arithmetic, so the faster of
-  the two numba kernels is the one to beat.
+  as quadjax does in float32, ``exp(p log x)`` (``sqrt`` for p = 1/2) instead of libm's
+  ``pow`` (still ``fastmath=False``), and :func:`run_numba_cbrt` with quadjax's float64
+  rule (``cbrt(x)²`` for 2/3, ``sqrt(cbrt(x))`` for 1/6): baselines that do the same
+  arithmetic, so the fastest of the numba kernels is the one to beat.
 
 Scope: the paper preset ``qj.paper()`` (circle trajectory, Bresciani vehicle), reduced model
 (Eqs 6–7 and ``Θ̈ = −C1 Θ̇ + C2 u``, ``z ≡ z_d``), the planner of Eqs 8–12, the adaptive PD
@@ -51,7 +52,7 @@ import math
 
 import numpy as np
 
-__all__ = ["Params", "paper_params", "run_numpy", "run_python", "run_numba", "run_numba_explog", "METRIC_NAMES",
+__all__ = ["Params", "paper_params", "run_numpy", "run_python", "run_numba", "run_numba_explog", "run_numba_cbrt", "METRIC_NAMES",
            "NUMBA_VARIANTS"]
 
 METRIC_NAMES = ("l2_e", "l2_ec", "l2_u", "pos_rms")
@@ -313,7 +314,7 @@ def run_python(p: Params, alpha_p) -> dict:
 
 _numba_kernels: dict = {}
 #: name -> fractional-power rule of each numba kernel (``pow``: libm; ``explog``: quadjax's).
-NUMBA_VARIANTS = {"numba": "pow", "numba_explog": "explog"}
+NUMBA_VARIANTS = {"numba": "pow", "numba_explog": "explog", "numba_cbrt": "cbrt"}
 
 
 def _build_numba(powers: str = "pow"):
@@ -330,6 +331,19 @@ def _build_numba(powers: str = "pow"):
             if q == 0.5:
                 return math.sqrt(a)
             return math.exp(q * math.log(a)) if a > 0.0 else 0.0
+    elif powers == "cbrt":
+        @njit(inline="always")
+        def spow(a, q):  # a >= 0; quadjax's float64 rule: sqrt for 1/2, the thirds and sixths from a cube root
+            if a <= 0.0:
+                return 0.0
+            if q == 0.5:
+                return math.sqrt(a)
+            c = np.cbrt(a)
+            if q == 2.0 / 3.0:
+                return c * c
+            if q == 1.0 / 6.0:
+                return math.sqrt(c)
+            return math.exp(q * math.log(a))
     else:
         @njit(inline="always")
         def spow(a, q):  # a >= 0; pow(0, q) = 0 for q > 0
@@ -476,5 +490,11 @@ def run_numba(p: Params, alpha_p) -> dict:
 
 
 def run_numba_explog(p: Params, alpha_p) -> dict:
-    """As :func:`run_numba`, with quadjax's fractional powers ``exp(p log x)``."""
+    """As :func:`run_numba`, with quadjax's float32 fractional powers ``exp(p log x)``."""
     return _run_kernel("explog", p, alpha_p)
+
+
+def run_numba_cbrt(p: Params, alpha_p) -> dict:
+    """As :func:`run_numba`, with quadjax's float64 rule for the thirds and sixths
+    (``cbrt(x)²``, ``sqrt(cbrt(x))``; libm's ``cbrt`` here, a vectorised one in quadjax)."""
+    return _run_kernel("cbrt", p, alpha_p)

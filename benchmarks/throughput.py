@@ -305,7 +305,8 @@ def bench_cell(mech, model, dtype_name, batch, horizon, repeats=REPEATS, shardin
 
 
 def bench_baseline(name, batch, horizon, alphas, repeats=REPEATS, cap_s=45.0, attempts=3):
-    fn = {"numpy": bl.run_numpy, "python": bl.run_python, "numba": bl.run_numba, "numba_explog": bl.run_numba_explog}[name]
+    fn = {"numpy": bl.run_numpy, "python": bl.run_python, "numba": bl.run_numba, "numba_explog": bl.run_numba_explog,
+          "numba_cbrt": bl.run_numba_cbrt}[name]
     p = bl.paper_params(horizon)
     out, times, cpu_wall, others, attempts = measure(lambda: fn(p, alphas), repeats, attempts, cap_s)
     run_s = float(np.median(times))
@@ -384,6 +385,8 @@ def goal_rounds(bq: int, horizon: float, rounds: int, py_members: int, py_horizo
     cont["numba"] = dict(fn=lambda: bl.run_numba(p, vals), member_steps=bq * p.n_steps, compile_s=numba_compile_s)
     cont["numba_explog"] = dict(fn=lambda: bl.run_numba_explog(p, vals), member_steps=bq * p.n_steps,
                                 compile_s=numba_compile_s)
+    cont["numba_cbrt"] = dict(fn=lambda: bl.run_numba_cbrt(p, vals), member_steps=bq * p.n_steps,
+                              compile_s=numba_compile_s)
     cont["numpy"] = dict(fn=lambda: bl.run_numpy(p, vals), member_steps=bq * p.n_steps)
     p64, (_, vals64) = bl.paper_params(SMALL_HORIZON), member_values("mit_hosm", SMALL_BATCH)
     cont["numpy_b64"] = dict(fn=lambda: bl.run_numpy(p64, vals64), member_steps=SMALL_BATCH * p64.n_steps)
@@ -405,7 +408,7 @@ def goal_rounds(bq: int, horizon: float, rounds: int, py_members: int, py_horizo
             others = (machine_busy_seconds() - b0 - cpu) / w if w >= 0.5 else others_load(0.3)
             row[k] = dict(run_s=w, rate=c["member_steps"] / w, cpu_per_wall=cpu / w,
                           others_cpus=float(min(max(others, 0.0), os.cpu_count() or 1)))
-        best = max(("numba", "numba_explog"), key=lambda k: row[k]["rate"])
+        best = max(("numba", "numba_explog", "numba_cbrt"), key=lambda k: row[k]["rate"])
         row["numba_best"] = dict(row[best], kernel=best)  # the faster numba kernel of this round
         per_round.append(row)
         log(f"  round {r + 1}/{rounds}: " + ", ".join(f"{k} {v['rate'] / 1e6:.2f} M (others {v['others_cpus']:.1f})" for k, v in row.items()))
@@ -422,7 +425,7 @@ def goal_rounds(bq: int, horizon: float, rounds: int, py_members: int, py_horizo
         )
     ratios = {}
     for num, den in (("quadjax_f64", "numba_best"), ("quadjax_f32", "numba_best"), ("quadjax_f64", "numba"),
-                     ("quadjax_f64", "numba_explog"), ("quadjax_f64", "numpy"),
+                     ("quadjax_f64", "numba_explog"), ("quadjax_f64", "numba_cbrt"), ("quadjax_f64", "numpy"),
                      ("quadjax_f32", "numpy"), ("quadjax_f64", "python"), ("quadjax_f32", "python"),
                      ("quadjax_f64_b64", "numpy_b64")):
         rr = [row[num]["rate"] / row[den]["rate"] for row in per_round]
@@ -435,7 +438,9 @@ def goal_rounds(bq: int, horizon: float, rounds: int, py_members: int, py_horizo
     return dict(batch=bq, horizon_s=horizon, python_members=pick.tolist(), python_horizon_s=py_horizon,
                 small_batch=SMALL_BATCH, small_horizon_s=SMALL_HORIZON, devices=_jax()[2].device_count(),
                 rounds=per_round, summary=summary, ratios=ratios, outs=outs,
-                numba_explog_vs_numba=compare(outs["numba_explog"], outs["numba"]))
+                numba_explog_vs_numba=compare(outs["numba_explog"], outs["numba"]),
+                numba_cbrt_vs_numba=compare(outs["numba_cbrt"], outs["numba"]),
+                quadjax_f64_vs_numba_cbrt=compare(metrics_np(outs["quadjax_f64"]), outs["numba_cbrt"]))
 
 
 def compile_and_paper_run(bq: int, horizon: float, repeats: int = 7) -> dict:
@@ -1075,7 +1080,7 @@ def main(argv=None) -> int:
                 member_steps_per_cpu_s=sm["median_rate"] / sm["cpu_per_wall"] if sm["cpu_per_wall"] > 0 else None,
                 cpu_per_wall=sm["cpu_per_wall"], others_cpus=sm["others_cpus"], attempts=n_rounds,
                 method="interleaved goal rounds (median)")
-        for name in ("numba", "numba_explog", "numpy"):
+        for name in ("numba", "numba_explog", "numba_cbrt", "numpy"):
             sm = gr["summary"][name]
             bcells[(name, bq)] = dict(
                 baseline=name, batch=bq, horizon_s=plan[bq], n_steps=sm["member_steps"] // bq,

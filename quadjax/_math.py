@@ -14,6 +14,7 @@ recompiling) the smooth surrogates of ``docs/model.md`` (smoothing) are used whe
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 
 
@@ -47,12 +48,41 @@ def sabs(x, eps=None):
     return jnp.where(eps > 0, jnp.sqrt(x * x + e * e), jnp.abs(x))
 
 
+@jax.custom_jvp
+def _cbrt64(a):
+    """Cube root of a float64 ``a > 0`` in vectorised arithmetic: a bit-level first guess
+    (~5 %) and three Halley steps ``y <- y · (y³ + 2a) / (2y³ + a)`` (cubic convergence: to
+    within 2 ulp; ``tests/test_math.py``)."""
+    i = jax.lax.bitcast_convert_type(a, jnp.int64)
+    y = jax.lax.bitcast_convert_type(i // 3 + jnp.int64(0x2A9F7893782DA1CE), jnp.float64)
+    for _ in range(3):
+        y3 = y * y * y
+        y = y * ((y3 + 2.0 * a) / (2.0 * y3 + a))  # the ratio first: no overflow or underflow
+    return y
+
+
+@_cbrt64.defjvp
+def _cbrt64_jvp(primals, tangents):
+    (a,), (t,) = primals, tangents
+    y = _cbrt64(a)
+    return y, t * y / (3.0 * a)
+
+
 def _pow(a, p: float):
     # a > 0 here.  XLA's CPU ``pow`` and ``cbrt`` are scalar library calls (~10–20 ns
-    # per element); ``exp(p log a)`` is vectorised (~2 ns) and accurate to a few ulp.
+    # per element); in float32 ``exp(p log a)`` is vectorised (~1.6 ns) and accurate to a
+    # few ulp.  In float64 ``exp`` and ``log`` cost ~9.6 ns per element together, so the
+    # thirds and sixths (Levant's 2/3, HOSM's 1/6) come from a vectorised cube root
+    # (``_cbrt64``, ~3 ns): a^(2/3) = cbrt(a)², a^(1/6) = sqrt(cbrt(a)), a^(1/3) = cbrt(a).
     if p == 0.5:
         return jnp.sqrt(a)
+    if jnp.result_type(a) == jnp.float64 and p in _THIRDS:
+        c = _cbrt64(a)
+        return {1.0 / 3.0: lambda: c, 2.0 / 3.0: lambda: c * c, 1.0 / 6.0: lambda: jnp.sqrt(c)}[p]()
     return jnp.exp(p * jnp.log(a))
+
+
+_THIRDS = (1.0 / 3.0, 2.0 / 3.0, 1.0 / 6.0)
 
 
 def spow(a, p: float):

@@ -425,3 +425,25 @@ def test_levant2_on_sinusoid(amp, freq):
     assert abs(_fit(hs, e2) - 1.0) < 0.4, e2
     np.testing.assert_allclose(e1, hs / 2 * amp * freq**2, rtol=0.1)
     assert np.all(e2 <= 5 * L * hs), e2 / (L * hs)
+
+
+def test_float64_thirds_and_sixths_are_accurate_and_differentiable():
+    # float64 a^(1/3), a^(2/3), a^(1/6) come from a vectorised cube root (bit-level guess and
+    # three Halley steps) instead of exp(p log a): compared with NumPy's cbrt over 600 decades
+    import jax
+    import jax.numpy as jnp
+
+    from quadjax._math import spow
+
+    with jax.enable_x64(True):
+        x = np.concatenate([np.geomspace(1e-300, 1e300, 60001), np.random.default_rng(0).uniform(0, 10, 20000)])
+        c = np.cbrt(x)
+        for p, ref in ((1 / 3, c), (2 / 3, c * c), (1 / 6, np.sqrt(c))):
+            got = np.asarray(jax.jit(lambda a, p=p: spow(a, p))(jnp.asarray(x, jnp.float64)))
+            assert got.dtype == np.float64
+            np.testing.assert_allclose(got, ref, rtol=2e-15, atol=0)
+        assert np.asarray(spow(jnp.asarray([0.0, -1.0], jnp.float64), 2 / 3)).tolist() == [0.0, 0.0]
+        for p in (1 / 3, 2 / 3, 1 / 6):  # the derivative p a^(p-1), also through jit and vmap
+            a = jnp.asarray([1e-6, 0.3, 2.0, 7e5], jnp.float64)
+            g = jax.jit(jax.vmap(jax.grad(lambda t, p=p: spow(t, p))))(a)
+            np.testing.assert_allclose(np.asarray(g), p * np.asarray(a) ** (p - 1), rtol=1e-14)
