@@ -54,7 +54,7 @@ def _cbrt64(a):
     (~5 %) and three Halley steps ``y <- y · (y³ + 2a) / (2y³ + a)`` (cubic convergence: to
     within 2 ulp; ``tests/test_math.py``)."""
     i = jax.lax.bitcast_convert_type(a, jnp.int64)
-    y = jax.lax.bitcast_convert_type(i // 3 + jnp.int64(0x2A9F7893782DA1CE), jnp.float64)
+    y = jax.lax.bitcast_convert_type(jax.lax.div(i, jnp.int64(3)) + jnp.int64(0x2A9F7893782DA1CE), jnp.float64)  # i > 0
     for _ in range(3):
         y3 = y * y * y
         y = y * ((y3 + 2.0 * a) / (2.0 * y3 + a))  # the ratio first: no overflow or underflow
