@@ -34,7 +34,7 @@ LANE = 8
 
 #: On a CPU each device runs its members in blocks of this many (a multiple of ``LANE``),
 #: one block after the other: a block's per-step working set stays in the core's cache.
-#: Measured +10-15 % at batch 4096 (``benchmarks/README.md``), bit-identical (tested).
+#: Measured +7-15 % at batch 4096 (``benchmarks/README.md``), bit-identical (tested).
 BLOCK = 512
 
 _ENV = "QUADJAX_DEVICES"
@@ -198,15 +198,15 @@ def _per_device(fn, block: int, on_cpu: bool):
 def batched(fn, block: int | None = None):
     """``jit(vmap(fn))`` split over this process's devices (``shard_map`` over the 1-D
     ``("batch",)`` mesh of ``batch_sharding``), each device running its members in
-    blocks of ``block`` (default ``BLOCK``) on a CPU.  The arguments' leading axis is the
+    blocks of ``block`` (default ``BLOCK``; 0: one vmap) on a CPU.  The arguments' leading axis is the
     members, a multiple of ``LANE`` per device (``shard_batch`` pads it); every output
     leaf has the members first.  The numbers are those of ``jax.jit(jax.vmap(fn))``, bit
     for bit (``tests/test_devices.py``)."""
     import jax
 
     block = BLOCK if block is None else int(block)
-    if block % LANE:
-        raise ValueError(f"batched: block = {block}, must be a multiple of LANE = {LANE}")
+    if block < 0 or block % LANE:
+        raise ValueError(f"batched: block = {block}, must be a multiple of LANE = {LANE} (0: no blocks)")
     devs = _devices()
     local = _per_device(fn, block, devs[0].platform == "cpu")
     sharding = batch_sharding()

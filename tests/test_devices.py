@@ -108,12 +108,13 @@ def test_blocks_bit_identical_to_one_vmap(dtype):
 
     x, _ = qj.shard_batch(np.geomspace(1e-3, 2e-2, 40))
     ref = jax.jit(jax.vmap(run))(x)
-    for block in (8, 16, 24, 512):
+    for block in (0, 8, 16, 24, 512):
         out = qj.batched(run, block=block)(x)
         for a, b in zip(jax.tree_util.tree_leaves(out), jax.tree_util.tree_leaves(ref)):
             assert np.asarray(a).tobytes() == np.asarray(b).tobytes(), block
-    with pytest.raises(ValueError, match="multiple of LANE"):
-        qj.batched(run, block=12)
+    for bad in (12, -8):
+        with pytest.raises(ValueError, match="multiple of LANE"):
+            qj.batched(run, block=bad)
     with pytest.raises(ValueError, match="shard_batch"):  # an unpadded batch is refused, not run
         qj.batched(run)(np.geomspace(1e-3, 2e-2, 13 * len(jax.local_devices())))
 
