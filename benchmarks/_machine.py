@@ -15,3 +15,11 @@ def machine_busy_seconds() -> float:
     except OSError:
         return float("nan")
     return (sum(v) - v[3] - v[4]) / os.sysconf("SC_CLK_TCK")
+
+
+def write_json(path, obj) -> None:
+    """A results file in strict JSON (``quadjax.dumps_strict``: a non-finite number is
+    written as ``null``), so that every JSON the project writes parses with a strict parser."""
+    from quadjax import dumps_strict
+
+    path.write_text(dumps_strict(obj, indent=1))

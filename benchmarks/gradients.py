@@ -63,7 +63,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from _machine import log, machine_busy_seconds  # noqa: E402
+from _machine import log, machine_busy_seconds, write_json  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
@@ -634,7 +634,7 @@ def main(argv=None) -> int:
     for g in res["goals"]:
         log(f"goal {g['id']:28s} {'MET' if g['met'] else 'NOT MET':8s} {g['measured']}" + (f"  ({g['detail']})" if "detail" in g else ""))
     res["wall_s"] = time.perf_counter() - t_all
-    path.write_text(json.dumps(res, indent=1, default=float))
+    write_json(path, res)
     log(f"wrote {path}  (total {res['wall_s']:.0f} s)")
     return 0
 

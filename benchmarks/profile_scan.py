@@ -22,7 +22,6 @@ is printed with every block.  Usage: ``python benchmarks/profile_scan.py [--batc
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import re
 import sys
@@ -136,8 +135,12 @@ def main(argv=None) -> int:
                       f"bit-identical {same}  fusions {h['fusion_computations']} while {h['while_loops']} "
                       f"carried {h['while_tuple_elements']}  [{load()}]", flush=True)
     if args.json:
-        with open(args.json, "w") as f:
-            json.dump(rows, f, indent=1, default=float)
+        from pathlib import Path
+
+        sys.path.insert(0, str(Path(__file__).resolve().parent))
+        from _machine import write_json
+
+        write_json(Path(args.json), rows)
     return 0
 
 

@@ -50,7 +50,7 @@ ROOT = HERE.parent
 sys.path.insert(0, str(HERE))
 
 import baselines as bl  # noqa: E402
-from _machine import machine_busy_seconds  # noqa: E402
+from _machine import machine_busy_seconds, write_json  # noqa: E402
 
 MECHANISMS = ("mit", "mit_sm", "mit_twisting", "mit_hosm")
 MODELS = ("reduced", "full")
@@ -1045,7 +1045,7 @@ def main(argv=None) -> int:
         for g in res["goals"]:
             log(f"goal {g['id']:14s} {met_label(g)}: measured {fmt_goal(g, 'measured')}  ({g['detail']})")
         jp = out_dir / f"{stem}_goals.json"
-        jp.write_text(json.dumps(res, indent=1, default=float))
+        write_json(jp, res)
         md = goals_markdown(res)
         (out_dir / f"{stem}_goals.md").write_text(md)
         if not quick and not args.no_readme:
@@ -1198,7 +1198,7 @@ def main(argv=None) -> int:
     for g in res["goals"]:
         log(f"goal {g['id']:14s} {met_label(g)}: measured {fmt_goal(g, 'measured')}  ({g['detail']})")
     jpath = out_dir / f"{stem}.json"
-    jpath.write_text(json.dumps(res, indent=1, default=float))
+    write_json(jpath, res)
     try:
         plot(res, out_dir / f"{stem}.png")
     except Exception as exc:  # the JSON is what counts

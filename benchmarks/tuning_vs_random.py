@@ -54,7 +54,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from _machine import log, machine_busy_seconds  # noqa: E402
+from _machine import log, machine_busy_seconds, write_json  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
@@ -450,7 +450,7 @@ def main(argv=None) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     path = out / ("tuning_vs_random_quick.json" if quick else "tuning_vs_random.json")
-    path.write_text(json.dumps(res, indent=1, default=float))
+    write_json(path, res)
     log(f"wrote {path}  (total {res['wall_s']:.0f} s)")
     return 0
 
