@@ -18,7 +18,6 @@ from typing import Iterable, Sequence
 import numpy as np
 
 from ._keys import parse
-from ._models import Reduced
 from ._registry import FAMILIES, label_of, name_of
 from ._vehicle import Quad
 
@@ -132,7 +131,7 @@ def _force_acts(cfg, varied: set[str]) -> bool:
 def _reads(model) -> tuple[tuple[str, ...], tuple[str, ...]]:
     """(fields the model reads, fields it reads only through a disturbance force)."""
     reads = tuple(getattr(model, "reads", _VEHICLE))
-    force_only = getattr(model, "force_reads", ("mass",) if isinstance(model, Reduced) else ())
+    force_only = getattr(model, "force_reads", ())
     return reads, tuple(force_only)
 
 
@@ -188,18 +187,7 @@ def _vehicle_advice(cfg, swept: set[str], tuned: set[str], perturbed: set[str]) 
 def ignored_keys(mechanism) -> dict[str, str]:
     """Keys the mechanism never reads, with the reason.  A mechanism may declare its own
     with an ``ignores()`` method returning ``{key: reason}``."""
-    if hasattr(mechanism, "ignores"):
-        return dict(mechanism.ignores())
-    name, form = getattr(mechanism, "name", None), getattr(mechanism, "form", None)
-    if name == "mit":
-        return {"adapt.k_theta": "it never uses the sliding variable σ, s = e"}
-    if name == "mit_twisting" and form == "classic":
-        why = "the classic form uses r1, r2 only"
-        return {f"mechanism.{f}": why for f in ("beta_x", "alpha_x", "s_x")}
-    if name == "mit_twisting" and form == "paper":
-        why = "the paper form (Eq 27) uses beta_x, alpha_x, s_x only"
-        return {f"mechanism.{f}": why for f in ("r1", "r2")}
-    return {}
+    return dict(mechanism.ignores()) if hasattr(mechanism, "ignores") else {}
 
 
 def _mechanism_advice(cfg, swept: set[str], tuned: set[str], perturbed: set[str]) -> list[str]:

@@ -28,6 +28,7 @@ from ._commands_study import cmd_robustness, cmd_sweep, cmd_tune
 from ._commands_sensitivity import cmd_sensitivity
 from ._devices import setup_devices
 from ._errors import ConfigError
+from ._figures import FORMATS
 from ._legacy import QuadjaxDeprecationWarning
 from ._outdir import check_interrupt, interrupt_guard
 
@@ -98,7 +99,7 @@ def _common(p: argparse.ArgumentParser) -> None:
 
 
 def _figure_format(p) -> None:
-    p.add_argument("--format", type=one_of("png", "pdf", "svg"), default="png", help="figure file format: png (default), or vector pdf, svg")
+    p.add_argument("--format", type=one_of(*FORMATS), default="png", help="figure file format: png (default), or vector pdf, svg")
 
 
 def _staged_command(sub, name: str, text: str, out_default: str | None = None):

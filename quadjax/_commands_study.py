@@ -51,13 +51,14 @@ def cmd_sweep(args) -> int:
     if index not in METRIC_COLUMNS:
         raise ConfigError("--index", index, "must be one of " + ", ".join(METRIC_COLUMNS))
     out = check_out(args.out, replace=False)
-    dtype = run_dtype(args, *mechanism_configs(cfg, spec).values())
+    mcfgs = mechanism_configs(cfg, spec).values()
+    dtype = run_dtype(args, *mcfgs)
     points = design_points(spec)
     check_columns(keys, points, dtype, "params.")
     print(f"quadjax sweep: {points.shape[0]} members x {len(spec.mechanisms)} mechanisms ({spec.design}), "
           f"{name_of(cfg.model)} model, {cfg.sim.duration:g} s, {dtype}; ranked by {index}", flush=True)
     notes = warn_inert([], extra=index_advice(keys, index))  # sweep() says the settings' own advice
-    notes = list(dict.fromkeys([m for c in mechanism_configs(cfg, spec).values() for m in advice(c, keys)] + notes))
+    notes = list(dict.fromkeys([m for c in mcfgs for m in advice(c, keys)] + notes))
     res = sweep(cfg, spec, out, resume=args.resume, chunk=args.chunk, progress=not args.quiet)
     plot_sweep(res, spec, out, index, cfg=cfg, fmt=args.format)
     atomic_write(out / "best.md", best_table(res, spec, index) + advice_markdown(notes))

@@ -127,6 +127,18 @@ def translate_key(key: str, mechanisms: Sequence[str], where: str = "params") ->
 # --------------------------------------------------------------------- mechanisms
 
 
+def _is_int(x) -> bool:
+    return isinstance(x, int) and not isinstance(x, bool)
+
+
+def check_samples_seed(samples, seed) -> None:
+    """``samples`` an integer >= 0 and ``seed`` an integer in [0, 2**32), else the ConfigError."""
+    if not _is_int(samples) or samples < 0:
+        raise ConfigError("samples", samples, "must be an integer >= 0")
+    if not _is_int(seed) or not 0 <= seed < 2**32:
+        raise ConfigError("seed", seed, "must be an integer in [0, 2**32)")
+
+
 def check_mechanism_names(mechanisms: Sequence[str], key: str = "mechanisms") -> tuple[str, ...]:
     """The names as a tuple, each checked against the registry (at call time)."""
     allowed = "must be a non-empty list of distinct names from " + ", ".join(map(repr, names("mechanism")))
@@ -199,12 +211,9 @@ def check_design(spec: SweepSpec) -> None:
         raise ConfigError("design", spec.design, "must be one of " + ", ".join(map(repr, DESIGNS)))
     if not spec.params:
         raise ConfigError("params", [], "a sweep needs at least one swept key")
-    if not isinstance(spec.samples, int) or isinstance(spec.samples, bool) or spec.samples < 0:
-        raise ConfigError("samples", spec.samples, "must be an integer >= 0")
+    check_samples_seed(spec.samples, spec.seed)
     if spec.design != "grid" and spec.samples < 1:
         raise ConfigError("samples", spec.samples, f"design {spec.design!r} needs samples >= 1")
-    if not isinstance(spec.seed, int) or isinstance(spec.seed, bool) or not 0 <= spec.seed < 2**32:
-        raise ConfigError("seed", spec.seed, "must be an integer in [0, 2**32)")
     keys = [p.key for p in spec.params]
     for k in keys:
         if keys.count(k) > 1:

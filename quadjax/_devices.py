@@ -223,7 +223,7 @@ def _compiled(fn):
     return jax.jit(jax.vmap(fn))
 
 
-def run_batch(fn, *batched_args, finish=None):
+def run_batch(fn, *batched_args, finish=None, size: int | None = None):
     """``jax.vmap(fn)(*batched_args)``, compiled once per ``fn`` and split over every
     device.  Every leaf of the arguments has the members on its leading axis (pass NumPy
     arrays: they are padded on the host).
@@ -233,10 +233,11 @@ def run_batch(fn, *batched_args, finish=None):
     but XLA compiles a sharded program through other passes, and an operation after the
     scan (``x / n`` in the metrics) may then round differently; so let ``fn`` return
     ``simulate(...).final`` (or ``.final.acc``) and ``finish`` compute what follows, as the
-    sweep does (``_sweep``)."""
+    sweep does (``_sweep``).  ``size``: the padded batch (default ``padded_size``), e.g.
+    one size for every chunk of a sweep so that all chunks share one compiled program."""
     import jax
 
-    args, n = shard_batch(batched_args)
+    args, n = shard_batch(batched_args, size)
     out = batched(fn)(*args)
     if finish is not None:
         out = _compiled(finish)(jax.device_put(out, _devices()[0]))

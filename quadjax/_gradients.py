@@ -73,8 +73,7 @@ def value_and_grad(cost: Callable, mode: str = "auto", batch: int = 1) -> Callab
     """
     import jax
 
-    if mode not in GRAD_MODES:
-        gradient_mode(mode, 0)  # the ConfigError
+    gradient_mode(mode, 0)  # a ConfigError for an unknown mode
 
     def vg(theta, *args):
         size = sum(int(np.size(x)) for x in jax.tree_util.tree_leaves(theta))

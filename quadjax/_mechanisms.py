@@ -38,6 +38,10 @@ class MIT:
     def update(self, state, sigma, e, dt, smoothing):
         return (e, e), state
 
+    def ignores(self) -> dict[str, str]:
+        """Keys this mechanism never reads, with the reason (``quadjax.advice``)."""
+        return {"adapt.k_theta": "it never uses the sliding variable σ, s = e"}
+
 
 @pytree_dataclass
 class MITSM:
@@ -84,6 +88,12 @@ class MITTwisting:
 
     def init(self, zeros):
         return TwistingState(self.diff.init(zeros), zeros)
+
+    def ignores(self) -> dict[str, str]:
+        """Keys the chosen ``form`` never reads, with the reason (``quadjax.advice``)."""
+        if self.form == "classic":
+            return {f"mechanism.{f}": "the classic form uses r1, r2 only" for f in ("beta_x", "alpha_x", "s_x")}
+        return {f"mechanism.{f}": "the paper form (Eq 27) uses beta_x, alpha_x, s_x only" for f in ("r1", "r2")}
 
     def update(self, state, sigma, e, dt, smoothing):
         x0, x1 = state.diff

@@ -38,6 +38,8 @@ class Reduced:
     name = "reduced"
     #: plant (``quad``/``plant``) fields this model reads; the others cannot act
     reads = ("arm", "ix", "iy", "iz", "b", "d", "g", "c1", "mass")
+    #: fields it reads only to turn a disturbance force into an acceleration
+    force_reads = ("mass",)
 
     def init(self, plant, ini, zeros) -> PlantState:
         return _initial_state(ini, zeros, jnp.zeros(4, zeros.dtype))

@@ -98,10 +98,6 @@ class Progress:
             self.bar.set_postfix_str(self.status(), refresh=False)
             self.bar.update(n)
 
-    def restart_clock(self) -> None:
-        """Do not count the time since the last update (e.g. time spent outside the loop)."""
-        self.last = time.perf_counter()
-
     def close(self) -> None:
         if self.bar is not None:
             self.bar.set_postfix_str(self.status(), refresh=False)

@@ -28,7 +28,7 @@ import numpy as np
 from ._advice import warn_inert
 from ._config import Config, num_steps
 from ._configfile import config_to_dict
-from ._devices import LANE, batch_sharding, batched, device_count, padded_size
+from ._devices import LANE, device_count, padded_size, run_batch
 from ._designs import (DESIGNS, SweepParam, SweepSpec, apply_row, check_design, check_keys, design_points,
                        mechanism_configs, validate_spec)
 from ._errors import ConfigError
@@ -59,34 +59,13 @@ def choose_chunk(members: int, cfg: Config, dtype, memory_budget: float = 512e6,
     return max(ndev, (chunk + ndev - 1) // ndev * ndev)
 
 
-def _compile_runner(cfg: Config, keys, chunk: int, dtype):
-    """``block -> metrics`` for a (``chunk``, params) block (``chunk`` is already a multiple
-    of ``LANE`` per device), split over the local devices (``batch_sharding``)."""
-    import jax
-    import jax.numpy as jnp
-
-    from ._metrics import finalize
+def _scan_fn(cfg: Config, keys, dtype):
+    """``row -> final accumulators`` of one member: the part ``run_batch`` splits over the
+    devices; the metrics (``finalize``) follow in its one-device ``finish`` program, so the
+    rows do not depend on how the scan was partitioned (``_devices``)."""
     from ._simulate import simulate
 
-    def one(row):
-        return simulate(apply_row(cfg, keys, row), log=False, dtype=dtype).metrics
-
-    sharding = batch_sharding()
-    ndev = 1 if sharding is None else sharding.mesh.devices.size
-    if chunk % (LANE * ndev):
-        fn = jax.jit(jax.vmap(one))
-        return lambda x: fn(jnp.asarray(x, dtype=dtype))
-    # the scan split over the devices (in cache-sized blocks on a CPU), the metrics after
-    # it in a one-device program, as ``run_batch`` does: the rows must not depend on how a
-    # program was partitioned (``_devices``)
-    scan = batched(lambda row: simulate(apply_row(cfg, keys, row), log=False, dtype=dtype).final.acc)
-    fin, dev0 = jax.jit(jax.vmap(finalize)), jax.local_devices()[0]
-
-    def run(x):
-        x = jnp.asarray(x, dtype=dtype)
-        return fin(jax.device_put(scan(x if sharding is None else jax.device_put(x, sharding)), dev0))
-
-    return run
+    return lambda row: simulate(apply_row(cfg, keys, row), log=False, dtype=dtype).final.acc
 
 
 def _bar(plan: "_Plan", mechs, steps: int, enabled: bool, resume: bool) -> Progress:
@@ -190,12 +169,13 @@ class _Runner:
         self.mcfg, self.mech, self.plan, self.fn = mcfg, mech, plan, None
 
     def __call__(self, ci: int) -> np.ndarray:
+        from ._metrics import finalize
+
         plan = self.plan
-        self.fn = self.fn or _compile_runner(self.mcfg, plan.keys, plan.batch, plan.dtype)
+        self.fn = self.fn or _scan_fn(self.mcfg, plan.keys, plan.dtype)  # compiled on its first run
         lo, hi = plan.bounds(ci)
-        block = plan.points[lo:hi]  # pad to the compiled shape with copies of the first row
-        block = np.concatenate([block, np.repeat(block[:1], plan.batch - (hi - lo), axis=0)])
-        data = np.ascontiguousarray(metrics_matrix(self.fn(block))[: hi - lo], dtype="<f8")
+        block = np.asarray(plan.points[lo:hi], dtype=plan.dtype)  # padded to the one compiled shape
+        data = np.ascontiguousarray(metrics_matrix(run_batch(self.fn, block, finish=finalize, size=plan.batch)), dtype="<f8")
         cpath = plan.chunk_path(self.mech, ci)
         if cpath is not None:
             write_chunk(cpath, data, chunk_header(plan.work, self.mech, ci, lo, hi, str(plan.dtype), data))

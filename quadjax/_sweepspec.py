@@ -9,7 +9,7 @@ from typing import Any, Mapping, Sequence
 
 from ._config import Config
 from ._configfile import apply_overrides, flatten, load_config, parse_set, read_toml
-from ._designs import SweepParam, SweepSpec, check_mechanism_names, legacy_target, translate_key, validate_spec
+from ._designs import SweepParam, SweepSpec, check_mechanism_names, check_samples_seed, legacy_target, translate_key, validate_spec
 from ._errors import ConfigError
 from ._legacy import is_legacy
 from ._registry import name_of
@@ -76,16 +76,11 @@ def _check_top(d: dict) -> None:
     for k in d:
         if k not in SPEC_KEYS:
             raise ConfigError(k, d[k], "unknown sweep-spec key; valid keys: " + ", ".join(sorted(SPEC_KEYS)))
-    seed = d.get("seed", 0)
-    if not isinstance(seed, int) or isinstance(seed, bool) or not 0 <= seed < 2**32:
-        raise ConfigError("seed", seed, "must be an integer in [0, 2**32)")
+    check_samples_seed(d.get("samples", 0), d.get("seed", 0))
     if "base" in d and not (isinstance(d["base"], str) and d["base"]):
         raise ConfigError("base", d["base"], "must be the path of a config file (a string), relative to the spec")
     if "preset" in d and not isinstance(d["preset"], str):
         raise ConfigError("preset", d["preset"], "must be a preset name (a string)")
-    samples = d.get("samples", 0)
-    if not isinstance(samples, int) or isinstance(samples, bool) or samples < 0:
-        raise ConfigError("samples", samples, "must be an integer >= 0")
     params = d.get("params", {})
     if not isinstance(params, Mapping) or not params:
         raise ConfigError("params", params, 'needs at least one swept key, e.g. [params."mechanism.alpha_p"] low = 1e-4, high = 1e-1')

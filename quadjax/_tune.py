@@ -206,8 +206,8 @@ def _robust_keys(rb: Robust | None) -> list[str]:
     """The plant keys a robust tuning perturbs (for ``advice``)."""
     if rb is None:
         return []
-    rel = dict(mass=rb.mass, ix=rb.inertia, iy=rb.inertia, iz=rb.inertia, arm=rb.arm, b=rb.b, d=rb.d)
-    return [f"plant.{k}" for k, v in rel.items() if v > 0 and k != "mass"] + ["plant.c1"]
+    rel = dict(ix=rb.inertia, iy=rb.inertia, iz=rb.inertia, arm=rb.arm, b=rb.b, d=rb.d)
+    return [f"plant.{k}" for k, v in rel.items() if v > 0] + ["plant.c1"]
 
 
 def tuning_cost(metrics, cfg: Config, weights: CostWeights):

@@ -9,7 +9,7 @@ import dataclasses
 import numpy as np
 
 from ._errors import ConfigError
-from ._keys import check_range, is_traced
+from ._keys import MAX_INT, check_range, is_traced
 from ._mechanisms import validate_twisting
 from ._registry import FAMILIES, PROTOCOLS
 from ._trajectory import Waypoints
@@ -62,7 +62,7 @@ def _waypoints(traj) -> None:
         raise ConfigError("trajectory.times", times.tolist(), "must be strictly increasing")
 
 
-MAX_STEPS = 2**31 - 1  # the step counter is int32
+MAX_STEPS = MAX_INT  # the step counter is int32
 
 
 def check_representable(key: str, value, dtype) -> None:
