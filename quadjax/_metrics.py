@@ -3,8 +3,16 @@ carry so that a sweep never stores a trajectory (``docs/model.md``, metrics).
 
 ``L2[x] = sqrt(mean of x² over the window t_k ≥ t0)``; angles in degrees.  A run diverges
 when a state becomes non-finite, ``|roll|`` or ``|pitch|`` exceeds ``sim.angle_limit`` or
-the position error exceeds ``sim.position_limit``.  From then on its sums are frozen, so
-its indices cover ``[t0, fail_time)`` and stay finite.
+the position error exceeds ``sim.position_limit``.  From then on its sums are frozen.
+
+**A diverged run has no indices.**  Every index of ``Metrics`` (L2, position RMS, largest
+angle, saturated fraction) of a run that diverged is ``+inf``: the run did not finish, so
+under every "smaller is better" reduction (``argmin``, sorting, ranking, quantiles) it
+scores worse than any run that did, and ``ok``, ``fail_time`` and ``fail_reason`` say what
+happened.  The values over ``[t0, fail_time)`` are kept under their own name,
+``Metrics.partial`` (a ``PartialIndices``; the same numbers as the indices for a healthy
+run): tuning's differentiable cost uses them, with its divergence penalty, and reports
+show them labelled as partial.  In strict JSON ``+inf`` is written ``null``.
 
 The criteria, checked on the state after each step, in this order (``fail_reason``):
 
@@ -30,7 +38,7 @@ import numpy as np
 
 from ._math import spow
 
-__all__ = ["Accum", "Metrics", "accum_init", "accumulate", "finalize", "RAD2DEG", "FAIL_REASONS", "gain_runaway",
+__all__ = ["Accum", "Metrics", "PartialIndices", "INDEX_FIELDS", "accum_init", "accumulate", "finalize", "RAD2DEG", "FAIL_REASONS", "gain_runaway",
            "METRIC_COLUMNS", "metrics_table", "metrics_matrix"]
 
 #: ``Metrics.fail_reason`` codes.
@@ -67,24 +75,45 @@ class Accum(NamedTuple):
     reason: jax.Array  # () int32 code of the first failure (FAIL_REASONS; 0: none)
 
 
-class Metrics(NamedTuple):
-    """Performance indices; angles per axis (roll, pitch, yaw).  ``to_dict()`` (=
-    ``metrics_table``) gives them flat under the ``METRIC_COLUMNS`` names."""
+#: The fields of ``Metrics`` that are indices (``+inf`` for a diverged run), as in ``PartialIndices``.
+INDEX_FIELDS = ("l2_e", "l2_ec", "l2_u", "pos_rms", "pos_rms_total", "max_angle", "saturated_fraction")
 
-    l2_e: jax.Array  # (3,) L2[e], e = Θmc − Θ [deg]
-    l2_ec: jax.Array  # (3,) L2[e_c], e_c = Θc − Θ [deg]
-    l2_u: jax.Array  # (3,) L2[u] [rad²/s², paper units]
-    pos_rms: jax.Array  # (3,) RMS position error per world axis x, y, z [m]
+
+class PartialIndices(NamedTuple):
+    """The indices over ``[t0, min(fail_time, T))``: for a healthy run the same numbers as
+    ``Metrics``; for a diverged run the truncated values, finite, never comparable with a
+    healthy run's (``Metrics.partial``)."""
+
+    l2_e: jax.Array  # (3,) L2[e] over the window up to the failure [deg]
+    l2_ec: jax.Array  # (3,) L2[e_c] [deg]
+    l2_u: jax.Array  # (3,) L2[u] [rad²/s²]
+    pos_rms: jax.Array  # (3,) RMS position error per world axis [m]
     pos_rms_total: jax.Array  # () RMS of the position-error norm [m]
     max_angle: jax.Array  # () largest |roll| or |pitch| [deg]
+    saturated_fraction: jax.Array  # () fraction of window steps with a rotor saturated [-]
+
+
+class Metrics(NamedTuple):
+    """Performance indices; angles per axis (roll, pitch, yaw).  Every index is ``+inf``
+    when the run diverged (``ok`` False; ``fail_time``, ``fail_reason`` say when and why);
+    ``partial`` keeps the values up to the failure.  ``to_dict()`` (= ``metrics_row``)
+    gives them flat under the ``METRIC_COLUMNS`` names."""
+
+    l2_e: jax.Array  # (3,) L2[e], e = Θmc − Θ; inf if diverged [deg]
+    l2_ec: jax.Array  # (3,) L2[e_c], e_c = Θc − Θ; inf if diverged [deg]
+    l2_u: jax.Array  # (3,) L2[u]; inf if diverged [rad²/s², paper units]
+    pos_rms: jax.Array  # (3,) RMS position error per world axis x, y, z; inf if diverged [m]
+    pos_rms_total: jax.Array  # () RMS of the position-error norm; inf if diverged [m]
+    max_angle: jax.Array  # () largest |roll| or |pitch|; inf if diverged [deg]
     ok: jax.Array  # () bool: the run never diverged [-]
     fail_time: jax.Array  # () time it diverged (inf if never) [s]
-    saturated_fraction: jax.Array  # () fraction of window steps with a rotor saturated (full model) [-, 0..1]
+    saturated_fraction: jax.Array  # () fraction of window steps with a rotor saturated (full model); inf if diverged [-, 0..1]
     fail_reason: jax.Array  # () int32 code of the first failure criterion, FAIL_REASONS[code] [-]
+    partial: PartialIndices  # the indices up to the failure, finite (= the above for a healthy run) [as above]
 
     def to_dict(self) -> dict:
-        """The flat view, ``metrics_table(self)``."""
-        return metrics_table(self)
+        """The flat view of one run, ``metrics_row(self)``."""
+        return metrics_row(self)
 
 
 def accum_init(zeros) -> Accum:
@@ -146,25 +175,37 @@ def accumulate(sim, acc: Accum, t, dt, e, ec, u, pos_err, ang, saturated, plant_
     return jax.tree_util.tree_map(lambda a, b: jnp.where(already, a, b), kept, nxt)
 
 
-def finalize(acc: Accum) -> Metrics:
-    """The indices from the sums."""
+def _partial(acc: Accum) -> PartialIndices:
     n = jnp.maximum(acc.n, 1.0)
-    pos_ms = acc.pos2 / n
+    n3 = n[..., None]  # the per-axis sums carry a trailing axis (batched accumulators too)
+    pos_ms = acc.pos2 / n3
     # spow(·, 0.5), not sqrt: an index that is identically 0 (z in the reduced model, roll
     # in a pure yaw manoeuvre) would otherwise send 0·inf = NaN back into the whole carry.
     rms = lambda ms: spow(ms, 0.5)  # noqa: E731
-    return Metrics(
-        l2_e=rms(acc.e2 / n) * RAD2DEG,
-        l2_ec=rms(acc.ec2 / n) * RAD2DEG,
-        l2_u=rms(acc.u2 / n),
+    return PartialIndices(
+        l2_e=rms(acc.e2 / n3) * RAD2DEG,
+        l2_ec=rms(acc.ec2 / n3) * RAD2DEG,
+        l2_u=rms(acc.u2 / n3),
         pos_rms=rms(pos_ms),
-        pos_rms_total=rms(jnp.sum(pos_ms)),
+        pos_rms_total=rms(jnp.sum(pos_ms, axis=-1)),
         max_angle=acc.max_angle * RAD2DEG,
-        ok=~(acc.fail_time < jnp.inf),
-        fail_time=acc.fail_time,
         saturated_fraction=acc.sat / n,
-        fail_reason=acc.reason,
     )
+
+
+def _unless_ok(ok, x):
+    """``x`` where the run finished, ``+inf`` where it diverged (``ok`` broadcast over x's
+    trailing per-axis dimension)."""
+    return jnp.where(jnp.reshape(ok, ok.shape + (1,) * (x.ndim - ok.ndim)), x, jnp.asarray(jnp.inf, x.dtype))
+
+
+def finalize(acc: Accum) -> Metrics:
+    """The indices from the sums (``+inf`` for a diverged run; ``partial`` keeps the
+    values up to the failure).  Works on one accumulator or a batch of them."""
+    part = _partial(acc)
+    ok = ~(acc.fail_time < jnp.inf)
+    full = {f: _unless_ok(ok, getattr(part, f)) for f in INDEX_FIELDS}
+    return Metrics(**full, ok=ok, fail_time=acc.fail_time, fail_reason=acc.reason, partial=part)
 
 
 def metrics_matrix(m: Metrics) -> np.ndarray:
@@ -178,13 +219,26 @@ def metrics_matrix(m: Metrics) -> np.ndarray:
 
 
 def metrics_table(m: Metrics) -> dict:
-    """The indices as a flat dict under the ``METRIC_COLUMNS`` names, plus ``status``
-    (``"ok"``/``"diverged"``); ``fail_reason`` is the name (``FAIL_REASONS``).
+    """The indices as a table: a flat dict of 1-D columns under the ``METRIC_COLUMNS``
+    names, plus ``status`` (``"ok"``/``"diverged"``); ``fail_reason`` is the name
+    (``FAIL_REASONS``).  One row per member (leading vmap axes flattened, C order; one row
+    for a single run), so that ``pandas.DataFrame(metrics_table(m))`` is the table.
 
-    One run: floats and strings.  Batched (vmapped) metrics: every value a 1-D array
-    over the members (leading axes flattened, C order), so that
-    ``pandas.DataFrame(metrics_table(m))`` is the table.
+    A diverged member's indices are ``+inf`` (``Metrics``), so ``np.argmin`` of a column
+    picks the best member that finished; the truncated values are in ``m.partial``.
     """
+    return _columns(m)
+
+
+def metrics_row(m: Metrics) -> dict:
+    """One run's ``metrics_table`` as plain Python values (floats and strings)."""
+    if np.size(m.fail_time) != 1:
+        raise ValueError(f"metrics_row: one run's metrics expected, got a batch of {np.size(m.fail_time)}; "
+                         "use metrics_table for a batch")
+    return {k: (str(v[0]) if v.dtype.kind == "U" else float(v[0])) for k, v in _columns(m).items()}
+
+
+def _columns(m: Metrics) -> dict:
     mat = metrics_matrix(m)
     fr = METRIC_COLUMNS.index("fail_reason")
     codes = mat[:, fr].astype(np.int64)
@@ -192,6 +246,4 @@ def metrics_table(m: Metrics) -> dict:
     out = {c: mat[:, i] for i, c in enumerate(METRIC_COLUMNS)}
     out["fail_reason"] = np.asarray(FAIL_REASONS)[codes]
     out["status"] = status
-    if np.ndim(m.fail_time) == 0:  # one run: plain Python values
-        return {k: (str(v[0]) if v.dtype.kind == "U" else float(v[0])) for k, v in out.items()}
     return out

@@ -15,7 +15,7 @@ from typing import Callable, Mapping, Sequence
 import numpy as np
 
 from ._config import Config
-from ._metrics import metrics_table
+from ._metrics import metrics_row
 from ._registry import label_of, name_of, names
 
 __all__ = ["PAPER_TABLES", "CLAIMS", "TABLE_ORDER", "PAPER_MECHANISMS", "CONVERGENCE_TOL", "run_paper",
@@ -112,7 +112,7 @@ def metrics_dict(m) -> dict:
     then the scalars.  The names are ``METRIC_COLUMNS``'s (``metrics_table``): group
     ``l2_e`` axis ``pitch`` is column ``l2_e_pitch``; plus ``status`` and ``ok``.
     ``fail_time`` is ``inf`` if the run never diverged (``null`` in the JSON files)."""
-    flat = metrics_table(m)
+    flat = metrics_row(m)
     groups = {g: {k[len(g) + 1:]: flat.pop(k) for k in list(flat) if k.rsplit("_", 1)[0] == g and k != "pos_rms_total"}
               for g in ("l2_e", "l2_ec", "l2_u", "pos_rms")}
     return dict(groups, **flat, ok=flat["status"] == "ok")

@@ -211,13 +211,15 @@ def _robust_keys(rb: Robust | None) -> list[str]:
 
 
 def tuning_cost(metrics, cfg: Config, weights: CostWeights):
-    """The scalar cost ``J`` of ``CostWeights`` from a run's metrics."""
+    """The scalar cost ``J`` of ``CostWeights`` from a run's metrics: the weighted
+    indices up to the failure (``Metrics.partial``, differentiable) plus
+    ``weights.diverged`` if the run diverged."""
     import jax.numpy as jnp
 
-    m = metrics
+    m = metrics.partial
     effort = jnp.sum(m.l2_u * c2(cfg.quad))
     j = weights.e * jnp.sum(m.l2_e) + weights.ec * jnp.sum(m.l2_ec) + weights.pos * m.pos_rms_total + weights.u * effort
-    return j + jnp.where(m.ok, 0.0, weights.diverged)
+    return j + jnp.where(metrics.ok, 0.0, weights.diverged)
 
 
 def _cost_fn(keys, weights: CostWeights, robust: Robust | None, plants, dtype) -> Callable:

@@ -13,7 +13,7 @@ import pyarrow as pa
 import pytest
 
 import quadjax as qj
-from quadjax._metrics import FAIL_REASONS, metrics_table  # not yet exported from quadjax
+from quadjax._metrics import FAIL_REASONS, metrics_row, metrics_table
 from quadjax._table import SweepResult
 
 COLUMNS = list(qj.METRIC_COLUMNS) + ["status"]
@@ -42,7 +42,8 @@ def test_one_run_flat_dict_has_the_csv_names_and_values():
     m = qj.simulate(_cfg()).metrics
     d = m.to_dict()
     assert list(d) == COLUMNS
-    assert d == _expected(m) and metrics_table(m) == d
+    assert d == _expected(m) and metrics_row(m) == d
+    assert {k: v.tolist() for k, v in metrics_table(m).items()} == {k: [v] for k, v in d.items()}  # one row
     assert d["status"] == "ok" and d["fail_reason"] == "none" and math.isinf(d["fail_time"])
     assert all(type(v) is float for k, v in d.items() if k not in ("fail_reason", "status"))
     assert COLUMNS.index("fail_reason") == COLUMNS.index("fail_time") + 1
@@ -146,5 +147,5 @@ def test_a_1000_member_vmapped_run_is_one_dataframe_in_one_line():
     df = pd.DataFrame(qj.metrics_table(m))
     assert df.shape == (1000, len(COLUMNS)) and list(df.columns) == COLUMNS
     one = qj.metrics_table(qj.simulate(cfg.set("adapt.gamma_p", gammas[417]), log=False).metrics)
-    assert df.loc[417, "status"] == one["status"]
-    np.testing.assert_allclose(df.loc[417, "l2_e_pitch"], one["l2_e_pitch"], rtol=1e-6)
+    assert df.loc[417, "status"] == one["status"][0]
+    np.testing.assert_allclose(df.loc[417, "l2_e_pitch"], one["l2_e_pitch"][0], rtol=1e-6)
