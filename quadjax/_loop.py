@@ -104,4 +104,9 @@ def step(cfg, s: State):
     acc = accumulate(cfg.sim, s.acc, t, dt, e, ec, u, pos_err, ang, saturated, plant, (adaptive.kappa_p, adaptive.kappa_d), runaway)
     record = Record(t, pos, tp.pos, ang, theta_c, s.reference.theta_mc, u, s.adaptive.kappa_p / C2,
                     s.adaptive.kappa_d / C2, sigma, 0.5 * e * e, rotor)
-    return State(s.k + 1, plant, planner, reference, adaptive, mechanism, acc), record
+    nxt = (plant, planner, reference, adaptive, mechanism)
+    # A diverged run is frozen at its last healthy state: its logs show where it failed (not
+    # NaN), and reverse-mode derivatives of the partial indices stay finite (no 0·NaN).
+    stop = acc.fail_time < jnp.inf
+    nxt = jax.tree_util.tree_map(lambda old, new: jnp.where(stop, old, new), (s.plant, s.planner, s.reference, s.adaptive, s.mechanism), nxt)
+    return State(s.k + 1, *nxt, acc), record

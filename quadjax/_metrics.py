@@ -177,34 +177,27 @@ def accumulate(sim, acc: Accum, t, dt, e, ec, u, pos_err, ang, saturated, plant_
 
 def _partial(acc: Accum) -> PartialIndices:
     n = jnp.maximum(acc.n, 1.0)
-    n3 = n[..., None]  # the per-axis sums carry a trailing axis (batched accumulators too)
-    pos_ms = acc.pos2 / n3
+    pos_ms = acc.pos2 / n
     # spow(·, 0.5), not sqrt: an index that is identically 0 (z in the reduced model, roll
     # in a pure yaw manoeuvre) would otherwise send 0·inf = NaN back into the whole carry.
     rms = lambda ms: spow(ms, 0.5)  # noqa: E731
     return PartialIndices(
-        l2_e=rms(acc.e2 / n3) * RAD2DEG,
-        l2_ec=rms(acc.ec2 / n3) * RAD2DEG,
-        l2_u=rms(acc.u2 / n3),
+        l2_e=rms(acc.e2 / n) * RAD2DEG,
+        l2_ec=rms(acc.ec2 / n) * RAD2DEG,
+        l2_u=rms(acc.u2 / n),
         pos_rms=rms(pos_ms),
-        pos_rms_total=rms(jnp.sum(pos_ms, axis=-1)),
+        pos_rms_total=rms(jnp.sum(pos_ms)),
         max_angle=acc.max_angle * RAD2DEG,
         saturated_fraction=acc.sat / n,
     )
 
 
-def _unless_ok(ok, x):
-    """``x`` where the run finished, ``+inf`` where it diverged (``ok`` broadcast over x's
-    trailing per-axis dimension)."""
-    return jnp.where(jnp.reshape(ok, ok.shape + (1,) * (x.ndim - ok.ndim)), x, jnp.asarray(jnp.inf, x.dtype))
-
-
 def finalize(acc: Accum) -> Metrics:
-    """The indices from the sums (``+inf`` for a diverged run; ``partial`` keeps the
-    values up to the failure).  Works on one accumulator or a batch of them."""
+    """One run's indices from its sums (``vmap`` it for a batch): ``+inf`` for a diverged
+    run, whose values up to the failure are ``partial``."""
     part = _partial(acc)
     ok = ~(acc.fail_time < jnp.inf)
-    full = {f: _unless_ok(ok, getattr(part, f)) for f in INDEX_FIELDS}
+    full = {f: jnp.where(ok, getattr(part, f), jnp.inf) for f in INDEX_FIELDS}
     return Metrics(**full, ok=ok, fail_time=acc.fail_time, fail_reason=acc.reason, partial=part)
 
 

@@ -98,3 +98,31 @@ def test_tuning_cost_of_a_diverged_run_is_finite_with_a_finite_gradient():
     assert not bool(m.ok)
     assert np.isfinite(float(j)) and np.isfinite(float(g))
     assert float(j) >= w.diverged
+
+
+def test_reverse_mode_through_a_diverged_run_is_finite_and_equals_forward_mode():
+    """The state is frozen at its last healthy value once a run diverges, so reverse mode
+    (0 times a finite Jacobian) agrees with forward mode instead of giving 0·NaN = NaN."""
+    cfg = qj.paper("mit").set("sim.duration", 1.0)
+    w = qj.CostWeights()
+
+    def cost(log_g):
+        c = cfg.set("adapt.gamma_p", jnp.exp(log_g)).set("adapt.gamma_d", jnp.exp(log_g))
+        return qj.tuning_cost(qj.simulate(c, log=False).metrics, c, w)
+
+    x = jnp.log(3e7)
+    _, fwd = jax.jvp(cost, (x,), (1.0,))
+    rev = jax.grad(cost)(x)
+    assert np.isfinite(float(rev))
+    np.testing.assert_allclose(float(rev), float(fwd), rtol=1e-8)
+
+
+def test_a_diverged_run_is_frozen_at_its_last_healthy_state():
+    cfg = qj.paper("mit").set("sim.duration", 2.0).set("sim.log_every", 1)
+    r = qj.simulate(cfg.set("adapt.gamma_p", 3e7).set("adapt.gamma_d", 3e7))
+    ang = np.asarray(r.log.angles)
+    t = np.asarray(r.log.time)
+    after = t >= float(r.metrics.fail_time)
+    assert after.any() and np.all(np.isfinite(ang))
+    np.testing.assert_array_equal(ang[after], np.broadcast_to(ang[after][0], ang[after].shape))
+    assert np.all(np.isfinite(np.asarray(r.final.plant.pos)))
