@@ -11,6 +11,7 @@ controller is designed with; ``plant`` the simulated vehicle, always explicit (e
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import Any
 
 from ._adaptive import Adaptation
@@ -43,10 +44,10 @@ class Sim:
     """Time stepping, the L2 window and the divergence limits."""
 
     dt: float = static(1e-3, "control step (the plant uses dt/substeps)", check="positive", unit="s")
-    duration: float = static(40.0, "horizon T; N = round(T/dt) steps", check="positive", unit="s")
+    duration: float = static(40.0, "horizon T, a whole number N = T/dt of steps", check="positive", unit="s")
     log_every: int = static(10, "keep one logged sample every this many steps", check="ge1")
     t0: Any = leaf(0.0, "start of the L2 window [t0, T]", "s", check="nonneg")
-    angle_limit: Any = leaf(80.0, "a run is marked diverged when |roll| or |pitch| exceeds this", "deg", check="positive")
+    tilt_limit: Any = leaf(math.radians(80.0), "a run is marked diverged when |roll| or |pitch| exceeds this (80 deg)", "rad", check="positive")
     position_limit: Any = leaf(50.0, "a run is marked diverged when the position error norm exceeds this", "m", check="positive")
     rate_limit: Any = leaf(20.0, "a run is marked diverged when a body rate (reduced model: Euler rate) exceeds this", "rad/s", check="positive")
     saturation_limit: Any = leaf(0.5, "a run is marked diverged when a rotor command stays clipped this long (full model)", "s", check="positive")

@@ -14,7 +14,7 @@ from typing import Any, Iterable, Mapping, Sequence
 import numpy as np
 
 from ._config import PRESETS, Config
-from ._errors import ConfigError
+from ._errors import NO_VALUE, ConfigError
 from ._keys import set_many
 from ._registry import FAMILIES, name_of
 from ._validate import validate
@@ -38,7 +38,7 @@ def flatten(d: Mapping, prefix: str = "") -> dict[str, Any]:
 def parse_set(item: str) -> tuple[str, Any]:
     """Parse one ``key=value`` override; the value is read as TOML, else as a string."""
     if not isinstance(item, str) or "=" not in item:
-        raise ConfigError(str(item), None, "an override must look like key=value, e.g. sim.dt=0.002")
+        raise ConfigError(str(item), NO_VALUE, "an override must look like key=value, e.g. sim.dt=0.002")
     if not item.split("=", 1)[0].strip():
         raise ConfigError("--set", item, "an override must look like key=value, e.g. sim.dt=0.002")
     key, raw = (x.strip() for x in item.split("=", 1))

@@ -17,9 +17,9 @@ from typing import Any, Sequence
 import numpy as np
 
 from ._config import Config
-from ._errors import ConfigError
+from ._errors import NO_VALUE, ConfigError
 from ._keys import field_meta, fold_stream, leaf_keys, set_value
-from ._legacy import QuadjaxDeprecationWarning, is_legacy
+from ._legacy import QuadjaxDeprecationWarning, converted, is_legacy
 from ._legacy import translate as translate_legacy
 from ._registry import lookup, name_of, names
 from ._validate import validate
@@ -104,15 +104,24 @@ def legacy_target(key: str) -> tuple[str | None, str | None]:
     return None, None
 
 
+def _unit_changed(key: str, where: str | None = None) -> ConfigError:
+    """A 0.2 key in another unit, named where its values would be read in the old unit."""
+    new, old_unit, unit, factor = converted(key)
+    shown = (where, key) if where and where.startswith("--") else (f"{where}.{key}" if where else key, NO_VALUE)
+    return ConfigError(*shown, f"is the quadjax 0.2 key in {old_unit}; name {new} [{unit}] instead (values times {factor:.6g})")
+
+
 def translate_key(key: str, mechanisms: Sequence[str], where: str = "params") -> str:
     """The current key for ``key`` (one ``QuadjaxDeprecationWarning`` if it is a 0.1.0
     key).  A 0.1.0 mechanism key (``hosm.alpha_p``) is translated only when every one of
     ``mechanisms`` is the mechanism owning it; otherwise a ``ConfigError`` names the new key."""
     if not is_legacy(key):
         return key
+    if converted(key):
+        raise _unit_changed(key, where)
     new, owner = legacy_target(key)
     if new is None:
-        raise ConfigError(f"{where}.{key}", None, "is a quadjax 0.1.0 key with no single numeric equivalent now")
+        raise ConfigError(f"{where}.{key}", NO_VALUE, "is a quadjax 0.1.0 key with no single numeric equivalent now")
     lacking = [m for m in mechanisms if owner is not None and m != owner]
     if lacking and where.startswith("--"):
         raise ConfigError(where, key, f"the 0.1.0 key {key} is now {new} of mechanism {owner!r} only, "
@@ -158,7 +167,7 @@ def mechanism_config(cfg: Config, name: str) -> Config:
     return cfg if name_of(cfg.mechanism) == name else cfg.with_mechanism(name)
 
 
-def _lacking(key: str, name: str, mcfg: Config, value=None) -> ConfigError:
+def _lacking(key: str, name: str, mcfg: Config, value=NO_VALUE) -> ConfigError:
     valid = [k for k in leaf_keys(mcfg) if k.startswith("mechanism.")]
     return ConfigError(key, value, f"mechanism {name!r} has no such key (every mechanism of the spec needs it); "
                        f"valid keys of {name!r}: " + (", ".join(valid) or "none"))
@@ -187,9 +196,11 @@ def mechanism_configs(cfg: Config, spec: SweepSpec) -> dict[str, Config]:
 def sweepable_meta(cfg: Config, key: str, mechanism: str | None = None) -> dict:
     """The metadata of a swept key: a numeric leaf (scalar, per-axis or one axis ``[i]``)
     or a PRNG key (swept as a stream index)."""
+    if converted(key):
+        raise _unit_changed(key)
     if is_legacy(key):
         new = legacy_target(key)[0]
-        raise ConfigError(key, None, f"is a quadjax 0.1.0 key (now {new}); spec files are translated by load_sweep_spec")
+        raise ConfigError(key, NO_VALUE, f"is a quadjax 0.1.0 key (now {new}); spec files are translated by load_sweep_spec")
     try:
         meta = field_meta(cfg, key)
     except ConfigError as exc:
@@ -202,7 +213,7 @@ def sweepable_meta(cfg: Config, key: str, mechanism: str | None = None) -> dict:
     if meta.get("kind") != "leaf" or len(shape) > 1:
         sec = key.split(".")[0]
         ok = [k for k in leaf_keys(cfg) if k.startswith(sec + ".") and len(field_meta(cfg, k).get("shape", ())) <= 1]
-        raise ConfigError(key, None, f"not a numeric leaf; sweepable keys in [{sec}]: " + (", ".join(ok) or "none"))
+        raise ConfigError(key, NO_VALUE, f"not a numeric leaf; sweepable keys in [{sec}]: " + (", ".join(ok) or "none"))
     return meta
 
 
@@ -217,10 +228,10 @@ def check_design(spec: SweepSpec) -> None:
     keys = [p.key for p in spec.params]
     for k in keys:
         if keys.count(k) > 1:
-            raise ConfigError(f"params.{k}", None, "is swept twice")
+            raise ConfigError(f"params.{k}", NO_VALUE, "is swept twice")
         base = k.split("[", 1)[0]
         if base != k and base in keys or any(o != k and o.split("[", 1)[0] == base and "[" not in o for o in keys):
-            raise ConfigError(f"params.{k}", None, f"overlaps another swept key of {base}: sweep {base} or its axes {base}[i], not both")
+            raise ConfigError(f"params.{k}", NO_VALUE, f"overlaps another swept key of {base}: sweep {base} or its axes {base}[i], not both")
     _check_members(spec)
 
 
@@ -259,7 +270,7 @@ def _param_values(spec: SweepSpec, p: SweepParam) -> np.ndarray:
             raise ConfigError(f"{k}.values", list(p.values), "explicit values need design = 'grid'")
         return vals
     if p.low is None or p.high is None:
-        raise ConfigError(k, None, "needs low and high (or values)")
+        raise ConfigError(k, NO_VALUE, "needs low and high (or values)")
     vals = np.asarray([p.low, p.high], dtype=float)
     for name, v in (("low", p.low), ("high", p.high)):
         if not np.isfinite(v):
@@ -269,7 +280,7 @@ def _param_values(spec: SweepSpec, p: SweepParam) -> np.ndarray:
     if (spec.design == "loguniform" or p.scale == "log") and not p.low > 0:
         raise ConfigError(f"{k}.low", p.low, "log scale needs low > 0")
     if spec.design == "grid" and (not isinstance(p.num, int) or p.num < 1):
-        raise ConfigError(f"{k}.num", p.num, "grid design needs num >= 1 points")
+        raise ConfigError(f"{k}.num", NO_VALUE if p.num is None else p.num, "grid design needs num >= 1 points")
     return vals
 
 

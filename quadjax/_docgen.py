@@ -137,6 +137,12 @@ def _legacy_table() -> list[str]:
     rows += [f"| `{old}` | `{new}` (of the `full` model) |" for old, new in TABLES["altitude"].items()]
     rows += ["| " + " / ".join(f"`{k}`" for k in TABLES["smoothing"])
              + " | `smoothing.kind = \"exact\"` or `\"smooth\"`, and `smoothing.eps` |"]
+    rows += ["", "## 0.2 keys in other units", "",
+             "Every angle of a config is in radians. A 0.2 key in degrees is translated with a",
+             "`QuadjaxDeprecationWarning` giving the new key and the converted value; a sweep,",
+             "perturbation or tuned parameter naming it is refused (its range would be read in the old unit).", "",
+             "| 0.2 key | now |", "|---|---|"]
+    rows += [f"| `{old}` [{u0}] | `{new}` [{u1}] = value × {f:.6g} |" for old, (new, u0, u1, f) in TABLES["converted"].items()]
     return rows + [""]
 
 

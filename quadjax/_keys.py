@@ -22,7 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import _legacy
-from ._errors import ConfigError
+from ._errors import NO_VALUE, ConfigError
 from ._registry import FAMILIES, PROTOCOLS, lookup, name_of
 
 __all__ = ["KeyPath", "parse", "get_value", "set_value", "set_many", "field_meta", "leaf_keys",
@@ -44,11 +44,11 @@ class KeyPath(NamedTuple):
     index: int | None
 
 
-def parse(key: str) -> KeyPath:
-    """Check the syntax of ``key`` and split it."""
+def parse(key: str, value=NO_VALUE) -> KeyPath:
+    """Check the syntax of ``key`` and split it (``value``: what the user gave, for the message)."""
     m = _KEY.match(key) if isinstance(key, str) else None
     if not m:
-        raise ConfigError(str(key), None, "keys look like section.field, section.field.sub or section.field[i]")
+        raise ConfigError(str(key), value, "keys look like section.field, section.field.sub or section.field[i]")
     idx = m.group(2)
     return KeyPath(key, tuple(m.group(1).split(".")), None if idx is None else int(idx))
 
@@ -74,7 +74,7 @@ class _Target(NamedTuple):
     pseudo: str | None  # "kind" or "seed"
 
 
-def _walk(cfg, path: KeyPath, value=None) -> _Target:
+def _walk(cfg, path: KeyPath, value=NO_VALUE) -> _Target:
     obj, chain = cfg, []
     for i, part in enumerate(path.parts):
         fields = _fields(obj)
@@ -121,7 +121,7 @@ def field_meta(cfg, key: str) -> dict:
     if path.index is not None:
         shape = meta.get("shape", ())
         if meta.get("kind") != "leaf" or len(shape) != 1 or path.index >= shape[0]:
-            raise ConfigError(key, None, f"has no axis index {path.index} (only per-axis numbers take [i])")
+            raise ConfigError(key, NO_VALUE, f"has no axis index {path.index} (only per-axis numbers take [i])")
     return meta
 
 
@@ -284,7 +284,7 @@ def set_value(cfg, key: str, value, *, legacy: bool = True):
     """A copy of ``cfg`` with ``key`` set to ``value`` (checked; see the module docstring)."""
     if legacy and _legacy.is_legacy(key):
         return set_many(cfg, {key: value})
-    path = parse(key)
+    path = parse(key, _plain(value))
     t = _walk(cfg, path, _plain(value))
     new = _new_value(path, t, value)
     if t.pseudo == "kind":

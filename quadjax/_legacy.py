@@ -1,5 +1,10 @@
-"""Configs written by quadjax 0.1.0 still load: their keys are translated to the current
-ones with one warning per old section, naming the new keys.
+"""Configs written by quadjax 0.1.0 and 0.2 still load: their keys are translated to the
+current ones with one warning per old section, naming the new keys.
+
+0.2 kept one angle in degrees, ``sim.angle_limit``; every angle is now in radians, and
+that key is ``sim.tilt_limit`` [rad] (the value converted, the warning giving it).  A
+sweep, a perturbation or a tuned parameter naming the old key is refused instead: its
+values would be read in the wrong unit.
 
 0.1.0 kept every mechanism's numbers in every config (``sm.*``, ``twisting.*``,
 ``hosm.*``, ``diff1.*``, ``diff2.*``) and the variant choices as strings in ``adapt`` and
@@ -11,6 +16,7 @@ that mechanism's defaults), or collected for the caller (``quadjax paper``).
 
 from __future__ import annotations
 
+import math
 import warnings
 
 import numpy as np
@@ -18,11 +24,11 @@ import numpy as np
 from ._errors import ConfigError
 from ._registry import FAMILIES, name_of
 
-__all__ = ["QuadjaxDeprecationWarning", "is_legacy", "translate", "selects_variant"]
+__all__ = ["QuadjaxDeprecationWarning", "is_legacy", "translate", "selects_variant", "converted"]
 
 
 class QuadjaxDeprecationWarning(UserWarning):
-    """A 0.1.0 key or setting was translated (shown by default, unlike DeprecationWarning)."""
+    """A 0.1.0 or 0.2 key or setting was translated (shown by default, unlike DeprecationWarning)."""
 
 
 #: old mechanism section -> (the mechanism it belongs to, new key prefix)
@@ -38,8 +44,11 @@ _RENAMES = {"adapt.mechanism": "mechanism", "sim.model": "model", "sim.integrato
 _ALTITUDE = {"planner.kp_z": "model.kp_z", "planner.kd_z": "model.kd_z"}
 _SMOOTH = ("sim.smoothing", "sim.smooth")
 _VARIANTS = ("mechanism", "model", "integrator", "smoothing", "trajectory", "disturbance", "noise", "adapt.regressor")
+#: 0.2 keys in other units: old key -> (new key, old unit, new unit, factor old -> new).
+_CONVERTED = {"sim.angle_limit": ("sim.tilt_limit", "deg", "rad", math.pi / 180.0)}
 #: The translation tables, read-only, for the generated docs/config.md (quadjax._docgen).
-TABLES = dict(renames=_RENAMES, altitude=_ALTITUDE, smoothing=_SMOOTH, mechanism_sections=_MECH_SECTIONS)
+TABLES = dict(renames=_RENAMES, altitude=_ALTITUDE, smoothing=_SMOOTH, mechanism_sections=_MECH_SECTIONS,
+              converted=_CONVERTED)
 
 
 def _base(key: str) -> str:
@@ -48,7 +57,27 @@ def _base(key: str) -> str:
 
 def is_legacy(key: str) -> bool:
     b = _base(key) if isinstance(key, str) else ""
-    return b.split(".")[0] in _MECH_SECTIONS or b in _RENAMES or b in _ALTITUDE or b in _SMOOTH
+    return b.split(".")[0] in _MECH_SECTIONS or b in _RENAMES or b in _ALTITUDE or b in _SMOOTH or b in _CONVERTED
+
+
+def converted(key: str):
+    """``(new key, old unit, new unit, factor)`` if ``key`` is a 0.2 key in another unit, else None."""
+    return _CONVERTED.get(_base(key)) if isinstance(key, str) else None
+
+
+def _convert(key: str, value):
+    """A 0.2 value in the current unit, and the warning's text (a bad value keeps its old key)."""
+    new, old_unit, unit, factor = _CONVERTED[_base(key)]
+    if _traced(value):
+        return new, value * factor, f"{key} [{old_unit}] is now {new} [{unit}] (the value times {factor:.6g})"
+    try:
+        ok = not isinstance(value, (bool, str, np.bool_)) and np.ndim(value) == 0 and bool(np.isfinite(value) & (np.asarray(value) > 0))
+    except (TypeError, ValueError):
+        ok = False
+    if not ok:
+        raise ConfigError(key, value, f"must be a finite number > 0 [{old_unit}] (quadjax 0.2 key; now {new} in {unit})")
+    conv = float(value) * factor
+    return new, conv, f"{key} = {float(value):g} [{old_unit}] is now {new} = {conv:.6g} [{unit}]"
 
 
 def selects_variant(key: str) -> bool:
@@ -137,6 +166,10 @@ def translate(cfg, items, others=None):
                 notes.setdefault("planner", []).append(f"{k} is now {_ALTITUDE[b]}")
             elif not np.allclose(np.asarray(v, dtype=float), 4.0):
                 notes.setdefault("planner", []).append(f"{k} (now {_ALTITUDE[b]} of the full model) is ignored: this config runs the {model!r} model")
+        elif b in _CONVERTED:
+            new, conv, note = _convert(k, v)
+            out.append((new, conv))
+            notes.setdefault(b, []).append(note)
         elif b not in _SMOOTH:
             out.append((k, v))
     if any(_base(k) in _SMOOTH for k, _ in items):
@@ -144,5 +177,6 @@ def translate(cfg, items, others=None):
         out += new
         notes.setdefault("sim", []).append("sim.smoothing/sim.smooth are now smoothing.kind = 'exact' | 'smooth' and smoothing.eps")
     for sec, msgs in notes.items():
-        warnings.warn("quadjax 0.1.0 keys: " + "; ".join(msgs), QuadjaxDeprecationWarning, stacklevel=4)
+        version = "0.2 key" if sec in _CONVERTED else "0.1.0 keys"
+        warnings.warn(f"quadjax {version}: " + "; ".join(msgs), QuadjaxDeprecationWarning, stacklevel=4)
     return out

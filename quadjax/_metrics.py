@@ -106,7 +106,7 @@ def _failure(sim, plant_next, gains_next, pos_err, sat_run, runaway, dt):
         finite = finite & jnp.all(jnp.isfinite(x))
     checks = (
         ~finite,
-        ~(jnp.max(jnp.abs(plant_next.ang[:2])) <= sim.angle_limit / RAD2DEG),
+        ~(jnp.max(jnp.abs(plant_next.ang[:2])) <= sim.tilt_limit),
         ~(jnp.sum(pos_err * pos_err) <= sim.position_limit**2),
         runaway,
         ~(jnp.max(jnp.abs(plant_next.rate)) <= sim.rate_limit),

@@ -31,7 +31,7 @@ from ._configfile import config_to_dict
 from ._devices import LANE, device_count, padded_size, run_batch
 from ._designs import (DESIGNS, SweepParam, SweepSpec, apply_row, check_design, check_keys, design_points,
                        mechanism_configs, validate_spec)
-from ._errors import ConfigError
+from ._errors import NO_VALUE, ConfigError
 from ._jsonio import dumps_strict
 from ._metrics import FAIL_REASONS, METRIC_COLUMNS, metrics_matrix
 from ._progress import Progress
@@ -261,7 +261,7 @@ def _plan(cfg, spec, points, out, chunk, memory_budget, dtype, process_index, pr
     pidx = jax.process_index() if process_index is None else process_index
     pcount = jax.process_count() if process_count is None else process_count
     if pcount > 1 and out is None:
-        raise ConfigError("out", None, "a multi-process sweep needs a shared output directory")
+        raise ConfigError("out", NO_VALUE, "a multi-process sweep needs a shared output directory")
     return _Plan([p.key for p in spec.params], points, chunk, dtype, Path(out) if out is not None else None, pidx, pcount)
 
 

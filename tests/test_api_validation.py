@@ -216,7 +216,7 @@ def test_misspelt_key_lists_the_valid_keys(base):
 
 
 @pytest.mark.parametrize("key", ["adapt.gamma_p", "reference.omega_n", "mechanism.alpha_p", "quad.mass", "plant.ix",
-                                 "sim.angle_limit", "mechanism.diff.lambda1"])
+                                 "sim.tilt_limit", "mechanism.diff.lambda1"])
 @pytest.mark.parametrize("bad", [-1.0, float("nan"), float("inf"), -float("inf")])
 def test_bad_numbers_are_refused(base, key, bad):
     err = _error(base.set, key, bad)

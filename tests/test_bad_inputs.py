@@ -62,7 +62,7 @@ BAD_POSITIVE = {"0": "0", "-1": "-1", "nan": "nan", "inf": "inf", "-inf": "-inf"
                 "[1,2]": "[1, 2]", '"1"': "'1'"}
 POSITIVE_KEYS = ("quad.mass", "quad.arm", "quad.ix", "quad.iy", "quad.iz", "quad.b", "quad.d", "quad.g",
                  "quad.thrust_to_weight", "plant.mass", "planner.kp_x", "planner.kd_y", "trajectory.radius",
-                 "sim.angle_limit", "sim.rate_limit")
+                 "sim.tilt_limit", "sim.rate_limit")
 AXIS_KEYS = ("reference.zeta", "reference.omega_n", "adapt.k_theta", "mechanism.alpha_p", "mechanism.diff.lambda1")
 BAD_AXIS = {"[1,2]": "[1, 2]", "[1,2,3,4]": "[1, 2, 3, 4]", "[[1,2,3]]": "[[1, 2, 3]]", "[1,-1,1]": "[1, -1, 1]",
             "[1,nan,1]": "nan", '[1,"a",1]': "'a'", "[]": "[]"}

@@ -28,7 +28,7 @@ def test_saturating_mit_yaw_step_is_gain_runaway():
 
 
 @pytest.mark.parametrize("key,value,reason", [
-    ("sim.angle_limit", 1.0, "angle"),          # the circle's start-up tilts beyond 1 degree
+    ("sim.tilt_limit", np.radians(1.0), "angle"),  # the circle's start-up tilts beyond 1 degree
     ("sim.position_limit", 0.5, "position"),    # the run starts 2 m off the circle
     ("sim.rate_limit", 0.05, "rate"),           # start-up rates exceed 0.05 rad/s
 ])
