@@ -90,7 +90,9 @@ def parse_smoothing(text: str) -> tuple[float, float]:
     sm = (parse_float("--smoothing", parts[0], text), parse_float("--smoothing", parts[1], text))
     if min(sm) < 0 or (sm[0] > 0) != (sm[1] > 0):
         raise ConfigError("--smoothing", text, allowed)
-    return sm
+    from ._tune import check_smoothing
+
+    return check_smoothing(sm, "--smoothing", text)  # annealed from large to small
 
 
 def parse_bounds(items) -> dict[str, tuple[float, float]]:

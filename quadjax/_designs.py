@@ -225,6 +225,9 @@ def check_design(spec: SweepSpec) -> None:
     check_samples_seed(spec.samples, spec.seed)
     if spec.design != "grid" and spec.samples < 1:
         raise ConfigError("samples", spec.samples, f"design {spec.design!r} needs samples >= 1")
+    if spec.design == "grid" and spec.samples > 0:
+        raise ConfigError("samples", spec.samples, "is not used by design = 'grid' (its members are the grid's points, "
+                          "params.*.num or values); remove it, or pick a random design: " + ", ".join(map(repr, DESIGNS[1:])))
     keys = [p.key for p in spec.params]
     for k in keys:
         if keys.count(k) > 1:

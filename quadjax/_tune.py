@@ -268,6 +268,22 @@ def _build_update(cost, base: Config, smooth: bool, opt, lo, hi, dtype, grad_mod
     return jax.jit(jax.vmap(update, in_axes=(0, 0, None))), traces
 
 
+def check_smoothing(smoothing, key: str = "smoothing", shown=None) -> tuple[float, float]:
+    """``(ε_start, ε_end)``: finite, both > 0 (annealed from large to small, ``ε_start >=
+    ε_end``) or both 0 (exact mode); else the ``ConfigError`` (``shown``: what the user typed)."""
+    shown = smoothing if shown is None else shown
+    try:
+        e0, e1 = (float(x) for x in smoothing)
+        ok = all(math.isfinite(x) and x >= 0 for x in (e0, e1)) and (e0 > 0) == (e1 > 0)
+    except (TypeError, ValueError):
+        ok = False
+    if not ok:
+        raise ConfigError(key, shown, "must be (FROM, TO) with both > 0 (ε annealed, e.g. 1e-2:1e-5) or both 0 (exact mode)")
+    if e0 < e1:
+        raise ConfigError(key, shown, f"anneals ε upward ({e0:g} -> {e1:g}): annealing goes from large ε to small, e.g. {e1:g}:{e0:g}")
+    return e0, e1
+
+
 def _eps_at(smoothing: tuple[float, float], i: int, steps: int) -> float:
     eps0, eps1 = smoothing
     if eps0 > 0 and eps1 > 0:
@@ -352,7 +368,7 @@ def tune(cfg: Config, params: Sequence[str], *, steps: int = 50, optimizer=None,
       optimizer: an optax ``GradientTransformation`` (default ``optax.adam``).
       learning_rate: of the default optimizer, in log-parameter units per step.
       weights: the cost (see ``CostWeights``).
-      smoothing: ``(ε_start, ε_end)``; ε decays geometrically over the steps, with
+      smoothing: ``(ε_start, ε_end)``, ``ε_start >= ε_end``; ε decays geometrically over the steps, with
         ``Smooth(eps)`` laws.  The default ``(0, 0)`` uses exact-mode gradients
         (``Exact()``) throughout: in ``benchmarks/tuning_vs_random.py`` they (with
         learning rate 0.2) beat random search for every mechanism, while annealing to
@@ -373,6 +389,7 @@ def tune(cfg: Config, params: Sequence[str], *, steps: int = 50, optimizer=None,
     from ._simulate import float_dtype
 
     mech = name_of(cfg.mechanism)
+    smoothing = check_smoothing(smoothing)
     keys = expand_params(params, mech)
     x0 = _check_request(cfg, keys, steps, starts, robust)
     notes = warn_inert(cfg, tuned_keys=keys, perturbed_keys=_robust_keys(robust))

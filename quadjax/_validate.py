@@ -5,6 +5,7 @@ Traced values are skipped (their static shape was checked when they were set).""
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 
@@ -38,12 +39,25 @@ def _check_object(prefix: str, obj) -> None:
             check_range(key, arr, meta)
 
 
+def _whole_steps(sim) -> None:
+    """``sim.duration`` a whole number of steps of ``sim.dt`` (to floating-point rounding):
+    ``N = round(T/dt)`` would otherwise run a horizon other than the one asked for."""
+    ratio = sim.duration / sim.dt
+    n = round(ratio)
+    if abs(ratio - n) < 1e-9 * ratio:
+        return
+    near = [k * sim.dt for k in (math.floor(ratio), math.ceil(ratio)) if k >= 1]
+    raise ConfigError("sim.duration", sim.duration, f"is {ratio:.6g} steps of sim.dt = {sim.dt:g}, not a whole number; "
+                      "nearest valid durations: " + " or ".join(f"{t:.12g}" for t in near))
+
+
 def _sim(cfg) -> None:
     sim = cfg.sim
     from ._config import num_steps
 
     if sim.duration < sim.dt:
         raise ConfigError("sim.duration", sim.duration, f"must be >= sim.dt = {sim.dt}")
+    _whole_steps(sim)
     if num_steps(sim) < sim.log_every:
         raise ConfigError("sim.log_every", sim.log_every, f"must be <= the number of steps ({num_steps(sim)})")
     if not is_traced(sim.t0) and np.ndim(sim.t0) == 0 and float(np.asarray(sim.t0)) >= sim.duration:

@@ -77,7 +77,7 @@ def test_bad_input_is_named(items, key, words):
     with pytest.raises(ConfigError) as info:
         load_config(sets=items)
     msg = str(info.value)
-    assert msg.startswith(key + " = "), msg
+    assert msg.startswith((key + " = ", key + ": ")), msg  # "KEY: ..." when no value was given
     assert words in msg, msg
     assert "\n" not in msg
 
