@@ -30,6 +30,7 @@ from ._devices import setup_devices
 from ._errors import ConfigError
 from ._figures import FORMATS
 from ._legacy import QuadjaxDeprecationWarning
+from ._memory import budget_override
 from ._outdir import check_interrupt, interrupt_guard
 
 __all__ = ["main", "build_parser", "COMMANDS", "UsageError", "MAX_BATCH", "MAX_CHUNK"]
@@ -87,6 +88,16 @@ def one_of(*choices: str):
 
 
 SEED = integer(0, 2**32 - 1)
+
+
+def byte_size(text: str) -> float:
+    """An argparse type: a memory size (``8e9``, ``16G``, ``512MiB``) in bytes."""
+    from ._memory import parse_bytes
+
+    try:
+        return parse_bytes(text, "--memory-budget")
+    except ConfigError as exc:
+        raise _bad(text, exc.allowed) from None
 
 
 def _common(p: argparse.ArgumentParser) -> None:
@@ -204,6 +215,9 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--devices", type=int, default=None, metavar="N",
                        help="JAX CPU devices to split batches over (default: $QUADJAX_DEVICES, else one per core; "
                             "nothing changes on GPU/TPU)")
+        p.add_argument("--memory-budget", type=byte_size, default=None, metavar="SIZE",
+                       help="memory a run's logs may take, e.g. 16G (default: $QUADJAX_MEMORY_BUDGET, else "
+                            "min(8 GiB, half the physical memory)); a larger run is refused before it starts")
     return ap
 
 
@@ -273,7 +287,8 @@ def _dispatch(argv: list[str] | None) -> int:
             warnings.simplefilter("always", QuadjaxDeprecationWarning)
             warnings.simplefilter("always", QuadjaxInertSettingWarning)  # each printed once by the printer
             warnings.showwarning = _warning_printer(warnings.showwarning)
-            status = COMMANDS[args.command](args)
+            with budget_override(args.memory_budget):
+                status = COMMANDS[args.command](args)
         check_interrupt()  # one swallowed on the way (see interrupt_guard)
         return status
     except UsageError as exc:

@@ -207,7 +207,10 @@ def cmd_paper(args) -> int:
     main = _paper_main(args, sets, configs)
     cfg, out = configs[main], check_out(args.out)
     dtype = run_dtype(args, *configs.values())
+    from ._memory import check_log_memory
     from ._paper import ordering_claims, run_paper
+
+    check_log_memory(list(configs.values()), dtype)  # every mechanism's log is kept
 
     print(f"quadjax paper: {len(configs)} mechanisms, {name_of(cfg.model)} model, {cfg.sim.duration:g} s at dt={cfg.sim.dt:g} s, {dtype}", flush=True)
     results, logs = run_paper(configs, progress=lambda s: print(s, flush=True))

@@ -184,6 +184,9 @@ def cmd_tune(args) -> int:
     names_, options = _tune_request(args, cfg)
     out = check_out(args.out)
     dtype = _tune_dtype(args, cfg, options)
+    from ._memory import check_log_memory
+
+    check_log_memory([cfg, cfg], dtype)  # the before and after runs are logged
     # Checks of the parameters against the config happen inside tune() before compiling.
     print(f"quadjax tune: {name_of(cfg.mechanism)}, {name_of(cfg.model)} model, {cfg.sim.duration:g} s, {dtype}; "
           f"params {args.params}; {args.steps} steps x {args.starts} start(s)", flush=True)

@@ -128,7 +128,8 @@ def _run(cfg: Config, log: bool, dtype, checkpoint) -> Result:
 _run_jit = jax.jit(_run, static_argnames=("log", "dtype", "checkpoint"))
 
 
-def simulate(cfg: Config, *, log: bool = True, dtype=None, jit: bool = True, checkpoint=Checkpoint()) -> Result:
+def simulate(cfg: Config, *, log: bool = True, dtype=None, jit: bool = True, checkpoint=Checkpoint(),
+             memory_budget=None) -> Result:
     """Simulate the closed loop over ``cfg.sim.duration``.
 
     Args:
@@ -141,6 +142,10 @@ def simulate(cfg: Config, *, log: bool = True, dtype=None, jit: bool = True, che
       jit: compile (default).  ``jit=False`` runs the same code op by op.
       checkpoint: reverse-mode checkpointing of a ``log=False`` run (``Checkpoint``), or
         ``None`` for a plain scan.
+      memory_budget: bytes (or ``"16G"``) the log may take; a larger one is refused
+        before compiling (``ConfigError`` with the estimate).  Default
+        ``$QUADJAX_MEMORY_BUDGET``, else ``min(8 GiB, half the physical memory)``
+        (``quadjax._memory``).
 
     Returns:
       ``Result(metrics, log, final)``.
@@ -149,6 +154,10 @@ def simulate(cfg: Config, *, log: bool = True, dtype=None, jit: bool = True, che
 
     dtype = jnp.dtype(dtype or float_dtype())
     validate(cfg, dtype)
+    if log:
+        from ._memory import check_log_memory
+
+        check_log_memory(cfg, dtype, memory_budget)
     if jit:
         return _run_jit(cfg, log=log, dtype=dtype, checkpoint=checkpoint)
     return _run(cfg, log, dtype, checkpoint)

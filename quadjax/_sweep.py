@@ -49,12 +49,15 @@ _THROTTLE = float(os.environ.get("QUADJAX_SWEEP_THROTTLE", "0") or 0)
 
 
 def choose_chunk(members: int, cfg: Config, dtype, memory_budget: float = 512e6, max_chunk: int = 4096) -> int:
-    """Chunk size: as many members as fit ``memory_budget``, a multiple of the devices.
+    """Chunk size: as many members as fit ``memory_budget`` (and the global budget,
+    ``quadjax._memory``), a multiple of the devices.
 
     One member's carry and per-step temporaries are a few hundred floats; 4096 floats
     leave slack for XLA's buffers (the scan stores no trajectory)."""
+    from ._memory import memory_budget as global_budget
+
     ndev = device_count()
-    fit = int(memory_budget // (4096 * np.dtype(dtype).itemsize))
+    fit = int(min(memory_budget, global_budget()) // (4096 * np.dtype(dtype).itemsize))
     chunk = max(1, min(members, fit, max_chunk))
     return max(ndev, (chunk + ndev - 1) // ndev * ndev)
 
@@ -258,6 +261,9 @@ def _plan(cfg, spec, points, out, chunk, memory_budget, dtype, process_index, pr
     chunk = chunk or choose_chunk(points.shape[0], cfg, dtype, memory_budget)
     if chunk < 1:
         raise ConfigError("chunk", chunk, "must be an integer >= 1")
+    from ._memory import check_batch_memory
+
+    check_batch_memory(chunk, 4096 * dtype.itemsize, "chunk")  # as choose_chunk counts a member
     pidx = jax.process_index() if process_index is None else process_index
     pcount = jax.process_count() if process_count is None else process_count
     if pcount > 1 and out is None:
