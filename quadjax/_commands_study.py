@@ -90,7 +90,9 @@ def parse_smoothing(text: str) -> tuple[float, float]:
     sm = (parse_float("--smoothing", parts[0], text), parse_float("--smoothing", parts[1], text))
     if min(sm) < 0 or (sm[0] > 0) != (sm[1] > 0):
         raise ConfigError("--smoothing", text, allowed)
-    return sm
+    from ._tune import check_smoothing
+
+    return check_smoothing(sm, "--smoothing", text)  # annealed from large to small
 
 
 def parse_bounds(items) -> dict[str, tuple[float, float]]:
@@ -182,6 +184,9 @@ def cmd_tune(args) -> int:
     names_, options = _tune_request(args, cfg)
     out = check_out(args.out)
     dtype = _tune_dtype(args, cfg, options)
+    from ._memory import check_log_memory
+
+    check_log_memory([cfg, cfg], dtype)  # the before and after runs are logged
     # Checks of the parameters against the config happen inside tune() before compiling.
     print(f"quadjax tune: {name_of(cfg.mechanism)}, {name_of(cfg.model)} model, {cfg.sim.duration:g} s, {dtype}; "
           f"params {args.params}; {args.steps} steps x {args.starts} start(s)", flush=True)

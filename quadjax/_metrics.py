@@ -2,7 +2,7 @@
 carry so that a sweep never stores a trajectory (``docs/model.md``, metrics).
 
 ``L2[x] = sqrt(mean of x² over the window t_k ≥ t0)``; angles in degrees.  A run diverges
-when a state becomes non-finite, ``|roll|`` or ``|pitch|`` exceeds ``sim.angle_limit`` or
+when a state becomes non-finite, ``|roll|`` or ``|pitch|`` exceeds ``sim.tilt_limit`` or
 the position error exceeds ``sim.position_limit``.  From then on its sums are frozen.
 
 **A diverged run has no indices.**  Every index of ``Metrics`` (L2, position RMS, largest
@@ -17,7 +17,7 @@ show them labelled as partial.  In strict JSON ``+inf`` is written ``null``.
 The criteria, checked on the state after each step, in this order (``fail_reason``):
 
 1. ``nonfinite``: an angle, position, rate or gain is NaN or infinite;
-2. ``angle``: ``|roll|`` or ``|pitch|`` exceeds ``sim.angle_limit`` [deg];
+2. ``angle``: ``|roll|`` or ``|pitch|`` exceeds ``sim.tilt_limit`` [rad];
 3. ``position``: the position-error norm exceeds ``sim.position_limit`` [m];
 4. ``gain``: gain runaway past the discrete stability bound of the Euler-discretised
    attitude loop, ``4 − 2 dt (C1 + κd) + dt² κp ≤ 0`` on an axis (the plant's effective
@@ -135,7 +135,7 @@ def _failure(sim, plant_next, gains_next, pos_err, sat_run, runaway, dt):
         finite = finite & jnp.all(jnp.isfinite(x))
     checks = (
         ~finite,
-        ~(jnp.max(jnp.abs(plant_next.ang[:2])) <= sim.angle_limit / RAD2DEG),
+        ~(jnp.max(jnp.abs(plant_next.ang[:2])) <= sim.tilt_limit),
         ~(jnp.sum(pos_err * pos_err) <= sim.position_limit**2),
         runaway,
         ~(jnp.max(jnp.abs(plant_next.rate)) <= sim.rate_limit),
