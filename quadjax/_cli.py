@@ -28,7 +28,7 @@ from ._commands_study import cmd_robustness, cmd_sweep, cmd_tune
 from ._commands_sensitivity import cmd_sensitivity
 from ._devices import setup_devices
 from ._errors import ConfigError
-from ._figures import FORMATS
+from ._figures import FORMATS, use_agg_unless_chosen
 from ._legacy import QuadjaxDeprecationWarning
 from ._outdir import check_interrupt, interrupt_guard
 
@@ -131,7 +131,8 @@ def _add_sweep(sub) -> None:
     w.add_argument("--resume", action="store_true", help="continue an interrupted sweep in --out")
     w.add_argument("--chunk", type=integer(1, MAX_CHUNK), default=None, help="members per compiled call (default: from a memory budget)")
     w.add_argument("--index", default=None, help="index for the plots and the best-members table (default l2_e_pitch; "
-                   "pos_rms_total when the reference model is swept: L2[e] rewards a slow reference model)")
+                   "pos_rms_total when the reference model is swept: L2[e] rewards a slow reference model; "
+                   "fail_time ranks the latest failure best; smaller is better for every other index)")
     w.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a base-config key")
     w.add_argument("--x64", action="store_true", help="compute in float64")
     w.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -269,6 +270,8 @@ def _dispatch(argv: list[str] | None) -> int:
         except (ValueError, RuntimeError) as exc:
             bad_value = args.devices is not None and isinstance(exc, ValueError)
             return _error(f"--devices = {args.devices}: must be an integer >= 1" if bad_value else str(exc), 2)
+        if args.command != "config":  # the commands write figures: Agg, unless the user chose a backend
+            use_agg_unless_chosen()
         with warnings.catch_warnings():
             warnings.simplefilter("always", QuadjaxDeprecationWarning)
             warnings.simplefilter("always", QuadjaxInertSettingWarning)  # each printed once by the printer

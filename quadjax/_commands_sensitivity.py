@@ -32,7 +32,9 @@ def _mean_over_indices(matrix) -> np.ndarray:
 
 def ranking(entry: dict) -> list[dict]:
     """The parameters of one mechanism's entry, most influential first: ranked by the
-    mean total Sobol' index over the L2 indices (ties: by the largest |elasticity|)."""
+    mean total Sobol' index over the L2 indices; where those are undefined (runs diverged,
+    or one parameter) by the total index of the divergence indicator, then by the largest
+    |elasticity| (undefined too when the nominal run diverged)."""
     el, so = entry["elasticities"], entry["sobol"]
     E = np.asarray(el["elasticity"], dtype=np.float64)
     st, s1 = _mean_over_indices(so["total_order"]), _mean_over_indices(so["first_order"])
@@ -46,7 +48,7 @@ def ranking(entry: dict) -> list[dict]:
         where = el["indices"][int(np.argmax(col))] if np.isfinite(col).any() else None
         rows.append(dict(p, mean_st=float(st[j]), mean_s1=float(s1[j]), max_abs_elasticity=float(emax[j]), at=where,
                          divergence_st=float(div[j])))
-    key = lambda r: (-np.nan_to_num(r["mean_st"], nan=-1.0), -np.nan_to_num(r["max_abs_elasticity"], nan=-1.0))  # noqa: E731
+    key = lambda r: tuple(-np.nan_to_num(r[k], nan=-1.0) for k in ("mean_st", "divergence_st", "max_abs_elasticity"))  # noqa: E731
     return sorted(rows, key=key)
 
 
@@ -62,12 +64,27 @@ def _matrix_md(title: str, keys, indices, matrix) -> list[str]:
     return lines + ["\n</details>\n"]
 
 
+def nominal_text(el: dict) -> str:
+    """How the nominal run of the elasticities ended, for a report line."""
+    if el["ok"]:
+        return ""
+    return (f" (the nominal run DIVERGED at {el.get('fail_time', float('nan')):.4g} s: its indices cover only the time "
+            "before it failed, so it has no elasticities)")
+
+
+def sobol_text(so: dict) -> str:
+    """How many runs the Sobol' indices come from, and how many diverged."""
+    if not so["runs"]:
+        return "Sobol' indices not estimated"
+    return (f"Sobol' indices from {so['runs']} runs ({so['samples']} samples, seed {so['seed']}; "
+            f"{so['diverged']} of {so['runs']} diverged)")
+
+
 def _mechanism_md(name: str, entry: dict) -> list[str]:
     el, so = entry["elasticities"], entry["sobol"]
     keys = [p["key"] for p in so["params"]]
     lines = [f"## {label_of(name)} (`{name}`)\n",
-             f"Elasticities in {el['mode']} mode{'' if el['ok'] else ' (the nominal run DIVERGED)'}; Sobol' indices "
-             f"from {so['runs']} runs ({so['samples']} samples, seed {so['seed']}, {so['diverged']} diverged).\n",
+             f"Elasticities in {el['mode']} mode{nominal_text(el)}; {sobol_text(so)}.\n",
              "| rank | parameter | value | unit | range (×) | mean S1 | mean ST | max \\|∂log L/∂log p\\| | at index "
              "| ST of divergence |", "|---:|---|---:|---|---|---:|---:|---:|---|---:|"]
     for i, r in enumerate(ranking(entry), 1):
@@ -76,11 +93,11 @@ def _mechanism_md(name: str, entry: dict) -> list[str]:
         lines.append(f"| {i} | `{r['key']}` | {v} | {r['unit']} | {lo:g}–{hi:g} | {_fmt(r['mean_s1'])} | "
                      f"{_fmt(r['mean_st'])} | {_fmt(r['max_abs_elasticity'])} | {r['at'] or '—'} | {_fmt(r['divergence_st'])} |")
     lines.append("")
+    if so.get("note"):
+        lines.append(f"**No Sobol' indices of the L2 indices**: {so['note']}.\n")
     if so["diverged"]:
-        lines.append(f"{so['diverged']} of {so['runs']} runs diverged: their indices cover only the time before the "
-                     "failure, so much of the variance is the divergence itself (S1 ≪ ST; ST estimates above 1 are "
-                     "sampling noise of such heavy-tailed outputs). *ST of divergence*: the total index of the "
-                     "divergence indicator, i.e. which parameters decide whether the loop diverges.\n")
+        lines.append("*ST of divergence*: the total index of the divergence indicator, i.e. which parameters decide "
+                     "whether the loop diverges.\n")
     lines += _matrix_md("Elasticities ∂ log L / ∂ log p (rows: parameters)", keys, el["indices"], el["elasticity"])
     lines += _matrix_md("Total Sobol' indices ST", keys, so["indices"], so["total_order"])
     lines += _matrix_md("First-order Sobol' indices S1", keys, so["indices"], so["first_order"])
@@ -138,7 +155,10 @@ def plot_sensitivity(report: dict, out) -> list[Path]:
         _bars(a1, [_label(r) for r in rows], left, ("tab:blue", "tab:orange", "tab:brown"), "Sobol' index, mean over the L2 indices")
         series = {ix: [E[el["indices"].index(ix), col[k]] for k in keys] for ix in FIGURE_INDICES}
         _bars(a2, [_label(r) for r in rows], series, ("tab:red", "tab:green", "tab:purple", "tab:gray"), "elasticity ∂ log L / ∂ log p", False)
-        fig.suptitle(f"{label_of(name)}: sensitivity of the L2 indices (ranked by mean ST)")
+        so = entry["sobol"]
+        state = [f"{so['diverged']} of {so['runs']} Sobol' runs diverged"] if so["runs"] else ["no Sobol' runs (one parameter)"]
+        state += [] if el["ok"] else [f"nominal run DIVERGED at {el.get('fail_time', float('nan')):.3g} s"]
+        fig.suptitle(f"{label_of(name)}: sensitivity of the L2 indices (ranked by mean ST; {'; '.join(state)})")
         fig.tight_layout()
         path = out / f"{name}_sensitivity.png"
         save_figure(fig, path)
@@ -158,6 +178,23 @@ def parse_range(text: str | None) -> tuple[float, float] | None:
     if not (np.isfinite(lo) and np.isfinite(hi) and 0 < lo < hi):
         raise ConfigError("--range", text, "factors must be finite with 0 < LO < HI")
     return lo, hi
+
+
+def _console_line(name: str, entry: dict) -> str:
+    """One mechanism's console summary: the top parameters and what diverged."""
+    el, so = entry["elasticities"], entry["sobol"]
+    rows = ranking(entry)[:3]
+    if so["runs"] and not so["diverged"]:
+        top = "most influential (mean ST): " + ", ".join(f"{r['key']} ({_fmt(r['mean_st'])})" for r in rows)
+    elif so["diverged"]:
+        top = "no Sobol' indices of the L2 indices; decides divergence (ST): " + ", ".join(
+            f"{r['key']} ({_fmt(r['divergence_st'])})" for r in rows)
+    else:
+        top = "Sobol' skipped (one parameter); elasticity max |∂log L/∂log p|: " + ", ".join(
+            f"{r['key']} ({_fmt(r['max_abs_elasticity'])})" for r in rows)
+    tail = f"; {so['diverged']} of {so['runs']} Sobol' runs diverged" if so["runs"] else ""
+    tail += "" if el["ok"] else f"; nominal run DIVERGED at {el.get('fail_time', float('nan')):.4g} s (no elasticities)"
+    return f"  {label_of(name):<14} {top}{tail}"
 
 
 def cmd_sensitivity(args) -> int:
@@ -185,7 +222,6 @@ def cmd_sensitivity(args) -> int:
         atomic_write(tmp / "sensitivity.json", dumps_strict(dict(config=config_to_dict(cfg), dtype=dtype, mechanisms=report)))
         plot_sensitivity(report, tmp)
     for m, entry in report.items():
-        top = ", ".join(f"{r['key']} ({_fmt(r['mean_st'])})" for r in ranking(entry)[:3])
-        print(f"  {label_of(m):<14} most influential (mean ST): {top}")
+        print(_console_line(m, entry))
     print(f"wrote {out}/sensitivity.md, sensitivity.json and " + ", ".join(f"{m}_sensitivity.png" for m in report))
     return 0

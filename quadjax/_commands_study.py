@@ -42,14 +42,16 @@ def check_columns(keys, points, dtype, prefix: str = "") -> None:
 def cmd_sweep(args) -> int:
     from ._designs import design_points, mechanism_configs
     from ._plots import best_table, plot_sweep
-    from ._sweep import METRIC_COLUMNS, sweep
+    from ._plots_study import sweep_summary
+    from ._sweep import sweep
     from ._sweepspec import load_sweep_spec
+    from ._table import check_index
 
+    if args.index is not None:  # before the spec is even read
+        check_index(args.index)
     cfg, spec = load_sweep_spec(args.spec, args.set)
     keys = [p.key for p in spec.params]
-    index = args.index or default_index(keys)
-    if index not in METRIC_COLUMNS:
-        raise ConfigError("--index", index, "must be one of " + ", ".join(METRIC_COLUMNS))
+    index = check_index(args.index or default_index(keys))
     out = check_out(args.out, replace=False)
     mcfgs = mechanism_configs(cfg, spec).values()
     dtype = run_dtype(args, *mcfgs)
@@ -63,7 +65,8 @@ def cmd_sweep(args) -> int:
     plot_sweep(res, spec, out, index, cfg=cfg, fmt=args.format)
     atomic_write(out / "best.md", best_table(res, spec, index) + advice_markdown(notes))
     status = res.column("status")
-    print(f"{int((status == 'diverged').sum())} of {len(status)} runs diverged")
+    print(f"{int((status != 'ok').sum())} of {len(status)} runs diverged (a diverged run is never ranked above a healthy one)")
+    print("\n".join(sweep_summary(res, spec, index)))
     print(f"wrote {out}/results.csv, manifest.json, best.md and plots")
     return 0
 
@@ -241,6 +244,11 @@ def _robust_report(args, cfg, perturbs, rep, out: Path) -> None:
                                                       advice=rep.advice), indent=2))
 
 
+def _cell(d: dict, what: str) -> str:
+    v = d.get(what, float("nan"))
+    return "inf" if v == float("inf") else ("-" if not np.isfinite(v) else f"{v:.4f}")
+
+
 def cmd_robustness(args) -> int:
     from ._plots import plot_robustness
     from ._robust import robustness
@@ -252,12 +260,13 @@ def cmd_robustness(args) -> int:
                      resume=args.resume, chunk=args.chunk, progress=not args.quiet)
     _robust_report(args, cfg, perturbs, rep, out)
     plot_robustness(rep.result, mechs, out, fmt=args.format)
-    nan = float("nan")
-    print(f"{'mechanism':<14}{'stable':>9}{'within':>9}{'med pitch L2[e]':>17}{'p90':>9}{'med pos RMS':>13}")
+    print(f"{'mechanism':<14}{'stable':>9}{'diverged':>10}{'within':>9}{'med pitch L2[e]':>17}{'p90':>9}{'med pos RMS':>13}")
     for m, s in rep.summary.items():
         ix = s["indices"]
         pitch, pos = ix.get("l2_e_pitch", {}), ix.get("pos_rms_total", {})
-        print(f"{label_of(m):<14}{100 * s['stable']:>8.1f}%{100 * s['within_bound']:>8.1f}%{pitch.get('median', nan):>17.4f}"
-              f"{pitch.get('p90', nan):>9.4f}{pos.get('median', nan):>13.4f}")
+        print(f"{label_of(m):<14}{100 * s['stable']:>8.1f}%{s['diverged']:>10d}{100 * s['within_bound']:>8.1f}%"
+              f"{_cell(pitch, 'median'):>17}{_cell(pitch, 'p90'):>9}{_cell(pos, 'median'):>13}")
+    if any(s["diverged"] for s in rep.summary.values()):
+        print("quantiles count a diverged run as +inf (inf: at least that share diverged); stable-only ones in report.json")
     print(f"wrote {out}/report.md, report.json, results.csv, manifest.json and plots")
     return 0

@@ -1,4 +1,4 @@
-"""Shared figure helpers: the Agg pyplot, atomic saving in PNG, PDF or SVG, logs as arrays,
+"""Shared figure helpers: pyplot (the user's backend, never changed), atomic saving in PNG, PDF or SVG, logs as arrays,
 the label and colour of each mechanism (from its class: ``label_of``, ``color_of``; a
 mechanism without a colour takes the next colour of matplotlib's cycle that no other
 mechanism in the figure uses), and a description of each saved figure (axis labels, scales,
@@ -15,7 +15,7 @@ from ._errors import ConfigError
 from ._registry import color_of, label_of, name_of
 
 __all__ = ["pyplot", "save_figure", "log_arrays", "mechanism_styles", "AXES", "FORMATS", "Figures",
-           "describe_figure", "check_format"]
+           "describe_figure", "check_format", "use_agg_unless_chosen"]
 
 AXES = ("roll", "pitch", "yaw")
 FORMATS = ("png", "pdf", "svg")
@@ -45,17 +45,29 @@ def check_format(fmt: str) -> str:
 
 
 def pyplot():
-    """``matplotlib.pyplot``, on the non-interactive Agg backend unless pyplot is already in use
-    (a notebook's inline backend is kept)."""
-    import sys
-
-    import matplotlib
-
-    if "matplotlib.pyplot" not in sys.modules:
-        matplotlib.use("Agg")
+    """``matplotlib.pyplot`` on whatever backend the user (or matplotlib) chose: the library
+    never changes the backend, so a notebook's ``plt.show()`` keeps working after a quadjax
+    figure.  Every figure is saved and closed.  The command line picks Agg for itself
+    (``use_agg_unless_chosen``)."""
     import matplotlib.pyplot as plt
 
     return plt
+
+
+def use_agg_unless_chosen() -> None:
+    """For the command line, which only writes files: matplotlib's non-interactive Agg
+    backend unless the user chose one (``MPLBACKEND``, a ``matplotlibrc``, or pyplot already
+    in use).  Never called on import."""
+    import os
+    import sys
+
+    if os.environ.get("MPLBACKEND") or "matplotlib.pyplot" in sys.modules:
+        return
+    import matplotlib
+
+    chosen = getattr(matplotlib.rcParams, "_get_backend_or_none", lambda: "unknown")()
+    if chosen is None:  # matplotlib would pick one itself (rcsetup's auto sentinel)
+        matplotlib.use("Agg")
 
 
 def _describe_axes(ax) -> dict:

@@ -180,8 +180,36 @@ class RobustnessReport:
 _INDICES = ("l2_e_roll", "l2_e_pitch", "l2_e_yaw", "l2_ec_pitch", "l2_ec_roll", "l2_u_pitch", "l2_u_roll", "pos_rms_total")
 
 
+def _index_summary(v: np.ndarray, ok: np.ndarray) -> dict:
+    """Quantiles of one index over every sample, a diverged run counted as +inf whatever
+    its stored (truncated) value (conservative: +inf once more than ``1 - q`` of the runs
+    diverged; ``null`` in JSON), and the same over the stable runs only (``stable``)."""
+    from .plot import quantile
+
+    allv = np.where(ok, v, np.inf)
+    s = dict(median=quantile(allv, 0.5), p90=quantile(allv, 0.9), max=float(allv.max()) if allv.size else float("nan"),
+             stable_fraction=float(ok.mean()) if ok.size else float("nan"))
+    good = v[ok]
+    s["stable"] = dict(n=int(good.size), median=quantile(good, 0.5), p90=quantile(good, 0.9),
+                       max=float(good.max()) if good.size else float("nan"), mean=float(good.mean()) if good.size else float("nan"))
+    return s
+
+
+def _worst(result, sel, ok, keys, worst: int) -> list[dict]:
+    """The ``worst`` samples of ``sel``: diverged ones first (earliest failure), then the
+    largest position error; a diverged run's position RMS is +inf (``null``: not comparable)."""
+    pos, ft = result.column("pos_rms_total").astype(float), result.column("fail_time").astype(float)
+    rows = np.nonzero(sel)[0]
+    order = np.lexsort((np.where(ok[rows], -pos[rows], 0.0), np.where(ok[rows], np.inf, ft[rows]), ok[rows]))
+    return [dict(member=int(result.rows[i][1]), status="ok" if ok[i] else "diverged", fail_time=float(ft[i]),
+                 fail_reason=str(result.column("fail_reason")[i]), pos_rms_total=float(pos[i]) if ok[i] else float("inf"),
+                 params={k: float(result.column(k)[i]) for k in keys})
+            for i in rows[order[:worst]]]
+
+
 def summarise(result, mechanisms, keys, bound: float, worst: int = 5) -> dict:
-    """Per mechanism: stability and within-bound fractions, quantiles, worst cases."""
+    """Per mechanism: stability and within-bound fractions, quantiles of each index (a
+    diverged run counts as +inf: see ``_index_summary``), worst cases."""
     mech = np.asarray([r[0] for r in result.rows])
     ok = result.column("status") == "ok"
     pos = result.column("pos_rms_total").astype(float)
@@ -189,19 +217,11 @@ def summarise(result, mechanisms, keys, bound: float, worst: int = 5) -> dict:
     for m in mechanisms:
         sel = mech == m
         n = int(sel.sum())
-        s = dict(samples=n, stable=float(ok[sel].mean()), within_bound=float((ok[sel] & (pos[sel] <= bound)).mean()), bound_m=bound, indices={})
+        s = dict(samples=n, stable=float(ok[sel].mean()), diverged=int((sel & ~ok).sum()),
+                 within_bound=float((ok[sel] & (pos[sel] <= bound)).mean()), bound_m=bound, indices={})
         for idx in _INDICES + ("saturated_fraction",):
-            v = result.column(idx).astype(float)[sel & ok]
-            if v.size:
-                s["indices"][idx] = dict(median=float(np.median(v)), p90=float(np.quantile(v, 0.9)), max=float(v.max()), mean=float(v.mean()))
-        # worst: diverged first (earliest failure), then the largest position error
-        order = np.argsort(np.where(ok[sel], -pos[sel], -1e12 + result.column("fail_time").astype(float)[sel]))
-        rows = np.nonzero(sel)[0][order[:worst]]
-        s["worst"] = [
-            dict(member=int(result.rows[i][1]), status=str(result.rows[i][-1]), fail_time=float(result.column("fail_time")[i]),
-                 pos_rms_total=float(pos[i]), params={k: float(result.column(k)[i]) for k in keys})
-            for i in rows
-        ]
+            s["indices"][idx] = _index_summary(result.column(idx).astype(float)[sel], ok[sel])
+        s["worst"] = _worst(result, sel, ok, keys, worst)
         out[m] = s
     return out
 
@@ -241,33 +261,46 @@ def robustness(
     return RobustnessReport(res, summarise(res, mechanisms, keys, bound), keys, notes, disturbance_text(cfg))
 
 
-def _nan(d: dict, what: str) -> float:
-    return d.get(what, float("nan"))
+def _q(d: dict, what: str) -> str:
+    """A quantile for the report: ``∞`` when diverged runs reach it, ``—`` when undefined."""
+    v = d.get(what, float("nan"))
+    return "∞" if v == math.inf else ("—" if not math.isfinite(v) else f"{v:.4f}")
+
+
+def _worst_md(report: RobustnessReport, s: dict) -> list[str]:
+    lines = ["| member | status | fail time [s] | fail reason | position RMS [m] | " + " | ".join(report.keys) + " |",
+             "|---" * (5 + len(report.keys)) + "|"]
+    for w in s["worst"]:
+        bad = w["status"] != "ok"
+        lines.append(f"| {w['member']} | {'**DIVERGED**' if bad else 'ok'} | {w['fail_time']:.4g} | {w['fail_reason']} | "
+                     f"{'— (diverged)' if bad else format(w['pos_rms_total'], '.4g')} | "
+                     + " | ".join(f"{w['params'][k]:.4g}" for k in report.keys) + " |")
+    return lines + [""]
 
 
 def report_markdown(report: RobustnessReport, perturbs, header: str = "") -> str:
-    """The report: one summary row per mechanism, then each one's worst cases."""
+    """The report: one summary row per mechanism, then each one's worst cases.  Quantiles
+    count a diverged run as +inf (``∞`` once diverged runs reach the quantile), beside the
+    stable fraction; ``report.json`` also has them over the stable runs only."""
     lines = [header] if header else []
-    lines += ["| mechanism | samples | stable | within bound | median pitch L2[e] [deg] | p90 | median position RMS [m] | p90 |",
-              "|---|---|---|---|---|---|---|---|"]
+    lines += ["| mechanism | samples | stable | diverged | within bound | median pitch L2[e] [deg] | p90 | median position RMS [m] | p90 |",
+              "|---|---|---|---|---|---|---|---|---|"]
     for m, s in report.summary.items():
         pe, pp = s["indices"].get("l2_e_pitch", {}), s["indices"].get("pos_rms_total", {})
         lines.append(
-            f"| {label_of(m)} | {s['samples']} | {100 * s['stable']:.1f}% | {100 * s['within_bound']:.1f}% | "
-            f"{_nan(pe, 'median'):.4f} | {_nan(pe, 'p90'):.4f} | {_nan(pp, 'median'):.4f} | {_nan(pp, 'p90'):.4f} |"
+            f"| {label_of(m)} | {s['samples']} | {100 * s['stable']:.1f}% | {s['diverged']} | {100 * s['within_bound']:.1f}% | "
+            f"{_q(pe, 'median')} | {_q(pe, 'p90')} | {_q(pp, 'median')} | {_q(pp, 'p90')} |"
         )
     bound = next(iter(report.summary.values()))["bound_m"]
-    lines += ["", f"Within bound: stable and RMS position error ≤ {bound} m."]
+    lines += ["", f"Within bound: stable and RMS position error ≤ {bound} m. Quantiles are over every sample, a diverged "
+              "run counted as +∞ (its indices cover only the time before it failed, so they are never mixed with a stable "
+              "run's): ∞ means at least that share of the runs diverged. `report.json` gives the quantiles over the "
+              "stable runs only as well (`stable`)."]
     if report.disturbance:
         lines += ["", f"Disturbance: {report.disturbance}."]
     if report.advice:
         lines += ["", "## Advice: settings that cannot act in this run", ""] + [f"- {a}" for a in report.advice]
-    lines += ["", "## Worst cases", ""]
+    lines += ["", "## Worst cases", "", "Diverged runs first (earliest failure first), then the largest position error.", ""]
     for m, s in report.summary.items():
-        lines += [f"### {label_of(m)}", "", "| member | status | fail time [s] | position RMS [m] | " + " | ".join(report.keys) + " |",
-                  "|---" * (4 + len(report.keys)) + "|"]
-        for w in s["worst"]:
-            lines.append(f"| {w['member']} | {w['status']} | {w['fail_time']:.3g} | {w['pos_rms_total']:.4g} | "
-                         + " | ".join(f"{w['params'][k]:.4g}" for k in report.keys) + " |")
-        lines.append("")
+        lines += [f"### {label_of(m)} ({s['diverged']} of {s['samples']} diverged)", ""] + _worst_md(report, s)
     return "\n".join(lines)

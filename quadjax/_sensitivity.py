@@ -104,7 +104,7 @@ def _index_fn(cfg: Config, keys: Sequence[str], dtype) -> Callable:
 
     def f(s):
         m = simulate(_scaled(cfg, keys, bases, s), log=False, dtype=dtype).metrics
-        return index_vector(m), m.ok
+        return index_vector(m), m.ok, m.fail_time
 
     return f
 
@@ -129,7 +129,9 @@ def elasticities(cfg: Config, params: Sequence[str] | None = None, *, dtype=None
     Returns a dict: ``mechanism``, ``params`` (rows with key, value, unit, doc),
     ``indices`` (``INDEX_NAMES``), ``values`` (the indices at ``cfg``), ``elasticity``
     (indices × params, a nested list), ``mode`` (``"forward"`` / ``"reverse"``), ``ok``
-    (the run did not diverge).
+    (the run did not diverge), ``fail_time`` (inf: never).  A diverged run has no
+    elasticities: its indices cover only ``[t0, fail_time)``, so ``values`` are +inf and
+    ``elasticity`` NaN (``null`` in strict JSON).
     """
     import jax
     import jax.numpy as jnp
@@ -147,12 +149,13 @@ def elasticities(cfg: Config, params: Sequence[str] | None = None, *, dtype=None
         return out[0], out
     mode = "forward" if len(keys) < len(INDEX_NAMES) else "reverse"
     jac = (jax.jacfwd if mode == "forward" else jax.jacrev)(g, has_aux=True)
-    J, (y, ok) = jax.jit(jac)(jnp.zeros(len(keys), dtype))
-    J, y = np.asarray(J, dtype=np.float64), np.asarray(y, dtype=np.float64)
+    J, (y, ok, fail_time) = jax.jit(jac)(jnp.zeros(len(keys), dtype))
+    J, y, ok = np.asarray(J, dtype=np.float64), np.asarray(y, dtype=np.float64), bool(ok)
     with np.errstate(divide="ignore", invalid="ignore"):
-        E = np.where(y[:, None] > 0, J / y[:, None], np.nan)
+        E = np.where((y[:, None] > 0) & ok, J / y[:, None], np.nan)
+    y = y if ok else np.full_like(y, np.inf)
     return dict(mechanism=name_of(cfg.mechanism), params=_meta_rows(cfg, keys), indices=list(INDEX_NAMES),
-                values=y.tolist(), elasticity=E.tolist(), mode=mode, ok=bool(ok), dtype=str(dtype))
+                values=y.tolist(), elasticity=E.tolist(), mode=mode, ok=ok, fail_time=float(fail_time), dtype=str(dtype))
 
 
 def check_samples(samples) -> int:
@@ -200,7 +203,8 @@ def sobol_uniform(func: Callable, low, high, samples: int, seed: int = 0) -> tup
         return y
 
     res = stats.sobol_indices(func=wrapped, n=check_samples(samples), dists=dists, rng=np.random.default_rng(seed))
-    s1, st = np.atleast_2d(res.first_order).copy(), np.atleast_2d(res.total_order).copy()
+    d = low.size  # scipy drops a length-1 axis (one input or one output): restore (outputs, inputs)
+    s1, st = (np.asarray(r, dtype=np.float64).reshape(-1, d).copy() for r in (res.first_order, res.total_order))
     allv = np.concatenate(seen, axis=1)
     constant = np.ptp(allv, axis=1) <= 1e-12 * np.maximum(1.0, np.max(np.abs(allv), axis=1))
     s1[constant], st[constant] = np.nan, np.nan
@@ -228,7 +232,7 @@ class _Batch:
         pts, out = np.asarray(x, dtype=np.float64).T, []
         for lo in range(0, pts.shape[0], self.chunk):
             block = pts[lo:lo + self.chunk]
-            y, ok = self.fn(shard_batch(np.asarray(block, dtype=self.dtype), padded_size(self.chunk))[0])
+            y, ok, _ = self.fn(shard_batch(np.asarray(block, dtype=self.dtype), padded_size(self.chunk))[0])
             bad = ~np.asarray(ok)[: block.shape[0]]
             out.append(np.concatenate([np.asarray(y, dtype=np.float64)[: block.shape[0]], bad[:, None]], axis=1))
             self.diverged += int(bad.sum())
@@ -248,17 +252,24 @@ def sobol(cfg: Config, params: Sequence[str] | None = None, samples: int = 256, 
     Each parameter ``p_j`` is ``value_j · f`` with ``log f`` uniform on
     ``[log lo_j, log hi_j]`` (``ranges``: see ``check_ranges``; default ``[1/2, 2]``).
     ``samples`` (a power of two) sets the design: ``samples · (params + 2)`` runs, one
-    compiled batch.  Diverged runs keep their (frozen, finite) indices and are counted.
+    compiled batch.
 
-    A diverged run's indices cover only ``[t0, fail_time)``: when runs diverge, much of
-    the variance is the divergence itself (``S1 ≪ ST``, estimates of ``ST`` beyond 1), so
-    the indices of the divergence indicator are returned too (``divergence``: which
-    parameters decide whether the loop diverges; NaN if no run or every run diverged).
+    Diverged runs: a diverged run's indices cover only ``[t0, fail_time)``, and the
+    estimator needs every run of its design, so when any run diverged the indices of the
+    L2 indices are not estimated (NaN, ``null`` in JSON; ``note`` says why and how many
+    runs diverged); the indices of the divergence indicator (``divergence``: which
+    parameters decide whether the loop diverges; NaN if no run or every run diverged) are
+    always returned.  Narrow the ranges until no run diverges to get the L2 indices.
+
+    One parameter: ``S1 = ST = 1`` trivially for every index that varies, so nothing is
+    run (``runs = 0``, NaN indices, a ``note``); the elasticities still say how the
+    indices move.
 
     Returns a dict: ``mechanism``, ``params`` (rows with key, value, unit, doc, range),
     ``indices``, ``first_order`` and ``total_order`` (indices × params), ``divergence``
     (``first_order``, ``total_order``: one per param), ``samples``, ``runs``,
-    ``diverged``, ``seed``.
+    ``diverged``, ``diverged_fraction``, ``note`` (``""`` when the indices are estimated),
+    ``seed``.
     """
     import jax.numpy as jnp
 
@@ -269,15 +280,38 @@ def sobol(cfg: Config, params: Sequence[str] | None = None, samples: int = 256, 
     keys = check_params(cfg, params)
     n, rng_ = check_samples(samples), check_ranges(keys, ranges)
     dtype = jnp.dtype(dtype or float_dtype())
+    rows = [dict(r, range=list(rng_[r["key"]])) for r in _meta_rows(cfg, keys)]
+    out = dict(mechanism=name_of(cfg.mechanism), params=rows, indices=list(INDEX_NAMES), samples=n, seed=seed, dtype=str(dtype))
+    if len(keys) == 1:
+        s1 = st = np.full((len(INDEX_NAMES) + 1, 1), np.nan)
+        return dict(out, **_sobol_fields(s1, st, 0, 0), note=ONE_PARAMETER)
     total = n * (len(keys) + 2)
     batch = _Batch(cfg, keys, min(n, 256), total, dtype, progress)
     low = np.log([rng_[k][0] for k in keys])
     high = np.log([rng_[k][1] for k in keys])
     s1, st = sobol_uniform(batch, low, high, n, seed)
-    rows = [dict(r, range=list(rng_[r["key"]])) for r in _meta_rows(cfg, keys)]
-    return dict(mechanism=name_of(cfg.mechanism), params=rows, indices=list(INDEX_NAMES), first_order=s1[:-1].tolist(),
-                total_order=st[:-1].tolist(), divergence=dict(first_order=s1[-1].tolist(), total_order=st[-1].tolist()),
-                samples=n, runs=total, diverged=batch.diverged, seed=seed, dtype=str(dtype))
+    note = ""
+    if batch.diverged:
+        s1[:-1], st[:-1] = np.nan, np.nan
+        note = DIVERGED_NOTE.format(d=batch.diverged, n=total, pct=100 * batch.diverged / total)
+    return dict(out, **_sobol_fields(s1, st, total, batch.diverged), note=note)
+
+
+#: Why ``sobol`` gives no indices for one parameter.
+ONE_PARAMETER = ("one parameter: Sobol' indices are S1 = ST = 1 trivially for every index that varies, so none were "
+                 "estimated; the elasticities say how the indices move with it")
+#: Why ``sobol`` gives no indices of the L2 indices when a run diverged.
+DIVERGED_NOTE = ("{d} of {n} runs ({pct:.1f}%) diverged: a diverged run's indices cover only the time before it failed and "
+                 "cannot be mixed with a stable run's, so the Sobol' indices of the L2 indices were not estimated; those "
+                 "of the divergence indicator say which parameters decide stability (narrow the ranges, --range, until "
+                 "no run diverges)")
+
+
+def _sobol_fields(s1, st, runs: int, diverged: int) -> dict:
+    """The index matrices of ``sobol`` (the last row: the divergence indicator) and the counts."""
+    return dict(first_order=s1[:-1].tolist(), total_order=st[:-1].tolist(),
+                divergence=dict(first_order=s1[-1].tolist(), total_order=st[-1].tolist()), runs=runs, diverged=diverged,
+                diverged_fraction=diverged / runs if runs else float("nan"))
 
 
 def check_request(cfg: Config, mechanisms, params, samples, ranges) -> dict[str, Config]:

@@ -4,6 +4,12 @@ to CSV, pandas, polars, Arrow and Parquet.
 The column names are the ones used everywhere (``quadjax._metrics.METRIC_COLUMNS``):
 ``mechanism, member, <swept keys>, <METRIC_COLUMNS>, status``.  pandas, polars and
 pyarrow are optional (the ``quadjax[tables]`` extra) and imported only when asked for.
+
+How each column ranks members is defined here, once (``INDEX_DIRECTIONS``,
+``check_index``, ``ranking_cost``), and used by every reduction of a study (``best.md``,
+the console summaries, the heatmaps and ECDFs): a diverged member's indices cover only
+``[t0, fail_time)``, so they are never compared with a healthy member's.  Whether a member
+diverged is read from its ``status`` (``"ok"`` / ``"diverged"``), never from its values.
 """
 
 from __future__ import annotations
@@ -17,7 +23,59 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["SweepResult", "require"]
+from ._errors import ConfigError
+from ._metrics import METRIC_COLUMNS
+
+__all__ = ["SweepResult", "require", "INDEX_DIRECTIONS", "check_index", "ranking_cost", "rank_members", "healthy"]
+
+_PERF = ("l2_e_", "l2_ec_", "l2_u_", "pos_rms_", "max_angle_deg", "saturated_fraction")
+#: How each rankable column orders members: ``"min"`` (smaller is better: the L2 indices,
+#: the position RMS, the largest angle, the saturated fraction; a diverged member is worse
+#: than every healthy one) or ``"max"`` (larger is better: ``fail_time``, inf for a member
+#: that never diverged, so the healthy members come first and then the latest failures).
+INDEX_DIRECTIONS = {c: ("max" if c == "fail_time" else "min") for c in METRIC_COLUMNS
+                    if c == "fail_time" or c.startswith(_PERF)}
+_REFUSED = {"fail_reason": "a failure criterion's name, not a number; rank by fail_time (latest failure best)",
+            "status": "ok/diverged, not a number; rank by fail_time (latest failure best)",
+            "mechanism": "a name, not an index", "member": "a member's number, not an index"}
+
+
+def check_index(index: str, option: str = "--index") -> str:
+    """``index`` if members can be ranked by it (``INDEX_DIRECTIONS``), else the one-line
+    ``ConfigError`` (``fail_reason``: a name, not a number)."""
+    if index in INDEX_DIRECTIONS:
+        return index
+    why = _REFUSED.get(index, "unknown index")
+    raise ConfigError(option, index, f"{why}: must be one of " + ", ".join(INDEX_DIRECTIONS))
+
+
+def healthy(result, select=None) -> np.ndarray:
+    """Boolean mask of the members whose ``status`` is ``"ok"`` (never diverged)."""
+    ok = np.asarray(result.column("status")) == "ok"
+    return ok if select is None else ok & np.asarray(select, bool)
+
+
+def ranking_cost(index: str, values, ok) -> np.ndarray:
+    """Smaller is better, comparable across all members: a ``"min"`` index where the member
+    is healthy and +inf where it diverged (whatever its stored, truncated value); for
+    ``fail_time`` minus the failure time and -inf for a member that never diverged."""
+    v, ok = np.asarray(values, dtype=np.float64), np.asarray(ok, bool)
+    if INDEX_DIRECTIONS[check_index(index)] == "max":
+        return np.where(ok, -np.inf, -v)
+    return np.where(ok & ~np.isnan(v), v, np.inf)
+
+
+def rank_members(result, index: str, select=None) -> np.ndarray:
+    """Row numbers of ``result`` (``select``: a boolean row mask) best first by ``index``;
+    ties keep the row order.  Under a ``"min"`` index only the healthy members are ranked
+    (a diverged member has no comparable value); under ``fail_time`` every member is."""
+    sel = np.ones(len(result.rows), bool) if select is None else np.asarray(select, bool)
+    ok = healthy(result)
+    if INDEX_DIRECTIONS[check_index(index)] == "min":
+        sel = sel & ok
+    rows = np.nonzero(sel)[0]
+    cost = ranking_cost(index, result.column(index).astype(float)[rows], ok[rows])
+    return rows[np.argsort(cost, kind="stable")]
 
 
 def require(module: str, what: str):

@@ -4,10 +4,20 @@ Axes-level drawing (each takes a matplotlib ``Axes``): ``reference_line`` (dashe
 of the coloured curves), ``error_line`` (|error| on a log scale), ``two_spans`` (a whole-run
 panel and a panel after the start-up transient, each with its own y range), ``ecdf_line``,
 ``scatter_index`` (index against a parameter, diverged members marked at the top),
-``heatmap`` (one colour scale given by ``shared_norm``), ``mark_diverged``, ``set_min_span``.
+``heatmap`` (one colour scale given by ``shared_norm``), ``mark_diverged``, ``set_min_span``,
+``param_axis`` (a swept key's axis: log or linear, never reaching impossible values).
 
 Numbers: ``gain_ratios`` (k̂/k*, dimensionless, from the run's configuration), ``ecdf``,
-``quantile_summary``, ``shared_norm`` (one vmin/vmax for several arrays), ``steady_start``.
+``quantile_summary``, ``shared_norm`` (one vmin/vmax for several arrays), ``steady_start``,
+``axis_log`` (whether a list of values wants a log axis).
+
+Diverged runs: a study's reductions read each member's ``status``; a diverged member's
+indices are never drawn or summarised as values beside a healthy member's (they cover
+only the time before it failed).  ``ecdf(..., count_inf=True)`` and ``quantile_summary``
+count a diverged run as +inf (worse than every stable run); ``result_grid`` keeps the
+best stable member per cell; ``heatmap`` and ``scatter_index`` mark diverged members.
+
+Nothing here changes matplotlib's backend (a notebook's ``plt.show()`` keeps working).
 
 Labels with units: ``index_label`` (a metric column such as ``l2_e_pitch``) and ``key_label``
 (a config key, its unit from the field metadata).
@@ -20,9 +30,10 @@ from typing import Iterable, Sequence
 import numpy as np
 
 __all__ = ["index_label", "key_label", "gain_ratios", "ideal_gain_values", "reference_line", "error_line",
-           "steady_start", "two_spans", "ecdf", "ecdf_line", "quantile_summary", "shared_norm", "heatmap",
+           "steady_start", "two_spans", "ecdf", "ecdf_line", "quantile", "quantile_summary", "shared_norm", "heatmap",
            "mark_diverged", "scatter_index", "cell_edges", "log_colorbar", "result_grid", "result_table",
-           "join_labels", "distributions", "set_min_span", "focus_log_axis", "gain_label", "wants_log", "ERROR_FLOOR", "INDEX_UNITS"]
+           "join_labels", "distributions", "set_min_span", "focus_log_axis", "gain_label", "wants_log", "axis_log",
+           "param_axis", "mark_cells", "ERROR_FLOOR", "INDEX_UNITS"]
 
 #: Unit of each metric column (``quadjax.METRIC_COLUMNS``) by its prefix.
 INDEX_UNITS = {"l2_e_": "deg", "l2_ec_": "deg", "l2_u_": "rad²/s²", "pos_rms_": "m", "max_angle_deg": "deg",
@@ -142,25 +153,47 @@ def two_spans(ax_all, ax_steady, t, curves: Iterable, t_s: float):
         ax_steady.set_ylim(*_padded(lo, hi))
 
 
-def ecdf(values) -> tuple[np.ndarray, np.ndarray]:
-    """``(x, F)``: the sorted finite values and the fraction of values ≤ each."""
-    v = np.sort(np.asarray(values, float)[np.isfinite(np.asarray(values, float))])
-    return v, np.arange(1, v.size + 1) / max(v.size, 1)
+def ecdf(values, count_inf: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """``(x, F)``: the sorted finite values and the fraction of values ≤ each.  With
+    ``count_inf`` a +inf value (e.g. a diverged run's index) counts in the denominator,
+    so ``F`` ends below 1 by the fraction of +inf values; NaN never counts."""
+    v = np.asarray(values, float)
+    total = int(np.sum(np.isfinite(v) | (v == np.inf))) if count_inf else int(np.isfinite(v).sum())
+    v = np.sort(v[np.isfinite(v)])
+    return v, np.arange(1, v.size + 1) / max(total, 1)
 
 
-def ecdf_line(ax, values, **kw):
-    """The empirical CDF of ``values`` as a step line (nothing when no value is finite)."""
-    x, f = ecdf(values)
+def ecdf_line(ax, values, count_inf: bool = False, **kw):
+    """The empirical CDF of ``values`` as a step line (nothing when no value is finite);
+    ``count_inf``: see ``ecdf``."""
+    x, f = ecdf(values, count_inf)
     return ax.step(x, f, where="post", **kw) if x.size else []
 
 
+def quantile(values, q: float) -> float:
+    """The ``q`` quantile (linear interpolation) of the non-NaN ``values``, +inf values
+    included: +inf when the quantile falls on or next to one (a conservative quantile of
+    a set holding diverged runs as +inf); NaN when there is no value."""
+    v = np.sort(np.asarray(values, float)[~np.isnan(np.asarray(values, float))])
+    if not v.size:
+        return float("nan")
+    pos = q * (v.size - 1)
+    lo, hi = int(np.floor(pos)), int(np.ceil(pos))
+    if np.isinf(v[hi]) or np.isinf(v[lo]):
+        return float(v[hi]) if np.isinf(v[hi]) else float(v[lo])
+    return float(v[lo] + (v[hi] - v[lo]) * (pos - lo))
+
+
 def quantile_summary(values, qs: Sequence[float] = (0.1, 0.5, 0.9)) -> dict:
-    """``{"n", "mean", "p10", "p50", "p90", ...}`` of the finite ``values`` (NaN when none)."""
+    """``{"n", "n_inf", "mean", "p10", "p50", "p90", ...}`` of the non-NaN ``values``.  A +inf
+    value (a diverged run's index) counts as worse than every finite one: the quantiles
+    are conservative (+inf once more than ``1 - q`` of the values are +inf) and so is the
+    mean; ``n_inf`` says how many there are.  NaN where there is no value."""
     v = np.asarray(values, float)
-    v = v[np.isfinite(v)]
-    out = {"n": int(v.size), "mean": float(v.mean()) if v.size else float("nan")}
+    v = v[~np.isnan(v)]
+    out = {"n": int(v.size), "n_inf": int(np.sum(v == np.inf)), "mean": float(v.mean()) if v.size else float("nan")}
     for q in qs:
-        out[f"p{round(100 * q):d}"] = float(np.quantile(v, q)) if v.size else float("nan")
+        out[f"p{round(100 * q):d}"] = quantile(v, q)
     return out
 
 
@@ -183,28 +216,56 @@ def shared_norm(arrays: Iterable, log: bool | None = None):
 
 
 def cell_edges(v, log: bool = True) -> np.ndarray:
-    """Edges of the cells centred on the sorted values ``v`` (midpoints in log space when ``log``)."""
+    """Edges of the cells centred on the sorted values ``v`` (midpoints in log space when
+    ``log``).  On a linear axis the values ``v >= 0`` are not given a cell reaching below 0."""
     v = np.asarray(v, float)
     f, g = (np.log, np.exp) if log else (lambda x: x, lambda x: x)
     lv = f(v)
     if lv.size == 1:
-        return g(lv + np.array([-0.5, 0.5]))
-    mid = 0.5 * (lv[1:] + lv[:-1])
-    return g(np.concatenate([[2 * lv[0] - mid[0]], mid, [2 * lv[-1] - mid[-1]]]))
+        edges = g(lv + np.array([-0.5, 0.5]))
+    else:
+        mid = 0.5 * (lv[1:] + lv[:-1])
+        edges = g(np.concatenate([[2 * lv[0] - mid[0]], mid, [2 * lv[-1] - mid[-1]]]))
+    if not log and v.size and v.min() >= 0:
+        edges[0] = max(edges[0], 0.0)
+    return edges
 
 
-def heatmap(ax, xs, ys, grid, norm, ok=None, cmap: str = "viridis", star=None, log=(False, False), ticks: bool = False):
+def axis_log(values, decades: float = 2.0) -> bool:
+    """Whether a swept key's values want a log axis: all > 0 and spanning at least
+    ``decades`` decades, or so spread at the bottom that linear cells centred on them would
+    reach 0 (the second value at least 3× the first), e.g. ``[5e4, 1e9]`` or ``[1e3, 1e4]``."""
+    v = np.unique(np.asarray(values, float)[np.isfinite(np.asarray(values, float))])
+    if v.size < 2 or v[0] <= 0:
+        return False
+    return bool(v[-1] / v[0] >= 10.0**decades or v[1] >= 3 * v[0])
+
+
+def param_axis(ax, values, log: bool, axis: str = "x"):
+    """Scale of a swept key's axis: log, or linear not extended below 0 when every value is >= 0."""
+    getattr(ax, f"set_{axis}scale")("log" if log else "linear")
+    v = np.asarray(values, float)
+    v = v[np.isfinite(v)]
+    if not log and v.size and v.min() >= 0:
+        lo, hi = getattr(ax, f"get_{axis}lim")()
+        if lo < 0:
+            getattr(ax, f"set_{axis}lim")(0.0, hi)
+
+
+def heatmap(ax, xs, ys, grid, norm, ok=None, cmap: str = "viridis", star=None, log=(False, False), ticks: bool = False,
+            masked: str = "diverged"):
     """``grid`` (``(len(ys), len(xs))``) on the cells centred at ``xs``, ``ys`` with ``norm``;
-    cells where ``ok`` is False (or the value is NaN) are grey with a red ×; ``star=(x, y)``
-    marks a point (e.g. the preset); ``log`` = (x log, y log) scales and cell edges;
-    ``ticks``: label the grid values themselves."""
+    cells where ``ok`` is False (or the value is not finite) are grey and marked
+    (``mark_cells`` with the label ``masked``: ``"diverged"``, a red ×, by default);
+    ``star=(x, y)`` marks a point (e.g. the preset); ``log`` = (x log, y log) scales and
+    cell edges; ``ticks``: label the grid values themselves."""
     grid = np.asarray(grid, float)
     ok = np.isfinite(grid) if ok is None else np.asarray(ok, bool) & np.isfinite(grid)
     ax.set_facecolor("0.8")
     mesh = ax.pcolormesh(cell_edges(xs, log[0]), cell_edges(ys, log[1]), np.ma.masked_where(~ok, grid),
                          norm=norm, cmap=cmap, shading="flat")
     yy, xx = np.nonzero(~ok)
-    mark_diverged(ax, np.asarray(xs)[xx], np.asarray(ys)[yy])
+    mark_cells(ax, np.asarray(xs)[xx], np.asarray(ys)[yy], masked)
     if star is not None:
         ax.plot(*star, marker="*", color="gold", mec="black", ms=13, ls="", label="preset", zorder=12)
     ax.set_xscale("log" if log[0] else "linear")
@@ -229,21 +290,25 @@ def log_colorbar(fig, mesh, ax, label: str | None = None, ticks: int = 5, **kw):
     return cb
 
 
-def result_grid(result, kx: str, ky: str, value, select=None, sx: float = 1.0, sy: float = 1.0):
+def result_grid(result, kx: str, ky: str, value, select=None, sx: float = 1.0, sy: float = 1.0, best: str = "min",
+                stable_only: bool = True):
     """``(xs, ys, Z, OK)``: column ``value`` (a name or an array over the rows) of a sweep
     result on the grid of the unique ``kx`` (columns) and ``ky`` (rows) values, divided by
-    ``sx``, ``sy``; where several members share a cell (other keys vary) the smallest stable
-    value.  ``OK``: some member of the cell is stable; ``select``: a boolean row mask."""
+    ``sx``, ``sy``; where several members share a cell (other keys vary) the ``best``
+    (``"min"`` or ``"max"``) value of its stable members.  ``OK``: some member of the cell
+    is stable; ``select``: a boolean row mask.  ``stable_only=False`` counts every member
+    (e.g. ``fail_time`` with ``best="max"``: the latest failure, inf if one never diverged)."""
     sel = np.ones(len(result.rows), bool) if select is None else np.asarray(select, bool)
     x = result.column(kx)[sel].astype(float) / sx
     y = result.column(ky)[sel].astype(float) / sy
     v = np.asarray(value, float)[sel] if not isinstance(value, str) else result.column(value)[sel].astype(float)
-    ok = result.column("status")[sel] == "ok"
+    ok = (result.column("status")[sel] == "ok") | (not stable_only)
+    pick = {"min": min, "max": max}[best]
     xs, ys = np.unique(x), np.unique(y)
     Z, OK = np.full((ys.size, xs.size), np.nan), np.zeros((ys.size, xs.size), bool)
     for xi, yi, vi, oi in zip(np.searchsorted(xs, x), np.searchsorted(ys, y), v, ok):
         if oi:
-            Z[yi, xi] = vi if not OK[yi, xi] else min(Z[yi, xi], vi)
+            Z[yi, xi] = vi if not OK[yi, xi] else pick(Z[yi, xi], vi)
             OK[yi, xi] = True
     return xs, ys, Z, OK
 
@@ -276,10 +341,22 @@ def join_labels(mechanisms) -> str:
     return ms[0] if len(ms) == 1 else ", ".join(ms[:-1]) + " and " + ms[-1]
 
 
+#: Marker and colour of ``mark_cells`` per label (another label: a black dot).
+MARKS = {"diverged": ("x", "red"), "never diverged": ("o", "tab:green")}
+
+
+def mark_cells(ax, x, y, label: str = "diverged", **kw):
+    """Markers at ``(x, y)`` with one legend entry ``label``: red × for ``"diverged"``,
+    green ○ for ``"never diverged"`` (``MARKS``)."""
+    marker, colour = MARKS.get(label, (".", "k"))
+    if len(x):
+        style = dict(color=colour, ms=6, mew=1.5, ls="none", label=label, zorder=11, mfc="none")
+        ax.plot(x, y, marker, **{**style, **kw})
+
+
 def mark_diverged(ax, x, y, label: str = "diverged"):
     """Red crosses at the diverged members ``(x, y)`` (with one legend entry)."""
-    if len(x):
-        ax.plot(x, y, "x", color="red", ms=6, mew=1.5, ls="none", label=label, zorder=11)
+    mark_cells(ax, x, y, "diverged", label=label)
 
 
 def wants_log(values, ratio: float = 20.0) -> bool:
@@ -289,9 +366,11 @@ def wants_log(values, ratio: float = 20.0) -> bool:
     return bool(v.size) and bool(v.min() > 0) and float(v.max() / v.min()) > ratio
 
 
-def scatter_index(ax, x, y, ok, color=None, label: str | None = None, logy: bool | None = None):
-    """Index ``y`` against a parameter ``x``: stable members as dots, diverged ones as red
-    crosses along the top of the axes (``logy=None``: a log y axis when ``wants_log``)."""
+def scatter_index(ax, x, y, ok, color=None, label: str | None = None, logy: bool | None = None, top: str = "diverged"):
+    """Index ``y`` against a parameter ``x``: the members where ``ok`` as dots, the others
+    marked along the top of the axes (``mark_cells`` labelled ``top``: red crosses for
+    diverged members; for ``fail_time`` pass ``ok`` = diverged and ``top="never diverged"``);
+    ``logy=None``: a log y axis when ``wants_log``."""
     from matplotlib.transforms import blended_transform_factory
 
     x, y, ok = np.asarray(x, float), np.asarray(y, float), np.asarray(ok, bool)
@@ -300,9 +379,9 @@ def scatter_index(ax, x, y, ok, color=None, label: str | None = None, logy: bool
     if wants_log(y[good]) if logy is None else logy:
         ax.set_yscale("log")
     if (~ok).any():
-        top = blended_transform_factory(ax.transData, ax.transAxes)
-        ax.plot(x[~ok], np.full((~ok).sum(), 0.97), "x", color="red", ms=4, transform=top, ls="none",
-                label=f"diverged ({label})" if label else "diverged")
+        tr = blended_transform_factory(ax.transData, ax.transAxes)
+        mark_cells(ax, x[~ok], np.full((~ok).sum(), 0.97), top, transform=tr, ms=4,
+                   label=f"{top} ({label})" if label else top)
 
 
 def set_min_span(ax, values, span: float, axis: str = "z"):
@@ -318,7 +397,8 @@ def set_min_span(ax, values, span: float, axis: str = "z"):
 
 def distributions(tab, indices, mechanisms, nominal=None, bound=None, title: str = ""):
     """ECDFs over all samples (top; a diverged run counts as +inf, so a curve ending below 1
-    shows the diverged fraction) and box plots of the stable runs (bottom), one column per
+    shows the diverged fraction; each legend entry says the stable share) and box plots of
+    the stable runs (bottom; each tick says how many diverged), one column per
     ``(column, label)`` of ``indices``; ``tab`` from ``result_table``; ``nominal``:
     ``{mechanism: {column: value}}`` drawn dotted / as ×; ``bound``: a dashed limit on
     ``pos_rms_total``.  Returns the figure."""
@@ -335,7 +415,8 @@ def distributions(tab, indices, mechanisms, nominal=None, bound=None, title: str
             v = np.sort(tab[c][sel & tab["ok"]])
             data.append(v)
             if v.size:
-                axs[0, j].step(v, np.arange(1, v.size + 1) / sel.sum(), where="post", color=colour, lw=1.2, label=lab)
+                share = f"{100 * v.size / max(sel.sum(), 1):.0f}% stable"
+                axs[0, j].step(v, np.arange(1, v.size + 1) / sel.sum(), where="post", color=colour, lw=1.2, label=f"{lab} ({share})")
             if nominal is not None:
                 axs[0, j].axvline(nominal[m][c], color=colour, ls=":", lw=0.8)
         if wants_log(np.concatenate(data + [np.array([np.nan])])):
@@ -345,7 +426,9 @@ def distributions(tab, indices, mechanisms, nominal=None, bound=None, title: str
             axs[0, j].axvline(bound, color="k", ls="--", lw=1, label=f"bound {bound:g} m")
         axs[0, j].set(xlabel=label, ylim=(0, 1.02))
         axs[1, j].boxplot([d if d.size else [np.nan] for d in data], showfliers=True, flierprops={"markersize": 2})
-        axs[1, j].set_xticks(range(1, len(styles) + 1), [s[0] for s in styles.values()], rotation=30, fontsize=8)
+        bad = [int(np.sum((tab["mechanism"] == m) & ~tab["ok"])) for m in styles]
+        axs[1, j].set_xticks(range(1, len(styles) + 1), [f"{s[0]}\n({b} diverged)" if b else s[0] for s, b in zip(styles.values(), bad)],
+                             rotation=30, fontsize=8)
         if nominal is not None:
             axs[1, j].plot(range(1, len(styles) + 1), [nominal[m][c] for m in styles], "kx", ms=6, label="nominal")
         axs[1, j].set_ylabel(label)
