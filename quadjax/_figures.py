@@ -2,7 +2,7 @@
 the label and colour of each mechanism (from its class: ``label_of``, ``color_of``; a
 mechanism without a colour takes the next colour of matplotlib's cycle that no other
 mechanism in the figure uses), and a description of each saved figure (axis labels, scales,
-line z-orders, colour limits) that the tests and callers can inspect."""
+line z-orders, axis and colour limits) that the tests and callers can inspect."""
 
 from __future__ import annotations
 
@@ -72,7 +72,7 @@ def use_agg_unless_chosen() -> None:
 
 def _describe_axes(ax) -> dict:
     d = dict(xlabel=ax.get_xlabel(), ylabel=ax.get_ylabel(), title=ax.get_title(), xscale=ax.get_xscale(),
-             yscale=ax.get_yscale(), lines=[(ln.get_label(), ln.get_zorder(), ln.get_linestyle()) for ln in ax.get_lines()])
+             yscale=ax.get_yscale(), xlim=tuple(map(float, ax.get_xlim())), ylim=tuple(map(float, ax.get_ylim())), lines=[(ln.get_label(), ln.get_zorder(), ln.get_linestyle()) for ln in ax.get_lines()])
     if hasattr(ax, "get_zlabel"):
         d.update(zlabel=ax.get_zlabel(), zlim=tuple(ax.get_zlim()))
     d["clim"] = [tuple(float(c) for c in im.get_clim()) for im in ax.collections + ax.images if im.get_array() is not None]

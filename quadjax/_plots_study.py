@@ -112,6 +112,7 @@ def _scatter(plt, result, spec, mechs, styles, index, cfg, out, fmt):
     ``fail_time``: the members that never diverged)."""
     mech, val, ok = _row_mechanisms(result), result.column(index).astype(float), healthy(result)
     fail = INDEX_DIRECTIONS[index] == "max"
+    top = "never diverged" if fail else "diverged"
     n = len(spec.params)
     cols = min(n, 3)
     rows = -(-n // cols)
@@ -121,7 +122,7 @@ def _scatter(plt, result, spec, mechs, styles, index, cfg, out, fmt):
         for m in mechs:
             sel = mech == m
             scatter_index(ax, x[sel], val[sel], ~ok[sel] if fail else ok[sel], color=styles[m][1],
-                          label=f"{styles[m][0]} ({_diverged(sel, ok)})", top="never diverged" if fail else "diverged")
+                          label=f"{styles[m][0]} ({_diverged(sel, ok)})", top=top, top_label=f"{top} ({styles[m][0]})")
         param_axis(ax, x, _param_log(result, spec, p))
         ax.set_xlabel(key_label(cfg, p.key, mechs))
         ax.grid(alpha=0.3, which="both")

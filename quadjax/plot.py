@@ -345,12 +345,12 @@ def join_labels(mechanisms) -> str:
 MARKS = {"diverged": ("x", "red"), "never diverged": ("o", "tab:green")}
 
 
-def mark_cells(ax, x, y, label: str = "diverged", **kw):
-    """Markers at ``(x, y)`` with one legend entry ``label``: red × for ``"diverged"``,
-    green ○ for ``"never diverged"`` (``MARKS``)."""
-    marker, colour = MARKS.get(label, (".", "k"))
+def mark_cells(ax, x, y, kind: str = "diverged", **kw):
+    """Markers at ``(x, y)`` with one legend entry (``label=``, default ``kind``): red × for
+    ``kind="diverged"``, green ○ for ``"never diverged"`` (``MARKS``); ``kw`` go to ``plot``."""
+    marker, colour = MARKS.get(kind, (".", "k"))
     if len(x):
-        style = dict(color=colour, ms=6, mew=1.5, ls="none", label=label, zorder=11, mfc="none")
+        style = dict(color=colour, ms=6, mew=1.5, ls="none", label=kind, zorder=11, mfc="none")
         ax.plot(x, y, marker, **{**style, **kw})
 
 
@@ -366,10 +366,12 @@ def wants_log(values, ratio: float = 20.0) -> bool:
     return bool(v.size) and bool(v.min() > 0) and float(v.max() / v.min()) > ratio
 
 
-def scatter_index(ax, x, y, ok, color=None, label: str | None = None, logy: bool | None = None, top: str = "diverged"):
-    """Index ``y`` against a parameter ``x``: the members where ``ok`` as dots, the others
-    marked along the top of the axes (``mark_cells`` labelled ``top``: red crosses for
-    diverged members; for ``fail_time`` pass ``ok`` = diverged and ``top="never diverged"``);
+def scatter_index(ax, x, y, ok, color=None, label: str | None = None, logy: bool | None = None, top: str = "diverged",
+                  top_label: str | None = None):
+    """Index ``y`` against a parameter ``x``: the members where ``ok`` as dots (legend
+    ``label``), the others marked along the top of the axes (``mark_cells`` of kind ``top``:
+    red crosses for diverged members; for ``fail_time`` pass ``ok`` = diverged and
+    ``top="never diverged"``; legend ``top_label``, default ``"top (label)"``);
     ``logy=None``: a log y axis when ``wants_log``."""
     from matplotlib.transforms import blended_transform_factory
 
@@ -381,7 +383,7 @@ def scatter_index(ax, x, y, ok, color=None, label: str | None = None, logy: bool
     if (~ok).any():
         tr = blended_transform_factory(ax.transData, ax.transAxes)
         mark_cells(ax, x[~ok], np.full((~ok).sum(), 0.97), top, transform=tr, ms=4,
-                   label=f"{top} ({label})" if label else top)
+                   label=top_label or (f"{top} ({label})" if label else top))
 
 
 def set_min_span(ax, values, span: float, axis: str = "z"):
