@@ -11,6 +11,12 @@ Two views, both in log-parameter space (every parameter here is positive):
   by ``scipy.stats.sobol_indices`` (Saltelli 2010, scrambled Sobol' design) from one
   ``jit(vmap(simulate))`` batch per mechanism.
 
+A diverged run's indices cover only the time before it failed, so they are never mixed
+with a stable run's: a diverged nominal run has no elasticities (NaN), and a Sobol' design
+in which any run diverged gives no indices of the L2 indices (NaN and a ``note`` with the
+diverged fraction) but still those of the divergence indicator.  With one parameter the
+Sobol' indices are trivially 1 and are not estimated (the elasticities still run).
+
 A per-axis field without an index (``reference.omega_n``) is one parameter: all axes are
 scaled by the same factor.  ``reference.omega_n[1]`` scales pitch only.
 """
@@ -214,8 +220,9 @@ def sobol_uniform(func: Callable, low, high, samples: int, seed: int = 0) -> tup
 class _Batch:
     """``func`` for ``sobol_uniform``: a compiled ``jit(vmap)`` over the design columns in
     blocks of ``chunk``, each padded to one fixed batch split over the devices
-    (``shard_batch``), with progress lines.  Its outputs are the L2 indices and,
-    last, the divergence indicator (1 for a run that diverged)."""
+    (``shard_batch``), with progress lines.  Its outputs are the L2 indices (0 for a
+    diverged run: ``sobol`` then discards them) and, last, the divergence indicator (1 for
+    a run that diverged)."""
 
     def __init__(self, cfg: Config, keys, chunk: int, total: int, dtype, progress: bool):
         import jax
@@ -234,7 +241,9 @@ class _Batch:
             block = pts[lo:lo + self.chunk]
             y, ok, _ = self.fn(shard_batch(np.asarray(block, dtype=self.dtype), padded_size(self.chunk))[0])
             bad = ~np.asarray(ok)[: block.shape[0]]
-            out.append(np.concatenate([np.asarray(y, dtype=np.float64)[: block.shape[0]], bad[:, None]], axis=1))
+            vals = np.asarray(y, dtype=np.float64)[: block.shape[0]]
+            vals[bad] = 0.0  # a diverged run's indices (truncated or +inf) are discarded by ``sobol``: keep scipy finite
+            out.append(np.concatenate([vals, bad[:, None]], axis=1))
             self.diverged += int(bad.sum())
             self.done += block.shape[0]
             last = lo + self.chunk >= pts.shape[0]
