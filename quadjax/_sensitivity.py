@@ -241,7 +241,7 @@ class _Batch:
             block = pts[lo:lo + self.chunk]
             y, ok, _ = self.fn(shard_batch(np.asarray(block, dtype=self.dtype), padded_size(self.chunk))[0])
             bad = ~np.asarray(ok)[: block.shape[0]]
-            vals = np.asarray(y, dtype=np.float64)[: block.shape[0]]
+            vals = np.array(y, dtype=np.float64)[: block.shape[0]]
             vals[bad] = 0.0  # a diverged run's indices (truncated or +inf) are discarded by ``sobol``: keep scipy finite
             out.append(np.concatenate([vals, bad[:, None]], axis=1))
             self.diverged += int(bad.sum())
