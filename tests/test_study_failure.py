@@ -27,14 +27,16 @@ from quadjax._table import SweepResult
 # --------------------------------------------------------------------------- helpers
 
 
-def _result(keys, members, mechanisms=("mit",)) -> SweepResult:
+def _result(keys, members, mechanisms=("mit",), diverged="truncated") -> SweepResult:
     """A sweep table by hand: ``members`` = [(params, l2_e_pitch, fail_time, reason)] per
-    mechanism; every other index is ``l2_e_pitch`` too (a diverged member's value is its
-    truncated one, as the sweep stores it before issue 15's +inf change)."""
+    mechanism; every other index is ``l2_e_pitch`` too.  A diverged member's indices are
+    its truncated values (``diverged="truncated"``, as 08e56d0 stores them) or +inf
+    (``"inf"``, issue 15's design); the studies must be right with both."""
     columns = ["mechanism", "member", *keys, *METRIC_COLUMNS, "status"]
     rows = []
     for mech in mechanisms:
         for i, (params, value, fail_time, reason) in enumerate(members):
+            value = INF if diverged == "inf" and np.isfinite(fail_time) else value
             metrics = {c: float(value) for c in METRIC_COLUMNS}
             metrics.update(fail_time=float(fail_time), fail_reason=reason)
             status = "ok" if np.isinf(fail_time) else "diverged"
@@ -245,10 +247,11 @@ def test_sensitivity_never_mixes_diverged_runs_into_its_indices():
 # ------------------------------------------------------------------- 5. robustness
 
 
-def test_robustness_quantiles_count_diverged_runs_as_worse_than_any_stable_run(tmp_path):
+@pytest.mark.parametrize("diverged", ["truncated", "inf"])
+def test_robustness_quantiles_count_diverged_runs_as_worse_than_any_stable_run(tmp_path, diverged):
     keys = ["plant.mass"]
     members = [((1.0,), 1.0, INF, "none"), ((1.1,), 2.0, INF, "none"), ((1.2,), 0.01, 0.2, "gain"), ((1.3,), 0.02, 0.3, "rate")]
-    res = _result(keys, members)
+    res = _result(keys, members, diverged=diverged)
     s = summarise(res, ["mit"], keys, bound=10.0)["mit"]
     pitch = s["indices"]["l2_e_pitch"]
     assert pitch["median"] == INF and pitch["p90"] == INF  # half the runs diverged: never 0.015 or 1.5
@@ -268,8 +271,11 @@ def test_robustness_quantiles_count_diverged_runs_as_worse_than_any_stable_run(t
 # ------------------------------------------------------------------- 6. legends
 
 
-def test_sweep_figures_mark_diverged_members_in_legends_and_titles(tmp_path):
-    res = _result(["quad.c1"], ONE_KEY)
+@pytest.mark.parametrize("diverged", ["truncated", "inf"])
+def test_sweep_figures_mark_diverged_members_in_legends_and_titles(tmp_path, diverged):
+    res = _result(["quad.c1"], ONE_KEY, diverged=diverged)
+    md = best_table(res, SweepSpec((SweepParam("quad.c1", values=(1.0, 2.0, 3.0, 4.0)),), mechanisms=MIT))
+    assert _ranked(md, "MIT") == [2, 0] and "Diverged (not ranked): members 1, 3; earliest member 1 at 0.12 s (gain)" in md
     spec = SweepSpec((SweepParam("quad.c1", values=(1.0, 2.0, 3.0, 4.0)),), mechanisms=MIT)
     scatter, ecdf = plot_sweep(res, spec, tmp_path, "l2_e_pitch").info
     assert "MIT (2 of 4 diverged)" in _lines(ecdf) and "MIT (2 of 4 diverged)" in _lines(scatter)
@@ -277,7 +283,29 @@ def test_sweep_figures_mark_diverged_members_in_legends_and_titles(tmp_path):
     x, f = qp.ecdf([1.0, 2.0, INF, INF], count_inf=True)  # the curve ends at the stable fraction
     np.testing.assert_allclose(f, [0.25, 0.5])
     grid = _result(["quad.c1", "quad.mass"], [((c, m), 1.0, INF if c < 2 else 0.3, "none" if c < 2 else "angle")
-                                               for c in (1.0, 2.0) for m in (1.0, 2.0)])
+                                               for c in (1.0, 2.0) for m in (1.0, 2.0)], diverged=diverged)
     gspec = SweepSpec((SweepParam("quad.c1", values=(1.0, 2.0)), SweepParam("quad.mass", values=(1.0, 2.0))), mechanisms=MIT)
     ax = plot_sweep(grid, gspec, tmp_path, "l2_e_pitch").info[0]["axes"][0]
     assert "(2 of 4 diverged)" in ax["title"] and "diverged" in [label for label, *_ in ax["lines"]]
+
+
+def test_robustness_command_reports_diverged_runs_everywhere(tmp_path, capsys):
+    out = tmp_path / "rob"
+    argv = ["robustness", "--mechanisms", "mit", "--samples", "8", "--seed", "3", "--set", "sim.duration=0.5",
+            "--perturb", "adapt.gamma_d=loguniform:1e3:1e10", "--out", str(out), "--quiet"]
+    assert main(argv) == 0
+    console = capsys.readouterr().out
+    res = _load_csv(out / "results.csv")
+    ok = res.column("status") == "ok"
+    n_bad = int((~ok).sum())
+    assert 0 < n_bad < 8, "the range must give both stable and diverged runs"
+    row = next(ln for ln in console.splitlines() if ln.startswith("MIT "))
+    assert row.split()[1:3] == [f"{100 * ok.mean():.1f}%", str(n_bad)], row
+    rep = json.loads((out / "report.json").read_text())["summary"]["mit"]
+    assert rep["diverged"] == n_bad
+    pitch = res.column("l2_e_pitch").astype(float)
+    expect = np.quantile(np.where(ok, pitch, np.inf), 0.9, method="higher")  # +inf once > 10 % diverged
+    assert (rep["indices"]["l2_e_pitch"]["p90"] is None) == (expect == np.inf)
+    assert rep["indices"]["l2_e_pitch"]["stable"]["max"] == pytest.approx(pitch[ok].max())
+    md = (out / "report.md").read_text()
+    assert f"### MIT ({n_bad} of 8 diverged)" in md and md.count("**DIVERGED**") == min(n_bad, 5)
