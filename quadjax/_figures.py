@@ -72,7 +72,8 @@ def use_agg_unless_chosen() -> None:
 
 def _describe_axes(ax) -> dict:
     d = dict(xlabel=ax.get_xlabel(), ylabel=ax.get_ylabel(), title=ax.get_title(), xscale=ax.get_xscale(),
-             yscale=ax.get_yscale(), xlim=tuple(map(float, ax.get_xlim())), ylim=tuple(map(float, ax.get_ylim())), lines=[(ln.get_label(), ln.get_zorder(), ln.get_linestyle()) for ln in ax.get_lines()])
+             yscale=ax.get_yscale(), xlim=tuple(map(float, ax.get_xlim())), ylim=tuple(map(float, ax.get_ylim())),
+             lines=[(ln.get_label(), ln.get_zorder(), ln.get_linestyle()) for ln in ax.get_lines()])
     if hasattr(ax, "get_zlabel"):
         d.update(zlabel=ax.get_zlabel(), zlim=tuple(ax.get_zlim()))
     d["clim"] = [tuple(float(c) for c in im.get_clim()) for im in ax.collections + ax.images if im.get_array() is not None]

@@ -132,7 +132,8 @@ def _scatter(plt, result, spec, mechs, styles, index, cfg, out, fmt):
         ax.set_visible(False)
     axes[0, 0].legend(fontsize=7)
     mark = "○ at the top: never diverged" if fail else "× at the top: diverged"
-    fig.suptitle(f"{index_label(index)} against each swept key ({spec.design} design; {int((~ok).sum())} of {ok.size} members diverged; {mark})")
+    fig.suptitle(f"{index_label(index)} against each swept key ({spec.design} design; "
+                 f"{int((~ok).sum())} of {ok.size} members diverged; {mark})")
     return save_figure(fig, out / f"scatter_{index}.png", fmt)
 
 

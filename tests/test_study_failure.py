@@ -112,7 +112,8 @@ def test_non_numeric_index_is_refused_before_anything_runs(tmp_path, capsys):
     assert "fail_time" in allowed and "fail_reason" not in allowed and "l2_e_pitch" in allowed
     assert not out.exists()
     with pytest.raises(qj.ConfigError, match="fail_reason"):
-        best_table(_result(["quad.c1"], ONE_KEY), SweepSpec((SweepParam("quad.c1", values=(1.0, 2.0, 3.0, 4.0)),), mechanisms=MIT), "fail_reason")
+        spec = SweepSpec((SweepParam("quad.c1", values=(1.0, 2.0, 3.0, 4.0)),), mechanisms=MIT)
+        best_table(_result(["quad.c1"], ONE_KEY), spec, "fail_reason")
 
 
 def test_best_md_and_console_count_diverged_and_rank_healthy_members_only(cli_sweep):
@@ -195,7 +196,8 @@ def test_plot_helpers_never_change_the_backend_and_the_cli_picks_agg():
         import tempfile
         cols = ["mechanism", "member", "quad.c1", *METRIC_COLUMNS, "status"]
         rows = [["mit", i, float(i), *([1.0 + i] * (len(METRIC_COLUMNS) - 2)), float("inf"), "none", "ok"] for i in range(3)]
-        qj.plot_sweep(SweepResult(cols, rows), SweepSpec((SweepParam("quad.c1", values=(0.0, 1.0, 2.0)),), mechanisms=("mit",)), tempfile.mkdtemp())
+        spec = SweepSpec((SweepParam("quad.c1", values=(0.0, 1.0, 2.0)),), mechanisms=("mit",))
+        qj.plot_sweep(SweepResult(cols, rows), spec, tempfile.mkdtemp())
         print(before, matplotlib.get_backend())
     """)
     env = dict(os.environ, MPLBACKEND="svg")
