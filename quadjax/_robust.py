@@ -272,7 +272,8 @@ def _worst_md(report: RobustnessReport, s: dict) -> list[str]:
              "|---" * (5 + len(report.keys)) + "|"]
     for w in s["worst"]:
         bad = w["status"] != "ok"
-        lines.append(f"| {w['member']} | {'**DIVERGED**' if bad else 'ok'} | {w['fail_time']:.4g} | {w['fail_reason']} | "
+        lines.append(f"| {w['member']} | {'**DIVERGED**' if bad else 'ok'} | {format(w['fail_time'], '.4g') if bad else 'never'} | "
+                     f"{w['fail_reason']} | "
                      f"{'— (diverged)' if bad else format(w['pos_rms_total'], '.4g')} | "
                      + " | ".join(f"{w['params'][k]:.4g}" for k in report.keys) + " |")
     return lines + [""]
@@ -294,7 +295,7 @@ def report_markdown(report: RobustnessReport, perturbs, header: str = "") -> str
     bound = next(iter(report.summary.values()))["bound_m"]
     lines += ["", f"Within bound: stable and RMS position error ≤ {bound} m. Quantiles are over every sample, a diverged "
               "run counted as +∞ (its indices cover only the time before it failed, so they are never mixed with a stable "
-              "run's): ∞ means at least that share of the runs diverged. `report.json` gives the quantiles over the "
+              "run's): ∞ where the diverged runs reach the quantile (p90: roughly more than 10 % of the runs diverged; median: 50 %). `report.json` gives the quantiles over the "
               "stable runs only as well (`stable`)."]
     if report.disturbance:
         lines += ["", f"Disturbance: {report.disturbance}."]
