@@ -1,16 +1,24 @@
 """Advice on settings that cannot act in a run: a disturbance outside the run's window, a
-vehicle parameter the chosen model does not read, a swept or tuned key the chosen
-mechanism ignores, a sweep ranked by an index that is degenerate for what it sweeps.
+vehicle parameter the chosen model does not read, sensor noise with every deviation zero,
+a swept, tuned or analysed key the chosen mechanism ignores, keys that act only through
+their product (``products()`` on the mechanism), a sweep ranked by an index that is
+degenerate for what it sweeps.
 
-``advice(cfg, swept_keys, tuned_keys)`` returns the messages; ``warn_inert`` raises each
-as a ``QuadjaxInertSettingWarning`` (once per distinct message and call).  Only concrete
-configs are checked: a traced value is never inspected.  ``disturbance_text`` says in
-words when the disturbance acts (``"gust acts on [10, 12] s"``).
+``advice(cfg, swept_keys, tuned_keys, perturbed_keys, analysed_keys)`` returns the
+messages; ``warn_inert`` raises each as a ``QuadjaxInertSettingWarning`` (once per
+distinct message and call).  ``simulate`` and ``run_paper`` give a config's own advice
+(``advise_run``) unless a study that has said it already runs them (``advised()``).
+Only concrete values are checked: a traced value is never inspected.  A vehicle field
+counts as set when it differs from the nearest preset's vehicle (``paper``, ``os4``).
+``disturbance_text`` says in words when the disturbance acts (``"gust acts on [10, 12] s"``).
 """
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import dataclasses
+import functools
 import math
 import warnings
 from typing import Iterable, Sequence
@@ -22,7 +30,8 @@ from ._registry import FAMILIES, label_of, name_of
 from ._vehicle import Quad
 
 __all__ = ["QuadjaxInertSettingWarning", "advice", "warn_inert", "disturbance_window", "disturbance_text",
-           "ignored_keys", "plant_field_acts", "index_advice", "advice_markdown", "default_index", "CONTROLLER_READS"]
+           "ignored_keys", "product_groups", "plant_field_acts", "index_advice", "advice_markdown", "default_index",
+           "CONTROLLER_READS", "advised", "advise_run"]
 
 #: Nominal-vehicle (``quad``) fields the controller itself reads: C2 = (l b/Ix, l b/Iy,
 #: d/Iz), C1 for the initial gains and g for the planner.
@@ -154,26 +163,63 @@ def _vehicle_field(key: str) -> tuple[str, str] | None:
     return None
 
 
-def _verb(key: str, swept: set[str], tuned: set[str], perturbed: set[str]) -> str:
-    return "perturbing" if key in perturbed else "tuning" if key in tuned else "sweeping" if key in swept else "setting"
+#: The roles a key can have in a study, as the verb a message uses.
+_ROLES = ("perturbing", "tuning", "sweeping", "analysing")
 
 
-def _vehicle_advice(cfg, swept: set[str], tuned: set[str], perturbed: set[str]) -> list[str]:
-    model, varied = cfg.model, swept | tuned | perturbed
-    reads, force_only = _reads(model)
-    mname = name_of(model) if hasattr(model, "name") else type(model).__name__
-    force = _force_acts(cfg, varied)
-    out, keys = [], {}
-    for k in sorted(varied):  # swept, tuned or perturbed vehicle fields
+def _verb(key: str, roles: dict[str, set[str]]) -> str:
+    return next((v for v in _ROLES if key in roles[v]), "setting")
+
+
+@functools.lru_cache(maxsize=1)
+def _preset_vehicles() -> tuple[dict, ...]:
+    """The presets' vehicles (each once), as float64 arrays per field."""
+    from ._config import PRESETS
+
+    out: list[dict] = []
+    for make in PRESETS.values():
+        q = make().quad
+        v = {f: np.asarray(getattr(q, f), dtype=np.float64) for f in _VEHICLE}
+        if not any(all(np.array_equal(v[f], o[f]) for f in _VEHICLE) for o in out):
+            out.append(v)
+    return tuple(out)
+
+
+def _set_fields(quad) -> list[str]:
+    """The fields of ``quad`` that were set: those (concrete) that differ from the
+    nearest preset's vehicle, so that choosing a preset is not setting its fields."""
+    vals = {f: _concrete(getattr(quad, f)) for f in _VEHICLE}
+    diffs = [[f for f in _VEHICLE if vals[f] is not None and np.any(vals[f] != b[f])] for b in _preset_vehicles()]
+    return min(diffs, key=len)
+
+
+def _vehicle_keys(cfg, varied: set[str]) -> dict[tuple[str, str], str]:
+    """(section, field) -> key of every vehicle field varied or set: swept/tuned/perturbed
+    keys, plant values that differ from the nominal ones, nominal values that were set
+    (and that the plant follows)."""
+    keys: dict[tuple[str, str], str] = {}
+    for k in sorted(varied):
         vf = _vehicle_field(k)
         if vf is not None:
             keys.setdefault(vf, k)
-    for f in _VEHICLE:  # plant values that differ from the nominal ones
+    for f in _VEHICLE:
         a, b = _concrete(getattr(cfg.plant, f)), _concrete(getattr(cfg.quad, f))
         if a is not None and b is not None and np.any(a != b):
             keys.setdefault(("plant", f), f"plant.{f}")
-    for (sec, f), k in keys.items():
-        verb = _verb(k, swept, tuned, perturbed)
+    for f in _set_fields(cfg.quad):
+        if ("plant", f) not in keys:
+            keys.setdefault(("quad", f), f"quad.{f}")
+    return keys
+
+
+def _vehicle_advice(cfg, roles: dict[str, set[str]]) -> list[str]:
+    model, varied = cfg.model, set().union(*roles.values())
+    reads, force_only = _reads(model)
+    mname = name_of(model) if hasattr(model, "name") else type(model).__name__
+    force = _force_acts(cfg, varied)
+    out = []
+    for (sec, f), k in _vehicle_keys(cfg, varied).items():
+        verb = _verb(k, roles)
         if sec == "quad" and f in CONTROLLER_READS:
             continue
         if f not in reads:
@@ -184,34 +230,86 @@ def _vehicle_advice(cfg, swept: set[str], tuned: set[str], perturbed: set[str]) 
     return out
 
 
+def _noise_advice(cfg, varied: set[str]) -> list[str]:
+    """Sensor noise whose every deviation (its ``*_std`` fields) is a concrete zero."""
+    noise = cfg.noise
+    if getattr(noise, "name", "none") == "none" or any(k.startswith("noise.") for k in varied):
+        return []
+    stds = [f.name for f in dataclasses.fields(noise) if f.name.endswith("_std")] if dataclasses.is_dataclass(noise) else []
+    vals = [_concrete(getattr(noise, n)) for n in stds]
+    if not stds or any(v is None or np.any(v != 0) for v in vals):
+        return []
+    return [f"noise: {name_of(noise)} noise has every deviation zero ({', '.join('noise.' + n for n in stds)}): it adds "
+            f"nothing (set one above 0, or noise.kind = \"none\")"]
+
+
 def ignored_keys(mechanism) -> dict[str, str]:
     """Keys the mechanism never reads, with the reason.  A mechanism may declare its own
     with an ``ignores()`` method returning ``{key: reason}``."""
     return dict(mechanism.ignores()) if hasattr(mechanism, "ignores") else {}
 
 
-def _mechanism_advice(cfg, swept: set[str], tuned: set[str], perturbed: set[str]) -> list[str]:
-    ign = ignored_keys(cfg.mechanism)
-    label = label_of(cfg.mechanism) if hasattr(cfg.mechanism, "name") else type(cfg.mechanism).__name__
+def product_groups(mechanism) -> tuple[tuple[tuple[str, ...], tuple[str, ...]], ...]:
+    """Groups ``(A, B)`` of keys that act only through a product: scaling every key of
+    ``A`` by ``c`` and every key of ``B`` by ``1/c`` changes nothing.  A mechanism
+    declares its own with a ``products()`` method."""
+    return tuple((tuple(a), tuple(b)) for a, b in mechanism.products()) if hasattr(mechanism, "products") else ()
+
+
+def _label(mechanism) -> str:
+    return label_of(mechanism) if hasattr(mechanism, "name") else type(mechanism).__name__
+
+
+_COST = {"sweeping": "costs compute for nothing", "perturbing": "costs compute for nothing",
+         "analysing": "costs compute for nothing (its sensitivities are zero)"}
+
+
+def _mechanism_advice(cfg, roles: dict[str, set[str]]) -> list[str]:
+    ign, label = ignored_keys(cfg.mechanism), _label(cfg.mechanism)
     out = []
-    for k in sorted(swept | tuned | perturbed):
+    for k in sorted(set().union(*roles.values())):
         base = k.split("[", 1)[0]
         if base in ign:
-            verb = _verb(k, swept, tuned, perturbed)
-            cost = "costs compute for nothing" if verb in ("sweeping", "perturbing") else "changes nothing (zero gradient)"
-            out.append(f"{k}: {label} ignores it ({ign[base]}): {verb} it {cost}")
+            verb = _verb(k, roles)
+            out.append(f"{k}: {label} ignores it ({ign[base]}): {verb} it {_COST.get(verb, 'changes nothing (zero gradient)')}")
+    return out
+
+
+_RIDGE = {"tuning": "tuning {all} moves along a ridge of equal cost",
+          "sweeping": "sweeping {all} repeats the same runs along that ridge",
+          "analysing": "their sensitivities are tied (the elasticities of the first group sum to those of the second)"}
+
+
+def _product_advice(cfg, roles: dict[str, set[str]]) -> list[str]:
+    """Every declared product group whose keys are all tuned (or all swept, or all
+    analysed), with the same axis index (or none)."""
+    label, out = _label(cfg.mechanism), []
+    for a, b in product_groups(cfg.mechanism):
+        for verb in ("tuning", "sweeping", "analysing"):
+            keys = roles[verb]
+            for sfx in sorted({k[k.index("["):] if "[" in k else "" for k in keys}):
+                ka, kb = [k + sfx for k in a], [k + sfx for k in b]
+                if all(k in keys for k in ka + kb):
+                    ridge = _RIDGE[verb].format(all="both" if len(ka + kb) == 2 else "all of them")
+                    out.append(f"{', '.join(ka + kb)}: {label} uses them only through their product (scaling "
+                               f"{', '.join(ka)} by c and {', '.join(kb)} by 1/c changes nothing): {ridge}; "
+                               f"fix one of them (e.g. leave {kb[-1]} out)")
     return out
 
 
 def advice(cfg, swept_keys: Iterable[str] = (), tuned_keys: Iterable[str] = (),
-           perturbed_keys: Iterable[str] = ()) -> list[str]:
+           perturbed_keys: Iterable[str] = (), analysed_keys: Iterable[str] = ()) -> list[str]:
     """Every setting of ``cfg`` that cannot act in this run, one message each.
 
-    ``swept_keys``, ``tuned_keys`` and ``perturbed_keys`` are the dotted keys a sweep,
-    tuning or robustness study varies (they are checked even where their nominal
-    value looks harmless).  Only concrete values are inspected."""
-    sw, tu, pe = set(swept_keys), set(tuned_keys), set(perturbed_keys)
-    msgs = _disturbance_advice(cfg, sw | tu | pe) + _vehicle_advice(cfg, sw, tu, pe) + _mechanism_advice(cfg, sw, tu, pe)
+    ``swept_keys``, ``tuned_keys``, ``perturbed_keys`` and ``analysed_keys`` are the
+    dotted keys a sweep, tuning, robustness or sensitivity study varies (they are checked
+    even where their nominal value looks harmless; keys that act only through a product
+    are named when all of them are varied).  Only concrete values are inspected."""
+    roles = dict(sweeping=set(swept_keys), tuning=set(tuned_keys), perturbing=set(perturbed_keys),
+                 analysing=set(analysed_keys))
+    varied = set().union(*roles.values())
+    msgs = (_disturbance_advice(cfg, varied) + _vehicle_advice(cfg, roles) + _noise_advice(cfg, varied)
+            + _mechanism_advice(cfg, roles) + _product_advice(cfg, roles))
     return list(dict.fromkeys(msgs))
 
 
@@ -238,13 +336,37 @@ def advice_markdown(notes: Sequence[str]) -> str:
 
 
 def warn_inert(cfg, swept_keys: Iterable[str] = (), tuned_keys: Iterable[str] = (), perturbed_keys: Iterable[str] = (),
-               *, extra: Sequence[str] = (), stacklevel: int = 3) -> list[str]:
+               *, analysed_keys: Iterable[str] = (), extra: Sequence[str] = (), stacklevel: int = 3) -> list[str]:
     """Raise every ``advice`` message of ``cfg`` (a config, or a list of configs such as
     a sweep's one per mechanism) and ``extra`` once each as a
     ``QuadjaxInertSettingWarning``; returns the messages."""
-    sw, tu, pe = list(swept_keys), list(tuned_keys), list(perturbed_keys)
-    msgs = [m for c in (cfg if isinstance(cfg, (list, tuple)) else [cfg]) for m in advice(c, sw, tu, pe)]
+    sw, tu, pe, an = list(swept_keys), list(tuned_keys), list(perturbed_keys), list(analysed_keys)
+    msgs = [m for c in (cfg if isinstance(cfg, (list, tuple)) else [cfg]) for m in advice(c, sw, tu, pe, an)]
     msgs = list(dict.fromkeys([*msgs, *extra]))
     for m in msgs:
         warnings.warn(m, QuadjaxInertSettingWarning, stacklevel=stacklevel)
     return msgs
+
+
+_ADVISED = contextvars.ContextVar("quadjax_advised", default=False)
+
+
+@contextlib.contextmanager
+def advised():
+    """Inside this block ``simulate`` gives no advice of its own: the study that runs
+    it (a sweep, tuning, robustness or sensitivity study, ``run_paper``) has given the
+    advice of its configs already, with the keys it varies."""
+    token = _ADVISED.set(True)
+    try:
+        yield
+    finally:
+        _ADVISED.reset(token)
+
+
+def advise_run(cfg, stacklevel: int = 2) -> list[str]:
+    """``simulate``'s advice: ``warn_inert(cfg)`` attributed to ``stacklevel`` frames
+    above the caller (the user's line, so that Python's default filter says each
+    message once however often a loop calls it); nothing inside ``advised()``."""
+    if _ADVISED.get():
+        return []
+    return warn_inert(cfg, stacklevel=stacklevel + 2)

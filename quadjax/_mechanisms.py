@@ -9,6 +9,10 @@ and the gains move as ``κ̇p = −γp ξ s_p``, ``κ̇d = −γd ξ̇ s_d`` (``
 attributes ``name`` (the config name), ``label`` and ``color`` (tables and figures) make
 a class ready for the registry (``quadjax.register``): a new mechanism is one class and
 one registry line.
+
+Facts about a mechanism that ``quadjax.advice`` reports live on its class: ``ignores()``
+(keys it never reads) and ``products()`` (groups of keys that act only through a product,
+so that tuning, sweeping or analysing all of them cannot tell them apart).
 """
 
 from __future__ import annotations
@@ -60,6 +64,12 @@ class MITSM:
         sg = smoothing.sign(sigma)
         return (self.beta_p * sg, self.beta_v * sg), state
 
+    def products(self) -> tuple[tuple[tuple[str, ...], tuple[str, ...]], ...]:
+        """Key groups ``(A, B)`` that act only through a product: ``κ̇p = −γp ξ βp sign σ``
+        and ``κ̇d = −γd ξ̇ βv sign σ`` (Eqs 22–23), so scaling ``A`` by ``c`` and ``B`` by
+        ``1/c`` changes nothing (``quadjax.advice``)."""
+        return ((("adapt.gamma_p",), ("mechanism.beta_p",)), (("adapt.gamma_d",), ("mechanism.beta_v",)))
+
 
 class TwistingState(NamedTuple):
     diff: Levant1State  # differentiator estimates of σ and σ̇
@@ -94,6 +104,14 @@ class MITTwisting:
         if self.form == "classic":
             return {f"mechanism.{f}": "the classic form uses r1, r2 only" for f in ("beta_x", "alpha_x", "s_x")}
         return {f"mechanism.{f}": "the paper form (Eq 27) uses beta_x, alpha_x, s_x only" for f in ("r1", "r2")}
+
+    def products(self) -> tuple[tuple[tuple[str, ...], tuple[str, ...]], ...]:
+        """Key groups ``(A, B)`` that act only through a product: both gain updates
+        multiply ``δ`` (``s_p = s_d = δ``, Eq 24) and ``δ`` is homogeneous of degree 1 in
+        ``(βx, αx)`` (Eq 27; ``(r1, r2)`` in the classic form), so scaling
+        ``(γp, γd)`` by ``c`` and those by ``1/c`` changes nothing (``quadjax.advice``)."""
+        own = ("mechanism.r1", "mechanism.r2") if self.form == "classic" else ("mechanism.beta_x", "mechanism.alpha_x")
+        return ((("adapt.gamma_p", "adapt.gamma_d"), own),)
 
     def update(self, state, sigma, e, dt, smoothing):
         x0, x1 = state.diff
@@ -135,6 +153,12 @@ class MITHOSM:
         if self.form == "nested":  # static
             h = smoothing.sign(h)
         return (self.alpha_p * h, self.alpha_v * h), self.diff.step(state, sigma, dt, smoothing)
+
+    def products(self) -> tuple[tuple[tuple[str, ...], tuple[str, ...]], ...]:
+        """Key groups ``(A, B)`` that act only through a product: ``κ̇p = −γp ξ αp H`` and
+        ``κ̇d = −γd ξ̇ αv H`` (Eqs 28–29; ``H`` does not depend on α), so scaling ``A`` by
+        ``c`` and ``B`` by ``1/c`` changes nothing (``quadjax.advice``)."""
+        return ((("adapt.gamma_p",), ("mechanism.alpha_p",)), (("adapt.gamma_d",), ("mechanism.alpha_v",)))
 
 
 def validate_twisting(mech, key_prefix: str = "mechanism") -> None:
