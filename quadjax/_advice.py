@@ -31,7 +31,7 @@ from ._vehicle import Quad
 
 __all__ = ["QuadjaxInertSettingWarning", "advice", "warn_inert", "disturbance_window", "disturbance_text",
            "ignored_keys", "product_groups", "plant_field_acts", "index_advice", "advice_markdown", "default_index",
-           "CONTROLLER_READS", "advised", "advise_run"]
+           "CONTROLLER_READS", "advised", "advise_run", "advice_of"]
 
 #: Nominal-vehicle (``quad``) fields the controller itself reads: C2 = (l b/Ix, l b/Iy,
 #: d/Iz), C1 for the initial gains and g for the planner.
@@ -185,11 +185,16 @@ def _preset_vehicles() -> tuple[dict, ...]:
     return tuple(out)
 
 
-def _set_fields(quad) -> list[str]:
-    """The fields of ``quad`` that were set: those (concrete) that differ from the
-    nearest preset's vehicle, so that choosing a preset is not setting its fields."""
-    vals = {f: _concrete(getattr(quad, f)) for f in _VEHICLE}
-    diffs = [[f for f in _VEHICLE if vals[f] is not None and np.any(vals[f] != b[f])] for b in _preset_vehicles()]
+def _differs(a, b) -> bool:
+    if a.ndim == 0 and b.ndim == 0:  # the usual case, without NumPy's reduction overhead
+        return a.item() != b.item()
+    return bool(np.any(a != b))
+
+
+def _set_fields(vals: dict) -> list[str]:
+    """The fields of a vehicle (its concrete ``vals``) that were set: those that differ
+    from the nearest preset's vehicle, so that choosing a preset is not setting its fields."""
+    diffs = [[f for f in _VEHICLE if vals[f] is not None and _differs(vals[f], b[f])] for b in _preset_vehicles()]
     return min(diffs, key=len)
 
 
@@ -202,11 +207,12 @@ def _vehicle_keys(cfg, varied: set[str]) -> dict[tuple[str, str], str]:
         vf = _vehicle_field(k)
         if vf is not None:
             keys.setdefault(vf, k)
+    quad = {f: _concrete(getattr(cfg.quad, f)) for f in _VEHICLE}
     for f in _VEHICLE:
-        a, b = _concrete(getattr(cfg.plant, f)), _concrete(getattr(cfg.quad, f))
-        if a is not None and b is not None and np.any(a != b):
+        a, b = _concrete(getattr(cfg.plant, f)), quad[f]
+        if a is not None and b is not None and _differs(a, b):
             keys.setdefault(("plant", f), f"plant.{f}")
-    for f in _set_fields(cfg.quad):
+    for f in _set_fields(quad):
         if ("plant", f) not in keys:
             keys.setdefault(("quad", f), f"quad.{f}")
     return keys
@@ -311,6 +317,11 @@ def advice(cfg, swept_keys: Iterable[str] = (), tuned_keys: Iterable[str] = (),
     msgs = (_disturbance_advice(cfg, varied) + _vehicle_advice(cfg, roles) + _noise_advice(cfg, varied)
             + _mechanism_advice(cfg, roles) + _product_advice(cfg, roles))
     return list(dict.fromkeys(msgs))
+
+
+def advice_of(configs: Iterable) -> list[str]:
+    """The ``advice`` of several configs (a paper run's, one per mechanism), each message once."""
+    return list(dict.fromkeys(m for c in configs for m in advice(c)))
 
 
 def default_index(swept_keys: Sequence[str]) -> str:

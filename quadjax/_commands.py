@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ._advice import advice_markdown, advice_of
 from ._configfile import config_to_dict, config_to_toml, load_config, load_paper_configs
 from ._errors import ConfigError
 from ._jsonio import dumps_strict
@@ -125,6 +126,7 @@ def cmd_simulate(args) -> int:
     r = simulate(cfg, log=True)
     r.metrics.l2_e.block_until_ready()
     m = _run_metrics(cfg, r, dtype, time.perf_counter() - t0)
+    m["advice"] = advice_of([cfg])  # what simulate() warned about
     with staged_output(out, "simulate") as tmp:
         atomic_write(tmp / "config.toml", config_to_toml(cfg))
         atomic_npz(tmp / "run.npz", npz_arrays(r.log, cfg.model))
@@ -152,13 +154,13 @@ def _paper_main(args, sets, configs) -> str:
     return own if own in configs else next(iter(configs))
 
 
-def _paper_json(configs, main: str, results, claims, dtype: str) -> str:
+def _paper_json(configs, main: str, results, claims, dtype: str, notes=()) -> str:
     from ._paper import PAPER_TABLES
 
     paper = {a: {m: dict(l2_e=v[0], l2_u=v[1]) for m, v in t.items()} for a, t in PAPER_TABLES.items()}
     cfg = configs[main]
     return dumps_strict(dict(model=name_of(cfg.model), dtype=dtype, ours=results, paper=paper, claims=claims,
-                           config=config_to_dict(cfg), configs={m: config_to_dict(c) for m, c in configs.items()}), indent=2)
+                           advice=list(notes), config=config_to_dict(cfg), configs={m: config_to_dict(c) for m, c in configs.items()}), indent=2)
 
 
 def _paper_summary(results, claims, out: Path, last_fig: int) -> None:
@@ -185,7 +187,7 @@ def _paper_header(cfg, dtype: str) -> str:
     )
 
 
-def _paper_files(tmp: Path, configs, main: str, results, logs, claims, dtype: str, fmt: str = "png") -> None:
+def _paper_files(tmp: Path, configs, main: str, results, logs, claims, dtype: str, fmt: str = "png", notes=()) -> None:
     from ._paper import tables_markdown
     from ._plots import plot_paper
 
@@ -193,8 +195,8 @@ def _paper_files(tmp: Path, configs, main: str, results, logs, claims, dtype: st
     atomic_write(tmp / "config.toml", config_to_toml(cfg))
     for m, c in configs.items():
         atomic_write(tmp / f"config_{m}.toml", config_to_toml(c))
-    atomic_write(tmp / "tables.md", tables_markdown(results, claims, _paper_header(cfg, dtype)))
-    atomic_write(tmp / "tables.json", _paper_json(configs, main, results, claims, dtype))
+    atomic_write(tmp / "tables.md", tables_markdown(results, claims, _paper_header(cfg, dtype)) + advice_markdown(notes))
+    atomic_write(tmp / "tables.json", _paper_json(configs, main, results, claims, dtype, notes))
     for m, log in logs.items():
         atomic_npz(tmp / f"run_{m}.npz", npz_arrays(log, configs[m].model))
     print("writing figures ...", flush=True)
@@ -213,7 +215,7 @@ def cmd_paper(args) -> int:
     results, logs = run_paper(configs, progress=lambda s: print(s, flush=True))
     claims = ordering_claims(results)
     with staged_output(out, "paper") as tmp:
-        _paper_files(tmp, configs, main, results, logs, claims, dtype, args.format)
+        _paper_files(tmp, configs, main, results, logs, claims, dtype, args.format, advice_of(configs.values()))
     _paper_summary(results, claims, out, 10 + 4 * len(logs))
     return 0
 

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ._advice import advice_markdown
 from ._commands import atomic_write, resolve, run_dtype
 from ._errors import ConfigError
 from ._outdir import check_out, staged_output
@@ -96,7 +97,8 @@ def sensitivity_markdown(report: dict, header: str = "") -> str:
                  "config's values (+1: a 1 % increase of p raises L by 1 %).\n")
     for name, entry in report.items():
         lines += _mechanism_md(name, entry)
-    return "\n".join(lines) + "\n"
+    notes = list(dict.fromkeys(m for entry in report.values() for m in entry.get("advice", ())))
+    return "\n".join(lines) + "\n" + advice_markdown(notes)
 
 
 def _bars(ax, labels, series: dict, colours, xlabel: str, invert: bool = True):

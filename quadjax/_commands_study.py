@@ -175,6 +175,14 @@ def _before_after(cfg, res, weights):
     return before, after, mb, ma
 
 
+def _diverged_text(m: dict) -> str:
+    """`` (run DIVERGED at 0.417 s: gain)`` for a run that diverged, else nothing."""
+    if m["status"] == "ok":
+        return ""
+    t = m["fail_time"]
+    return f" (run DIVERGED at {t:.4g} s: {m['fail_reason']})" if t is not None and np.isfinite(t) else f" (run DIVERGED: {m['fail_reason']})"
+
+
 def cmd_tune(args) -> int:
     from ._tune import tune
 
@@ -189,7 +197,7 @@ def cmd_tune(args) -> int:
     before, after, mb, ma = _before_after(cfg, res, options["weights"])
     with staged_output(out, "tune") as tmp:
         _tune_outputs(tmp, cfg, res, before, after, mb, ma, options["weights"], dtype, args.format)
-    print(f"cost (exact mode): {mb['cost']:.5g} -> {ma['cost']:.5g}")
+    print(f"cost (exact mode): {mb['cost']:.5g}{_diverged_text(mb)} -> {ma['cost']:.5g}{_diverged_text(ma)}")
     for k in res.keys:
         print(f"  {k:<22} {res.initial_values[k]:.6g} -> {res.tuned_values[k]:.6g}")
     print(f"wrote {out}/config.toml (run it with quadjax simulate), history.json, metrics.json, convergence.png, before_after.png")

@@ -23,6 +23,7 @@ from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
+from ._advice import advised, ignored_keys, warn_inert
 from ._config import Config
 from ._errors import ConfigError
 from ._keys import field_meta, get_value, leaf_keys, set_value
@@ -30,7 +31,7 @@ from ._metrics import METRIC_COLUMNS
 from ._registry import name_of
 
 __all__ = ["INDEX_NAMES", "DEFAULT_ADAPT_KEYS", "default_params", "check_params", "index_vector", "elasticities",
-           "sobol", "sobol_uniform", "sensitivity", "check_request", "check_samples", "check_ranges"]
+           "sobol", "sobol_uniform", "sensitivity", "check_request", "check_samples", "check_ranges", "warn_analysed"]
 
 #: The L2 indices, in the order of ``index_vector``: the sweep's columns (``METRIC_COLUMNS``)
 #: ``l2_e_*``, ``l2_ec_*``, ``l2_u_*`` (roll, pitch, yaw) and ``pos_rms_*`` (x, y, z, total).
@@ -54,10 +55,23 @@ def _base(cfg: Config, key: str) -> np.ndarray:
 
 def default_params(cfg: Config) -> list[str]:
     """``DEFAULT_ADAPT_KEYS`` and every positive numeric leaf under ``mechanism.*``
-    (``mechanism.diff.*`` included), keeping those whose value is > 0."""
+    (``mechanism.diff.*`` included), keeping those whose value is > 0 and that the
+    mechanism reads: a key its ``ignores()`` declares (MIT's ``adapt.k_theta``, the numbers
+    of Twisting's other form) has a zero sensitivity and is left out."""
     mech = [k for k in leaf_keys(cfg) if k.startswith("mechanism.") and field_meta(cfg, k).get("check") == "positive"
             and len(field_meta(cfg, k).get("shape", ())) <= 1]
-    return [k for k in (*DEFAULT_ADAPT_KEYS, *mech) if np.all(_base(cfg, k) > 0)]
+    ign = ignored_keys(cfg.mechanism)
+    return [k for k in (*DEFAULT_ADAPT_KEYS, *mech) if k not in ign and np.all(_base(cfg, k) > 0)]
+
+
+def warn_analysed(mcfgs: Mapping[str, Config], params) -> dict[str, list[str]]:
+    """The advice of each mechanism's config with its analysed keys (``check_params``):
+    keys the mechanism ignores, keys that act only through a product, settings that
+    cannot act; warned once each, attributed to the caller of ``sensitivity``."""
+    out = {}
+    for m, c in mcfgs.items():  # a loop, not a comprehension: the stack level counts frames
+        out[m] = warn_inert(c, analysed_keys=check_params(c, params), stacklevel=4)
+    return out
 
 
 def check_params(cfg: Config, params: Sequence[str] | None) -> list[str]:
@@ -103,7 +117,8 @@ def _index_fn(cfg: Config, keys: Sequence[str], dtype) -> Callable:
     bases = [_base(cfg, k) for k in keys]
 
     def f(s):
-        m = simulate(_scaled(cfg, keys, bases, s), log=False, dtype=dtype).metrics
+        with advised():  # sensitivity() says the advice, with the analysed keys
+            m = simulate(_scaled(cfg, keys, bases, s), log=False, dtype=dtype).metrics
         return index_vector(m), m.ok
 
     return f
@@ -301,15 +316,17 @@ def sensitivity(cfg: Config, mechanisms: Sequence[str] | None = None, params: Se
     """``elasticities`` and ``sobol`` for each of ``mechanisms`` (registered names;
     default: every registered mechanism), each run on ``cfg`` with that mechanism (its
     own object if ``cfg`` has it, else the class defaults).  Every check is done for
-    every mechanism before anything compiles.  Returns ``{name: {"elasticities": ...,
-    "sobol": ...}}``."""
+    every mechanism before anything compiles, and the advice of each is warned once
+    (``warn_analysed``).  Returns ``{name: {"elasticities": ..., "sobol": ...,
+    "advice": [...]}}``."""
     mcfgs = check_request(cfg, mechanisms, params, samples, ranges)
-    out = {}
+    notes, out = warn_analysed(mcfgs, params), {}
     for m, mcfg in mcfgs.items():
         t0 = time.perf_counter()
         el = elasticities(mcfg, params, dtype=dtype)
         if progress:
             print(f"  {m}: elasticities ({el['mode']} mode, {len(el['params'])} parameters) in "
                   f"{time.perf_counter() - t0:.1f} s", file=sys.stderr, flush=True)
-        out[m] = dict(elasticities=el, sobol=sobol(mcfg, params, samples, ranges, seed, dtype=dtype, progress=progress))
+        out[m] = dict(elasticities=el, sobol=sobol(mcfg, params, samples, ranges, seed, dtype=dtype, progress=progress),
+                      advice=notes[m])
     return out

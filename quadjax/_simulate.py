@@ -133,7 +133,8 @@ def simulate(cfg: Config, *, log: bool = True, dtype=None, jit: bool = True, che
 
     Args:
       cfg: the configuration (a pytree; may hold traced values under ``vmap``/``grad``).
-        Its concrete values are checked first (as the command line does).
+        Its concrete values are checked first (as the command line does), and settings
+        that cannot act are warned about (``quadjax.advice``).
       log: keep the decimated time series (``Result.log``); ``False`` keeps only the
         metrics (what sweeps and tuning use).
       dtype: float dtype of the computation; default float64 when x64 is enabled,
@@ -145,10 +146,12 @@ def simulate(cfg: Config, *, log: bool = True, dtype=None, jit: bool = True, che
     Returns:
       ``Result(metrics, log, final)``.
     """
+    from ._advice import advise_run
     from ._validate import validate
 
     dtype = jnp.dtype(dtype or float_dtype())
     validate(cfg, dtype)
+    advise_run(cfg)
     if jit:
         return _run_jit(cfg, log=log, dtype=dtype, checkpoint=checkpoint)
     return _run(cfg, log, dtype, checkpoint)

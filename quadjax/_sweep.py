@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from ._advice import warn_inert
+from ._advice import advised, warn_inert
 from ._config import Config, num_steps
 from ._configfile import config_to_dict
 from ._devices import LANE, device_count, padded_size, run_batch
@@ -303,7 +303,8 @@ def sweep(cfg: Config, spec: SweepSpec, out: str | Path | None = None, *, resume
         token = _open_out(plan.outp, manifest, resume, plan.pidx, plan.pcount)
         bar = _bar(plan, list(mcfgs), num_steps(cfg.sim), progress and plan.pidx == 0, resume)
         try:
-            results = {mech: _run_mechanism(mcfg, mech, plan, bar) for mech, mcfg in mcfgs.items()}
+            with advised():  # said above, with the swept keys
+                results = {mech: _run_mechanism(mcfg, mech, plan, bar) for mech, mcfg in mcfgs.items()}
         finally:
             bar.close()
         if plan.pcount > 1:

@@ -11,13 +11,14 @@ evaluated in exact mode (``Exact()``) and the best exact one is returned.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import time
 from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
-from ._advice import plant_field_acts, warn_inert
+from ._advice import advised, plant_field_acts, warn_inert
 from ._config import Config
 from ._designs import apply_row, translate_key
 from ._errors import ConfigError
@@ -30,7 +31,7 @@ from ._smoothing import Exact, Smooth
 from ._vehicle import c2
 
 __all__ = ["CostWeights", "Robust", "TuneResult", "tune", "expand_params", "ALIASES", "tuning_cost",
-           "perturbed_plants", "start_points"]
+           "perturbed_plants", "start_points", "zero_gradient_advice"]
 
 #: Short names accepted by ``--params``, per mechanism name (None: applies to all).
 ALIASES: dict[str, dict[str | None, tuple[str, ...]]] = {
@@ -248,7 +249,8 @@ def _cost_fn(keys, weights: CostWeights, robust: Robust | None, plants, dtype) -
 
 def _build_update(cost, base: Config, smooth: bool, opt, lo, hi, dtype, grad_mode: str = "reverse"):
     """The jitted, start-vmapped update ``(theta, opt_state, eps) -> (theta, opt_state,
-    cost, grad)`` and a counter of its traces."""
+    cost, grad)`` (``grad`` as computed: a non-finite entry is not applied) and a counter
+    of its traces."""
     import jax
     import jax.numpy as jnp
     import optax
@@ -259,11 +261,11 @@ def _build_update(cost, base: Config, smooth: bool, opt, lo, hi, dtype, grad_mod
     def update(theta, opt_state, eps):
         traces["n"] += 1  # runs only when (re)traced
         e = eps if smooth else None
-        val, g = value_and_grad(cost, grad_mode)(theta, e, base)
-        g = jnp.where(jnp.isfinite(g), g, 0.0)
+        val, raw = value_and_grad(cost, grad_mode)(theta, e, base)
+        g = jnp.where(jnp.isfinite(raw), raw, 0.0)
         upd, opt_state = optimizer_update(opt, g, opt_state, theta, val, lambda th: cost(th, e, base))
         theta = jnp.clip(optax.apply_updates(theta, upd), lo_j, hi_j)
-        return theta, opt_state, val, g
+        return theta, opt_state, val, raw
 
     return jax.jit(jax.vmap(update, in_axes=(0, 0, None))), traces
 
@@ -282,8 +284,9 @@ def _show(progress, bar, i: int, vals: np.ndarray, eps: float, smooth: bool) -> 
         bar.update(1, compiled=i == 0, info=f"cost {vals.min():.5g} ({mode_text(smooth, eps)})")
 
 
-def _descend(step_fn, opt, theta0, steps: int, smoothing, eval_every: int, dtype, progress) -> dict:
-    """The optimisation loop: per-step history and the candidates for the exact evaluation."""
+def _descend(step_fn, opt, theta0, steps: int, smoothing, eval_every: int, dtype, progress, on_start=None) -> dict:
+    """The optimisation loop: per-step history and the candidates for the exact
+    evaluation; ``on_start(grad)`` sees the gradient at the first start point."""
     import jax
     import jax.numpy as jnp
 
@@ -296,7 +299,9 @@ def _descend(step_fn, opt, theta0, steps: int, smoothing, eval_every: int, dtype
     t_start = time.perf_counter()
     for i in range(steps):
         eps = _eps_at(smoothing, i, steps)
-        theta, opt_state, val, _ = step_fn(theta, opt_state, jnp.asarray(eps, dtype))
+        theta, opt_state, val, grad = step_fn(theta, opt_state, jnp.asarray(eps, dtype))
+        if i == 0 and on_start is not None:
+            on_start(np.asarray(grad, dtype=np.float64)[0])
         vals = np.asarray(val, dtype=np.float64)
         hist["smoothed_cost"].append(vals.tolist())
         hist["smoothing"].append(float(eps))
@@ -322,6 +327,27 @@ def _exact_best(cost, exact_base: Config, cand: np.ndarray, x0: np.ndarray, dtyp
     if exact[best] >= exact[0]:  # nothing beat the start in exact mode: keep it
         best, values = 0, x0
     return exact, best, values
+
+
+def zero_gradient_advice(keys: Sequence[str], grad: np.ndarray, notes: Sequence[str] = ()) -> list[str]:
+    """A message for each tuned key whose gradient at the start point is exactly zero
+    (or not finite): the optimizer does not move it from there.  Keys ``notes`` already
+    name (``key: ...``) are left out."""
+    out = []
+    for k, g in zip(keys, grad):
+        if any(n.startswith(f"{k}:") for n in notes) or (np.isfinite(g) and g != 0):
+            continue
+        what = "exactly zero" if g == 0 else f"not finite ({g})"
+        out.append(f"{k}: the gradient of the tuning cost with respect to it is {what} at the start point: the "
+                   f"optimizer does not move it from there (the key may not act in this run, e.g. a dead zone or a "
+                   f"threshold never crossed)")
+    return out
+
+
+def _say_zero_gradients(keys, notes: list, grad) -> None:
+    """``tune``'s ``on_start``: the zero-gradient advice, warned once each (attributed to
+    the caller of ``tune``) and kept in ``notes``."""
+    notes.extend(warn_inert([], extra=zero_gradient_advice(keys, grad, notes), stacklevel=5))
 
 
 def _result(exact_base, keys, x0, values, cand, exact, best, history, notes) -> TuneResult:
@@ -387,9 +413,11 @@ def tune(cfg: Config, params: Sequence[str], *, steps: int = 50, optimizer=None,
     cost = _cost_fn(keys, weights, robust, plants, dtype)
     mode = gradient_mode(grad_mode, len(keys), starts * (robust.samples if robust is not None else 1))
     step_fn, traces = _build_update(cost, base, smooth, opt, lo, hi, dtype, mode)
-    hist = _descend(step_fn, opt, start_points(x0, lo, hi, starts, spread, seed), steps, smoothing, eval_every, dtype, progress)
-    cand, t_start = hist.pop("candidates"), hist.pop("t_start")
-    exact, best, values = _exact_best(cost, exact_base, cand, x0, dtype)
+    theta0, on_start = start_points(x0, lo, hi, starts, spread, seed), functools.partial(_say_zero_gradients, keys, notes)
+    with advised():  # said above, with the tuned keys
+        hist = _descend(step_fn, opt, theta0, steps, smoothing, eval_every, dtype, progress, on_start)
+        cand, t_start = hist.pop("candidates"), hist.pop("t_start")
+        exact, best, values = _exact_best(cost, exact_base, cand, x0, dtype)
     history = dict(keys=keys, steps=steps, starts=starts, **hist, compiles=traces["n"], wall_s=time.perf_counter() - t_start,
                    weights=dataclasses.asdict(weights), robust=None if robust is None else dataclasses.asdict(robust))
     return _result(exact_base, keys, x0, values, cand, exact, best, history, notes)
