@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 
 import quadjax as qj
-from quadjax._advice import advice, ignored_keys, product_groups
+from quadjax._advice import advice, ignored_keys
 from quadjax._cli import main
-from quadjax._sensitivity import check_request, default_params, warn_analysed
+from quadjax._sensitivity import check_request, default_params
 from quadjax._tune import expand_params
 
 Warn = qj.QuadjaxInertSettingWarning
@@ -130,6 +130,8 @@ def test_sensitivity_default_list_follows_what_each_form_reads():
     assert "adapt.k_theta" not in default_params(qj.paper("mit"))
     assert "adapt.k_theta" in default_params(qj.paper("mit_sm"))  # MIT-SM reads σ
     # analysing a product pair is said (names both, suggests fixing one), without a compile
+    from quadjax._sensitivity import warn_analysed
+
     with pytest.warns(Warn, match=r"adapt.gamma_p, mechanism.beta_p: MIT-SM uses them only through their product.*fix one"):
         notes = warn_analysed(check_request(qj.paper(), ["mit_sm"], ["adapt.gamma_p", "mechanism.beta_p"], 2, None),
                               ["adapt.gamma_p", "mechanism.beta_p"])
@@ -159,6 +161,8 @@ def test_declared_products_are_true(mech):
     """Scaling one group of a declared product by c and the other by 1/c changes no L2
     index: the elasticities of the two groups agree (in all 13 indices), and the keys the
     mechanism ignores have elasticity exactly 0."""
+    from quadjax._advice import product_groups
+
     cfg = qj.set_many(qj.paper(mech), {"sim.duration": 0.5, "adapt.gamma_p": 1e6, "adapt.gamma_d": 1e6})
     groups = product_groups(cfg.mechanism)
     assert groups, f"{mech} declares no product"
