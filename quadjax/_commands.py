@@ -160,7 +160,8 @@ def _paper_json(configs, main: str, results, claims, dtype: str, notes=()) -> st
     paper = {a: {m: dict(l2_e=v[0], l2_u=v[1]) for m, v in t.items()} for a, t in PAPER_TABLES.items()}
     cfg = configs[main]
     return dumps_strict(dict(model=name_of(cfg.model), dtype=dtype, ours=results, paper=paper, claims=claims,
-                           advice=list(notes), config=config_to_dict(cfg), configs={m: config_to_dict(c) for m, c in configs.items()}), indent=2)
+                           advice=list(notes), config=config_to_dict(cfg),
+                           configs={m: config_to_dict(c) for m, c in configs.items()}), indent=2)
 
 
 def _paper_summary(results, claims, out: Path, last_fig: int) -> None:

@@ -180,7 +180,8 @@ def _diverged_text(m: dict) -> str:
     if m["status"] == "ok":
         return ""
     t = m["fail_time"]
-    return f" (run DIVERGED at {t:.4g} s: {m['fail_reason']})" if t is not None and np.isfinite(t) else f" (run DIVERGED: {m['fail_reason']})"
+    at = f" at {t:.4g} s" if t is not None and np.isfinite(t) else ""
+    return f" (run DIVERGED{at}: {m['fail_reason']})"
 
 
 def cmd_tune(args) -> int:
