@@ -14,6 +14,7 @@ from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
+from ._advice import advised, warn_inert
 from ._config import Config
 from ._metrics import metrics_table
 from ._registry import label_of, name_of, names
@@ -132,7 +133,8 @@ def paper_configs(cfg: Config, mechanisms: Sequence | None = None) -> dict[str, 
 
 def _one_run(cfg: Config, simulate_fn) -> tuple[dict, object]:
     t_start = time.perf_counter()
-    r = simulate_fn(cfg, log=True)
+    with advised():  # run_paper has said every config's advice, once each
+        r = simulate_fn(cfg, log=True)
     res = metrics_dict(r.metrics)
     t = np.asarray(r.log.time)
     err = np.asarray(r.log.position_desired) - np.asarray(r.log.position)
@@ -163,6 +165,7 @@ def run_paper(
     elif mechanisms is not None:
         raise TypeError("run_paper: give mechanisms only with a single Config (a mapping names its own)")
     simulate_fn = simulate_fn or simulate
+    warn_inert(list(configs.values()))  # once each, attributed to the caller
     results, logs = {}, {}
     for i, (name, cfg) in enumerate(configs.items()):
         res, log = _one_run(cfg, simulate_fn)

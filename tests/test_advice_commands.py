@@ -20,7 +20,7 @@ from quadjax._sensitivity import check_request, default_params
 from quadjax._tune import expand_params
 
 Warn = qj.QuadjaxInertSettingWarning
-SHORT = {"sim.duration": 0.2, "sim.log_every": 10}
+SHORT = {"sim.duration": 0.2, "sim.log_every": 20}
 
 GUST = "disturbance: gust starts at 10 s, at or after the end of the 0.2 s run: it never acts"
 MASS = "plant.mass: the reduced model uses mass only to turn a disturbance force into an acceleration"
@@ -116,6 +116,18 @@ def test_cli_simulate_and_paper_record_their_advice(tmp_path, capsys, monkeypatc
     assert _inert_messages(tables["advice"]) == [1, 1, 1, 1], tables["advice"]
     md = (tmp_path / "p" / "tables.md").read_text()
     assert "## Advice" in md and "quad.tau_m" in md
+
+
+def test_run_paper_says_each_once_at_the_callers_line():
+    configs = {m: _inert_cfg(m) for m in ("mit", "mit_sm")}  # the programs of the CLI test above
+    rec, caught = _recorded("always")
+    try:
+        qj.run_paper(configs)
+    finally:
+        rec.__exit__(None, None, None)
+    warned = [w for w in caught if issubclass(w.category, Warn)]
+    assert _inert_messages([str(w.message) for w in warned]) == [1, 1, 1, 1], [str(w.message) for w in warned]
+    assert len(warned) == 4 and all(w.filename == __file__ for w in warned)
 
 
 # ------------------------------------------------------------------ sensitivity
