@@ -31,11 +31,13 @@ from ._errors import ConfigError
 from ._figures import FORMATS
 from ._legacy import QuadjaxDeprecationWarning
 from ._outdir import check_interrupt, interrupt_guard
+from ._rerun import cmd_rerun
 
 __all__ = ["main", "build_parser", "COMMANDS", "UsageError", "MAX_BATCH", "MAX_CHUNK"]
 
 COMMANDS = {"simulate": cmd_simulate, "paper": cmd_paper, "sweep": cmd_sweep, "tune": cmd_tune,
-            "robustness": cmd_robustness, "sensitivity": cmd_sensitivity, "config": cmd_config}
+            "robustness": cmd_robustness, "sensitivity": cmd_sensitivity, "config": cmd_config,
+            "rerun": cmd_rerun}
 MAX_BATCH = 10**5  # --starts, --robust: vmapped lanes of a gradient run
 MAX_CHUNK = 2**16  # members per compiled call
 MAX_STEPS = 10**6  # tuning steps
@@ -195,10 +197,17 @@ def _add_config(sub) -> None:
     c.add_argument("--mechanism", metavar="NAME", help="adjustment mechanism, a registered name (applied before --set)")
 
 
+def _add_rerun(sub) -> None:
+    r = sub.add_parser("rerun", help="run an output directory's command again, bit for bit, from its own files (command.json)")
+    r.add_argument("dir", metavar="DIR", help="an output directory of simulate, paper, sweep, tune, robustness or sensitivity")
+    r.add_argument("--out", required=True, help="output directory of the new run")
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = _Parser(prog="quadjax", description="Adaptive robust quadrotor control, simulated in JAX.")
     sub = ap.add_subparsers(dest="command", metavar="COMMAND", required=True)
-    for add in (_add_simulate, _add_paper, _add_sweep, _add_tune, _add_robustness, _add_sensitivity, _add_config):
+    for add in (_add_simulate, _add_paper, _add_sweep, _add_tune, _add_robustness, _add_sensitivity, _add_config,
+                _add_rerun):
         add(sub)
     for p in sub.choices.values():  # global: JAX CPU devices, set before anything runs
         p.add_argument("--devices", type=int, default=None, metavar="N",
@@ -255,6 +264,17 @@ def _warning_printer(original):
     return show
 
 
+@contextlib.contextmanager
+def _x64_restored():
+    import jax
+
+    before = bool(jax.config.jax_enable_x64)
+    try:
+        yield
+    finally:
+        jax.config.update("jax_enable_x64", before)
+
+
 def _error(text: str, status: int) -> int:
     print(f"quadjax: error: {' '.join(text.split())}", file=sys.stderr, flush=True)
     return status
@@ -273,7 +293,8 @@ def _dispatch(argv: list[str] | None) -> int:
             warnings.simplefilter("always", QuadjaxDeprecationWarning)
             warnings.simplefilter("always", QuadjaxInertSettingWarning)  # each printed once by the printer
             warnings.showwarning = _warning_printer(warnings.showwarning)
-            status = COMMANDS[args.command](args)
+            with _x64_restored():  # a command's precision ([run] precision, --x64) ends with it
+                status = COMMANDS[args.command](args)
         check_interrupt()  # one swallowed on the way (see interrupt_guard)
         return status
     except UsageError as exc:

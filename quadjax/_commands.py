@@ -19,18 +19,21 @@ from pathlib import Path
 
 import numpy as np
 
-from ._configfile import config_to_dict, config_to_toml, load_config, load_paper_configs
+from ._configfile import (config_to_dict, config_to_toml, load_config, load_paper_configs, load_precision, paper_table,
+                          resolved_preset)
 from ._errors import ConfigError
 from ._jsonio import dumps_strict
 from ._models import Reduced
 from ._outdir import check_out, staged_output
+from ._provenance import provenance
 from ._registry import label_of, lookup, name_of
+from ._rerun import write_command
 from ._store import atomic_write
 from ._validate import validate
 from ._vehicle import c2
 
 __all__ = ["cmd_simulate", "cmd_paper", "cmd_config", "front_sets", "resolve", "enable_x64", "atomic_write",
-           "atomic_npz", "npz_arrays", "check_name", "run_dtype"]
+           "atomic_npz", "npz_arrays", "check_name", "run_dtype", "set_precision"]
 
 _AXES = ("roll", "pitch", "yaw")
 
@@ -59,23 +62,39 @@ def resolve(args):
     return load_config(getattr(args, "config", None), sets, preset=getattr(args, "preset", None))
 
 
-def run_dtype(args, *configs) -> str:
-    """The run's float dtype (float64 with ``--x64``), every config checked against it."""
-    dtype = enable_x64(getattr(args, "x64", False))
+def run_dtype(args, *configs, recorded: str | None = None) -> str:
+    """The run's float dtype, every config checked against it: float64 with ``--x64``,
+    else what the config file's ``[run] precision`` (or ``--set run.precision=...``)
+    records (``recorded``: what the command read elsewhere, e.g. a sweep spec's base
+    file), else the default (float32 unless x64 is on already).  The command line
+    restores the process's x64 setting when the command is over (``_cli``)."""
+    if getattr(args, "x64", False):
+        want = "float64"
+    elif recorded is not None:
+        want = recorded
+    else:
+        want = load_precision(getattr(args, "config", None), list(getattr(args, "set", []) or []))
+    dtype = set_precision(want)
     for cfg in configs:
         validate(cfg, np.dtype(dtype))
     return dtype
 
 
-def enable_x64(on: bool) -> str:
-    """Turn on float64 if asked; the name of the float dtype the runs will use."""
+def set_precision(precision: str | None) -> str:
+    """Switch JAX's x64 on for ``"float64"``, off for ``"float32"`` (``None``: leave it);
+    the name of the float dtype the runs will use."""
     import jax
 
     from ._simulate import float_dtype
 
-    if on:
-        jax.config.update("jax_enable_x64", True)
+    if precision is not None:
+        jax.config.update("jax_enable_x64", precision == "float64")
     return np.dtype(float_dtype()).name
+
+
+def enable_x64(on: bool) -> str:
+    """Turn on float64 if asked; the name of the float dtype the runs will use."""
+    return set_precision("float64" if on else None)
 
 
 def atomic_npz(path: Path, arrays: dict) -> None:
@@ -125,8 +144,10 @@ def cmd_simulate(args) -> int:
     r = simulate(cfg, log=True)
     r.metrics.l2_e.block_until_ready()
     m = _run_metrics(cfg, r, dtype, time.perf_counter() - t0)
-    with staged_output(out, "simulate") as tmp:
-        atomic_write(tmp / "config.toml", config_to_toml(cfg))
+    m["provenance"] = prov = provenance(dtype)
+    with staged_output(out, "simulate", prov) as tmp:
+        atomic_write(tmp / "config.toml", config_to_toml(cfg, precision=dtype, provenance=prov))
+        write_command(tmp, args, "config.toml", dtype)
         atomic_npz(tmp / "run.npz", npz_arrays(r.log, cfg.model))
         atomic_write(tmp / "metrics.json", dumps_strict(m, indent=2))
         if not args.no_plots:
@@ -137,7 +158,7 @@ def cmd_simulate(args) -> int:
         "L2[e] deg  roll {roll:.4f}  pitch {pitch:.4f}  yaw {yaw:.4f}".format(**m["l2_e"])
         + f"   position RMS {m['pos_rms_total']:.4f} m   ({m['wall_s']:.2f} s)"
     )
-    print(f"wrote {out}/run.npz, metrics.json, config.toml" + ("" if args.no_plots else ", figures"))
+    print(f"wrote {out}/run.npz, metrics.json, config.toml, command.json" + ("" if args.no_plots else ", figures"))
     return 0
 
 
@@ -152,13 +173,14 @@ def _paper_main(args, sets, configs) -> str:
     return own if own in configs else next(iter(configs))
 
 
-def _paper_json(configs, main: str, results, claims, dtype: str) -> str:
+def _paper_json(configs, main: str, results, claims, dtype: str, prov: dict | None = None) -> str:
     from ._paper import PAPER_TABLES
 
     paper = {a: {m: dict(l2_e=v[0], l2_u=v[1]) for m, v in t.items()} for a, t in PAPER_TABLES.items()}
     cfg = configs[main]
     return dumps_strict(dict(model=name_of(cfg.model), dtype=dtype, ours=results, paper=paper, claims=claims,
-                           config=config_to_dict(cfg), configs={m: config_to_dict(c) for m, c in configs.items()}), indent=2)
+                           config=config_to_dict(cfg), configs={m: config_to_dict(c) for m, c in configs.items()},
+                           provenance=prov), indent=2)
 
 
 def _paper_summary(results, claims, out: Path, last_fig: int) -> None:
@@ -185,16 +207,24 @@ def _paper_header(cfg, dtype: str) -> str:
     )
 
 
-def _paper_files(tmp: Path, configs, main: str, results, logs, claims, dtype: str, fmt: str = "png") -> None:
+def _paper_configs(tmp: Path, configs, main: str, preset: str, dtype: str, prov: dict) -> None:
+    """config.toml (the whole comparison: ``quadjax paper config.toml`` replays it) and
+    config_<mechanism>.toml (one run each: ``quadjax simulate config_<m>.toml``)."""
+    run = dict(preset=preset, precision=dtype, provenance=prov)
+    atomic_write(tmp / "config.toml", config_to_toml(configs[main], paper=paper_table(configs, main), **run))
+    for m, c in configs.items():
+        atomic_write(tmp / f"config_{m}.toml", config_to_toml(c, **run))
+
+
+def _paper_files(tmp: Path, configs, main: str, results, logs, claims, dtype: str, fmt: str = "png",
+                 preset: str = "paper", prov: dict | None = None) -> None:
     from ._paper import tables_markdown
     from ._plots import plot_paper
 
-    cfg = configs[main]
-    atomic_write(tmp / "config.toml", config_to_toml(cfg))
-    for m, c in configs.items():
-        atomic_write(tmp / f"config_{m}.toml", config_to_toml(c))
+    cfg, prov = configs[main], prov or provenance(dtype)
+    _paper_configs(tmp, configs, main, preset, dtype, prov)
     atomic_write(tmp / "tables.md", tables_markdown(results, claims, _paper_header(cfg, dtype)))
-    atomic_write(tmp / "tables.json", _paper_json(configs, main, results, claims, dtype))
+    atomic_write(tmp / "tables.json", _paper_json(configs, main, results, claims, dtype, prov))
     for m, log in logs.items():
         atomic_npz(tmp / f"run_{m}.npz", npz_arrays(log, configs[m].model))
     print("writing figures ...", flush=True)
@@ -212,14 +242,16 @@ def cmd_paper(args) -> int:
     print(f"quadjax paper: {len(configs)} mechanisms, {name_of(cfg.model)} model, {cfg.sim.duration:g} s at dt={cfg.sim.dt:g} s, {dtype}", flush=True)
     results, logs = run_paper(configs, progress=lambda s: print(s, flush=True))
     claims = ordering_claims(results)
-    with staged_output(out, "paper") as tmp:
-        _paper_files(tmp, configs, main, results, logs, claims, dtype, args.format)
+    prov = provenance(dtype)
+    with staged_output(out, "paper", prov) as tmp:
+        _paper_files(tmp, configs, main, results, logs, claims, dtype, args.format, resolved_preset(args.config, args.preset), prov)
+        write_command(tmp, args, "config.toml", dtype)
     _paper_summary(results, claims, out, 10 + 4 * len(logs))
     return 0
 
 
 def cmd_config(args) -> int:
     cfg = resolve(args)
-    run_dtype(args, cfg)  # the printed config runs as it is (float32 unless --x64)
-    sys.stdout.write(config_to_toml(cfg))
+    dtype = run_dtype(args, cfg)  # the printed config runs as it is (float32 unless --x64)
+    sys.stdout.write(config_to_toml(cfg, precision=dtype))
     return 0

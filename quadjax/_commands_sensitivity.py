@@ -161,8 +161,10 @@ def parse_range(text: str | None) -> tuple[float, float] | None:
 
 
 def cmd_sensitivity(args) -> int:
-    from ._configfile import config_to_dict
+    from ._configfile import config_to_dict, config_to_toml
     from ._jsonio import dumps_strict
+    from ._provenance import provenance
+    from ._rerun import write_command
     from ._sensitivity import check_request, sensitivity
 
     cfg = resolve(args)
@@ -180,12 +182,16 @@ def cmd_sensitivity(args) -> int:
           f"{args.samples} Sobol' samples", flush=True)
     report = sensitivity(cfg, mechs, params, args.samples, span, args.seed, progress=not args.quiet)
     header = f"{name_of(cfg.model)} model, {cfg.sim.duration:g} s horizon, {dtype}.\n"
-    with staged_output(out, "sensitivity") as tmp:
+    prov = provenance(dtype)
+    with staged_output(out, "sensitivity", prov) as tmp:
         atomic_write(tmp / "sensitivity.md", sensitivity_markdown(report, header))
-        atomic_write(tmp / "sensitivity.json", dumps_strict(dict(config=config_to_dict(cfg), dtype=dtype, mechanisms=report)))
+        atomic_write(tmp / "sensitivity.json", dumps_strict(dict(config=config_to_dict(cfg), dtype=dtype, mechanisms=report,
+                                                                 provenance=prov)))
+        atomic_write(tmp / "config.toml", config_to_toml(cfg, precision=dtype, provenance=prov))
+        write_command(tmp, args, "config.toml", dtype)
         plot_sensitivity(report, tmp)
     for m, entry in report.items():
         top = ", ".join(f"{r['key']} ({_fmt(r['mean_st'])})" for r in ranking(entry)[:3])
         print(f"  {label_of(m):<14} most influential (mean ST): {top}")
-    print(f"wrote {out}/sensitivity.md, sensitivity.json and " + ", ".join(f"{m}_sensitivity.png" for m in report))
+    print(f"wrote {out}/sensitivity.md, sensitivity.json, config.toml, command.json and " + ", ".join(f"{m}_sensitivity.png" for m in report))
     return 0

@@ -15,10 +15,12 @@ import numpy as np
 
 from ._advice import advice, advice_markdown, default_index, index_advice, warn_inert
 from ._commands import atomic_write, check_name, resolve, run_dtype
-from ._configfile import config_to_dict, config_to_toml
+from ._configfile import config_to_dict, config_to_toml, spec_precision
 from ._errors import ConfigError
 from ._jsonio import dumps_strict
 from ._outdir import check_out, staged_output
+from ._provenance import provenance
+from ._rerun import write_command
 from ._registry import label_of, name_of, names
 from ._validate import check_representable
 
@@ -52,7 +54,7 @@ def cmd_sweep(args) -> int:
         raise ConfigError("--index", index, "must be one of " + ", ".join(METRIC_COLUMNS))
     out = check_out(args.out, replace=False)
     mcfgs = mechanism_configs(cfg, spec).values()
-    dtype = run_dtype(args, *mcfgs)
+    dtype = run_dtype(args, *mcfgs, recorded=spec_precision(args.spec))
     points = design_points(spec)
     check_columns(keys, points, dtype, "params.")
     print(f"quadjax sweep: {points.shape[0]} members x {len(spec.mechanisms)} mechanisms ({spec.design}), "
@@ -62,9 +64,10 @@ def cmd_sweep(args) -> int:
     res = sweep(cfg, spec, out, resume=args.resume, chunk=args.chunk, progress=not args.quiet)
     plot_sweep(res, spec, out, index, cfg=cfg, fmt=args.format)
     atomic_write(out / "best.md", best_table(res, spec, index) + advice_markdown(notes))
+    write_command(out, args, "spec.toml", dtype)  # spec.toml and base.toml: written by sweep()
     status = res.column("status")
     print(f"{int((status == 'diverged').sum())} of {len(status)} runs diverged")
-    print(f"wrote {out}/results.csv, manifest.json, best.md and plots")
+    print(f"wrote {out}/results.csv, manifest.json, spec.toml, base.toml, command.json, best.md and plots")
     return 0
 
 
@@ -150,16 +153,18 @@ def _tune_dtype(args, cfg, options) -> str:
     return dtype
 
 
-def _tune_outputs(tmp: Path, cfg, res, before, after, mb, ma, weights, dtype: str, fmt: str = "png") -> None:
+def _tune_outputs(tmp: Path, cfg, res, before, after, mb, ma, weights, dtype: str, fmt: str = "png", prov=None) -> None:
     from ._plots import plot_tune
 
-    atomic_write(tmp / "config.toml", config_to_toml(res.config))
-    atomic_write(tmp / "config_initial.toml", config_to_toml(cfg))
+    prov = prov or provenance(dtype)
+    atomic_write(tmp / "config.toml", config_to_toml(res.config, precision=dtype, provenance=prov))
+    atomic_write(tmp / "config_initial.toml", config_to_toml(cfg, precision=dtype, provenance=prov))
     history = dict(res.history, initial_values=res.initial_values, tuned_values=res.tuned_values,
-                   initial_cost=res.initial_cost, tuned_cost=res.tuned_cost)
+                   initial_cost=res.initial_cost, tuned_cost=res.tuned_cost, provenance=prov)
     atomic_write(tmp / "history.json", dumps_strict(history, indent=2))
     atomic_write(tmp / "metrics.json", dumps_strict(dict(mechanism=name_of(cfg.mechanism), dtype=dtype, before=mb, after=ma,
-                                                       weights=dataclasses.asdict(weights), advice=res.advice), indent=2))
+                                                       weights=dataclasses.asdict(weights), advice=res.advice,
+                                                       provenance=prov), indent=2))
     plot_tune(res.history, before.log, after.log, tmp, fmt=fmt)
 
 
@@ -187,12 +192,15 @@ def cmd_tune(args) -> int:
           f"params {args.params}; {args.steps} steps x {args.starts} start(s)", flush=True)
     res = tune(cfg, names_, **options)
     before, after, mb, ma = _before_after(cfg, res, options["weights"])
-    with staged_output(out, "tune") as tmp:
-        _tune_outputs(tmp, cfg, res, before, after, mb, ma, options["weights"], dtype, args.format)
+    prov = provenance(dtype)
+    with staged_output(out, "tune", prov) as tmp:
+        _tune_outputs(tmp, cfg, res, before, after, mb, ma, options["weights"], dtype, args.format, prov)
+        write_command(tmp, args, "config_initial.toml", dtype)
     print(f"cost (exact mode): {mb['cost']:.5g} -> {ma['cost']:.5g}")
     for k in res.keys:
         print(f"  {k:<22} {res.initial_values[k]:.6g} -> {res.tuned_values[k]:.6g}")
-    print(f"wrote {out}/config.toml (run it with quadjax simulate), history.json, metrics.json, convergence.png, before_after.png")
+    print(f"wrote {out}/config.toml (run it with quadjax simulate), config_initial.toml, command.json (quadjax rerun), "
+          "history.json, metrics.json, convergence.png, before_after.png")
     return 0
 
 
@@ -225,7 +233,7 @@ def _robust_request(args):
     return cfg, perturbs, mechs, out, dtype
 
 
-def _robust_report(args, cfg, perturbs, rep, out: Path) -> None:
+def _robust_report(args, cfg, perturbs, rep, out: Path, dtype: str) -> None:
     from ._robust import report_markdown
 
     header = (
@@ -236,9 +244,12 @@ def _robust_report(args, cfg, perturbs, rep, out: Path) -> None:
         f"{name_of(cfg.model)} model, {cfg.sim.duration:g} s. Per-sample table: `results.csv`.\n"
     )
     atomic_write(out / "report.md", report_markdown(rep, perturbs, header))
+    prov = provenance(dtype)
     atomic_write(out / "report.json", dumps_strict(dict(summary=rep.summary, perturbations=[p.text() for p in perturbs], samples=args.samples,
                                                       seed=args.seed, config=config_to_dict(cfg), disturbance=rep.disturbance,
-                                                      advice=rep.advice), indent=2))
+                                                      advice=rep.advice, provenance=prov), indent=2))
+    atomic_write(out / "config.toml", config_to_toml(cfg, precision=dtype, provenance=prov))
+    write_command(out, args, "config.toml", dtype)
 
 
 def cmd_robustness(args) -> int:
@@ -250,7 +261,7 @@ def cmd_robustness(args) -> int:
           + ", ".join(p.text() for p in perturbs), flush=True)
     rep = robustness(cfg, perturbs, args.samples, mechanisms=mechs, seed=args.seed, bound=args.bound, out=out,
                      resume=args.resume, chunk=args.chunk, progress=not args.quiet)
-    _robust_report(args, cfg, perturbs, rep, out)
+    _robust_report(args, cfg, perturbs, rep, out, dtype)
     plot_robustness(rep.result, mechs, out, fmt=args.format)
     nan = float("nan")
     print(f"{'mechanism':<14}{'stable':>9}{'within':>9}{'med pitch L2[e]':>17}{'p90':>9}{'med pos RMS':>13}")
@@ -259,5 +270,5 @@ def cmd_robustness(args) -> int:
         pitch, pos = ix.get("l2_e_pitch", {}), ix.get("pos_rms_total", {})
         print(f"{label_of(m):<14}{100 * s['stable']:>8.1f}%{100 * s['within_bound']:>8.1f}%{pitch.get('median', nan):>17.4f}"
               f"{pitch.get('p90', nan):>9.4f}{pos.get('median', nan):>13.4f}")
-    print(f"wrote {out}/report.md, report.json, results.csv, manifest.json and plots")
+    print(f"wrote {out}/report.md, report.json, results.csv, manifest.json, config.toml, command.json and plots")
     return 0

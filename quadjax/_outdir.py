@@ -28,12 +28,13 @@ from ._errors import ConfigError
 __all__ = ["MARKER", "OUTPUT_PATTERNS", "check_out", "staged_output", "deferred_interrupts", "interrupt_guard",
            "check_interrupt"]
 
-#: Written last into every complete simulate/paper/tune output directory: the command and its files.
+#: Written last into every complete simulate/paper/tune/sensitivity output directory: the
+#: command, its files and the provenance record (``quadjax._provenance``).
 MARKER = ".quadjax-output.json"
 _FIGURES = ("tracking", "top_view", "angles", "control", "gains", "convergence", "before_after", "fig[0-9][0-9]_*")
 #: The files a quadjax simulate, paper or tune directory holds (0.1.0 ones included): a
 #: directory of only these may be replaced even without the marker.
-OUTPUT_PATTERNS = ("config.toml", "config_*.toml", "run.npz", "run_*.npz", "metrics.json", "history.json", "tables.json",
+OUTPUT_PATTERNS = ("config.toml", "config_*.toml", "command.json", "run.npz", "run_*.npz", "metrics.json", "history.json", "tables.json",
                    "tables.md", ".*.tmp[0-9]*", "*.tmp.png", "*.tmp.svg", "*.tmp.pdf", MARKER,
                    *(f"{stem}.{ext}" for stem in _FIGURES for ext in ("png", "svg", "pdf")))
 
@@ -180,9 +181,10 @@ def _mkdirs(p: Path, made: list[Path]) -> None:
         made.insert(0, d)
 
 
-def _commit(tmp: Path, out: Path, command: str) -> None:
+def _commit(tmp: Path, out: Path, command: str, provenance: dict | None) -> None:
     files = sorted(str(f.relative_to(tmp)) for f in tmp.rglob("*") if f.is_file())
-    (tmp / MARKER).write_text(json.dumps(dict(command=command, files=files), indent=2))
+    record = dict(command=command, files=files, **({} if provenance is None else dict(provenance=provenance)))
+    (tmp / MARKER).write_text(json.dumps(record, indent=2))
     if os.path.lexists(out):
         old = out.parent / f".{_short(out.name)}.old-{os.getpid()}"
         os.rename(out, old)
@@ -193,10 +195,11 @@ def _commit(tmp: Path, out: Path, command: str) -> None:
 
 
 @contextlib.contextmanager
-def staged_output(out: Path, command: str):
+def staged_output(out: Path, command: str, provenance: dict | None = None):
     """Yield a temporary sibling directory of ``out`` to write into; on success it becomes
     ``out`` (replacing an old one), on any exception (Ctrl-C included) it is removed
-    with the parents this created, and ``out`` is left as it was."""
+    with the parents this created, and ``out`` is left as it was.  ``provenance`` goes
+    into the marker file."""
     out, made = Path(out), []
     tmp = out.parent / f".{_short(out.name)}.partial-{os.getpid()}"
     try:
@@ -207,7 +210,7 @@ def staged_output(out: Path, command: str):
         yield tmp
         check_interrupt()  # a Ctrl-C that was swallowed on the way: do not commit
         with deferred_interrupts():
-            _commit(tmp, out, command)
+            _commit(tmp, out, command, provenance)
     except BaseException:
         with deferred_interrupts():
             shutil.rmtree(tmp, ignore_errors=True)

@@ -31,6 +31,7 @@ class Result(NamedTuple):
     metrics: Metrics  # the indices (see Metrics)
     log: Log | None  # one row every sim.log_every steps (None with log=False)
     final: State  # the state after the last step
+    config: Config | None = None  # the config it ran (as given to simulate; None where a Result is built otherwise)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -143,12 +144,12 @@ def simulate(cfg: Config, *, log: bool = True, dtype=None, jit: bool = True, che
         ``None`` for a plain scan.
 
     Returns:
-      ``Result(metrics, log, final)``.
+      ``Result(metrics, log, final, config)``; ``config`` is ``cfg`` (under ``vmap`` its
+      leaves are batched like the metrics).
     """
     from ._validate import validate
 
     dtype = jnp.dtype(dtype or float_dtype())
     validate(cfg, dtype)
-    if jit:
-        return _run_jit(cfg, log=log, dtype=dtype, checkpoint=checkpoint)
-    return _run(cfg, log, dtype, checkpoint)
+    r = _run_jit(cfg, log=log, dtype=dtype, checkpoint=checkpoint) if jit else _run(cfg, log, dtype, checkpoint)
+    return r._replace(config=cfg)  # outside the compiled program: the numbers are untouched

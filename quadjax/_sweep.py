@@ -18,7 +18,6 @@ import importlib.util
 import json
 import math
 import os
-import platform
 import time
 from pathlib import Path
 from typing import Any
@@ -35,6 +34,7 @@ from ._errors import ConfigError
 from ._jsonio import dumps_strict
 from ._metrics import FAIL_REASONS, METRIC_COLUMNS, metrics_matrix
 from ._progress import Progress
+from ._provenance import provenance
 from ._store import atomic_write, chunk_header, deferred_sigint, load_or_none, locked, open_store, read_manifest, same_work, work_hash, write_chunk
 from ._sweepspec import load_sweep_spec
 from ._table import SweepResult
@@ -82,19 +82,37 @@ def _bar(plan: "_Plan", mechs, steps: int, enabled: bool, resume: bool) -> Progr
 # ------------------------------------------------------------------------ manifest
 
 
-def _versions() -> dict:
-    import jax
-
-    from ._version import __version__
-
-    return dict(quadjax=__version__, jax=jax.__version__, numpy=np.__version__, python=platform.python_version())
-
-
 def _manifest(cfg: Config, spec: SweepSpec, chunk: int, dtype, points: np.ndarray) -> dict:
+    prov = provenance(dtype)
     m = dict(kind="quadjax-sweep", base_config=config_to_dict(cfg), spec=spec.to_dict(), seed=spec.seed, chunk=chunk,
-             dtype=str(np.dtype(dtype)), members=int(points.shape[0]), versions=_versions(),
+             dtype=str(np.dtype(dtype)), members=int(points.shape[0]),
+             versions={k: prov[k] for k in ("quadjax", "jax", "jaxlib", "numpy", "python")}, provenance=prov,
              points_sha256=hashlib.sha256(np.ascontiguousarray(points).tobytes()).hexdigest())
     return json.loads(dumps_strict(m))  # compare as it will be read back (strict JSON: inf/NaN -> null)
+
+
+def spec_to_toml(spec: SweepSpec, base: str = "base.toml") -> str:
+    """``spec`` as a sweep spec file on top of the config file ``base`` (``load_sweep_spec``
+    reads it back to the same spec)."""
+    import tomli_w
+
+    from ._configfile import _plain
+
+    d: dict[str, Any] = dict(base=base, mechanisms=list(spec.mechanisms), design=spec.design, samples=spec.samples,
+                             seed=spec.seed)
+    if spec.fixed:
+        d["set"] = {k: _plain(v) for k, v in spec.fixed}
+    d["params"] = {p.key: {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(p).items()
+                           if v is not None and k != "key"} for p in spec.params}
+    return "# quadjax sweep: run it again with `quadjax sweep spec.toml --out NEW`\n" + tomli_w.dumps(d)
+
+
+def _replay_files(outp: Path, cfg: Config, spec: SweepSpec, dtype, prov: dict) -> None:
+    """``base.toml`` (the base config, its precision, the provenance) and ``spec.toml``."""
+    from ._configfile import config_to_toml
+
+    atomic_write(outp / "base.toml", config_to_toml(cfg, precision=np.dtype(dtype).name, provenance=prov))
+    atomic_write(outp / "spec.toml", spec_to_toml(spec))
 
 
 def _open_out(outp: Path | None, manifest: dict, resume: bool, pidx: int, pcount: int) -> int:
@@ -294,13 +312,17 @@ def sweep(cfg: Config, spec: SweepSpec, out: str | Path | None = None, *, resume
       ``SweepResult`` with columns ``mechanism, member, <swept keys>, <METRIC_COLUMNS>, status``
       (``.to_pandas()``, ``.to_polars()``, ``.to_arrow()``, ``.to_csv()``).
     """
+    designed = points is None  # a design of the spec's own (not given points): spec.toml replays it
     mcfgs, points = _points(cfg, spec, points)
     warn_inert(list(mcfgs.values()), swept_keys=[p.key for p in spec.params])
     plan = _plan(cfg, spec, points, out, chunk, memory_budget, dtype, process_index, process_count)
-    manifest = _manifest(cfg, spec, plan.chunk, plan.dtype, points)
-    plan.work = work_hash(manifest)
+    # only a sweep that writes needs its config as data (a Custom trajectory is refused there, runs here)
+    manifest = _manifest(cfg, spec, plan.chunk, plan.dtype, points) if plan.outp is not None else None
+    plan.work = work_hash(manifest) if manifest is not None else ""
     with deferred_sigint() as plan.interrupt, locked(plan.outp if plan.pidx == 0 else None):
         token = _open_out(plan.outp, manifest, resume, plan.pidx, plan.pcount)
+        if designed and plan.outp is not None and plan.pidx == 0:
+            _replay_files(plan.outp, cfg, spec, plan.dtype, manifest["provenance"])
         bar = _bar(plan, list(mcfgs), num_steps(cfg.sim), progress and plan.pidx == 0, resume)
         try:
             results = {mech: _run_mechanism(mcfg, mech, plan, bar) for mech, mcfg in mcfgs.items()}

@@ -23,7 +23,7 @@ import quadjax._plots as plots_module  # the figure writer, patched to fail mid-
 from quadjax._cli import main
 
 SHORT = ["--set", "sim.duration=0.3", "--set", "sim.log_every=5"]
-DATA = {"config.toml", "metrics.json", "run.npz"}
+DATA = {"config.toml", "command.json", "metrics.json", "run.npz"}
 FIGURES = {"tracking.png", "top_view.png", "angles.png", "control.png", "gains.png"}
 MARKER = ".quadjax-output.json"
 
