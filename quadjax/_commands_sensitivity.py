@@ -188,7 +188,7 @@ def cmd_sensitivity(args) -> int:
         atomic_write(tmp / "sensitivity.json", dumps_strict(dict(config=config_to_dict(cfg), dtype=dtype, mechanisms=report,
                                                                  provenance=prov)))
         atomic_write(tmp / "config.toml", config_to_toml(cfg, precision=dtype, provenance=prov))
-        write_command(tmp, args, "config.toml", dtype)
+        write_command(tmp, args, "config.toml", dtype, mechanisms=",".join(mechs))
         plot_sensitivity(report, tmp)
     for m, entry in report.items():
         top = ", ".join(f"{r['key']} ({_fmt(r['mean_st'])})" for r in ranking(entry)[:3])

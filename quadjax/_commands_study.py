@@ -249,7 +249,7 @@ def _robust_report(args, cfg, perturbs, rep, out: Path, dtype: str) -> None:
                                                       seed=args.seed, config=config_to_dict(cfg), disturbance=rep.disturbance,
                                                       advice=rep.advice, provenance=prov), indent=2))
     atomic_write(out / "config.toml", config_to_toml(cfg, precision=dtype, provenance=prov))
-    write_command(out, args, "config.toml", dtype)
+    write_command(out, args, "config.toml", dtype, mechanisms=",".join(rep.summary))
 
 
 def cmd_robustness(args) -> int:

@@ -37,6 +37,12 @@ Variant sections (`trajectory`, `mechanism`, `model`, `integrator`, `smoothing`,
 its own numbers. Choices are applied before numbers, so `mechanism = "mit_sm"` and
 `mechanism.beta_p = 0.01` may come in any order. Random kinds also take `X.seed` (an
 integer).
+Three more top-level tables describe a run rather than the config: `[run]` with
+`precision = "float32"|"float64"` (the command line computes in it unless `--x64` is
+given; `--set run.precision=...` overrides it), `[provenance]` (what wrote the file:
+versions, precision, devices; ignored when loaded) and, in a `quadjax paper` output's
+`config.toml`, `[paper]` (`mechanisms`, the list compared, and `[paper.<mechanism>]`, the
+numbers of each mechanism other than the file's own).
 """
 
 _PLANT = """\

@@ -57,14 +57,17 @@ def _options(args) -> list[str]:
     return argv
 
 
-def command_record(args, config_file: str, dtype: str) -> dict:
-    """What ``command.json`` holds for the command ``args`` ran on ``config_file``."""
+def command_record(args, config_file: str, dtype: str, **resolved) -> dict:
+    """What ``command.json`` holds for the command ``args`` ran on ``config_file``;
+    ``resolved``: option values that replace the given ones (a default resolved, e.g.
+    ``mechanisms``: the registered mechanisms at the time)."""
+    args = argparse.Namespace(**{**vars(args), **resolved})
     return dict(command=args.command, config=config_file, argv=_options(args), provenance=provenance(dtype))
 
 
-def write_command(directory: Path, args, config_file: str, dtype: str) -> None:
-    """Write ``command.json`` into ``directory``."""
-    atomic_write(Path(directory) / COMMAND_FILE, dumps_strict(command_record(args, config_file, dtype)))
+def write_command(directory: Path, args, config_file: str, dtype: str, **resolved) -> None:
+    """Write ``command.json`` into ``directory`` (see ``command_record``)."""
+    atomic_write(Path(directory) / COMMAND_FILE, dumps_strict(command_record(args, config_file, dtype, **resolved)))
 
 
 def rerun_argv(directory, out: str) -> list[str]:

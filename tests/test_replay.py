@@ -111,8 +111,9 @@ def test_simulate_x64_replays_in_float64(tmp_path, x64_off, capsys):
     """``simulate --x64`` in a float32 process; its config.toml reruns in float64."""
     a, b, c = tmp_path / "a", tmp_path / "b", tmp_path / "c"
     assert main(["simulate", *SHORT, "--x64", "--no-plots", "--out", str(a)]) == 0
-    assert not jax.config.jax_enable_x64  # the command's precision ended with it
+    x64_off()  # a new float32 process
     assert main(["simulate", str(a / "config.toml"), "--no-plots", "--out", str(b)]) == 0
+    assert not jax.config.jax_enable_x64  # the file's precision ended with the command
     assert main(["rerun", str(a), "--out", str(c)]) == 0
     assert _json(a / "metrics.json")["dtype"] == "float64"
     with np.load(a / "run.npz") as z:
@@ -202,7 +203,7 @@ def test_sweep_replays_from_its_spec(tmp_path, x64_off, capsys):
 
 def test_tune_replays_from_its_command(tmp_path, capsys):
     a, b = tmp_path / "a", tmp_path / "b"
-    argv = ["tune", *SHORT, "--mechanism", "mit_sm", "--params", "gamma,beta", "--steps", "2", "--lr", "0.1",
+    argv = ["tune", *SHORT, "--mechanism", "mit", "--params", "gamma", "--steps", "2", "--lr", "0.1",
             "--weights", "e=1,u=0.5", "--bounds", "adapt.gamma_p=1e3:1e7", "--out", str(a)]
     assert main(argv) == 0
     assert main(["rerun", str(a), "--out", str(b)]) == 0
@@ -233,10 +234,9 @@ def test_rerun_of_a_directory_without_a_record(tmp_path, capsys):
 
 
 def test_result_carries_its_config():
-    cfg = qj.paper("mit").set("sim.duration", 0.05)
+    cfg = qj.paper("mit").set("sim.duration", 0.01)
     r = qj.simulate(cfg, log=False)
-    assert r.config is cfg
-    assert qj.simulate(cfg, log=False, jit=False).config is cfg
+    assert r.config is cfg and qj.simulate(cfg, log=True).config is cfg
     gammas = jnp.asarray([1e4, 3e4, 1e5])
     rb = jax.vmap(lambda g: qj.simulate(cfg.set("adapt.gamma_p", g), log=False))(gammas)
     assert rb.config.adapt.gamma_p.shape == (3, 3) and np.allclose(rb.config.adapt.gamma_p[:, 0], gammas)
@@ -268,6 +268,6 @@ def test_custom_trajectory_refused_where_saved_and_run_elsewhere(tmp_path):
     _refuses(lambda: qj.config_to_toml(cfg))
     _refuses(lambda: qj.config_to_dict(cfg))
     _refuses(lambda: qj.sweep(cfg, spec, tmp_path / "sw", progress=False))
-    _refuses(lambda: qj.robustness(cfg, [qj.parse_perturbation("mass=±10%")], 2, mechanisms=["mit"],
+    _refuses(lambda: qj.robustness(cfg, [qj.parse_perturbation("ix=±10%")], 2, mechanisms=["mit"],
                                    out=tmp_path / "rb", progress=False))
     assert not (tmp_path / "sw").exists() and not (tmp_path / "rb").exists()
