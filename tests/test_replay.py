@@ -225,6 +225,16 @@ def test_robustness_replays_from_its_command(tmp_path, capsys):
     _all_provenance(a, _json(a / "manifest.json")["dtype"])
 
 
+def test_sensitivity_replays_from_its_command(tmp_path, capsys):
+    a, b = tmp_path / "a", tmp_path / "b"
+    argv = ["sensitivity", "--set", "sim.duration=0.3", "--samples", "2", "--mechanisms", "mit",
+            "--params", "adapt.gamma_p,adapt.gamma_d", "--quiet", "--out", str(a)]
+    assert main(argv) == 0
+    assert main(["rerun", str(a), "--out", str(b)]) == 0
+    _same_outputs(a, b, ["sensitivity.json", "sensitivity.md", "config.toml", "command.json"])
+    _all_provenance(a, _json(a / "sensitivity.json")["dtype"])
+
+
 def test_rerun_of_a_directory_without_a_record(tmp_path, capsys):
     assert main(["rerun", str(tmp_path), "--out", str(tmp_path / "x")]) == 2
     assert "command.json" in capsys.readouterr().err
