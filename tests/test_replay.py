@@ -114,11 +114,11 @@ def test_simulate_x64_replays_in_float64(tmp_path, x64_off, capsys):
     x64_off()  # a new float32 process
     assert main(["simulate", str(a / "config.toml"), "--no-plots", "--out", str(b)]) == 0
     assert not jax.config.jax_enable_x64  # the file's precision ended with the command
-    assert main(["rerun", str(a), "--out", str(c)]) == 0
-    assert _json(a / "metrics.json")["dtype"] == "float64"
-    with np.load(a / "run.npz") as z:
+    assert _json(b / "metrics.json")["dtype"] == "float64"
+    with np.load(b / "run.npz") as z:
         assert z["time"].dtype == np.float64
     _same_outputs(a, b, SIM_FILES)
+    assert main(["rerun", str(a), "--out", str(c)]) == 0
     _same_outputs(a, c, SIM_FILES)
     _all_provenance(a, "float64")
 
