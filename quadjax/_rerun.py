@@ -79,7 +79,7 @@ def rerun_argv(directory, out: str) -> list[str]:
         argv = [rec["command"], str(d / rec["config"]), *rec["argv"]]
     except FileNotFoundError:
         raise ConfigError("DIR", str(directory), f"holds no {COMMAND_FILE}: not a quadjax output directory "
-                          "(or one written before quadjax 0.2.1)") from None
+                          "(or one written before quadjax recorded its commands)") from None
     except (OSError, ValueError, KeyError, TypeError) as exc:
         raise ConfigError("DIR", str(directory), f"{COMMAND_FILE} is damaged ({type(exc).__name__})") from None
     if not all(isinstance(a, str) for a in argv):
