@@ -31,6 +31,7 @@ class Result(NamedTuple):
     metrics: Metrics  # the indices (see Metrics)
     log: Log | None  # one row every sim.log_every steps (None with log=False)
     final: State  # the state after the last step
+    config: Config | None = None  # the config it ran (as given to simulate; None where a Result is built otherwise)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -149,7 +150,8 @@ def simulate(cfg: Config, *, log: bool = True, dtype=None, jit: bool = True, che
         (``quadjax._memory``).
 
     Returns:
-      ``Result(metrics, log, final)``.
+      ``Result(metrics, log, final, config)``; ``config`` is ``cfg`` (under ``vmap`` its
+      leaves are batched like the metrics).
     """
     from ._advice import advise_run
     from ._validate import validate
@@ -161,6 +163,5 @@ def simulate(cfg: Config, *, log: bool = True, dtype=None, jit: bool = True, che
 
         check_log_memory(cfg, dtype, memory_budget)
     advise_run(cfg)
-    if jit:
-        return _run_jit(cfg, log=log, dtype=dtype, checkpoint=checkpoint)
-    return _run(cfg, log, dtype, checkpoint)
+    r = _run_jit(cfg, log=log, dtype=dtype, checkpoint=checkpoint) if jit else _run(cfg, log, dtype, checkpoint)
+    return r._replace(config=cfg)  # outside the compiled program: the numbers are untouched
