@@ -113,6 +113,22 @@ def _run_metrics(cfg, r, dtype: str, wall: float) -> dict:
     return m
 
 
+def _l2_line(m: dict) -> str:
+    return ("L2[e] deg  roll {roll:.4f}  pitch {pitch:.4f}  yaw {yaw:.4f}".format(**m["l2_e"])
+            + f"   position RMS {m['pos_rms_total']:.4f} m")
+
+
+def _simulate_summary(m: dict) -> None:
+    """The console summary: the indices, or for a diverged run the failure first and its
+    partial indices labelled as such."""
+    if m["status"] != "diverged":
+        print(f"status ok   {_l2_line(m)}   ({m['wall_s']:.2f} s)")
+        return
+    print(f"status DIVERGED ({m['fail_reason']}) at {m['fail_time']:.4g} s: the run did not finish; its indices are not results "
+          "(null in metrics.json; the partial ones under \"partial\")")
+    print(f"  partial, over [t0, {m['fail_time']:.4g} s) only: {_l2_line(m['partial'])}   ({m['wall_s']:.2f} s)")
+
+
 def cmd_simulate(args) -> int:
     cfg = resolve(args)
     out = check_out(args.out)
@@ -132,11 +148,8 @@ def cmd_simulate(args) -> int:
         if not args.no_plots:
             from ._plots import plot_run
 
-            plot_run(r.log, tmp, title=label_of(cfg.mechanism), cfg=cfg, fmt=args.format)
-    print(
-        "L2[e] deg  roll {roll:.4f}  pitch {pitch:.4f}  yaw {yaw:.4f}".format(**m["l2_e"])
-        + f"   position RMS {m['pos_rms_total']:.4f} m   ({m['wall_s']:.2f} s)"
-    )
+            plot_run(r.log, tmp, title=label_of(cfg.mechanism), cfg=cfg, fmt=args.format, metrics=r.metrics)
+    _simulate_summary(m)
     print(f"wrote {out}/run.npz, metrics.json, config.toml" + ("" if args.no_plots else ", figures"))
     return 0
 
@@ -153,26 +166,32 @@ def _paper_main(args, sets, configs) -> str:
 
 
 def _paper_json(configs, main: str, results, claims, dtype: str) -> str:
-    from ._paper import PAPER_TABLES
+    from ._paper import PAPER_TABLES, failure_text
 
     paper = {a: {m: dict(l2_e=v[0], l2_u=v[1]) for m, v in t.items()} for a, t in PAPER_TABLES.items()}
     cfg = configs[main]
-    return dumps_strict(dict(model=name_of(cfg.model), dtype=dtype, ours=results, paper=paper, claims=claims,
+    gone = {m: dict(fail_time=r["fail_time"], fail_reason=r["fail_reason"], text=failure_text(r))
+            for m, r in results.items() if failure_text(r)}
+    return dumps_strict(dict(model=name_of(cfg.model), dtype=dtype, diverged=gone, ours=results, paper=paper, claims=claims,
                            config=config_to_dict(cfg), configs={m: config_to_dict(c) for m, c in configs.items()}), indent=2)
 
 
 def _paper_summary(results, claims, out: Path, last_fig: int) -> None:
-    from ._paper import TABLE_ORDER
+    from ._paper import TABLE_ORDER, claim_counts, failure_text, is_diverged
 
     print()
     print(f"{'L2[e] deg':<14}" + "".join(f"{a:>10}" for a in TABLE_ORDER) + f"{'  L2[u] pitch':>14}{'roll':>10}{'yaw':>10}")
     for m, r in results.items():
+        if is_diverged(r):
+            print(f"{label_of(m):<14}{failure_text(r)}: its indices are not results (partial ones in tables.md)")
+            continue
         print(f"{label_of(m):<14}" + "".join(f"{r['l2_e'][a]:>10.4f}" for a in TABLE_ORDER)
               + f"{r['l2_u']['pitch']:>14.4g}{r['l2_u']['roll']:>10.4g}{r['l2_u']['yaw']:>10.4g}")
     print()
-    print(f"paper's ordering claims holding here: {sum(c['holds'] for c in claims)}/{len(claims)}")
+    print(f"paper's ordering claims here: {claim_counts(claims)}")
     for c in claims:
-        print(f"  [{'holds' if c['holds'] else 'fails'}] {c['claim']}   (ours: {c['ours']})")
+        why = f"{c['why']}; " if c["why"] else ""
+        print(f"  [{c['status']}] {c['claim']}   ({why}ours: {c['ours']})")
     print(f"\nwrote {out}/tables.md, tables.json, config.toml, config_*.toml, run_*.npz and figures fig04-fig{last_fig:02d}")
 
 
@@ -198,7 +217,7 @@ def _paper_files(tmp: Path, configs, main: str, results, logs, claims, dtype: st
     for m, log in logs.items():
         atomic_npz(tmp / f"run_{m}.npz", npz_arrays(log, configs[m].model))
     print("writing figures ...", flush=True)
-    plot_paper(logs, tmp, configs=configs, fmt=fmt)
+    plot_paper(logs, tmp, configs=configs, fmt=fmt, results=results)
 
 
 def cmd_paper(args) -> int:

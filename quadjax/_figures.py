@@ -1,7 +1,8 @@
 """Shared figure helpers: the Agg pyplot, atomic saving in PNG, PDF or SVG, logs as arrays,
 the label and colour of each mechanism (from its class: ``label_of``, ``color_of``; a
 mechanism without a colour takes the next colour of matplotlib's cycle that no other
-mechanism in the figure uses), and a description of each saved figure (axis labels, scales,
+mechanism in the figure uses), the marking of a run that diverged (its legend label says so,
+its curves end at the fail time, a dotted vertical line marks it), and a description of each saved figure (axis labels, scales,
 line z-orders, colour limits) that the tests and callers can inspect."""
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ from ._errors import ConfigError
 from ._registry import color_of, label_of, name_of
 
 __all__ = ["pyplot", "save_figure", "log_arrays", "mechanism_styles", "AXES", "FORMATS", "Figures",
-           "describe_figure", "check_format"]
+           "describe_figure", "check_format", "failure_of", "failure_label", "cut_after", "mark_failures"]
 
 AXES = ("roll", "pitch", "yaw")
 FORMATS = ("png", "pdf", "svg")
@@ -108,3 +109,52 @@ def mechanism_styles(mechanisms: Iterable) -> dict[str, tuple[str, str]]:
             colour, k = cycle[k % len(cycle)], k + 1
         out[name] = (label_of(m), colour)
     return out
+
+
+#: The log fields that do not depend on the flight (kept whole when a diverged run is cut).
+_SCHEDULED = ("time", "position_desired")
+
+
+def failure_of(run) -> tuple[float, str] | None:
+    """``(fail_time, reason)`` of a run that diverged, else None.  ``run``: a ``Metrics``,
+    a ``metrics_dict`` / ``run_paper`` results entry, or None (unknown: treated as healthy)."""
+    if run is None:
+        return None
+    if isinstance(run, dict):
+        bad = run.get("status") == "diverged" or not run.get("ok", True)
+        return (float(run["fail_time"]), str(run["fail_reason"])) if bad else None
+    from ._metrics import FAIL_REASONS
+
+    t = float(np.asarray(run.fail_time).reshape(-1)[0])
+    return None if t == np.inf else (t, FAIL_REASONS[int(np.asarray(run.fail_reason).reshape(-1)[0])])
+
+
+def failure_label(label: str, failure: tuple[float, str] | None) -> str:
+    """``"MIT (diverged 0.42 s)"`` for a diverged run, ``label`` otherwise."""
+    return label if failure is None else f"{label} (diverged {failure[0]:.2f} s)"
+
+
+def cut_after(L: dict, failure: tuple[float, str] | None) -> dict:
+    """``L`` (``log_arrays``) with the flight's samples after the fail time as NaN (the
+    curves of a diverged run end where it failed; the reference is kept)."""
+    if failure is None:
+        return L
+    late = np.asarray(L["time"]) > failure[0]
+    out = {}
+    for k, v in L.items():
+        if k in _SCHEDULED or v.dtype.kind != "f":
+            out[k] = v
+        else:
+            out[k] = v.copy()
+            out[k][late] = np.nan
+    return out
+
+
+def mark_failures(fig, marks) -> None:
+    """A dotted vertical line at each ``(fail_time, colour)`` of ``marks`` on every time
+    axes of ``fig`` (left out of the legends)."""
+    for ax in fig.axes:
+        if ax.get_label() == "<colorbar>":
+            continue
+        for t, colour in marks:
+            ax.axvline(t, color=colour, ls=":", lw=1.2, zorder=9, label="_diverged")

@@ -118,7 +118,8 @@ def _convergence_claim(results: Mapping[str, dict], rivals: Sequence[str], axis:
     cid = f"hosm_fastest_{axis}"
     why = _who_diverged(results, rivals)
     if why:
-        ours = ", ".join(f"{label_of(m)} {failure_text(results[m]) or _t_text(results[m][key])}" for m in rivals)
+        ours = ", ".join(f"{label_of(m)} {'diverged' if is_diverged(results[m]) else _t_text(results[m][key])}"
+                         for m in rivals)
         return _claim(cid, text, None, ours, why)
     t = {m: np.inf if results[m][key] is None else results[m][key] for m in rivals}  # never: after any time
     ours = ", ".join(f"{label_of(m)} {_t_text(results[m][key])}" for m in rivals)
@@ -142,7 +143,8 @@ def _ordering_claim(results: Mapping[str, dict], cid, text, axis, idx, order) ->
         healthy = [m for m in order if not is_diverged(results[m])]
         ranked = sorted(healthy, key=lambda m: -results[m][idx][axis])
         gone = ", ".join(label_of(m) for m in order if is_diverged(results[m]))
-        return _claim(cid, text, None, " > ".join(label_of(m) for m in ranked) + f" ({gone} diverged)", why)
+        ours = " > ".join(label_of(m) for m in ranked) + (" " if ranked else "") + f"({gone} diverged)"
+        return _claim(cid, text, None, ours, why)
     vals = [results[m][idx][axis] for m in order]
     holds = _verdict(list(zip(vals, vals[1:])))
     ours = " > ".join(label_of(m) for m in sorted(order, key=lambda m: -results[m][idx][axis]))
