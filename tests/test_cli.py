@@ -167,7 +167,9 @@ def test_paper_job(tmp_path, capsys):
     for r in tables["ours"].values():
         for idx in ("l2_e", "l2_ec", "l2_u"):
             assert all(np.isfinite(v) for v in r[idx].values())
-    assert len(tables["claims"]) == 8 and all(isinstance(c["holds"], bool) for c in tables["claims"])
+    assert len(tables["claims"]) == 8 and all(isinstance(c["holds"], bool) for c in tables["claims"][:6])
+    # in 1 s no mechanism stays within 0.05 m: the convergence claims are undecided, not ties at the horizon
+    assert [(c["holds"], c["why"]) for c in tables["claims"][6:]] == [(None, "no mechanism converges within the horizon")] * 2
     for mech in ("mit_sm", "mit_twisting", "mit_hosm"):  # each mechanism's own tuned numbers
         written = tables["configs"][mech]["mechanism"]
         for key, value in qj.PAPER_TUNED[mech].items():
