@@ -223,7 +223,8 @@ def compose(d: dict, s: int, r: dict) -> dict:
 
 
 def n_hold(claims) -> int:
-    return sum(c["holds"] for c in claims)
+    """How many of ``claims`` hold (an undecided claim, ``holds`` None, does not)."""
+    return sum(c["holds"] is True for c in claims)
 
 
 def toml_snippet(ov: dict, m: str) -> str:
