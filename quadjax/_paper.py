@@ -169,9 +169,14 @@ def ordering_claims(results: Mapping[str, dict]) -> list[dict]:
     return out + _convergence_claims(results)
 
 
+def _status(c: Mapping) -> str:
+    """A claim's ``status`` (from ``holds`` for a claim record without one)."""
+    return c.get("status") or ("undecided" if c["holds"] is None else "holds" if c["holds"] else "fails")
+
+
 def claim_counts(claims: Sequence[dict]) -> str:
-    """``"2 hold, 1 fails, 5 undecided (of 8)"``."""
-    n = {s: sum(c["status"] == s for c in claims) for s in ("holds", "fails", "undecided")}
+    """``"2 hold, 1 fail, 5 undecided (of 8)"``."""
+    n = {s: sum(_status(c) == s for c in claims) for s in ("holds", "fails", "undecided")}
     return f"{n['holds']} hold, {n['fails']} fail, {n['undecided']} undecided (of {len(claims)})"
 
 
@@ -343,7 +348,7 @@ def _diverged_section(results: Mapping[str, dict]) -> list[str]:
              "These runs diverged: their indices above read diverged and every claim naming them is undecided.",
              "For diagnosis only, their **partial** indices over [t0, fail time) (not comparable with a",
              "finished run's):", "",
-             "| controller | diverged at [s] (criterion) | partial L2[e] pitch / roll / yaw [deg] | partial L2[u] pitch / roll / yaw [rad²/s²] |",
+             "| controller | fail time [s] (criterion) | partial L2[e] pitch / roll / yaw [deg] | partial L2[u] pitch / roll / yaw [rad²/s²] |",
              "|---|---|---|---|"]
     for m, r in gone.items():
         p = r.get("partial") or {}
@@ -355,7 +360,7 @@ def _diverged_section(results: Mapping[str, dict]) -> list[str]:
 
 def claim_verdict(c: Mapping) -> str:
     """``"yes"``, ``"no"`` or ``"undecided (MIT diverged (gain) at 0.417 s)"``."""
-    return {"holds": "yes", "fails": "no"}.get(c["status"]) or f"undecided ({c['why']})"
+    return {"holds": "yes", "fails": "no"}.get(_status(c)) or f"undecided ({c.get('why') or 'no reason given'})"
 
 
 def _warning(results: Mapping[str, dict]) -> list[str]:
