@@ -131,8 +131,8 @@ def test_best_md_and_console_count_diverged_and_rank_healthy_members_only(cli_sw
         console = next(ln for ln in stdout.splitlines() if ln.strip().startswith(label + " "))
         assert f"{n_bad} of 6 diverged" in console and f"member {res.rows[best_i][1]} " in console, console
         assert _ranked(best, label) == [res.rows[i][1] for i in healthy[np.argsort(pitch[healthy], kind="stable")]]
-    # a diverged MIT member's truncated index is below every healthy one's: it must not be "best"
-    assert pitch[(mech == "mit") & ~ok].min() < pitch[(mech == "mit") & ok].min()
+    # a diverged member's index in the table is +inf (its truncated value never reaches a ranking)
+    assert np.all(np.isposinf(pitch[~ok])) and np.all(np.isfinite(pitch[ok]))
     assert f"Over all mechanisms: {int((~ok).sum())} of 12 members diverged." in best
 
 
