@@ -65,8 +65,9 @@ def test_simulate_says_each_inert_setting_once_in_a_loop_and_the_advice_is_true(
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # and a clean config says nothing
         ref = qj.simulate(plain, log=False).metrics
-    for name, a, b in zip(ref._fields, ref, runs[-1].metrics):
-        np.testing.assert_allclose(np.asarray(b), np.asarray(a), rtol=1e-12, err_msg=name)
+    flat = lambda m: jax.tree_util.tree_leaves_with_path(m)  # noqa: E731
+    for (path, a), (_, b) in zip(flat(ref), flat(runs[-1].metrics)):
+        np.testing.assert_allclose(np.asarray(b), np.asarray(a), rtol=1e-12, err_msg=jax.tree_util.keystr(path))
 
 
 def test_simulate_looks_only_at_concrete_leaves():
