@@ -124,6 +124,24 @@ def _add_paper(sub) -> None:
     _staged_command(sub, "paper", "the main job: every registered mechanism on the paper preset, Tables 1-3 and Figs 4-26", "quadjax-paper")
 
 
+def dask_address(text: str) -> str:
+    """An argparse type: a ``--dask`` value (``local:N``, ``tcp://HOST:PORT``, a scheduler
+    file), checked for its form only (nothing is contacted)."""
+    from ._dask import parse_dask
+
+    try:
+        parse_dask(text)
+    except ConfigError as exc:
+        raise _bad(text, str(exc).split(": ", 1)[-1]) from None
+    return text
+
+
+def _dask_option(p) -> None:
+    p.add_argument("--dask", type=dask_address, default=None, metavar="ADDRESS",
+                   help="run the chunks as Dask tasks: local:N (N worker processes here), tcp://HOST:PORT or a "
+                        "scheduler file of a running cluster (needs quadjax[dask]; docs/cluster.md)")
+
+
 def _add_sweep(sub) -> None:
     w = sub.add_parser("sweep", help="sweep thousands of settings (vmapped, chunked, resumable); writes results.csv, manifest.json and plots")
     w.add_argument("spec", help="sweep spec TOML (base config, mechanisms, swept keys with ranges)")
@@ -135,6 +153,7 @@ def _add_sweep(sub) -> None:
     w.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a base-config key")
     w.add_argument("--x64", action="store_true", help="compute in float64")
     w.add_argument("--quiet", action="store_true", help="no progress bar")
+    _dask_option(w)
     _figure_format(w)
 
 
@@ -174,6 +193,7 @@ def _add_robustness(sub) -> None:
     r.add_argument("--resume", action="store_true", help="continue an interrupted study in --out")
     r.add_argument("--chunk", type=integer(1, MAX_CHUNK), default=None, help="members per compiled call")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
+    _dask_option(r)
     _figure_format(r)
 
 

@@ -16,6 +16,7 @@ import numpy as np
 from ._advice import advice, advice_markdown, default_index, index_advice, warn_inert
 from ._commands import atomic_write, check_name, resolve, run_dtype
 from ._configfile import config_to_dict, config_to_toml
+from ._dask import dask_client
 from ._errors import ConfigError
 from ._jsonio import dumps_strict
 from ._outdir import check_out, staged_output
@@ -59,7 +60,8 @@ def cmd_sweep(args) -> int:
           f"{name_of(cfg.model)} model, {cfg.sim.duration:g} s, {dtype}; ranked by {index}", flush=True)
     notes = warn_inert([], extra=index_advice(keys, index))  # sweep() says the settings' own advice
     notes = list(dict.fromkeys([m for c in mcfgs for m in advice(c, keys)] + notes))
-    res = sweep(cfg, spec, out, resume=args.resume, chunk=args.chunk, progress=not args.quiet)
+    with dask_client(getattr(args, "dask", None)) as executor:  # connected and checked before anything runs
+        res = sweep(cfg, spec, out, resume=args.resume, chunk=args.chunk, progress=not args.quiet, executor=executor)
     plot_sweep(res, spec, out, index, cfg=cfg, fmt=args.format)
     atomic_write(out / "best.md", best_table(res, spec, index) + advice_markdown(notes))
     status = res.column("status")
@@ -248,8 +250,9 @@ def cmd_robustness(args) -> int:
     cfg, perturbs, mechs, out, dtype = _robust_request(args)
     print(f"quadjax robustness: {args.samples} samples x {len(mechs)} mechanisms, {name_of(cfg.model)} model, {cfg.sim.duration:g} s, {dtype}; "
           + ", ".join(p.text() for p in perturbs), flush=True)
-    rep = robustness(cfg, perturbs, args.samples, mechanisms=mechs, seed=args.seed, bound=args.bound, out=out,
-                     resume=args.resume, chunk=args.chunk, progress=not args.quiet)
+    with dask_client(getattr(args, "dask", None)) as executor:
+        rep = robustness(cfg, perturbs, args.samples, mechanisms=mechs, seed=args.seed, bound=args.bound, out=out,
+                         resume=args.resume, chunk=args.chunk, progress=not args.quiet, executor=executor)
     _robust_report(args, cfg, perturbs, rep, out)
     plot_robustness(rep.result, mechs, out, fmt=args.format)
     nan = float("nan")

@@ -218,6 +218,7 @@ def robustness(
     resume: bool = False,
     chunk: int | None = None,
     progress: bool = True,
+    executor=None,
 ) -> RobustnessReport:
     """Run every mechanism (default: every registered one) over the same ``samples``
     seeded draws of ``perturbs`` (``None``: ``default_perturbations(cfg)``).  Settings
@@ -226,6 +227,8 @@ def robustness(
     A run counts as *stable* if it never diverged (non-finite state, angle or position
     limits of ``cfg.sim``), and *within bound* if it is stable with an RMS position error
     of at most ``bound`` metres.
+
+    ``executor``: a ``dask.distributed.Client`` to run the chunks on (as in ``sweep``).
     """
     mechanisms = check_mechanism_names(names("mechanism") if mechanisms is None else tuple(mechanisms), "--mechanisms")
     if not (bound > 0 and math.isfinite(bound)):
@@ -237,7 +240,7 @@ def robustness(
     notes = warn_inert(list(mechanism_configs(cfg, spec).values()), perturbed_keys=[p.key for p in perturbs])
     with warnings.catch_warnings():  # said once above, as perturbations
         warnings.simplefilter("ignore", QuadjaxInertSettingWarning)
-        res = sweep(cfg, spec, out, resume=resume, chunk=chunk, progress=progress, points=points)
+        res = sweep(cfg, spec, out, resume=resume, chunk=chunk, progress=progress, points=points, executor=executor)
     return RobustnessReport(res, summarise(res, mechanisms, keys, bound), keys, notes, disturbance_text(cfg))
 
 

@@ -37,7 +37,7 @@ from ._errors import ConfigError
 from ._jsonio import dumps_strict
 
 __all__ = ["WORK_KEYS", "work_hash", "atomic_write", "locked", "open_store", "chunk_header", "encode_chunk",
-           "write_chunk", "read_chunk", "read_manifest", "same_work", "verify_chunk", "load_or_none", "chunk_files", "deferred_sigint"]
+           "write_chunk", "read_chunk", "decode_chunk", "read_manifest", "same_work", "verify_chunk", "load_or_none", "chunk_files", "deferred_sigint"]
 
 #: Manifest fields that determine the results.
 WORK_KEYS = ("base_config", "spec", "chunk", "dtype", "members", "points_sha256")
@@ -188,7 +188,12 @@ def write_chunk(path: Path, data: np.ndarray, header: dict) -> None:
 
 def read_chunk(path: Path) -> tuple[np.ndarray, dict]:
     """(data, header); raises ValueError with the reason for a damaged file."""
-    raw = path.read_bytes()
+    return decode_chunk(Path(path).read_bytes())
+
+
+def decode_chunk(raw: bytes) -> tuple[np.ndarray, dict]:
+    """(data, header) of a chunk file's bytes (``encode_chunk``); raises ValueError with
+    the reason for damaged bytes."""
     if len(raw) < 16 or raw[-8:] != MAGIC:
         raise ValueError("no chunk trailer (truncated, or not a quadjax chunk file)")
     (n,) = struct.unpack("<Q", raw[-16:-8])

@@ -1,7 +1,7 @@
 """Sweeps over thousands of settings: chunked ``jit(vmap(...))`` execution sharded over
-local devices (and over processes with ``jax.distributed``), verified per-chunk results
-on disk (``_store``: lock, manifest first, self-describing chunks), ``--resume``, and a CSV
-table.  Designs and their checks: ``_designs``; spec files: ``_sweepspec``.
+local devices (and over the workers of a Dask cluster: ``executor=``, ``_dask``), verified
+per-chunk results on disk (``_store``: lock, manifest first, self-describing chunks),
+``--resume``, and a table of columns (``SweepResult``).  Designs and their checks: ``_designs``; spec files: ``_sweepspec``.
 
 The numbers of one member never depend on the others nor on the batching: members are
 independent lanes of a ``vmap``, every compiled call is padded to a per-device batch that
@@ -35,7 +35,7 @@ from ._errors import ConfigError
 from ._jsonio import dumps_strict
 from ._metrics import FAIL_REASONS, METRIC_COLUMNS, metrics_matrix
 from ._progress import Progress
-from ._store import atomic_write, chunk_header, deferred_sigint, load_or_none, locked, open_store, read_manifest, same_work, work_hash, write_chunk
+from ._store import atomic_write, chunk_header, deferred_sigint, load_or_none, locked, open_store, work_hash, write_chunk
 from ._sweepspec import load_sweep_spec
 from ._table import SweepResult
 
@@ -97,30 +97,15 @@ def _manifest(cfg: Config, spec: SweepSpec, chunk: int, dtype, points: np.ndarra
     return json.loads(dumps_strict(m))  # compare as it will be read back (strict JSON: inf/NaN -> null)
 
 
-def _open_out(outp: Path | None, manifest: dict, resume: bool, pidx: int, pcount: int) -> int:
-    """Write or check ``manifest.json`` (process 0 owns it, under the lock); returns the
-    token all processes share for their completion markers."""
+def _check_single_process() -> None:
+    """A sweep is no longer split over ``jax.distributed`` processes (each would run it
+    all): refuse, pointing to the Dask executor."""
     import jax
 
-    if outp is None:
-        return 0
-    mpath = outp / "manifest.json"
-    if pidx == 0:
-        open_store(outp, manifest, resume)
-    token = 0
-    if pcount > 1 and jax.process_count() > 1:  # also a barrier: process 0 has written (or checked) the manifest
-        from jax.experimental import multihost_utils
-
-        token = int(multihost_utils.broadcast_one_to_all(np.int32(np.random.default_rng().integers(1, 2**31 - 1))))
-    if pidx != 0:
-        deadline = time.monotonic() + 600
-        while not mpath.exists():
-            if time.monotonic() > deadline:
-                raise TimeoutError("sweep: process 0 wrote no manifest")
-            time.sleep(0.05)
-        same_work(read_manifest(mpath), manifest, outp)
-    (outp / "chunks").mkdir(parents=True, exist_ok=True)
-    return token
+    if jax.process_count() > 1:
+        raise ConfigError("jax.distributed", f"{jax.process_count()} processes", "a sweep runs in one process or on a "
+                          "Dask cluster: call quadjax.sweep(..., executor=client) from one process (quadjax sweep "
+                          "--dask ADDRESS); see docs/cluster.md")
 
 
 # -------------------------------------------------------------------------- running
@@ -133,8 +118,6 @@ class _Plan:
     chunk: int
     dtype: Any
     outp: Path | None
-    pidx: int
-    pcount: int
     work: str = ""
     interrupt: Any = None
 
@@ -168,31 +151,37 @@ class _Runner:
     def __init__(self, mcfg: Config, mech: str, plan: _Plan):
         self.mcfg, self.mech, self.plan, self.fn = mcfg, mech, plan, None
 
-    def __call__(self, ci: int) -> np.ndarray:
+    def compute(self, points: np.ndarray) -> np.ndarray:
+        """The (members, METRIC_COLUMNS) float64 matrix of one chunk's design points."""
         from ._metrics import finalize
 
         plan = self.plan
         self.fn = self.fn or _scan_fn(self.mcfg, plan.keys, plan.dtype)  # compiled on its first run
-        lo, hi = plan.bounds(ci)
-        block = np.asarray(plan.points[lo:hi], dtype=plan.dtype)  # padded to the one compiled shape
+        block = np.asarray(points, dtype=plan.dtype)  # padded to the one compiled shape
         data = np.ascontiguousarray(metrics_matrix(run_batch(self.fn, block, finish=finalize, size=plan.batch)), dtype="<f8")
-        cpath = plan.chunk_path(self.mech, ci)
-        if cpath is not None:
-            write_chunk(cpath, data, chunk_header(plan.work, self.mech, ci, lo, hi, str(plan.dtype), data))
         if _THROTTLE:  # testing aid: slow chunks down so a kill lands mid-sweep
             time.sleep(_THROTTLE)
         return data
 
+    def __call__(self, ci: int) -> np.ndarray:
+        plan = self.plan
+        lo, hi = plan.bounds(ci)
+        data = self.compute(plan.points[lo:hi])
+        cpath = plan.chunk_path(self.mech, ci)
+        if cpath is not None:
+            write_chunk(cpath, data, chunk_header(plan.work, self.mech, ci, lo, hi, str(plan.dtype), data))
+        return data
 
-def _run_mechanism(mcfg: Config, mech: str, plan: _Plan, bar: Progress) -> list[np.ndarray | None]:
-    """This process's chunks of one mechanism (verified finished chunks on disk are reused)."""
+
+def _run_mechanism(mcfg: Config, mech: str, plan: _Plan, bar: Progress) -> list[np.ndarray]:
+    """The chunks of one mechanism, in this process (verified finished chunks on disk are reused)."""
     run, out = _Runner(mcfg, mech, plan), [None] * plan.n_chunks
     for ci in range(plan.n_chunks):
         lo, hi = plan.bounds(ci)
         out[ci] = plan.load(mech, ci)
         if out[ci] is not None:
             bar.update(hi - lo, computed=False, desc=mech)
-        elif ci % plan.pcount == plan.pidx:
+        else:
             compiles = run.fn is None  # this chunk's time includes compiling: not in the rate
             out[ci] = run(ci)
             bar.update(hi - lo, compiled=compiles, desc=mech)
@@ -201,37 +190,17 @@ def _run_mechanism(mcfg: Config, mech: str, plan: _Plan, bar: Progress) -> list[
     return out
 
 
-def _gather(results: dict, mcfgs: dict, plan: _Plan, token: int, wait_timeout: float) -> None:
-    """Wait for the other processes and read their chunks.  Completion markers in the
-    shared output directory, named by a token all processes agreed on at the start: no
-    long-running collective can time out while a slower process is still computing."""
-    chunks = plan.outp / "chunks"
-    atomic_write(chunks / f".done_{token}_{plan.pidx}", b"")
-    deadline = time.monotonic() + wait_timeout
-    while not all((chunks / f".done_{token}_{i}").exists() for i in range(plan.pcount)):
-        if time.monotonic() > deadline:
-            raise TimeoutError(f"sweep: other processes did not finish within {wait_timeout} s")
-        time.sleep(0.1)
-    for mech, parts in results.items():
-        run = _Runner(mcfgs[mech], mech, plan)
-        for ci, part in enumerate(parts):
-            if part is None:
-                parts[ci] = plan.load(mech, ci)
-                parts[ci] = run(ci) if parts[ci] is None else parts[ci]
-
-
 def _table(results: dict, plan: _Plan) -> SweepResult:
-    columns = ["mechanism", "member", *plan.keys, *METRIC_COLUMNS, "status"]
-    fi, fr = METRIC_COLUMNS.index("fail_time"), METRIC_COLUMNS.index("fail_reason")
-    rows = []
-    for mech, parts in results.items():
-        mat = np.concatenate(parts, axis=0)
-        for i in range(plan.points.shape[0]):
-            status = "ok" if math.isinf(mat[i, fi]) else "diverged"
-            metrics = mat[i].tolist()
-            metrics[fr] = FAIL_REASONS[int(metrics[fr])]
-            rows.append([mech, i, *plan.points[i].tolist(), *metrics, status])
-    return SweepResult(columns, rows)
+    """The columns ``mechanism, member, <keys>, <METRIC_COLUMNS>, status`` of every chunk."""
+    n, fr = plan.points.shape[0], METRIC_COLUMNS.index("fail_reason")
+    mats = [np.concatenate(parts, axis=0) if parts else np.zeros((0, len(METRIC_COLUMNS))) for parts in results.values()]
+    mat = np.concatenate(mats, axis=0) if mats else np.zeros((0, len(METRIC_COLUMNS)))
+    data = {"mechanism": np.repeat(np.asarray(list(results), dtype=str), n), "member": np.tile(np.arange(n, dtype=np.int64), len(results))}
+    data.update({k: np.tile(plan.points[:, j], len(results)) for j, k in enumerate(plan.keys)})
+    data.update({c: mat[:, j] for j, c in enumerate(METRIC_COLUMNS)})
+    data["fail_reason"] = np.asarray(FAIL_REASONS, dtype=str)[mat[:, fr].astype(np.int64)]
+    data["status"] = np.where(np.isinf(data["fail_time"]), "ok", "diverged")
+    return SweepResult.from_columns(data)
 
 
 def _points(cfg: Config, spec: SweepSpec, points) -> tuple[dict[str, Config], np.ndarray]:
@@ -249,25 +218,19 @@ def _points(cfg: Config, spec: SweepSpec, points) -> tuple[dict[str, Config], np
     return mcfgs, points
 
 
-def _plan(cfg, spec, points, out, chunk, memory_budget, dtype, process_index, process_count) -> _Plan:
-    import jax
-
+def _plan(cfg, spec, points, out, chunk, memory_budget, dtype) -> _Plan:
     from ._simulate import float_dtype
 
     dtype = np.dtype(dtype or float_dtype())
     chunk = chunk or choose_chunk(points.shape[0], cfg, dtype, memory_budget)
     if chunk < 1:
         raise ConfigError("chunk", chunk, "must be an integer >= 1")
-    pidx = jax.process_index() if process_index is None else process_index
-    pcount = jax.process_count() if process_count is None else process_count
-    if pcount > 1 and out is None:
-        raise ConfigError("out", None, "a multi-process sweep needs a shared output directory")
-    return _Plan([p.key for p in spec.params], points, chunk, dtype, Path(out) if out is not None else None, pidx, pcount)
+    return _Plan([p.key for p in spec.params], points, chunk, dtype, Path(out) if out is not None else None)
 
 
 def sweep(cfg: Config, spec: SweepSpec, out: str | Path | None = None, *, resume: bool = False, chunk: int | None = None,
-          memory_budget: float = 512e6, dtype=None, progress: bool = True, process_index: int | None = None,
-          process_count: int | None = None, wait_timeout: float = 7 * 24 * 3600.0, points: np.ndarray | None = None) -> SweepResult:
+          memory_budget: float = 512e6, dtype=None, progress: bool = True, points: np.ndarray | None = None,
+          executor=None) -> SweepResult:
     """Run ``spec`` on top of ``cfg``; one compiled program per mechanism.
 
     Args:
@@ -284,34 +247,38 @@ def sweep(cfg: Config, spec: SweepSpec, out: str | Path | None = None, *, resume
         is padded to a multiple of ``LANE`` members per device, so rows do not depend on it.
       dtype: float dtype (default: float64 with x64 enabled, else float32).
       progress: show a progress bar on stderr.
-      process_index, process_count: for multi-process runs (default from
-        ``jax.process_index()``/``jax.process_count()``); process p computes chunks
-        ``p, p + count, ...``; every process returns the whole table once all are done
-        (waiting at most ``wait_timeout`` s); process 0 writes it.
       points: a given (members, params) design instead of ``design_points(spec)``.
+      executor: a ``dask.distributed.Client``: one task per chunk on its workers (a lost
+        worker's tasks rerun elsewhere); this process checks each returned chunk and
+        writes it to ``out`` as it arrives (``quadjax[dask]``, ``docs/cluster.md``).
+        ``None``: compute here.  The table is byte-identical either way.
 
     Returns:
       ``SweepResult`` with columns ``mechanism, member, <swept keys>, <METRIC_COLUMNS>, status``
-      (``.to_pandas()``, ``.to_polars()``, ``.to_arrow()``, ``.to_csv()``).
+      (``.column(name)``, ``.to_pandas()``, ``.to_polars()``, ``.to_arrow()``, ``.to_csv()``).
     """
     mcfgs, points = _points(cfg, spec, points)
     warn_inert(list(mcfgs.values()), swept_keys=[p.key for p in spec.params])
-    plan = _plan(cfg, spec, points, out, chunk, memory_budget, dtype, process_index, process_count)
+    _check_single_process()
+    plan = _plan(cfg, spec, points, out, chunk, memory_budget, dtype)
     manifest = _manifest(cfg, spec, plan.chunk, plan.dtype, points)
     plan.work = work_hash(manifest)
-    with deferred_sigint() as plan.interrupt, locked(plan.outp if plan.pidx == 0 else None):
-        token = _open_out(plan.outp, manifest, resume, plan.pidx, plan.pcount)
-        bar = _bar(plan, list(mcfgs), num_steps(cfg.sim), progress and plan.pidx == 0, resume)
+    with deferred_sigint() as plan.interrupt, locked(plan.outp):
+        if plan.outp is not None:
+            open_store(plan.outp, manifest, resume)
+        bar = _bar(plan, list(mcfgs), num_steps(cfg.sim), progress, resume)
         try:
-            results = {mech: _run_mechanism(mcfg, mech, plan, bar) for mech, mcfg in mcfgs.items()}
+            if executor is None:
+                results = {mech: _run_mechanism(mcfg, mech, plan, bar) for mech, mcfg in mcfgs.items()}
+            else:
+                from ._dask import run_on_cluster
+
+                results = run_on_cluster(executor, mcfgs, plan, bar)
         finally:
             bar.close()
-        if plan.pcount > 1:
-            _gather(results, mcfgs, plan, token, wait_timeout)
         res = _table(results, plan)
-        if plan.outp is not None and plan.pidx == 0:
-            res.path = plan.outp / "results.csv"
-            atomic_write(res.path, res.to_csv().encode())
+        if plan.outp is not None:
+            res.path = res.write_csv(plan.outp / "results.csv")
             if importlib.util.find_spec("pyarrow") is not None:  # Parquet beside the CSV
                 atomic_write(plan.outp / "results.parquet", res.parquet_bytes())
     return res

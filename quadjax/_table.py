@@ -12,6 +12,7 @@ import csv
 import dataclasses
 import importlib
 import io
+import os
 from pathlib import Path
 from typing import Any
 
@@ -30,8 +31,12 @@ def require(module: str, what: str):
                           f"(or pip install {top})") from exc
 
 
-def _column_array(values: list) -> np.ndarray:
+def _column_array(values) -> np.ndarray:
     """One column with its natural type: str, int64 or float64."""
+    if isinstance(values, np.ndarray) and values.dtype.kind in "Uif":
+        kind = values.dtype.kind
+        return values if kind == "U" else values.astype(np.int64 if kind == "i" else np.float64, copy=False)
+    values = list(values)
     if all(isinstance(v, str) for v in values):
         return np.asarray(values, dtype=str)
     if all(isinstance(v, (int, np.integer)) and not isinstance(v, bool) for v in values):
@@ -39,35 +44,94 @@ def _column_array(values: list) -> np.ndarray:
     return np.asarray(values, dtype=np.float64)
 
 
-@dataclasses.dataclass
-class SweepResult:
-    """The sweep table: one row per (mechanism, member).
+#: Rows per block when the CSV is written (bounds the memory of the text).
+CSV_BLOCK = 1 << 16
 
-    ``column(name)`` is one column as an array; ``to_dict()`` every column typed (str,
-    int64 or float64); ``to_pandas()``, ``to_polars()``, ``to_arrow()``, ``to_parquet(path)``
-    and ``to_csv()`` export it.  ``fail_time`` is ``inf`` for a member that never
-    diverged; ``fail_reason`` names the failed criterion (``"none"`` if none).
+
+def _csv_text(col: np.ndarray) -> np.ndarray:
+    """A column as CSV fields: floats in Python's shortest round-trip form (``repr``),
+    which NumPy's ``astype(str)`` gives for float64 (``tests/test_dask.py``)."""
+    return col if col.dtype.kind == "U" else col.astype(str)
+
+
+@dataclasses.dataclass(init=False, eq=False)
+class SweepResult:
+    """The sweep table: one row per (mechanism, member), held as typed NumPy columns.
+
+    ``column(name)`` is one column as an array (no copy); ``to_dict()`` every column typed
+    (str, int64 or float64); ``to_pandas()``, ``to_polars()``, ``to_arrow()``,
+    ``to_parquet(path)`` and ``to_csv()`` export it; ``rows`` is the table as Python
+    lists (built on first use: for 10**6 members prefer the columns).  ``fail_time`` is
+    ``inf`` for a member that never diverged; ``fail_reason`` names the failed criterion
+    (``"none"`` if none).
+
+    ``SweepResult(columns, rows)`` builds it from rows, ``SweepResult.from_columns(data)``
+    from ``{name: 1-D array}`` (what the sweep does).
     """
 
     columns: list[str]
-    rows: list[list[Any]]
+    data: dict[str, np.ndarray]
     path: Path | None = None
 
+    def __init__(self, columns, rows=None, path: Path | None = None):
+        self.columns, self.path = list(columns), path
+        rows = [] if rows is None else rows
+        self.data = {c: _column_array([r[i] for r in rows]) for i, c in enumerate(self.columns)}
+        self._rows = None
+
+    @classmethod
+    def from_columns(cls, data: dict[str, np.ndarray], path: Path | None = None) -> "SweepResult":
+        res = cls(list(data), None, path)
+        res.data = {c: _column_array(np.asarray(v)) for c, v in data.items()}
+        if len({len(v) for v in res.data.values()}) > 1:
+            raise ValueError("SweepResult.from_columns: columns of different lengths")
+        return res
+
+    def __len__(self) -> int:
+        return len(self.data[self.columns[0]]) if self.columns else 0
+
+    @property
+    def rows(self) -> list[list[Any]]:
+        if self._rows is None:
+            self._rows = [list(r) for r in zip(*(self.data[c].tolist() for c in self.columns))]
+        return self._rows
+
     def column(self, name: str) -> np.ndarray:
-        i = self.columns.index(name)
-        return np.asarray([r[i] for r in self.rows])
+        return self.data[name]
 
     def to_dict(self) -> dict[str, np.ndarray]:
         """``{column: 1-D array}`` in column order (strings, int64 or float64)."""
-        return {c: _column_array([r[i] for r in self.rows]) for i, c in enumerate(self.columns)}
+        return {c: self.data[c] for c in self.columns}
 
-    def to_csv(self) -> str:
+    def _csv_blocks(self):
+        """The CSV text in blocks of ``CSV_BLOCK`` rows (``csv`` module, ``\\n`` line ends;
+        floats as Python's ``repr``, integers and strings as they are)."""
         buf = io.StringIO()
         w = csv.writer(buf, lineterminator="\n")
         w.writerow(self.columns)
-        for r in self.rows:
-            w.writerow([repr(float(x)) if isinstance(x, (float, np.floating)) else x for x in r])
-        return buf.getvalue()
+        for lo in range(0, len(self), CSV_BLOCK):
+            w.writerows(zip(*(_csv_text(self.data[c][lo:lo + CSV_BLOCK]).tolist() for c in self.columns)))
+            yield buf.getvalue()
+            buf.seek(0)
+            buf.truncate()
+        yield buf.getvalue()
+
+    def to_csv(self) -> str:
+        """The table as CSV text (see ``write_csv``)."""
+        return "".join(self._csv_blocks())
+
+    def write_csv(self, path: str | Path) -> Path:
+        """Write the CSV to ``path`` whole or not at all (a temporary file, fsync-ed, renamed),
+        block by block: the text of a 10**6-row table is never in memory at once."""
+        path = Path(path)
+        tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+        with open(tmp, "w", encoding="utf-8", newline="") as f:
+            for block in self._csv_blocks():
+                f.write(block)
+            f.flush()
+            os.fsync(f.fileno())
+        tmp.replace(path)
+        return path
 
     def to_pandas(self):
         """A ``pandas.DataFrame`` (needs pandas: ``quadjax[tables]``)."""
@@ -82,9 +146,8 @@ class SweepResult:
     def to_arrow(self):
         """A ``pyarrow.Table`` (needs pyarrow: ``quadjax[tables]``)."""
         pa = require("pyarrow", "SweepResult.to_arrow")
-        cols = self.to_dict()
         return pa.table({c: (pa.array(v.tolist(), type=pa.string()) if v.dtype.kind == "U" else pa.array(v))
-                         for c, v in cols.items()})
+                         for c, v in self.to_dict().items()})
 
     def parquet_bytes(self) -> bytes:
         """The table as a Parquet file's bytes (needs pyarrow: ``quadjax[tables]``)."""

@@ -1,0 +1,224 @@
+"""Studies on a Dask cluster (``dask.distributed``, the ``quadjax[dask]`` extra).
+
+``quadjax sweep SPEC --out DIR --dask local:N`` (or ``tcp://HOST:PORT``, or a scheduler
+file), ``quadjax.sweep(..., executor=client)`` from Python: one task per chunk not yet on
+disk.  A worker compiles each mechanism once (its runners are kept per worker process;
+with ``JAX_COMPILATION_CACHE_DIR`` set on the workers, JAX's persistent cache shares the
+compiled programs between them) and returns the chunk *encoded as a chunk file*
+(``_store.encode_chunk``: data, header, sha256).  The client verifies every returned chunk
+against what this sweep expects (``_store.verify_chunk``) and writes it atomically into
+``--out``: the workers need no shared filesystem, a task rerun after a worker died or run
+twice gives the same verified bytes, and a client that dies leaves only whole chunks (and
+no ``results.csv``), from which ``--resume`` continues.
+
+The scheduler reruns a lost worker's tasks on the others (Dask's ``allowed-failures``);
+a task that raised is retried ``RETRIES`` times.  Before anything is submitted the
+workers' quadjax, JAX and NumPy versions are compared with the client's
+(``check_workers``); each task checks them again, for workers that join later.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import os
+import re
+from pathlib import Path
+
+import numpy as np
+
+from ._errors import ConfigError
+
+__all__ = ["parse_dask", "dask_client", "check_workers", "run_on_cluster", "run_chunk", "versions", "RETRIES", "TIMEOUT"]
+
+#: Retries of a task that raised (a worker that died is handled by the scheduler).
+RETRIES = 2
+#: Seconds to wait for a scheduler to answer and for its first worker ($QUADJAX_DASK_TIMEOUT, default 10).
+TIMEOUT = float(os.environ.get("QUADJAX_DASK_TIMEOUT", "10") or 10)
+#: Most worker processes ``local:N`` starts.
+MAX_LOCAL = 1024
+
+_ADDRESS = re.compile(r"^(tcp|tls|inproc|ucx)://[^\s/:]+(:\d{1,5})?/?$")
+_ALLOWED = "must be local:N (N worker processes here, 1 <= N <= 1024), tcp://HOST:PORT, tls://HOST:PORT or an existing scheduler file"
+
+
+def parse_dask(text: str) -> tuple[str, int | str]:
+    """``("local", N)``, ``("address", "tcp://...")`` or ``("file", path)`` for a
+    ``--dask`` value; a ConfigError naming the value otherwise (nothing is contacted)."""
+    raw = str(text).strip()
+    if raw.startswith("local:") or raw == "local":
+        n = raw[len("local:"):]
+        if not n.isdigit() or not 1 <= int(n) <= MAX_LOCAL:
+            raise ConfigError("--dask", text, _ALLOWED)
+        return "local", int(n)
+    if "://" in raw:
+        if not _ADDRESS.match(raw):
+            raise ConfigError("--dask", text, _ALLOWED)
+        return "address", raw
+    if raw and Path(raw).is_file():
+        return "file", raw
+    raise ConfigError("--dask", text, _ALLOWED)
+
+
+def versions() -> dict:
+    """The versions a worker must share with the client (its numbers depend on them)."""
+    import jax
+
+    from ._version import __version__
+
+    return dict(quadjax=__version__, jax=jax.__version__, numpy=np.__version__)
+
+
+def _distributed():
+    try:
+        import distributed
+    except ImportError:
+        raise ConfigError("--dask", "", "needs dask.distributed, which is not installed: pip install 'quadjax[dask]'") from None
+    return distributed
+
+
+def _connect(distributed, kind: str, value, text: str, timeout: float):
+    """(client, cluster or None) for a parsed ``--dask`` value."""
+    if kind == "local":
+        cluster = distributed.LocalCluster(n_workers=value, threads_per_worker=1, processes=True, dashboard_address=":0",
+                                           silence_logs=logging.ERROR)
+        return distributed.Client(cluster), cluster
+    where = dict(address=value) if kind == "address" else dict(scheduler_file=value)
+    try:
+        return distributed.Client(**where, timeout=timeout), None
+    except (OSError, TimeoutError, ValueError) as exc:  # refused, unreachable, a bad scheduler file
+        raise ConfigError("--dask", text, f"no scheduler answered within {timeout:g} s ({type(exc).__name__})") from None
+
+
+def check_workers(client, text: str = "executor", timeout: float = TIMEOUT) -> int:
+    """Wait for a worker (``timeout`` s) and compare every worker's versions with this
+    process's; returns the number of workers.  A ConfigError names the first that differs."""
+    try:
+        client.wait_for_workers(1, timeout=timeout)
+    except TimeoutError:
+        raise ConfigError("--dask", text, f"the scheduler has no workers (waited {timeout:g} s)") from None
+    mine = versions()
+    for addr, theirs in sorted(client.run(versions).items()):
+        if theirs != mine:
+            raise ConfigError("--dask", text, f"worker {addr} runs {_text(theirs)}, this process {_text(mine)}: "
+                              "install the same versions on every worker")
+    return len(client.scheduler_info().get("workers", {})) or 1
+
+
+def _text(v: dict) -> str:
+    return ", ".join(f"{k} {v.get(k)}" for k in ("quadjax", "jax", "numpy"))
+
+
+@contextlib.contextmanager
+def dask_client(text: str | None, timeout: float = TIMEOUT):
+    """The ``--dask`` value's client, checked (``check_workers``), closed at the end (with
+    its ``local:N`` cluster); ``None`` yields ``None`` (compute in this process)."""
+    if text is None:
+        yield None
+        return
+    kind, value = parse_dask(text)
+    client, cluster = _connect(_distributed(), kind, value, text, timeout)
+    try:
+        check_workers(client, text, timeout)
+        yield client
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+# ------------------------------------------------------------------- on a worker
+
+_RUNNERS: dict = {}  # per worker process: (work hash, mechanism) -> compiled _Runner
+
+
+def run_chunk(job: dict) -> tuple[bytes, bool]:
+    """One chunk on a worker: ``(chunk file bytes, compiled here)``.  ``job`` holds the
+    mechanism's config, the keys, the chunk's design points, dtype, chunk, work hash,
+    index and bounds, and the client's versions."""
+    import jax
+
+    from ._store import chunk_header, encode_chunk
+    from ._sweep import _Plan, _Runner
+
+    if versions() != job["versions"]:
+        raise RuntimeError(f"quadjax worker runs {_text(versions())}, the client {_text(job['versions'])}")
+    key = (job["work"], job["mech"])
+    compiled = key not in _RUNNERS
+    if compiled:
+        if len(_RUNNERS) >= 16:  # a long-lived worker serving many sweeps
+            _RUNNERS.pop(next(iter(_RUNNERS)))
+        plan = _Plan(job["keys"], np.zeros((0, len(job["keys"]))), job["chunk"], np.dtype(job["dtype"]), None, job["work"])
+        _RUNNERS[key] = _Runner(job["mcfg"], job["mech"], plan)
+    with jax.enable_x64(np.dtype(job["dtype"]) == np.float64):
+        data = _RUNNERS[key].compute(job["points"])
+    header = chunk_header(job["work"], job["mech"], job["ci"], job["lo"], job["hi"], job["dtype"], data)
+    return encode_chunk(data, header), compiled
+
+
+# ---------------------------------------------------------------- on the client
+
+
+def _jobs(mcfgs: dict, plan, results: dict) -> dict:
+    """``{task key: job}`` for every chunk not yet in ``results``."""
+    mine, jobs = versions(), {}
+    for mech, parts in results.items():
+        for ci, part in enumerate(parts):
+            if part is None:
+                lo, hi = plan.bounds(ci)
+                jobs[f"quadjax-chunk-{plan.work[:16]}-{mech}-{ci:06d}"] = dict(
+                    mcfg=mcfgs[mech], mech=mech, keys=list(plan.keys), points=np.ascontiguousarray(plan.points[lo:hi]),
+                    dtype=str(plan.dtype), chunk=plan.chunk, work=plan.work, ci=ci, lo=lo, hi=hi, versions=mine)
+    return jobs
+
+
+def _accept(raw: bytes, job: dict, plan) -> np.ndarray:
+    """A returned chunk, verified as a chunk file read back from disk would be, then
+    written atomically into ``out`` (if any)."""
+    from ._metrics import METRIC_COLUMNS
+    from ._store import atomic_write, decode_chunk, verify_chunk
+
+    data, header = decode_chunk(raw)
+    reason = verify_chunk(data, header, plan.expect(job["mech"], job["ci"]), METRIC_COLUMNS.index("fail_time"))
+    if reason is not None:
+        raise RuntimeError(f"a worker returned a bad chunk {job['mech']} {job['ci']}: {reason}")
+    cpath = plan.chunk_path(job["mech"], job["ci"])
+    if cpath is not None:
+        atomic_write(cpath, raw)
+    return data
+
+
+def _executor(executor):
+    distributed = _distributed()
+    if not isinstance(executor, distributed.Client):
+        raise ConfigError("executor", type(executor).__name__, "must be a dask.distributed.Client (or None)")
+    return distributed
+
+
+def run_on_cluster(executor, mcfgs: dict, plan, bar) -> dict:
+    """Every chunk of every mechanism: verified chunks on disk reused, the others one
+    task each on ``executor``'s workers, written as they arrive (any order)."""
+    distributed = _executor(executor)
+    results = {mech: [plan.load(mech, ci) for ci in range(plan.n_chunks)] for mech in mcfgs}
+    for mech, parts in results.items():
+        for ci, part in enumerate(parts):
+            if part is not None:
+                lo, hi = plan.bounds(ci)
+                bar.update(hi - lo, computed=False, desc=mech)
+    jobs = _jobs(mcfgs, plan, results)
+    if not jobs:
+        return results
+    futures = [executor.submit(run_chunk, job, key=key, retries=RETRIES, pure=False) for key, job in jobs.items()]
+    owner = {f.key: jobs[f.key] for f in futures}
+    try:
+        for fut in distributed.as_completed(futures):
+            raw, compiled = fut.result()
+            job = owner[fut.key]
+            results[job["mech"]][job["ci"]] = _accept(raw, job, plan)
+            fut.release()
+            bar.update(job["hi"] - job["lo"], compiled=compiled, desc=job["mech"])
+            if plan.interrupt is not None:
+                plan.interrupt.check()
+    finally:
+        executor.cancel([f for f in futures if not f.done()])
+    return results
