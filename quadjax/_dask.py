@@ -20,6 +20,7 @@ workers' quadjax, JAX and NumPy versions are compared with the client's
 from __future__ import annotations
 
 import contextlib
+import importlib.util
 import logging
 import os
 import re
@@ -119,7 +120,9 @@ def dask_client(text: str | None, timeout: float = TIMEOUT):
     kind, value = parse_dask(text)
     client, cluster = _connect(_distributed(), kind, value, text, timeout)
     try:
-        check_workers(client, text, timeout)
+        n = check_workers(client, text, timeout)
+        board = f"; dashboard {client.dashboard_link}" if importlib.util.find_spec("bokeh") else " (no dashboard: pip install bokeh)"
+        print(f"quadjax: dask: {n} worker{'s' * (n != 1)} at {client.scheduler.address}{board}", flush=True)
         yield client
     finally:
         client.close()
@@ -132,12 +135,22 @@ def dask_client(text: str | None, timeout: float = TIMEOUT):
 _RUNNERS: dict = {}  # per worker process: (work hash, mechanism) -> compiled _Runner
 
 
+def _x64(on: bool):
+    """The client's float width for this task's thread (the worker's global JAX config is
+    left alone)."""
+    import jax
+
+    if hasattr(jax, "enable_x64"):
+        return jax.enable_x64(on)
+    from jax.experimental import disable_x64, enable_x64  # older JAX
+
+    return enable_x64() if on else disable_x64()
+
+
 def run_chunk(job: dict) -> tuple[bytes, bool]:
     """One chunk on a worker: ``(chunk file bytes, compiled here)``.  ``job`` holds the
     mechanism's config, the keys, the chunk's design points, dtype, chunk, work hash,
     index and bounds, and the client's versions."""
-    import jax
-
     from ._store import chunk_header, encode_chunk
     from ._sweep import _Plan, _Runner
 
@@ -150,7 +163,7 @@ def run_chunk(job: dict) -> tuple[bytes, bool]:
             _RUNNERS.pop(next(iter(_RUNNERS)))
         plan = _Plan(job["keys"], np.zeros((0, len(job["keys"]))), job["chunk"], np.dtype(job["dtype"]), None, job["work"])
         _RUNNERS[key] = _Runner(job["mcfg"], job["mech"], plan)
-    with jax.enable_x64(np.dtype(job["dtype"]) == np.float64):
+    with _x64(np.dtype(job["dtype"]) == np.float64):
         data = _RUNNERS[key].compute(job["points"])
     header = chunk_header(job["work"], job["mech"], job["ci"], job["lo"], job["hi"], job["dtype"], data)
     return encode_chunk(data, header), compiled

@@ -150,7 +150,7 @@ def _pad(x, size: int):
 
 def batch_sharding():
     """The ``NamedSharding`` of a batch over this process's devices (1-D mesh
-    ``("batch",)``), or ``None`` with one device.  In a ``jax.distributed`` run each
+    ``("batch",)``), or ``None`` with one device.  On a Dask cluster each worker
     process shards its own chunks over its own local devices (no collectives)."""
     from jax.sharding import Mesh, NamedSharding, PartitionSpec
 

@@ -35,7 +35,7 @@ from ._errors import ConfigError
 from ._jsonio import dumps_strict
 from ._metrics import FAIL_REASONS, METRIC_COLUMNS, metrics_matrix
 from ._progress import Progress
-from ._store import atomic_write, chunk_header, deferred_sigint, load_or_none, locked, open_store, work_hash, write_chunk
+from ._store import chunk_header, deferred_sigint, load_or_none, locked, open_store, work_hash, write_chunk
 from ._sweepspec import load_sweep_spec
 from ._table import SweepResult
 
@@ -280,5 +280,5 @@ def sweep(cfg: Config, spec: SweepSpec, out: str | Path | None = None, *, resume
         if plan.outp is not None:
             res.path = res.write_csv(plan.outp / "results.csv")
             if importlib.util.find_spec("pyarrow") is not None:  # Parquet beside the CSV
-                atomic_write(plan.outp / "results.parquet", res.parquet_bytes())
+                res.to_parquet(plan.outp / "results.parquet")
     return res

@@ -45,13 +45,13 @@ def _column_array(values) -> np.ndarray:
 
 
 #: Rows per block when the CSV is written (bounds the memory of the text).
-CSV_BLOCK = 1 << 16
+CSV_BLOCK = 1 << 13
 
 
-def _csv_text(col: np.ndarray) -> np.ndarray:
-    """A column as CSV fields: floats in Python's shortest round-trip form (``repr``),
-    which NumPy's ``astype(str)`` gives for float64 (``tests/test_dask.py``)."""
-    return col if col.dtype.kind == "U" else col.astype(str)
+def _csv_text(col: np.ndarray) -> list:
+    """A column as CSV fields: floats as Python's shortest round-trip ``repr``, integers
+    and strings as they are (the csv module writes them with ``str``)."""
+    return list(map(float.__repr__, col.tolist())) if col.dtype.kind == "f" else col.tolist()
 
 
 @dataclasses.dataclass(init=False, eq=False)
@@ -110,7 +110,7 @@ class SweepResult:
         w = csv.writer(buf, lineterminator="\n")
         w.writerow(self.columns)
         for lo in range(0, len(self), CSV_BLOCK):
-            w.writerows(zip(*(_csv_text(self.data[c][lo:lo + CSV_BLOCK]).tolist() for c in self.columns)))
+            w.writerows(zip(*(_csv_text(self.data[c][lo:lo + CSV_BLOCK]) for c in self.columns)))
             yield buf.getvalue()
             buf.seek(0)
             buf.truncate()
@@ -146,8 +146,7 @@ class SweepResult:
     def to_arrow(self):
         """A ``pyarrow.Table`` (needs pyarrow: ``quadjax[tables]``)."""
         pa = require("pyarrow", "SweepResult.to_arrow")
-        return pa.table({c: (pa.array(v.tolist(), type=pa.string()) if v.dtype.kind == "U" else pa.array(v))
-                         for c, v in self.to_dict().items()})
+        return pa.table({c: pa.array(v, type=pa.string() if v.dtype.kind == "U" else None) for c, v in self.to_dict().items()})
 
     def parquet_bytes(self) -> bytes:
         """The table as a Parquet file's bytes (needs pyarrow: ``quadjax[tables]``)."""
@@ -158,7 +157,13 @@ class SweepResult:
         return sink.getvalue().to_pybytes()
 
     def to_parquet(self, path: str | Path) -> Path:
-        """Write the table as Parquet to ``path`` (needs pyarrow: ``quadjax[tables]``)."""
+        """Write the table as Parquet to ``path``, whole or not at all (a temporary file,
+        renamed; needs pyarrow: ``quadjax[tables]``)."""
+        pq = require("pyarrow.parquet", "SweepResult.to_parquet")
         path = Path(path)
-        path.write_bytes(self.parquet_bytes())
+        tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+        pq.write_table(self.to_arrow(), tmp)
+        with open(tmp, "rb+") as f:
+            os.fsync(f.fileno())
+        tmp.replace(path)
         return path

@@ -1,14 +1,12 @@
-"""Sweeps: designs, errors before compile, resume after kill -9, divergence as data,
-and two jax.distributed processes matching one."""
+"""Sweeps: designs, errors before compile, resume after kill -9, divergence as data.
+(On a Dask cluster: ``tests/test_dask.py``.)"""
 
 import csv
 import json
 import os
 import signal
-import socket
 import subprocess
 import sys
-import textwrap
 import time
 
 import numpy as np
@@ -255,45 +253,5 @@ def test_table_reads_with_csv_and_plots(tmp_path):
     assert "Best members" in (out / "best.md").read_text()
 
 
-def _free_port():
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def test_two_process_distributed_matches_one(tmp_path):
-    spec = tmp_path / "spec.toml"
-    spec.write_text(SPEC_TEXT)
-    single = tmp_path / "single"
-    p = _run_cli(["sweep", str(spec), "--out", str(single), "--chunk", "4", "--quiet"])
-    assert p.wait(timeout=300) == 0, p.stderr.read()
-
-    port = _free_port()
-    script = tmp_path / "worker.py"
-    script.write_text(textwrap.dedent(f"""
-        import sys, jax
-        jax.config.update("jax_cpu_collectives_implementation", "gloo")
-        jax.distributed.initialize(coordinator_address="127.0.0.1:{port}", num_processes=2, process_id=int(sys.argv[1]))
-        from quadjax import load_sweep_spec, sweep
-        cfg, spec = load_sweep_spec({str(spec)!r})
-        res = sweep(cfg, spec, {str(tmp_path / 'multi')!r}, chunk=4, progress=False)
-        print("rows", len(res.rows), "process", jax.process_index(), "of", jax.process_count())
-    """))
-    env = dict(os.environ)
-    env.pop("XLA_FLAGS", None)
-    procs = [subprocess.Popen([sys.executable, str(script), str(i)], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for i in range(2)]
-    outs = []
-    for pr in procs:
-        try:
-            outs.append(pr.communicate(timeout=300))
-        except subprocess.TimeoutExpired:
-            for q in procs:
-                q.kill()
-            details = [q.communicate() for q in procs]
-            pytest.fail("distributed workers timed out:\n" + "\n---\n".join(e[-2000:] for _, e in details))
-    for pr, (o, e) in zip(procs, outs):
-        assert pr.returncode == 0, e[-3000:]
-    assert "of 2" in outs[0][0] and "of 2" in outs[1][0]
-    # both processes computed chunks: 12 chunk files from two writers
-    assert len(list((tmp_path / "multi" / "chunks").glob("*.npy"))) == 12
-    assert (tmp_path / "multi" / "results.csv").read_text() == (single / "results.csv").read_text()
+# Several processes or hosts: a Dask cluster (tests/test_dask.py); a sweep under
+# jax.distributed is refused (test_dask.py::test_a_jax_distributed_run_is_refused).
