@@ -104,9 +104,10 @@ def step(name: str, rows: int, tmp: Path) -> dict:
         columns, rowlist = old_table(results, points, keys)
         fn = lambda: old_csv(columns, rowlist, tmp / "old.csv")  # noqa: E731
     before = _status("VmRSS")
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     fn()
-    return dict(step=name, rows=rows, seconds=time.perf_counter() - t0, peak_growth_mb=_status("VmHWM") - before)
+    return dict(step=name, rows=rows, seconds=time.perf_counter() - t0, cpu_seconds=time.process_time() - c0,
+                peak_growth_mb=_status("VmHWM") - before)
 
 
 def run_step(name: str, rows: int) -> dict:
@@ -139,7 +140,7 @@ def main() -> None:
     out = {}
     for name in names:
         out[name] = run_step(name, a.rows)
-        log(f"{name:<13} {a.rows} rows x {COLUMNS} columns: {out[name]['seconds']:7.2f} s, "
+        log(f"{name:<13} {a.rows} rows x {COLUMNS} columns: {out[name]['seconds']:7.2f} s wall, {out[name]['cpu_seconds']:7.2f} s CPU, "
             f"peak memory +{out[name]['peak_growth_mb']:.0f} MB")
     load = (machine_busy_seconds() - busy0) / (time.monotonic() - wall0)
     log(f"machine: {os.cpu_count()} CPUs, busy {load:.2f} CPUs on average during the run (this benchmark ~1)")

@@ -98,12 +98,12 @@ def check_workers(client, text: str = "executor", timeout: float = TIMEOUT) -> i
         client.wait_for_workers(1, timeout=timeout)
     except TimeoutError:
         raise ConfigError("--dask", text, f"the scheduler has no workers (waited {timeout:g} s)") from None
-    mine = versions()
-    for addr, theirs in sorted(client.run(versions).items()):
-        if theirs != mine:
-            raise ConfigError("--dask", text, f"worker {addr} runs {_text(theirs)}, this process {_text(mine)}: "
+    mine, theirs = versions(), client.run(versions)
+    for addr, v in sorted(theirs.items()):
+        if v != mine:
+            raise ConfigError("--dask", text, f"worker {addr} runs {_text(v)}, this process {_text(mine)}: "
                               "install the same versions on every worker")
-    return len(client.scheduler_info().get("workers", {})) or 1
+    return len(theirs)
 
 
 def _text(v: dict) -> str:

@@ -1,7 +1,8 @@
 """Sweeps over thousands of settings: chunked ``jit(vmap(...))`` execution sharded over
 local devices (and over the workers of a Dask cluster: ``executor=``, ``_dask``), verified
 per-chunk results on disk (``_store``: lock, manifest first, self-describing chunks),
-``--resume``, and a table of columns (``SweepResult``).  Designs and their checks: ``_designs``; spec files: ``_sweepspec``.
+``--resume``, and a table of columns (``SweepResult``).  Designs and their checks:
+``_designs``; spec files: ``_sweepspec``.
 
 The numbers of one member never depend on the others nor on the batching: members are
 independent lanes of a ``vmap``, every compiled call is padded to a per-device batch that

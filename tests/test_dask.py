@@ -189,11 +189,11 @@ def test_sweep_small_on_two_local_workers_is_byte_identical(tmp_path):
     assert len(list((a / "chunks").glob("*.npy"))) == 8
 
 
-def _kill_one_worker_when(client, out: Path, done: int, rng: random.Random) -> int:
+def _kill_one_worker_when(client, out: Path, done: int, rng: random.Random, run: threading.Thread) -> int:
     """Once ``done`` chunk files exist, SIGKILL one worker process (chosen by ``rng``); its pid."""
     deadline = time.monotonic() + 300
     while len(list((out / "chunks").glob("*.npy"))) < done:
-        assert time.monotonic() < deadline, "the sweep never got going"
+        assert time.monotonic() < deadline and run.is_alive(), "the sweep never got going"
         time.sleep(0.02)
     pids = sorted(client.run(os.getpid).values())
     victim = rng.choice(pids)
@@ -207,7 +207,7 @@ def test_worker_killed_mid_sweep_table_byte_identical(cluster, spec_file, refere
     out, box = tmp_path / "dask", {}
     run = threading.Thread(target=lambda: box.update(res=sweep(cfg, spec, out, chunk=4, progress=False, executor=cluster)))
     run.start()
-    victim = _kill_one_worker_when(cluster, out, rng.randint(1, 4), rng)
+    victim = _kill_one_worker_when(cluster, out, rng.randint(1, 4), rng, run)
     at_kill = len(list((out / "chunks").glob("*.npy")))
     run.join(timeout=300)
     assert not run.is_alive() and "res" in box
