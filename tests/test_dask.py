@@ -226,7 +226,7 @@ def test_worker_killed_mid_sweep_table_byte_identical(cluster, spec_file, refere
     assert rep.summary == one.summary
 
 
-def test_client_killed_then_resume_gives_the_same_table(spec_file, reference, tmp_path):
+def test_client_killed_then_resume_gives_the_same_table(cluster, spec_file, reference, tmp_path):
     out = tmp_path / "part"
     args = ("sweep", spec_file, "--out", out, "--chunk", 4, "--x64", "--quiet")
     p = _cli(*args, "--dask", "local:2", env=_env(QUADJAX_SWEEP_THROTTLE="1.0"))
@@ -243,8 +243,10 @@ def test_client_killed_then_resume_gives_the_same_table(spec_file, reference, tm
     _, alive = psutil.wait_procs(family, timeout=30)  # the workers notice their scheduler is gone ...
     for proc in alive:  # ... or are ended here, by pid
         proc.kill()
-    code, _, err = _done(_cli(*args, "--resume", "--dask", "local:1"))
+    # resumed on an existing cluster, by its address (its workers may have this work compiled)
+    code, stdout, err = _done(_cli(*args, "--resume", "--dask", cluster.scheduler.address))
     assert code == 0, err[-3000:]
+    assert f"2 workers at {cluster.scheduler.address}" in stdout
     assert (out / "results.csv").read_bytes() == reference
 
 
