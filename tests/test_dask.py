@@ -123,6 +123,14 @@ def test_malformed_dask_value_is_one_line_exit_2_nothing_written(tmp_path, capsy
     assert not out.exists()
 
 
+def test_robustness_takes_the_same_option(tmp_path, capsys):
+    from quadjax._cli import main
+
+    out = tmp_path / "r"
+    assert main(["robustness", "--samples", "2", "--perturb", "ix=±10%", "--out", str(out), "--dask", "tcp://"]) == 2
+    assert "--dask = 'tcp://'" in capsys.readouterr().err and not out.exists()
+
+
 def test_well_formed_values_parse(tmp_path):
     from quadjax._dask import parse_dask
 
