@@ -16,7 +16,6 @@ from typing import Any
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 
 from ._fields import key_leaf, leaf, pytree_dataclass, static
 

@@ -306,7 +306,6 @@ def _show(progress, bar, i: int, vals: np.ndarray, eps: float, smooth: bool) -> 
 def _descend(step_fn, opt, theta0, steps: int, smoothing, eval_every: int, dtype, progress, on_start=None) -> dict:
     """The optimisation loop: per-step history and the candidates for the exact
     evaluation; ``on_start(grad)`` sees the gradient at the first start point."""
-    import jax
     import jax.numpy as jnp
 
     theta = jnp.asarray(theta0, dtype)

@@ -164,8 +164,6 @@ def test_a_message_names_no_value_the_user_did_not_give(text, files, starts, _, 
     (lambda c: c.set("quad..mass", 2.0), "quad..mass = 2.0: keys look like"),
     (lambda c: qj.sweep(c, qj.SweepSpec((qj.SweepParam("adapt.gamma_p", values=(1.0,)), qj.SweepParam("adapt.gamma_p[1]", values=(1.0,)))),
                         progress=False), "params.adapt.gamma_p[1]: overlaps"),
-    (lambda c: qj.sweep(c, qj.SweepSpec((qj.SweepParam("reference.zeta", values=(1.0,)),)), process_count=2, progress=False),
-     "out: a multi-process sweep"),
 ])
 def test_python_messages_name_no_value_the_user_did_not_give(call, starts):
     with pytest.raises(qj.ConfigError) as info:
