@@ -87,12 +87,14 @@ def own_keys_of(ov: dict, mech: str) -> list[str]:
 
 
 def convergence_time_jax(t, err, tol: float = CONVERGENCE_TOL):
-    """``quadjax.convergence_time`` in JAX: the sample after the last ``|err| > tol`` (0 if none)."""
+    """``quadjax.convergence_time`` in JAX: the sample after the last ``|err| > tol`` (0 if
+    none); ``inf`` when it never settles (the last sample is still out, or NaN), so a run
+    that never converges is never "fastest" (``convergence_time`` says ``None``)."""
     import jax.numpy as jnp
 
     n = t.shape[0]
-    i = jnp.max(jnp.where(jnp.abs(err) > tol, jnp.arange(n), -1))
-    return jnp.where(i < 0, 0.0, t[jnp.minimum(i + 1, n - 1)])
+    i = jnp.max(jnp.where(~(jnp.abs(err) <= tol), jnp.arange(n), -1))
+    return jnp.where(i < 0, 0.0, jnp.where(i + 1 < n, t[jnp.minimum(i + 1, n - 1)], jnp.inf))
 
 
 def _batched(keys):

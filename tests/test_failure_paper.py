@@ -245,3 +245,23 @@ def test_full_model_convergence_never_is_never(tmp_path):
         assert claims["hosm_fastest_x"]["holds"] is None  # a tie decides nothing
     md = qj.tables_markdown(results, list(claims.values()))
     assert all(_rows(md, LABEL[m])[3][4] == "never" for m in results) and "3.99" not in md
+
+
+@pytest.mark.parametrize("err, expect", [
+    ([0.2, 0.1, 0.01, 0.0, 0.0], 0.2),        # last out at t = 0.1: converged from the next sample
+    ([0.01, 0.0, 0.02, 0.0, 0.01], 0.0),     # never out
+    ([0.2, 0.1, 0.01, 0.0, 0.3], None),      # out at the last sample: never settles
+    ([0.2, 0.1, 0.01, 0.0, float("nan")], None),
+])
+def test_the_batched_convergence_time_agrees_and_never_is_not_the_horizon(err, expect):
+    """claimsearch's JAX screen says inf where qj.convergence_time says never (None), never
+    the horizon; otherwise the same time."""
+    import jax.numpy as jnp
+
+    from quadjax import claimsearch
+
+    t = np.arange(5) * 0.1
+    ref = qj.convergence_time(t, np.asarray(err))
+    ours = float(claimsearch.convergence_time_jax(jnp.asarray(t), jnp.asarray(err), 0.05))
+    assert ref == (None if expect is None else pytest.approx(expect))
+    assert ours == (math.inf if expect is None else pytest.approx(expect))
