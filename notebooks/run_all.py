@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import sys
 import tempfile
 import time
@@ -37,6 +38,26 @@ def kernel_manager(tmp: Path):
     return KernelManager(kernel_name="python3", kernel_spec_manager=ksm)
 
 
+#: Machine paths a kernel prints in warnings and tracebacks: a cell's temporary file, and
+#: the directory the project or an interpreter lives in.
+_CELL_FILE = re.compile(r"/[^\s:'\"]*/ipykernel_\d+/\d+\.py")
+_PROJECT = re.compile(r"/[^\s:'\"]*?/((?:quadjax|site-packages)/)")
+
+
+def scrub(text: str) -> str:
+    """``text`` without this machine's paths (``<cell>`` for a cell, paths from the package)."""
+    return _PROJECT.sub(r"\1", _CELL_FILE.sub("<cell>", text))
+
+
+def _scrub_outputs(nb) -> None:
+    for cell in nb.cells:
+        for o in cell.get("outputs", []):
+            if "text" in o:
+                o["text"] = scrub(o["text"] if isinstance(o["text"], str) else "".join(o["text"]))
+            if o.get("output_type") == "error":
+                o["traceback"] = [scrub(t) for t in o.get("traceback", [])]
+
+
 def execute(path: Path, out: Path, fast: bool, timeout: int, mode: str = "moderate") -> float:
     """Run ``path`` and write the executed notebook to ``out``; the wall time in seconds."""
     import nbclient
@@ -55,6 +76,7 @@ def execute(path: Path, out: Path, fast: bool, timeout: int, mode: str = "modera
                                          resources={"metadata": {"path": str(tmp / "cwd")}})
         client.execute()
         wall = time.perf_counter() - t
+    _scrub_outputs(nb)
     nb.metadata.pop("widgets", None)
     nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3", "language": "python"}
     out.parent.mkdir(parents=True, exist_ok=True)
