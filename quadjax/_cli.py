@@ -221,6 +221,7 @@ def _add_sensitivity(sub) -> None:
     e.add_argument("--seed", type=SEED, default=0, help="seed of the Sobol' design, in [0, 2**32) (default 0)")
     e.add_argument("--out", required=True, help="output directory (replaced as a whole when complete)")
     e.add_argument("--quiet", action="store_true", help="no progress lines")
+    _dask_option(e)
 
 
 def _add_config(sub) -> None:

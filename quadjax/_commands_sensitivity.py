@@ -201,6 +201,7 @@ def _console_line(name: str, entry: dict) -> str:
 
 def cmd_sensitivity(args) -> int:
     from ._configfile import config_to_dict, config_to_toml
+    from ._dask import dask_client
     from ._jsonio import dumps_strict
     from ._provenance import provenance
     from ._rerun import write_command
@@ -219,7 +220,8 @@ def cmd_sensitivity(args) -> int:
     dtype = run_dtype(args, cfg)
     print(f"quadjax sensitivity: {', '.join(mechs)}; {name_of(cfg.model)} model, {cfg.sim.duration:g} s, {dtype}; "
           f"{args.samples} Sobol' samples", flush=True)
-    report = sensitivity(cfg, mechs, params, args.samples, span, args.seed, progress=not args.quiet)
+    with dask_client(getattr(args, "dask", None)) as executor:  # connected and checked before anything runs
+        report = sensitivity(cfg, mechs, params, args.samples, span, args.seed, progress=not args.quiet, executor=executor)
     header = f"{name_of(cfg.model)} model, {cfg.sim.duration:g} s horizon, {dtype}.\n"
     prov = provenance(dtype)
     with staged_output(out, "sensitivity", prov) as tmp:

@@ -11,6 +11,11 @@ against what this sweep expects (``_store.verify_chunk``) and writes it atomical
 twice gives the same verified bytes, and a client that dies leaves only whole chunks (and
 no ``results.csv``), from which ``--resume`` continues.
 
+Sobol' sensitivity (``sensitivity(..., executor=client)``) sends each block of its design
+(``_sensitivity._Batch``) as one task (``run_block``); a worker compiles the batch once
+and returns the block's values, which the client takes in design order, so the indices
+are those of a one-process run.
+
 The scheduler reruns a lost worker's tasks on the others (Dask's ``allowed-failures``);
 a task that raised is retried ``RETRIES`` times.  Before anything is submitted the
 workers' quadjax, JAX and NumPy versions are compared with the client's
@@ -22,6 +27,7 @@ from __future__ import annotations
 import contextlib
 import importlib.util
 import logging
+import math
 import os
 import re
 from pathlib import Path
@@ -30,12 +36,15 @@ import numpy as np
 
 from ._errors import ConfigError
 
-__all__ = ["parse_dask", "dask_client", "check_workers", "run_on_cluster", "run_chunk", "versions", "RETRIES", "TIMEOUT"]
+__all__ = ["parse_dask", "dask_client", "check_workers", "check_executor", "cluster_chunk", "run_on_cluster", "run_chunk",
+           "run_blocks", "run_block", "versions", "RETRIES", "TIMEOUT", "TASKS_PER_WORKER"]
 
 #: Retries of a task that raised (a worker that died is handled by the scheduler).
 RETRIES = 2
 #: Seconds to wait for a scheduler to answer and for its first worker ($QUADJAX_DASK_TIMEOUT, default 10).
 TIMEOUT = float(os.environ.get("QUADJAX_DASK_TIMEOUT", "10") or 10)
+#: A sweep's default chunk under an executor leaves at least this many tasks per worker thread.
+TASKS_PER_WORKER = 2
 #: Most worker processes ``local:N`` starts.
 MAX_LOCAL = 1024
 
@@ -133,6 +142,23 @@ def dask_client(text: str | None, timeout: float = TIMEOUT):
 # ------------------------------------------------------------------- on a worker
 
 _RUNNERS: dict = {}  # per worker process: (work hash, mechanism) -> compiled _Runner
+_BATCHES: dict = {}  # per worker process: sensitivity batch key -> compiled jit(vmap) of the indices
+
+
+def _cached(cache: dict, key, make) -> tuple[object, bool]:
+    """``(cache[key], made now)``, made by ``make()`` on first use; at most 16 kept (a
+    long-lived worker serving many studies)."""
+    if key in cache:
+        return cache[key], False
+    if len(cache) >= 16:
+        cache.pop(next(iter(cache)))
+    cache[key] = make()
+    return cache[key], True
+
+
+def _same_versions(job: dict) -> None:
+    if versions() != job["versions"]:
+        raise RuntimeError(f"quadjax worker runs {_text(versions())}, the client {_text(job['versions'])}")
 
 
 def _x64(on: bool):
@@ -154,19 +180,34 @@ def run_chunk(job: dict) -> tuple[bytes, bool]:
     from ._store import chunk_header, encode_chunk
     from ._sweep import _Plan, _Runner
 
-    if versions() != job["versions"]:
-        raise RuntimeError(f"quadjax worker runs {_text(versions())}, the client {_text(job['versions'])}")
-    key = (job["work"], job["mech"])
-    compiled = key not in _RUNNERS
-    if compiled:
-        if len(_RUNNERS) >= 16:  # a long-lived worker serving many sweeps
-            _RUNNERS.pop(next(iter(_RUNNERS)))
-        plan = _Plan(job["keys"], np.zeros((0, len(job["keys"]))), job["chunk"], np.dtype(job["dtype"]), None, job["work"])
-        _RUNNERS[key] = _Runner(job["mcfg"], job["mech"], plan)
+    _same_versions(job)
+    plan = _Plan(job["keys"], np.zeros((0, len(job["keys"]))), job["chunk"], np.dtype(job["dtype"]), None, job["work"])
+    runner, compiled = _cached(_RUNNERS, (job["work"], job["mech"]), lambda: _Runner(job["mcfg"], job["mech"], plan))
     with _x64(np.dtype(job["dtype"]) == np.float64):
-        data = _RUNNERS[key].compute(job["points"])
+        data = runner.compute(job["points"])
     header = chunk_header(job["work"], job["mech"], job["ci"], job["lo"], job["hi"], job["dtype"], data)
     return encode_chunk(data, header), compiled
+
+
+def run_block(job: dict) -> tuple[np.ndarray, bool]:
+    """One block of a Sobol' design on a worker: ``(values, compiled here)``, the
+    ``_sensitivity.block_values`` of ``job["points"]``.  ``job`` holds the mechanism's
+    config, the parameter keys, dtype, chunk, the batch's key and the client's versions."""
+    import jax
+
+    from ._sensitivity import _index_fn, block_values
+    from ._sweep import _THROTTLE
+
+    _same_versions(job)
+    dtype = np.dtype(job["dtype"])
+    fn, compiled = _cached(_BATCHES, job["batch"], lambda: jax.jit(jax.vmap(_index_fn(job["cfg"], job["keys"], dtype))))
+    with _x64(dtype == np.float64):
+        vals = block_values(fn, job["points"], dtype, job["chunk"])
+    if _THROTTLE:  # testing aid, as in sweep chunks: a kill lands mid-study
+        import time
+
+        time.sleep(_THROTTLE)
+    return vals, compiled
 
 
 # ---------------------------------------------------------------- on the client
@@ -201,17 +242,49 @@ def _accept(raw: bytes, job: dict, plan) -> np.ndarray:
     return data
 
 
-def _executor(executor):
+def check_executor(executor):
+    """``dask.distributed`` if ``executor`` is one of its clients; a ConfigError otherwise."""
     distributed = _distributed()
     if not isinstance(executor, distributed.Client):
         raise ConfigError("executor", type(executor).__name__, "must be a dask.distributed.Client (or None)")
     return distributed
 
 
+def cluster_chunk(chunk: int, members: int, executor) -> int:
+    """A sweep's default chunk on ``executor``: at most ``chunk`` (the memory budget's),
+    small enough for ``TASKS_PER_WORKER`` tasks per worker thread, a multiple of ``LANE``.
+    The rows do not depend on the chunk; the manifest records it (``--resume`` reuses it)."""
+    from ._devices import LANE
+
+    check_executor(executor)
+    threads = max(1, sum(executor.nthreads().values()))
+    per = math.ceil(members / (TASKS_PER_WORKER * threads))
+    return max(1, min(chunk, math.ceil(per / LANE) * LANE))
+
+
+def run_blocks(executor, job: dict, blocks: list):
+    """The values of each of ``blocks`` (``run_block``), one task each on ``executor``'s
+    workers, yielded in the order of ``blocks`` (a lost worker's tasks rerun elsewhere)."""
+    mine = versions()
+    futures = [executor.submit(run_block, dict(job, points=np.ascontiguousarray(b), versions=mine), retries=RETRIES,
+                               pure=False, key=f"quadjax-sobol-{job['batch'][:16]}-{job['call']}-{i:06d}")
+               for i, b in enumerate(blocks)]
+    try:
+        for fut, block in zip(futures, blocks):
+            vals, _ = fut.result()
+            fut.release()
+            vals = np.asarray(vals)
+            if vals.shape != (block.shape[0], job["outputs"]) or vals.dtype != np.float64:
+                raise RuntimeError(f"a worker returned a bad block {fut.key}: shape {vals.shape}, dtype {vals.dtype}")
+            yield vals
+    finally:
+        executor.cancel([f for f in futures if not f.done()])
+
+
 def run_on_cluster(executor, mcfgs: dict, plan, bar) -> dict:
     """Every chunk of every mechanism: verified chunks on disk reused, the others one
     task each on ``executor``'s workers, written as they arrive (any order)."""
-    distributed = _executor(executor)
+    distributed = check_executor(executor)
     results = {mech: [plan.load(mech, ci) for ci in range(plan.n_chunks)] for mech in mcfgs}
     for mech, parts in results.items():
         for ci, part in enumerate(parts):

@@ -37,7 +37,7 @@ from ._metrics import METRIC_COLUMNS
 from ._registry import name_of
 
 __all__ = ["INDEX_NAMES", "DEFAULT_ADAPT_KEYS", "default_params", "check_params", "index_vector", "elasticities",
-           "sobol", "sobol_uniform", "sensitivity", "check_request", "check_samples", "check_ranges", "warn_analysed"]
+           "sobol", "sobol_uniform", "block_values", "sensitivity", "check_request", "check_samples", "check_ranges", "warn_analysed"]
 
 #: The L2 indices, in the order of ``index_vector``: the sweep's columns (``METRIC_COLUMNS``)
 #: ``l2_e_*``, ``l2_ec_*``, ``l2_u_*`` (roll, pitch, yaw) and ``pos_rms_*`` (x, y, z, total).
@@ -232,37 +232,66 @@ def sobol_uniform(func: Callable, low, high, samples: int, seed: int = 0) -> tup
     return s1, st
 
 
+def block_values(fn, block: np.ndarray, dtype, chunk: int) -> np.ndarray:
+    """``fn`` (a ``jit(vmap)`` of ``_index_fn``) on one block of design points, padded to
+    the fixed batch of ``chunk`` split over the devices (``shard_batch``): the
+    (points, indices + 1) float64 values, the L2 indices (0 for a diverged run: ``sobol``
+    then discards them, keeping scipy finite) and, last, 1 for a run that diverged."""
+    from ._devices import padded_size, shard_batch
+
+    y, ok, _ = fn(shard_batch(np.asarray(block, dtype=dtype), padded_size(chunk))[0])
+    bad = ~np.asarray(ok)[: block.shape[0]]
+    vals = np.array(y, dtype=np.float64)[: block.shape[0]]
+    vals[bad] = 0.0
+    return np.concatenate([vals, bad[:, None]], axis=1)
+
+
 class _Batch:
     """``func`` for ``sobol_uniform``: a compiled ``jit(vmap)`` over the design columns in
-    blocks of ``chunk``, each padded to one fixed batch split over the devices
-    (``shard_batch``), with progress lines.  Its outputs are the L2 indices (0 for a
-    diverged run: ``sobol`` then discards them) and, last, the divergence indicator (1 for
-    a run that diverged)."""
+    blocks of ``chunk`` (``block_values``), here or one task per block on ``executor``'s
+    workers (``_dask.run_blocks``: each worker compiles once; the blocks are taken back in
+    design order, so the values are those of this process), with progress lines."""
 
-    def __init__(self, cfg: Config, keys, chunk: int, total: int, dtype, progress: bool):
+    def __init__(self, cfg: Config, keys, chunk: int, total: int, dtype, progress: bool, executor=None):
         import jax
 
-        self.fn = jax.jit(jax.vmap(_index_fn(cfg, keys, dtype)))
+        self.fn = jax.jit(jax.vmap(_index_fn(cfg, keys, dtype))) if executor is None else None
         self.chunk, self.total, self.dtype, self.progress = chunk, total, dtype, progress
         self.done, self.diverged, self.t0 = 0, 0, time.perf_counter()
         self.shown = self.t0
         self.label = name_of(cfg.mechanism)
+        self.executor, self.job = executor, None
+        if executor is not None:
+            self.job = self._job(cfg, keys)
+
+    def _job(self, cfg: Config, keys) -> dict:
+        """What every task of this batch carries (the cache key of the compiled batch: a
+        hash of config, keys, dtype and chunk)."""
+        import hashlib
+        import pickle
+        import uuid
+
+        batch = hashlib.sha256(pickle.dumps((cfg, list(keys), str(self.dtype), self.chunk))).hexdigest()
+        return dict(cfg=cfg, keys=list(keys), dtype=str(self.dtype), chunk=self.chunk, batch=batch,
+                    outputs=len(INDEX_NAMES) + 1, run=uuid.uuid4().hex[:8], calls=0)
+
+    def _values(self, blocks: list):
+        if self.executor is None:
+            return (block_values(self.fn, b, self.dtype, self.chunk) for b in blocks)
+        from ._dask import run_blocks
+
+        self.job["calls"] += 1
+        return run_blocks(self.executor, dict(self.job, call=f"{self.job['run']}-{self.job['calls']}"), blocks)
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
-        from ._devices import padded_size, shard_batch
-
-        pts, out = np.asarray(x, dtype=np.float64).T, []
-        for lo in range(0, pts.shape[0], self.chunk):
-            block = pts[lo:lo + self.chunk]
-            y, ok, _ = self.fn(shard_batch(np.asarray(block, dtype=self.dtype), padded_size(self.chunk))[0])
-            bad = ~np.asarray(ok)[: block.shape[0]]
-            vals = np.array(y, dtype=np.float64)[: block.shape[0]]
-            vals[bad] = 0.0  # a diverged run's indices (truncated or +inf) are discarded by ``sobol``: keep scipy finite
-            out.append(np.concatenate([vals, bad[:, None]], axis=1))
-            self.diverged += int(bad.sum())
-            self.done += block.shape[0]
-            last = lo + self.chunk >= pts.shape[0]
-            if self.progress and (last or time.perf_counter() - self.shown > 5.0):
+        pts = np.asarray(x, dtype=np.float64).T
+        blocks = [pts[lo:lo + self.chunk] for lo in range(0, pts.shape[0], self.chunk)]
+        out = []
+        for i, vals in enumerate(self._values(blocks)):
+            out.append(vals)
+            self.diverged += int(vals[:, -1].sum())
+            self.done += vals.shape[0]
+            if self.progress and (i == len(blocks) - 1 or time.perf_counter() - self.shown > 5.0):
                 self.shown = time.perf_counter()
                 print(f"  sobol {self.label}: {self.done}/{self.total} runs, {self.shown - self.t0:.1f} s",
                       file=sys.stderr, flush=True)
@@ -270,13 +299,15 @@ class _Batch:
 
 
 def sobol(cfg: Config, params: Sequence[str] | None = None, samples: int = 256, ranges=None, seed: int = 0, *,
-          dtype=None, progress: bool = False) -> dict:
+          dtype=None, progress: bool = False, executor=None) -> dict:
     """Global Sobol' indices of every L2 index over log-uniform parameter ranges.
 
     Each parameter ``p_j`` is ``value_j · f`` with ``log f`` uniform on
     ``[log lo_j, log hi_j]`` (``ranges``: see ``check_ranges``; default ``[1/2, 2]``).
     ``samples`` (a power of two) sets the design: ``samples · (params + 2)`` runs, one
-    compiled batch.
+    compiled batch, run in blocks of ``min(samples, 256)`` here or, with ``executor`` (a
+    ``dask.distributed.Client``), one task per block on its workers (a lost worker's
+    blocks rerun elsewhere; the indices are those of a one-process run).
 
     Diverged runs: a diverged run's indices cover only ``[t0, fail_time)``, and the
     estimator needs every run of its design, so when any run diverged the indices of the
@@ -301,6 +332,7 @@ def sobol(cfg: Config, params: Sequence[str] | None = None, samples: int = 256, 
     from ._validate import validate
 
     validate(cfg)
+    _check_executor(executor)
     keys = check_params(cfg, params)
     n, rng_ = check_samples(samples), check_ranges(keys, ranges)
     dtype = jnp.dtype(dtype or float_dtype())
@@ -310,7 +342,7 @@ def sobol(cfg: Config, params: Sequence[str] | None = None, samples: int = 256, 
         s1 = st = np.full((len(INDEX_NAMES) + 1, 1), np.nan)
         return dict(out, **_sobol_fields(s1, st, 0, 0), note=ONE_PARAMETER)
     total = n * (len(keys) + 2)
-    batch = _Batch(cfg, keys, min(n, 256), total, dtype, progress)
+    batch = _Batch(cfg, keys, min(n, 256), total, dtype, progress, executor)
     low = np.log([rng_[k][0] for k in keys])
     high = np.log([rng_[k][1] for k in keys])
     s1, st = sobol_uniform(batch, low, high, n, seed)
@@ -338,6 +370,13 @@ def _sobol_fields(s1, st, runs: int, diverged: int) -> dict:
                 diverged_fraction=diverged / runs if runs else float("nan"))
 
 
+def _check_executor(executor) -> None:
+    if executor is not None:
+        from ._dask import check_executor
+
+        check_executor(executor)
+
+
 def check_request(cfg: Config, mechanisms, params, samples, ranges) -> dict[str, Config]:
     """Every check of a ``sensitivity`` request, for every mechanism, before anything
     compiles; the config of each mechanism."""
@@ -355,13 +394,16 @@ def check_request(cfg: Config, mechanisms, params, samples, ranges) -> dict[str,
 
 
 def sensitivity(cfg: Config, mechanisms: Sequence[str] | None = None, params: Sequence[str] | None = None,
-                samples: int = 256, ranges=None, seed: int = 0, *, dtype=None, progress: bool = False) -> dict:
+                samples: int = 256, ranges=None, seed: int = 0, *, dtype=None, progress: bool = False,
+                executor=None) -> dict:
     """``elasticities`` and ``sobol`` for each of ``mechanisms`` (registered names;
     default: every registered mechanism), each run on ``cfg`` with that mechanism (its
     own object if ``cfg`` has it, else the class defaults).  Every check is done for
     every mechanism before anything compiles, and the advice of each is warned once
-    (``warn_analysed``).  Returns ``{name: {"elasticities": ..., "sobol": ...,
-    "advice": [...]}}``."""
+    (``warn_analysed``).  ``executor`` (a ``dask.distributed.Client``) runs the Sobol'
+    blocks as its tasks (``sobol``); the elasticities, one Jacobian, run here.
+    Returns ``{name: {"elasticities": ..., "sobol": ..., "advice": [...]}}``."""
+    _check_executor(executor)
     mcfgs = check_request(cfg, mechanisms, params, samples, ranges)
     notes, out = warn_analysed(mcfgs, params), {}
     for m, mcfg in mcfgs.items():
@@ -370,6 +412,7 @@ def sensitivity(cfg: Config, mechanisms: Sequence[str] | None = None, params: Se
         if progress:
             print(f"  {m}: elasticities ({el['mode']} mode, {len(el['params'])} parameters) in "
                   f"{time.perf_counter() - t0:.1f} s", file=sys.stderr, flush=True)
-        out[m] = dict(elasticities=el, sobol=sobol(mcfg, params, samples, ranges, seed, dtype=dtype, progress=progress),
+        out[m] = dict(elasticities=el, sobol=sobol(mcfg, params, samples, ranges, seed, dtype=dtype, progress=progress,
+                                                   executor=executor),
                       advice=notes[m])
     return out

@@ -36,7 +36,8 @@ from ._jsonio import dumps_strict
 from ._metrics import FAIL_REASONS, METRIC_COLUMNS, metrics_matrix
 from ._progress import Progress
 from ._provenance import provenance
-from ._store import atomic_write, chunk_header, deferred_sigint, load_or_none, locked, open_store, work_hash, write_chunk
+from ._store import (atomic_write, chunk_header, deferred_sigint, load_or_none, locked, open_store, read_manifest, work_hash,
+                     write_chunk)
 from ._sweepspec import load_sweep_spec
 from ._table import SweepResult
 
@@ -240,11 +241,28 @@ def _points(cfg: Config, spec: SweepSpec, points) -> tuple[dict[str, Config], np
     return mcfgs, points
 
 
-def _plan(cfg, spec, points, out, chunk, memory_budget, dtype) -> _Plan:
+def _default_chunk(cfg, points, out, memory_budget, dtype, resume: bool, executor) -> int:
+    """``resume``: the chunk of the sweep in ``out`` (a ``--dask`` run's default may
+    differ from a local one's); else ``choose_chunk``, split into enough tasks for every
+    worker of ``executor`` (``_dask.cluster_chunk``).  The rows do not depend on it."""
+    mpath = Path(out) / "manifest.json" if out is not None else None
+    if resume and mpath is not None and mpath.is_file():
+        old = read_manifest(mpath).get("chunk")
+        if isinstance(old, int) and not isinstance(old, bool) and old >= 1:
+            return old
+    chunk = choose_chunk(points.shape[0], cfg, dtype, memory_budget)
+    if executor is not None:
+        from ._dask import cluster_chunk
+
+        chunk = cluster_chunk(chunk, points.shape[0], executor)
+    return chunk
+
+
+def _plan(cfg, spec, points, out, chunk, memory_budget, dtype, resume=False, executor=None) -> _Plan:
     from ._simulate import float_dtype
 
     dtype = np.dtype(dtype or float_dtype())
-    chunk = chunk or choose_chunk(points.shape[0], cfg, dtype, memory_budget)
+    chunk = chunk or _default_chunk(cfg, points, out, memory_budget, dtype, resume, executor)
     if chunk < 1:
         raise ConfigError("chunk", chunk, "must be an integer >= 1")
     from ._memory import check_batch_memory
@@ -268,8 +286,10 @@ def sweep(cfg: Config, spec: SweepSpec, out: str | Path | None = None, *, resume
       resume: continue a killed sweep in ``out`` from its finished chunks (each is
         verified; a bad one is named, deleted and recomputed).  Refused if the spec, base
         config, chunk or dtype differ.  ``out`` is locked for the whole run.
-      chunk: members per chunk file (default from ``memory_budget``); the compiled call
-        is padded to a multiple of ``LANE`` members per device, so rows do not depend on it.
+      chunk: members per chunk file (default from ``memory_budget``; with an ``executor``
+        at most enough for ``TASKS_PER_WORKER`` tasks per worker, ``_dask.cluster_chunk``);
+        the compiled call is padded to a multiple of ``LANE`` members per device, so rows
+        do not depend on it (it is in the manifest; ``resume`` without ``chunk`` takes the manifest's).
       dtype: float dtype (default: float64 with x64 enabled, else float32).
       progress: show a progress bar on stderr.
       points: a given (members, params) design instead of ``design_points(spec)``.
@@ -286,7 +306,7 @@ def sweep(cfg: Config, spec: SweepSpec, out: str | Path | None = None, *, resume
     mcfgs, points = _points(cfg, spec, points)
     warn_inert(list(mcfgs.values()), swept_keys=[p.key for p in spec.params])
     _check_single_process()
-    plan = _plan(cfg, spec, points, out, chunk, memory_budget, dtype)
+    plan = _plan(cfg, spec, points, out, chunk, memory_budget, dtype, resume, executor)
     # only a sweep that writes needs its config as data (a Custom trajectory is refused there, runs here)
     manifest = _manifest(cfg, spec, plan.chunk, plan.dtype, points) if plan.outp is not None else None
     plan.work = work_hash(manifest) if manifest is not None else ""

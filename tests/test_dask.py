@@ -4,6 +4,7 @@ when the client itself is killed and the sweep resumed; bad ``--dask`` values, a
 unreachable scheduler and workers of another version are one error line before anything
 runs; the table's columns and its CSV bytes."""
 
+import json
 import os
 import random
 import signal
@@ -184,17 +185,35 @@ def test_a_jax_distributed_run_is_refused(spec_file, monkeypatch, tmp_path):
 
 
 def test_sweep_small_on_two_local_workers_is_byte_identical(tmp_path):
+    """The Done-when command, literally: no --chunk.  The default chunk under --dask
+    leaves 2 tasks per worker (256 members, 2 workers: chunk 64, 4 tasks), and a local
+    --resume of the finished directory takes the manifest's chunk (not its own default)."""
     spec = ROOT / "examples" / "sweep_small.toml"
     a, b = tmp_path / "A", tmp_path / "B"
-    # --chunk 32: 8 tasks over the two workers (the default chunk takes all 256 members in one)
-    pa = _cli("sweep", spec, "--out", a, "--dask", "local:2", "--chunk", 32, "--quiet")
+    pa = _cli("sweep", spec, "--out", a, "--dask", "local:2", "--quiet")
     pb = _cli("sweep", spec, "--out", b, "--quiet")
     for p in (pa, pb):
         code, _, err = _done(p)
         assert code == 0, err[-3000:]
     assert (a / "results.csv").read_bytes() == (b / "results.csv").read_bytes()
     assert len((a / "results.csv").read_text().splitlines()) == 257
-    assert len(list((a / "chunks").glob("*.npy"))) == 8
+    assert len(list((a / "chunks").glob("*.npy"))) == 4 and len(list((b / "chunks").glob("*.npy"))) == 1
+    assert json.loads((a / "manifest.json").read_text())["chunk"] == 64
+    code, _, err = _done(_cli("sweep", spec, "--out", a, "--resume", "--quiet"))
+    assert code == 0, err[-3000:]
+    assert (a / "results.csv").read_bytes() == (b / "results.csv").read_bytes()
+
+
+def test_default_chunk_on_a_cluster_splits_the_work_for_every_worker(cluster):
+    from quadjax._dask import TASKS_PER_WORKER, cluster_chunk
+
+    assert TASKS_PER_WORKER == 2
+    assert cluster_chunk(4096, 256, cluster) == 64  # ceil(256 / (2 tasks x 2 workers))
+    assert cluster_chunk(4096, 100, cluster) == 32  # ceil(100 / 4) = 25, up to a multiple of LANE = 8
+    assert cluster_chunk(4096, 3, cluster) == 8  # at least one LANE
+    assert cluster_chunk(16, 256, cluster) == 16  # the memory budget's chunk is an upper bound
+    with pytest.raises(ConfigError, match="executor"):
+        cluster_chunk(4096, 256, object())
 
 
 def _kill_one_worker_when(client, out: Path, done: int, rng: random.Random, run: threading.Thread) -> int:
@@ -283,3 +302,65 @@ def test_columns_and_csv_bytes_match_the_row_writer():
     assert res.rows[5] == ["mit", 5, float(x[5]), "nan", float(data["y"][5])]
     assert SweepResult(res.columns, res.rows).to_csv() == buf.getvalue()
     assert res.column("member").dtype == np.int64 and res.column("k") is res.data["k"]
+
+
+# ----------------------------------------------------------------- sensitivity
+
+SENS = ["sensitivity", "--mechanisms", "mit", "--params", "adapt.gamma_p,reference.omega_n", "--samples", "8",
+        "--set", "sim.duration=0.4", "--quiet"]
+
+
+def _sobol_workers(dask_scheduler) -> list:
+    """On the scheduler: the workers now running a Sobol' block."""
+    return sorted({ts.processing_on.address for ts in dask_scheduler.tasks.values()
+                   if str(ts.key).startswith("quadjax-sobol-") and ts.state == "processing" and ts.processing_on})
+
+
+def _kill_a_sobol_worker(client, sightings: int, box: dict, stop: threading.Event) -> None:
+    """At the ``sightings``-th look that finds a worker running a Sobol' block, SIGKILL it."""
+    seen = 0
+    while not stop.is_set():
+        busy = client.run_on_scheduler(_sobol_workers)
+        seen += bool(busy)
+        if busy and seen >= sightings:
+            box["victim"] = client.run(os.getpid, workers=[busy[0]])[busy[0]]
+            os.kill(box["victim"], signal.SIGKILL)
+            return
+        time.sleep(0.05)
+
+
+def _study(path: Path) -> dict:
+    """sensitivity.json without what says when and where it ran."""
+    doc = json.loads((path / "sensitivity.json").read_text())
+    doc.pop("provenance")
+    return doc
+
+
+def test_sensitivity_on_the_cluster_same_json_and_a_killed_worker_survived(cluster, tmp_path, capsys):
+    """``quadjax sensitivity --dask``: its Sobol' blocks (4 tasks of 8 runs) run on the
+    workers, one of which is killed while it runs a block; sensitivity.json (and .md)
+    match a one-process run's."""
+    from quadjax._cli import main
+
+    box, stop = {}, threading.Event()
+    killer = threading.Thread(target=_kill_a_sobol_worker, args=(cluster, random.Random(19).randint(1, 3), box, stop))
+    killer.start()
+    try:
+        assert main([*SENS, "--out", str(tmp_path / "A"), "--dask", cluster.scheduler.address]) == 0
+    finally:
+        stop.set()
+        killer.join()
+    assert "2 workers at" in capsys.readouterr().out
+    assert "victim" in box, "no worker was seen running a Sobol' block"
+    assert main([*SENS, "--out", str(tmp_path / "B")]) == 0
+    a, b = _study(tmp_path / "A"), _study(tmp_path / "B")
+    assert a == b and a["mechanisms"]["mit"]["sobol"]["runs"] == 32
+    assert (tmp_path / "A" / "sensitivity.md").read_bytes() == (tmp_path / "B" / "sensitivity.md").read_bytes()
+    cluster.wait_for_workers(2, timeout=120)  # the nanny replaced the killed worker
+    assert box["victim"] not in cluster.run(os.getpid).values()
+
+
+def test_sensitivity_executor_must_be_a_client():
+    cfg = qj.apply_overrides(qj.paper("mit"), {"sim.duration": 0.4})
+    with pytest.raises(ConfigError, match="executor"):
+        qj.sensitivity(cfg, ["mit"], ["adapt.gamma_p", "reference.omega_n"], samples=4, executor=object())
