@@ -142,7 +142,7 @@ def dask_client(text: str | None, timeout: float = TIMEOUT):
 # ------------------------------------------------------------------- on a worker
 
 _RUNNERS: dict = {}  # per worker process: (work hash, mechanism) -> compiled _Runner
-_BATCHES: dict = {}  # per worker process: sensitivity batch key -> compiled jit(vmap) of the indices
+_BATCHES: dict = {}  # per worker process: sensitivity batch key -> its scan_fn (run_batch compiles it once)
 
 
 def _cached(cache: dict, key, make) -> tuple[object, bool]:
@@ -193,14 +193,12 @@ def run_block(job: dict) -> tuple[np.ndarray, bool]:
     """One block of a Sobol' design on a worker: ``(values, compiled here)``, the
     ``_sensitivity.block_values`` of ``job["points"]``.  ``job`` holds the mechanism's
     config, the parameter keys, dtype, chunk, the batch's key and the client's versions."""
-    import jax
-
-    from ._sensitivity import _index_fn, block_values
+    from ._sensitivity import block_values, scan_fn
     from ._sweep import _THROTTLE
 
     _same_versions(job)
     dtype = np.dtype(job["dtype"])
-    fn, compiled = _cached(_BATCHES, job["batch"], lambda: jax.jit(jax.vmap(_index_fn(job["cfg"], job["keys"], dtype))))
+    fn, compiled = _cached(_BATCHES, job["batch"], lambda: scan_fn(job["cfg"], job["keys"], dtype))
     with _x64(dtype == np.float64):
         vals = block_values(fn, job["points"], dtype, job["chunk"])
     if _THROTTLE:  # testing aid, as in sweep chunks: a kill lands mid-study
@@ -251,8 +249,9 @@ def check_executor(executor):
 
 
 def cluster_chunk(chunk: int, members: int, executor) -> int:
-    """A sweep's default chunk on ``executor``: at most ``chunk`` (the memory budget's),
-    small enough for ``TASKS_PER_WORKER`` tasks per worker thread, a multiple of ``LANE``.
+    """A sweep's default chunk on ``executor``: the smaller of ``chunk`` (the memory
+    budget's) and the multiple of ``LANE`` that gives ``TASKS_PER_WORKER`` tasks per
+    worker thread.
     The rows do not depend on the chunk; the manifest records it (``--resume`` reuses it)."""
     from ._devices import LANE
 

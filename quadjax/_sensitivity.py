@@ -9,7 +9,9 @@ Two views, both in log-parameter space (every parameter here is positive):
 * ``sobol``: variance-based global indices, first order ``S1`` and total ``ST``, with each
   parameter log-uniform over a range around its value (default ``× [1/2, 2]``), estimated
   by ``scipy.stats.sobol_indices`` (Saltelli 2010, scrambled Sobol' design) from one
-  ``jit(vmap(simulate))`` batch per mechanism.
+  batched ``simulate`` per mechanism, split over the devices as a sweep's (the indices
+  computed on one device: the values do not depend on the device count) or over the
+  workers of a Dask cluster (``executor=``).
 
 A diverged run's indices cover only the time before it failed, so they are never mixed
 with a stable run's: a diverged nominal run has no elasticities (NaN), and a Sobol' design
@@ -37,7 +39,7 @@ from ._metrics import METRIC_COLUMNS
 from ._registry import name_of
 
 __all__ = ["INDEX_NAMES", "DEFAULT_ADAPT_KEYS", "default_params", "check_params", "index_vector", "elasticities",
-           "sobol", "sobol_uniform", "block_values", "sensitivity", "check_request", "check_samples", "check_ranges", "warn_analysed"]
+           "sobol", "sobol_uniform", "scan_fn", "finish_indices", "block_values", "sensitivity", "check_request", "check_samples", "check_ranges", "warn_analysed"]
 
 #: The L2 indices, in the order of ``index_vector``: the sweep's columns (``METRIC_COLUMNS``)
 #: ``l2_e_*``, ``l2_ec_*``, ``l2_u_*`` (roll, pitch, yaw) and ``pos_rms_*`` (x, y, z, total).
@@ -232,16 +234,40 @@ def sobol_uniform(func: Callable, low, high, samples: int, seed: int = 0) -> tup
     return s1, st
 
 
-def block_values(fn, block: np.ndarray, dtype, chunk: int) -> np.ndarray:
-    """``fn`` (a ``jit(vmap)`` of ``_index_fn``) on one block of design points, padded to
-    the fixed batch of ``chunk`` split over the devices (``shard_batch``): the
-    (points, indices + 1) float64 values, the L2 indices (0 for a diverged run: ``sobol``
-    then discards them, keeping scipy finite) and, last, 1 for a run that diverged."""
-    from ._devices import padded_size, shard_batch
+def scan_fn(cfg: Config, keys: Sequence[str], dtype) -> Callable:
+    """``s -> final accumulators`` of one run at parameters ``bases · exp(s)``: the part of
+    a Sobol' block that ``run_batch`` splits over the devices (``finish_indices`` follows
+    on one device, as in a sweep, so the values do not depend on the device count)."""
+    from ._simulate import simulate
 
-    y, ok, _ = fn(shard_batch(np.asarray(block, dtype=dtype), padded_size(chunk))[0])
-    bad = ~np.asarray(ok)[: block.shape[0]]
-    vals = np.array(y, dtype=np.float64)[: block.shape[0]]
+    bases = [_base(cfg, k) for k in keys]
+
+    def f(s):
+        with advised():  # sensitivity() says the advice, with the analysed keys
+            return simulate(_scaled(cfg, keys, bases, s), log=False, dtype=dtype).final.acc
+
+    return f
+
+
+def finish_indices(acc):
+    """One run's ``(index_vector, ok)`` from its accumulators (``finalize``)."""
+    from ._metrics import finalize
+
+    m = finalize(acc)
+    return index_vector(m), m.ok
+
+
+def block_values(fn, block: np.ndarray, dtype, chunk: int) -> np.ndarray:
+    """``run_batch(fn, ..., finish=finish_indices)`` (``fn``: one ``scan_fn``, the same
+    object for every block, so compiled once) on one block of design points, padded to
+    the fixed batch of ``chunk``: the (points, indices + 1) float64 values, the L2 indices
+    (0 for a diverged run: ``sobol`` then discards them, keeping scipy finite) and, last,
+    1 for a run that diverged."""
+    from ._devices import padded_size, run_batch
+
+    y, ok = run_batch(fn, np.asarray(block, dtype=dtype), finish=finish_indices, size=padded_size(chunk))
+    bad = ~np.asarray(ok)
+    vals = np.array(y, dtype=np.float64)
     vals[bad] = 0.0
     return np.concatenate([vals, bad[:, None]], axis=1)
 
@@ -253,9 +279,7 @@ class _Batch:
     design order, so the values are those of this process), with progress lines."""
 
     def __init__(self, cfg: Config, keys, chunk: int, total: int, dtype, progress: bool, executor=None):
-        import jax
-
-        self.fn = jax.jit(jax.vmap(_index_fn(cfg, keys, dtype))) if executor is None else None
+        self.fn = scan_fn(cfg, keys, dtype) if executor is None else None
         self.chunk, self.total, self.dtype, self.progress = chunk, total, dtype, progress
         self.done, self.diverged, self.t0 = 0, 0, time.perf_counter()
         self.shown = self.t0

@@ -336,23 +336,24 @@ def _study(path: Path) -> dict:
     return doc
 
 
-def test_sensitivity_on_the_cluster_same_json_and_a_killed_worker_survived(cluster, tmp_path, capsys):
-    """``quadjax sensitivity --dask``: its Sobol' blocks (4 tasks of 8 runs) run on the
-    workers, one of which is killed while it runs a block; sensitivity.json (and .md)
-    match a one-process run's."""
-    from quadjax._cli import main
-
+def test_sensitivity_on_the_cluster_same_json_and_a_killed_worker_survived(cluster, tmp_path):
+    """``quadjax sensitivity --dask`` (float32): its Sobol' blocks (4 tasks of 8 runs) run
+    on the workers (one JAX device each), one of which is killed while it runs a block;
+    sensitivity.json (and .md) match those of a one-process run on two JAX devices (whose
+    indices were once computed in the sharded program and differed in their last bits)."""
     box, stop = {}, threading.Event()
     killer = threading.Thread(target=_kill_a_sobol_worker, args=(cluster, random.Random(19).randint(1, 3), box, stop))
     killer.start()
     try:
-        assert main([*SENS, "--out", str(tmp_path / "A"), "--dask", cluster.scheduler.address]) == 0
+        pa = _cli(*SENS, "--out", tmp_path / "A", "--dask", cluster.scheduler.address)
+        pb = _cli(*SENS, "--devices", 2, "--out", tmp_path / "B")
+        (code_a, out_a, err_a), (code_b, _, err_b) = _done(pa), _done(pb)
     finally:
         stop.set()
         killer.join()
-    assert "2 workers at" in capsys.readouterr().out
+    assert code_a == 0 and code_b == 0, (err_a[-3000:], err_b[-3000:])
+    assert "2 workers at" in out_a and "float32" in out_a
     assert "victim" in box, "no worker was seen running a Sobol' block"
-    assert main([*SENS, "--out", str(tmp_path / "B")]) == 0
     a, b = _study(tmp_path / "A"), _study(tmp_path / "B")
     assert a == b and a["mechanisms"]["mit"]["sobol"]["runs"] == 32
     assert (tmp_path / "A" / "sensitivity.md").read_bytes() == (tmp_path / "B" / "sensitivity.md").read_bytes()
