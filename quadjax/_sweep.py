@@ -287,7 +287,8 @@ def sweep(cfg: Config, spec: SweepSpec, out: str | Path | None = None, *, resume
         verified; a bad one is named, deleted and recomputed).  Refused if the spec, base
         config, chunk or dtype differ.  ``out`` is locked for the whole run.
       chunk: members per chunk file (default from ``memory_budget``; with an ``executor``
-        at most enough for ``TASKS_PER_WORKER`` tasks per worker, ``_dask.cluster_chunk``);
+        at most members / (2 × its worker threads), rounded up to a multiple of ``LANE``:
+        ``_dask.cluster_chunk``);
         the compiled call is padded to a multiple of ``LANE`` members per device, so rows
         do not depend on it (it is in the manifest; ``resume`` without ``chunk`` takes the manifest's).
       dtype: float dtype (default: float64 with x64 enabled, else float32).
