@@ -29,9 +29,10 @@ from ._store import atomic_write
 __all__ = ["COMMAND_FILE", "command_record", "write_command", "cmd_rerun", "rerun_argv"]
 
 COMMAND_FILE = "command.json"
-#: Options folded into the written config file, or that say where rather than what.
+#: Options folded into the written config file, or that say where rather than what (a Dask
+#: address is where: a rerun runs in one process unless given ``--dask`` again).
 _FOLDED = frozenset({"config", "spec", "set", "preset", "model", "mechanism", "disturbance", "noise", "x64", "out",
-                     "resume", "quiet", "devices", "help"})
+                     "resume", "quiet", "devices", "dask", "help"})
 
 
 def _subparser(command: str) -> argparse.ArgumentParser:

@@ -12,10 +12,8 @@ import pytest
 import quadjax as qj
 from quadjax._cli import main
 
-try:  # the public names, once exported by quadjax/__init__.py
-    from quadjax import elasticities, sobol, sobol_uniform
-except ImportError:  # pragma: no cover - before the export
-    from quadjax._sensitivity import elasticities, sobol, sobol_uniform
+from quadjax import elasticities, sobol, sobol_uniform
+from quadjax._sensitivity import default_params
 
 SHORT = {"sim.duration": 1.0}
 
@@ -58,9 +56,11 @@ def test_elasticities_match_central_differences_in_log_space(keys):
 
 def test_reverse_mode_agrees_with_forward_mode():
     cfg = _cfg("mit_twisting")
-    rev = elasticities(cfg)  # 7 adaptive-law/reference + 7 mechanism keys > 13 indices: reverse mode
-    keys = [p["key"] for p in rev["params"]]
+    # 7 adaptive-law/reference + 5 mechanism keys (the paper form reads no r1, r2) + 2 outer-loop
+    # gains = 14 > 13 indices: reverse mode
+    keys = [*default_params(cfg), "planner.kp_x", "planner.kd_x"]
     assert len(keys) == 14
+    rev = elasticities(cfg, keys)
     fwd = elasticities(cfg, keys[:4])
     assert rev["mode"] == "reverse" and fwd["mode"] == "forward"
     np.testing.assert_allclose(np.asarray(rev["elasticity"])[:, :4], np.asarray(fwd["elasticity"]), rtol=1e-9, atol=1e-12)
