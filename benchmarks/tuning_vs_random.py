@@ -283,6 +283,10 @@ def worker(dtype_name: str, mechanisms, horizon: float, steps: int, pin: bool = 
                 ok=np.asarray(np.asarray(sw.column("status"))[i] == "ok"), fail_time=np.asarray(colv("fail_time", i)),
                 saturated_fraction=np.asarray(colv("saturated_fraction", i)),
             )
+            # the table's indices are the partial ones of a healthy member (the cost reads partial)
+            from quadjax._metrics import INDEX_FIELDS, PartialIndices
+
+            fields["partial"] = PartialIndices(**{f: fields[f] for f in INDEX_FIELDS})
             # fields the cost does not read (e.g. fail_reason): a neutral value
             m = qj.Metrics(**{f: fields.get(f, np.asarray(0)) for f in qj.Metrics._fields})
             jt = float(qj.tuning_cost(m, cfg, weights))  # in the worker's dtype

@@ -21,7 +21,7 @@ def _short(cfg):
 
 def _indices(cfg, **kw):
     m = qj.simulate(cfg, log=False, **kw).metrics
-    return {k: np.asarray(v) for k, v in m._asdict().items()}
+    return {k: np.asarray(v) for k, v in m._asdict().items() if k != "partial"}  # partial: the same numbers if ok
 
 
 def _assert_same(a, b):

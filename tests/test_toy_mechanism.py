@@ -63,8 +63,8 @@ def _base():
 
 
 def _assert_runs_equal(a, b):
-    for name, x, y in zip(a.metrics._fields, a.metrics, b.metrics):
-        np.testing.assert_array_equal(np.asarray(x), np.asarray(y), err_msg=name)
+    for (path, x), (_, y) in zip(*(jax.tree_util.tree_leaves_with_path(r.metrics) for r in (a, b))):
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y), err_msg=jax.tree_util.keystr(path))
     for name, x, y in zip(a.log._fields, a.log, b.log):
         np.testing.assert_array_equal(np.asarray(x), np.asarray(y), err_msg=name)
 
