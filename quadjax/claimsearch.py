@@ -111,7 +111,7 @@ def _batched(keys):
             m, lg = r.metrics, r.log
             err = lg.position_desired - lg.position
             return dict(l2_e=m.l2_e, l2_u=m.l2_u, ok=m.ok, tx=convergence_time_jax(lg.time, err[:, 0]),
-                        ty=convergence_time_jax(lg.time, err[:, 1]))
+                        ty=convergence_time_jax(lg.time, err[:, 1]), t_end=lg.time[-1])
 
         _JIT[keys] = jax.jit(lambda c, x: jax.vmap(lambda row: one(c, row))(x))
     return _JIT[keys]
@@ -145,15 +145,24 @@ def _min(arrays):
     return out
 
 
+def _margin_value(tab: dict, col: str) -> np.ndarray:
+    """Column ``col`` of ``tab`` as the margins use it: a convergence time that never came
+    (``inf``) counts as the horizon's last sample, its lower bound.  So a run that never
+    settles still loses to one that does (by a finite margin), and two that never settle
+    tie (margin 0: the strict claim does not hold) instead of giving ``inf - inf`` = NaN."""
+    v = tab[col]
+    return np.minimum(v, tab["t_end"]) if col.startswith("t_conv") else v
+
+
 def axis_gaps(tb: dict, ax: str):
     """Per-axis log margins (> 0: holds) of each claim on axis ``ax``, over all member
     triples: ``((iS, iT, iH) stable member indices, {claim: margins (S, T, H)})``."""
     L = np.log
     conv = {"pitch": "t_conv_x", "roll": "t_conv_y"}.get(ax)
     cols = [f"l2_e_{ax}", f"l2_u_{ax}"] + ([conv] if conv else [])
-    M = {c: tb["mit"][c][0] for c in cols}
+    M = {c: _margin_value(tb["mit"], c)[0] for c in cols}
     idx = {m: np.nonzero(tb[m]["ok"])[0] for m in ROBUST}
-    V = {m: {c: tb[m][c][tb[m]["ok"]] for c in cols} for m in ROBUST}
+    V = {m: {c: _margin_value(tb[m], c)[tb[m]["ok"]] for c in cols} for m in ROBUST}
     S, T, H = V["mit_sm"], V["mit_twisting"], V["mit_hosm"]
     s_, t_, h_ = (slice(None), None, None), (None, slice(None), None), (None, None, slice(None))
     lead = lambda x, n, at: np.broadcast_to(x, tuple(n if k == at else 1 for k in range(3)))  # noqa: E731
@@ -302,7 +311,8 @@ class ClaimSearch:
             pad, ch = pts, n
         outs = [jax.tree_util.tree_map(np.asarray, fn(cfg, jnp.asarray(pad[i:i + ch]))) for i in range(0, len(pad), ch)]
         o = {k: np.concatenate([x[k] for x in outs])[:n] for k in outs[0]}
-        res = {"ok": o["ok"].astype(bool), "t_conv_x": o["tx"].astype(float), "t_conv_y": o["ty"].astype(float)}
+        res = {"ok": o["ok"].astype(bool), "t_conv_x": o["tx"].astype(float), "t_conv_y": o["ty"].astype(float),
+               "t_end": o["t_end"].astype(float)}
         for i, a in enumerate(AXES):
             res[f"l2_e_{a}"] = o["l2_e"][:, i].astype(float)
             res[f"l2_u_{a}"] = o["l2_u"][:, i].astype(float)
