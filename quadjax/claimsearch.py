@@ -189,6 +189,7 @@ def best_axis(tb: dict, ax: str):
     for k in range(len(names), 0, -1):
         for sub in itertools.combinations(names, k):
             g = _min([G[i] for i in sub])
+            g = np.where(np.isnan(g), -np.inf, g)  # undefined (e.g. two runs settled at t = 0: a tie): does not hold
             j = np.unravel_index(np.argmax(g), g.shape)
             if g[j] > 0:
                 cand = (k, float(g[j]), (int(iS[j[0]]), int(iT[j[1]]), int(iH[j[2]])), sub)

@@ -68,3 +68,16 @@ def test_hosm_never_settling_loses_to_a_run_that_settles():
     _, G = cs.axis_gaps(tb, "pitch")
     assert abs(G["c"][0, 0, 0] - math.log(3.0 / T_END)) < 1e-12  # < 0: fails
     assert best(tb)[3] == ("e", "u")
+
+
+def test_an_undefined_margin_does_not_hide_the_triples_that_hold():
+    # MIT-SM and MIT-HOSM member 0 settle at t = 0 (never out of the tolerance): for that
+    # pair ln 0 - ln 0 is undefined (a tie: no claim).  MIT-HOSM 0 still settles strictly
+    # first against MIT-SM 1 (never), so (1, 0, 0) holds all three pitch claims, with the
+    # table claims' margin ln 10 (the convergence margin ln 5 - ln 0 is infinite).
+    tb = tables([0.0, 2.5])
+    tb["mit_sm"]["t_conv_x"] = np.array([0.0, INF])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        claims, margin, triple, used = cs.best_axis(tb, "pitch")
+    assert (claims, used, triple) == (3, ("e", "u", "c"), (1, 0, 0))
+    assert abs(margin - math.log(10.0)) < 1e-12
