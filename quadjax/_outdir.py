@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import contextlib
 import fnmatch
-import json
 import os
 import shutil
 import signal
@@ -24,6 +23,7 @@ import threading
 from pathlib import Path
 
 from ._errors import ConfigError
+from ._jsonio import dumps_strict
 
 __all__ = ["MARKER", "OUTPUT_PATTERNS", "check_out", "staged_output", "deferred_interrupts", "interrupt_guard",
            "check_interrupt"]
@@ -184,7 +184,7 @@ def _mkdirs(p: Path, made: list[Path]) -> None:
 def _commit(tmp: Path, out: Path, command: str, provenance: dict | None) -> None:
     files = sorted(str(f.relative_to(tmp)) for f in tmp.rglob("*") if f.is_file())
     record = dict(command=command, files=files, **({} if provenance is None else dict(provenance=provenance)))
-    (tmp / MARKER).write_text(json.dumps(record, indent=2))
+    (tmp / MARKER).write_text(dumps_strict(record, indent=2))  # strict, as every JSON quadjax writes
     if os.path.lexists(out):
         old = out.parent / f".{_short(out.name)}.old-{os.getpid()}"
         os.rename(out, old)
