@@ -2,7 +2,7 @@
 
 They are written from ``docs/model.md`` and the paper's equations (not by calling
 quadjax) and do the same arithmetic as one control step of quadjax (``step`` in
-``quadjax/_loop.py``, which chains the blocks of ``_planner``, ``_adaptive``,
+``quadjax/core/_loop.py``, which chains the blocks of ``_planner``, ``_adaptive``,
 ``_mechanisms``, ``_differentiator``, ``_reference``, ``_models`` and ``_metrics``) in the
 same order, so that in float64
 they give the same L2 indices (checked by ``throughput.py``; see the README for the level
@@ -29,7 +29,7 @@ sub-step, and the L2 accumulators of Eqs 30–31 over ``t_k ≥ t0``.  Exact mod
 member, the same on the three axes); every other number is shared.
 
 Step order (``docs/model.md``, time stepping: "everything advances together from the
-values at t_k"; ``quadjax/_loop.py``, ``step``), per control step ``k`` with ``t_k = k dt``:
+values at t_k"; ``quadjax/core/_loop.py``, ``step``), per control step ``k`` with ``t_k = k dt``:
 
 1. desired motion ``p_d, v_d, a_d, ψ_d`` at ``t_k``; planner → ``Θc``; ``Θ̇c`` is the
    backward difference ``(Θc − Θc_prev)/dt`` (0 at ``k = 0``);

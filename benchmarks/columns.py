@@ -1,5 +1,5 @@
 """Memory and time to assemble a sweep table of 10**6 rows x all columns, and to write it
-as CSV and Parquet: the column table (``quadjax._sweep._table`` -> ``SweepResult`` of NumPy
+as CSV and Parquet: the column table (``quadjax.studies._sweep._table`` -> ``SweepResult`` of NumPy
 columns) against the former list-of-rows assembly (reproduced below), same chunk matrices.
 
 Not a test: it prints and writes ``results/columns.json``.  Each step runs in a fresh
@@ -33,7 +33,7 @@ COLUMNS = 2 + 2 + 17 + 1  # mechanism, member, two swept keys, the 17 METRIC_COL
 
 def chunks(rows: int, chunk: int = 4096, seed: int = 0):
     """A sweep's per-chunk metric matrices (one mechanism), 1 % of the members diverged."""
-    from quadjax._metrics import METRIC_COLUMNS
+    from quadjax.core._metrics import METRIC_COLUMNS
 
     rng = np.random.default_rng(seed)
     out, fi, fr = [], METRIC_COLUMNS.index("fail_time"), METRIC_COLUMNS.index("fail_reason")
@@ -47,7 +47,7 @@ def chunks(rows: int, chunk: int = 4096, seed: int = 0):
 
 def old_table(results: dict, points: np.ndarray, keys) -> tuple[list, list]:
     """The former assembly: a Python list per row (quadjax 0.2's ``_sweep._table``)."""
-    from quadjax._metrics import FAIL_REASONS, METRIC_COLUMNS
+    from quadjax.core._metrics import FAIL_REASONS, METRIC_COLUMNS
 
     columns = ["mechanism", "member", *keys, *METRIC_COLUMNS, "status"]
     fi, fr = METRIC_COLUMNS.index("fail_time"), METRIC_COLUMNS.index("fail_reason")
@@ -87,7 +87,7 @@ def old_csv(columns, rowlist, path: Path) -> None:
 def step(name: str, rows: int, tmp: Path) -> dict:
     """One measured step, in this (fresh) process: seconds, and the growth of the peak
     resident memory over the resident memory before the step (MB)."""
-    from quadjax._sweep import _Plan, _table
+    from quadjax.studies._sweep import _Plan, _table
 
     keys = ["mechanism.alpha_p", "reference.omega_n"]
     points = np.random.default_rng(1).random((rows, 2))

@@ -55,8 +55,8 @@ def timed(fn):
 
 def one_process(cfg, spec, chunk: int) -> dict:
     """The chunks of one compiled runner, after a first (compiling) chunk."""
-    from quadjax._designs import design_points, mechanism_configs
-    from quadjax._sweep import _Plan, _Runner
+    from quadjax.studies._designs import design_points, mechanism_configs
+    from quadjax.studies._sweep import _Plan, _Runner
 
     points = design_points(spec)
     plan = _Plan([p.key for p in spec.params], points, chunk, np.dtype("float32"), None)

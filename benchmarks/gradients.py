@@ -226,7 +226,7 @@ def library_value_and_grad():
     try:
         from quadjax import value_and_grad
     except ImportError:  # until quadjax/__init__.py exports it
-        from quadjax._gradients import value_and_grad
+        from quadjax.studies._gradients import value_and_grad
     return value_and_grad
 
 

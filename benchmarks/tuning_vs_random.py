@@ -284,7 +284,7 @@ def worker(dtype_name: str, mechanisms, horizon: float, steps: int, pin: bool = 
                 saturated_fraction=np.asarray(colv("saturated_fraction", i)),
             )
             # the table's indices are the partial ones of a healthy member (the cost reads partial)
-            from quadjax._metrics import INDEX_FIELDS, PartialIndices
+            from quadjax.core._metrics import INDEX_FIELDS, PartialIndices
 
             fields["partial"] = PartialIndices(**{f: fields[f] for f in INDEX_FIELDS})
             # fields the cost does not read (e.g. fail_reason): a neutral value

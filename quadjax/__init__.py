@@ -6,29 +6,30 @@ Read top-down, the modules follow the paper's Fig. 3: ``_trajectory`` → ``_pla
 ``_integrators`` → ``_metrics``; ``_loop`` chains them into one step.
 """
 
-from ._adaptive import Adaptation, PaperRegressor, TextbookRegressor
-from ._config import PAPER_TUNED, PRESETS, Config, Initial, Sim, num_steps, os4, paper, paper_tuned
-from ._configfile import apply_overrides, config_to_dict, config_to_toml, load_config, load_paper_configs
-from ._differentiator import Levant1, Levant2
-from ._disturbance import (ConstantDisturbance, GustDisturbance, NoDisturbance, NoNoise, SensorNoise,
+from .core._adaptive import Adaptation, PaperRegressor, TextbookRegressor
+from .config._config import PAPER_TUNED, PRESETS, Config, Initial, Sim, num_steps, os4, paper, paper_tuned
+from .config._configfile import apply_overrides, config_to_dict, config_to_toml, load_config, load_paper_configs
+from .core._differentiator import Levant1, Levant2
+from .core._disturbance import (ConstantDisturbance, GustDisturbance, NoDisturbance, NoNoise, SensorNoise,
                            SinusoidDisturbance, StepDisturbance, Turbulence, turbulence_psd)
-from ._errors import ConfigError
-from ._fields import child, choice, key_leaf, leaf, pytree_dataclass, static
-from ._integrators import RK4, Euler
-from ._keys import field_meta, get_value, leaf_keys, set_many, set_value
-from ._legacy import QuadjaxDeprecationWarning
-from ._loop import Record, State
-from ._mechanisms import MIT, MITHOSM, MITSM, MITTwisting
-from ._metrics import Metrics
-from ._models import Full, Reduced
-from ._planner import Planner
-from ._reference import Reference
-from ._registry import FAMILIES, register, unregister
-from ._simulate import Checkpoint, Log, Result, float_dtype, init_state, rollout, simulate, step_state
-from ._smoothing import Exact, Smooth
-from ._trajectory import Circle, Custom, Helix, Hover, Lemniscate, TrajectoryPoint, Waypoints
-from ._validate import validate
-from ._vehicle import Quad, c2, hover_speed
+from .core._errors import ConfigError
+from .core._fields import child, choice, key_leaf, leaf, pytree_dataclass, static
+from .core._integrators import RK4, Euler
+from .config._keys import field_meta, get_value, leaf_keys, set_many, set_value
+from .config._legacy import QuadjaxDeprecationWarning
+from .core._loop import Record, State
+from .core._mechanisms import MIT, MITHOSM, MITSM, MITTwisting
+from .core._metrics import Metrics
+from .core._models import Full, Reduced
+from .core._planner import Planner
+from .core._reference import Reference
+from .core._registry import FAMILIES, register, unregister
+from .core._simulate import Checkpoint, Log, Result, float_dtype, rollout, step_state
+from .config._run import init_state, simulate
+from .core._smoothing import Exact, Smooth
+from .core._trajectory import Circle, Custom, Helix, Hover, Lemniscate, TrajectoryPoint, Waypoints
+from .config._validate import validate
+from .core._vehicle import Quad, c2, hover_speed
 
 from ._version import __version__
 
@@ -53,23 +54,26 @@ __all__ = [
     "__version__",
 ]
 
-from . import claimsearch, plot
-from ._advice import QuadjaxInertSettingWarning, advice
-from ._designs import apply_row
-from ._devices import BLOCK, LANE, available_cores, batch_sharding, batched, device_count, padded_size, run_batch, setup_devices, shard_batch, use_all_cores
-from ._gradients import GRAD_MODES, gradient_mode, value_and_grad
-from ._jsonio import dumps_strict
-from ._metrics import FAIL_REASONS, metrics_table
-from ._commands_sensitivity import plot_sensitivity, sensitivity_markdown
-from ._progress import Progress
-from ._robust import default_perturbations
-from ._sensitivity import elasticities, sensitivity, sobol, sobol_uniform
-from ._advice import advice_markdown, disturbance_text, warn_inert
-from ._paper import CLAIMS, PAPER_TABLES, convergence_time, metrics_dict, ordering_claims, run_paper, tables_markdown
-from ._plots import plot_paper, plot_robustness, plot_run, plot_sweep, plot_tune
-from ._robust import Perturbation, RobustnessReport, parse_perturbation, report_markdown, robustness, sample_perturbations
-from ._sweep import DESIGNS, METRIC_COLUMNS, SweepParam, SweepResult, SweepSpec, design_points, load_sweep_spec, sweep
-from ._tune import ALIASES, CostWeights, Robust, TuneResult, expand_params, tune, tuning_cost
+from .studies import claimsearch
+
+from . import viz
+plot = viz  # the 0.2 name of the plotting namespace
+from .config._advice import QuadjaxInertSettingWarning, advice
+from .studies._designs import apply_row
+from .parallel import BLOCK, LANE, available_cores, batch_sharding, batched, device_count, padded_size, run_batch, setup_devices, shard_batch, use_all_cores
+from .studies._gradients import GRAD_MODES, gradient_mode, value_and_grad
+from .config._jsonio import dumps_strict
+from .core._metrics import FAIL_REASONS, metrics_table
+from .cli._commands_sensitivity import plot_sensitivity, sensitivity_markdown
+from .studies._progress import Progress
+from .studies._robust import default_perturbations
+from .studies._sensitivity import elasticities, sensitivity, sobol, sobol_uniform
+from .config._advice import advice_markdown, disturbance_text, warn_inert
+from .studies._paper import CLAIMS, PAPER_TABLES, convergence_time, metrics_dict, ordering_claims, run_paper, tables_markdown
+from .viz._plots import plot_paper, plot_robustness, plot_run, plot_sweep, plot_tune
+from .studies._robust import Perturbation, RobustnessReport, parse_perturbation, report_markdown, robustness, sample_perturbations
+from .studies._sweep import DESIGNS, METRIC_COLUMNS, SweepParam, SweepResult, SweepSpec, design_points, load_sweep_spec, sweep
+from .studies._tune import ALIASES, CostWeights, Robust, TuneResult, expand_params, tune, tuning_cost
 
 __all__ += [
     "run_paper", "ordering_claims", "tables_markdown", "convergence_time", "metrics_dict", "PAPER_TABLES", "CLAIMS",

@@ -14,9 +14,9 @@ try:  # public once quadjax/__init__ exports them
     from quadjax import (QuadjaxInertSettingWarning, advice, default_index, default_perturbations, disturbance_text,
                          index_advice, perturbed_plants, warn_inert)
 except ImportError:  # pragma: no cover - until the lead exports the names
-    from quadjax._advice import QuadjaxInertSettingWarning, advice, default_index, disturbance_text, index_advice, warn_inert
-    from quadjax._robust import default_perturbations
-    from quadjax._tune import perturbed_plants
+    from quadjax.config._advice import QuadjaxInertSettingWarning, advice, default_index, disturbance_text, index_advice, warn_inert
+    from quadjax.studies._robust import default_perturbations
+    from quadjax.studies._tune import perturbed_plants
 
 Warn = QuadjaxInertSettingWarning
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
@@ -179,7 +179,7 @@ def test_warnings_are_silent_when_nothing_is_inert():
 
 
 def test_cli_prints_each_advice_once_and_records_it(tmp_path, capsys):
-    from quadjax._cli import main  # the command line has no public Python entry besides main
+    from quadjax.cli._cli import main  # the command line has no public Python entry besides main
 
     spec = tmp_path / "spec.toml"
     spec.write_text('preset = "paper"\nmechanisms = ["mit"]\n[set]\n"sim.duration" = 0.2\n'

@@ -14,10 +14,10 @@ import numpy as np
 import pytest
 
 import quadjax as qj
-from quadjax._advice import advice, ignored_keys
-from quadjax._cli import main
-from quadjax._sensitivity import check_request, default_params
-from quadjax._tune import expand_params
+from quadjax.config._advice import advice, ignored_keys
+from quadjax.cli._cli import main
+from quadjax.studies._sensitivity import check_request, default_params
+from quadjax.studies._tune import expand_params
 
 Warn = qj.QuadjaxInertSettingWarning
 SHORT = {"sim.duration": 0.2, "sim.log_every": 20}
@@ -100,9 +100,9 @@ def test_a_study_says_its_advice_once():
 
 
 def test_cli_simulate_and_paper_record_their_advice(tmp_path, capsys, monkeypatch):
-    import quadjax._plots
+    import quadjax.viz._plots
 
-    monkeypatch.setattr(quadjax._plots, "plot_paper", lambda *a, **k: None)  # the figures are not the point here
+    monkeypatch.setattr(quadjax.viz._plots, "plot_paper", lambda *a, **k: None)  # the figures are not the point here
     sets = ["--set", "sim.duration=0.2", "--set", "sim.log_every=20", "--set", 'disturbance.kind="gust"',
             "--set", "quad.tau_m=0.02", "--set", "plant.mass=2", "--set", 'noise.kind="gaussian"']
     assert main(["simulate", *sets, "--mechanism", "mit", "--out", str(tmp_path / "s"), "--no-plots"]) == 0
@@ -143,7 +143,7 @@ def test_sensitivity_default_list_follows_what_each_form_reads():
     assert "adapt.k_theta" not in default_params(qj.paper("mit"))
     assert "adapt.k_theta" in default_params(qj.paper("mit_sm"))  # MIT-SM reads σ
     # analysing a product pair is said (names both, suggests fixing one), without a compile
-    from quadjax._sensitivity import warn_analysed
+    from quadjax.studies._sensitivity import warn_analysed
 
     with pytest.warns(Warn, match=r"adapt.gamma_p, mechanism.beta_p: MIT-SM uses them only through their product.*fix one"):
         notes = warn_analysed(check_request(qj.paper(), ["mit_sm"], ["adapt.gamma_p", "mechanism.beta_p"], 2, None),
@@ -174,7 +174,7 @@ def test_declared_products_are_true(mech):
     """Scaling one group of a declared product by c and the other by 1/c changes no L2
     index: the elasticities of the two groups agree (in all 13 indices), and the keys the
     mechanism ignores have elasticity exactly 0."""
-    from quadjax._advice import product_groups
+    from quadjax.config._advice import product_groups
 
     cfg = qj.set_many(qj.paper(mech), {"sim.duration": 0.5, "adapt.gamma_p": 1e6, "adapt.gamma_d": 1e6})
     groups = product_groups(cfg.mechanism)
@@ -252,9 +252,9 @@ def test_tune_says_a_zero_gradient_at_the_start(deadzone):
 
 
 def test_tune_console_marks_a_diverged_run(tmp_path, capsys, monkeypatch):
-    import quadjax._plots
+    import quadjax.viz._plots
 
-    monkeypatch.setattr(quadjax._plots, "plot_tune", lambda *a, **k: None)  # the figures are not the point here
+    monkeypatch.setattr(quadjax.viz._plots, "plot_tune", lambda *a, **k: None)  # the figures are not the point here
     argv = ["tune", "--mechanism", "mit", "--params", "kp0", "--steps", "1", "--set", "adapt.gamma_p=3e7",
             "--set", "adapt.gamma_d=3e7", "--set", "sim.duration=0.45", "--set", "sim.log_every=20", "--out", str(tmp_path / "t")]
     assert main(argv) == 0

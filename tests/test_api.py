@@ -33,7 +33,7 @@ def test_mechanisms_are_registered_with_labels():
 
 @pytest.mark.parametrize("x64", ["0", "1"])
 def test_import_leaves_x64_alone(x64):
-    code = "import jax, quadjax, quadjax._cli; print(jax.config.jax_enable_x64)"
+    code = "import jax, quadjax, quadjax.cli._cli; print(jax.config.jax_enable_x64)"
     env = dict(os.environ, JAX_ENABLE_X64=x64)
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, env=env)
     assert out.returncode == 0, out.stderr

@@ -2,7 +2,7 @@
 ``quadjax: error: KEY = VALUE: what is allowed`` line on stderr and exit status 2, with no
 file or directory created or changed, no simulation started and nothing compiled — never a traceback.
 
-The cases run in-process through ``quadjax._cli.main`` (the console script's entry point),
+The cases run in-process through ``quadjax.cli._cli.main`` (the console script's entry point),
 from inside the test's temporary directory, whose whole tree is compared before and after.
 Two independent detectors watch for work: JAX's compile events (``jax.monitoring``; any
 function traced or compiled that a parse-only ``quadjax config`` run does not also trace)
@@ -20,8 +20,8 @@ import sys
 import jax
 import pytest
 
-import quadjax._simulate as simulate_module  # the spy needs the jitted entry point: no public name
-from quadjax._cli import main
+import quadjax.core._simulate as simulate_module  # the spy needs the jitted entry point: no public name
+from quadjax.cli._cli import main
 
 _EVENTS: list[str] = []
 _COMPILE_EVENTS = ("/jax/core/compile/jaxpr_trace_duration", "/jax/core/compile/backend_compile_duration")
@@ -509,7 +509,7 @@ def test_detectors_see_a_real_run(tmp_path, watch, parse_only, capsys):
 
 def test_console_script_bad_input_is_one_line(tmp_path):
     """The real console entry point, float32 by default: one line, status 2, no traceback."""
-    p = subprocess.run([sys.executable, "-m", "quadjax._cli", "simulate", "--set", "quad.ix=1e-60", "--out", str(tmp_path / "x")],
+    p = subprocess.run([sys.executable, "-m", "quadjax.cli._cli", "simulate", "--set", "quad.ix=1e-60", "--out", str(tmp_path / "x")],
                        capture_output=True, text=True, timeout=300, cwd=tmp_path)
     assert p.returncode == 2, p.stderr
     assert p.stderr.splitlines() == [p.stderr.strip()] and p.stderr.startswith("quadjax: error: quad.ix = 1e-60: "), p.stderr

@@ -1,4 +1,4 @@
-"""The claim search's per-axis margins (``quadjax.claimsearch.axis_gaps`` / ``best_axis``)
+"""The claim search's per-axis margins (``quadjax.studies.claimsearch.axis_gaps`` / ``best_axis``)
 when a batched convergence time is ``inf`` (the run never settles within the horizon).
 
 A never-settling run's time counts as the horizon's last sample (``t_end``, its lower

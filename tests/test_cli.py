@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 import quadjax as qj
-from quadjax._cli import main
-from quadjax._fields import leaf, pytree_dataclass  # a test-only mechanism needs the field helpers
+from quadjax.cli._cli import main
+from quadjax.core._fields import leaf, pytree_dataclass  # a test-only mechanism needs the field helpers
 
 SHORT = ["--set", "sim.duration=0.6", "--set", "sim.log_every=5"]
 
@@ -107,7 +107,7 @@ def test_bad_input_writes_nothing(tmp_path, capsys, argv, named):
 
 def test_console_script_exit_code(tmp_path):
     p = subprocess.run(
-        [sys.executable, "-m", "quadjax._cli", "simulate", "--set", "sim.duration=0", "--out", str(tmp_path / "x")],
+        [sys.executable, "-m", "quadjax.cli._cli", "simulate", "--set", "sim.duration=0", "--out", str(tmp_path / "x")],
         capture_output=True, text=True, timeout=120,
     )
     assert p.returncode == 2

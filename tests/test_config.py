@@ -147,7 +147,7 @@ def test_plant_follows_quad_where_equal():
 
 
 def test_parse_set_reads_toml_values():
-    from quadjax._configfile import parse_set  # the --set parser has no public name
+    from quadjax.config._configfile import parse_set  # the --set parser has no public name
 
     assert parse_set("a.b=1") == ("a.b", 1)
     assert parse_set("a.b=[1, 2.5]") == ("a.b", [1, 2.5])
@@ -260,7 +260,7 @@ def test_old_numbers_of_another_mechanism_are_named(tmp_path):
 
 
 def test_config_command_output_reloads(tmp_path, capsys):
-    from quadjax._cli import main
+    from quadjax.cli._cli import main
 
     sets = ["--set", "quad.mass=1.5", "--set", "mechanism.beta_p=0.02", "--set", "plant.c1=0.3"]
     assert main(["config", "--preset", "os4", "--mechanism", "mit_sm", "--model", "full", *sets]) == 0
@@ -273,13 +273,13 @@ def test_config_command_output_reloads(tmp_path, capsys):
 
 
 def test_config_reference_is_current():
-    """docs/config.md is generated from the field metadata; regenerate with python -m quadjax.docs."""
+    """docs/config.md is generated from the field metadata; regenerate with python -m quadjax.cli.docs."""
     from pathlib import Path
 
-    from quadjax._docgen import field_table  # the generator has no public name
+    from quadjax.cli._docgen import field_table  # the generator has no public name
 
     doc = Path(__file__).resolve().parents[1] / "docs" / "config.md"
-    assert doc.read_text() == field_table(), "docs/config.md is stale: run python -m quadjax.docs"
+    assert doc.read_text() == field_table(), "docs/config.md is stale: run python -m quadjax.cli.docs"
 
 
 def test_reference_documents_every_key():

@@ -3,7 +3,7 @@ user gave, surprises refused loudly (an upward smoothing schedule, ``samples`` w
 grid, a horizon that is not a whole number of steps) and the pre-flight memory estimate
 (a run whose logs would exceed the budget is refused before anything is compiled).
 
-Command-line cases run in-process through ``quadjax._cli.main`` from inside the test's
+Command-line cases run in-process through ``quadjax.cli._cli.main`` from inside the test's
 temporary directory; a spy on the jitted simulation entry point sees any run started.
 """
 
@@ -15,9 +15,9 @@ import numpy as np
 import pytest
 
 import quadjax as qj
-import quadjax._simulate as simulate_module  # the spy needs the jitted entry point: no public name
-from quadjax._cli import main
-from quadjax._registry import FAMILIES
+import quadjax.core._simulate as simulate_module  # the spy needs the jitted entry point: no public name
+from quadjax.cli._cli import main
+from quadjax.core._registry import FAMILIES
 
 SHORT = ["--set", "sim.duration=0.05"]
 ZETA = '[params."reference.zeta"]\nlow = 0.5\nhigh = 1.0\nnum = 2\n'
@@ -223,7 +223,7 @@ def logged():
 
 def test_the_log_estimate_is_the_log_that_is_kept(logged):
     """The estimate (from the Record's structure) equals the bytes of a real run's log."""
-    from quadjax._memory import log_bytes
+    from quadjax.config._memory import log_bytes
 
     cfg = qj.paper().set("sim.duration", 0.5)
     assert log_bytes(cfg, np.float64) == sum(np.asarray(x).nbytes for x in logged.log) == 14000
@@ -264,7 +264,7 @@ def test_the_cli_refuses_a_run_over_the_budget_and_takes_a_larger_one(tmp_path, 
 
 
 def test_a_sweep_chunk_honours_the_budget(monkeypatch):
-    from quadjax._sweep import choose_chunk
+    from quadjax.studies._sweep import choose_chunk
 
     monkeypatch.setenv("QUADJAX_MEMORY_BUDGET", "16M")  # 16e6 B / (4096 float32 per member) = 976 members
     assert choose_chunk(10**6, qj.paper(), np.float32) < 1000

@@ -16,7 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import quadjax as qj
-from quadjax._dynamics import PlantState, full_rhs, rotation
+from quadjax.core._dynamics import PlantState, full_rhs, rotation
 
 I_FREE = dict(ix=8.1e-3, iy=1.1e-2, iz=14.2e-3)  # distinct inertias: the body tumbles
 

@@ -433,7 +433,7 @@ def test_float64_thirds_and_sixths_are_accurate_and_differentiable():
     import jax
     import jax.numpy as jnp
 
-    from quadjax._math import spow
+    from quadjax.core._math import spow
 
     with jax.enable_x64(True):
         x = np.concatenate([np.geomspace(1e-300, 1e300, 60001), np.random.default_rng(0).uniform(0, 10, 20000)])

@@ -23,7 +23,7 @@ psutil = pytest.importorskip("psutil")  # a dependency of distributed
 
 import quadjax as qj  # noqa: E402
 from quadjax import ConfigError, load_sweep_spec, sweep  # noqa: E402
-from quadjax._table import SweepResult  # noqa: E402
+from quadjax.studies._table import SweepResult  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -54,7 +54,7 @@ def _env(**extra):
 
 
 def _cli(*args, env=None):
-    return subprocess.Popen([sys.executable, "-m", "quadjax._cli", *map(str, args)], env=env or _env(),
+    return subprocess.Popen([sys.executable, "-m", "quadjax.cli._cli", *map(str, args)], env=env or _env(),
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
@@ -112,8 +112,8 @@ def cluster():
 @pytest.mark.parametrize("value", ["local", "local:0", "local:x", "local:-1", "local:2000", "tcp://", "tcp://host:port",
                                    "http//x", "nosuchfile.json", ""])
 def test_malformed_dask_value_is_one_line_exit_2_nothing_written(tmp_path, capsys, spec_file, value):
-    from quadjax._cli import main
-    from quadjax._dask import parse_dask
+    from quadjax.cli._cli import main
+    from quadjax.studies._dask import parse_dask
 
     with pytest.raises(ConfigError, match="--dask"):
         parse_dask(value)
@@ -125,7 +125,7 @@ def test_malformed_dask_value_is_one_line_exit_2_nothing_written(tmp_path, capsy
 
 
 def test_robustness_takes_the_same_option(tmp_path, capsys):
-    from quadjax._cli import main
+    from quadjax.cli._cli import main
 
     out = tmp_path / "r"
     assert main(["robustness", "--samples", "2", "--perturb", "ix=±10%", "--out", str(out), "--dask", "tcp://"]) == 2
@@ -133,7 +133,7 @@ def test_robustness_takes_the_same_option(tmp_path, capsys):
 
 
 def test_well_formed_values_parse(tmp_path):
-    from quadjax._dask import parse_dask
+    from quadjax.studies._dask import parse_dask
 
     f = tmp_path / "scheduler.json"
     f.write_text("{}")
@@ -154,7 +154,7 @@ def test_unreachable_scheduler_is_one_line_before_anything_runs(tmp_path, spec_f
 
 def test_workers_of_another_version_are_refused(cluster, monkeypatch):
     import quadjax._version as version
-    from quadjax._dask import check_workers, run_chunk, versions
+    from quadjax.studies._dask import check_workers, run_chunk, versions
 
     assert check_workers(cluster, "test") == 2
     monkeypatch.setattr(version, "__version__", "0.0.0+other")  # this process only; the workers keep theirs
@@ -205,7 +205,7 @@ def test_sweep_small_on_two_local_workers_is_byte_identical(tmp_path):
 
 
 def test_default_chunk_on_a_cluster_splits_the_work_for_every_worker(cluster):
-    from quadjax._dask import TASKS_PER_WORKER, cluster_chunk
+    from quadjax.studies._dask import TASKS_PER_WORKER, cluster_chunk
 
     assert TASKS_PER_WORKER == 2
     assert cluster_chunk(4096, 256, cluster) == 64  # ceil(256 / (2 tasks x 2 workers))

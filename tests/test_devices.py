@@ -16,7 +16,7 @@ import quadjax as qj
 try:
     from quadjax import padded_size, run_batch, shard_batch, use_all_cores
 except ImportError:  # until quadjax/__init__.py exports them
-    from quadjax._devices import padded_size, run_batch, shard_batch, use_all_cores
+    from quadjax.parallel import padded_size, run_batch, shard_batch, use_all_cores
 
 SPEC = """
 preset = "paper"
@@ -42,7 +42,7 @@ import quadjax as qj
 try:
     from quadjax import run_batch, use_all_cores
 except ImportError:
-    from quadjax._devices import run_batch, use_all_cores
+    from quadjax.parallel import run_batch, use_all_cores
 n = use_all_cores()  # from QUADJAX_DEVICES
 import jax
 jax.config.update("jax_enable_x64", True)
@@ -169,7 +169,7 @@ def _cli(args, env_extra=None, **kw):
 
 def test_cli_devices_option(tmp_path):
     # --devices N takes effect before anything runs (any subcommand), also from the environment
-    code = "import sys, jax, quadjax._cli as c; s = c.main(); print('DEVICES', len(jax.devices()), s)"  # as the program
+    code = "import sys, jax, quadjax.cli._cli as c; s = c.main(); print('DEVICES', len(jax.devices()), s)"  # as the program
     p = _cli(["-c", code, "config", "--devices", "3"])
     assert p.returncode == 0, p.stderr[-2000:]
     assert p.stdout.strip().splitlines()[-1] == "DEVICES 3 0"
@@ -178,7 +178,7 @@ def test_cli_devices_option(tmp_path):
     # a caller's main(argv) leaves JAX alone unless --devices is given
     p = _cli(["-c", code.replace("c.main()", "c.main(sys.argv[1:])"), "config"], {"QUADJAX_DEVICES": "2"})
     assert p.stdout.strip().splitlines()[-1] == "DEVICES 1 0"
-    bad = _cli(["-m", "quadjax._cli", "config", "--devices", "0"])
+    bad = _cli(["-m", "quadjax.cli._cli", "config", "--devices", "0"])
     assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1 and "--devices" in bad.stderr
     # and a sweep through the CLI writes the same table on 1 and 2 devices
     spec = tmp_path / "spec.toml"
@@ -186,7 +186,7 @@ def test_cli_devices_option(tmp_path):
     tables = []
     for n in (1, 2):
         out = tmp_path / f"o{n}"
-        p = _cli(["-m", "quadjax._cli", "sweep", str(spec), "--out", str(out), "--chunk", "6", "--quiet", "--devices", str(n)])
+        p = _cli(["-m", "quadjax.cli._cli", "sweep", str(spec), "--out", str(out), "--chunk", "6", "--quiet", "--devices", str(n)])
         assert p.returncode == 0, p.stderr[-2000:]
         tables.append((out / "results.csv").read_bytes())
     assert tables[0] == tables[1]

@@ -1,4 +1,4 @@
-"""Divergence with a reason: each criterion of ``quadjax._metrics`` trips on a case built
+"""Divergence with a reason: each criterion of ``quadjax.core._metrics`` trips on a case built
 to trip it, and names itself in ``fail_reason``; healthy runs trip none."""
 
 import numpy as np

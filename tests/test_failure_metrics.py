@@ -11,7 +11,7 @@ import pandas as pd
 import pytest
 
 import quadjax as qj
-from quadjax._metrics import INDEX_FIELDS, PartialIndices
+from quadjax.core._metrics import INDEX_FIELDS, PartialIndices
 
 
 @pytest.fixture(scope="module")

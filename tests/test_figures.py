@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 import quadjax as qj
-import quadjax.plot as qp
-from quadjax._plots import plot_paper, plot_run, plot_sweep
+import quadjax.viz as qp
+from quadjax.viz._plots import plot_paper, plot_run, plot_sweep
 
 SHORT = ["sim.duration=1.0"]
 UNIT = re.compile(r"\[[^\]]+\]")  # "[m]", "[deg]", "[-]", ...
@@ -152,7 +152,7 @@ def test_statistics_helpers():
 
 
 def test_cli_format_svg(tmp_path):
-    from quadjax._cli import main
+    from quadjax.cli._cli import main
 
     out = tmp_path / "run"
     assert main(["simulate", "--set", "sim.duration=0.5", "--out", str(out), "--format", "svg"]) == 0

@@ -10,7 +10,7 @@ import quadjax as qj
 try:
     from quadjax import gradient_mode, value_and_grad
 except ImportError:  # until quadjax/__init__.py exports them
-    from quadjax._gradients import gradient_mode, value_and_grad
+    from quadjax.studies._gradients import gradient_mode, value_and_grad
 
 KEYS = ("adapt.gamma_p", "mechanism.alpha_p", "reference.omega_n")
 

@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from quadjax._cli import main
-from quadjax._jsonio import dumps_strict, to_strict
+from quadjax.cli._cli import main
+from quadjax.config._jsonio import dumps_strict, to_strict
 
 
 def _reject(token):

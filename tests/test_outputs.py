@@ -19,8 +19,8 @@ import time
 import numpy as np
 import pytest
 
-import quadjax._plots as plots_module  # the figure writer, patched to fail mid-way
-from quadjax._cli import main
+import quadjax.viz._plots as plots_module  # the figure writer, patched to fail mid-way
+from quadjax.cli._cli import main
 
 SHORT = ["--set", "sim.duration=0.3", "--set", "sim.log_every=5"]
 DATA = {"config.toml", "command.json", "metrics.json", "run.npz"}
@@ -107,7 +107,7 @@ def test_interrupt_of_a_new_directory_leaves_nothing(tmp_path, monkeypatch, caps
 
 
 def _start(out, env):
-    argv = [sys.executable, "-m", "quadjax._cli", "simulate", *SHORT, "--out", str(out)]
+    argv = [sys.executable, "-m", "quadjax.cli._cli", "simulate", *SHORT, "--out", str(out)]
     p = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
     first = p.stdout.readline()  # printed once the input is checked, before the run starts
     assert first.startswith("quadjax simulate: "), first + p.stderr.read()

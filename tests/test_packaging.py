@@ -61,4 +61,4 @@ def test_wheel_contains_only_quadjax(tmp_path):
     modules = {f"quadjax/{p.relative_to(ROOT / 'quadjax').as_posix()}" for p in (ROOT / "quadjax").rglob("*.py")
                if "__pycache__" not in p.parts}
     assert modules <= set(files), sorted(modules - set(files))
-    assert "quadjax/_table.py" in files and "quadjax/_jsonio.py" in files
+    assert "quadjax/studies/_table.py" in files and "quadjax/config/_jsonio.py" in files

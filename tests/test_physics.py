@@ -14,7 +14,7 @@ from jax.flatten_util import ravel_pytree
 
 import quadjax as qj
 # The plant right-hand sides are the physics under test; they have no public name.
-from quadjax._dynamics import PlantState, euler_rates, full_rhs, reduced_rhs, rotation
+from quadjax.core._dynamics import PlantState, euler_rates, full_rhs, reduced_rhs, rotation
 
 QUAD = qj.paper().quad
 M, G, L_ARM, B, D = (float(getattr(QUAD, k)) for k in ("mass", "g", "arm", "b", "d"))

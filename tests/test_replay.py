@@ -19,8 +19,8 @@ import numpy as np
 import pytest
 
 import quadjax as qj
-import quadjax._plots as plots_module
-from quadjax._cli import main
+import quadjax.viz._plots as plots_module
+from quadjax.cli._cli import main
 
 SHORT = ["--set", "sim.duration=0.5", "--set", "sim.log_every=5"]
 VERSIONS = ("quadjax", "jax", "jaxlib", "numpy", "python")

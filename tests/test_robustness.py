@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 import quadjax as qj
-from quadjax._cli import main
-from quadjax._robust import report_markdown
+from quadjax.cli._cli import main
+from quadjax.studies._robust import report_markdown
 
 
 def _hover_yaw(model, duration=12.0, extra=None):

@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 
 import quadjax as qj
-from quadjax._cli import main
+from quadjax.cli._cli import main
 
 from quadjax import elasticities, sobol, sobol_uniform
-from quadjax._sensitivity import default_params
+from quadjax.studies._sensitivity import default_params
 
 SHORT = {"sim.duration": 1.0}
 

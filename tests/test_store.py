@@ -14,7 +14,7 @@ import pytest
 
 import quadjax as qj
 from quadjax import ConfigError, SweepParam, SweepSpec, sweep
-from quadjax._store import chunk_header, read_chunk, write_chunk  # fault injection needs the file format
+from quadjax.studies._store import chunk_header, read_chunk, write_chunk  # fault injection needs the file format
 
 SPEC = """
 preset = "paper"
@@ -133,7 +133,7 @@ def _cli(spec, out, *extra, throttle=None):
     env = dict(os.environ)
     if throttle:
         env["QUADJAX_SWEEP_THROTTLE"] = str(throttle)
-    return subprocess.Popen([sys.executable, "-m", "quadjax._cli", "sweep", str(spec), "--out", str(out), "--chunk", "1",
+    return subprocess.Popen([sys.executable, "-m", "quadjax.cli._cli", "sweep", str(spec), "--out", str(out), "--chunk", "1",
                              "--quiet", *extra], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 

@@ -17,12 +17,12 @@ import numpy as np
 import pytest
 
 import quadjax as qj
-import quadjax.plot as qp
+import quadjax.viz as qp
 from quadjax import METRIC_COLUMNS, SweepParam, SweepSpec
-from quadjax._cli import main
-from quadjax._plots_study import best_table, plot_robustness, plot_sweep
-from quadjax._robust import RobustnessReport, report_markdown, summarise
-from quadjax._table import SweepResult
+from quadjax.cli._cli import main
+from quadjax.viz._plots_study import best_table, plot_robustness, plot_sweep
+from quadjax.studies._robust import RobustnessReport, report_markdown, summarise
+from quadjax.studies._table import SweepResult
 
 # --------------------------------------------------------------------------- helpers
 
@@ -146,7 +146,7 @@ def test_fail_time_ranks_the_latest_failure_best_healthy_first(cli_sweep):
     expect += [res.rows[i][1] for i in bad[np.argsort(-ft[bad], kind="stable")]]  # then latest failure first
     assert _ranked(md, "MIT") == expect
     assert "| never |" in md.split("## MIT (")[1]
-    from quadjax._plots_study import sweep_summary
+    from quadjax.viz._plots_study import sweep_summary
 
     lines = sweep_summary(res, spec, "fail_time")
     first = bad[np.argmin(ft[bad])]
@@ -190,9 +190,9 @@ def test_plot_helpers_never_change_the_backend_and_the_cli_picks_agg():
     code = textwrap.dedent("""
         import matplotlib
         before = matplotlib.get_backend()
-        import quadjax as qj, quadjax.plot
+        import quadjax as qj, quadjax.viz
         from quadjax import SweepParam, SweepSpec, METRIC_COLUMNS
-        from quadjax._table import SweepResult
+        from quadjax.studies._table import SweepResult
         import tempfile
         cols = ["mechanism", "member", "quad.c1", *METRIC_COLUMNS, "status"]
         rows = [["mit", i, float(i), *([1.0 + i] * (len(METRIC_COLUMNS) - 2)), float("inf"), "none", "ok"] for i in range(3)]
@@ -204,7 +204,7 @@ def test_plot_helpers_never_change_the_backend_and_the_cli_picks_agg():
     r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     assert r.stdout.split() == ["svg", "svg"], r.stdout
-    cli = ("import matplotlib; from quadjax._cli import main; main(['sweep', 'missing.toml', '--out', 'x']); "
+    cli = ("import matplotlib; from quadjax.cli._cli import main; main(['sweep', 'missing.toml', '--out', 'x']); "
            "print(matplotlib.rcParams._get_backend_or_none())")
     env.pop("MPLBACKEND")
     r = subprocess.run([sys.executable, "-c", cli], env=env, capture_output=True, text=True, timeout=300)

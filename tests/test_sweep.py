@@ -89,7 +89,7 @@ def test_bad_specs_fail_clearly(tmp_path, text, words):
 
 
 def test_bad_spec_cli_writes_nothing(tmp_path, capsys):
-    from quadjax._cli import main
+    from quadjax.cli._cli import main
 
     p = tmp_path / "spec.toml"
     p.write_text('[params."quad.mass"]\nlow = 2\nhigh = 1\nnum = 2')
@@ -194,7 +194,7 @@ high = 1.0
 
 
 def _run_cli(args, env=None, **kw):
-    return subprocess.Popen([sys.executable, "-m", "quadjax._cli", *args], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kw)
+    return subprocess.Popen([sys.executable, "-m", "quadjax.cli._cli", *args], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kw)
 
 
 def test_kill_and_resume_gives_identical_table(tmp_path):
@@ -237,7 +237,7 @@ def test_kill_and_resume_gives_identical_table(tmp_path):
 
 
 def test_table_reads_with_csv_and_plots(tmp_path):
-    from quadjax._cli import main
+    from quadjax.cli._cli import main
 
     spec = tmp_path / "spec.toml"
     spec.write_text(

@@ -13,8 +13,8 @@ import pyarrow as pa
 import pytest
 
 import quadjax as qj
-from quadjax._metrics import FAIL_REASONS, metrics_row, metrics_table
-from quadjax._table import SweepResult
+from quadjax.core._metrics import FAIL_REASONS, metrics_row, metrics_table
+from quadjax.studies._table import SweepResult
 
 COLUMNS = list(qj.METRIC_COLUMNS) + ["status"]
 
@@ -134,7 +134,7 @@ def test_missing_library_names_the_tables_extra(method, module, monkeypatch):
 
 
 def test_sweep_result_still_importable_from_sweep_module():
-    from quadjax._sweep import SweepResult as Old
+    from quadjax.studies._sweep import SweepResult as Old
 
     assert Old is SweepResult is qj.SweepResult
 

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import quadjax as qj
-from quadjax._cli import main
+from quadjax.cli._cli import main
 from quadjax import ConfigError
 
 SHORT = {"sim.duration": 1.0}

@@ -1,0 +1,128 @@
+"""Checks of a whole ``Config`` before anything is compiled: every concrete leaf in its
+range and shape, every variant an object of its family, and the cross-field rules.
+Traced values are skipped (their static shape was checked when they were set)."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from ..core._errors import ConfigError
+from ._keys import MAX_INT, check_range, is_traced
+from ..core._mechanisms import validate_twisting
+from ..core._registry import FAMILIES, PROTOCOLS
+from ..core._trajectory import Waypoints
+
+__all__ = ["validate", "check_representable"]
+
+
+def _check_object(prefix: str, obj) -> None:
+    for f in dataclasses.fields(obj):
+        key, v, meta = f"{prefix}{f.name}", getattr(obj, f.name), f.metadata
+        kind = meta.get("kind")
+        if kind == "choice":
+            family = meta["family"]
+            if isinstance(v, (str, type)) or any(not hasattr(v, m) for m in PROTOCOLS[family]):
+                raise ConfigError(key, v if isinstance(v, str) else repr(v),
+                                  f"must be a {family} object, e.g. one of " + ", ".join(map(repr, FAMILIES[family])) + " (set names with Config.set)")
+        if dataclasses.is_dataclass(v):
+            _check_object(key + ".", v)
+        elif kind == "leaf" and v is not None and not is_traced(v):
+            arr = np.asarray(v, dtype=np.float64)
+            shape = tuple(meta.get("shape", ()))
+            if arr.shape != shape and not (len(shape) == 2 and arr.ndim == 2 and arr.shape[1:] == shape[1:]) and not (
+                    len(shape) == 1 and arr.ndim == 1 and prefix.startswith("trajectory")):
+                if arr.ndim <= len(shape):  # a batch axis (vmap in_axes) is allowed on top
+                    raise ConfigError(key, arr.tolist(), f"must have shape {shape}")
+            check_range(key, arr, meta)
+
+
+def _whole_steps(sim) -> None:
+    """``sim.duration`` a whole number of steps of ``sim.dt`` (to floating-point rounding):
+    ``N = round(T/dt)`` would otherwise run a horizon other than the one asked for."""
+    ratio = sim.duration / sim.dt
+    n = round(ratio)
+    if abs(ratio - n) < 1e-9 * ratio:
+        return
+    near = [k * sim.dt for k in (math.floor(ratio), math.ceil(ratio)) if k >= 1]
+    raise ConfigError("sim.duration", sim.duration, f"is {ratio:.6g} steps of sim.dt = {sim.dt:g}, not a whole number; "
+                      "nearest valid durations: " + " or ".join(f"{t:.12g}" for t in near))
+
+
+def _sim(cfg) -> None:
+    sim = cfg.sim
+    from ._config import num_steps
+
+    if sim.duration < sim.dt:
+        raise ConfigError("sim.duration", sim.duration, f"must be >= sim.dt = {sim.dt}")
+    _whole_steps(sim)
+    if num_steps(sim) < sim.log_every:
+        raise ConfigError("sim.log_every", sim.log_every, f"must be <= the number of steps ({num_steps(sim)})")
+    if not is_traced(sim.t0) and np.ndim(sim.t0) == 0 and float(np.asarray(sim.t0)) >= sim.duration:
+        raise ConfigError("sim.t0", float(np.asarray(sim.t0)), f"must be < sim.duration = {sim.duration}")
+
+
+def _waypoints(traj) -> None:
+    if not isinstance(traj, Waypoints) or is_traced(traj):
+        return
+    pts, times = np.asarray(traj.points), np.asarray(traj.times)
+    if pts.ndim != 2 or pts.shape[1] != 3 or pts.shape[0] < 2:
+        raise ConfigError("trajectory.points", pts.tolist(), "must be at least 2 rows of x, y, z")
+    if times.shape != (pts.shape[0],):
+        raise ConfigError("trajectory.times", times.tolist(), f"must have one time per point ({pts.shape[0]})")
+    if not np.all(np.diff(times) > 0):
+        raise ConfigError("trajectory.times", times.tolist(), "must be strictly increasing")
+
+
+MAX_STEPS = MAX_INT  # the step counter is int32
+
+
+def check_representable(key: str, value, dtype) -> None:
+    """``ConfigError`` unless every number of ``value`` survives the cast to ``dtype`` (no
+    overflow to inf, no underflow of a non-zero value to 0)."""
+    info = np.finfo(dtype)
+    a = np.abs(np.asarray(value, dtype=np.float64))
+    if np.any(a > info.max) or np.any((a > 0) & (a < info.tiny)):
+        big = bool(np.any(a > info.max))
+        bound = f"|x| > {info.max:.3g}" if big else f"0 < |x| < {info.tiny:.3g}"
+        raise ConfigError(key, np.asarray(value).tolist(), f"is not representable in {np.dtype(dtype).name}, the run's dtype "
+                          f"({bound}); use float64 (--x64) or another value")
+
+
+def _representable(prefix: str, obj, dtype) -> None:
+    """Every concrete float leaf of ``obj`` survives the cast to ``dtype``."""
+    for f in dataclasses.fields(obj):
+        key, v = f"{prefix}{f.name}", getattr(obj, f.name)
+        if dataclasses.is_dataclass(v):
+            _representable(key + ".", v, dtype)
+        elif f.metadata.get("kind") in ("leaf", "static") and v is not None and not is_traced(v) and not isinstance(v, (bool, str)):
+            try:
+                np.asarray(v, dtype=np.float64)
+            except (TypeError, ValueError):
+                continue
+            check_representable(key, v, dtype)
+
+
+def validate(cfg, dtype=None) -> None:
+    """Raise ``ConfigError`` for the first bad concrete value of ``cfg`` (and, given the
+    run's ``dtype``, for values that do not survive the cast to it)."""
+    _check_object("", cfg)
+    from ._config import num_steps
+
+    ratio = cfg.sim.duration / cfg.sim.dt
+    if not ratio <= MAX_STEPS:
+        key, val = ("sim.dt", cfg.sim.dt) if cfg.sim.dt < 1e-6 else ("sim.duration", cfg.sim.duration)
+        raise ConfigError(key, val, f"gives {ratio:.3g} steps of sim.dt = {cfg.sim.dt:g}; at most {MAX_STEPS} steps")
+    if num_steps(cfg.sim) < 1:
+        raise ConfigError("sim.duration", cfg.sim.duration, f"must be >= sim.dt = {cfg.sim.dt}")
+    if dtype is not None:
+        _representable("", cfg, dtype)
+    _sim(cfg)
+    if not is_traced(cfg.mechanism):
+        validate_twisting(cfg.mechanism)
+    _waypoints(cfg.trajectory)
+    ttw = cfg.plant.thrust_to_weight
+    if getattr(cfg.model, "name", "") == "full" and not is_traced(ttw) and np.any(np.asarray(ttw) < 1.0):
+        raise ConfigError("plant.thrust_to_weight", np.asarray(ttw).tolist(), "must be >= 1 (the vehicle must be able to hover)")
