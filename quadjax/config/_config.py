@@ -3,7 +3,8 @@ presets.
 
 A ``Config`` is a pytree: numbers are leaves, choices are the types of its variant fields
 (``mechanism``, ``model``, ``integrator``, ``smoothing``, ``trajectory``, ``disturbance``,
-``noise``, ``adapt.regressor``), sizes are static.  ``quad`` is the nominal vehicle the
+``noise``, ``adapt.regressor``, ``controller``), sizes and the ``metrics`` computed are
+static.  ``quad`` is the nominal vehicle the
 controller is designed with; ``plant`` the simulated vehicle, always explicit (equal to
 ``quad`` unless given).  Read top-down, the sections follow the paper's Fig. 3.
 """
@@ -15,10 +16,12 @@ import math
 from typing import Any
 
 from ..core._adaptive import Adaptation
+from ..core._controllers import AdaptivePD
 from ..core._disturbance import NoDisturbance, NoNoise
 from ..core._fields import choice, leaf, pytree_dataclass, static
 from ..core._integrators import Euler
 from ..core._mechanisms import MITHOSM
+from ..core._metrics import default_metrics
 from ..core._models import Reduced
 from ..core._planner import Planner
 from ..core._reference import Reference
@@ -59,6 +62,8 @@ class Config:
     """Everything one simulation needs, in the order of the paper's block diagram."""
 
     trajectory: Any = choice(Circle, "desired trajectory", "trajectory")
+    controller: Any = choice(AdaptivePD, "the controller at the top of the step (the paper's: adaptive PD with its "
+                             "planner, reference model and mechanism)", "controller")
     planner: Planner = dataclasses.field(default_factory=Planner)
     reference: Reference = dataclasses.field(default_factory=Reference)
     adapt: Adaptation = dataclasses.field(default_factory=Adaptation)
@@ -73,6 +78,8 @@ class Config:
     noise: Any = choice(NoNoise, "sensor noise", "noise")
     init: Initial = dataclasses.field(default_factory=Initial)
     sim: Sim = dataclasses.field(default_factory=Sim)
+    metrics: tuple = dataclasses.field(default_factory=default_metrics, metadata=dict(
+        kind="metrics", static=True, doc="the metrics computed (names of the metric family; default: every registered one)"))
 
     def __post_init__(self):
         if self.plant is None:  # resolved once, here: the stored plant is always explicit

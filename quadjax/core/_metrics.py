@@ -1,5 +1,15 @@
-"""The paper's L2 performance indices and divergence detection, accumulated in the scan
-carry so that a sweep never stores a trajectory (``docs/model.md``, metrics).
+"""Metrics as objects: the paper's L2 performance indices (Eqs 30–31), position RMS, the
+largest angle and rotor saturation, each a ``Metric`` accumulated in the scan carry so that
+a sweep never stores a trajectory, and divergence detection, built into ``Metrics``
+(``docs/model.md``, metrics).
+
+A metric is a frozen dataclass in the ``metric`` family with a ``name``, its ``fields``
+(``Field``: name, unit, label, per-axis names, the direction that ranks members) and the
+protocol ``init(zeros) -> carry``, ``update(carry, sample) -> carry`` (``sample`` a
+``Sample``: the step's true signals and ``w``, 1 inside the L2 window), ``finalize(carry,
+n) -> {field: value}`` (``n`` the number of window samples, at least 1).  A config's
+``metrics`` (static; default: one of every registered metric) is what runs; every table,
+CSV, JSON, plot, ranking, robustness and sensitivity list derives its columns from it.
 
 ``L2[x] = sqrt(mean of x² over the window t_k ≥ t0)``; angles in degrees.  A run diverges
 when a state becomes non-finite, ``|roll|`` or ``|pitch|`` exceeds ``sim.tilt_limit`` or
@@ -29,97 +39,325 @@ The criteria, checked on the state after each step, in this order (``fail_reason
 
 from __future__ import annotations
 
+import dataclasses
 import math
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from ._math import spow
+from ._registry import FAMILIES
 
-__all__ = ["Accum", "Metrics", "PartialIndices", "INDEX_FIELDS", "accum_init", "accumulate", "finalize", "RAD2DEG", "FAIL_REASONS", "gain_runaway",
-           "METRIC_COLUMNS", "metrics_table", "metrics_matrix"]
+__all__ = ["Field", "Sample", "Carry", "Accum", "Metrics", "Indices", "PartialIndices", "INDEX_FIELDS", "accum_init",
+           "accumulate", "finalize", "RAD2DEG", "FAIL_REASONS", "gain_runaway", "METRIC_COLUMNS", "metrics_table",
+           "metrics_matrix", "metric_columns", "default_metrics", "index_fields", "field_of", "rms",
+           "L2Error", "L2CommandError", "L2Input", "PositionRMS", "MaxAngle", "Saturation"]
 
 #: ``Metrics.fail_reason`` codes.
 FAIL_REASONS = ("none", "nonfinite", "angle", "position", "gain", "rate", "saturation")
 
 RAD2DEG = 180.0 / math.pi
 AXES = ("roll", "pitch", "yaw")
-#: The names of the indices everywhere (Python ``metrics_table``, the sweep CSV/Parquet,
-#: JSON outputs, plots' ``--index``), in the sweep table's order.  Units: ``l2_e_*``,
-#: ``l2_ec_*``, ``max_angle_deg`` deg; ``l2_u_*`` rad²/s²; ``pos_rms_*`` m;
-#: ``saturated_fraction`` 1; ``fail_time`` s (inf: never diverged); ``fail_reason`` a
-#: name of ``FAIL_REASONS``.
-METRIC_COLUMNS = (
-    tuple(f"l2_e_{a}" for a in AXES)
-    + tuple(f"l2_ec_{a}" for a in AXES)
-    + tuple(f"l2_u_{a}" for a in AXES)
-    + ("pos_rms_x", "pos_rms_y", "pos_rms_z", "pos_rms_total", "max_angle_deg", "saturated_fraction", "fail_time",
-       "fail_reason")
-)
+#: The columns every run has besides its metrics' (``metrics_table``, the sweep table).
+FAILURE_COLUMNS = ("fail_time", "fail_reason")
 
 
-class Accum(NamedTuple):
-    """Running sums over the L2 window."""
+class Field(NamedTuple):
+    """One index of a metric: its ``name`` in ``Metrics`` (``m.l2_e``), unit and label, the
+    per-axis names of a vector index (its columns are ``<column>_<axis>``), the column name
+    if not ``name``, and how it ranks members (``"min"``: smaller is better)."""
 
-    e2: jax.Array  # (3,) Σ e² [rad²]
-    ec2: jax.Array  # (3,) Σ e_c² [rad²]
-    u2: jax.Array  # (3,) Σ u² [(rad²/s²)²]
-    pos2: jax.Array  # (3,) Σ (p_d − p)² per world axis [m²]
-    n: jax.Array  # () number of samples in the window
-    max_angle: jax.Array  # () max |φ|, |θ| seen [rad]
-    fail_time: jax.Array  # () time the run diverged (inf if never) [s]
-    sat: jax.Array  # () steps in the window with a rotor command clipped (full model)
-    sat_run: jax.Array  # () consecutive steps with a rotor command clipped, up to now
-    reason: jax.Array  # () int32 code of the first failure (FAIL_REASONS; 0: none)
+    name: str
+    unit: str
+    label: str
+    axes: tuple = ()
+    column: str | None = None
+    better: str = "min"
 
-
-#: The fields of ``Metrics`` that are indices (``+inf`` for a diverged run), as in ``PartialIndices``.
-INDEX_FIELDS = ("l2_e", "l2_ec", "l2_u", "pos_rms", "pos_rms_total", "max_angle", "saturated_fraction")
-
-
-class PartialIndices(NamedTuple):
-    """The indices over ``[t0, min(fail_time, T))``: for a healthy run the same numbers as
-    ``Metrics``; for a diverged run the truncated values, finite, never comparable with a
-    healthy run's (``Metrics.partial``)."""
-
-    l2_e: jax.Array  # (3,) L2[e] over the window up to the failure [deg]
-    l2_ec: jax.Array  # (3,) L2[e_c] [deg]
-    l2_u: jax.Array  # (3,) L2[u] [rad²/s²]
-    pos_rms: jax.Array  # (3,) RMS position error per world axis [m]
-    pos_rms_total: jax.Array  # () RMS of the position-error norm [m]
-    max_angle: jax.Array  # () largest |roll| or |pitch| [deg]
-    saturated_fraction: jax.Array  # () fraction of window steps with a rotor saturated [-]
+    @property
+    def columns(self) -> tuple[str, ...]:
+        base = self.column or self.name
+        return tuple(f"{base}_{a}" for a in self.axes) if self.axes else (base,)
 
 
-class Metrics(NamedTuple):
-    """Performance indices; angles per axis (roll, pitch, yaw).  Every index is ``+inf``
-    when the run diverged (``ok`` False; ``fail_time``, ``fail_reason`` say when and why);
-    ``partial`` keeps the values up to the failure.  ``to_dict()`` (= ``metrics_row``)
-    gives them flat under the ``METRIC_COLUMNS`` names."""
+class Sample(NamedTuple):
+    """One step's true signals, for ``Metric.update`` (the state at ``t``)."""
 
-    l2_e: jax.Array  # (3,) L2[e], e = Θmc − Θ; inf if diverged [deg]
-    l2_ec: jax.Array  # (3,) L2[e_c], e_c = Θc − Θ; inf if diverged [deg]
-    l2_u: jax.Array  # (3,) L2[u]; inf if diverged [rad²/s², paper units]
-    pos_rms: jax.Array  # (3,) RMS position error per world axis x, y, z; inf if diverged [m]
-    pos_rms_total: jax.Array  # () RMS of the position-error norm; inf if diverged [m]
-    max_angle: jax.Array  # () largest |roll| or |pitch|; inf if diverged [deg]
-    ok: jax.Array  # () bool: the run never diverged [-]
-    fail_time: jax.Array  # () time it diverged (inf if never) [s]
-    saturated_fraction: jax.Array  # () fraction of window steps with a rotor saturated (full model); inf if diverged [-, 0..1]
-    fail_reason: jax.Array  # () int32 code of the first failure criterion, FAIL_REASONS[code] [-]
-    partial: PartialIndices  # the indices up to the failure, finite (= the above for a healthy run) [as above]
+    t: jax.Array  # () time [s]
+    dt: jax.Array  # () control step [s]
+    w: jax.Array  # () 1 inside the L2 window t >= t0, else 0
+    e: jax.Array  # (3,) e = Θmc − Θ [rad]
+    ec: jax.Array  # (3,) e_c = Θc − Θ [rad]
+    u: jax.Array  # (3,) control input u [rad²/s², paper units]
+    pos_err: jax.Array  # (3,) p_d − p [m]
+    ang: jax.Array  # (3,) Θ [rad]
+    saturated: jax.Array  # () 1 when a rotor command was clipped (full model)
+
+
+def rms(ms):
+    """``sqrt`` as ``spow(·, 0.5)``: an index that is identically 0 (z in the reduced model,
+    roll in a pure yaw manoeuvre) would otherwise send 0·inf = NaN back into the carry."""
+    return spow(ms, 0.5)
+
+
+@dataclasses.dataclass(frozen=True)
+class L2Error:
+    """``L2[e]``, e = Θmc − Θ, per axis (Eq 30) [deg]."""
+
+    name = "l2_e"
+    fields = (Field("l2_e", "deg", "L2[e]", AXES),)
+
+    def init(self, zeros):
+        return zeros
+
+    def update(self, c, s: Sample):
+        return c + s.w * s.e * s.e
+
+    def finalize(self, c, n):
+        return {"l2_e": rms(c / n) * RAD2DEG}
+
+
+@dataclasses.dataclass(frozen=True)
+class L2CommandError:
+    """``L2[e_c]``, e_c = Θc − Θ, per axis [deg]."""
+
+    name = "l2_ec"
+    fields = (Field("l2_ec", "deg", "L2[e_c]", AXES),)
+
+    def init(self, zeros):
+        return zeros
+
+    def update(self, c, s: Sample):
+        return c + s.w * s.ec * s.ec
+
+    def finalize(self, c, n):
+        return {"l2_ec": rms(c / n) * RAD2DEG}
+
+
+@dataclasses.dataclass(frozen=True)
+class L2Input:
+    """``L2[u]`` per axis (Eq 31) [rad²/s², paper units]."""
+
+    name = "l2_u"
+    fields = (Field("l2_u", "rad²/s²", "L2[u]", AXES),)
+
+    def init(self, zeros):
+        return zeros
+
+    def update(self, c, s: Sample):
+        return c + s.w * s.u * s.u
+
+    def finalize(self, c, n):
+        return {"l2_u": rms(c / n)}
+
+
+@dataclasses.dataclass(frozen=True)
+class PositionRMS:
+    """RMS position error per world axis and of its norm [m]."""
+
+    name = "pos_rms"
+    fields = (Field("pos_rms", "m", "RMS position error", ("x", "y", "z")),
+              Field("pos_rms_total", "m", "RMS position error norm"))
+
+    def init(self, zeros):
+        return zeros
+
+    def update(self, c, s: Sample):
+        return c + s.w * s.pos_err * s.pos_err
+
+    def finalize(self, c, n):
+        pos_ms = c / n
+        return {"pos_rms": rms(pos_ms), "pos_rms_total": rms(jnp.sum(pos_ms))}
+
+
+@dataclasses.dataclass(frozen=True)
+class MaxAngle:
+    """The largest ``|roll|`` or ``|pitch|`` over the whole run [deg]."""
+
+    name = "max_angle"
+    fields = (Field("max_angle", "deg", "largest |roll|, |pitch|", column="max_angle_deg"),)
+
+    def init(self, zeros):
+        return jnp.zeros((), zeros.dtype)
+
+    def update(self, c, s: Sample):
+        return jnp.maximum(c, jnp.max(jnp.abs(s.ang[:2])))
+
+    def finalize(self, c, n):
+        return {"max_angle": c * RAD2DEG}
+
+
+@dataclasses.dataclass(frozen=True)
+class Saturation:
+    """Fraction of window steps with a rotor command clipped (full model) [-, 0..1]."""
+
+    name = "saturation"
+    fields = (Field("saturated_fraction", "-", "saturated fraction"),)
+
+    def init(self, zeros):
+        return jnp.zeros((), zeros.dtype)
+
+    def update(self, c, s: Sample):
+        return c + s.w * s.saturated
+
+    def finalize(self, c, n):
+        return {"saturated_fraction": c / n}
+
+
+BUILTIN = (L2Error, L2CommandError, L2Input, PositionRMS, MaxAngle, Saturation)
+
+
+def default_metrics() -> tuple:
+    """One of every registered metric (the built-ins first): what a new config runs."""
+    return tuple(cls() for cls in FAMILIES["metric"].values())
+
+
+def index_fields(metrics) -> tuple[Field, ...]:
+    return tuple(f for m in metrics for f in m.fields)
+
+
+def metric_columns(metrics=None) -> tuple[str, ...]:
+    """The table columns of ``metrics`` (default: the registered ones), then
+    ``fail_time, fail_reason``."""
+    metrics = default_metrics() if metrics is None else metrics
+    return tuple(c for f in index_fields(metrics) for c in f.columns) + FAILURE_COLUMNS
+
+
+def field_of(column: str, metrics=None) -> Field | None:
+    """The ``Field`` a column belongs to (None for ``fail_time``/``fail_reason``)."""
+    for f in index_fields(default_metrics() if metrics is None else metrics):
+        if column in f.columns:
+            return f
+    return None
+
+
+@jax.tree_util.register_pytree_node_class
+class Indices:
+    """Index name -> value, read as attributes (``m.partial.l2_e``) or items."""
+
+    def __init__(self, values: dict):
+        object.__setattr__(self, "_values", dict(values))
+
+    def __getattr__(self, name):
+        try:
+            return self.__dict__["_values"][name]
+        except KeyError:
+            raise AttributeError(f"no index {name!r}: the indices are {', '.join(self.__dict__['_values'])}") from None
+
+    def __getitem__(self, name):
+        return self._values[name]
+
+    def __iter__(self):
+        return iter(self._values)
+
+    def __len__(self):
+        return len(self._values)
+
+    def keys(self):
+        return self._values.keys()
+
+    def items(self):
+        return self._values.items()
+
+    def __repr__(self):
+        return "Indices(" + ", ".join(f"{k}={v!r}" for k, v in self._values.items()) + ")"
+
+    def tree_flatten(self):
+        return tuple(self._values.values()), tuple(self._values)
+
+    @classmethod
+    def tree_unflatten(cls, keys, children):
+        return cls(dict(zip(keys, children)))
+
+
+#: 0.2's name of ``Metrics.partial``'s type.
+PartialIndices = Indices
+
+
+@jax.tree_util.register_pytree_node_class
+class Metrics:
+    """Performance indices of a run, one attribute per metric field (``m.l2_e``: per axis
+    roll, pitch, yaw).  Every index is ``+inf`` when the run diverged (``ok`` False;
+    ``fail_time``, ``fail_reason`` say when and why); ``partial`` keeps the values up to
+    the failure.  ``metrics`` are the metric objects that made them; ``to_dict()``
+    (= ``metrics_row``) gives them flat under their column names."""
+
+    def __init__(self, indices: Indices, ok, fail_time, fail_reason, partial: Indices, metrics: tuple):
+        d = self.__dict__
+        d["indices"], d["ok"], d["fail_time"], d["fail_reason"] = indices, ok, fail_time, fail_reason
+        d["partial"], d["metrics"] = partial, metrics
+
+    def __getattr__(self, name):
+        if name.startswith("__"):
+            raise AttributeError(name)
+        try:
+            return self.__dict__["indices"]._values[name]
+        except KeyError:
+            raise AttributeError(f"Metrics has no {name!r}: its indices are "
+                                 f"{', '.join(self.__dict__['indices']._values)}") from None
+
+    def __setattr__(self, name, value):
+        raise AttributeError("Metrics is immutable")
+
+    def __repr__(self):
+        inner = ", ".join(f"{k}={v!r}" for k, v in self.indices.items())
+        return f"Metrics({inner}, ok={self.ok!r}, fail_time={self.fail_time!r}, fail_reason={self.fail_reason!r})"
+
+    @property
+    def fields(self) -> tuple[Field, ...]:
+        return index_fields(self.metrics)
+
+    @property
+    def columns(self) -> tuple[str, ...]:
+        return metric_columns(self.metrics)
+
+    def _asdict(self) -> dict:
+        return {**self.indices._values, "ok": self.ok, "fail_time": self.fail_time, "fail_reason": self.fail_reason,
+                "partial": self.partial}
 
     def to_dict(self) -> dict:
         """The flat view of one run, ``metrics_row(self)``."""
         return metrics_row(self)
 
+    def tree_flatten(self):
+        return (self.indices, self.ok, self.fail_time, self.fail_reason, self.partial), self.metrics
 
-def accum_init(zeros) -> Accum:
+    @classmethod
+    def tree_unflatten(cls, metrics, children):
+        return cls(*children, metrics)
+
+
+def accum_init(zeros, metrics) -> "Carry":
+    """The carry at t = 0 for ``metrics`` (a tuple of metric objects)."""
     zero = jnp.zeros((), zeros.dtype)
-    return Accum(zeros, zeros, zeros, zeros, zero, zero, jnp.asarray(jnp.inf, zeros.dtype), zero, zero,
-                 jnp.zeros((), jnp.int32))
+    return Carry(zero, jnp.asarray(jnp.inf, zeros.dtype), zero, jnp.zeros((), jnp.int32),
+                 tuple(m.init(zeros) for m in metrics), tuple(metrics))
+
+
+@jax.tree_util.register_pytree_node_class
+class Carry:
+    """The metrics' scan carry: failure bookkeeping and one carry per metric (the metric
+    objects are static data, so that a config's ``metrics`` are part of what compiles)."""
+
+    __slots__ = ("n", "fail_time", "sat_run", "reason", "values", "metrics")
+
+    def __init__(self, n, fail_time, sat_run, reason, values, metrics):
+        self.n, self.fail_time, self.sat_run, self.reason, self.values, self.metrics = (
+            n, fail_time, sat_run, reason, values, metrics)
+
+    def replace(self, **kw) -> "Carry":
+        d = {k: getattr(self, k) for k in self.__slots__}
+        d.update(kw)
+        return Carry(**d)
+
+    def tree_flatten(self):
+        return (self.n, self.fail_time, self.sat_run, self.reason, self.values), self.metrics
+
+    @classmethod
+    def tree_unflatten(cls, metrics, children):
+        return cls(*children, metrics)
 
 
 def gain_runaway(kappa_p, kappa_d, c1, dt):
@@ -131,7 +369,7 @@ def gain_runaway(kappa_p, kappa_d, c1, dt):
 def _failure(sim, plant_next, gains_next, pos_err, sat_run, runaway, dt):
     """The code of the first failed criterion (0 if healthy)."""
     finite = jnp.all(jnp.isfinite(plant_next.ang))
-    for x in (plant_next.pos, plant_next.rate, *gains_next):
+    for x in (plant_next.pos, plant_next.rate, *(gains_next or ())):
         finite = finite & jnp.all(jnp.isfinite(x))
     checks = (
         ~finite,
@@ -147,7 +385,7 @@ def _failure(sim, plant_next, gains_next, pos_err, sat_run, runaway, dt):
     return code
 
 
-def accumulate(sim, acc: Accum, t, dt, e, ec, u, pos_err, ang, saturated, plant_next, gains_next, runaway) -> Accum:
+def accumulate(sim, acc: Carry, t, dt, e, ec, u, pos_err, ang, saturated, plant_next, gains_next, runaway) -> Carry:
     """Add step ``t``'s sample (the true state at ``t``) and check the next state's health.
 
     A diverged run stops accumulating (NaN never reaches the sums); its sample at ``t``
@@ -159,61 +397,55 @@ def accumulate(sim, acc: Accum, t, dt, e, ec, u, pos_err, ang, saturated, plant_
     code = _failure(sim, plant_next, gains_next, pos_err, sat_run, runaway, dt)
     healthy = code == 0
     already = acc.fail_time < jnp.inf
-    nxt = Accum(
-        e2=acc.e2 + w_in * e * e,
-        ec2=acc.ec2 + w_in * ec * ec,
-        u2=acc.u2 + w_in * u * u,
-        pos2=acc.pos2 + w_in * pos_err * pos_err,
+    sample = Sample(t, dt, w_in, e, ec, u, pos_err, ang, saturated)
+    nxt = Carry(
         n=acc.n + w_in,
-        max_angle=jnp.maximum(acc.max_angle, jnp.max(jnp.abs(ang[:2]))),
         fail_time=jnp.where(healthy | already, acc.fail_time, t + dt),
-        sat=acc.sat + w_in * saturated,
         sat_run=sat_run,
         reason=jnp.where(healthy | already, acc.reason, code),
+        values=tuple(m.update(c, sample) for m, c in zip(acc.metrics, acc.values)),
+        metrics=acc.metrics,
     )
-    kept = acc._replace(fail_time=nxt.fail_time, reason=nxt.reason)
+    kept = acc.replace(fail_time=nxt.fail_time, reason=nxt.reason)
     return jax.tree_util.tree_map(lambda a, b: jnp.where(already, a, b), kept, nxt)
 
 
-def _partial(acc: Accum) -> PartialIndices:
+def _partial(acc: Carry) -> Indices:
     n = jnp.maximum(acc.n, 1.0)
-    pos_ms = acc.pos2 / n
-    # spow(·, 0.5), not sqrt: an index that is identically 0 (z in the reduced model, roll
-    # in a pure yaw manoeuvre) would otherwise send 0·inf = NaN back into the whole carry.
-    rms = lambda ms: spow(ms, 0.5)  # noqa: E731
-    return PartialIndices(
-        l2_e=rms(acc.e2 / n) * RAD2DEG,
-        l2_ec=rms(acc.ec2 / n) * RAD2DEG,
-        l2_u=rms(acc.u2 / n),
-        pos_rms=rms(pos_ms),
-        pos_rms_total=rms(jnp.sum(pos_ms)),
-        max_angle=acc.max_angle * RAD2DEG,
-        saturated_fraction=acc.sat / n,
-    )
+    out: dict = {}
+    for m, c in zip(acc.metrics, acc.values):
+        vals = m.finalize(c, n)
+        names = [f.name for f in m.fields]
+        if set(vals) != set(names):
+            raise ValueError(f"metric {m.name!r}: finalize returned {sorted(vals)}, its fields are {names}")
+        out.update({k: vals[k] for k in names})
+    return Indices(out)
 
 
-def finalize(acc: Accum) -> Metrics:
+def finalize(acc: Carry) -> Metrics:
     """One run's indices from its sums (``vmap`` it for a batch): ``+inf`` for a diverged
     run, whose values up to the failure are ``partial``."""
     part = _partial(acc)
     ok = ~(acc.fail_time < jnp.inf)
-    full = {f: jnp.where(ok, getattr(part, f), jnp.inf) for f in INDEX_FIELDS}
-    return Metrics(**full, ok=ok, fail_time=acc.fail_time, fail_reason=acc.reason, partial=part)
+    full = Indices({f: jnp.where(ok, v, jnp.inf) for f, v in part.items()})
+    return Metrics(full, ok, acc.fail_time, acc.reason, part, acc.metrics)
 
 
 def metrics_matrix(m: Metrics) -> np.ndarray:
-    """``(members, len(METRIC_COLUMNS))`` float64, leading (vmap) axes flattened;
+    """``(members, len(m.columns))`` float64, leading (vmap) axes flattened;
     ``fail_reason`` as its code."""
-    vec = [np.asarray(x, dtype=np.float64) for x in (m.l2_e, m.l2_ec, m.l2_u, m.pos_rms)]
-    rest = [np.asarray(x, dtype=np.float64) for x in (m.pos_rms_total, m.max_angle, m.saturated_fraction, m.fail_time,
-                                                      m.fail_reason)]
-    cols = [v.reshape(-1, 3) for v in vec] + [r.reshape(-1, 1) for r in rest]
+    cols = []
+    for f in m.fields:
+        v = np.asarray(m.indices[f.name], dtype=np.float64)
+        cols.append(v.reshape(-1, len(f.axes)) if f.axes else v.reshape(-1, 1))
+    for x in (m.fail_time, m.fail_reason):
+        cols.append(np.asarray(x, dtype=np.float64).reshape(-1, 1))
     return np.concatenate(cols, axis=1)
 
 
 def metrics_table(m: Metrics) -> dict:
-    """The indices as a table: a flat dict of 1-D columns under the ``METRIC_COLUMNS``
-    names, plus ``status`` (``"ok"``/``"diverged"``); ``fail_reason`` is the name
+    """The indices as a table: a flat dict of 1-D columns under the metrics' column names
+    (``m.columns``), plus ``status`` (``"ok"``/``"diverged"``); ``fail_reason`` is the name
     (``FAIL_REASONS``).  One row per member (leading vmap axes flattened, C order; one row
     for a single run), so that ``pandas.DataFrame(metrics_table(m))`` is the table.
 
@@ -233,10 +465,22 @@ def metrics_row(m: Metrics) -> dict:
 
 def _columns(m: Metrics) -> dict:
     mat = metrics_matrix(m)
-    fr = METRIC_COLUMNS.index("fail_reason")
-    codes = mat[:, fr].astype(np.int64)
-    status = np.where(np.isposinf(mat[:, METRIC_COLUMNS.index("fail_time")]), "ok", "diverged")
-    out = {c: mat[:, i] for i, c in enumerate(METRIC_COLUMNS)}
+    names = m.columns
+    codes = mat[:, names.index("fail_reason")].astype(np.int64)
+    status = np.where(np.isposinf(mat[:, names.index("fail_time")]), "ok", "diverged")
+    out = {c: mat[:, i] for i, c in enumerate(names)}
     out["fail_reason"] = np.asarray(FAIL_REASONS)[codes]
     out["status"] = status
     return out
+
+
+for _cls in BUILTIN:
+    FAMILIES["metric"].setdefault(_cls.name, _cls)
+
+#: The built-in metrics' columns (``metric_columns()`` is a config's or the registered set's).
+METRIC_COLUMNS = metric_columns(tuple(cls() for cls in BUILTIN))
+#: The built-in index fields (``+inf`` for a diverged run).
+INDEX_FIELDS = tuple(f.name for f in index_fields(tuple(cls() for cls in BUILTIN)))
+
+#: 0.2's name of the metrics' carry.
+Accum = Carry

@@ -31,6 +31,8 @@ FAMILIES: dict[str, dict[str, type]] = {
     "disturbance": {c.name: c for c in (NoDisturbance, ConstantDisturbance, StepDisturbance,
                                         SinusoidDisturbance, GustDisturbance, Turbulence)},
     "noise": {c.name: c for c in (NoNoise, SensorNoise)},
+    "controller": {},  # the built-ins register themselves (core/_controllers.py)
+    "metric": {},  # the built-ins register themselves (core/_metrics.py)
 }
 
 #: The methods an object of each family must have (checked when one is set directly).
@@ -43,6 +45,8 @@ PROTOCOLS = {
     "trajectory": ("__call__",),
     "disturbance": ("__call__",),
     "noise": ("measure",),
+    "controller": ("init", "update"),
+    "metric": ("init", "update", "finalize"),
 }
 
 
