@@ -299,7 +299,7 @@ def test_one_step_matches_hand_computation(mechanism, forms, regressor, smoothin
         k=jnp.asarray(k, jnp.int32),
         plant=base.plant._replace(pos=a(1.3, 0.9, 1.0), vel=a(-0.4, 0.6, 0.0), ang=a(0.03, -0.05, 0.07),
                                   rate=a(0.2, -0.1, 0.05)),
-        planner=base.planner._replace(prev_theta_c=a(0.02, -0.04, np.radians(5.0))),
+        controller=base.controller._replace(planner=base.planner._replace(prev_theta_c=a(0.02, -0.04, np.radians(5.0))),
         reference=base.reference._replace(theta_mc=a(0.025, -0.06, 0.08), dtheta_mc=a(0.15, -0.05, 0.02)),
         adaptive=base.adaptive._replace(
             xi=a(2e-3, -1e-3, 5e-4),
@@ -307,7 +307,7 @@ def test_one_step_matches_hand_computation(mechanism, forms, regressor, smoothin
             kappa_p=a(0.7, 0.6, 0.9) * WN**2,
             kappa_d=a(0.4, 0.8, 0.5) * (2 * ZETA * WN - C1),
         ),
-        mechanism=mech,
+        mechanism=mech),
     )
     nxt, rec = qj.step_state(cfg, st)
 

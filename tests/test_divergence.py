@@ -24,7 +24,7 @@ def test_saturating_mit_yaw_step_is_gain_runaway():
     for kd in (1000.0, 1990.0, 2010.0, 3000.0):
         A = np.array([[1.0, dt], [-dt * kp, 1.0 - dt * (c1 + kd)]])
         unstable = np.max(np.abs(np.linalg.eigvals(A))) >= 1.0
-        assert bool(qj._metrics.gain_runaway(kp, kd, c1, dt)) == unstable
+        assert bool(qj.core._metrics.gain_runaway(kp, kd, c1, dt)) == unstable
 
 
 @pytest.mark.parametrize("key,value,reason", [

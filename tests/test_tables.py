@@ -1,7 +1,6 @@
 """One naming scheme for the indices (``METRIC_COLUMNS``) in Python, CSV, Parquet and
 DataFrames: the flat metrics view, batched runs in one line, and the sweep table exports."""
 
-import inspect
 import math
 import sys
 
@@ -79,10 +78,11 @@ def test_metrics_dict_uses_the_same_names():
 
 
 def test_metrics_fields_name_their_units():
-    src = inspect.getsource(qj.Metrics)
-    for field in qj.Metrics._fields:
-        line = next(ln for ln in src.splitlines() if ln.strip().startswith(f"{field}:"))
-        assert "[" in line.split("#", 1)[1] and line.rstrip().endswith("]"), line
+    m = qj.simulate(_cfg()).metrics
+    assert m.fields, "a run has index fields"
+    for f in m.fields:
+        assert f.unit and f.label and f.better in ("min", "max"), f
+    assert m.columns == tuple(m.to_dict())[:-1]  # the flat view's names, status aside
 
 
 @pytest.fixture(scope="module")

@@ -231,6 +231,17 @@ def _record_dict(obj, path: str = "") -> dict:
     return d
 
 
+def _metric_names(metrics) -> list[str]:
+    """``metrics`` as the registered names a file holds (refused where a name would not
+    load back as the same object)."""
+    table = FAMILIES["metric"]
+    for m in metrics:
+        if table.get(m.name) is not type(m) or dataclasses.fields(m):
+            raise ConfigError("metrics", m.name, "cannot be written to a config file: only registered metrics without "
+                              "parameters can (register the class with qj.register('metric', cls))")
+    return [m.name for m in metrics]
+
+
 def config_to_dict(cfg: Config) -> dict[str, Any]:
     """Nested plain-Python dict of every field (what ``config.toml`` holds).  ``plant``
     holds only the fields where the simulated vehicle differs from the nominal one.
@@ -247,6 +258,8 @@ def config_to_dict(cfg: Config) -> dict[str, Any]:
                 out["plant"] = diff
         elif f.metadata.get("kind") == "choice":
             out[f.name] = {"kind": name_of(v), **_record_dict(v, f.name)}
+        elif f.metadata.get("kind") == "metrics":
+            out[f.name] = _metric_names(v)
         else:
             out[f.name] = _record_dict(v, f.name)
     return out

@@ -273,11 +273,32 @@ def _new_value(path: KeyPath, t: _Target, value):
         return _coerce_key(path.text, value)
     if kind == "static":
         return _coerce_static(path.text, value, meta)
+    if kind == "metrics":
+        return coerce_metrics(path.text, value)
     if path.index is not None:
         raise ConfigError(path.text, _plain(value), f"has no axis index {path.index}")
     if not isinstance(value, type(current)):  # a whole record (quad, planner, ...)
         raise ConfigError(path.text, repr(value), f"must be a {type(current).__name__}")
     return value
+
+
+def coerce_metrics(key: str, value) -> tuple:
+    """``metrics``: registered names (a list, or one comma-separated string) or metric objects."""
+    items = [v.strip() for v in value.split(",") if v.strip()] if isinstance(value, str) else list(value)
+    out, table = [], FAMILIES["metric"]
+    for v in items:
+        if isinstance(v, str):
+            if v not in table:
+                raise ConfigError(key, v, "must be a list of metric names, each one of " + ", ".join(map(repr, table)))
+            out.append(table[v]())
+        elif all(hasattr(v, m) for m in ("init", "update", "finalize", "fields")):
+            out.append(v)
+        else:
+            raise ConfigError(key, repr(v), "must be a metric name or a metric object (init, update, finalize, fields)")
+    names = [m.name for m in out]
+    if len(set(names)) != len(names):
+        raise ConfigError(key, names, "names a metric twice")
+    return tuple(out)
 
 
 def set_value(cfg, key: str, value, *, legacy: bool = True):

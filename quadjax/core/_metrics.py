@@ -75,6 +75,7 @@ class Field(NamedTuple):
     axes: tuple = ()
     column: str | None = None
     better: str = "min"
+    smooth: bool = True  # differentiable in the parameters (analysed by elasticities and Sobol' indices)
 
     @property
     def columns(self) -> tuple[str, ...]:
@@ -158,8 +159,8 @@ class PositionRMS:
     """RMS position error per world axis and of its norm [m]."""
 
     name = "pos_rms"
-    fields = (Field("pos_rms", "m", "RMS position error", ("x", "y", "z")),
-              Field("pos_rms_total", "m", "RMS position error norm"))
+    fields = (Field("pos_rms", "m", "position RMS", ("x", "y", "z")),
+              Field("pos_rms_total", "m", "total position RMS"))
 
     def init(self, zeros):
         return zeros
@@ -177,7 +178,7 @@ class MaxAngle:
     """The largest ``|roll|`` or ``|pitch|`` over the whole run [deg]."""
 
     name = "max_angle"
-    fields = (Field("max_angle", "deg", "largest |roll|, |pitch|", column="max_angle_deg"),)
+    fields = (Field("max_angle", "deg", "max angle", column="max_angle_deg", smooth=False),)
 
     def init(self, zeros):
         return jnp.zeros((), zeros.dtype)
@@ -194,7 +195,7 @@ class Saturation:
     """Fraction of window steps with a rotor command clipped (full model) [-, 0..1]."""
 
     name = "saturation"
-    fields = (Field("saturated_fraction", "-", "saturated fraction"),)
+    fields = (Field("saturated_fraction", "-", "saturated fraction", smooth=False),)
 
     def init(self, zeros):
         return jnp.zeros((), zeros.dtype)

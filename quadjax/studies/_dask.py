@@ -177,11 +177,13 @@ def run_chunk(job: dict) -> tuple[bytes, bool]:
     """One chunk on a worker: ``(chunk file bytes, compiled here)``.  ``job`` holds the
     mechanism's config, the keys, the chunk's design points, dtype, chunk, work hash,
     index and bounds, and the client's versions."""
+    from ..core._metrics import metric_columns
     from ._store import chunk_header, encode_chunk
     from ._sweep import _Plan, _Runner
 
     _same_versions(job)
-    plan = _Plan(job["keys"], np.zeros((0, len(job["keys"]))), job["chunk"], np.dtype(job["dtype"]), None, job["work"])
+    plan = _Plan(job["keys"], np.zeros((0, len(job["keys"]))), job["chunk"], np.dtype(job["dtype"]), None, job["work"],
+                 columns=metric_columns(job["mcfg"].metrics))
     runner, compiled = _cached(_RUNNERS, (job["work"], job["mech"]), lambda: _Runner(job["mcfg"], job["mech"], plan))
     with _x64(np.dtype(job["dtype"]) == np.float64):
         data = runner.compute(job["points"])
@@ -227,11 +229,10 @@ def _jobs(mcfgs: dict, plan, results: dict) -> dict:
 def _accept(raw: bytes, job: dict, plan) -> np.ndarray:
     """A returned chunk, verified as a chunk file read back from disk would be, then
     written atomically into ``out`` (if any)."""
-    from ..core._metrics import METRIC_COLUMNS
     from ._store import atomic_write, decode_chunk, verify_chunk
 
     data, header = decode_chunk(raw)
-    reason = verify_chunk(data, header, plan.expect(job["mech"], job["ci"]), METRIC_COLUMNS.index("fail_time"))
+    reason = verify_chunk(data, header, plan.expect(job["mech"], job["ci"]), plan.columns.index("fail_time"))
     if reason is not None:
         raise RuntimeError(f"a worker returned a bad chunk {job['mech']} {job['ci']}: {reason}")
     cpath = plan.chunk_path(job["mech"], job["ci"])

@@ -16,7 +16,7 @@ import numpy as np
 
 from ..config._advice import advised, warn_inert
 from ..config._config import Config
-from ..core._metrics import metrics_row
+from ..core._metrics import default_metrics, index_fields, metrics_row
 from ..core._registry import label_of, name_of, names
 
 __all__ = ["PAPER_TABLES", "CLAIMS", "TABLE_ORDER", "PAPER_MECHANISMS", "CONVERGENCE_TOL", "run_paper",
@@ -181,36 +181,26 @@ def claim_counts(claims: Sequence[dict]) -> str:
     return f"{n['holds']} hold, {n['fails']} fail, {n['undecided']} undecided (of {len(claims)})"
 
 
-def _grouped(flat: dict) -> dict:
-    """``metrics_table``-style flat names grouped: ``l2_e``, ``l2_ec``, ``l2_u`` per axis,
-    ``pos_rms`` per x, y, z, the rest as they are."""
-    groups = {g: {k[len(g) + 1:]: flat.pop(k) for k in list(flat) if k.rsplit("_", 1)[0] == g and k != "pos_rms_total"}
-              for g in ("l2_e", "l2_ec", "l2_u", "pos_rms")}
-    return dict(groups, **flat)
-
-
-_INDICES = ("l2_e", "l2_ec", "l2_u", "pos_rms", "pos_rms_total", "max_angle", "saturated_fraction")
-
-
-def _partial(m) -> dict:
-    """The indices over ``[t0, fail_time)`` of a diverged run (``Metrics.partial``),
-    grouped as ``metrics_dict``."""
-    part = {}
-    for name in _INDICES:
-        v = np.asarray(getattr(m.partial, name), dtype=np.float64).reshape(-1)
-        col = "max_angle_deg" if name == "max_angle" else name
-        keys = ("x", "y", "z") if name == "pos_rms" else ("roll", "pitch", "yaw")
-        part.update({f"{col}_{k}": float(x) for k, x in zip(keys, v)} if v.size == 3 else {col: float(v[0])})
-    return _grouped(part)
+def _grouped(m, values, fill=None) -> dict:
+    """One run's indices (``values``: ``m.indices`` or ``m.partial``) grouped by the metrics'
+    fields: a per-axis field as ``{axis: value}`` (``l2_e`` per roll, pitch, yaw; ``pos_rms``
+    per x, y, z), a scalar as itself, under the field's column name; ``fill`` replaces
+    every value."""
+    out = {}
+    for f in m.fields:
+        v = np.asarray(values[f.name], dtype=np.float64).reshape(-1)
+        v = np.full(v.shape, fill) if fill is not None else v
+        out[f.column or f.name] = {a: float(x) for a, x in zip(f.axes, v)} if f.axes else float(v[0])
+    return out
 
 
 def metrics_dict(m) -> dict:
     """One run's ``Metrics`` as plain values: first ``status`` (``"ok"``/``"diverged"``),
     ``ok``, ``fail_time`` (``inf`` if the run never diverged; ``null`` in the JSON files)
-    and ``fail_reason``; then, grouped, ``l2_e``, ``l2_ec``, ``l2_u`` per axis name (roll,
-    pitch, yaw; degrees, degrees, rad²/s²), ``pos_rms`` per x, y, z [m], then the scalars.
-    The names are ``METRIC_COLUMNS``'s (``metrics_table``): group ``l2_e`` axis ``pitch``
-    is column ``l2_e_pitch``.
+    and ``fail_reason``; then every metric field in order, a per-axis one grouped per axis
+    name (``l2_e``, ``l2_ec``, ``l2_u`` per roll, pitch, yaw; ``pos_rms`` per x, y, z), then
+    the scalars.  The names are the table columns' (``metrics_table``): group ``l2_e`` axis
+    ``pitch`` is column ``l2_e_pitch``.
 
     A diverged run's indices are ``inf`` (``null`` in JSON: they are not results); the
     values over ``[t0, fail_time)`` are under ``partial`` (same layout), for a diverged
@@ -219,9 +209,8 @@ def metrics_dict(m) -> dict:
     head = dict(status=flat.pop("status"), ok=flat["fail_time"] == np.inf)
     head.update(fail_time=flat.pop("fail_time"), fail_reason=flat.pop("fail_reason"))
     if head["ok"]:
-        return dict(head, **_grouped(flat))
-    partial = _partial(m)
-    return dict(head, **_grouped({k: np.inf for k in flat}), partial=partial)
+        return dict(head, **_grouped(m, m.indices))
+    return dict(head, **_grouped(m, m.indices, fill=np.inf), partial=_grouped(m, m.partial))
 
 
 def paper_configs(cfg: Config, mechanisms: Sequence | None = None) -> dict[str, Config]:
@@ -332,6 +321,28 @@ def _position_table(results: Mapping[str, dict]) -> list[str]:
                     f"{CONVERGENCE_TOL} m; never: not within the horizon.", ""]
 
 
+#: The indices Tables 1–3 and the position table show; every other metric is in *Other indices*.
+_PAPER_FIELDS = ("l2_e", "l2_ec", "l2_u", "pos_rms")
+
+
+def _other_table(results: Mapping[str, dict], fields) -> list[str]:
+    """Every other metric field of the runs (built-in or registered), one column each."""
+    cols = [(f, c, a) for f in fields if (f.column or f.name) not in _PAPER_FIELDS
+            for c, a in (zip(f.columns, f.axes) if f.axes else [(f.column or f.name, None)])]
+    if not cols:
+        return []
+    head = [f"{f.label}{' ' + a if a else ''} [{f.unit}]" for f, _, a in cols]
+    lines = ["## Other indices", "", "| controller | " + " | ".join(head) + " |", "|---" * (len(cols) + 1) + "|"]
+    for m, r in results.items():
+        cells = []
+        for f, c, a in cols:
+            v = r.get(f.column or f.name)
+            v = v.get(a) if isinstance(v, dict) else v
+            cells.append(_num(r, v, ".4g"))
+        lines.append(f"| {label_of(m)} | " + " | ".join(cells) + " |")
+    return lines + [""]
+
+
 def _diverged_section(results: Mapping[str, dict]) -> list[str]:
     """The note on the diverged runs, with their partial indices (clearly not results)."""
     gone = {m: r for m, r in results.items() if is_diverged(r)}
@@ -364,13 +375,16 @@ def _warning(results: Mapping[str, dict]) -> list[str]:
             "naming them is undecided.", ""]
 
 
-def tables_markdown(results: Mapping[str, dict], claims: list[dict], header: str = "") -> str:
-    """Tables 1–3 in the paper's layout, ours beside the paper's, then the claims (a
-    diverged mechanism's cells read diverged; its partial indices are in a note)."""
+def tables_markdown(results: Mapping[str, dict], claims: list[dict], header: str = "", fields=None) -> str:
+    """Tables 1–3 in the paper's layout, ours beside the paper's, the position table, every
+    other metric field (``fields``: the runs' ``Metrics.fields``; default the registered
+    metrics'), then the claims (a diverged mechanism's cells read diverged; its partial
+    indices are in a note)."""
     lines = ([header] if header else []) + _warning(results)
     for n, axis in enumerate(TABLE_ORDER, start=1):
         lines += _axis_table(n, axis, results)
-    lines += _position_table(results) + _diverged_section(results)
+    fields = index_fields(default_metrics()) if fields is None else fields
+    lines += _position_table(results) + _other_table(results, fields) + _diverged_section(results)
     lines += ["## The paper's ordering claims in this run", "", claim_counts(claims), "",
               "| claim | holds here | our order |", "|---|---|---|"]
     for c in claims:

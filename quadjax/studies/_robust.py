@@ -177,7 +177,14 @@ class RobustnessReport:
     disturbance: str = ""  # when the disturbance acts, in words ("gust acts on [10, 12] s")
 
 
-_INDICES = ("l2_e_roll", "l2_e_pitch", "l2_e_yaw", "l2_ec_pitch", "l2_ec_roll", "l2_u_pitch", "l2_u_roll", "pos_rms_total")
+
+
+def _indices(result) -> list[str]:
+    """The result's metric columns (every registered metric's, in table order), not ``fail_time``."""
+    from ._table import index_directions
+
+    known = index_directions()
+    return [c for c in result.columns if c in known and c != "fail_time"]
 
 
 def _index_summary(v: np.ndarray, ok: np.ndarray) -> dict:
@@ -219,7 +226,7 @@ def summarise(result, mechanisms, keys, bound: float, worst: int = 5) -> dict:
         n = int(sel.sum())
         s = dict(samples=n, stable=float(ok[sel].mean()), diverged=int((sel & ~ok).sum()),
                  within_bound=float((ok[sel] & (pos[sel] <= bound)).mean()), bound_m=bound, indices={})
-        for idx in _INDICES + ("saturated_fraction",):
+        for idx in _indices(result):
             s["indices"][idx] = _index_summary(result.column(idx).astype(float)[sel], ok[sel])
         s["worst"] = _worst(result, sel, ok, keys, worst)
         out[m] = s

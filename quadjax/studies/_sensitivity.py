@@ -35,14 +35,23 @@ from ..config._advice import advised, ignored_keys, warn_inert
 from ..config._config import Config
 from ..core._errors import ConfigError
 from ..config._keys import field_meta, get_value, leaf_keys, set_value
-from ..core._metrics import METRIC_COLUMNS
+from ..core._metrics import METRIC_COLUMNS, default_metrics, index_fields
 from ..core._registry import name_of
 
-__all__ = ["INDEX_NAMES", "DEFAULT_ADAPT_KEYS", "default_params", "check_params", "index_vector", "elasticities",
+__all__ = ["INDEX_NAMES", "index_names", "DEFAULT_ADAPT_KEYS", "default_params", "check_params", "index_vector", "elasticities",
            "sobol", "sobol_uniform", "scan_fn", "finish_indices", "block_values", "sensitivity", "check_request", "check_samples", "check_ranges", "warn_analysed"]
 
-#: The L2 indices, in the order of ``index_vector``: the sweep's columns (``METRIC_COLUMNS``)
-#: ``l2_e_*``, ``l2_ec_*``, ``l2_u_*`` (roll, pitch, yaw) and ``pos_rms_*`` (x, y, z, total).
+
+
+def index_names(metrics=None) -> tuple[str, ...]:
+    """The analysed indices, in the order of ``index_vector``: the columns of the metrics'
+    smooth fields (``Field.smooth``; default: the registered metrics) — for the built-ins
+    ``l2_e_*``, ``l2_ec_*``, ``l2_u_*`` (roll, pitch, yaw) and ``pos_rms_*`` (x, y, z, total)."""
+    return tuple(c for f in index_fields(default_metrics() if metrics is None else metrics) if f.smooth
+                 for c in f.columns)
+
+
+#: The built-in metrics' analysed indices (``index_names()``).
 INDEX_NAMES = tuple(c for c in METRIC_COLUMNS if c.startswith(("l2_e_", "l2_ec_", "l2_u_", "pos_rms_")))
 #: The adaptive-law and reference-model keys every mechanism has.
 DEFAULT_ADAPT_KEYS = ("adapt.gamma_p", "adapt.gamma_d", "adapt.k_theta", "adapt.kp0_scale", "adapt.kd0_scale",
@@ -50,11 +59,11 @@ DEFAULT_ADAPT_KEYS = ("adapt.gamma_p", "adapt.gamma_d", "adapt.k_theta", "adapt.
 
 
 def index_vector(metrics):
-    """The L2 indices of ``Metrics`` as one vector, in ``INDEX_NAMES`` order."""
+    """The analysed indices of one run's ``Metrics`` as one vector, in ``index_names(metrics.metrics)`` order."""
     import jax.numpy as jnp
 
     m = metrics
-    return jnp.concatenate([m.l2_e, m.l2_ec, m.l2_u, m.pos_rms, jnp.reshape(m.pos_rms_total, (1,))])
+    return jnp.concatenate([jnp.reshape(m.indices[f.name], (-1,)) for f in m.fields if f.smooth])
 
 
 def _base(cfg: Config, key: str) -> np.ndarray:
@@ -170,14 +179,14 @@ def elasticities(cfg: Config, params: Sequence[str] | None = None, *, dtype=None
     def g(s):  # the indices (differentiated) and, as aux, their values and the health flag
         out = f(s)
         return out[0], out
-    mode = "forward" if len(keys) < len(INDEX_NAMES) else "reverse"
+    mode = "forward" if len(keys) < len(index_names(cfg.metrics)) else "reverse"
     jac = (jax.jacfwd if mode == "forward" else jax.jacrev)(g, has_aux=True)
     J, (y, ok, fail_time) = jax.jit(jac)(jnp.zeros(len(keys), dtype))
     J, y, ok = np.asarray(J, dtype=np.float64), np.asarray(y, dtype=np.float64), bool(ok)
     with np.errstate(divide="ignore", invalid="ignore"):
         E = np.where((y[:, None] > 0) & ok, J / y[:, None], np.nan)
     y = y if ok else np.full_like(y, np.inf)
-    return dict(mechanism=name_of(cfg.mechanism), params=_meta_rows(cfg, keys), indices=list(INDEX_NAMES),
+    return dict(mechanism=name_of(cfg.mechanism), params=_meta_rows(cfg, keys), indices=list(index_names(cfg.metrics)),
                 values=y.tolist(), elasticity=E.tolist(), mode=mode, ok=ok, fail_time=float(fail_time), dtype=str(dtype))
 
 
@@ -297,7 +306,7 @@ class _Batch:
 
         batch = hashlib.sha256(pickle.dumps((cfg, list(keys), str(self.dtype), self.chunk))).hexdigest()
         return dict(cfg=cfg, keys=list(keys), dtype=str(self.dtype), chunk=self.chunk, batch=batch,
-                    outputs=len(INDEX_NAMES) + 1, run=uuid.uuid4().hex[:8], calls=0)
+                    outputs=len(index_names(cfg.metrics)) + 1, run=uuid.uuid4().hex[:8], calls=0)
 
     def _values(self, blocks: list):
         if self.executor is None:
@@ -361,9 +370,9 @@ def sobol(cfg: Config, params: Sequence[str] | None = None, samples: int = 256, 
     n, rng_ = check_samples(samples), check_ranges(keys, ranges)
     dtype = jnp.dtype(dtype or float_dtype())
     rows = [dict(r, range=list(rng_[r["key"]])) for r in _meta_rows(cfg, keys)]
-    out = dict(mechanism=name_of(cfg.mechanism), params=rows, indices=list(INDEX_NAMES), samples=n, seed=seed, dtype=str(dtype))
+    out = dict(mechanism=name_of(cfg.mechanism), params=rows, indices=list(index_names(cfg.metrics)), samples=n, seed=seed, dtype=str(dtype))
     if len(keys) == 1:
-        s1 = st = np.full((len(INDEX_NAMES) + 1, 1), np.nan)
+        s1 = st = np.full((len(index_names(cfg.metrics)) + 1, 1), np.nan)
         return dict(out, **_sobol_fields(s1, st, 0, 0), note=ONE_PARAMETER)
     total = n * (len(keys) + 2)
     batch = _Batch(cfg, keys, min(n, 256), total, dtype, progress, executor)

@@ -33,7 +33,7 @@ from ._designs import (DESIGNS, SweepParam, SweepSpec, apply_row, check_design, 
                        mechanism_configs, validate_spec)
 from ..core._errors import ConfigError
 from ..config._jsonio import dumps_strict
-from ..core._metrics import FAIL_REASONS, METRIC_COLUMNS, metrics_matrix
+from ..core._metrics import FAIL_REASONS, METRIC_COLUMNS, metric_columns, metrics_matrix
 from ._progress import Progress
 from ..config._provenance import provenance
 from ._store import (atomic_write, chunk_header, deferred_sigint, load_or_none, locked, open_store, read_manifest, work_hash,
@@ -143,6 +143,7 @@ class _Plan:
     outp: Path | None
     work: str = ""
     interrupt: Any = None
+    columns: tuple = METRIC_COLUMNS  # the base config's metric columns (``metric_columns(cfg.metrics)``)
 
     @property
     def n_chunks(self) -> int:
@@ -161,11 +162,11 @@ class _Plan:
 
     def expect(self, mech: str, ci: int) -> dict:
         lo, hi = self.bounds(ci)
-        return chunk_header(self.work, mech, ci, lo, hi, str(self.dtype), np.zeros((hi - lo, len(METRIC_COLUMNS))))
+        return chunk_header(self.work, mech, ci, lo, hi, str(self.dtype), np.zeros((hi - lo, len(self.columns))))
 
     def load(self, mech: str, ci: int) -> np.ndarray | None:
         cpath = self.chunk_path(mech, ci)
-        return None if cpath is None else load_or_none(cpath, self.expect(mech, ci), METRIC_COLUMNS.index("fail_time"))
+        return None if cpath is None else load_or_none(cpath, self.expect(mech, ci), self.columns.index("fail_time"))
 
 
 class _Runner:
@@ -175,7 +176,7 @@ class _Runner:
         self.mcfg, self.mech, self.plan, self.fn = mcfg, mech, plan, None
 
     def compute(self, points: np.ndarray) -> np.ndarray:
-        """The (members, METRIC_COLUMNS) float64 matrix of one chunk's design points."""
+        """The (members, plan.columns) float64 matrix of one chunk's design points."""
         from ..core._metrics import finalize
 
         plan = self.plan
@@ -214,13 +215,14 @@ def _run_mechanism(mcfg: Config, mech: str, plan: _Plan, bar: Progress) -> list[
 
 
 def _table(results: dict, plan: _Plan) -> SweepResult:
-    """The columns ``mechanism, member, <keys>, <METRIC_COLUMNS>, status`` of every chunk."""
-    n, fr = plan.points.shape[0], METRIC_COLUMNS.index("fail_reason")
-    mats = [np.concatenate(parts, axis=0) if parts else np.zeros((0, len(METRIC_COLUMNS))) for parts in results.values()]
-    mat = np.concatenate(mats, axis=0) if mats else np.zeros((0, len(METRIC_COLUMNS)))
+    """The columns ``mechanism, member, <keys>, <metric columns>, status`` of every chunk."""
+    cols = plan.columns
+    n, fr = plan.points.shape[0], cols.index("fail_reason")
+    mats = [np.concatenate(parts, axis=0) if parts else np.zeros((0, len(cols))) for parts in results.values()]
+    mat = np.concatenate(mats, axis=0) if mats else np.zeros((0, len(cols)))
     data = {"mechanism": np.repeat(np.asarray(list(results), dtype=str), n), "member": np.tile(np.arange(n, dtype=np.int64), len(results))}
     data.update({k: np.tile(plan.points[:, j], len(results)) for j, k in enumerate(plan.keys)})
-    data.update({c: mat[:, j] for j, c in enumerate(METRIC_COLUMNS)})
+    data.update({c: mat[:, j] for j, c in enumerate(cols)})
     data["fail_reason"] = np.asarray(FAIL_REASONS, dtype=str)[mat[:, fr].astype(np.int64)]
     data["status"] = np.where(np.isinf(data["fail_time"]), "ok", "diverged")
     return SweepResult.from_columns(data)
@@ -268,7 +270,8 @@ def _plan(cfg, spec, points, out, chunk, memory_budget, dtype, resume=False, exe
     from ..config._memory import check_batch_memory
 
     check_batch_memory(chunk, 4096 * dtype.itemsize, "chunk")  # as choose_chunk counts a member
-    return _Plan([p.key for p in spec.params], points, chunk, dtype, Path(out) if out is not None else None)
+    return _Plan([p.key for p in spec.params], points, chunk, dtype, Path(out) if out is not None else None,
+                 columns=metric_columns(cfg.metrics))
 
 
 def sweep(cfg: Config, spec: SweepSpec, out: str | Path | None = None, *, resume: bool = False, chunk: int | None = None,
@@ -300,7 +303,7 @@ def sweep(cfg: Config, spec: SweepSpec, out: str | Path | None = None, *, resume
         ``None``: compute here.  The table is byte-identical either way.
 
     Returns:
-      ``SweepResult`` with columns ``mechanism, member, <swept keys>, <METRIC_COLUMNS>, status``
+      ``SweepResult`` with columns ``mechanism, member, <swept keys>, <metric columns>, status``
       (``.column(name)``, ``.to_pandas()``, ``.to_polars()``, ``.to_arrow()``, ``.to_csv()``).
     """
     designed = points is None  # a design of the spec's own (not given points): spec.toml replays it

@@ -1,8 +1,9 @@
 """Result tables: ``SweepResult`` (a sweep's or robustness study's rows) and its exports
 to CSV, pandas, polars, Arrow and Parquet.
 
-The column names are the ones used everywhere (``quadjax.core._metrics.METRIC_COLUMNS``):
-``mechanism, member, <swept keys>, <METRIC_COLUMNS>, status``.  pandas, polars and
+The column names are the ones used everywhere, the metrics' (``Metrics.columns``;
+``metric_columns()`` for the registered metrics): ``mechanism, member, <swept keys>,
+<metric columns>, fail_time, fail_reason, status``.  pandas, polars and
 pyarrow are optional (the ``quadjax[tables]`` extra) and imported only when asked for.
 
 How each column ranks members is defined here, once (``INDEX_DIRECTIONS``,
@@ -22,22 +23,43 @@ import importlib
 import io
 import os
 from pathlib import Path
-from typing import Any
+from typing import Any, Mapping
 
 import numpy as np
 
 from ..core._errors import ConfigError
-from ..core._metrics import METRIC_COLUMNS
+from ..core._metrics import default_metrics, index_fields
 
-__all__ = ["SweepResult", "require", "INDEX_DIRECTIONS", "check_index", "ranking_cost", "rank_members", "healthy"]
+__all__ = ["SweepResult", "require", "INDEX_DIRECTIONS", "index_directions", "check_index", "ranking_cost", "rank_members", "healthy"]
 
-_PERF = ("l2_e_", "l2_ec_", "l2_u_", "pos_rms_", "max_angle_deg", "saturated_fraction")
-#: How each rankable column orders members: ``"min"`` (smaller is better: the L2 indices,
-#: the position RMS, the largest angle, the saturated fraction; a diverged member is worse
-#: than every healthy one) or ``"max"`` (larger is better: ``fail_time``, inf for a member
-#: that never diverged, so the healthy members come first and then the latest failures).
-INDEX_DIRECTIONS = {c: ("max" if c == "fail_time" else "min") for c in METRIC_COLUMNS
-                    if c == "fail_time" or c.startswith(_PERF)}
+
+
+def index_directions(metrics=None) -> dict[str, str]:
+    """How each rankable column orders members, from the metrics' fields (``Field.better``;
+    default: the registered metrics): ``"min"`` (smaller is better: the L2 indices, the
+    position RMS, the largest angle, the saturated fraction; a diverged member is worse than
+    every healthy one) or ``"max"``; and ``fail_time`` ``"max"`` (inf for a member that never
+    diverged, so the healthy members come first and then the latest failures)."""
+    out = {c: f.better for f in index_fields(default_metrics() if metrics is None else metrics) for c in f.columns}
+    out["fail_time"] = "max"
+    return out
+
+
+class _Directions(Mapping):
+    """``index_directions()`` read live, so that a metric registered later ranks too."""
+
+    def __getitem__(self, k):
+        return index_directions()[k]
+
+    def __iter__(self):
+        return iter(index_directions())
+
+    def __len__(self):
+        return len(index_directions())
+
+
+#: Column -> ``"min"``/``"max"`` for the registered metrics (``index_directions``).
+INDEX_DIRECTIONS: Mapping[str, str] = _Directions()
 _REFUSED = {"fail_reason": "a failure criterion's name, not a number; rank by fail_time (latest failure best)",
             "status": "ok/diverged, not a number; rank by fail_time (latest failure best)",
             "mechanism": "a name, not an index", "member": "a member's number, not an index"}

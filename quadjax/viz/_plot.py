@@ -29,6 +29,7 @@ from typing import Iterable, Sequence
 
 import numpy as np
 
+from ..core._metrics import field_of
 from ..studies._table import quantile, quantile_summary
 
 __all__ = ["index_label", "key_label", "gain_ratios", "ideal_gain_values", "reference_line", "error_line",
@@ -37,21 +38,26 @@ __all__ = ["index_label", "key_label", "gain_ratios", "ideal_gain_values", "refe
            "join_labels", "distributions", "set_min_span", "focus_log_axis", "gain_label", "wants_log", "axis_log",
            "param_axis", "mark_cells", "ERROR_FLOOR", "INDEX_UNITS"]
 
-#: Unit of each metric column (``quadjax.METRIC_COLUMNS``) by its prefix.
+#: Unit of each built-in metric column by its prefix (0.2's table; ``index_label`` reads the
+#: registered metrics' ``Field``s).
 INDEX_UNITS = {"l2_e_": "deg", "l2_ec_": "deg", "l2_u_": "rad²/s²", "pos_rms_": "m", "max_angle_deg": "deg",
                "saturated_fraction": "-", "fail_time": "s"}
-_INDEX_NAMES = {"l2_e_": "L2[e]", "l2_ec_": "L2[e_c]", "l2_u_": "L2[u]", "pos_rms_": "position RMS"}
 #: Smallest error drawn on a log axis (an exact zero would vanish).
 ERROR_FLOOR = 1e-9
 
 
-def index_label(index: str) -> str:
-    """``"pitch L2[e] [deg]"`` for ``"l2_e_pitch"``; any metric column with its unit."""
-    for prefix, name in _INDEX_NAMES.items():
-        if index.startswith(prefix):
-            return f"{index[len(prefix):]} {name} [{INDEX_UNITS[prefix]}]"
-    unit = INDEX_UNITS.get(index)
-    return f"{index.replace('_', ' ')} [{unit}]" if unit else index
+def index_label(index: str, metrics=None) -> str:
+    """``"pitch L2[e] [deg]"`` for ``"l2_e_pitch"``: any metric column with its axis, label
+    and unit, from the metrics' fields (default: the registered metrics)."""
+    if index == "fail_time":
+        return "fail time [s]"
+    f = field_of(index, metrics)
+    if f is None:
+        return index
+    if f.axes:
+        axis = f.axes[f.columns.index(index)]
+        return f"{axis} {f.label} [{f.unit}]"
+    return f"{f.label} [{f.unit}]"
 
 
 def key_label(cfg, key: str, mechanisms: Sequence = ()) -> str:

@@ -17,13 +17,30 @@ import numpy as np
 
 from ._figures import Figures, log_arrays, mechanism_styles, pyplot, save_figure
 from ..core._registry import name_of
+from ..core._metrics import METRIC_COLUMNS
 from ..studies._table import INDEX_DIRECTIONS, check_index, healthy, rank_members
 from ._plot import (axis_log, ecdf_line, heatmap, index_label, key_label, log_colorbar, param_axis, result_grid, scatter_index,
                    shared_norm, wants_log)
 
 __all__ = ["plot_sweep", "best_table", "sweep_summary", "plot_tune", "plot_robustness", "ROBUST_INDICES"]
 
+#: The built-in indices the robustness figures show; every other registered metric's
+#: columns present in the result follow them (``_robust_indices``).
 ROBUST_INDICES = ("l2_e_pitch", "l2_e_roll", "l2_e_yaw", "l2_ec_pitch", "pos_rms_total", "l2_u_pitch")
+
+
+def _robust_indices(result) -> list[str]:
+    builtin = set(METRIC_COLUMNS)
+    extra = [c for c in result.columns if c in INDEX_DIRECTIONS and c not in builtin]
+    return [c for c in ROBUST_INDICES if c in result.columns] + extra
+
+
+def _grid(plt, n: int):
+    rows = max(1, -(-n // 3))
+    fig, axes = plt.subplots(rows, 3, figsize=(14, 3.75 * rows), layout="constrained", squeeze=False)
+    for ax in axes.ravel()[n:]:
+        ax.set_visible(False)
+    return fig, axes
 
 
 def _names(mechanisms) -> list[str]:
@@ -271,8 +288,9 @@ def plot_tune(history: dict, before_log, after_log, out: Path, fmt: str = "png")
 
 def _robust_ecdf(plt, result, styles, out, fmt):
     mech, ok = _row_mechanisms(result), healthy(result)
-    fig, axes = plt.subplots(2, 3, figsize=(14, 7.5), layout="constrained")
-    for ax, idx in zip(axes.ravel(), ROBUST_INDICES):
+    shown_indices = _robust_indices(result)
+    fig, axes = _grid(plt, len(shown_indices))
+    for ax, idx in zip(axes.ravel(), shown_indices):
         shown = _comparable(idx, result.column(idx).astype(float), ok)
         for m, (label, colour) in styles.items():
             sel = mech == m
@@ -290,8 +308,9 @@ def _robust_ecdf(plt, result, styles, out, fmt):
 def _robust_boxes(plt, result, styles, out, fmt):
     mech, ok = _row_mechanisms(result), healthy(result)
     labels = [f"{label}\n({int(((mech == m) & ~ok).sum())} diverged)" for m, (label, _) in styles.items()]
-    fig, axes = plt.subplots(2, 3, figsize=(14, 7.5), layout="constrained")
-    for ax, idx in zip(axes.ravel(), ROBUST_INDICES):
+    shown_indices = _robust_indices(result)
+    fig, axes = _grid(plt, len(shown_indices))
+    for ax, idx in zip(axes.ravel(), shown_indices):
         v_all = result.column(idx).astype(float)
         data = [v_all[(mech == m) & ok] for m in styles]
         ax.boxplot([d if d.size else np.array([np.nan]) for d in data], showfliers=True)
