@@ -152,6 +152,17 @@ def _legacy_table() -> list[str]:
     return rows + [""]
 
 
+def _metrics_section(current) -> list[str]:
+    lines = ["## `metrics`", "", "The metrics computed: a list of names of the metric family (default: every registered",
+             "metric). Each adds its columns to every table; a run that diverged has every index +inf.", "",
+             "| metric | column | unit | what |", "|---|---|---|---|"]
+    for name, cls in FAMILIES["metric"].items():
+        for fld in cls.fields:
+            what = _summary(cls).replace("``", "`").replace("|", "\\|")
+            lines.append(f"| `{name}` | `{'`, `'.join(fld.columns)}` | {fld.unit} | {fld.label}: {what} |")
+    return lines + ["", "`fail_time` [s] (inf: never) and `fail_reason` follow every metric's columns.", ""]
+
+
 def field_table() -> str:
     """Markdown reference of every config key (what ``docs/config.md`` holds)."""
     cfg = PRESETS["paper"]()
@@ -162,6 +173,8 @@ def field_table() -> str:
             lines += _variant(f.name, f, v)
         elif f.name == "plant":
             lines += ["## `plant`", "", "The simulated vehicle: the keys of `quad` (`plant.mass`, `plant.ix`, ...). See `quad`.", ""]
+        elif f.metadata.get("kind") == "metrics":
+            lines += _metrics_section(v)
         else:
             lines += _record(f.name, v)
     return "\n".join(lines + _legacy_table()).rstrip("\n") + "\n"
