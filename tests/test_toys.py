@@ -215,3 +215,19 @@ def test_toys_in_the_paper_tables(toys):
     assert results["mit"]["itae_e"]["pitch"] > 0
     md = qj.tables_markdown(results, qj.ordering_claims(results))
     assert "ITAE[e] pitch [deg s²]" in md
+
+
+def test_toys_in_sensitivity(toys):
+    out = qj.elasticities(_all_toys(), ["controller.kp", "controller.kd"])
+    names = out["indices"]
+    assert "itae_e_pitch" in names  # the toy metric is analysed like the built-ins
+    E = np.asarray(out["elasticity"], dtype=float)
+    i = names.index("itae_e_pitch")
+    # a central finite difference in log kp of the toy metric, from two plain runs
+    h, cfg = 1e-4, _all_toys()
+    kp = np.asarray(cfg.controller.kp)
+    up = float(qj.simulate(cfg.set("controller.kp", kp * math.exp(h)), log=False).metrics.itae_e[1])
+    dn = float(qj.simulate(cfg.set("controller.kp", kp * math.exp(-h)), log=False).metrics.itae_e[1])
+    mid = float(qj.simulate(cfg, log=False).metrics.itae_e[1])
+    fd = (math.log(up) - math.log(dn)) / (2 * h)
+    assert abs(E[i, 0] - fd) <= 1e-4 * max(1.0, abs(fd)), (E[i, 0], fd, mid)
