@@ -24,7 +24,7 @@ from ..config._configfile import (config_to_dict, config_to_toml, load_config, l
                           resolved_preset)
 from ..core._errors import ConfigError
 from ..config._jsonio import dumps_strict
-from ..core._models import Reduced
+from ..core._models import has_rotor_speeds
 from ._outdir import check_out, staged_output
 from ..config._provenance import provenance
 from ..core._registry import label_of, lookup, name_of
@@ -105,9 +105,10 @@ def atomic_npz(path: Path, arrays: dict) -> None:
 
 
 def npz_arrays(log, model) -> dict:
-    """A run's log as arrays; the reduced model has no rotor speeds to keep."""
+    """A run's log as arrays; a model without rotor speeds (``has_rotor_speeds = False``,
+    the reduced one) has none to keep."""
     arrays = {k: np.asarray(v) for k, v in log._asdict().items()}
-    if isinstance(model, Reduced):
+    if not has_rotor_speeds(model):
         arrays.pop("rotor_speeds")
     return arrays
 

@@ -1,5 +1,6 @@
-"""Advice on settings that cannot act in a run: a disturbance outside the run's window, a
-vehicle parameter the chosen model does not read, sensor noise with every deviation zero,
+"""Advice on settings that cannot act in a run: a disturbance outside the run's window
+(``active_window()`` on its class), a vehicle parameter the chosen model does not read
+(``reads``, ``force_reads`` on its class), sensor noise with every deviation zero,
 a swept, tuned or analysed key the chosen mechanism ignores, keys that act only through
 their product (``products()`` on the mechanism), a sweep ranked by an index that is
 degenerate for what it sweeps.
@@ -19,13 +20,14 @@ import contextlib
 import contextvars
 import dataclasses
 import functools
-import math
 import warnings
 from typing import Iterable, Sequence
 
+import jax
 import numpy as np
 
 from ._keys import parse
+from ..core._disturbance import NoDisturbance, NoNoise
 from ..core._registry import FAMILIES, label_of, name_of
 from ..core._vehicle import Quad
 
@@ -60,32 +62,31 @@ def _nonzero(dist) -> bool:
     return not amps or any(a is None for a in amps) or any(np.any(a != 0) for a in amps)
 
 
+def _declared_window(dist):
+    """``dist.active_window()`` (its class says when it acts), ``...`` when unknown (no such
+    method, or it read a traced number)."""
+    if not hasattr(dist, "active_window"):
+        return ...
+    try:
+        return dist.active_window()
+    except jax.errors.JAXTypeError:  # a traced number: not inspected
+        return ...
+
+
 def _zero(dist) -> bool:
-    """A known kind whose concrete numbers make it vanish."""
-    if not _nonzero(dist):
-        return True
-    if getattr(dist, "name", None) == "sinusoid":
-        f, ph = _concrete(dist.frequency), _concrete(dist.phase)
-        return f is not None and ph is not None and f == 0 and math.sin(float(ph)) == 0
-    return False
+    """A disturbance whose concrete numbers make it vanish: a zero amplitude, or its class
+    says it never acts (``active_window() is None``)."""
+    return not _nonzero(dist) or _declared_window(dist) is None
 
 
 def disturbance_window(dist) -> tuple[float, float] | None:
     """When ``dist`` can be non-zero: ``(start, end)`` in seconds (``end`` may be
-    ``inf``), ``None`` for no disturbance, a zero amplitude or an unknown kind (or
-    traced numbers)."""
-    name = getattr(dist, "name", None)
-    if name == "none" or _zero(dist):
+    ``inf``), from its class's ``active_window()``; ``None`` for no disturbance, a zero
+    amplitude or an unknown window (no ``active_window``, or traced numbers)."""
+    if isinstance(dist, NoDisturbance) or _zero(dist):
         return None
-    if name == "gust":
-        start, dur = _concrete(dist.start), _concrete(dist.duration)
-        return None if start is None or dur is None else (float(start), float(start + dur))
-    if name == "step":
-        start = _concrete(dist.start)
-        return None if start is None else (float(start), math.inf)
-    if name in ("constant", "sinusoid", "turbulence"):
-        return (0.0, math.inf)
-    return None
+    w = _declared_window(dist)
+    return None if w is None or w is ... else (float(w[0]), float(w[1]))
 
 
 def disturbance_text(cfg) -> str:
@@ -93,7 +94,7 @@ def disturbance_text(cfg) -> str:
     s"``, ``"step acts from 5 s"``, ``"turbulence acts throughout"``, ``"no disturbance"``."""
     dist = cfg.disturbance
     name = name_of(dist) if hasattr(dist, "name") else type(dist).__name__
-    if getattr(dist, "name", None) == "none":
+    if isinstance(dist, NoDisturbance):
         return "no disturbance"
     w = disturbance_window(dist)
     if w is None:
@@ -110,7 +111,7 @@ def disturbance_text(cfg) -> str:
 
 def _disturbance_advice(cfg, varied: set[str]) -> list[str]:
     dist = cfg.disturbance
-    if getattr(dist, "name", None) in (None, "none") or any(k.startswith("disturbance.") for k in varied):
+    if isinstance(dist, NoDisturbance) or not hasattr(dist, "name") or any(k.startswith("disturbance.") for k in varied):
         return []
     w, T, t0 = disturbance_window(dist), float(cfg.sim.duration), _concrete(cfg.sim.t0)
     name = name_of(dist)
@@ -239,7 +240,7 @@ def _vehicle_advice(cfg, roles: dict[str, set[str]]) -> list[str]:
 def _noise_advice(cfg, varied: set[str]) -> list[str]:
     """Sensor noise whose every deviation (its ``*_std`` fields) is a concrete zero."""
     noise = cfg.noise
-    if getattr(noise, "name", "none") == "none" or any(k.startswith("noise.") for k in varied):
+    if isinstance(noise, NoNoise) or not hasattr(noise, "name") or any(k.startswith("noise.") for k in varied):
         return []
     stds = [f.name for f in dataclasses.fields(noise) if f.name.endswith("_std")] if dataclasses.is_dataclass(noise) else []
     vals = [_concrete(getattr(noise, n)) for n in stds]

@@ -1,21 +1,28 @@
 """Checks of a whole ``Config`` before anything is compiled: every concrete leaf in its
 range and shape, every variant an object of its family, and the cross-field rules.
-Traced values are skipped (their static shape was checked when they were set)."""
+Traced values are skipped (their static shape was checked when they were set).
+
+A variant's own cross-field rules live on its class: ``check(cfg, key)`` raises
+``ConfigError`` (``key`` is where the object sits, e.g. ``"mechanism"``), and ``validate``
+calls it on every variant object of the config (classic twisting's ``r1 > r2``,
+``Waypoints``' rows and times, the full model's ``thrust_to_weight >= 1``).  A check that
+meets a traced value (a JAX type error when it reads it) is skipped."""
 
 from __future__ import annotations
 
 import dataclasses
 import math
 
+from typing import Iterator
+
+import jax
 import numpy as np
 
 from ..core._errors import ConfigError
 from ._keys import MAX_INT, check_range, is_traced
-from ..core._mechanisms import validate_twisting
 from ..core._registry import FAMILIES, PROTOCOLS
-from ..core._trajectory import Waypoints
 
-__all__ = ["validate", "check_representable"]
+__all__ = ["validate", "check_representable", "variants"]
 
 
 def _check_object(prefix: str, obj) -> None:
@@ -64,16 +71,28 @@ def _sim(cfg) -> None:
         raise ConfigError("sim.t0", float(np.asarray(sim.t0)), f"must be < sim.duration = {sim.duration}")
 
 
-def _waypoints(traj) -> None:
-    if not isinstance(traj, Waypoints) or is_traced(traj):
-        return
-    pts, times = np.asarray(traj.points), np.asarray(traj.times)
-    if pts.ndim != 2 or pts.shape[1] != 3 or pts.shape[0] < 2:
-        raise ConfigError("trajectory.points", pts.tolist(), "must be at least 2 rows of x, y, z")
-    if times.shape != (pts.shape[0],):
-        raise ConfigError("trajectory.times", times.tolist(), f"must have one time per point ({pts.shape[0]})")
-    if not np.all(np.diff(times) > 0):
-        raise ConfigError("trajectory.times", times.tolist(), "must be strictly increasing")
+def variants(obj, prefix: str = "") -> Iterator[tuple[str, object]]:
+    """``(key, object)`` of every variant of ``obj`` (its choice fields, nested ones too,
+    and each object of a tuple of them), in field order."""
+    for f in dataclasses.fields(obj):
+        key, v = f"{prefix}{f.name}", getattr(obj, f.name)
+        if f.metadata.get("kind") == "choice":
+            for i, x in enumerate(v) if isinstance(v, (tuple, list)) else ((None, v),):
+                yield (key if i is None else f"{key}[{i}]"), x
+        if dataclasses.is_dataclass(v) and not isinstance(v, type):
+            yield from variants(v, key + ".")
+
+
+def _cross_field(cfg) -> None:
+    """Every variant's own ``check(cfg, key)``; one that reads a traced value is skipped."""
+    for key, obj in variants(cfg):
+        check = getattr(obj, "check", None)
+        if check is None or isinstance(obj, type):
+            continue
+        try:
+            check(cfg, key)
+        except jax.errors.JAXTypeError:  # a traced value: not inspected
+            pass
 
 
 MAX_STEPS = MAX_INT  # the step counter is int32
@@ -120,9 +139,4 @@ def validate(cfg, dtype=None) -> None:
     if dtype is not None:
         _representable("", cfg, dtype)
     _sim(cfg)
-    if not is_traced(cfg.mechanism):
-        validate_twisting(cfg.mechanism)
-    _waypoints(cfg.trajectory)
-    ttw = cfg.plant.thrust_to_weight
-    if getattr(cfg.model, "name", "") == "full" and not is_traced(ttw) and np.any(np.asarray(ttw) < 1.0):
-        raise ConfigError("plant.thrust_to_weight", np.asarray(ttw).tolist(), "must be >= 1 (the vehicle must be able to hover)")
+    _cross_field(cfg)

@@ -29,11 +29,13 @@ from typing import Any, NamedTuple
 import jax
 
 from ._fields import choice, leaf, pytree_dataclass
+from ._registry import register
 
 __all__ = ["Adaptation", "PaperRegressor", "TextbookRegressor", "AdaptiveState", "adaptive_init",
            "pd_law", "sliding_variable", "update_gains", "ideal_gains"]
 
 
+@register("regressor")
 @pytree_dataclass
 class PaperRegressor:
     """The paper's sensitivity-filter input ``r = Θ − Θmc``."""
@@ -44,6 +46,7 @@ class PaperRegressor:
         return ang - theta_mc
 
 
+@register("regressor")
 @pytree_dataclass
 class TextbookRegressor:
     """The textbook MIT-rule input ``r = Θ − Θc``."""

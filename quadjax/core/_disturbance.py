@@ -7,6 +7,13 @@ pure functions of ``t``: the same key gives the same signal.
 
 In the reduced model a torque enters as ``τ / I`` per axis (rad/s²) and a force as
 ``f / m`` in x and y (the z component is ignored: altitude is not simulated).
+
+A disturbance says when it can act: ``active_window() -> (start, end)`` in seconds
+(``end`` may be ``inf``), or ``None`` when its numbers make it vanish identically.  It is
+read on concrete numbers by ``quadjax.advice`` (a disturbance outside the run's window
+changes nothing); reading a traced number raises a JAX type error, and the window is then
+unknown.  A disturbance without the method has an unknown window.  Every class registers
+itself (``@register("disturbance")``, ``@register("noise")``).
 """
 
 from __future__ import annotations
@@ -18,6 +25,7 @@ import jax
 import jax.numpy as jnp
 
 from ._fields import key_leaf, leaf, pytree_dataclass, static
+from ._registry import register
 
 __all__ = [
     "NoDisturbance",
@@ -32,6 +40,7 @@ __all__ = [
 ]
 
 
+@register("disturbance")
 @pytree_dataclass
 class NoDisturbance:
     """No disturbance (the default; compiled away)."""
@@ -39,6 +48,10 @@ class NoDisturbance:
     name = "none"
 
     def __call__(self, t):
+        return None
+
+    def active_window(self) -> None:
+        """Never acts."""
         return None
 
 
@@ -54,6 +67,7 @@ class _ForceTorque:
         return s * self.force, s * self.torque
 
 
+@register("disturbance")
 @pytree_dataclass
 class ConstantDisturbance(_ForceTorque):
     """A constant force (world) and torque (body)."""
@@ -63,7 +77,12 @@ class ConstantDisturbance(_ForceTorque):
     def shape(self, t):
         return 1.0 + 0.0 * t
 
+    def active_window(self) -> tuple[float, float]:
+        """Acts throughout."""
+        return (0.0, math.inf)
 
+
+@register("disturbance")
 @pytree_dataclass
 class StepDisturbance(_ForceTorque):
     """Force and torque switched on at ``start``."""
@@ -74,7 +93,12 @@ class StepDisturbance(_ForceTorque):
     def shape(self, t):
         return (t >= self.start).astype(jnp.result_type(t))
 
+    def active_window(self) -> tuple[float, float]:
+        """From ``start`` on."""
+        return (float(self.start), math.inf)
 
+
+@register("disturbance")
 @pytree_dataclass
 class SinusoidDisturbance(_ForceTorque):
     """``amplitude · sin(2π f t + phase)`` on force and torque (``force``, ``torque`` are
@@ -87,7 +111,17 @@ class SinusoidDisturbance(_ForceTorque):
     def shape(self, t):
         return jnp.sin(2 * math.pi * self.frequency * t + self.phase)
 
+    def active_window(self) -> tuple[float, float] | None:
+        """Throughout; ``None`` when ``f = 0`` and ``sin(phase) = 0`` (the profile is
+        identically zero).  Traced numbers: throughout (it may act)."""
+        try:
+            f, ph = float(self.frequency), float(self.phase)
+        except jax.errors.JAXTypeError:
+            return (0.0, math.inf)
+        return None if f == 0 and math.sin(ph) == 0 else (0.0, math.inf)
 
+
+@register("disturbance")
 @pytree_dataclass
 class GustDisturbance(_ForceTorque):
     """A (1 − cos) gust: ``peak · (1 − cos(2π (t − start)/duration)) / 2`` on
@@ -103,6 +137,11 @@ class GustDisturbance(_ForceTorque):
         inside = ((tau >= 0) & (tau <= 1)).astype(jnp.result_type(t))
         return inside * 0.5 * (1 - jnp.cos(2 * math.pi * tau))
 
+    def active_window(self) -> tuple[float, float]:
+        """``[start, start + duration]``."""
+        start = float(self.start)
+        return (start, start + float(self.duration))
+
 
 def turbulence_psd(f, sigma, tau):
     """One-sided design PSD of each turbulence channel: a first-order (Dryden-like)
@@ -110,6 +149,7 @@ def turbulence_psd(f, sigma, tau):
     return 4 * tau * sigma**2 / (1 + (2 * math.pi * f * tau) ** 2)
 
 
+@register("disturbance")
 @pytree_dataclass
 class Turbulence:
     """Seeded band-limited random turbulence on force and torque.
@@ -144,7 +184,12 @@ class Turbulence:
         x = jnp.sum(amp * jnp.cos(2 * math.pi * f[None, :] * t + phases), axis=1)
         return x[:3], x[3:]
 
+    def active_window(self) -> tuple[float, float]:
+        """Acts throughout."""
+        return (0.0, math.inf)
 
+
+@register("noise")
 @pytree_dataclass
 class NoNoise:
     """Perfect sensors (the default; compiled away)."""
@@ -155,6 +200,7 @@ class NoNoise:
         return pos, vel, ang, rate
 
 
+@register("noise")
 @pytree_dataclass
 class SensorNoise:
     """Seeded white Gaussian noise on the measured angles, rates and position.

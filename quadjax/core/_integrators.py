@@ -10,6 +10,7 @@ from __future__ import annotations
 import jax
 
 from ._fields import pytree_dataclass, static
+from ._registry import register
 
 __all__ = ["Euler", "RK4"]
 
@@ -29,6 +30,7 @@ class _SubSteps:
         return jax.lax.fori_loop(0, self.substeps, lambda _, y: self.one_step(rhs, y, hs), state)
 
 
+@register("integrator")
 @pytree_dataclass
 class Euler(_SubSteps):
     """Forward Euler: ``y ← y + h f(y)`` (first order)."""
@@ -39,6 +41,7 @@ class Euler(_SubSteps):
         return _axpy(hs, rhs(y), y)
 
 
+@register("integrator")
 @pytree_dataclass
 class RK4(_SubSteps):
     """Classical fourth-order Runge–Kutta."""

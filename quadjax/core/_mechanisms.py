@@ -7,12 +7,18 @@ Every mechanism is a record that carries its own numbers and follows one protoco
 
 and the gains move as ``κ̇p = −γp ξ s_p``, ``κ̇d = −γd ξ̇ s_d`` (``_adaptive``).  Class
 attributes ``name`` (the config name), ``label`` and ``color`` (tables and figures) make
-a class ready for the registry (``quadjax.register``): a new mechanism is one class and
-one registry line.
+a class ready for the registry: a new mechanism is one class with
+``@register("mechanism")`` (or a ``quadjax.register("mechanism", cls)`` call).
 
-Facts about a mechanism that ``quadjax.advice`` reports live on its class: ``ignores()``
-(keys it never reads) and ``products()`` (groups of keys that act only through a product,
-so that tuning, sweeping or analysing all of them cannot tell them apart).
+The other facts about a mechanism live on its class too, all optional:
+
+* ``aliases``: short names for ``tune --params`` (``{"beta": ("mechanism.beta_p",
+  "mechanism.beta_v")}``), next to the controller's own (``gamma``, ``zeta``, ...);
+* ``check(cfg, key)``: cross-field rules on concrete values, raising ``ConfigError``
+  (``quadjax.validate`` calls it with ``key = "mechanism"``);
+* ``ignores()``: keys it never reads, with the reason (``quadjax.advice``);
+* ``products()``: groups of keys that act only through a product, so that tuning,
+  sweeping or analysing all of them cannot tell them apart (``quadjax.advice``).
 """
 
 from __future__ import annotations
@@ -21,13 +27,17 @@ from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from ._differentiator import Levant1, Levant2, Levant1State, Levant2State, hosm_bracket
+from ._errors import ConfigError
 from ._fields import child, leaf, pytree_dataclass, static
+from ._registry import register
 
 __all__ = ["MIT", "MITSM", "MITTwisting", "MITHOSM", "TwistingState"]
 
 
+@register("mechanism")
 @pytree_dataclass
 class MIT:
     """a1, Eqs 20–21: the plain MIT rule, ``s_p = s_d = e``."""
@@ -47,6 +57,7 @@ class MIT:
         return {"adapt.k_theta": "it never uses the sliding variable σ, s = e"}
 
 
+@register("mechanism")
 @pytree_dataclass
 class MITSM:
     """a2, Eqs 22–23: MIT with first-order sliding mode, ``s_p = βp sign σ``, ``s_d = βv sign σ``."""
@@ -54,6 +65,7 @@ class MITSM:
     name = "mit_sm"
     label = "MIT-SM"
     color = "tab:orange"
+    aliases = {"beta": ("mechanism.beta_p", "mechanism.beta_v")}
     beta_p: Any = leaf(0.005, "βp (plays the role of e in the MIT rule)", "rad", shape=(3,), check="positive")
     beta_v: Any = leaf(0.005, "βv", "rad", shape=(3,), check="positive")
 
@@ -76,6 +88,7 @@ class TwistingState(NamedTuple):
     delta_x: jax.Array  # (3,) the bounded integrator δx of Eq 27
 
 
+@register("mechanism")
 @pytree_dataclass
 class MITTwisting:
     """a3, Eqs 24–27: MIT with twisting, ``s_p = s_d = δ`` on the differentiator's estimates.
@@ -87,6 +100,8 @@ class MITTwisting:
     name = "mit_twisting"
     label = "MIT-Twisting"
     color = "tab:green"
+    aliases = {"beta": ("mechanism.beta_x",), "alpha": ("mechanism.alpha_x",),
+               "lambda": ("mechanism.diff.lambda0", "mechanism.diff.lambda1")}
     form: str = static("paper", "'paper': δ = βx sign σ + δx with the bounded integrator of Eq 27; "
                        "'classic': δ = r1 sign σ + r2 sign σ̇", choices=("paper", "classic"))
     beta_x: Any = leaf(0.005, "βx", "rad", shape=(3,), check="positive")
@@ -98,6 +113,14 @@ class MITTwisting:
 
     def init(self, zeros):
         return TwistingState(self.diff.init(zeros), zeros)
+
+    def check(self, cfg, key: str) -> None:
+        """Cross-field rule (``quadjax.validate``): classic twisting needs ``r1 > r2`` on
+        every axis (concrete values; a traced one raises a JAX type error, and is skipped)."""
+        if self.form == "classic":
+            r1, r2 = np.asarray(self.r1), np.asarray(self.r2)
+            if not np.all(r1 > r2):
+                raise ConfigError(f"{key}.r1", r1.tolist(), "classic twisting needs r1 > r2 > 0 on every axis")
 
     def ignores(self) -> dict[str, str]:
         """Keys the chosen ``form`` never reads, with the reason (``quadjax.advice``)."""
@@ -128,6 +151,7 @@ class MITTwisting:
         return (delta, delta), TwistingState(diff, delta_x)
 
 
+@register("mechanism")
 @pytree_dataclass
 class MITHOSM:
     """a4, Eqs 28–29: MIT with high-order sliding mode, ``s_p = αp H``, ``s_d = αv H``.
@@ -139,6 +163,8 @@ class MITHOSM:
     name = "mit_hosm"
     label = "MIT-HOSM"
     color = "tab:red"
+    aliases = {"alpha": ("mechanism.alpha_p", "mechanism.alpha_v"),
+               "lambda": ("mechanism.diff.lambda0", "mechanism.diff.lambda1", "mechanism.diff.lambda2")}
     form: str = static("paper", "'paper': s = α H; 'nested': s = α sign(H) (Levant's 3-sliding controller)",
                        choices=("paper", "nested"))
     alpha_p: Any = leaf(0.005, "αp (H is in rad/s^3)", "s^3", shape=(3,), check="positive")
@@ -160,14 +186,3 @@ class MITHOSM:
         ``c`` and ``B`` by ``1/c`` changes nothing (``quadjax.advice``)."""
         return ((("adapt.gamma_p",), ("mechanism.alpha_p",)), (("adapt.gamma_d",), ("mechanism.alpha_v",)))
 
-
-def validate_twisting(mech, key_prefix: str = "mechanism") -> None:
-    """Cross-field check: classic twisting needs ``r1 > r2`` on every axis (concrete values)."""
-    import numpy as np
-
-    from ._errors import ConfigError
-
-    if isinstance(mech, MITTwisting) and mech.form == "classic":
-        r1, r2 = np.asarray(mech.r1), np.asarray(mech.r2)
-        if not np.all(r1 > r2):
-            raise ConfigError(f"{key_prefix}.r1", r1.tolist(), "classic twisting needs r1 > r2 > 0 on every axis")

@@ -3,13 +3,31 @@ with its altitude loop, rotor mixer, saturation and motor lag (``docs/model.md``
 
 A model is a record with the protocol::
 
-    init(plant, initial, zeros) -> PlantState
+    init(plant, initial, zeros) -> state
     observe(state, tp) -> (pos, vel)                  # the true position and velocity
     angle_rates(ang, rate) -> Θ̇                       # what the PD law differentiates
     advance(cfg, state, a, u, tp, meas, dist, dt) -> (state, rotor, saturated)
 
 where ``a = C2 u`` is the controller's normalised input, designed with the nominal
-vehicle ``cfg.quad`` and applied to the simulated vehicle ``cfg.plant``.
+vehicle ``cfg.quad`` and applied to the simulated vehicle ``cfg.plant``; ``meas`` is the
+measured ``(pos, vel, ang)``, ``dist`` the disturbance's ``(force, torque)`` or ``None``.
+
+A model's state is its own: any pytree with the fields ``pos``, ``vel`` (3,) world [m],
+[m/s], ``ang`` (3,) Euler angles [rad] and ``rate`` (3,) [rad/s] (a ``NamedTuple`` with
+more fields of its own is fine; both built-ins use ``PlantState``).  The loop reads only
+``ang``, ``rate`` and ``pos`` (its dtype, and the divergence checks of ``_metrics``), and
+the position and velocity through ``observe``; everything else stays inside the model.
+``rotor`` (4,) [rad/s] is what ``advance`` says the rotors do: it is the logged
+``Record.rotor_speeds``; ``saturated`` () is 1.0 when a rotor command was clipped.
+
+Class attributes (facts the edge reads before tracing):
+
+* ``name``: the config name (``@register("model")``);
+* ``has_rotor_speeds``: whether ``rotor`` means anything (``False``: the saved run drops
+  ``rotor_speeds``; a model without the attribute is taken to have them);
+* ``reads`` / ``force_reads``: the vehicle fields it reads (``quadjax.advice``);
+* ``check(cfg, key)``: optional cross-field rules on concrete values, raising
+  ``ConfigError`` (``quadjax.validate``).
 """
 
 from __future__ import annotations
@@ -17,25 +35,35 @@ from __future__ import annotations
 from typing import Any
 
 import jax.numpy as jnp
+import numpy as np
 
 from ._dynamics import PlantState, euler_rates, full_rhs, mix, reduced_rhs
+from ._errors import ConfigError
 from ._fields import leaf, pytree_dataclass
 from ._math import spow
+from ._registry import register
 from ._vehicle import c2, hover_speed, max_rotor_speed_sq
 
-__all__ = ["Reduced", "Full"]
+__all__ = ["Reduced", "Full", "has_rotor_speeds"]
+
+
+def has_rotor_speeds(model) -> bool:
+    """Whether ``model``'s ``advance`` returns rotor speeds that mean anything."""
+    return bool(getattr(model, "has_rotor_speeds", True))
 
 
 def _initial_state(ini, zeros, rotor) -> PlantState:
     return PlantState(ini.position + zeros, ini.velocity + zeros, ini.angles + zeros, ini.rates + zeros, rotor)
 
 
+@register("model")
 @pytree_dataclass
 class Reduced:
     """Reduced model: ``Θ̈ = −C1 Θ̇ + C2 u`` per axis and the small-angle Eqs 6–7 for x, y;
     altitude is not simulated (``z ≡ z_d``)."""
 
     name = "reduced"
+    has_rotor_speeds = False  # it returns zeros: altitude and rotors are not simulated
     #: plant (``quad``/``plant``) fields this model reads; the others cannot act
     reads = ("arm", "ix", "iy", "iz", "b", "d", "g", "c1", "mass")
     #: fields it reads only to turn a disturbance force into an acceleration
@@ -62,6 +90,7 @@ class Reduced:
         return nxt, state.rotor, jnp.zeros((), a.dtype)
 
 
+@register("model")
 @pytree_dataclass
 class Full:
     """Full 6-DOF model (Eqs 1–5) with rotor speeds, gyroscopic and Coriolis terms, C1
@@ -69,6 +98,7 @@ class Full:
     optional first-order motor lag."""
 
     name = "full"
+    has_rotor_speeds = True
     reads = ("mass", "arm", "ix", "iy", "iz", "iw", "b", "d", "g", "c1", "k_rd", "thrust_to_weight", "tau_m")
     kp_z: Any = leaf(4.0, "altitude loop kpz", "1/s^2", check="positive")
     kd_z: Any = leaf(4.0, "altitude loop kdz", "1/s", check="positive")
@@ -81,6 +111,13 @@ class Full:
 
     def angle_rates(self, ang, rate):
         return euler_rates(ang, rate)
+
+    def check(self, cfg, key: str) -> None:
+        """Cross-field rule (``quadjax.validate``): the simulated vehicle must be able to
+        hover, ``plant.thrust_to_weight >= 1`` (concrete values)."""
+        ttw = np.asarray(cfg.plant.thrust_to_weight)
+        if np.any(ttw < 1.0):
+            raise ConfigError("plant.thrust_to_weight", ttw.tolist(), "must be >= 1 (the vehicle must be able to hover)")
 
     def thrust(self, q, tp, m_pos, m_vel, m_ang):
         """Altitude loop: total thrust [N] for ``z̈ = z̈d + kpz (zd − z) + kdz (żd − ż)``."""

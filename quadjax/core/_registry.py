@@ -1,40 +1,31 @@
 """The one registry: config and command-line names to types, used at the edge only.
 
 Every family of variants is a set of classes; each class carries its ``name`` (and, for
-mechanisms, ``label`` and ``color``).  Names are mapped to types before tracing; inside
-the step only the objects act.  ``register(family, cls)`` adds a variant: a new mechanism
-is one class and one call.
+mechanisms, ``label`` and ``color``) and the other facts about it (tuning ``aliases``,
+cross-field ``check``, ...; see the family's module).  Names are mapped to types before
+tracing; inside the step only the objects act.
+
+This module imports nothing of quadjax but ``_errors``: the built-in variants register
+themselves where they are defined, with the same call a new variant uses::
+
+    @register("mechanism")
+    @pytree_dataclass
+    class MyMechanism: ...
+
+or ``register("mechanism", MyMechanism)``.
 """
 
 from __future__ import annotations
 
-from ._adaptive import PaperRegressor, TextbookRegressor
-from ._disturbance import (ConstantDisturbance, GustDisturbance, NoDisturbance, NoNoise, SensorNoise,
-                           SinusoidDisturbance, StepDisturbance, Turbulence)
+from typing import Callable, overload
+
 from ._errors import ConfigError
-from ._integrators import RK4, Euler
-from ._mechanisms import MIT, MITHOSM, MITSM, MITTwisting
-from ._models import Full, Reduced
-from ._smoothing import Exact, Smooth
-from ._trajectory import Circle, Helix, Hover, Lemniscate, Waypoints
 
-__all__ = ["FAMILIES", "register", "unregister", "lookup", "names", "name_of", "PROTOCOLS"]
+__all__ = ["FAMILIES", "register", "unregister", "lookup", "names", "name_of", "label_of", "color_of", "PROTOCOLS"]
 
-#: family -> {name: class}, in documentation order.
-FAMILIES: dict[str, dict[str, type]] = {
-    "mechanism": {c.name: c for c in (MIT, MITSM, MITTwisting, MITHOSM)},
-    "model": {c.name: c for c in (Reduced, Full)},
-    "integrator": {c.name: c for c in (Euler, RK4)},
-    "smoothing": {c.name: c for c in (Exact, Smooth)},
-    "regressor": {c.name: c for c in (PaperRegressor, TextbookRegressor)},
-    "trajectory": {c.name: c for c in (Circle, Hover, Lemniscate, Helix, Waypoints)},
-    "disturbance": {c.name: c for c in (NoDisturbance, ConstantDisturbance, StepDisturbance,
-                                        SinusoidDisturbance, GustDisturbance, Turbulence)},
-    "noise": {c.name: c for c in (NoNoise, SensorNoise)},
-}
-
-#: The methods an object of each family must have (checked when one is set directly).
-PROTOCOLS = {
+#: The methods an object of each family must have (checked when one is registered or set
+#: directly), in documentation order.
+PROTOCOLS: dict[str, tuple[str, ...]] = {
     "mechanism": ("init", "update"),
     "model": ("init", "observe", "angle_rates", "advance"),
     "integrator": ("__call__",),
@@ -43,13 +34,26 @@ PROTOCOLS = {
     "trajectory": ("__call__",),
     "disturbance": ("__call__",),
     "noise": ("measure",),
+    "controller": ("init", "update"),
+    "metric": ("init", "update", "finalize"),
 }
 
+#: family -> {name: class}, in documentation order (each family in registration order).
+FAMILIES: dict[str, dict[str, type]] = {family: {} for family in PROTOCOLS}
 
-def register(family: str, cls: type) -> type:
-    """Add ``cls`` (a pytree dataclass with a ``name``) to ``family``; returns ``cls``."""
+
+@overload
+def register(family: str) -> Callable[[type], type]: ...
+@overload
+def register(family: str, cls: type) -> type: ...
+def register(family: str, cls: type | None = None):
+    """Add ``cls`` (a pytree dataclass with a ``name``) to ``family``; returns ``cls``.
+
+    Without ``cls``, a class decorator: ``@register("mechanism")``."""
     if family not in FAMILIES:
         raise ConfigError("family", family, "must be one of " + ", ".join(map(repr, FAMILIES)))
+    if cls is None:
+        return lambda c: register(family, c)
     name = getattr(cls, "name", None)
     if not isinstance(name, str) or not name:
         raise ConfigError(f"{family} class", cls.__name__, "needs a class attribute `name` (a string)")

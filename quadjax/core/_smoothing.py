@@ -17,10 +17,12 @@ from typing import Any
 
 from ._fields import leaf, pytree_dataclass
 from ._math import sabs, signed_pow, ssign
+from ._registry import register
 
 __all__ = ["Exact", "Smooth"]
 
 
+@register("smoothing")
 @pytree_dataclass
 class Exact:
     """The exact switching laws (the default, and the fast path)."""
@@ -38,6 +40,7 @@ class Exact:
         return signed_pow(x, p, None)
 
 
+@register("smoothing")
 @pytree_dataclass
 class Smooth:
     """Smooth surrogates ``tanh(x/ε)`` and ``sqrt(x² + ε²)`` (for gradients)."""

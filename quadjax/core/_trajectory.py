@@ -1,8 +1,10 @@
 """Desired trajectories: pytrees whose ``__call__(t)`` gives ``TrajectoryPoint``.
 
-Each shape stores only its defining numbers (leaves).  ``Custom`` wraps any pure function
-of ``t`` returning ``(position (3,), yaw)``; its velocity and acceleration come from
-forward-mode differentiation, so they are exact.
+Each shape stores only its defining numbers (leaves) and registers itself
+(``@register("trajectory")``); an optional ``check(cfg, key)`` holds its cross-field
+rules on concrete values (``quadjax.validate``, as ``Waypoints``' rows and times).
+``Custom`` wraps any pure function of ``t`` returning ``(position (3,), yaw)``; its
+velocity and acceleration come from forward-mode differentiation, so they are exact.
 """
 
 from __future__ import annotations
@@ -12,8 +14,11 @@ from typing import Any, Callable, NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
+from ._errors import ConfigError
 from ._fields import leaf, pytree_dataclass, static
+from ._registry import register
 
 __all__ = [
     "TrajectoryPoint",
@@ -46,6 +51,7 @@ def _from_position(fn, t):
     return pos, vel, acc
 
 
+@register("trajectory")
 @pytree_dataclass
 class Circle:
     """The paper preset: ``x = R cos Ωt, y = R sin Ωt, z = z0``, constant yaw."""
@@ -67,6 +73,7 @@ class Circle:
         return TrajectoryPoint(pos, vel, acc, self.yaw + z)
 
 
+@register("trajectory")
 @pytree_dataclass
 class Hover:
     """Hold ``position``; at ``step_time`` jump by ``step`` (a step input)."""
@@ -84,6 +91,7 @@ class Hover:
         return TrajectoryPoint(self.position + on * self.step, z3, z3, self.yaw + 0.0 * t)
 
 
+@register("trajectory")
 @pytree_dataclass
 class Lemniscate:
     """Figure-eight (lemniscate of Gerono): ``x = a sin Ωt, y = a sin Ωt cos Ωt``."""
@@ -104,6 +112,7 @@ class Lemniscate:
         return TrajectoryPoint(pos, vel, acc, self.yaw + 0.0 * t)
 
 
+@register("trajectory")
 @pytree_dataclass
 class Helix(Circle):
     """Circle in x-y with z rising at ``climb_rate`` from ``altitude``."""
@@ -118,6 +127,7 @@ class Helix(Circle):
         return TrajectoryPoint(pos, vel, base.acc, base.yaw)
 
 
+@register("trajectory")
 @pytree_dataclass
 class Waypoints:
     """Minimum-jerk segments through ``points`` reached at ``times``.
@@ -138,6 +148,17 @@ class Waypoints:
     )
     times: Any = leaf((0.0, 8.0, 16.0, 24.0, 32.0), "arrival times, increasing", "s", shape=(5,), variable_rows=True)
     yaw: Any = leaf(math.radians(5.0), "desired yaw ψd", "rad")
+
+    def check(self, cfg, key: str) -> None:
+        """Cross-field rules (``quadjax.validate``): at least 2 rows of x, y, z, one time per
+        row, strictly increasing times (concrete values)."""
+        pts, times = np.asarray(self.points), np.asarray(self.times)
+        if pts.ndim != 2 or pts.shape[1] != 3 or pts.shape[0] < 2:
+            raise ConfigError(f"{key}.points", pts.tolist(), "must be at least 2 rows of x, y, z")
+        if times.shape != (pts.shape[0],):
+            raise ConfigError(f"{key}.times", times.tolist(), f"must have one time per point ({pts.shape[0]})")
+        if not np.all(np.diff(times) > 0):
+            raise ConfigError(f"{key}.times", times.tolist(), "must be strictly increasing")
 
     def __call__(self, t):
         times, pts = self.times, self.points

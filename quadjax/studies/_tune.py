@@ -10,6 +10,7 @@ evaluated in exact mode (``Exact()``) and the best exact one is returned.
 
 from __future__ import annotations
 
+import collections.abc
 import dataclasses
 import functools
 import math
@@ -26,28 +27,60 @@ from ._gradients import gradient_mode, value_and_grad
 from ..config._keys import field_meta, parse, scalar_value
 from ._optimizers import check_optimizer, initial_state, mode_text, optimizer_update
 from ._progress import Progress
-from ..core._registry import name_of
+from ..core._registry import FAMILIES, name_of
 from ..core._smoothing import Exact, Smooth
 from ..core._vehicle import c2
 
-__all__ = ["CostWeights", "Robust", "TuneResult", "tune", "expand_params", "ALIASES", "tuning_cost",
+__all__ = ["CostWeights", "Robust", "TuneResult", "tune", "expand_params", "ALIASES", "COMMON_ALIASES",
+           "mechanism_aliases", "tuning_cost",
            "perturbed_plants", "start_points", "zero_gradient_advice"]
 
-#: Short names accepted by ``--params``, per mechanism name (None: applies to all).
-ALIASES: dict[str, dict[str | None, tuple[str, ...]]] = {
-    "gamma": {None: ("adapt.gamma_p", "adapt.gamma_d")},
-    "beta": {"mit_sm": ("mechanism.beta_p", "mechanism.beta_v"), "mit_twisting": ("mechanism.beta_x",)},
-    "alpha": {"mit_hosm": ("mechanism.alpha_p", "mechanism.alpha_v"), "mit_twisting": ("mechanism.alpha_x",)},
-    "lambda": {
-        "mit_twisting": ("mechanism.diff.lambda0", "mechanism.diff.lambda1"),
-        "mit_hosm": ("mechanism.diff.lambda0", "mechanism.diff.lambda1", "mechanism.diff.lambda2"),
-    },
-    "zeta": {None: ("reference.zeta",)},
-    "omega_n": {None: ("reference.omega_n",)},
-    "k_theta": {None: ("adapt.k_theta",)},
-    "kp0": {None: ("adapt.kp0_scale",)},
-    "kd0": {None: ("adapt.kd0_scale",)},
+#: Short names accepted by ``--params`` for the paper controller's own numbers (every
+#: mechanism).  A mechanism adds its own with a class attribute ``aliases``
+#: (``MITSM.aliases = {"beta": ("mechanism.beta_p", "mechanism.beta_v")}``).
+COMMON_ALIASES: dict[str, tuple[str, ...]] = {
+    "gamma": ("adapt.gamma_p", "adapt.gamma_d"),
+    "zeta": ("reference.zeta",),
+    "omega_n": ("reference.omega_n",),
+    "k_theta": ("adapt.k_theta",),
+    "kp0": ("adapt.kp0_scale",),
+    "kd0": ("adapt.kd0_scale",),
 }
+
+
+def mechanism_aliases(mechanism) -> dict[str, tuple[str, ...]]:
+    """The ``aliases`` of a mechanism (an object, a class or a registered name)."""
+    cls = FAMILIES["mechanism"].get(mechanism) if isinstance(mechanism, str) else mechanism
+    cls = cls if cls is None or isinstance(cls, type) else type(cls)
+    return {a: tuple(k) for a, k in (getattr(cls, "aliases", None) or {}).items()}
+
+
+class _AliasView(collections.abc.Mapping):
+    """``alias -> {mechanism name or None (every mechanism): keys}``, derived on each
+    access from ``COMMON_ALIASES`` and the registered mechanisms' ``aliases``."""
+
+    def _table(self) -> dict[str, dict[str | None, tuple[str, ...]]]:
+        table: dict[str, dict[str | None, tuple[str, ...]]] = {a: {None: k} for a, k in COMMON_ALIASES.items()}
+        for name, cls in FAMILIES["mechanism"].items():
+            for a, keys in mechanism_aliases(cls).items():
+                table.setdefault(a, {})[name] = keys
+        return table
+
+    def __getitem__(self, alias):
+        return self._table()[alias]
+
+    def __iter__(self):
+        return iter(self._table())
+
+    def __len__(self):
+        return len(self._table())
+
+    def __repr__(self):
+        return repr(self._table())
+
+
+#: A read-only view of every alias: ``ALIASES["beta"] == {"mit_sm": (...), "mit_twisting": (...)}``.
+ALIASES: Mapping[str, Mapping[str | None, tuple[str, ...]]] = _AliasView()
 
 
 @dataclasses.dataclass(frozen=True)
@@ -118,25 +151,29 @@ def _dotted(n: str) -> bool:
     return "." in n
 
 
-def expand_params(names: Sequence[str], mechanism: str) -> list[str]:
-    """Map ``--params`` names (aliases or dotted keys) to dotted leaf keys for the
-    mechanism named ``mechanism`` (0.1.0 keys are translated with a warning)."""
+def expand_params(names: Sequence[str], mechanism) -> list[str]:
+    """Map ``--params`` names (aliases or dotted keys) to dotted leaf keys for
+    ``mechanism`` (an object, or a registered name): the aliases are ``COMMON_ALIASES``
+    and the mechanism class's own ``aliases`` (which win on a clash).  0.1.0 keys are
+    translated with a warning."""
+    own = mechanism_aliases(mechanism)
+    mech = mechanism if isinstance(mechanism, str) else name_of(mechanism)
     keys: list[str] = []
     for n in (n.strip() for n in names):
         if not n:
             continue
-        if n in ALIASES:
-            table = ALIASES[n]
-            got = table.get(None) or table.get(mechanism)
-            if got is None:
-                applies = ", ".join(m for m in table if m)
-                raise ConfigError("--params", n, f"does not apply to mechanism {mechanism!r} (it applies to {applies})")
+        if n in own or n in COMMON_ALIASES:
+            got = own.get(n) or COMMON_ALIASES[n]
             keys += [k for k in got if k not in keys]
+        elif n in ALIASES:
+            applies = ", ".join(m for m in ALIASES[n] if m)
+            raise ConfigError("--params", n, f"does not apply to mechanism {mech!r} (it applies to {applies})")
         elif _dotted(n):
-            n = translate_key(n, (mechanism,), "--params")
+            n = translate_key(n, (mech,), "--params")
             keys += [n] if n not in keys else []
         else:
-            raise ConfigError("--params", n, "unknown parameter; use one of " + ", ".join(ALIASES) + " or a dotted key such as mechanism.alpha_p")
+            known = list(dict.fromkeys([*COMMON_ALIASES, *own, *ALIASES]))
+            raise ConfigError("--params", n, "unknown parameter; use one of " + ", ".join(known) + " or a dotted key such as mechanism.alpha_p")
     if not keys:
         raise ConfigError("--params", list(names), "name at least one parameter")
     return keys
@@ -418,7 +455,7 @@ def tune(cfg: Config, params: Sequence[str], *, steps: int = 50, optimizer=None,
 
     mech = name_of(cfg.mechanism)
     smoothing = check_smoothing(smoothing)
-    keys = expand_params(params, mech)
+    keys = expand_params(params, cfg.mechanism)
     x0 = _check_request(cfg, keys, steps, starts, robust)
     notes = warn_inert(cfg, tuned_keys=keys, perturbed_keys=_robust_keys(robust))
     lo, hi = _log_bounds(keys, x0, bounds, mech)
