@@ -35,8 +35,18 @@ from quadjax.studies._tune import ALIASES, expand_params
 ROOT = Path(__file__).resolve().parents[1]
 DURATION = 0.5
 #: The families in documentation order (docs/config.md lists them so).
-DOC_ORDER = ("mechanism", "model", "integrator", "smoothing", "regressor", "trajectory", "disturbance", "noise",
-             "controller", "metric")
+DOC_ORDER = (
+    "mechanism",
+    "model",
+    "integrator",
+    "smoothing",
+    "regressor",
+    "trajectory",
+    "disturbance",
+    "noise",
+    "controller",
+    "metric",
+)
 
 
 def _short(cfg):
@@ -149,7 +159,10 @@ def test_a_new_mechanism_brings_its_own_alias(registered):
     with pytest.raises(qj.ConfigError, match=r"does not apply to mechanism 'mit' \(it applies to mit_scaled\)"):
         expand_params(["gain"], "mit")
     # the built-ins' aliases are still there, derived from their classes
-    assert ALIASES["beta"] == {"mit_sm": ("mechanism.beta_p", "mechanism.beta_v"), "mit_twisting": ("mechanism.beta_x",)}
+    assert ALIASES["beta"] == {
+        "mit_sm": ("mechanism.beta_p", "mechanism.beta_v"),
+        "mit_twisting": ("mechanism.beta_x",),
+    }
     assert ALIASES["gamma"] == {None: ("adapt.gamma_p", "adapt.gamma_d")}
 
 
@@ -197,8 +210,10 @@ def test_the_advice_reads_a_new_disturbance_window(registered):
     registered("disturbance", Pulse)
     late = _short(qj.paper("mit")).set("disturbance", "pulse").set("disturbance.start", 10.0)
     assert disturbance_window(late.disturbance) == (10.0, 10.1)
-    assert any(m.startswith("disturbance: pulse starts at 10 s, at or after the end of the 0.5 s run: it never acts")
-               for m in advice(late))
+    assert any(
+        m.startswith("disturbance: pulse starts at 10 s, at or after the end of the 0.5 s run: it never acts")
+        for m in advice(late)
+    )
     assert disturbance_text(late) == "pulse never acts in the 0.5 s run (it would act on [10, 10.1] s)"
     early = late.set("disturbance.start", 0.1)
     assert disturbance_text(early) == "pulse acts on [0.1, 0.2] s"
@@ -214,11 +229,18 @@ def test_the_advice_reads_a_new_disturbance_window(registered):
     assert jax.jit(lambda s: jnp.asarray(disturbance_window(Pulse(start=s)) is None))(0.1)
 
 
-@pytest.mark.parametrize("name,sets", [
-    ("constant", {"force": [1.0, 0.0, 0.0]}), ("step", {"force": [1.0, 0.0, 0.0], "start": 2.5}),
-    ("sinusoid", {"force": [1.0, 0.0, 0.0]}), ("gust", {"start": 3.0, "duration": 2.0}), ("turbulence", {}),
-    ("sinusoid", {"force": [1.0, 0.0, 0.0], "frequency": 0.0, "phase": 0.0}), ("none", {}),
-])
+@pytest.mark.parametrize(
+    "name,sets",
+    [
+        ("constant", {"force": [1.0, 0.0, 0.0]}),
+        ("step", {"force": [1.0, 0.0, 0.0], "start": 2.5}),
+        ("sinusoid", {"force": [1.0, 0.0, 0.0]}),
+        ("gust", {"start": 3.0, "duration": 2.0}),
+        ("turbulence", {}),
+        ("sinusoid", {"force": [1.0, 0.0, 0.0], "frequency": 0.0, "phase": 0.0}),
+        ("none", {}),
+    ],
+)
 def test_every_builtin_window_is_where_it_acts(name, sets):
     """Each built-in's declared window, against its own signal on a fine grid of [0, 8] s:
     zero outside the window, non-zero somewhere inside (``None``: zero everywhere)."""
@@ -329,7 +351,8 @@ def test_has_rotor_speeds_decides_what_a_saved_run_keeps(counting_runs):
 
     assert "rotor_speeds" in npz_arrays(ours.log, WithRotors())
     assert "rotor_speeds" in npz_arrays(ours.log, object())  # undeclared: whatever it returned is kept
-    assert "rotor_speeds" not in npz_arrays(ours.log, qj.Reduced()) and "rotor_speeds" in npz_arrays(ours.log, qj.Full())
+    assert "rotor_speeds" not in npz_arrays(ours.log, qj.Reduced())
+    assert "rotor_speeds" in npz_arrays(ours.log, qj.Full())
 
 
 def test_validate_calls_a_new_variants_check():

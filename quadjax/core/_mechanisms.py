@@ -29,7 +29,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._differentiator import Levant1, Levant2, Levant1State, Levant2State, hosm_bracket
+from ._differentiator import Levant1, Levant1State, Levant2, Levant2State, hosm_bracket
 from ._errors import ConfigError
 from ._fields import child, leaf, pytree_dataclass, static
 from ._registry import register

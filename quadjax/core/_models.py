@@ -117,7 +117,8 @@ class Full:
         hover, ``plant.thrust_to_weight >= 1`` (concrete values)."""
         ttw = np.asarray(cfg.plant.thrust_to_weight)
         if np.any(ttw < 1.0):
-            raise ConfigError("plant.thrust_to_weight", ttw.tolist(), "must be >= 1 (the vehicle must be able to hover)")
+            raise ConfigError("plant.thrust_to_weight", ttw.tolist(),
+                              "must be >= 1 (the vehicle must be able to hover)")
 
     def thrust(self, q, tp, m_pos, m_vel, m_ang):
         """Altitude loop: total thrust [N] for ``z̈ = z̈d + kpz (zd − z) + kdz (żd − ż)``."""

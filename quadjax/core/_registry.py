@@ -17,7 +17,8 @@ or ``register("mechanism", MyMechanism)``.
 
 from __future__ import annotations
 
-from typing import Callable, overload
+from collections.abc import Callable
+from typing import overload
 
 from ._errors import ConfigError
 

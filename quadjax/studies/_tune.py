@@ -173,7 +173,8 @@ def expand_params(names: Sequence[str], mechanism) -> list[str]:
             keys += [n] if n not in keys else []
         else:
             known = list(dict.fromkeys([*COMMON_ALIASES, *own, *ALIASES]))
-            raise ConfigError("--params", n, "unknown parameter; use one of " + ", ".join(known) + " or a dotted key such as mechanism.alpha_p")
+            raise ConfigError("--params", n, "unknown parameter; use one of " + ", ".join(known)
+                              + " or a dotted key such as mechanism.alpha_p")
     if not keys:
         raise ConfigError("--params", list(names), "name at least one parameter")
     return keys
