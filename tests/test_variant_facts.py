@@ -380,3 +380,18 @@ def test_the_builtins_checks_moved_to_their_classes():
     assert info.value.key == "plant.thrust_to_weight"
     validate(qj.paper().set("plant.thrust_to_weight", 0.9))  # the reduced model has no such rule
     assert not hasattr(qj.Reduced, "check")
+
+
+def test_a_controller_with_aliases_replaces_the_paper_controllers():
+    class FixedGains:  # only what expand_params reads of a controller
+        name = "fixed_gains"
+        aliases = {"kp": ("controller.kp",)}
+
+    assert expand_params(["kp", "beta"], "mit_sm", FixedGains()) == [
+        "controller.kp",
+        "mechanism.beta_p",
+        "mechanism.beta_v",
+    ]
+    with pytest.raises(qj.ConfigError, match="does not apply to controller 'fixed_gains'"):
+        expand_params(["gamma"], "mit_sm", FixedGains())
+    assert expand_params(["gamma"], "mit_sm", object()) == ["adapt.gamma_p", "adapt.gamma_d"]  # no aliases: the paper's

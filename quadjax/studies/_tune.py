@@ -37,7 +37,8 @@ __all__ = ["CostWeights", "Robust", "TuneResult", "tune", "expand_params", "ALIA
 
 #: Short names accepted by ``--params`` for the paper controller's own numbers (every
 #: mechanism).  A mechanism adds its own with a class attribute ``aliases``
-#: (``MITSM.aliases = {"beta": ("mechanism.beta_p", "mechanism.beta_v")}``).
+#: (``MITSM.aliases = {"beta": ("mechanism.beta_p", "mechanism.beta_v")}``); a controller
+#: that declares ``aliases`` replaces these.
 COMMON_ALIASES: dict[str, tuple[str, ...]] = {
     "gamma": ("adapt.gamma_p", "adapt.gamma_d"),
     "zeta": ("reference.zeta",),
@@ -151,28 +152,33 @@ def _dotted(n: str) -> bool:
     return "." in n
 
 
-def expand_params(names: Sequence[str], mechanism) -> list[str]:
+def expand_params(names: Sequence[str], mechanism, controller=None) -> list[str]:
     """Map ``--params`` names (aliases or dotted keys) to dotted leaf keys for
-    ``mechanism`` (an object, or a registered name): the aliases are ``COMMON_ALIASES``
-    and the mechanism class's own ``aliases`` (which win on a clash).  0.1.0 keys are
-    translated with a warning."""
+    ``mechanism`` (an object, or a registered name): the aliases are the controller's
+    (its class attribute ``aliases``; without one, ``COMMON_ALIASES``, the paper
+    controller's) and the mechanism class's own ``aliases`` (which win on a clash).
+    0.1.0 keys are translated with a warning."""
     own = mechanism_aliases(mechanism)
+    common = dict(getattr(controller, "aliases", None) or COMMON_ALIASES)
     mech = mechanism if isinstance(mechanism, str) else name_of(mechanism)
     keys: list[str] = []
     for n in (n.strip() for n in names):
         if not n:
             continue
-        if n in own or n in COMMON_ALIASES:
-            got = own.get(n) or COMMON_ALIASES[n]
+        if n in own or n in common:
+            got = own.get(n) or common[n]
             keys += [k for k in got if k not in keys]
-        elif n in ALIASES:
+        elif n in ALIASES and any(ALIASES[n]):
             applies = ", ".join(m for m in ALIASES[n] if m)
             raise ConfigError("--params", n, f"does not apply to mechanism {mech!r} (it applies to {applies})")
+        elif n in ALIASES:
+            raise ConfigError("--params", n, f"does not apply to controller {name_of(controller)!r} (the paper "
+                              "controller's alias)")
         elif _dotted(n):
             n = translate_key(n, (mech,), "--params")
             keys += [n] if n not in keys else []
         else:
-            known = list(dict.fromkeys([*COMMON_ALIASES, *own, *ALIASES]))
+            known = list(dict.fromkeys([*common, *own, *ALIASES]))
             raise ConfigError("--params", n, "unknown parameter; use one of " + ", ".join(known)
                               + " or a dotted key such as mechanism.alpha_p")
     if not keys:
@@ -456,7 +462,7 @@ def tune(cfg: Config, params: Sequence[str], *, steps: int = 50, optimizer=None,
 
     mech = name_of(cfg.mechanism)
     smoothing = check_smoothing(smoothing)
-    keys = expand_params(params, cfg.mechanism)
+    keys = expand_params(params, cfg.mechanism, getattr(cfg, "controller", None))
     x0 = _check_request(cfg, keys, steps, starts, robust)
     notes = warn_inert(cfg, tuned_keys=keys, perturbed_keys=_robust_keys(robust))
     lo, hi = _log_bounds(keys, x0, bounds, mech)
