@@ -395,3 +395,21 @@ def test_a_controller_with_aliases_replaces_the_paper_controllers():
     with pytest.raises(qj.ConfigError, match="does not apply to controller 'fixed_gains'"):
         expand_params(["gamma"], "mit_sm", FixedGains())
     assert expand_params(["gamma"], "mit_sm", object()) == ["adapt.gamma_p", "adapt.gamma_d"]  # no aliases: the paper's
+
+
+def test_validate_reaches_variants_in_a_tuple():
+    """A static tuple of named objects (as the config's metrics) is walked too."""
+    from quadjax.config._validate import variants
+
+    @qj.pytree_dataclass
+    class Holder:
+        items: tuple = qj.static((), "named objects")
+
+    class Named:
+        name = "n"
+
+    got = list(variants(Holder(items=(Named(), Named()))))
+    assert [k for k, _ in got] == ["items[0]", "items[1]"]
+    assert list(variants(Holder(items=(1, 2)))) == []
+    keys = [k for k, _ in variants(qj.paper())]
+    assert {"trajectory", "mechanism", "model", "adapt.regressor", "disturbance", "noise"} <= set(keys)

@@ -13,7 +13,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
-from typing import Iterator
+from collections.abc import Iterator
 
 import jax
 import numpy as np
@@ -73,10 +73,13 @@ def _sim(cfg) -> None:
 
 def variants(obj, prefix: str = "") -> Iterator[tuple[str, object]]:
     """``(key, object)`` of every variant of ``obj`` (its choice fields, nested ones too,
-    and each object of a tuple of them), in field order."""
+    and each object of a tuple of named objects, such as a tuple of metrics), in field
+    order."""
     for f in dataclasses.fields(obj):
         key, v = f"{prefix}{f.name}", getattr(obj, f.name)
-        if f.metadata.get("kind") == "choice":
+        named = isinstance(v, (tuple, list)) and len(v) > 0 and all(isinstance(getattr(x, "name", None), str)
+                                                                    for x in v)
+        if f.metadata.get("kind") == "choice" or named:
             for i, x in enumerate(v) if isinstance(v, (tuple, list)) else ((None, v),):
                 yield (key if i is None else f"{key}[{i}]"), x
         if dataclasses.is_dataclass(v) and not isinstance(v, type):
