@@ -27,7 +27,7 @@ import jax
 
 from ._adaptive import AdaptiveState, adaptive_init, pd_law, sliding_variable, update_gains
 from ._fields import pytree_dataclass
-from ._registry import FAMILIES
+from ._registry import register
 from ._planner import PlannerState, plan, planner_init
 from ._reference import ReferenceState, reference_init, reference_step
 from ._vehicle import c2
@@ -104,4 +104,4 @@ class AdaptivePD:
         return Command(a), AdaptivePDState(planner, reference, adaptive, mechanism), shown
 
 
-FAMILIES["controller"].setdefault(AdaptivePD.name, AdaptivePD)
+register("controller", AdaptivePD)

@@ -48,7 +48,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._math import spow
-from ._registry import FAMILIES
+from ._registry import FAMILIES, register
 
 __all__ = ["Field", "Sample", "Carry", "Accum", "Metrics", "Indices", "PartialIndices", "INDEX_FIELDS", "accum_init",
            "accumulate", "finalize", "RAD2DEG", "FAIL_REASONS", "gain_runaway", "METRIC_COLUMNS", "metrics_table",
@@ -476,7 +476,7 @@ def _columns(m: Metrics) -> dict:
 
 
 for _cls in BUILTIN:
-    FAMILIES["metric"].setdefault(_cls.name, _cls)
+    register("metric", _cls)
 
 #: The built-in metrics' columns (``metric_columns()`` is a config's or the registered set's).
 METRIC_COLUMNS = metric_columns(tuple(cls() for cls in BUILTIN))
