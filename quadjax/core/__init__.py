@@ -1,1 +1,44 @@
-"""The simulator proper: the blocks of the paper's Fig. 3, the loop, integrators and metrics (pure JAX)."""
+"""The simulator proper: the blocks of the paper's Fig. 3, the loop, integrators and metrics (pure JAX).
+
+Read top-down, the modules follow Fig. 3: ``_trajectory`` → ``_planner`` (Eqs 8–12) →
+``_reference`` (Eq 15) → ``_adaptive`` (Eqs 13, 16–21) → ``_mechanisms`` and
+``_differentiator`` (Eqs 20–29) → ``_models`` and ``_dynamics`` (Eqs 1–7) →
+``_integrators`` → ``_metrics``; ``_loop`` chains them into one step and ``_simulate`` scans
+it (``run`` is the unchecked compiled program; the checked ``simulate`` is
+``quadjax.simulate``, in the config layer).  See ``docs/model.md``.
+"""
+
+from ._errors import ConfigError
+from ._fields import child, choice, key_leaf, leaf, pytree_dataclass, static
+from ._registry import FAMILIES, lookup, name_of, names, register, unregister
+from ._trajectory import Circle, Custom, Helix, Hover, Lemniscate, TrajectoryPoint, Waypoints
+from ._planner import Planner
+from ._reference import Reference
+from ._adaptive import Adaptation, PaperRegressor, TextbookRegressor
+from ._smoothing import Exact, Smooth
+from ._differentiator import Levant1, Levant2
+from ._mechanisms import MIT, MITHOSM, MITSM, MITTwisting
+from ._vehicle import Quad, c2, hover_speed
+from ._models import Full, Reduced
+from ._disturbance import (ConstantDisturbance, GustDisturbance, NoDisturbance, NoNoise, SensorNoise,
+                           SinusoidDisturbance, StepDisturbance, Turbulence, turbulence_psd)
+from ._integrators import RK4, Euler
+from ._metrics import FAIL_REASONS, Metrics, metrics_table
+from ._loop import Record, State
+from ._simulate import Checkpoint, Log, Result, float_dtype, rollout, run, step_state
+
+__all__ = [
+    # records of your own and the registry
+    "pytree_dataclass", "leaf", "static", "child", "choice", "key_leaf",
+    "FAMILIES", "register", "unregister", "lookup", "names", "name_of", "ConfigError",
+    # the blocks (Fig. 3) and their variants
+    "Circle", "Hover", "Lemniscate", "Helix", "Waypoints", "Custom", "TrajectoryPoint",
+    "Planner", "Reference", "Adaptation", "PaperRegressor", "TextbookRegressor",
+    "MIT", "MITSM", "MITTwisting", "MITHOSM", "Levant1", "Levant2", "Exact", "Smooth",
+    "Quad", "c2", "hover_speed", "Reduced", "Full", "Euler", "RK4",
+    "NoDisturbance", "ConstantDisturbance", "StepDisturbance", "SinusoidDisturbance", "GustDisturbance",
+    "Turbulence", "turbulence_psd", "NoNoise", "SensorNoise",
+    # the loop and its programs (unchecked: the checked entry is quadjax.simulate)
+    "State", "Record", "run", "rollout", "step_state", "Result", "Log", "Checkpoint", "float_dtype",
+    "Metrics", "metrics_table", "FAIL_REASONS",
+]
