@@ -18,8 +18,8 @@ def machine_busy_seconds() -> float:
 
 
 def write_json(path, obj) -> None:
-    """A results file in strict JSON (``quadjax.dumps_strict``: a non-finite number is
+    """A results file in strict JSON (``quadjax.config.dumps_strict``: a non-finite number is
     written as ``null``), so that every JSON the project writes parses with a strict parser."""
-    from quadjax import dumps_strict
+    from quadjax.config import dumps_strict
 
     path.write_text(dumps_strict(obj, indent=1))

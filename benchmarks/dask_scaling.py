@@ -106,7 +106,7 @@ def main() -> None:
 
     import quadjax as qj
 
-    devices = qj.use_all_cores()  # the one-process run uses every core, as the command line does
+    devices = qj.parallel.use_all_cores()  # the one-process run uses every core, as the command line does
     log(f"jax {jax.__version__}, {os.cpu_count()} CPUs, float32, reduced model, MIT-HOSM; one process: {devices} "
         "JAX CPU devices; each Dask worker: one process, one thread, one device")
     with tempfile.TemporaryDirectory() as d:

@@ -2,7 +2,7 @@
 """Cost of one gradient through the closed loop, relative to one forward run, and the
 peak memory of a batch-64 gradient against the horizon.
 
-The scalar is the tuning cost ``qj.tuning_cost`` (default ``CostWeights``) of the paper
+The scalar is the tuning cost ``qj.studies.tuning_cost`` (default ``CostWeights``) of the paper
 preset with MIT-HOSM, differentiated with respect to six leaves in log space, as
 ``qj.tune`` does (``adapt.gamma_p``, ``adapt.gamma_d``, ``mechanism.alpha_p``,
 ``mechanism.alpha_v``, ``reference.omega_n``, ``reference.zeta``; per-axis fields set to
@@ -18,18 +18,18 @@ CPU time.  The machine is shared: the CPU used by other processes during each bl
 recorded (``others_cpus``) and the CPU-time ratio is the one to trust when it is high.
 
 Besides the library's gradient (``library``: ``jax.grad`` through ``qj.simulate``'s
-default ``checkpoint=qj.Checkpoint()``, segments of 40 steps in float32 and 20 in float64,
+default ``checkpoint=qj.core.Checkpoint()``, segments of 40 steps in float32 and 20 in float64,
 each step rematerialised inside its segment), the same gradient is timed with the other
 scan schemes that ``qj.simulate(cfg, log=False, checkpoint=...)`` offers: ``plain``
 (``checkpoint=None``, one ``lax.scan``, no checkpoints), ``short_segments``
-(``qj.Checkpoint(segment=480 // (3 * itemsize), per_step=False)``: the same short segments
-without the per-step remat) and ``sqrt_segments`` (``qj.Checkpoint(segment=isqrt(N),
+(``qj.core.Checkpoint(segment=480 // (3 * itemsize), per_step=False)``: the same short segments
+without the per-step remat) and ``sqrt_segments`` (``qj.core.Checkpoint(segment=isqrt(N),
 per_step=False)``: the segment length of quadjax 0.1.0 up to commit 284c1ce, which the
 ``library`` rows of the committed 0.1.0 results measured; both checkpoints now use
 ``prevent_cse=False`` and the step includes the later changes, so it is not that code's
 timing); and with forward-mode
 differentiation (``forward_mode``: ``jax.jvp`` over the six basis vectors, one scan).
-The library's own ``quadjax.value_and_grad(cost, mode)`` is timed in both of its modes,
+The library's own ``quadjax.studies.value_and_grad(cost, mode)`` is timed in both of its modes,
 ``vg_forward`` (``mode="forward"``, what ``mode="auto"`` and ``qj.tune`` pick for up to 8
 keys and 8 vmapped members) and ``vg_reverse`` (``mode="reverse"``: ``jax.value_and_grad``
 through the default checkpointed scan).
@@ -169,7 +169,7 @@ def make_cost(horizon: float, dtype, checkpoint="default"):
     import quadjax as qj
 
     cfg = base_config(horizon)
-    weights = qj.CostWeights()
+    weights = qj.studies.CostWeights()
     kw = {} if isinstance(checkpoint, str) else dict(checkpoint=checkpoint)
 
     def cost(theta):
@@ -178,7 +178,7 @@ def make_cost(horizon: float, dtype, checkpoint="default"):
         for j, k in enumerate(KEYS):
             c = c.set(k, vals[j])
         m = qj.simulate(c, log=False, dtype=dtype, **kw).metrics
-        return qj.tuning_cost(m, c, weights)
+        return qj.studies.tuning_cost(m, c, weights)
 
     x0 = np.log(np.asarray([float(np.asarray(cfg.get(k)).ravel()[0]) for k in KEYS]))
     return cost, x0
@@ -203,9 +203,9 @@ def checkpoint_for(method: str, horizon: float, dtype):
     if method == "plain":  # one lax.scan over all steps, no checkpoints (O(N) residuals)
         return None
     if method == "short_segments":
-        return qj.Checkpoint(segment=SHORT_SEGMENT_BYTES // (3 * itemsize), per_step=False)
+        return qj.core.Checkpoint(segment=SHORT_SEGMENT_BYTES // (3 * itemsize), per_step=False)
     if method == "sqrt_segments":  # the 0.1.0 scheme up to commit 284c1ce
-        return qj.Checkpoint(segment=math.isqrt(qj.num_steps(base_config(horizon).sim)), per_step=False)
+        return qj.core.Checkpoint(segment=math.isqrt(qj.config.num_steps(base_config(horizon).sim)), per_step=False)
     raise ValueError(method)
 
 
@@ -224,7 +224,7 @@ def forward_mode_value_and_grad(cost):
 
 def library_value_and_grad():
     try:
-        from quadjax import value_and_grad
+        from quadjax.studies import value_and_grad
     except ImportError:  # until quadjax/__init__.py exports it
         from quadjax.studies._gradients import value_and_grad
     return value_and_grad
@@ -455,7 +455,7 @@ def memory_table(mem, idle) -> list[str]:
 
 
 def goals(res: dict) -> list[dict]:
-    """``gradient_cost``: ``qj.value_and_grad(cost, "auto")`` (what ``qj.tune`` uses) at
+    """``gradient_cost``: ``qj.studies.value_and_grad(cost, "auto")`` (what ``qj.tune`` uses) at
     most ``GOAL_RATIO`` forward runs at every measured dtype and batch, and the
     reverse-mode (checkpointed) memory clearly sublinear in the horizon; the other
     entries are its parts and the 0.1.0 memory goal."""
@@ -548,16 +548,16 @@ def main(argv=None) -> int:
     log("quadjax gradient benchmark" + (" (QUICK)" if quick else ""))
     for k in ("cpu", "os_cpu_count", "jax", "jaxlib", "devices", "xla_flags", "git_head", "quadjax_dirty"):
         log(f"  {k}: {env[k]}")
-    log(f"  mechanism {MECHANISM}, cost qj.tuning_cost(default CostWeights), smoothing.eps {SMOOTHING:g}, d/d log of {', '.join(KEYS)}")
+    log(f"  mechanism {MECHANISM}, cost qj.studies.tuning_cost(default CostWeights), smoothing.eps {SMOOTHING:g}, d/d log of {', '.join(KEYS)}")
     log(f"  timing: dtypes {DTYPES}, batches {BATCHES}, horizon {horizon:g} s at dt = 1 ms, {repeats} interleaved rounds after a warm-up")
     log(f"  memory: batch {MEM_BATCH}, horizons {mem_h} s, methods {mem_methods}; other processes now use {others_load():.2f} CPUs")
     res: dict = dict(
         kind="quadjax-gradients", quick=quick, env=env,
-        setup=dict(mechanism=MECHANISM, keys=list(KEYS), smoothing=SMOOTHING, spread=SPREAD, cost="qj.tuning_cost, CostWeights()",
+        setup=dict(mechanism=MECHANISM, keys=list(KEYS), smoothing=SMOOTHING, spread=SPREAD, cost="qj.studies.tuning_cost, CostWeights()",
                    timing_horizon_s=horizon, batches=list(BATCHES), repeats=repeats, dt_s=1e-3,
                    short_segment_steps={dt: SHORT_SEGMENT_BYTES // (3 * np.dtype(dt).itemsize) for dt in DTYPES},
                    sqrt_segment_steps=math.isqrt(int(round(horizon / 1e-3))),
-                   library_checkpoint="qj.Checkpoint() (segments of 40 steps in float32, 20 in float64, per-step remat; grouped isqrt(#segments) at a time beyond 512 segments)",
+                   library_checkpoint="qj.core.Checkpoint() (segments of 40 steps in float32, 20 in float64, per-step remat; grouped isqrt(#segments) at a time beyond 512 segments)",
                    mem_batch=MEM_BATCH, mem_horizons_s=list(mem_h), methods=list(methods), mem_methods=list(mem_methods)),
         timing=[], grads_b1={}, memory=[], idle={},
     )

@@ -56,9 +56,9 @@ def runner(batch: int, steps: int, dtype, variant: str):
         if variant == "plain":
             return qj.simulate(c, log=False, dtype=dtype, checkpoint=None).metrics
         k = int(variant.removeprefix("unroll"))
-        s0 = qj.init_state(c, dtype)
+        s0 = qj.config.init_state(c, dtype)
         cc = jax.tree_util.tree_map(lambda x: x.astype(dtype) if jnp.issubdtype(x.dtype, jnp.floating) else x, c)
-        fin = jax.lax.scan(lambda s, _: (qj.step_state(cc, s)[0], None), s0, None, length=steps, unroll=k)[0]
+        fin = jax.lax.scan(lambda s, _: (qj.core.step_state(cc, s)[0], None), s0, None, length=steps, unroll=k)[0]
         from quadjax.core._metrics import finalize  # the last step of simulate (benchmark only)
 
         return finalize(fin.acc)

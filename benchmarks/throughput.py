@@ -235,7 +235,7 @@ def check_params_match(p: bl.Params) -> list[str]:
     return bad
 
 
-#: Set by ``main``: time quadjax on its default batch path (every core, ``qj.batched``).
+#: Set by ``main``: time quadjax on its default batch path (every core, ``qj.parallel.batched``).
 DEFAULT_PATH = {"on": False}
 
 
@@ -243,8 +243,8 @@ def make_runner(mech, model, dtype_name, batch, horizon, sharding=None):
     """Compile one cell; returns (call, compile_s, n_steps, vals).
 
     In the main process quadjax runs the way a sweep runs it (``DEFAULT_PATH``): one CPU
-    device per core (``qj.use_all_cores``), the batch padded and split over them
-    (``qj.shard_batch``) and each device's members in cache-sized blocks (``qj.batched``).
+    device per core (``qj.parallel.use_all_cores``), the batch padded and split over them
+    (``qj.parallel.shard_batch``) and each device's members in cache-sized blocks (``qj.parallel.batched``).
     Batches smaller than ``LANE`` members per device run as one ``jit(vmap)`` on one device.
     ``sharding`` (the sharded-extras worker) is an explicit ``jit(..., in_shardings)``."""
     jax, jnp, qj = _jax()
@@ -260,9 +260,9 @@ def make_runner(mech, model, dtype_name, batch, horizon, sharding=None):
     if sharding is not None:
         x = jax.device_put(x, sharding)
         fn = jax.jit(jax.vmap(one), in_shardings=sharding)
-    elif DEFAULT_PATH["on"] and n >= qj.LANE * qj.device_count():
-        x = qj.shard_batch(np.asarray(vals, dtype))[0]
-        fn = qj.batched(one)
+    elif DEFAULT_PATH["on"] and n >= qj.parallel.LANE * qj.parallel.device_count():
+        x = qj.parallel.shard_batch(np.asarray(vals, dtype))[0]
+        fn = qj.parallel.batched(one)
     else:
         fn = jax.jit(jax.vmap(one))
     t0 = time.perf_counter()
@@ -272,7 +272,7 @@ def make_runner(mech, model, dtype_name, batch, horizon, sharding=None):
     def call():
         return jax.tree_util.tree_map(lambda a: a[:n], jax.block_until_ready(compiled(x)))
 
-    return call, compile_s, qj.num_steps(cfg.sim), vals
+    return call, compile_s, qj.config.num_steps(cfg.sim), vals
 
 
 def metrics_np(m) -> dict:
@@ -957,7 +957,7 @@ def main(argv=None) -> int:
 
     import quadjax as qj
 
-    qj.use_all_cores(args.devices)  # before JAX starts: the default path of the command line and the sweep
+    qj.parallel.use_all_cores(args.devices)  # before JAX starts: the default path of the command line and the sweep
     DEFAULT_PATH["on"] = True
     t_start = time.perf_counter()
     quick = args.quick

@@ -8,10 +8,10 @@ of simulations, for each mechanism, on the paper preset.
   ×/÷10 of its preset value (per-axis fields take one value on all axes).  ``qj.tune``
   gets these ranges as ``bounds``; the sweep draws them log-uniformly
   (``design = "loguniform"``).
-* Cost, the same for both: ``qj.tuning_cost`` with the default ``CostWeights`` (L2[e] and
+* Cost, the same for both: ``qj.studies.tuning_cost`` with the default ``CostWeights`` (L2[e] and
   L2[e_c] in degrees summed over the axes + ``pos_rms_total``, + 1000 if the run diverged).
   For the sweep it is computed from the result table's metric columns; the script checks
-  that this reproduces ``qj.tuning_cost`` of a fresh ``qj.simulate`` of two members.
+  that this reproduces ``qj.studies.tuning_cost`` of a fresh ``qj.simulate`` of two members.
 * ``qj.tune`` runs with the settings in ``TUNE`` (50 Adam steps, learning rate 0.05 in log
   space, one start at the preset, ε annealed 1e-2 → 1e-5, candidates every 5 steps
   re-evaluated in exact mode): the tuner's defaults when this benchmark was first run.
@@ -85,7 +85,7 @@ SEED = 1
 
 
 def cost_from_columns(res, keys_u_weight, c2, weights) -> np.ndarray:
-    """``qj.tuning_cost`` from a ``SweepResult``'s metric columns (float64)."""
+    """``qj.studies.tuning_cost`` from a ``SweepResult``'s metric columns (float64)."""
     ax = ("roll", "pitch", "yaw")
     def col(n):
         return np.asarray(res.column(n), dtype=np.float64)
@@ -117,7 +117,7 @@ def measure_ratio(qj, jax, jnp, cfg, keys, x0, starts, dtype, weights, rounds, s
         if smooth:
             c = c.set("smoothing.eps", eps)
         m = qj.simulate(c, log=False, dtype=dtype).metrics
-        return qj.tuning_cost(m, c, weights)
+        return qj.studies.tuning_cost(m, c, weights)
 
     eps = jnp.asarray(TUNE["smoothing"][0] if smooth else 0.0, dtype)
     th = jnp.asarray(np.tile(x0, (starts, 1)), dtype)
@@ -196,15 +196,15 @@ def worker(dtype_name: str, mechanisms, horizon: float, steps: int, pin: bool = 
     import quadjax as qj
 
     dtype = jnp.dtype(dtype_name)
-    weights = qj.CostWeights()
+    weights = qj.studies.CostWeights()
     out = []
     for mech in mechanisms:
         t_mech = time.perf_counter()
         cfg = qj.apply_overrides(qj.paper(), {"sim.duration": horizon, "mechanism": mech})
-        keys = qj.expand_params(PARAMS[mech], mech)
+        keys = qj.studies.expand_params(PARAMS[mech], mech)
         x0 = np.asarray([float(np.asarray(cfg.get(k)).ravel()[0]) for k in keys])
         bounds = {k: (v / FACTOR, v * FACTOR) for k, v in zip(keys, x0)}
-        c2 = np.asarray(qj.c2(cfg.quad), dtype=np.float64)
+        c2 = np.asarray(qj.core.c2(cfg.quad), dtype=np.float64)
         log(f"  [{dtype_name} {mech}] keys {', '.join(keys)}")
 
         # 1. the price of a gradient, in forward runs, at the tuner's batch
@@ -219,7 +219,7 @@ def worker(dtype_name: str, mechanisms, horizon: float, steps: int, pin: bool = 
         tune_wall = time.perf_counter() - t0
         n_exact = len(tr.history["exact_candidates"])
         m_check = qj.simulate(tr.config, log=False, dtype=dtype).metrics
-        tuned_check = float(qj.tuning_cost(m_check, tr.config, weights))
+        tuned_check = float(qj.studies.tuning_cost(m_check, tr.config, weights))
         grads = steps * TUNE["starts"]
         budget = {k: grads * ratio[f"ratio_{k}"] + n_exact for k in ("cpu", "wall")}
         members = {k: int(math.ceil(v)) for k, v in budget.items()}
@@ -258,18 +258,18 @@ def worker(dtype_name: str, mechanisms, horizon: float, steps: int, pin: bool = 
         J = cost_from_columns(sw, keys, c2, weights)
         pts = np.stack([np.asarray(sw.column(k), dtype=np.float64) for k in keys], axis=1)
 
-        # the column cost reproduces qj.tuning_cost of a fresh simulation
+        # the column cost reproduces qj.studies.tuning_cost of a fresh simulation
         checks = []
         for i in sorted({0, int(np.argmin(J))}):
             c = cfg
             for j, k in enumerate(keys):
                 c = c.set(k, np.asarray(pts[i, j]))
             m = qj.simulate(c, log=False, dtype=dtype).metrics
-            jf = float(qj.tuning_cost(m, c, weights))
+            jf = float(qj.studies.tuning_cost(m, c, weights))
             checks.append(dict(member=i, kind="fresh simulation", column_cost=float(J[i]), tuning_cost=jf, abs_diff=abs(jf - float(J[i])),
                                rel_diff=abs(jf - float(J[i])) / abs(jf)))
 
-        # ... and, exactly, the formula: qj.tuning_cost of the members' own table metrics
+        # ... and, exactly, the formula: qj.studies.tuning_cost of the members' own table metrics
         ax = ("roll", "pitch", "yaw")
         rows_m = [int(np.argmin(J)), 0]
         def colv(n, i):
@@ -289,7 +289,7 @@ def worker(dtype_name: str, mechanisms, horizon: float, steps: int, pin: bool = 
             fields["partial"] = PartialIndices(**{f: fields[f] for f in INDEX_FIELDS})
             # fields the cost does not read (e.g. fail_reason): a neutral value
             m = qj.Metrics(**{f: fields.get(f, np.asarray(0)) for f in qj.Metrics._fields})
-            jt = float(qj.tuning_cost(m, cfg, weights))  # in the worker's dtype
+            jt = float(qj.studies.tuning_cost(m, cfg, weights))  # in the worker's dtype
             checks.append(dict(member=i, kind="formula", column_cost=float(J[i]), tuning_cost=jt, abs_diff=abs(jt - float(J[i])),
                                rel_diff=abs(jt - float(J[i])) / abs(jt)))
 
@@ -318,7 +318,7 @@ def worker(dtype_name: str, mechanisms, horizon: float, steps: int, pin: bool = 
         margin = (rnd["median_best"] - tuned) / rnd["median_best"]
         log(f"  [{dtype_name} {mech}] random search ({rnd['members']} members x {REPLICATES}): best J median {rnd['median_best']:.6f} "
             f"[{rnd['min_best']:.6f} .. {rnd['max_best']:.6f}] in {sweep_wall:.1f} s -> {winner} "
-            f"({100 * margin:+.1f} % vs the median random best); column cost vs qj.tuning_cost: formula max rel diff "
+            f"({100 * margin:+.1f} % vs the median random best); column cost vs qj.studies.tuning_cost: formula max rel diff "
             f"{max(c['rel_diff'] for c in checks if c['kind'] == 'formula'):.1e}, fresh simulation {max(c['rel_diff'] for c in checks if c['kind'] != 'formula'):.1e}")
         # best-so-far of the whole i.i.d. sample against the number of members (for context)
         sizes = sorted({int(s) for s in np.unique(np.geomspace(1, J.size, 25).astype(int))})
@@ -417,7 +417,7 @@ def main(argv=None) -> int:
     for k in ("jax", "jaxlib", "devices", "os_cpu_count", "git_head", "quadjax_dirty"):
         log(f"  {k}: {env[k]}")
     log(f"  paper preset, sim.duration = {horizon:g} s (dt = 1 ms) for every method; ranges x/÷{FACTOR:g} around the preset; "
-        f"cost qj.tuning_cost(CostWeights()); tune {dict(TUNE, steps=steps)}; dtypes {dtypes}")
+        f"cost qj.studies.tuning_cost(CostWeights()); tune {dict(TUNE, steps=steps)}; dtypes {dtypes}")
     t_all = time.perf_counter()
     rows = []
     for dt in dtypes:
@@ -445,7 +445,7 @@ def main(argv=None) -> int:
         log(line)
     res = dict(kind="quadjax-tuning-vs-random", quick=quick, env=env,
                setup=dict(horizon_s=horizon, factor=FACTOR, params=PARAMS, tune={**TUNE, "steps": steps}, replicates=REPLICATES,
-                          seed=SEED, design="loguniform", cost="qj.tuning_cost(CostWeights())",
+                          seed=SEED, design="loguniform", cost="qj.studies.tuning_cost(CostWeights())",
                           budget="steps*starts*r + exact evaluations, r = median CPU time of value_and_grad / forward at the tuner's batch"),
                rows=rows, wall_s=time.perf_counter() - t_all)
     res["summary"] = {f"{r['dtype']}/{r['mechanism']}": dict(winner=r["winner"], tuned=r["tune"]["tuned_cost"],

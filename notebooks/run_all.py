@@ -7,7 +7,9 @@
 
 Each notebook runs in a fresh kernel on this interpreter (a throw-away kernelspec pointing at
 ``sys.executable``), with its working directory in a temporary directory, so nothing but the
-notebook file itself is written.  Needs ``nbclient``, ``nbformat`` and ``ipykernel``.
+notebook file itself is written; this folder is on the kernel's ``PYTHONPATH``, so a
+notebook imports its helper (``claimsearch.py`` for 03) as it does when opened here.
+Needs ``nbclient``, ``nbformat`` and ``ipykernel``.
 """
 
 from __future__ import annotations
@@ -69,6 +71,8 @@ def execute(path: Path, out: Path, fast: bool, timeout: int, mode: str = "modera
         os.environ["QUADJAX_NOTEBOOK_FAST"] = "1" if fast else "0"
         os.environ["QUADJAX_NOTEBOOK_MODE"] = mode
         os.environ["MPLCONFIGDIR"] = str(tmp / "mpl")
+        paths = os.environ.get("PYTHONPATH", "").split(os.pathsep)
+        os.environ["PYTHONPATH"] = os.pathsep.join([str(HERE), *(p for p in paths if p and p != str(HERE))])
         os.environ.pop("MPLBACKEND", None)
         (tmp / "cwd").mkdir()
         t = time.perf_counter()

@@ -94,7 +94,7 @@ def use_all_cores(n: int | None = None) -> int:
         have = len(jax.devices("cpu"))
         if have != n:
             raise RuntimeError(f"use_all_cores({n}): JAX has already started with {have} CPU device(s); "
-                               "call quadjax.use_all_cores() before any JAX computation "
+                               "call quadjax.parallel.use_all_cores() before any JAX computation "
                                f"(or set {_ENV}={n} / XLA_FLAGS=--xla_force_host_platform_device_count={n})") from None
     return n
 
@@ -186,7 +186,7 @@ def _per_device(fn, block: int, on_cpu: bool):
         n = int(np.shape(jax.tree_util.tree_leaves(xs)[0])[0])
         if n % LANE:
             raise ValueError(f"batched: {n} members on a device, not a multiple of LANE = {LANE}; "
-                             "pad the batch with quadjax.shard_batch (run_batch does)")
+                             "pad the batch with quadjax.parallel.shard_batch (run_batch does)")
         if on_cpu and block and n > block:
             return jax.lax.map(lambda a: fn(*a), xs, batch_size=block)
         return jax.vmap(fn)(*xs)

@@ -10,13 +10,10 @@ import pytest
 
 import quadjax as qj
 
-try:  # public once quadjax/__init__ exports them
-    from quadjax import (QuadjaxInertSettingWarning, advice, default_index, default_perturbations, disturbance_text,
-                         index_advice, perturbed_plants, warn_inert)
-except ImportError:  # pragma: no cover - until the lead exports the names
-    from quadjax.config._advice import QuadjaxInertSettingWarning, advice, default_index, disturbance_text, index_advice, warn_inert
-    from quadjax.studies._robust import default_perturbations
-    from quadjax.studies._tune import perturbed_plants
+from quadjax.config import QuadjaxInertSettingWarning, advice, disturbance_text, warn_inert
+from quadjax.config._advice import default_index, index_advice
+from quadjax.studies import default_perturbations
+from quadjax.studies._tune import perturbed_plants
 
 Warn = QuadjaxInertSettingWarning
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
@@ -80,14 +77,14 @@ def test_fields_the_reduced_model_does_not_read():
 
 def test_mass_on_the_reduced_model_without_force_perturbs_nothing():
     cfg = _short(qj.paper("mit"))
-    pm = qj.parse_perturbation("mass=±20%")
+    pm = qj.studies.parse_perturbation("mass=±20%")
     with pytest.warns(Warn, match=r"plant.mass: the reduced model uses mass only .* perturbing it changes nothing"):
         rep = qj.robustness(cfg, [pm], 8, mechanisms=("mit",), progress=False)
     assert len(set(rep.result.column("mass" if "mass" in rep.result.columns else "plant.mass").tolist())) == 8
     for col in ("l2_e_roll", "l2_e_pitch", "pos_rms_total"):  # the warning is true: every sample is the same run
         assert len(set(rep.result.column(col).tolist())) == 1, col
     assert any(m.startswith("plant.mass") for m in rep.advice)
-    text = qj.report_markdown(rep, [pm])
+    text = qj.studies.report_markdown(rep, [pm])
     assert "## Advice" in text and "plant.mass" in text and "Disturbance: no disturbance." in text
     # with a horizontal force the mass acts: no warning
     forced = cfg.set("disturbance", "constant").set("disturbance.force", [0.5, 0.0, 0.0])
@@ -96,9 +93,9 @@ def test_mass_on_the_reduced_model_without_force_perturbs_nothing():
 
 def test_report_says_when_the_gust_acts():
     cfg = _short(qj.paper("mit")).set("disturbance", "gust").set("disturbance.start", 0.05).set("disturbance.duration", 0.1)
-    rep = qj.robustness(cfg, [qj.parse_perturbation("ix=±30%")], 2, mechanisms=("mit",), progress=False)
+    rep = qj.robustness(cfg, [qj.studies.parse_perturbation("ix=±30%")], 2, mechanisms=("mit",), progress=False)
     assert rep.disturbance == "gust acts on [0.05, 0.15] s"
-    assert "Disturbance: gust acts on [0.05, 0.15] s." in qj.report_markdown(rep, [])
+    assert "Disturbance: gust acts on [0.05, 0.15] s." in qj.studies.report_markdown(rep, [])
     assert rep.advice == []
 
 
@@ -147,7 +144,7 @@ def test_reference_sweeps_are_not_ranked_by_l2_e():
     (msg,) = index_advice(["reference.omega_n"], "l2_e_pitch")
     assert "degenerate" in msg and "l2_ec_pitch" in msg and "pos_rms_total" in msg
     assert index_advice(["reference.omega_n"], "l2_ec_pitch") == [] == index_advice(["mechanism.alpha_p"], "l2_e_pitch")
-    _, spec = qj.load_sweep_spec(EXAMPLES / "sweep_small.toml")
+    _, spec = qj.studies.load_sweep_spec(EXAMPLES / "sweep_small.toml")
     keys = [p.key for p in spec.params]
     assert "reference.omega_n" in keys and index_advice(keys, default_index(keys)) == []
 
@@ -161,7 +158,7 @@ def test_default_perturbations_follow_what_the_model_reads():
     assert "plant.mass" not in red and "plant.mass" in full
     assert {"plant.ix", "plant.iy", "plant.iz", "plant.arm", "plant.b", "plant.d", "plant.c1"} <= set(red)
     assert advice(qj.paper(), perturbed_keys=red) == []
-    rb = qj.Robust(samples=6)
+    rb = qj.studies.Robust(samples=6)
     q_red, q_full = perturbed_plants(qj.paper(), rb), perturbed_plants(qj.paper().with_model("full"), rb)
     assert np.all(np.asarray(q_red.mass) == 1.0) and len(set(np.asarray(q_full.mass).tolist())) == 6
     for f in ("ix", "arm", "b", "d", "c1"):  # the same draws on both models

@@ -181,7 +181,7 @@ def test_declared_products_are_true(mech):
     assert groups, f"{mech} declares no product"
     ignored = [k for k in ignored_keys(cfg.mechanism) if k.startswith("mechanism.")]
     keys = list(dict.fromkeys([k for a, b in groups for k in (*a, *b)] + ignored))
-    el = qj.elasticities(cfg, keys)
+    el = qj.studies.elasticities(cfg, keys)
     E = np.asarray(el["elasticity"], dtype=np.float64)
     E = E[np.isfinite(E).all(axis=1)]  # an index that is 0 here (pos_rms_z, reduced model) has none
     assert el["ok"] and E.shape[0] >= 12

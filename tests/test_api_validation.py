@@ -51,7 +51,7 @@ class _CompileCounter:
 
 def _error(fn, *args, **kwargs) -> qj.ConfigError:
     """The ConfigError ``fn`` raises (one line), with no compilation before it."""
-    qj.float_dtype()  # reading the default dtype compiles a constant once per process: not the run
+    qj.core.float_dtype()  # reading the default dtype compiles a constant once per process: not the run
     with _CompileCounter() as compiles, pytest.raises(qj.ConfigError) as info:
         fn(*args, **kwargs)
     assert compiles.n == 0, "the error came after compiling"
@@ -228,7 +228,7 @@ def test_bad_numbers_are_refused(base, key, bad):
 
 
 def test_bad_numbers_in_a_replaced_record_are_refused_by_simulate(base):
-    ref = qj.Reference(zeta=np.full(3, 0.8), omega_n=np.array([5.0, -5.0, 5.0]))
+    ref = qj.core.Reference(zeta=np.full(3, 0.8), omega_n=np.array([5.0, -5.0, 5.0]))
     err = _error(qj.simulate, base.replace(reference=ref))
     assert err.key == "reference.omega_n"
 

@@ -1,4 +1,4 @@
-"""The checkpointed time scan (``qj.Checkpoint``): the same forward bits and the same
+"""The checkpointed time scan (``qj.core.Checkpoint``): the same forward bits and the same
 gradient whatever the scheme, and reverse-mode memory that grows as the square root of the
 horizon once the segments are grouped into super-segments."""
 
@@ -11,8 +11,8 @@ import quadjax as qj
 
 #: small segments so that a short run already has many of them: 0.3 s = 300 steps = 60
 #: segments > 4, grouped isqrt(60) = 7 at a time (8 super-segments and 4 left over)
-NESTED = qj.Checkpoint(segment=5, max_stored=4)
-FLAT = qj.Checkpoint(segment=5, max_stored=None)
+NESTED = qj.core.Checkpoint(segment=5, max_stored=4)
+FLAT = qj.core.Checkpoint(segment=5, max_stored=None)
 
 
 def _bits(tree):
@@ -22,7 +22,7 @@ def _bits(tree):
 @pytest.mark.parametrize("dtype", ["float32", "float64"])
 def test_forward_bits_do_not_depend_on_the_scheme(dtype):
     cfg = qj.paper().set("sim.duration", 0.3).with_mechanism("mit_hosm")
-    runs = [qj.simulate(cfg, log=False, dtype=dtype, checkpoint=ck).final for ck in (NESTED, FLAT, qj.Checkpoint(), None)]
+    runs = [qj.simulate(cfg, log=False, dtype=dtype, checkpoint=ck).final for ck in (NESTED, FLAT, qj.core.Checkpoint(), None)]
     for r in runs[1:]:
         assert _bits(r) == _bits(runs[0])
 
@@ -66,6 +66,6 @@ def test_reverse_memory_grows_as_sqrt_of_the_horizon():
 def test_checkpoint_fields_checked():
     for bad in (0, -3, 2.5, True):
         with pytest.raises(ValueError, match="Checkpoint"):
-            qj.Checkpoint(segment=bad)
+            qj.core.Checkpoint(segment=bad)
         with pytest.raises(ValueError, match="Checkpoint"):
-            qj.Checkpoint(max_stored=bad)
+            qj.core.Checkpoint(max_stored=bad)

@@ -1,4 +1,4 @@
-"""The claim search's per-axis margins (``quadjax.studies.claimsearch.axis_gaps`` / ``best_axis``)
+"""The claim search's per-axis margins (``notebooks/claimsearch.py``: ``axis_gaps`` / ``best_axis``)
 when a batched convergence time is ``inf`` (the run never settles within the horizon).
 
 A never-settling run's time counts as the horizon's last sample (``t_end``, its lower
@@ -11,11 +11,18 @@ candidate with 7 claims)."""
 from __future__ import annotations
 
 import math
+import sys
 import warnings
+from pathlib import Path
 
+import jax.numpy as jnp
 import numpy as np
+import pytest
 
-from quadjax import claimsearch as cs
+import quadjax as qj
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "notebooks"))  # notebook 03's own helper
+import claimsearch as cs  # noqa: E402  (notebooks/claimsearch.py)
 
 INF = math.inf
 T_END = 5.0  # [s], the last sample of the (synthetic) horizon
@@ -81,3 +88,19 @@ def test_an_undefined_margin_does_not_hide_the_triples_that_hold():
         claims, margin, triple, used = cs.best_axis(tb, "pitch")
     assert (claims, used, triple) == (3, ("e", "u", "c"), (1, 0, 0))
     assert abs(margin - math.log(10.0)) < 1e-12
+
+
+@pytest.mark.parametrize("err, expect", [
+    ([0.2, 0.1, 0.01, 0.0, 0.0], 0.2),        # last out at t = 0.1: converged from the next sample
+    ([0.01, 0.0, 0.02, 0.0, 0.01], 0.0),     # never out
+    ([0.2, 0.1, 0.01, 0.0, 0.3], None),      # out at the last sample: never settles
+    ([0.2, 0.1, 0.01, 0.0, float("nan")], None),
+])
+def test_the_batched_convergence_time_agrees_and_never_is_not_the_horizon(err, expect):
+    """claimsearch's JAX screen says inf where qj.studies.convergence_time says never (None), never
+    the horizon; otherwise the same time."""
+    t = np.arange(5) * 0.1
+    ref = qj.studies.convergence_time(t, np.asarray(err))
+    ours = float(cs.convergence_time_jax(jnp.asarray(t), jnp.asarray(err), 0.05))
+    assert ref == (None if expect is None else pytest.approx(expect))
+    assert ours == (math.inf if expect is None else pytest.approx(expect))

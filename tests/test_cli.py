@@ -172,11 +172,11 @@ def test_paper_job(tmp_path, capsys):
     assert [(c["holds"], c["why"]) for c in tables["claims"][6:]] == [(None, "no mechanism converges within the horizon")] * 2
     for mech in ("mit_sm", "mit_twisting", "mit_hosm"):  # each mechanism's own tuned numbers
         written = tables["configs"][mech]["mechanism"]
-        for key, value in qj.PAPER_TUNED[mech].items():
+        for key, value in qj.config.PAPER_TUNED[mech].items():
             assert written[key.split(".", 1)[1]] == value, (mech, key)
         again = qj.load_config(out / f"config_{mech}.toml")
         assert again.get("mechanism.kind") == mech
-    assert tables["configs"]["mit_hosm"]["adapt"]["k_theta"] == [qj.PAPER_TUNED["common"]["adapt.k_theta"]] * 3
+    assert tables["configs"]["mit_hosm"]["adapt"]["k_theta"] == [qj.config.PAPER_TUNED["common"]["adapt.k_theta"]] * 3
     md = (out / "tables.md").read_text()
     assert "Table 1: pitch" in md and "Table 3: yaw" in md and "0.5452" in md
     assert md.count("| MIT-SM |") == 4  # three angle tables and the position table
@@ -195,7 +195,7 @@ def test_config_command_prints_toml(capsys):
 def test_paper_tuned_preset_reproduces_the_orderings():
     """docs/reproduction.md: under the paper-tuned preset all eight ordering claims hold
     in the exact 40 s run (float64 here; the study checked float32 and float64)."""
-    results, _ = qj.run_paper(qj.load_paper_configs(preset="paper-tuned"))
-    claims = qj.ordering_claims(results)
+    results, _ = qj.run_paper(qj.config.load_paper_configs(preset="paper-tuned"))
+    claims = qj.studies.ordering_claims(results)
     assert len(claims) == 8
     assert all(c["holds"] for c in claims), [c["id"] for c in claims if not c["holds"]]

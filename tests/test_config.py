@@ -187,7 +187,7 @@ def test_round_trip_of_every_variant_and_a_mismatch(tmp_path):
     ])
     again = _reload(tmp_path, cfg)
     assert _same(again, cfg)
-    assert isinstance(again.trajectory, qj.Helix) and isinstance(again.integrator, qj.RK4)
+    assert isinstance(again.trajectory, qj.Helix) and isinstance(again.integrator, qj.core.RK4)
     assert float(again.plant.mass) == 1.3 and float(again.quad.mass) == 1.0 and float(again.plant.ix) == 9e-3
     # a different seed is a different stream: the comparison can fail
     assert not _same(load_config(sets=["disturbance=turbulence", "disturbance.seed=8"]),
@@ -293,10 +293,10 @@ def test_reference_documents_every_key():
             assert f"`{name}`" in text, (family, name)
             if family != "regressor":
                 cfg = qj.Config().set(f"{section}.kind", name)
-                for key in qj.leaf_keys(cfg):
+                for key in qj.config.leaf_keys(cfg):
                     if key.startswith(section + "."):
                         assert f"`{key}`" in text, key
-    for key in qj.leaf_keys(qj.Config()):
+    for key in qj.config.leaf_keys(qj.Config()):
         key = "quad." + key[len("plant."):] if key.startswith("plant.") else key  # plant.X: the keys of quad
         assert f"`{key}`" in text, key
     assert "`plant.X` sets the simulated vehicle only" in text
@@ -329,8 +329,8 @@ def test_defaults_match_the_derivations():
     np.testing.assert_allclose(d2.lambda1, 1.5 * math.sqrt(L))
     np.testing.assert_allclose(d2.lambda2, 1.1 * L)
     cfg = qj.paper()
-    np.testing.assert_allclose(np.asarray(qj.c2(cfg.quad)), [1.606e-3, 1.606e-3, 7.746e-5], rtol=1e-3)
-    np.testing.assert_allclose(float(qj.hover_speed(cfg.quad)), 212.7, rtol=1e-3)
+    np.testing.assert_allclose(np.asarray(qj.core.c2(cfg.quad)), [1.606e-3, 1.606e-3, 7.746e-5], rtol=1e-3)
+    np.testing.assert_allclose(float(qj.core.hover_speed(cfg.quad)), 212.7, rtol=1e-3)
 
 
 def test_file_mechanism_numbers_dropped_when_another_mechanism_is_picked(tmp_path):

@@ -100,7 +100,7 @@ def test_the_divergence_test_reads_the_limit_in_radians(healthy, factor, diverge
     m = qj.simulate(cfg, log=False).metrics
     assert bool(m.ok) is not diverges
     if diverges:
-        assert qj.FAIL_REASONS[int(m.fail_reason)] == "angle"
+        assert qj.core.FAIL_REASONS[int(m.fail_reason)] == "angle"
 
 
 @pytest.mark.parametrize("text,named", [
@@ -202,7 +202,7 @@ def test_a_horizon_that_is_not_a_whole_number_of_steps_is_refused(dt, duration, 
     assert f"nearest valid durations: {near}" in str(info.value), str(info.value)
     assert not runs
     for ok in (0.3, 0.013, 0.05):  # T/dt off a whole number by floating-point rounding only: accepted
-        qj.validate(qj.paper().set("sim.dt", 1e-3 if ok != 0.3 else 0.1).set("sim.log_every", 1).set("sim.duration", ok))
+        qj.config.validate(qj.paper().set("sim.dt", 1e-3 if ok != 0.3 else 0.1).set("sim.log_every", 1).set("sim.duration", ok))
 
 
 def test_the_cli_refuses_a_horizon_that_is_not_a_whole_number_of_steps(tmp_path, monkeypatch, capsys, runs):

@@ -36,7 +36,7 @@ def _state(ang, rate, vel=(0.0, 0.0, 0.0), pos=(0.0, 0.0, 0.0)):
 
 def _run(quad, s0, w, T=2.0, n=4000):
     w_sq = jnp.asarray(np.asarray(w) ** 2)
-    integ = qj.RK4(substeps=n)
+    integ = qj.core.RK4(substeps=n)
     return jax.jit(lambda s: integ(lambda y: full_rhs(quad, y, w_sq), s, T))(s0)
 
 

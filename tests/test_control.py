@@ -167,7 +167,7 @@ def _np_H(s0, s1, s2, eps):
 def _np_step(cfg, k, st, eps):
     """One reduced-model control step transcribed from SPEC §3–§8, in paper units.
 
-    ``st`` is a ``qj.State``; only its numbers are read (as float64 NumPy arrays)."""
+    ``st`` is a ``qj.core.State``; only its numbers are read (as float64 NumPy arrays)."""
     q, ad, ref, pl, traj, mc = cfg.quad, cfg.adapt, cfg.reference, cfg.planner, cfg.trajectory, cfg.mechanism
     f = lambda x: np.asarray(x, dtype=np.float64)  # noqa: E731
     g, c1 = float(q.g), float(q.c1)
@@ -274,7 +274,7 @@ def _assert_close(got, want, what):
 @pytest.mark.parametrize("smoothing", list(SMOOTHINGS))
 @pytest.mark.parametrize("mechanism, forms, regressor", CASES)
 def test_one_step_matches_hand_computation(mechanism, forms, regressor, smoothing):
-    """``qj.step_state`` from a hand-made state vs the NumPy transcription."""
+    """``qj.core.step_state`` from a hand-made state vs the NumPy transcription."""
     smooth, eps = SMOOTHINGS[smoothing]
     cfg = qj.set_many(qj.paper().with_mechanism(mechanism), {
         **forms,
@@ -287,7 +287,7 @@ def test_one_step_matches_hand_computation(mechanism, forms, regressor, smoothin
     # A state away from every special point (k > 0 so Θ̇c is a real backward difference).
     k = 1234
     a = lambda *v: jnp.asarray(v, dtype=jnp.float64)  # noqa: E731
-    base = qj.init_state(cfg, jnp.float64)
+    base = qj.config.init_state(cfg, jnp.float64)
     mech = base.mechanism
     # differentiator states chosen so that |x0| > Sx on roll only and signs differ per axis
     if mechanism == "mit_twisting":
@@ -309,7 +309,7 @@ def test_one_step_matches_hand_computation(mechanism, forms, regressor, smoothin
         ),
         mechanism=mech,
     )
-    nxt, rec = qj.step_state(cfg, st)
+    nxt, rec = qj.core.step_state(cfg, st)
 
     expected, m_exp, rec_exp = _np_step(cfg, k, st, eps)
     assert int(nxt.k) == k + 1
@@ -332,7 +332,7 @@ def test_one_step_matches_hand_computation(mechanism, forms, regressor, smoothin
 
 @pytest.mark.parametrize("smoothing", list(SMOOTHINGS))
 def test_differentiator_and_H_formulas(rng, smoothing):
-    """qj.Levant1/Levant2 ``step`` and MIT-HOSM's bracket H (read off ``update`` with
+    """qj.core.Levant1/Levant2 ``step`` and MIT-HOSM's bracket H (read off ``update`` with
     αp = 1, αv = 2) against the Eq 24, 28, 29 transcriptions, on random points of every
     sign combination."""
     smooth, eps = SMOOTHINGS[smoothing]
@@ -341,10 +341,10 @@ def test_differentiator_and_H_formulas(rng, smoothing):
         x = rng.normal(size=5) * rng.choice([0.01, 1.0, 10.0], 5)
         lam = rng.uniform(0.5, 30.0, 3)
         dt = 1e-3
-        d1 = qj.Levant1(lambda0=s(lam[0]), lambda1=s(lam[1]))
+        d1 = qj.core.Levant1(lambda0=s(lam[0]), lambda1=s(lam[1]))
         got1 = d1.step(d1.init(s(0.0))._replace(x0=s(x[0]), x1=s(x[1])), s(x[4]), dt, smooth)
         np.testing.assert_allclose(np.asarray(got1), _np_levant1(lam[0], lam[1], x[0], x[1], x[4], dt, eps), rtol=1e-13)
-        d2 = qj.Levant2(lambda0=s(lam[0]), lambda1=s(lam[1]), lambda2=s(lam[2]))
+        d2 = qj.core.Levant2(lambda0=s(lam[0]), lambda1=s(lam[1]), lambda2=s(lam[2]))
         st2 = d2.init(s(0.0))._replace(x0=s(x[0]), x1=s(x[1]), x2=s(x[2]))
         got2 = d2.step(st2, s(x[4]), dt, smooth)
         want2 = _np_levant2(lam[0], lam[1], lam[2], x[0], x[1], x[2], x[4], dt, eps)
@@ -367,9 +367,9 @@ def _run_levant(order, L, dt, T, amp, freq):
     f = jnp.asarray(amp * np.sin(freq * t))
     s = lambda v: jnp.asarray(v, dtype=jnp.float64)  # noqa: E731
     if order == 1:
-        diff = qj.Levant1(lambda0=s(1.5 * np.sqrt(L)), lambda1=s(1.1 * L))
+        diff = qj.core.Levant1(lambda0=s(1.5 * np.sqrt(L)), lambda1=s(1.1 * L))
     else:
-        diff = qj.Levant2(lambda0=s(2 * L ** (1 / 3)), lambda1=s(1.5 * np.sqrt(L)), lambda2=s(1.1 * L))
+        diff = qj.core.Levant2(lambda0=s(2 * L ** (1 / 3)), lambda1=s(1.5 * np.sqrt(L)), lambda2=s(1.1 * L))
     exact = qj.Exact()
     step = lambda c, ft: (diff.step(c, ft, dt, exact), jnp.stack(c))  # noqa: E731
     _, xs = jax.jit(lambda f: jax.lax.scan(step, diff.init(s(0.0)), f))(f)

@@ -22,7 +22,8 @@ distributed = pytest.importorskip("distributed")
 psutil = pytest.importorskip("psutil")  # a dependency of distributed
 
 import quadjax as qj  # noqa: E402
-from quadjax import ConfigError, load_sweep_spec, sweep  # noqa: E402
+from quadjax import ConfigError, sweep# noqa: E402
+from quadjax.studies import load_sweep_spec
 from quadjax.studies._table import SweepResult  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -245,9 +246,9 @@ def test_worker_killed_mid_sweep_table_byte_identical(cluster, spec_file, refere
     res = box["res"]
     assert isinstance(res.column("l2_e_pitch"), np.ndarray) and len(res) == 48
     # the robustness study goes through the same executor
-    rep = qj.robustness(cfg, [qj.parse_perturbation("ix=±20%")], 4, mechanisms=["mit"], chunk=2, progress=False,
+    rep = qj.robustness(cfg, [qj.studies.parse_perturbation("ix=±20%")], 4, mechanisms=["mit"], chunk=2, progress=False,
                         executor=cluster, out=tmp_path / "rob")
-    one = qj.robustness(cfg, [qj.parse_perturbation("ix=±20%")], 4, mechanisms=["mit"], chunk=2, progress=False,
+    one = qj.robustness(cfg, [qj.studies.parse_perturbation("ix=±20%")], 4, mechanisms=["mit"], chunk=2, progress=False,
                         out=tmp_path / "rob1")
     assert (tmp_path / "rob" / "results.csv").read_bytes() == (tmp_path / "rob1" / "results.csv").read_bytes()
     assert rep.summary == one.summary

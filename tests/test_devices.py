@@ -14,7 +14,7 @@ import pytest
 import quadjax as qj
 
 try:
-    from quadjax import padded_size, run_batch, shard_batch, use_all_cores
+    from quadjax.parallel import padded_size, run_batch, shard_batch, use_all_cores
 except ImportError:  # until quadjax/__init__.py exports them
     from quadjax.parallel import padded_size, run_batch, shard_batch, use_all_cores
 
@@ -40,21 +40,21 @@ import json, sys
 import numpy as np
 import quadjax as qj
 try:
-    from quadjax import run_batch, use_all_cores
+    from quadjax.parallel import run_batch, use_all_cores
 except ImportError:
     from quadjax.parallel import run_batch, use_all_cores
 n = use_all_cores()  # from QUADJAX_DEVICES
 import jax
 jax.config.update("jax_enable_x64", True)
-cfg, spec = qj.load_sweep_spec(sys.argv[1])
+cfg, spec = qj.studies.load_sweep_spec(sys.argv[1])
 res = qj.sweep(cfg, spec, sys.argv[2], chunk=6, dtype="float32", progress=False)
 base = qj.paper().set("sim.duration", 0.3).with_mechanism("mit_hosm")
 run = lambda a: qj.simulate(base.set("mechanism.alpha_p", a), log=False).final
 alphas = np.geomspace(1e-3, 1e-1, 13)
 fin = run_batch(run, alphas)
-# the same 13 members padded to 48, in blocks of 8 per device (qj.batched: 3 blocks per device on 2)
-xs, _ = qj.shard_batch(alphas, 48)
-blk = qj.batched(run, block=8)(xs)
+# the same 13 members padded to 48, in blocks of 8 per device (qj.parallel.batched: 3 blocks per device on 2)
+xs, _ = qj.parallel.shard_batch(alphas, 48)
+blk = qj.parallel.batched(run, block=8)(xs)
 flat = lambda t, n: np.concatenate([np.asarray(x, dtype=np.float64).reshape(n, -1) for x in jax.tree_util.tree_leaves(t)], axis=1)
 np.save(sys.argv[3], np.concatenate([flat(fin, 13), flat(blk, 48)[:13]], axis=1))
 np.save(sys.argv[3] + ".blk.npy", flat(blk, 48))
@@ -99,24 +99,24 @@ def test_two_devices_bit_identical_to_one(tmp_path):
 
 @pytest.mark.parametrize("dtype", ["float32", "float64"])
 def test_blocks_bit_identical_to_one_vmap(dtype):
-    # qj.batched runs each device's members in blocks (lax.map over vmapped blocks); every
+    # qj.parallel.batched runs each device's members in blocks (lax.map over vmapped blocks); every
     # block size that is a multiple of LANE gives the bits of one jit(vmap) over all members
     base = qj.paper().set("sim.duration", 0.2).with_mechanism("mit_twisting")
 
     def run(b):
         return qj.simulate(base.set("mechanism.beta_x", b), log=False, dtype=dtype).final
 
-    x, _ = qj.shard_batch(np.geomspace(1e-3, 2e-2, 40))
+    x, _ = qj.parallel.shard_batch(np.geomspace(1e-3, 2e-2, 40))
     ref = jax.jit(jax.vmap(run))(x)
     for block in (0, 8, 16, 24, 512):
-        out = qj.batched(run, block=block)(x)
+        out = qj.parallel.batched(run, block=block)(x)
         for a, b in zip(jax.tree_util.tree_leaves(out), jax.tree_util.tree_leaves(ref)):
             assert np.asarray(a).tobytes() == np.asarray(b).tobytes(), block
     for bad in (12, -8):
         with pytest.raises(ValueError, match="multiple of LANE"):
-            qj.batched(run, block=bad)
+            qj.parallel.batched(run, block=bad)
     with pytest.raises(ValueError, match="shard_batch"):  # an unpadded batch is refused, not run
-        qj.batched(run)(np.geomspace(1e-3, 2e-2, 13 * len(jax.local_devices())))
+        qj.parallel.batched(run)(np.geomspace(1e-3, 2e-2, 13 * len(jax.local_devices())))
 
 
 def test_use_all_cores_after_start():

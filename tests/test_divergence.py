@@ -9,7 +9,7 @@ import quadjax as qj
 
 def _reason(cfg):
     m = qj.simulate(cfg, log=False).metrics
-    return bool(m.ok), float(m.fail_time), qj.FAIL_REASONS[int(m.fail_reason)]
+    return bool(m.ok), float(m.fail_time), qj.core.FAIL_REASONS[int(m.fail_reason)]
 
 
 def test_saturating_mit_yaw_step_is_gain_runaway():

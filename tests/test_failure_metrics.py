@@ -78,7 +78,7 @@ def test_a_healthy_run_is_unchanged_and_its_partial_is_itself():
 def test_one_run_metrics_table_is_a_one_row_dataframe():
     m = qj.simulate(qj.paper().set("sim.duration", 0.3), log=False).metrics
     df = pd.DataFrame(qj.metrics_table(m))
-    assert df.shape == (1, len(qj.METRIC_COLUMNS) + 1)
+    assert df.shape == (1, len(qj.studies.METRIC_COLUMNS) + 1)
     assert df.loc[0, "l2_e_pitch"] == m.to_dict()["l2_e_pitch"] == float(m.l2_e[1])
 
 
@@ -87,11 +87,11 @@ def test_tuning_cost_of_a_diverged_run_is_finite_with_a_finite_gradient():
     point still has a finite cost and a finite forward-mode derivative (not inf; the
     tuner's mode for few leaves)."""
     cfg = qj.paper("mit").set("sim.duration", 1.0)
-    w = qj.CostWeights()
+    w = qj.studies.CostWeights()
 
     def cost(log_g):
         c = cfg.set("adapt.gamma_p", jnp.exp(log_g)).set("adapt.gamma_d", jnp.exp(log_g))
-        return qj.tuning_cost(qj.simulate(c, log=False).metrics, c, w)
+        return qj.studies.tuning_cost(qj.simulate(c, log=False).metrics, c, w)
 
     j, g = jax.jvp(cost, (jnp.log(3e7),), (1.0,))
     m = qj.simulate(cfg.set("adapt.gamma_p", 3e7).set("adapt.gamma_d", 3e7), log=False).metrics
@@ -104,11 +104,11 @@ def test_reverse_mode_through_a_diverged_run_is_finite_and_equals_forward_mode()
     """The state is frozen at its last healthy value once a run diverges, so reverse mode
     (0 times a finite Jacobian) agrees with forward mode instead of giving 0·NaN = NaN."""
     cfg = qj.paper("mit").set("sim.duration", 1.0)
-    w = qj.CostWeights()
+    w = qj.studies.CostWeights()
 
     def cost(log_g):
         c = cfg.set("adapt.gamma_p", jnp.exp(log_g)).set("adapt.gamma_d", jnp.exp(log_g))
-        return qj.tuning_cost(qj.simulate(c, log=False).metrics, c, w)
+        return qj.studies.tuning_cost(qj.simulate(c, log=False).metrics, c, w)
 
     x = jnp.log(3e7)
     _, fwd = jax.jvp(cost, (x,), (1.0,))

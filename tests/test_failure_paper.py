@@ -29,20 +29,20 @@ AXES = ("roll", "pitch", "yaw")
 
 @pytest.fixture(scope="module")
 def gamma_run():
-    results, logs = qj.run_paper(qj.load_paper_configs(None, GAMMA, preset="paper"))
-    return results, logs, qj.ordering_claims(results)
+    results, logs = qj.run_paper(qj.config.load_paper_configs(None, GAMMA, preset="paper"))
+    return results, logs, qj.studies.ordering_claims(results)
 
 
 # --- convergence_time: a convergence that did not happen is None ----------------------------
 
 def test_convergence_time_is_none_when_it_never_settles():
     t = np.arange(6) * 0.5  # 0 .. 2.5 s
-    assert qj.convergence_time(t, [0.2, 0.1, 0.06, 0.04, 0.01, 0.0]) == 1.5  # last |e| > tol at 1.0 s
-    assert qj.convergence_time(t, [0.01, -0.2, 0.0, 0.0, 0.0, 0.0]) == 1.0  # the sign does not matter
-    assert qj.convergence_time(t, np.zeros(6)) == 0.0  # within tol from the start
-    assert qj.convergence_time(t, [0.2, 0.1, 0.0, 0.0, 0.0, 0.06]) is None  # still out at the end: never
-    assert qj.convergence_time(t, [0.0, 0.0, 0.0, 0.0, 0.0, np.nan]) is None  # NaN is not converged
-    assert qj.convergence_time(t, [0.0] * 5 + [CONVERGENCE_TOL]) == 0.0  # |e| = tol counts as within
+    assert qj.studies.convergence_time(t, [0.2, 0.1, 0.06, 0.04, 0.01, 0.0]) == 1.5  # last |e| > tol at 1.0 s
+    assert qj.studies.convergence_time(t, [0.01, -0.2, 0.0, 0.0, 0.0, 0.0]) == 1.0  # the sign does not matter
+    assert qj.studies.convergence_time(t, np.zeros(6)) == 0.0  # within tol from the start
+    assert qj.studies.convergence_time(t, [0.2, 0.1, 0.0, 0.0, 0.0, 0.06]) is None  # still out at the end: never
+    assert qj.studies.convergence_time(t, [0.0, 0.0, 0.0, 0.0, 0.0, np.nan]) is None  # NaN is not converged
+    assert qj.studies.convergence_time(t, [0.0] * 5 + [CONVERGENCE_TOL]) == 0.0  # |e| = tol counts as within
 
 
 # --- claims on hand-made results ----------------------------------------------------------
@@ -64,19 +64,19 @@ def _healthy_ordered():
 def test_a_claim_naming_a_diverged_mechanism_is_undecided():
     results = _healthy_ordered()
     results["mit"] = _res(l2e=9.0, l2u=9.0, tx=0.1, ty=0.1, fail=("gain", 0.417))  # "best" numbers, but diverged
-    claims = qj.ordering_claims(results)
+    claims = qj.studies.ordering_claims(results)
     assert len(claims) == 8
     for c in claims:  # every claim names MIT
         assert c["holds"] is None and c["status"] == "undecided", c
         assert c["why"] == "MIT diverged (gain) at 0.417 s", c
         assert _paper.claim_verdict(c) == "undecided (MIT diverged (gain) at 0.417 s)"
     assert claims[0]["ours"] == "MIT-SM > MIT-Twisting > MIT-HOSM (MIT diverged)"
-    md = qj.tables_markdown(results, claims)
+    md = qj.studies.tables_markdown(results, claims)
     assert "| yes |" not in md and "| no |" not in md and "0 hold, 0 fail, 8 undecided (of 8)" in md
 
 
 def test_claims_on_healthy_runs_still_decide():
-    claims = {c["id"]: c for c in qj.ordering_claims(_healthy_ordered())}
+    claims = {c["id"]: c for c in qj.studies.ordering_claims(_healthy_ordered())}
     assert claims["pitch_error"]["holds"] is True and claims["pitch_error"]["status"] == "holds"
     assert claims["yaw_error"]["holds"] is False and claims["yaw_error"]["status"] == "fails"
     assert claims["hosm_fastest_x"]["holds"] is False  # HOSM at 4 s, MIT at 1 s
@@ -95,10 +95,10 @@ def test_claims_on_healthy_runs_still_decide():
 ])
 def test_convergence_claims_compare_never_and_ties_honestly(times, holds, why):
     results = {m: _res(tx=t, ty=t) for m, t in times.items()}
-    conv = [c for c in qj.ordering_claims(results) if c["id"].startswith("hosm_fastest")]
+    conv = [c for c in qj.studies.ordering_claims(results) if c["id"].startswith("hosm_fastest")]
     assert [c["holds"] for c in conv] == [holds, holds]
     assert [c["why"] for c in conv] == [why, why]
-    md = qj.tables_markdown(results, qj.ordering_claims(results))
+    md = qj.studies.tables_markdown(results, qj.studies.ordering_claims(results))
     cells = [c for m in times for c in _rows(md, LABEL[m])[3][3:]]  # t_conv x, y in the position table
     assert cells.count("never") == 2 * sum(t is None for t in times.values())
 
@@ -106,10 +106,10 @@ def test_convergence_claims_compare_never_and_ties_honestly(times, holds, why):
 def test_a_tie_in_a_table_claim_is_undecided_and_a_reversal_fails():
     results = _healthy_ordered()
     results["mit_twisting"]["l2_e"]["pitch"] = results["mit_hosm"]["l2_e"]["pitch"]
-    claims = {c["id"]: c for c in qj.ordering_claims(results)}
+    claims = {c["id"]: c for c in qj.studies.ordering_claims(results)}
     assert claims["pitch_error"]["holds"] is None and claims["pitch_error"]["why"] == "tie: MIT-Twisting = MIT-HOSM"
     results["mit"]["l2_e"]["pitch"] = 0.5  # MIT now below MIT-SM: the claim fails whatever the tie
-    assert {c["id"]: c for c in qj.ordering_claims(results)}["pitch_error"]["holds"] is False
+    assert {c["id"]: c for c in qj.studies.ordering_claims(results)}["pitch_error"]["holds"] is False
 
 
 # --- the issue's case, in Python ----------------------------------------------------------
@@ -144,7 +144,7 @@ def _rows(md: str, label: str) -> list[list[str]]:
 
 def test_tables_md_shows_no_number_of_a_diverged_run_as_a_result(gamma_run):
     results, _, claims = gamma_run
-    md = qj.tables_markdown(results, claims)
+    md = qj.studies.tables_markdown(results, claims)
     tables, note = md.split("## Diverged runs")
     for m, (reason, t) in DIVERGED.items():
         rows = _rows(tables, LABEL[m])
@@ -226,7 +226,7 @@ def test_simulate_states_the_failure_and_keeps_the_partial_values_apart(tmp_path
 def test_full_model_convergence_never_is_never(tmp_path):
     """``paper --model full --set sim.duration=4``: |e_y| > 0.05 m at the end for every
     mechanism; t_conv y is never (not 3.99 s) and the y claim is not decided on a tie."""
-    results, logs = qj.run_paper(qj.load_paper_configs(None, ['model="full"', "sim.duration=4"], preset="paper"))
+    results, logs = qj.run_paper(qj.config.load_paper_configs(None, ['model="full"', "sim.duration=4"], preset="paper"))
     for m, log in logs.items():
         err = np.abs(np.asarray(log.position_desired) - np.asarray(log.position))
         t = np.asarray(log.time)
@@ -237,32 +237,12 @@ def test_full_model_convergence_never_is_never(tmp_path):
             else:  # converged within the horizon: within tol from tc on
                 assert tc is not None and tc < t[-1] and np.all(err[t >= tc, i] <= CONVERGENCE_TOL), (m, axis)
     assert all(results[m]["t_conv_y"] is None for m in results)  # the issue's observation
-    claims = {c["id"]: c for c in qj.ordering_claims(results)}
+    claims = {c["id"]: c for c in qj.studies.ordering_claims(results)}
     assert claims["hosm_fastest_y"]["holds"] is None
     assert claims["hosm_fastest_y"]["why"] == "no mechanism converges within the horizon"
     tx = {m: results[m]["t_conv_x"] for m in results}
     others = [v for m, v in tx.items() if m != "mit_hosm"]
     if tx["mit_hosm"] is not None and tx["mit_hosm"] in others and all(o is None or o >= tx["mit_hosm"] for o in others):
         assert claims["hosm_fastest_x"]["holds"] is None  # a tie decides nothing
-    md = qj.tables_markdown(results, list(claims.values()))
+    md = qj.studies.tables_markdown(results, list(claims.values()))
     assert all(_rows(md, LABEL[m])[3][4] == "never" for m in results) and "3.99" not in md
-
-
-@pytest.mark.parametrize("err, expect", [
-    ([0.2, 0.1, 0.01, 0.0, 0.0], 0.2),        # last out at t = 0.1: converged from the next sample
-    ([0.01, 0.0, 0.02, 0.0, 0.01], 0.0),     # never out
-    ([0.2, 0.1, 0.01, 0.0, 0.3], None),      # out at the last sample: never settles
-    ([0.2, 0.1, 0.01, 0.0, float("nan")], None),
-])
-def test_the_batched_convergence_time_agrees_and_never_is_not_the_horizon(err, expect):
-    """claimsearch's JAX screen says inf where qj.convergence_time says never (None), never
-    the horizon; otherwise the same time."""
-    import jax.numpy as jnp
-
-    from quadjax import claimsearch
-
-    t = np.arange(5) * 0.1
-    ref = qj.convergence_time(t, np.asarray(err))
-    ours = float(claimsearch.convergence_time_jax(jnp.asarray(t), jnp.asarray(err), 0.05))
-    assert ref == (None if expect is None else pytest.approx(expect))
-    assert ours == (math.inf if expect is None else pytest.approx(expect))

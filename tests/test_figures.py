@@ -22,7 +22,7 @@ PAPER_FILES = (["fig04_x", "fig05_y", "fig06_top", "fig07_3d", "fig08_pitch", "f
 
 @pytest.fixture(scope="module")
 def paper_run():
-    configs = qj.load_paper_configs(None, SHORT, preset="paper")
+    configs = qj.config.load_paper_configs(None, SHORT, preset="paper")
     configs = {m: configs[m] for m in ("mit", "mit_sm", "mit_twisting", "mit_hosm")}  # the 0.1.0 figure numbers
     results, logs = qj.run_paper(configs)
     return configs, logs
@@ -82,7 +82,7 @@ def test_gains_normalised_by_the_ideal_gains(paper_run, paper_figs):
     np.testing.assert_allclose(kp[0], np.asarray(cfg.adapt.kp0_scale, float), rtol=1e-5)
     np.testing.assert_allclose(kd[0], np.asarray(cfg.adapt.kd0_scale, float), rtol=1e-5)
     # k* in the logged units: ωn²/C2 and (2ζωn − C1)/C2 with C2 from the vehicle
-    C2 = np.asarray(qj.c2(cfg.quad), float)
+    C2 = np.asarray(qj.core.c2(cfg.quad), float)
     wn, z = np.asarray(cfg.reference.omega_n, float), np.asarray(cfg.reference.zeta, float)
     np.testing.assert_allclose(np.asarray(logs["mit"].kp)[-1] / kp[-1], wn**2 / C2, rtol=1e-5)
     np.testing.assert_allclose(np.asarray(logs["mit"].kd)[-1] / kd[-1], (2 * z * wn - float(cfg.quad.c1)) / C2, rtol=1e-5)
@@ -123,7 +123,7 @@ def test_heatmaps_share_one_colour_scale(grid_sweep, tmp_path):
     v = res.column("l2_e_pitch").astype(float)[res.column("status") == "ok"]
     np.testing.assert_allclose(clims[0], (v.min(), v.max()))
     ax = figs.info[0]["axes"][0]
-    assert ax["xlabel"] == "adapt.gamma_p[1] [" + qj.field_meta(cfg, "adapt.gamma_p")["unit"] + "]"
+    assert ax["xlabel"] == "adapt.gamma_p[1] [" + qj.config.field_meta(cfg, "adapt.gamma_p")["unit"] + "]"
     assert ax["ylabel"] == "reference.omega_n[1] [rad/s]"
 
 

@@ -7,10 +7,7 @@ import pytest
 
 import quadjax as qj
 
-try:
-    from quadjax import gradient_mode, value_and_grad
-except ImportError:  # until quadjax/__init__.py exports them
-    from quadjax.studies._gradients import gradient_mode, value_and_grad
+from quadjax.studies import gradient_mode, value_and_grad
 
 KEYS = ("adapt.gamma_p", "mechanism.alpha_p", "reference.omega_n")
 
@@ -18,13 +15,13 @@ KEYS = ("adapt.gamma_p", "mechanism.alpha_p", "reference.omega_n")
 def _cost():
     cfg = qj.apply_overrides(qj.paper(), {"sim.duration": 0.25, "mechanism": "mit_hosm",
                                           "smoothing.kind": "smooth", "smoothing.eps": 1e-2})
-    weights = qj.CostWeights()
+    weights = qj.studies.CostWeights()
 
     def cost(theta, scale):
         c = cfg
         for j, k in enumerate(KEYS):
             c = c.set(k, jnp.exp(theta[j]))
-        return scale * qj.tuning_cost(qj.simulate(c, log=False).metrics, c, weights)
+        return scale * qj.studies.tuning_cost(qj.simulate(c, log=False).metrics, c, weights)
 
     x0 = np.log([float(np.asarray(cfg.get(k)).ravel()[0]) for k in KEYS])
     return cost, jnp.asarray(x0)

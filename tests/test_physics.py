@@ -74,7 +74,7 @@ def test_euler_rates_satisfy_rdot_equals_r_skew_omega(rng):
 def test_hover_is_an_equilibrium(rng):
     """At w_i = hover_speed, level attitude and zero rates, every derivative vanishes
     (any position, any yaw: yaw is a symmetry)."""
-    w_h = float(qj.hover_speed(QUAD))
+    w_h = float(qj.core.hover_speed(QUAD))
     np.testing.assert_allclose(w_h**2, HOVER, rtol=1e-14)
     for psi in (0.0, 0.7, -2.5):
         s = _state(pos=rng.normal(size=3), ang=(0.0, 0.0, psi))
@@ -84,7 +84,7 @@ def test_hover_is_an_equilibrium(rng):
 
 
 def test_hover_constant_velocity_is_uniform_motion():
-    w_h = float(qj.hover_speed(QUAD))
+    w_h = float(qj.core.hover_speed(QUAD))
     s = _state(vel=(0.4, -0.3, 0.2), ang=(0.0, 0.0, 0.3))
     d = full_rhs(QUAD, s, jnp.full(4, w_h) ** 2)
     np.testing.assert_allclose(np.asarray(d.pos), [0.4, -0.3, 0.2], atol=1e-15)
@@ -121,7 +121,7 @@ def test_free_fall_with_rotors_off(rng):
     # Integrated: RK4 is exact on a quadratic, so z(t) = z0 + vz0 t − g t²/2 to rounding.
     s0 = _state(pos=(1.0, 2.0, 10.0), vel=(0.5, -0.2, 3.0), ang=(0.2, -0.1, 0.4), rate=(0.5, 0.3, -0.2))
     T = 1.3
-    s1 = qj.RK4(substeps=13)(lambda s: full_rhs(QUAD, s, jnp.zeros(4)), s0, T)
+    s1 = qj.core.RK4(substeps=13)(lambda s: full_rhs(QUAD, s, jnp.zeros(4)), s0, T)
     expect = np.array([1.0 + 0.5 * T, 2.0 - 0.2 * T, 10.0 + 3.0 * T - 0.5 * G * T**2])
     np.testing.assert_allclose(np.asarray(s1.pos), expect, atol=1e-12)
     np.testing.assert_allclose(np.asarray(s1.vel), [0.5, -0.2, 3.0 - G * T], atol=1e-12)
@@ -258,7 +258,7 @@ def tumbling():
 
 
 @pytest.mark.parametrize(
-    "method, substeps, order, tol", [(qj.Euler, (25, 50, 100, 200), 1.0, 0.15), (qj.RK4, (8, 16, 32, 64), 4.0, 0.3)]
+    "method, substeps, order, tol", [(qj.core.Euler, (25, 50, 100, 200), 1.0, 0.15), (qj.core.RK4, (8, 16, 32, 64), 4.0, 0.3)]
 )
 def test_integrator_convergence_order(tumbling, method, substeps, order, tol):
     """Global error at T vs step size T/n, fitted log-log slope (cf. diffrax test_ode_order)."""
@@ -269,4 +269,4 @@ def test_integrator_convergence_order(tumbling, method, substeps, order, tol):
         errs.append(np.abs(np.asarray(ravel_pytree(y)[0]) - ref).max())
     h = T / np.array(substeps)
     assert abs(_slope(h, np.array(errs)) - order) < tol, errs
-    assert errs[-1] < (1e-1 if method is qj.Euler else 1e-7)
+    assert errs[-1] < (1e-1 if method is qj.core.Euler else 1e-7)

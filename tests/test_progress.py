@@ -11,10 +11,7 @@ import pytest
 
 import quadjax as qj
 
-try:  # public once quadjax/__init__ exports it
-    from quadjax import Progress
-except ImportError:  # pragma: no cover - until the lead exports the name
-    from quadjax.studies._progress import Progress
+from quadjax.studies import Progress
 
 
 def test_rate_excludes_the_compiling_update_and_reused_units():

@@ -82,7 +82,7 @@ def test_jit_equals_no_jit(variant):
     nxt = jax.tree_util.tree_map(lambda x: x[rows], fast.log)
     np.testing.assert_allclose(np.asarray(slow.final.plant.ang), np.asarray(nxt.angles), rtol=1e-10, atol=1e-13)
     np.testing.assert_allclose(np.asarray(slow.final.reference.theta_mc), np.asarray(nxt.angles_reference), rtol=1e-10, atol=1e-13)
-    C2 = np.asarray(qj.c2(cfg.quad))
+    C2 = np.asarray(qj.core.c2(cfg.quad))
     np.testing.assert_allclose(np.asarray(slow.final.adaptive.kappa_p) / C2, np.asarray(nxt.kp), rtol=1e-10)
     assert bool(fast.metrics.ok)
     assert np.all(np.asarray(fast.metrics.l2_e) > 0)
@@ -96,7 +96,7 @@ SCALES = np.array([0.5, 1.0, 2.0])
 def _gains(cfg, gamma, scale):
     """``cfg`` with ``adapt.gamma_p = gamma`` and its mechanism's first leaf times ``scale``."""
     cfg_g = cfg.set("adapt.gamma_p", gamma)
-    own = [k for k in qj.leaf_keys(cfg) if k.startswith("mechanism.")]
+    own = [k for k in qj.config.leaf_keys(cfg) if k.startswith("mechanism.")]
     return cfg_g.set(own[0], cfg.get(own[0]) * scale) if own else cfg_g
 
 
@@ -127,7 +127,7 @@ def test_float32_close_to_float64(variant):
 
 def _grad_keys(cfg) -> list[str]:
     """A few positive leaves: the adaptation rate, ωn and every leaf of the mechanism."""
-    return ["adapt.gamma_p", "reference.omega_n"] + [k for k in qj.leaf_keys(cfg) if k.startswith("mechanism.")]
+    return ["adapt.gamma_p", "reference.omega_n"] + [k for k in qj.config.leaf_keys(cfg) if k.startswith("mechanism.")]
 
 
 def _cost(cfg, params):
@@ -230,14 +230,14 @@ def test_paper_tables_have_a_row(variant):
     mech = _mechanism_of(cfg)
     results, logs = qj.run_paper(cfg, mechanisms=[mech])
     assert list(results) == [mech] and list(logs) == [mech]
-    md = qj.tables_markdown(results, qj.ordering_claims(results))
+    md = qj.studies.tables_markdown(results, qj.studies.ordering_claims(results))
     rows = _table_rows(md, _label(mech))
     assert len(rows) == 4, md  # one per angle table (pitch, roll, yaw) and the position table
     # the rows show this run's numbers: L2[e] and L2[e_c] per axis as simulated
     m = qj.simulate(cfg, log=True).metrics
     for axis, row in zip((1, 0, 2), rows[:3]):  # the paper's table order: pitch, roll, yaw
         assert row[1] == f"{float(m.l2_e[axis]):.4f}" and row[2] == f"{float(m.l2_ec[axis]):.4f}", row
-        paper = qj.PAPER_TABLES[("roll", "pitch", "yaw")[axis]].get(mech)
+        paper = qj.studies.PAPER_TABLES[("roll", "pitch", "yaw")[axis]].get(mech)
         assert row[4] == ("—" if paper is None else f"{paper[0]:.4f}"), row
 
 
@@ -264,7 +264,7 @@ def paper_figures(tmp_path_factory):
     cfg = _cfg("mechanism", MECHANISMS[0])
     _, logs = qj.run_paper(cfg, mechanisms=list(MECHANISMS))
     out = tmp_path_factory.mktemp("paper_figures")
-    return qj.plot_paper(logs, out)
+    return qj.viz.plot_paper(logs, out)
 
 
 @pytest.mark.parametrize("mech", MECHANISMS)

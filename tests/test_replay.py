@@ -276,8 +276,8 @@ def test_custom_trajectory_refused_where_saved_and_run_elsewhere(tmp_path):
     res = qj.sweep(cfg, spec, progress=False)  # no output directory: nothing to write
     assert list(res.column("status")) == ["ok", "ok"]
     _refuses(lambda: qj.config_to_toml(cfg))
-    _refuses(lambda: qj.config_to_dict(cfg))
+    _refuses(lambda: qj.config.config_to_dict(cfg))
     _refuses(lambda: qj.sweep(cfg, spec, tmp_path / "sw", progress=False))
-    _refuses(lambda: qj.robustness(cfg, [qj.parse_perturbation("ix=±10%")], 2, mechanisms=["mit"],
+    _refuses(lambda: qj.robustness(cfg, [qj.studies.parse_perturbation("ix=±10%")], 2, mechanisms=["mit"],
                                    out=tmp_path / "rb", progress=False))
     assert not (tmp_path / "sw").exists() and not (tmp_path / "rb").exists()

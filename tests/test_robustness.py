@@ -86,7 +86,7 @@ def test_turbulence_spectrum_matches_design():
     for lo, hi in zip(np.multiply(edges[:-1], df), np.multiply(edges[1:], df)):
         band = (f > lo) & (f < hi)
         fine = np.linspace(lo, hi, 4001)
-        design = np.trapezoid(qj.turbulence_psd(fine, sigma, tau), fine)
+        design = np.trapezoid(qj.core.turbulence_psd(fine, sigma, tau), fine)
         np.testing.assert_allclose(power[band].sum(), design, rtol=0.02, err_msg=f"band {lo:.2f}-{hi:.2f} Hz")
     assert power[f > fmax + 0.05].sum() < 1e-12 * var  # band-limited
     assert np.all(np.asarray(jax.vmap(lambda tt: turb(tt)[0][0])(t[:50])) == 0.0)  # other channels silent
@@ -242,7 +242,7 @@ class HalfMIT:
 
 def test_default_mechanisms_are_the_registered_ones_at_call_time():
     cfg = qj.apply_overrides(qj.paper(), {"sim.duration": 0.2})
-    perturbs = [qj.parse_perturbation("mass=±10%")]
+    perturbs = [qj.studies.parse_perturbation("mass=±10%")]
     qj.register("mechanism", HalfMIT)
     try:
         rep = qj.robustness(cfg, perturbs, 2, seed=1, progress=False)

@@ -12,7 +12,7 @@ import pytest
 import quadjax as qj
 from quadjax.cli._cli import main
 
-from quadjax import elasticities, sobol, sobol_uniform
+from quadjax.studies import elasticities, sobol, sobol_uniform
 from quadjax.studies._sensitivity import default_params
 
 SHORT = {"sim.duration": 1.0}
@@ -22,7 +22,7 @@ def _cfg(mech="mit_hosm"):
     return qj.apply_overrides(qj.paper(mech), SHORT)
 
 
-NAMES = [c for c in qj.METRIC_COLUMNS if c.startswith(("l2_", "pos_rms_"))]  # the L2 indices
+NAMES = [c for c in qj.studies.METRIC_COLUMNS if c.startswith(("l2_", "pos_rms_"))]  # the L2 indices
 
 
 def _indices(cfg) -> np.ndarray:
@@ -154,7 +154,7 @@ def test_qmc_sweep_designs_are_stratified(design):
     n = 64
     spec = qj.SweepSpec((qj.SweepParam("quad.c1", 0.0, 1.0), qj.SweepParam("mechanism.alpha_p", 1e-3, 1e-1, "log")),
                         design=design, samples=n, seed=7)
-    pts = qj.design_points(spec)
+    pts = qj.studies.design_points(spec)
     u = np.stack([pts[:, 0], (np.log(pts[:, 1]) - np.log(1e-3)) / (np.log(1e-1) - np.log(1e-3))], axis=1)
     for j in range(2):
         assert sorted(np.floor(u[:, j] * n).astype(int)) == list(range(n))

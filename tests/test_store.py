@@ -82,7 +82,7 @@ def test_damaged_chunk_is_named_and_recomputed(tmp_path, reference, fault, capsy
     err = capsys.readouterr().err
     assert err.count("warning: chunk") == 1 and str(target) in err
     assert (d / "results.csv").read_text() == (reference / "results.csv").read_text()
-    assert read_chunk(target)[0].shape == (2, len(qj.METRIC_COLUMNS))
+    assert read_chunk(target)[0].shape == (2, len(qj.studies.METRIC_COLUMNS))
 
 
 def test_orphan_chunks_and_damaged_manifest_are_refused(tmp_path, reference):
@@ -116,7 +116,7 @@ def test_rows_do_not_depend_on_batching(tmp_path):
 
 def test_robustness_resume_recomputes_a_corrupted_chunk(tmp_path, capsys):
     cfg = _cfg(0.2)
-    perturbs = [qj.parse_perturbation("mass=±20%")]
+    perturbs = [qj.studies.parse_perturbation("mass=±20%")]
     a = qj.robustness(cfg, perturbs, 4, mechanisms=["mit_sm"], out=tmp_path / "r", chunk=2, progress=False)
     first = (tmp_path / "r" / "results.csv").read_text()
     target = tmp_path / "r" / "chunks" / "mit_sm_000000.npy"
@@ -163,7 +163,7 @@ def test_second_writer_is_refused_naming_the_holder(tmp_path, cli_reference):
     p = _cli(spec, out, throttle=5.0)
     try:
         _wait_locked(out, p)
-        cfg, sp = qj.load_sweep_spec(spec)
+        cfg, sp = qj.studies.load_sweep_spec(spec)
         with pytest.raises(ConfigError, match=rf"in use by another sweep \(pid {p.pid} on host .* since "):
             sweep(cfg, sp, out, chunk=1, progress=False, resume=True)
     finally:

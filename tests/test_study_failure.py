@@ -18,7 +18,8 @@ import pytest
 
 import quadjax as qj
 import quadjax.viz as qp
-from quadjax import METRIC_COLUMNS, SweepParam, SweepSpec
+from quadjax.studies import METRIC_COLUMNS
+from quadjax import SweepParam, SweepSpec
 from quadjax.cli._cli import main
 from quadjax.viz._plots_study import best_table, plot_robustness, plot_sweep
 from quadjax.studies._robust import RobustnessReport, report_markdown, summarise
@@ -95,7 +96,7 @@ def cli_sweep(tmp_path_factory):
     with contextlib.redirect_stdout(buf):
         rc = main(["sweep", str(d / "spec.toml"), "--out", str(d / "out"), "--quiet"])
     assert rc == 0
-    spec = qj.load_sweep_spec(d / "spec.toml")[1]
+    spec = qj.studies.load_sweep_spec(d / "spec.toml")[1]
     return d, spec, _load_csv(d / "out" / "results.csv"), buf.getvalue()
 
 
@@ -191,13 +192,14 @@ def test_plot_helpers_never_change_the_backend_and_the_cli_picks_agg():
         import matplotlib
         before = matplotlib.get_backend()
         import quadjax as qj, quadjax.viz
-        from quadjax import SweepParam, SweepSpec, METRIC_COLUMNS
+        from quadjax import SweepParam, SweepSpec
+        from quadjax.studies import METRIC_COLUMNS
         from quadjax.studies._table import SweepResult
         import tempfile
         cols = ["mechanism", "member", "quad.c1", *METRIC_COLUMNS, "status"]
         rows = [["mit", i, float(i), *([1.0 + i] * (len(METRIC_COLUMNS) - 2)), float("inf"), "none", "ok"] for i in range(3)]
         spec = SweepSpec((SweepParam("quad.c1", values=(0.0, 1.0, 2.0)),), mechanisms=("mit",))
-        qj.plot_sweep(SweepResult(cols, rows), spec, tempfile.mkdtemp())
+        qj.viz.plot_sweep(SweepResult(cols, rows), spec, tempfile.mkdtemp())
         print(before, matplotlib.get_backend())
     """)
     env = dict(os.environ, MPLBACKEND="svg")
@@ -215,7 +217,7 @@ def test_plot_helpers_never_change_the_backend_and_the_cli_picks_agg():
 
 
 def test_sobol_with_one_input_has_indices_of_the_right_shape():
-    s1, st = qj.sobol_uniform(lambda x: np.vstack([x[0], x[0] ** 2]), [0.0], [1.0], 64)
+    s1, st = qj.studies.sobol_uniform(lambda x: np.vstack([x[0], x[0] ** 2]), [0.0], [1.0], 64)
     assert s1.shape == (2, 1) and st.shape == (2, 1)
     np.testing.assert_allclose(s1, 1.0, atol=0.1)  # one input explains all the variance
 
@@ -227,18 +229,18 @@ def test_sensitivity_with_one_parameter_runs_elasticities_and_says_why_no_sobol(
     assert el["ok"] and np.isfinite(np.asarray(el["elasticity"], dtype=float)[1, 0])  # l2_e_pitch
     assert so["runs"] == 0 and "one parameter" in so["note"]
     assert np.all(np.isnan(np.asarray(so["total_order"], dtype=float)))
-    assert "one parameter" in qj.sensitivity_markdown(rep)
+    assert "one parameter" in qj.cli.sensitivity_markdown(rep)
 
 
 def test_sensitivity_never_mixes_diverged_runs_into_its_indices():
     base = qj.apply_overrides(qj.paper("mit"), {"sim.duration": 0.5})
     bad = qj.apply_overrides(base, {"adapt.gamma_p": 1e10, "adapt.gamma_d": 1e10})  # diverges at 0.12 s
-    el = qj.elasticities(bad, ["adapt.gamma_p", "adapt.k_theta"])
+    el = qj.studies.elasticities(bad, ["adapt.gamma_p", "adapt.k_theta"])
     assert not el["ok"] and np.all(np.isnan(np.asarray(el["elasticity"], dtype=float)))
     assert 0 < el["fail_time"] < 0.5
-    assert json.loads(qj.dumps_strict(el))["elasticity"][1] == [None, None]
+    assert json.loads(qj.config.dumps_strict(el))["elasticity"][1] == [None, None]
     # γd up to 5e10: some runs of the design diverge, the others do not
-    so = qj.sobol(base, ["adapt.gamma_d", "adapt.k_theta"], samples=8, ranges={"adapt.gamma_d": (1.0, 1e6)})
+    so = qj.studies.sobol(base, ["adapt.gamma_d", "adapt.k_theta"], samples=8, ranges={"adapt.gamma_d": (1.0, 1e6)})
     assert 0 < so["diverged"] < so["runs"] == 32 and so["diverged_fraction"] == so["diverged"] / 32
     assert np.all(np.isnan(np.asarray(so["first_order"], dtype=float)))
     assert np.all(np.isnan(np.asarray(so["total_order"], dtype=float)))

@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 
 import quadjax as qj
-from quadjax import ConfigError, SweepParam, SweepSpec, design_points, load_sweep_spec, sweep
+from quadjax import ConfigError, SweepParam, SweepSpec, sweep
+from quadjax.studies import design_points, load_sweep_spec
 
 SHORT = {"sim.duration": 0.5}
 

@@ -16,7 +16,7 @@ import quadjax as qj
 from quadjax.core._metrics import FAIL_REASONS, metrics_row, metrics_table
 from quadjax.studies._table import SweepResult
 
-COLUMNS = list(qj.METRIC_COLUMNS) + ["status"]
+COLUMNS = list(qj.studies.METRIC_COLUMNS) + ["status"]
 
 
 def _cfg(duration=0.3):
@@ -63,13 +63,13 @@ def test_batched_metrics_are_one_dataframe_and_match_single_runs():
     assert df["fail_reason"][1] in FAIL_REASONS[1:] and df["fail_time"][1] < 3.0
     # member 4 (row 1, column 1) alone gives the same numbers (C order of the flattened axes)
     alone = qj.simulate(hosm.set("mechanism.alpha_p", 0.004), log=False).metrics.to_dict()
-    np.testing.assert_allclose([df.iloc[4][c] for c in qj.METRIC_COLUMNS if c != "fail_reason"],
-                               [alone[c] for c in qj.METRIC_COLUMNS if c != "fail_reason"], rtol=1e-6)
+    np.testing.assert_allclose([df.iloc[4][c] for c in qj.studies.METRIC_COLUMNS if c != "fail_reason"],
+                               [alone[c] for c in qj.studies.METRIC_COLUMNS if c != "fail_reason"], rtol=1e-6)
 
 
 def test_metrics_dict_uses_the_same_names():
     m = qj.simulate(_cfg()).metrics
-    flat, nested = m.to_dict(), qj.metrics_dict(m)
+    flat, nested = m.to_dict(), qj.studies.metrics_dict(m)
     for group, keys in (("l2_e", ("roll", "pitch", "yaw")), ("l2_ec", ("roll", "pitch", "yaw")),
                         ("l2_u", ("roll", "pitch", "yaw")), ("pos_rms", ("x", "y", "z"))):
         assert nested[group] == {k: flat[f"{group}_{k}"] for k in keys}
@@ -103,7 +103,7 @@ def test_sweep_csv_parquet_and_dataframes_agree(swept):
         assert list(df.columns) == res.columns
         assert list(df["status"]) == ["ok", "diverged", "ok"]
         assert list(df["fail_reason"]) == [str(x) for x in res.column("fail_reason")]
-        for c in ("mechanism.alpha_p", *qj.METRIC_COLUMNS[:-1]):
+        for c in ("mechanism.alpha_p", *qj.studies.METRIC_COLUMNS[:-1]):
             np.testing.assert_array_equal(df[c].to_numpy(dtype=float), res.column(c).astype(float), err_msg=c)
     assert res.column("fail_reason")[1] in FAIL_REASONS[1:] and list(res.column("fail_reason")[[0, 2]]) == ["none", "none"]
     assert res.to_arrow().schema.field("member").type == pa.int64()
@@ -136,7 +136,7 @@ def test_missing_library_names_the_tables_extra(method, module, monkeypatch):
 def test_sweep_result_still_importable_from_sweep_module():
     from quadjax.studies._sweep import SweepResult as Old
 
-    assert Old is SweepResult is qj.SweepResult
+    assert Old is SweepResult is qj.studies.SweepResult
 
 
 def test_a_1000_member_vmapped_run_is_one_dataframe_in_one_line():

@@ -89,8 +89,8 @@ def test_names_keys_and_validation(deadzone):
     cfg = _base().with_mechanism("mit_deadzone")
     assert type(cfg.mechanism) is DeadZoneMIT and cfg.get("mechanism.kind") == "mit_deadzone"
     np.testing.assert_array_equal(cfg.get("mechanism.width"), np.full(3, 1e-3))
-    assert "mechanism.width" in qj.leaf_keys(cfg)
-    assert qj.field_meta(cfg, "mechanism.width")["unit"] == "rad"
+    assert "mechanism.width" in qj.config.leaf_keys(cfg)
+    assert qj.config.field_meta(cfg, "mechanism.width")["unit"] == "rad"
     cfg2 = _base().set("mechanism", "mit_deadzone").set("mechanism.width", 0.002)
     np.testing.assert_array_equal(cfg2.get("mechanism.width"), np.full(3, 0.002))
     np.testing.assert_array_equal(cfg2.set("mechanism.width[1]", 0.005).get("mechanism.width"), [0.002, 0.005, 0.002])
@@ -178,7 +178,7 @@ def test_tune_width(deadzone):
     assert res.initial_values == {"mechanism.width": 1e-3}
     assert res.tuned_values == {"mechanism.width": 1e-3}
     np.testing.assert_array_equal(res.config.get("mechanism.width"), np.full(3, 1e-3))
-    expect = qj.tuning_cost(qj.simulate(cfg, log=False).metrics, cfg, qj.CostWeights())
+    expect = qj.studies.tuning_cost(qj.simulate(cfg, log=False).metrics, cfg, qj.studies.CostWeights())
     np.testing.assert_allclose(res.initial_cost, float(expect), rtol=1e-12)
     assert res.tuned_cost == res.initial_cost
 
@@ -190,7 +190,7 @@ def test_paper_tables_have_a_dead_zone_row(deadzone):
     cfg = _base()
     results, logs = qj.run_paper(cfg, mechanisms=["mit", "mit_deadzone"])
     assert list(results) == ["mit", "mit_deadzone"]
-    md = qj.tables_markdown(results, qj.ordering_claims(results))
+    md = qj.studies.tables_markdown(results, qj.studies.ordering_claims(results))
     rows = [[c.strip() for c in line.strip().strip("|").split("|")] for line in md.splitlines() if line.startswith("| MIT dead-zone |")]
     assert len(rows) == 4, md  # the three angle tables and the position table
     m = qj.simulate(cfg.with_mechanism("mit_deadzone"), log=True).metrics

@@ -48,7 +48,7 @@ def test_jit_equals_eager(mechanism, model):
     _assert_trees_close(fast.metrics, slow.metrics, rtol=1e-11)
     _assert_trees_close(fast.final, slow.final, rtol=1e-10, atol=1e-13)
     # the run is not trivially at rest: the gains have adapted
-    assert np.all(np.asarray(fast.final.adaptive.kappa_p) != np.asarray(qj.init_state(cfg).adaptive.kappa_p))
+    assert np.all(np.asarray(fast.final.adaptive.kappa_p) != np.asarray(qj.config.init_state(cfg).adaptive.kappa_p))
 
 
 # ------------------------------------------------------------------ vmap vs loop

@@ -29,7 +29,7 @@ def provenance(dtype=None) -> dict:
     import jaxlib
 
     from ..core._simulate import float_dtype
-    from ._version import __version__
+    from .._version import __version__
 
     devs = jax.devices()
     return dict(

@@ -28,7 +28,7 @@ def simulate(cfg, *, log: bool = True, dtype=None, jit: bool = True, checkpoint=
     Args:
       cfg: the configuration (a pytree; may hold traced values under ``vmap``/``grad``).
         Its concrete values are checked first (as the command line does), and settings
-        that cannot act are warned about (``quadjax.advice``).
+        that cannot act are warned about (``quadjax.config.advice``).
       log: keep the decimated time series (``Result.log``); ``False`` keeps only the
         metrics (what sweeps and tuning use).
       dtype: float dtype of the computation; default float64 when x64 is enabled,

@@ -70,7 +70,7 @@ def num_steps(sim) -> int:
 
 
 def initial_state(cfg, dtype) -> State:
-    """The state at ``t = 0`` (no checks: ``quadjax.init_state`` checks the config first)."""
+    """The state at ``t = 0`` (no checks: ``quadjax.config.init_state`` checks the config first)."""
     dtype = jnp.dtype(dtype)
     return _loop.init(_loop.cast(cfg, dtype), dtype)
 

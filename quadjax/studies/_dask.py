@@ -74,7 +74,7 @@ def versions() -> dict:
     """The versions a worker must share with the client (its numbers depend on them)."""
     import jax
 
-    from ._version import __version__
+    from .._version import __version__
 
     return dict(quadjax=__version__, jax=jax.__version__, numpy=np.__version__)
 

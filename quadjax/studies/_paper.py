@@ -266,7 +266,7 @@ def run_paper(
 ) -> tuple[dict, dict]:
     """Run the paper's comparison; return ``(results, logs)`` keyed by mechanism name.
 
-    ``configs`` is ``{name: Config}`` (``quadjax.load_paper_configs``: each mechanism
+    ``configs`` is ``{name: Config}`` (``quadjax.config.load_paper_configs``: each mechanism
     with its own numbers, e.g. under the ``paper-tuned`` preset) or one ``Config``, run
     with each of ``mechanisms`` (see ``paper_configs``).  ``results[name]`` holds the
     metrics (degrees for angles; ``metrics_dict``: a diverged run's are ``inf``, its

@@ -173,7 +173,7 @@ class RobustnessReport:
     result: object  # SweepResult
     summary: dict
     keys: list[str]
-    advice: list[str] = dataclasses.field(default_factory=list)  # settings that cannot act (quadjax.advice)
+    advice: list[str] = dataclasses.field(default_factory=list)  # settings that cannot act (quadjax.config.advice)
     disturbance: str = ""  # when the disturbance acts, in words ("gust acts on [10, 12] s")
 
 
@@ -242,7 +242,7 @@ def robustness(
 ) -> RobustnessReport:
     """Run every mechanism (default: every registered one) over the same ``samples``
     seeded draws of ``perturbs`` (``None``: ``default_perturbations(cfg)``).  Settings
-    that cannot act (``quadjax.advice``) are warned about once and kept in the report.
+    that cannot act (``quadjax.config.advice``) are warned about once and kept in the report.
 
     A run counts as *stable* if it never diverged (non-finite state, angle or position
     limits of ``cfg.sim``), and *within bound* if it is stable with an RMS position error

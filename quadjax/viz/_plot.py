@@ -37,7 +37,7 @@ __all__ = ["index_label", "key_label", "gain_ratios", "ideal_gain_values", "refe
            "join_labels", "distributions", "set_min_span", "focus_log_axis", "gain_label", "wants_log", "axis_log",
            "param_axis", "mark_cells", "ERROR_FLOOR", "INDEX_UNITS"]
 
-#: Unit of each metric column (``quadjax.METRIC_COLUMNS``) by its prefix.
+#: Unit of each metric column (``quadjax.studies.METRIC_COLUMNS``) by its prefix.
 INDEX_UNITS = {"l2_e_": "deg", "l2_ec_": "deg", "l2_u_": "rad²/s²", "pos_rms_": "m", "max_angle_deg": "deg",
                "saturated_fraction": "-", "fail_time": "s"}
 _INDEX_NAMES = {"l2_e_": "L2[e]", "l2_ec_": "L2[e_c]", "l2_u_": "L2[u]", "pos_rms_": "position RMS"}

@@ -1,7 +1,8 @@
-"""Searching for settings where the paper's ordering claims hold (the tuning study of
-``notebooks/03_tuning.ipynb``; public).
+"""Searching for settings where the paper's ordering claims hold: the study code of
+``03_tuning.ipynb``, a helper next to the notebook (not part of the library; it uses only
+quadjax's public API: the top level and the layers' namespaces).
 
-A *candidate* has the layout of ``quadjax.PAPER_TUNED``: ``{"common": {key: value}}`` for
+A *candidate* has the layout of ``quadjax.config.PAPER_TUNED``: ``{"common": {key: value}}`` for
 what the paper's four mechanisms share, plus ``{mechanism: {key: value}}`` for each
 mechanism's own numbers (``mechanism.*`` keys of a config that runs that mechanism).
 
@@ -18,10 +19,13 @@ from __future__ import annotations
 import dataclasses
 import itertools
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 
-from ..config._keys import parse
-from ._paper import CLAIMS, CONVERGENCE_TOL, PAPER_MECHANISMS
+from quadjax import SweepParam, SweepSpec, apply_overrides, paper, run_paper, simulate
+from quadjax.config import parse
+from quadjax.studies import CLAIMS, CONVERGENCE_TOL, PAPER_MECHANISMS, design_points, ordering_claims
 
 __all__ = ["ClaimSearch", "TOL", "MECHS", "ROBUST", "SHARED", "COLS", "CLAIM_IDS", "with_common", "twisting_form", "set_own", "value_of",
            "own_params", "own_keys_of", "claims_matrix", "axis_gaps", "best_axis", "split", "rank_settings", "compose",
@@ -48,8 +52,6 @@ def twisting_form(ov: dict) -> str:
 
 def set_own(ov: dict, m: str, key: str, value) -> dict:
     """``ov`` with element ``key[i]`` of mechanism ``m``'s own gains set (the other axes kept)."""
-    from ..config._config import paper
-
     path = parse(key)
     base = ".".join(path.parts)
     own = dict(ov.get(m, {}))
@@ -66,8 +68,6 @@ def value_of(cfg, key: str) -> float:
 
 def own_params(mech: str, form: str | None = None, lo: float = 1e-5, hi: float = 1.0) -> tuple:
     """The per-axis own gains of a robust mechanism, as log-uniform ``SweepParam``s."""
-    from ._designs import SweepParam
-
     def logs(keys, i, lo_=lo, hi_=hi):
         return [SweepParam(f"mechanism.{k}[{i}]", low=lo_, high=hi_, scale="log") for k in keys]
 
@@ -87,11 +87,9 @@ def own_keys_of(ov: dict, mech: str) -> list[str]:
 
 
 def convergence_time_jax(t, err, tol: float = CONVERGENCE_TOL):
-    """``quadjax.convergence_time`` in JAX: the sample after the last ``|err| > tol`` (0 if
+    """``quadjax.studies.convergence_time`` in JAX: the sample after the last ``|err| > tol`` (0 if
     none); ``inf`` when it never settles (the last sample is still out, or NaN), so a run
     that never converges is never "fastest" (``convergence_time`` says ``None``)."""
-    import jax.numpy as jnp
-
     n = t.shape[0]
     i = jnp.max(jnp.where(~(jnp.abs(err) <= tol), jnp.arange(n), -1))
     return jnp.where(i < 0, 0.0, jnp.where(i + 1 < n, t[jnp.minimum(i + 1, n - 1)], jnp.inf))
@@ -100,10 +98,6 @@ def convergence_time_jax(t, err, tol: float = CONVERGENCE_TOL):
 def _batched(keys):
     """The jitted, vmapped metrics of one config with ``keys`` set to each row (cached per keys)."""
     if keys not in _JIT:
-        import jax
-
-        from ..config._run import simulate
-
         def one(c, row):
             for j, k in enumerate(keys):
                 c = c.set(k, row[j])
@@ -260,7 +254,7 @@ def rounded(ov: dict, sig: int = 4) -> dict:
 
 
 def preset_snippet(ov: dict) -> str:
-    """``ov`` as Python source, in the layout of ``quadjax.PAPER_TUNED``."""
+    """``ov`` as Python source, in the layout of ``quadjax.config.PAPER_TUNED``."""
     lines = ["{"]
     for part, items in ov.items():
         lines.append(f"    {part!r}: {{")
@@ -280,9 +274,6 @@ class ClaimSearch:
 
     def mech_cfg(self, ov: dict, m: str, T: float | None = None, extra: dict | None = None):
         """The configuration of mechanism ``m`` under candidate ``ov`` (horizon ``T``, default ``self.T``)."""
-        from ..config._config import paper
-        from ..config._configfile import apply_overrides
-
         items = {**ov.get("common", {}), **ov.get(m, {}), **(extra or {}), "sim.duration": T or self.T}
         return apply_overrides(paper(m), items)
 
@@ -292,17 +283,12 @@ class ClaimSearch:
     def confirm(self, ov: dict, T: float | None = None, extra: dict | None = None):
         """The rule: exact mode, the full horizon, ``run_paper`` + ``ordering_claims``:
         ``(results, claims, logs)``."""
-        from ._paper import ordering_claims, run_paper
-
         res, logs = run_paper(self.configs(ov, T, extra))
         return res, ordering_claims(res), logs
 
     def evaluate(self, cfg, keys, pts) -> dict:
         """Metrics (``COLS``, ``ok``) of ``cfg`` (one mechanism's config) with ``keys`` set to
         each row of ``pts``; the swept values as columns too."""
-        import jax
-        import jax.numpy as jnp
-
         fn, keys = _batched(tuple(keys)), tuple(keys)
         pts = np.asarray(pts, np.float32)
         n, ch = len(pts), self.chunk
@@ -324,8 +310,6 @@ class ClaimSearch:
     def joint_run(self, base: dict, skeys, SP, N: int, T: float, seed: int) -> dict:
         """``S`` shared settings (rows of ``SP``) × ``N`` LHS own-gain samples per robust
         mechanism, on top of candidate ``base``."""
-        from ._designs import SweepSpec, design_points
-
         S, tabs = len(SP), {}
         for m in MECHS:
             if m == "mit":
@@ -345,8 +329,6 @@ class ClaimSearch:
 
     def _own_box(self, ov, cfgs, m, N, F, seed):
         """``(keys, points)``: ``N`` own-gain triples of ``m`` in a ×/÷``F`` box around ``ov``'s (row 0: ``ov``'s)."""
-        from ._designs import SweepParam, SweepSpec, design_points
-
         okeys = own_keys_of(ov, m)
         v0 = np.asarray([value_of(cfgs[m], k) for k in okeys])
         box = tuple(SweepParam(k, low=v / F, high=v * F, scale="log") for k, v in zip(okeys, v0))
