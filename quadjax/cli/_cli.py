@@ -8,12 +8,21 @@ registry when a command runs (so a mechanism registered by the caller is accepte
 and exits 130, leaving the previous output directory or the new complete one.  0.1.0
 keys still load; each translation warning is printed once, as one ``quadjax: warning:``
 line.  The commands are in ``_commands`` and ``_commands_study``.
+
+Plugins: before a command reads its config, every entry point of group ``quadjax.plugins``
+is loaded (a module, whose ``register(...)`` calls run on import, or a function of no
+arguments, called), then each ``--plugin MODULE`` (repeatable, any command) is imported; so
+a mechanism, model, trajectory, ... registered there is a name the command accepts.  A
+plugin that fails to load is one error line naming it.
 """
 
 from __future__ import annotations
 
 import argparse
 import contextlib
+import importlib
+import importlib.metadata
+import inspect
 import math
 import os
 import re
@@ -34,7 +43,8 @@ from ..config._memory import budget_override
 from ._outdir import check_interrupt, interrupt_guard
 from ._rerun import cmd_rerun
 
-__all__ = ["main", "build_parser", "COMMANDS", "UsageError", "MAX_BATCH", "MAX_CHUNK"]
+__all__ = ["main", "build_parser", "COMMANDS", "UsageError", "MAX_BATCH", "MAX_CHUNK", "PLUGIN_GROUP", "PluginError",
+           "load_plugins"]
 
 COMMANDS = {"simulate": cmd_simulate, "paper": cmd_paper, "sweep": cmd_sweep, "tune": cmd_tune,
             "robustness": cmd_robustness, "sensitivity": cmd_sensitivity, "config": cmd_config,
@@ -46,6 +56,33 @@ MAX_STEPS = 10**6  # tuning steps
 
 class UsageError(Exception):
     """A command-line syntax error (unknown option, missing or malformed value)."""
+
+
+class PluginError(Exception):
+    """A plugin that could not be loaded: ``(message, exit status)``."""
+
+
+PLUGIN_GROUP = "quadjax.plugins"  # the entry-point group an installed package registers its variants in
+
+
+def load_plugins(modules=()) -> None:
+    """Load every entry point of group ``quadjax.plugins`` (a module is imported; a function
+    of no arguments is called), then import each of ``modules`` (``--plugin``).  A failure
+    is a ``PluginError`` naming the plugin: status 1 for an installed entry point (the
+    environment), 2 for a ``--plugin`` module (the command line)."""
+    for ep in importlib.metadata.entry_points(group=PLUGIN_GROUP):
+        try:
+            obj = ep.load()
+            if inspect.isfunction(obj):
+                obj()
+        except Exception as exc:  # noqa: BLE001  (whatever the plugin raised: one line naming it)
+            raise PluginError(f"plugin entry point {ep.name} = {ep.value} (group {PLUGIN_GROUP}) failed to load: "
+                              f"{type(exc).__name__}: {exc}", 1) from None
+    for name in modules:
+        try:
+            importlib.import_module(name)
+        except Exception as exc:  # noqa: BLE001
+            raise PluginError(f"--plugin = {name!r}: cannot import it: {type(exc).__name__}: {exc}", 2) from None
 
 
 class _Parser(argparse.ArgumentParser):
@@ -237,7 +274,10 @@ def _add_rerun(sub) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = _Parser(prog="quadjax", description="Adaptive robust quadrotor control, simulated in JAX.")
+    ap = _Parser(prog="quadjax", description="Adaptive robust quadrotor control, simulated in JAX.",
+                 epilog=f"Plugins: every entry point of group {PLUGIN_GROUP!r} is loaded before a command runs, and "
+                        "each command's --plugin MODULE imports MODULE, so that the variants it registers "
+                        "(quadjax.register) are names the command accepts.")
     sub = ap.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for add in (_add_simulate, _add_paper, _add_sweep, _add_tune, _add_robustness, _add_sensitivity, _add_config,
                 _add_rerun):
@@ -249,6 +289,9 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--memory-budget", type=byte_size, default=None, metavar="SIZE",
                        help="memory a run's logs may take, e.g. 16G (default: $QUADJAX_MEMORY_BUDGET, else "
                             "min(8 GiB, half the physical memory)); a larger run is refused before it starts")
+        p.add_argument("--plugin", action="append", default=[], metavar="MODULE",
+                       help="import MODULE before the config is read, so that its quadjax.register(...) calls "
+                            f"take effect (repeatable; the entry points of group {PLUGIN_GROUP!r} load too)")
     return ap
 
 
@@ -331,6 +374,7 @@ def _dispatch(argv: list[str] | None) -> int:
             warnings.simplefilter("always", QuadjaxDeprecationWarning)
             warnings.simplefilter("always", QuadjaxInertSettingWarning)  # each printed once by the printer
             warnings.showwarning = _warning_printer(warnings.showwarning)
+            load_plugins(args.plugin)  # before the command reads its config: their names are known then
             with budget_override(args.memory_budget), _x64_restored():  # a command's budget and precision end with it
                 status = COMMANDS[args.command](args)
         check_interrupt()  # one swallowed on the way (see interrupt_guard)
@@ -339,6 +383,8 @@ def _dispatch(argv: list[str] | None) -> int:
         return _error(usage_line(str(exc)), 2)
     except ConfigError as exc:
         return _error(str(exc), 2)
+    except PluginError as exc:
+        return _error(*exc.args)
     except KeyboardInterrupt:
         print("quadjax: interrupted", file=sys.stderr, flush=True)
         return 130

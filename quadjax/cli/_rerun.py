@@ -90,9 +90,10 @@ def rerun_argv(directory, out: str) -> list[str]:
 
 def cmd_rerun(args) -> int:
     """``quadjax rerun DIR --out NEW``: the command ``DIR/command.json`` records, again."""
-    from ._cli import COMMANDS, build_parser
+    from ._cli import COMMANDS, build_parser, load_plugins
 
     argv = rerun_argv(args.dir, args.out)
     new = build_parser().parse_args(argv)
+    load_plugins(new.plugin)  # the recorded --plugin modules: the config may name what they register
     print("quadjax rerun: quadjax " + " ".join(argv), flush=True)
     return COMMANDS[new.command](new)
