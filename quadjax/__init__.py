@@ -15,7 +15,7 @@ in the layers' own namespaces, in import order:
 * ``quadjax.cli`` — the command line.
 """
 
-from . import core, config, parallel, studies, viz, cli
+from . import core, config, parallel, studies, viz, cli  # noqa: F401  (the layers' namespaces: qj.core, qj.config, ...)
 from .config import (PRESETS, Config, Initial, QuadjaxDeprecationWarning, QuadjaxInertSettingWarning, Sim,
                      apply_overrides, config_to_toml, get_value, load_config, os4, paper, paper_tuned, set_many,
                      set_value, simulate)
