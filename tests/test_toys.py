@@ -204,7 +204,7 @@ def test_toys_in_tune(toys):
 
 
 def test_toys_in_robustness(toys):
-    rep = qj.robustness(_all_toys(), [qj.parse_perturbation("plant.c1=uniform:0.5:1.5")], 4, mechanisms=("mit",),
+    rep = qj.robustness(_all_toys(), [qj.studies.parse_perturbation("plant.c1=uniform:0.5:1.5")], 4, mechanisms=("mit",),
                         progress=False)
     ind = rep.summary["mit"]["indices"]
     assert "itae_e_pitch" in ind and ind["itae_e_pitch"]["stable"]["n"] == 4
@@ -213,12 +213,12 @@ def test_toys_in_robustness(toys):
 def test_toys_in_the_paper_tables(toys):
     results, _ = qj.run_paper(_all_toys(), mechanisms=["mit", "mit_sm"])
     assert results["mit"]["itae_e"]["pitch"] > 0
-    md = qj.tables_markdown(results, qj.ordering_claims(results))
+    md = qj.studies.tables_markdown(results, qj.studies.ordering_claims(results))
     assert "ITAE[e] pitch [deg s²]" in md
 
 
 def test_toys_in_sensitivity(toys):
-    out = qj.elasticities(_all_toys(), ["controller.kp", "controller.kd"])
+    out = qj.studies.elasticities(_all_toys(), ["controller.kp", "controller.kd"])
     names = out["indices"]
     assert "itae_e_pitch" in names  # the toy metric is analysed like the built-ins
     E = np.asarray(out["elasticity"], dtype=float)
