@@ -101,7 +101,7 @@ def use_all_cores(n: int | None = None) -> int:
 
 def setup_devices(n: int | None = None) -> int:
     """What the command line does first (``--devices N``): ``use_all_cores(n)``.  Without
-    an explicit ``n``, a JAX backend that has already started (``quadjax.main`` called
+    an explicit ``n``, a JAX backend that has already started (``quadjax.cli._cli.main`` called
     from a program that computed something) is left as it is."""
     if n is not None:
         return use_all_cores(n)

@@ -90,7 +90,7 @@ class Config:
         values (inside ``jit``/``vmap``/``grad``) the static ones (key, shape).  A scalar
         or a list is accepted for a per-axis field.  ``quad.X`` changes the nominal
         vehicle, and the plant with it where the plant's ``X`` equals the nominal one.
-        See ``quadjax.keys``.
+        See ``quadjax.config._keys``.
         """
         from ._keys import set_value
 

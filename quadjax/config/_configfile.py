@@ -1,6 +1,6 @@
 """Config files (TOML), ``--set`` overrides and serialisation: the edge of the library.
 
-Every value is checked before anything is compiled (``quadjax.keys``); errors are
+Every value is checked before anything is compiled (``quadjax.config._keys``); errors are
 ``ConfigError`` with one message naming the key, the value and what is allowed.
 """
 

@@ -52,7 +52,7 @@ def sabs(x, eps=None):
 def _cbrt64(a):
     """Cube root of a float64 ``a > 0`` in vectorised arithmetic: a bit-level first guess
     (~5 %) and three Halley steps ``y <- y · (y³ + 2a) / (2y³ + a)`` (cubic convergence: to
-    within 2 ulp; ``tests/test_math.py``)."""
+    within 2 ulp; ``tests/test_control.py``, thirds and sixths)."""
     i = jax.lax.bitcast_convert_type(a, jnp.int64)
     y = jax.lax.bitcast_convert_type(jax.lax.div(i, jnp.int64(3)) + jnp.int64(0x2A9F7893782DA1CE), jnp.float64)  # i > 0
     for _ in range(3):

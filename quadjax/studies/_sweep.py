@@ -67,7 +67,7 @@ def choose_chunk(members: int, cfg: Config, dtype, memory_budget: float = 512e6,
 def _scan_fn(cfg: Config, keys, dtype):
     """``row -> final accumulators`` of one member: the part ``run_batch`` splits over the
     devices; the metrics (``finalize``) follow in its one-device ``finish`` program, so the
-    rows do not depend on how the scan was partitioned (``_devices``)."""
+    rows do not depend on how the scan was partitioned (``quadjax.parallel``)."""
     from ..config._run import simulate
 
     return lambda row: simulate(apply_row(cfg, keys, row), log=False, dtype=dtype).final.acc
