@@ -72,3 +72,55 @@ def test_relative_links_resolve(page: Path):
         elif anchor and dest.suffix == ".md" and anchor not in anchors(dest):
             bad.append(f"{target}: no heading #{anchor} in {dest.relative_to(ROOT)}")
     assert not bad, f"{page.relative_to(ROOT)}: " + "; ".join(bad)
+
+
+# --- citations in the package's docstrings -------------------------------------------------
+
+#: names that look like module paths but are not objects: the plugins' entry-point group
+NOT_OBJECTS = {"quadjax.plugins"}
+
+
+def _docstrings():
+    """``(file, line, text)`` of every module, class and function docstring of the package."""
+    import ast
+
+    for path in sorted((ROOT / "quadjax").rglob("*.py")):
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        for node in ast.walk(tree):
+            if isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)):
+                doc = ast.get_docstring(node, clean=False)
+                if doc:
+                    line = node.body[0].lineno
+                    yield path.relative_to(ROOT), line, doc
+
+
+def _resolves(ref: str) -> bool:
+    import importlib
+
+    parts = ref.split(".")
+    for i in range(len(parts), 0, -1):
+        try:
+            obj = importlib.import_module(".".join(parts[:i]))
+        except ImportError:
+            continue
+        for name in parts[i:]:
+            if not hasattr(obj, name):
+                return False
+            obj = getattr(obj, name)
+        return True
+    return False
+
+
+def test_docstring_citations_exist():
+    """A docstring that cites ``tests/test_x.py`` or ``quadjax.x.y`` cites something that exists."""
+    refs = list(_docstrings())
+    assert len(refs) > 100  # the walk sees the package's docstrings
+    bad = []
+    for path, line, doc in refs:
+        for t in re.findall(r"tests/test_\w+\.py", doc):
+            if not (ROOT / t).exists():
+                bad.append(f"{path}:{line}: {t}")
+        for ref in re.findall(r"\bquadjax(?:\.\w+)+", doc):
+            if ref not in NOT_OBJECTS and not _resolves(ref):
+                bad.append(f"{path}:{line}: {ref}")
+    assert not bad, "docstrings cite what does not exist: " + "; ".join(bad)

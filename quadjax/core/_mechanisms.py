@@ -10,7 +10,7 @@ attributes ``name`` (the config name), ``label`` and ``color`` (tables and figur
 a class ready for the registry (``quadjax.register``): a new mechanism is one class and
 one registry line.
 
-Facts about a mechanism that ``quadjax.advice`` reports live on its class: ``ignores()``
+Facts about a mechanism that ``quadjax.config._advice`` reports live on its class: ``ignores()``
 (keys it never reads) and ``products()`` (groups of keys that act only through a product,
 so that tuning, sweeping or analysing all of them cannot tell them apart).
 """
@@ -43,7 +43,7 @@ class MIT:
         return (e, e), state
 
     def ignores(self) -> dict[str, str]:
-        """Keys this mechanism never reads, with the reason (``quadjax.advice``)."""
+        """Keys this mechanism never reads, with the reason (``quadjax.config._advice``)."""
         return {"adapt.k_theta": "it never uses the sliding variable σ, s = e"}
 
 
@@ -67,7 +67,7 @@ class MITSM:
     def products(self) -> tuple[tuple[tuple[str, ...], tuple[str, ...]], ...]:
         """Key groups ``(A, B)`` that act only through a product: ``κ̇p = −γp ξ βp sign σ``
         and ``κ̇d = −γd ξ̇ βv sign σ`` (Eqs 22–23), so scaling ``A`` by ``c`` and ``B`` by
-        ``1/c`` changes nothing (``quadjax.advice``)."""
+        ``1/c`` changes nothing (``quadjax.config._advice``)."""
         return ((("adapt.gamma_p",), ("mechanism.beta_p",)), (("adapt.gamma_d",), ("mechanism.beta_v",)))
 
 
@@ -100,7 +100,7 @@ class MITTwisting:
         return TwistingState(self.diff.init(zeros), zeros)
 
     def ignores(self) -> dict[str, str]:
-        """Keys the chosen ``form`` never reads, with the reason (``quadjax.advice``)."""
+        """Keys the chosen ``form`` never reads, with the reason (``quadjax.config._advice``)."""
         if self.form == "classic":
             return {f"mechanism.{f}": "the classic form uses r1, r2 only" for f in ("beta_x", "alpha_x", "s_x")}
         return {f"mechanism.{f}": "the paper form (Eq 27) uses beta_x, alpha_x, s_x only" for f in ("r1", "r2")}
@@ -109,7 +109,7 @@ class MITTwisting:
         """Key groups ``(A, B)`` that act only through a product: both gain updates
         multiply ``δ`` (``s_p = s_d = δ``, Eq 24) and ``δ`` is homogeneous of degree 1 in
         ``(βx, αx)`` (Eq 27; ``(r1, r2)`` in the classic form), so scaling
-        ``(γp, γd)`` by ``c`` and those by ``1/c`` changes nothing (``quadjax.advice``)."""
+        ``(γp, γd)`` by ``c`` and those by ``1/c`` changes nothing (``quadjax.config._advice``)."""
         own = ("mechanism.r1", "mechanism.r2") if self.form == "classic" else ("mechanism.beta_x", "mechanism.alpha_x")
         return ((("adapt.gamma_p", "adapt.gamma_d"), own),)
 
@@ -157,7 +157,7 @@ class MITHOSM:
     def products(self) -> tuple[tuple[tuple[str, ...], tuple[str, ...]], ...]:
         """Key groups ``(A, B)`` that act only through a product: ``κ̇p = −γp ξ αp H`` and
         ``κ̇d = −γd ξ̇ αv H`` (Eqs 28–29; ``H`` does not depend on α), so scaling ``A`` by
-        ``c`` and ``B`` by ``1/c`` changes nothing (``quadjax.advice``)."""
+        ``c`` and ``B`` by ``1/c`` changes nothing (``quadjax.config._advice``)."""
         return ((("adapt.gamma_p",), ("mechanism.alpha_p",)), (("adapt.gamma_d",), ("mechanism.alpha_v",)))
 
 

@@ -406,7 +406,7 @@ def tune(cfg: Config, params: Sequence[str], *, steps: int = 50, optimizer=None,
       bounds: optional ``{key: (low, high)}``; the start must lie inside.
       robust: optimise the mean or CVaR of the cost over perturbed plants.
       eval_every: record candidates every this many steps for the final exact evaluation.
-      grad_mode: ``"forward"``, ``"reverse"`` or ``"auto"`` (``quadjax.value_and_grad``:
+      grad_mode: ``"forward"``, ``"reverse"`` or ``"auto"`` (``quadjax.studies._gradients.value_and_grad``:
         forward mode for a few keys and few starts x robust plants).
 
     Returns:
