@@ -16,6 +16,7 @@ A field whose value is itself a record (a mechanism's differentiator) is a ``chi
 from __future__ import annotations
 
 import dataclasses
+import typing
 
 import jax
 import numpy as np
@@ -59,6 +60,7 @@ def key_leaf(seed: int = 0):
     )
 
 
+@typing.dataclass_transform(frozen_default=True, eq_default=False, field_specifiers=(dataclasses.field,))
 def pytree_dataclass(cls):
     """``@dataclass(frozen=True)`` registered with ``jax.tree_util`` (static fields as
     metadata)."""
