@@ -608,7 +608,7 @@ def environment() -> dict:
     except (OSError, StopIteration):
         pass
     return dict(
-        date=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        date=datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
         host=platform.node(), cpu=cpu, os_cpu_count=os.cpu_count(), affinity=sorted(os.sched_getaffinity(0)),
         python=platform.python_version(), jax=jax.__version__, jaxlib=getattr(jax.lib, "__version__", jax.__version__),
         numpy=np.__version__, numba=numba.__version__, quadjax=qj.__version__,

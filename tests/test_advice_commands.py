@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 
 import quadjax as qj
-from quadjax.config._advice import advice, ignored_keys
 from quadjax.cli._cli import main
+from quadjax.config._advice import advice, ignored_keys
 from quadjax.studies._sensitivity import check_request, default_params
 from quadjax.studies._tune import expand_params
 

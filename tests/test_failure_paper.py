@@ -14,10 +14,10 @@ import numpy as np
 import pytest
 
 import quadjax as qj
-from quadjax.studies import _paper
-from quadjax.viz import _plots
 from quadjax.cli._cli import main
+from quadjax.studies import _paper
 from quadjax.studies._paper import CONVERGENCE_TOL
+from quadjax.viz import _plots
 
 # The case: at γp = γd = 3e7 MIT diverges (gain) at 0.417 s, MIT-Twisting (rate)
 # at 3.591 s and MIT-HOSM (rate) at 1.129 s; MIT-SM finishes.

@@ -13,6 +13,7 @@ import scipy.integrate
 from jax.flatten_util import ravel_pytree
 
 import quadjax as qj
+
 # The plant right-hand sides are the physics under test; they have no public name.
 from quadjax.core._dynamics import PlantState, euler_rates, full_rhs, reduced_rhs, rotation
 

@@ -10,9 +10,8 @@ import numpy as np
 import pytest
 
 import quadjax as qj
-from quadjax.cli._cli import main
-
 from quadjax import elasticities, sobol, sobol_uniform
+from quadjax.cli._cli import main
 from quadjax.studies._sensitivity import default_params
 
 SHORT = {"sim.duration": 1.0}

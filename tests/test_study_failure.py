@@ -20,9 +20,9 @@ import quadjax as qj
 import quadjax.viz as qp
 from quadjax import METRIC_COLUMNS, SweepParam, SweepSpec
 from quadjax.cli._cli import main
-from quadjax.viz._plots_study import best_table, plot_robustness, plot_sweep
 from quadjax.studies._robust import RobustnessReport, report_markdown, summarise
 from quadjax.studies._table import SweepResult
+from quadjax.viz._plots_study import best_table, plot_robustness, plot_sweep
 
 # --------------------------------------------------------------------------- helpers
 

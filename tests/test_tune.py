@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 import quadjax as qj
-from quadjax.cli._cli import main
 from quadjax import ConfigError
+from quadjax.cli._cli import main
 
 SHORT = {"sim.duration": 1.0}
 

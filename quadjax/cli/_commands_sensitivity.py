@@ -12,10 +12,10 @@ from pathlib import Path
 import numpy as np
 
 from ..config._advice import advice_markdown
-from ._commands import atomic_write, resolve, run_dtype
 from ..core._errors import ConfigError
-from ._outdir import check_out, staged_output
 from ..core._registry import label_of, name_of, names
+from ._commands import atomic_write, resolve, run_dtype
+from ._outdir import check_out, staged_output
 
 __all__ = ["cmd_sensitivity", "sensitivity_markdown", "plot_sensitivity", "ranking", "parse_range"]
 
@@ -201,11 +201,11 @@ def _console_line(name: str, entry: dict) -> str:
 
 def cmd_sensitivity(args) -> int:
     from ..config._configfile import config_to_dict, config_to_toml
-    from ..studies._dask import dask_client
     from ..config._jsonio import dumps_strict
     from ..config._provenance import provenance
-    from ._rerun import write_command
+    from ..studies._dask import dask_client
     from ..studies._sensitivity import check_request, sensitivity
+    from ._rerun import write_command
 
     cfg = resolve(args)
     out = check_out(args.out)

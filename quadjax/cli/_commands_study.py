@@ -14,16 +14,16 @@ from pathlib import Path
 import numpy as np
 
 from ..config._advice import advice, advice_markdown, default_index, index_advice, warn_inert
-from ._commands import atomic_write, check_name, resolve, run_dtype
 from ..config._configfile import config_to_dict, config_to_toml, spec_precision
-from ..studies._dask import dask_client
-from ..core._errors import ConfigError
 from ..config._jsonio import dumps_strict
-from ._outdir import check_out, staged_output
 from ..config._provenance import provenance
-from ._rerun import write_command
-from ..core._registry import label_of, name_of, names
 from ..config._validate import check_representable
+from ..core._errors import ConfigError
+from ..core._registry import label_of, name_of, names
+from ..studies._dask import dask_client
+from ._commands import atomic_write, check_name, resolve, run_dtype
+from ._outdir import check_out, staged_output
+from ._rerun import write_command
 
 __all__ = ["cmd_sweep", "cmd_tune", "cmd_robustness", "parse_float", "parse_smoothing", "parse_bounds",
            "parse_weights"]
@@ -44,11 +44,11 @@ def check_columns(keys, points, dtype, prefix: str = "") -> None:
 
 def cmd_sweep(args) -> int:
     from ..studies._designs import design_points, mechanism_configs
-    from ..viz._plots import best_table, plot_sweep
-    from ..viz._plots_study import sweep_summary
     from ..studies._sweep import sweep
     from ..studies._sweepspec import load_sweep_spec
     from ..studies._table import check_index
+    from ..viz._plots import best_table, plot_sweep
+    from ..viz._plots_study import sweep_summary
 
     if args.index is not None:  # before the spec is even read
         check_index(args.index)
@@ -176,8 +176,8 @@ def _tune_outputs(tmp: Path, cfg, res, before, after, mb, ma, weights, dtype: st
 
 
 def _before_after(cfg, res, weights):
-    from ..studies._paper import metrics_dict
     from ..config._run import simulate
+    from ..studies._paper import metrics_dict
     from ..studies._tune import tuning_cost
 
     before, after = simulate(cfg, log=True), simulate(res.config, log=True)
@@ -277,8 +277,8 @@ def _cell(d: dict, what: str) -> str:
 
 
 def cmd_robustness(args) -> int:
-    from ..viz._plots import plot_robustness
     from ..studies._robust import robustness
+    from ..viz._plots import plot_robustness
 
     cfg, perturbs, mechs, out, dtype = _robust_request(args)
     print(f"quadjax robustness: {args.samples} samples x {len(mechs)} mechanisms, {name_of(cfg.model)} model, {cfg.sim.duration:g} s, {dtype}; "

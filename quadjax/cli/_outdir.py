@@ -22,8 +22,8 @@ import sys
 import threading
 from pathlib import Path
 
-from ..core._errors import ConfigError
 from ..config._jsonio import dumps_strict
+from ..core._errors import ConfigError
 
 __all__ = ["MARKER", "OUTPUT_PATTERNS", "check_out", "staged_output", "deferred_interrupts", "interrupt_guard",
            "check_interrupt"]

@@ -21,9 +21,9 @@ import argparse
 import json
 from pathlib import Path
 
-from ..core._errors import ConfigError
 from ..config._jsonio import dumps_strict
 from ..config._provenance import provenance
+from ..core._errors import ConfigError
 from ..studies._store import atomic_write
 
 __all__ = ["COMMAND_FILE", "command_record", "write_command", "cmd_rerun", "rerun_argv"]

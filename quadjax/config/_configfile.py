@@ -8,15 +8,16 @@ from __future__ import annotations
 
 import dataclasses
 import tomllib
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
-from ._config import PRESETS, Config
 from ..core._errors import NO_VALUE, ConfigError
-from ._keys import set_many
 from ..core._registry import FAMILIES, name_of
+from ._config import PRESETS, Config
+from ._keys import set_many
 from ._validate import validate
 
 __all__ = ["load_config", "load_paper_configs", "load_precision", "spec_precision", "resolved_preset", "paper_table", "META_TABLES", "PRECISIONS", "apply_overrides", "parse_set", "config_to_dict", "config_to_toml",

@@ -15,15 +15,16 @@ from __future__ import annotations
 
 import dataclasses
 import re
-from typing import Any, Iterable, Mapping, NamedTuple
+from collections.abc import Iterable, Mapping
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import _legacy
 from ..core._errors import NO_VALUE, ConfigError
 from ..core._registry import FAMILIES, PROTOCOLS, lookup, name_of
+from . import _legacy
 
 __all__ = ["KeyPath", "parse", "get_value", "set_value", "set_many", "field_meta", "leaf_keys",
            "scalar_value", "is_traced", "fold_stream"]

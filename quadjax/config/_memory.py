@@ -18,6 +18,7 @@ import functools
 import math
 import os
 import re
+
 import jax
 import jax.numpy as jnp
 import numpy as np

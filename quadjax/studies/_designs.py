@@ -12,17 +12,18 @@ from __future__ import annotations
 
 import dataclasses
 import warnings
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
 from ..config._config import Config
-from ..core._errors import NO_VALUE, ConfigError
 from ..config._keys import field_meta, fold_stream, leaf_keys, set_value
 from ..config._legacy import QuadjaxDeprecationWarning, converted, is_legacy
 from ..config._legacy import translate as translate_legacy
-from ..core._registry import lookup, name_of, names
 from ..config._validate import validate
+from ..core._errors import NO_VALUE, ConfigError
+from ..core._registry import lookup, name_of, names
 
 __all__ = ["DESIGNS", "SweepParam", "SweepSpec", "validate_spec", "design_points", "apply_row", "sweepable_meta",
            "mechanism_config", "mechanism_configs", "unit_design", "legacy_target", "translate_key", "check_mechanism_names",

@@ -14,7 +14,7 @@ is small (``FORWARD_MAX_LEAVES``) and the batch the cost is vmapped over is smal
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 

@@ -7,19 +7,19 @@ import dataclasses
 import math
 import re
 import warnings
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 
 from ..config._advice import QuadjaxInertSettingWarning, disturbance_text, plant_field_acts, warn_inert
 from ..config._config import Config
-from ._designs import SweepParam, SweepSpec, check_mechanism_names, mechanism_configs, sweepable_meta
-from ..core._errors import ConfigError
 from ..config._keys import field_meta, fold_stream, scalar_value
+from ..core._errors import ConfigError
 from ..core._registry import label_of, names
-from ._sweep import sweep
 from ..core._vehicle import Quad
+from ._designs import SweepParam, SweepSpec, check_mechanism_names, mechanism_configs, sweepable_meta
+from ._sweep import sweep
 
 __all__ = ["Perturbation", "parse_perturbation", "sample_perturbations", "robustness", "RobustnessReport", "summarise",
            "report_markdown", "seeded_streams", "stream_keys", "default_perturbations"]

@@ -27,14 +27,14 @@ from __future__ import annotations
 
 import sys
 import time
-from typing import Callable, Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 
 import numpy as np
 
 from ..config._advice import advised, ignored_keys, warn_inert
 from ..config._config import Config
-from ..core._errors import ConfigError
 from ..config._keys import field_meta, get_value, leaf_keys, set_value
+from ..core._errors import ConfigError
 from ..core._metrics import METRIC_COLUMNS
 from ..core._registry import name_of
 
@@ -159,8 +159,8 @@ def elasticities(cfg: Config, params: Sequence[str] | None = None, *, dtype=None
     import jax
     import jax.numpy as jnp
 
-    from ..core._simulate import float_dtype
     from ..config._validate import validate
+    from ..core._simulate import float_dtype
 
     validate(cfg)
     keys = check_params(cfg, params)
@@ -352,8 +352,8 @@ def sobol(cfg: Config, params: Sequence[str] | None = None, samples: int = 256, 
     """
     import jax.numpy as jnp
 
-    from ..core._simulate import float_dtype
     from ..config._validate import validate
+    from ..core._simulate import float_dtype
 
     validate(cfg)
     _check_executor(executor)
@@ -404,9 +404,9 @@ def _check_executor(executor) -> None:
 def check_request(cfg: Config, mechanisms, params, samples, ranges) -> dict[str, Config]:
     """Every check of a ``sensitivity`` request, for every mechanism, before anything
     compiles; the config of each mechanism."""
-    from ._designs import check_mechanism_names, mechanism_config
-    from ..core._registry import names
     from ..config._validate import validate
+    from ..core._registry import names
+    from ._designs import check_mechanism_names, mechanism_config
 
     mechs = check_mechanism_names(list(names("mechanism")) if mechanisms is None else list(mechanisms), "--mechanisms")
     check_samples(samples)

@@ -33,8 +33,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..core._errors import ConfigError
 from ..config._jsonio import dumps_strict
+from ..core._errors import ConfigError
 
 __all__ = ["WORK_KEYS", "work_hash", "atomic_write", "locked", "open_store", "chunk_header", "encode_chunk",
            "write_chunk", "read_chunk", "decode_chunk", "read_manifest", "same_work", "verify_chunk", "load_or_none", "chunk_files", "deferred_sigint"]

@@ -28,16 +28,34 @@ import numpy as np
 from ..config._advice import advised, warn_inert
 from ..config._config import Config, num_steps
 from ..config._configfile import config_to_dict
-from ..parallel import device_count, padded_size, run_batch
-from ._designs import (DESIGNS, SweepParam, SweepSpec, apply_row, check_design, check_keys, design_points,
-                       mechanism_configs, validate_spec)
-from ..core._errors import ConfigError
 from ..config._jsonio import dumps_strict
-from ..core._metrics import FAIL_REASONS, METRIC_COLUMNS, metrics_matrix
-from ._progress import Progress
 from ..config._provenance import provenance
-from ._store import (atomic_write, chunk_header, deferred_sigint, load_or_none, locked, open_store, read_manifest, work_hash,
-                     write_chunk)
+from ..core._errors import ConfigError
+from ..core._metrics import FAIL_REASONS, METRIC_COLUMNS, metrics_matrix
+from ..parallel import device_count, padded_size, run_batch
+from ._designs import (
+    DESIGNS,
+    SweepParam,
+    SweepSpec,
+    apply_row,
+    check_design,
+    check_keys,
+    design_points,
+    mechanism_configs,
+    validate_spec,
+)
+from ._progress import Progress
+from ._store import (
+    atomic_write,
+    chunk_header,
+    deferred_sigint,
+    load_or_none,
+    locked,
+    open_store,
+    read_manifest,
+    work_hash,
+    write_chunk,
+)
 from ._sweepspec import load_sweep_spec
 from ._table import SweepResult
 
@@ -73,7 +91,7 @@ def _scan_fn(cfg: Config, keys, dtype):
     return lambda row: simulate(apply_row(cfg, keys, row), log=False, dtype=dtype).final.acc
 
 
-def _bar(plan: "_Plan", mechs, steps: int, enabled: bool, resume: bool) -> Progress:
+def _bar(plan: _Plan, mechs, steps: int, enabled: bool, resume: bool) -> Progress:
     """The sweep's progress bar; on resume it first says how many chunks are on disk."""
     bar = Progress(plan.points.shape[0] * len(mechs), desc="sweep", unit="members", per_unit=steps,
                    rate_unit="M member-steps/s", rate_scale=1e6, enabled=enabled)

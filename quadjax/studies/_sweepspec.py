@@ -4,15 +4,24 @@ their keys are translated (``quadjax.config._legacy``) with a warning naming the
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 from ..config._config import Config
 from ..config._configfile import apply_overrides, flatten, load_config, parse_set, read_toml
-from ._designs import SweepParam, SweepSpec, check_mechanism_names, check_samples_seed, legacy_target, translate_key, validate_spec
-from ..core._errors import ConfigError
 from ..config._legacy import is_legacy
+from ..core._errors import ConfigError
 from ..core._registry import name_of
+from ._designs import (
+    SweepParam,
+    SweepSpec,
+    check_mechanism_names,
+    check_samples_seed,
+    legacy_target,
+    translate_key,
+    validate_spec,
+)
 
 __all__ = ["load_sweep_spec", "SPEC_KEYS"]
 

@@ -14,13 +14,12 @@ diverged is read from its ``status`` (``"ok"`` / ``"diverged"``), never from its
 
 from __future__ import annotations
 
-from typing import Sequence
-
 import csv
 import dataclasses
 import importlib
 import io
 import os
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -140,7 +139,7 @@ class SweepResult:
         self._rows = None
 
     @classmethod
-    def from_columns(cls, data: dict[str, np.ndarray], path: Path | None = None) -> "SweepResult":
+    def from_columns(cls, data: dict[str, np.ndarray], path: Path | None = None) -> SweepResult:
         res = cls(list(data), None, path)
         res.data = {c: _column_array(np.asarray(v)) for c, v in data.items()}
         if len({len(v) for v in res.data.values()}) > 1:

@@ -7,8 +7,8 @@ line z-orders, axis and colour limits) that the tests and callers can inspect.""
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from pathlib import Path
-from typing import Iterable
 
 import numpy as np
 

@@ -25,7 +25,7 @@ Labels with units: ``index_label`` (a metric column such as ``l2_e_pitch``) and 
 
 from __future__ import annotations
 
-from typing import Iterable, Sequence
+from collections.abc import Iterable, Sequence
 
 import numpy as np
 

@@ -14,16 +14,26 @@ The study figures (sweeps, tuning, robustness) are in ``_plots_study`` and re-ex
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Mapping
 
 import numpy as np
 
-from ._figures import (AXES, Figures, cut_after, failure_label, failure_of, log_arrays, mark_failures, mechanism_styles,
-                       pyplot, save_figure)
-from ._plots_study import best_table, plot_robustness, plot_sweep, plot_tune
 from ..core._registry import label_of
+from ._figures import (
+    AXES,
+    Figures,
+    cut_after,
+    failure_label,
+    failure_of,
+    log_arrays,
+    mark_failures,
+    mechanism_styles,
+    pyplot,
+    save_figure,
+)
 from ._plot import error_line, gain_label, gain_ratios, reference_line, set_min_span, steady_start, two_spans
+from ._plots_study import best_table, plot_robustness, plot_sweep, plot_tune
 
 __all__ = ["plot_run", "plot_paper", "plot_sweep", "plot_tune", "plot_robustness", "best_table"]
 

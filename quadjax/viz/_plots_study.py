@@ -10,16 +10,27 @@ takes ``fmt`` (``"png"``, ``"pdf"``, ``"svg"``) and returns a ``Figures`` list.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 
-from ._figures import Figures, log_arrays, mechanism_styles, pyplot, save_figure
 from ..core._registry import name_of
 from ..studies._table import INDEX_DIRECTIONS, check_index, healthy, rank_members
-from ._plot import (axis_log, ecdf_line, heatmap, index_label, key_label, log_colorbar, param_axis, result_grid, scatter_index,
-                   shared_norm, wants_log)
+from ._figures import Figures, log_arrays, mechanism_styles, pyplot, save_figure
+from ._plot import (
+    axis_log,
+    ecdf_line,
+    heatmap,
+    index_label,
+    key_label,
+    log_colorbar,
+    param_axis,
+    result_grid,
+    scatter_index,
+    shared_norm,
+    wants_log,
+)
 
 __all__ = ["plot_sweep", "best_table", "sweep_summary", "plot_tune", "plot_robustness", "ROBUST_INDICES"]
 
