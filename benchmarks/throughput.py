@@ -154,7 +154,7 @@ def measure(fn, repeats: int = REPEATS, attempts: int = 3, cap_s: float = 45.0):
     """``timed`` after ``settle``; re-timed (up to ``attempts``) when other processes were
     busy during the timed calls, keeping the attempt with the least interference."""
     best = None
-    for i in range(attempts):
+    for _ in range(attempts):
         settle(cap_s)
         r = timed(fn, repeats)
         if best is None or r[3] < best[3]:
@@ -467,7 +467,7 @@ def compile_and_paper_run(bq: int, horizon: float, repeats: int = 7) -> dict:
             jax.block_until_ready(qj.simulate(cfg, log=lg, dtype=dt))
             first = time.perf_counter() - t0
             settle(30.0)
-            out, times, cpu_wall, others = timed(lambda: jax.block_until_ready(qj.simulate(cfg, log=lg, dtype=dt)), repeats)
+            out, times, cpu_wall, others = timed(lambda lg=lg, dt=dt: jax.block_until_ready(qj.simulate(cfg, log=lg, dtype=dt)), repeats)
             runs.append(dict(dtype=dt, log=lg, horizon_s=float(cfg.sim.duration), first_call_s=first,
                              run_s=float(np.median(times)), run_s_all=times, others_cpus=others))
             log(f"  paper run 40 s, batch 1, {dt}, log={lg}: {np.median(times) * 1e3:.1f} ms (others {others:.2f})")

@@ -272,7 +272,7 @@ def worker(dtype_name: str, mechanisms, horizon: float, steps: int, pin: bool = 
         # ... and, exactly, the formula: qj.tuning_cost of the members' own table metrics
         ax = ("roll", "pitch", "yaw")
         rows_m = [int(np.argmin(J)), 0]
-        def colv(n, i):
+        def colv(n, i, sw=sw):
             return float(np.asarray(sw.column(n))[i])
 
         for i in rows_m:

@@ -107,7 +107,7 @@ def test_vmap_over_gains_equals_loop(variant):
     batched = jax.vmap(lambda g, s: qj.simulate(_gains(cfg, g, s), log=True).metrics)(jnp.asarray(GAMMAS), jnp.asarray(SCALES))
     for i, (g, s) in enumerate(zip(GAMMAS, SCALES)):
         one = qj.simulate(_gains(cfg, float(g), float(s)), log=True).metrics
-        _assert_trees_close(jax.tree_util.tree_map(lambda x: x[i], batched), one, rtol=1e-10, atol=1e-14)
+        _assert_trees_close(jax.tree_util.tree_map(lambda x, i=i: x[i], batched), one, rtol=1e-10, atol=1e-14)
     l2 = np.asarray(batched.l2_e)
     assert np.all(np.abs(np.diff(l2, axis=0)) > 1e-9)  # the gain values really matter
 

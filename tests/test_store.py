@@ -220,13 +220,13 @@ def test_sigint_at_20_random_moments_never_crashes(tmp_path, cli_reference):
         for j in range(4):
             out = tmp_path / f"s{batch}_{j}"
             procs.append((out, _cli(spec, out, throttle=0.3), moments[4 * batch + j]))
-        for out, p, at in procs:
+        for out, p, _at in procs:
             _wait_locked(out, p)
         t0 = time.time()
-        for out, p, at in sorted(procs, key=lambda x: x[2]):
+        for _out, p, at in sorted(procs, key=lambda x: x[2]):
             time.sleep(max(0.0, at - (time.time() - t0)))
             p.send_signal(signal.SIGINT)
-        for out, p, at in procs:
+        for _out, p, at in procs:
             _, err = p.communicate(timeout=120)
             assert p.returncode in (0, 130), (at, p.returncode, err[-2000:])
             assert "Traceback" not in err, (at, err[-2000:])

@@ -62,7 +62,7 @@ def _batch_vs_loop(cfgs):
     batched = jax.vmap(lambda c: qj.simulate(c, log=False).metrics)(_stack(cfgs))
     for i, c in enumerate(cfgs):
         one = qj.simulate(c, log=False).metrics
-        _assert_trees_close(jax.tree_util.tree_map(lambda x: x[i], batched), one, rtol=1e-10, atol=1e-14)
+        _assert_trees_close(jax.tree_util.tree_map(lambda x, i=i: x[i], batched), one, rtol=1e-10, atol=1e-14)
     return batched
 
 
