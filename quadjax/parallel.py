@@ -52,7 +52,7 @@ def available_cores() -> int:
 def _accelerator_requested() -> bool:
     import jax
 
-    plats = jax.config.jax_platforms or os.environ.get("JAX_PLATFORMS", "")
+    plats = jax.config.jax_platforms or os.environ.get("JAX_PLATFORMS", "")  # type: ignore[attr-defined]  # jax declares its options at run time
     first = plats.split(",")[0].strip().lower() if plats else ""
     return first not in ("", "cpu")
 
@@ -81,7 +81,7 @@ def use_all_cores(n: int | None = None) -> int:
     if _accelerator_requested():
         return 0
     if n is None:
-        preset = _forced_by_flags() or max(0, int(jax.config.jax_num_cpu_devices))
+        preset = _forced_by_flags() or max(0, int(jax.config.jax_num_cpu_devices))  # type: ignore[attr-defined]  # jax declares its options at run time
         if preset:
             return preset
         n = available_cores()

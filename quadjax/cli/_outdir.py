@@ -200,7 +200,8 @@ def staged_output(out: Path, command: str, provenance: dict | None = None):
     ``out`` (replacing an old one), on any exception (Ctrl-C included) it is removed
     with the parents this created, and ``out`` is left as it was.  ``provenance`` goes
     into the marker file."""
-    out, made = Path(out), []
+    out = Path(out)
+    made: list[Path] = []
     tmp = out.parent / f".{_short(out.name)}.partial-{os.getpid()}"
     try:
         with deferred_interrupts():

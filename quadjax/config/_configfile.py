@@ -272,7 +272,7 @@ def config_to_toml(cfg: Config, *, precision: str | None = None, provenance: Map
     import tomli_w
 
     body = config_to_dict(cfg)
-    head = {"preset": preset} if preset is not None else {}
+    head: dict[str, Any] = {"preset": preset} if preset is not None else {}
     if precision is not None:
         if precision not in PRECISIONS:
             raise ConfigError("precision", precision, "must be one of " + ", ".join(map(repr, PRECISIONS)))

@@ -42,7 +42,7 @@ _CHECK_TEXT = {
 class KeyPath(NamedTuple):
     text: str
     parts: tuple[str, ...]
-    index: int | None
+    index: int | None  # type: ignore[assignment]  # the field shadows tuple.index; a public name since 0.2
 
 
 def parse(key: str, value=NO_VALUE) -> KeyPath:
@@ -71,7 +71,7 @@ def _valid_here(prefix: str, obj) -> str:
 
 class _Target(NamedTuple):
     chain: list  # [(owner, field name)] from the config down to the field
-    field: dataclasses.Field | None  # None for the pseudo fields kind and seed
+    field: dataclasses.Field  # for the pseudo fields kind and seed: the choice field, the key field
     pseudo: str | None  # "kind" or "seed"
 
 
@@ -87,8 +87,7 @@ def _walk(cfg, path: KeyPath, value=NO_VALUE) -> _Target:
                 return _Target(chain, fields[part], None)
             obj = getattr(obj, part)
             continue
-        parent = chain[-1][1] if chain else None
-        parent_f = _fields(chain[-1][0]).get(parent) if chain else None
+        parent_f = _fields(chain[-1][0]).get(chain[-1][1]) if chain else None
         if last and part == "kind" and parent_f is not None and parent_f.metadata.get("kind") == "choice":
             return _Target(chain, parent_f, "kind")
         if last and part == "seed" and any(f.metadata.get("kind") == "key" for f in fields.values()):

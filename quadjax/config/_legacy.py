@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 import warnings
+from typing import Any
 
 import numpy as np
 
@@ -47,7 +48,7 @@ _VARIANTS = ("mechanism", "model", "integrator", "smoothing", "trajectory", "dis
 #: 0.2 keys in other units: old key -> (new key, old unit, new unit, factor old -> new).
 _CONVERTED = {"sim.angle_limit": ("sim.tilt_limit", "deg", "rad", math.pi / 180.0)}
 #: The translation tables, read-only, for the generated docs/config.md (quadjax.cli._docgen).
-TABLES = dict(renames=_RENAMES, altitude=_ALTITUDE, smoothing=_SMOOTH, mechanism_sections=_MECH_SECTIONS,
+TABLES: dict[str, Any] = dict(renames=_RENAMES, altitude=_ALTITUDE, smoothing=_SMOOTH, mechanism_sections=_MECH_SECTIONS,
               converted=_CONVERTED)
 
 

@@ -46,7 +46,7 @@ def parse_bytes(text, key: str = ENV_VAR) -> float:
     else:
         m = _SIZE.match(text) if isinstance(text, str) else None
         unit = m.group(2).lower() if m else None
-        if unit not in _UNITS:
+        if m is None or unit not in _UNITS:
             raise ConfigError(key, text, "must be a size in bytes, e.g. 8e9, 16G, 512MiB")
         value = float(m.group(1)) * _UNITS[unit]
     if not (math.isfinite(value) and value > 0):
@@ -72,8 +72,9 @@ def memory_budget(budget=None) -> float:
     else ``default_budget()``."""
     if budget is not None:
         return parse_bytes(budget, "memory_budget")
-    if _OVERRIDE.get() is not None:
-        return _OVERRIDE.get()
+    override = _OVERRIDE.get()
+    if override is not None:
+        return override
     env = os.environ.get(ENV_VAR)
     return parse_bytes(env) if env not in (None, "") else default_budget()
 

@@ -30,11 +30,15 @@ import logging
 import math
 import os
 import re
+from collections.abc import Callable
 from pathlib import Path
+from typing import TypeVar
 
 import numpy as np
 
 from ..core._errors import ConfigError
+
+_T = TypeVar("_T")
 
 __all__ = ["parse_dask", "dask_client", "check_workers", "check_executor", "cluster_chunk", "run_on_cluster", "run_chunk",
            "run_blocks", "run_block", "versions", "RETRIES", "TIMEOUT", "TASKS_PER_WORKER"]
@@ -145,7 +149,7 @@ _RUNNERS: dict = {}  # per worker process: (work hash, mechanism) -> compiled _R
 _BATCHES: dict = {}  # per worker process: sensitivity batch key -> its scan_fn (run_batch compiles it once)
 
 
-def _cached(cache: dict, key, make) -> tuple[object, bool]:
+def _cached(cache: dict, key, make: Callable[[], _T]) -> tuple[_T, bool]:
     """``(cache[key], made now)``, made by ``make()`` on first use; at most 16 kept (a
     long-lived worker serving many studies)."""
     if key in cache:
@@ -168,7 +172,7 @@ def _x64(on: bool):
 
     if hasattr(jax, "enable_x64"):
         return jax.enable_x64(on)
-    from jax.experimental import disable_x64, enable_x64  # older JAX
+    from jax.experimental import disable_x64, enable_x64  # type: ignore[attr-defined]  # older JAX only
 
     return enable_x64() if on else disable_x64()
 

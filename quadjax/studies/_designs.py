@@ -108,7 +108,7 @@ def legacy_target(key: str) -> tuple[str | None, str | None]:
 def _unit_changed(key: str, where: str | None = None) -> ConfigError:
     """A 0.2 key in another unit, named where its values would be read in the old unit."""
     new, old_unit, unit, factor = converted(key)
-    shown = (where, key) if where and where.startswith("--") else (f"{where}.{key}" if where else key, NO_VALUE)
+    shown: tuple[str, Any] = (where, key) if where and where.startswith("--") else (f"{where}.{key}" if where else key, NO_VALUE)
     return ConfigError(*shown, f"is the quadjax 0.2 key in {old_unit}; name {new} [{unit}] instead (values times {factor:.6g})")
 
 
@@ -317,12 +317,14 @@ def _grid_axis(spec: SweepSpec, p: SweepParam) -> np.ndarray:
         return np.asarray(p.values, dtype=float)
     if p.num == 1:
         return np.asarray([p.low], dtype=float)
+    assert p.low is not None and p.high is not None and p.num is not None  # validate_spec: a grid range has all three
     if spec.design == "loguniform" or p.scale == "log":
         return np.geomspace(p.low, p.high, p.num)
     return np.linspace(p.low, p.high, p.num)
 
 
 def _from_unit(spec: SweepSpec, p: SweepParam, u: np.ndarray) -> np.ndarray:
+    assert p.low is not None and p.high is not None  # validate_spec: a random design's range has both ends
     if spec.design == "loguniform" or p.scale == "log":
         return np.exp(np.log(p.low) + u * (np.log(p.high) - np.log(p.low)))
     return p.low + u * (p.high - p.low)

@@ -9,6 +9,7 @@ import re
 import warnings
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -187,7 +188,7 @@ def _index_summary(v: np.ndarray, ok: np.ndarray) -> dict:
     from ._table import quantile
 
     allv = np.where(ok, v, np.inf)
-    s = dict(median=quantile(allv, 0.5), p90=quantile(allv, 0.9), max=float(allv.max()) if allv.size else float("nan"),
+    s: dict[str, Any] = dict(median=quantile(allv, 0.5), p90=quantile(allv, 0.9), max=float(allv.max()) if allv.size else float("nan"),
              stable_fraction=float(ok.mean()) if ok.size else float("nan"))
     good = v[ok]
     s["stable"] = dict(n=int(good.size), median=quantile(good, 0.5), p90=quantile(good, 0.9),
@@ -217,7 +218,7 @@ def summarise(result, mechanisms, keys, bound: float, worst: int = 5) -> dict:
     for m in mechanisms:
         sel = mech == m
         n = int(sel.sum())
-        s = dict(samples=n, stable=float(ok[sel].mean()), diverged=int((sel & ~ok).sum()),
+        s: dict[str, Any] = dict(samples=n, stable=float(ok[sel].mean()), diverged=int((sel & ~ok).sum()),
                  within_bound=float((ok[sel] & (pos[sel] <= bound)).mean()), bound_m=bound, indices={})
         for idx in _INDICES + ("saturated_fraction",):
             s["indices"][idx] = _index_summary(result.column(idx).astype(float)[sel], ok[sel])

@@ -304,8 +304,10 @@ class _Batch:
             return (block_values(self.fn, b, self.dtype, self.chunk) for b in blocks)
         from ._dask import run_blocks
 
-        self.job["calls"] += 1
-        return run_blocks(self.executor, dict(self.job, call=f"{self.job['run']}-{self.job['calls']}"), blocks)
+        job = self.job
+        assert job is not None  # made in __init__ whenever there is an executor
+        job["calls"] += 1
+        return run_blocks(self.executor, dict(job, call=f"{job['run']}-{job['calls']}"), blocks)
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
         pts = np.asarray(x, dtype=np.float64).T

@@ -97,7 +97,7 @@ def _bar(plan: _Plan, mechs, steps: int, enabled: bool, resume: bool) -> Progres
                    rate_unit="M member-steps/s", rate_scale=1e6, enabled=enabled)
     if resume and plan.outp is not None:
         n = plan.n_chunks * len(mechs)
-        k = sum(plan.chunk_path(m, ci).is_file() for m in mechs for ci in range(plan.n_chunks))
+        k = sum((c := plan.chunk_path(m, ci)) is not None and c.is_file() for m in mechs for ci in range(plan.n_chunks))
         bar.note(f"resuming: {k} of {n} chunks done")
     return bar
 
@@ -216,16 +216,18 @@ class _Runner:
 
 def _run_mechanism(mcfg: Config, mech: str, plan: _Plan, bar: Progress) -> list[np.ndarray]:
     """The chunks of one mechanism, in this process (verified finished chunks on disk are reused)."""
-    run, out = _Runner(mcfg, mech, plan), [None] * plan.n_chunks
+    run = _Runner(mcfg, mech, plan)
+    out: list[np.ndarray] = []
     for ci in range(plan.n_chunks):
         lo, hi = plan.bounds(ci)
-        out[ci] = plan.load(mech, ci)
-        if out[ci] is not None:
+        data = plan.load(mech, ci)
+        if data is not None:
             bar.update(hi - lo, computed=False, desc=mech)
         else:
             compiles = run.fn is None  # this chunk's time includes compiling: not in the rate
-            out[ci] = run(ci)
+            data = run(ci)
             bar.update(hi - lo, compiled=compiles, desc=mech)
+        out.append(data)
         if plan.interrupt is not None:
             plan.interrupt.check()
     return out
@@ -330,7 +332,7 @@ def sweep(cfg: Config, spec: SweepSpec, out: str | Path | None = None, *, resume
     manifest = _manifest(cfg, spec, plan.chunk, plan.dtype, points) if plan.outp is not None else None
     plan.work = work_hash(manifest) if manifest is not None else ""
     with deferred_sigint() as plan.interrupt, locked(plan.outp):
-        if plan.outp is not None:
+        if plan.outp is not None and manifest is not None:  # (one implies the other)
             open_store(plan.outp, manifest, resume)
             if designed:
                 _replay_files(plan.outp, cfg, spec, plan.dtype, manifest["provenance"])

@@ -136,7 +136,7 @@ class SweepResult:
         self.columns, self.path = list(columns), path
         rows = [] if rows is None else rows
         self.data = {c: _column_array([r[i] for r in rows]) for i, c in enumerate(self.columns)}
-        self._rows = None
+        self._rows: list[list[Any]] | None = None
 
     @classmethod
     def from_columns(cls, data: dict[str, np.ndarray], path: Path | None = None) -> SweepResult:

@@ -259,7 +259,9 @@ def log_colorbar(fig, mesh, ax, label: str | None = None, ticks: int = 5, **kw):
 
     cb = fig.colorbar(mesh, ax=ax, label=label, **kw)
     n = mesh.norm
-    cb.set_ticks(np.geomspace(n.vmin, n.vmax, ticks) if isinstance(n, LogNorm) else np.linspace(n.vmin, n.vmax, ticks))
+    lo, hi = n.vmin, n.vmax  # set: the mappable has data, so its norm is scaled
+    assert lo is not None and hi is not None
+    cb.set_ticks(np.geomspace(lo, hi, ticks) if isinstance(n, LogNorm) else np.linspace(lo, hi, ticks))
     cb.ax.yaxis.set_minor_locator(NullLocator())
     cb.ax.set_yticklabels([f"{t:.4g}" for t in cb.get_ticks()])
     return cb

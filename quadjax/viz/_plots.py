@@ -267,7 +267,7 @@ def plot_paper(logs: Mapping[str, object], out: Path, configs=None, fmt: str = "
     fails = {m: failure_of((results or {}).get(m)) for m in logs}
     Ls = {m: cut_after(log_arrays(log), fails[m]) for m, log in logs.items()}
     styles = {m: (failure_label(lab, fails[m]), c) for m, (lab, c) in mechanism_styles(Ls).items()}
-    marks = {m: [(fails[m][0], styles[m][1])] if fails[m] else [] for m in Ls}
+    marks = {m: [(f[0], styles[m][1])] if (f := fails[m]) else [] for m in Ls}
     every = [mk for m in Ls for mk in marks[m]]
     cfgs = configs if isinstance(configs, Mapping) or configs is None else {m: configs for m in Ls}
     figs = _paper_trajectory(plt, Ls, styles, out, fmt, every)
