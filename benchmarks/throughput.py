@@ -154,7 +154,7 @@ def measure(fn, repeats: int = REPEATS, attempts: int = 3, cap_s: float = 45.0):
     """``timed`` after ``settle``; re-timed (up to ``attempts``) when other processes were
     busy during the timed calls, keeping the attempt with the least interference."""
     best = None
-    for _ in range(attempts):
+    for i in range(attempts):  # noqa: B007 (the attempts made are returned below)
         settle(cap_s)
         r = timed(fn, repeats)
         if best is None or r[3] < best[3]:
