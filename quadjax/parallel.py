@@ -24,7 +24,9 @@ import functools
 import os
 import re
 
+import jax
 import numpy as np
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 __all__ = ["LANE", "BLOCK", "batched", "use_all_cores", "setup_devices", "available_cores", "device_count", "padded_size", "batch_sharding", "shard_batch", "run_batch"]
 
@@ -50,8 +52,6 @@ def available_cores() -> int:
 
 
 def _accelerator_requested() -> bool:
-    import jax
-
     plats = jax.config.jax_platforms or os.environ.get("JAX_PLATFORMS", "")  # type: ignore[attr-defined]  # jax declares its options at run time
     first = plats.split(",")[0].strip().lower() if plats else ""
     return first not in ("", "cpu")
@@ -74,8 +74,6 @@ def use_all_cores(n: int | None = None) -> int:
     or ``jax.devices()``): after that, asking for a different count raises
     ``RuntimeError``; asking for the current one is fine.
     """
-    import jax
-
     if n is None and os.environ.get(_ENV, "").strip():
         n = _env_devices()
     if _accelerator_requested():
@@ -108,8 +106,6 @@ def setup_devices(n: int | None = None) -> int:
     try:
         return use_all_cores()
     except RuntimeError:
-        import jax
-
         return len(jax.devices("cpu"))
 
 
@@ -125,8 +121,6 @@ def _env_devices() -> int:
 
 
 def _devices():
-    import jax
-
     return jax.local_devices()
 
 
@@ -152,8 +146,6 @@ def batch_sharding():
     """The ``NamedSharding`` of a batch over this process's devices (1-D mesh
     ``("batch",)``), or ``None`` with one device.  On a Dask cluster each worker
     process shards its own chunks over its own local devices (no collectives)."""
-    from jax.sharding import Mesh, NamedSharding, PartitionSpec
-
     devs = _devices()
     if len(devs) < 2:
         return None
@@ -164,8 +156,6 @@ def shard_batch(x, size: int | None = None):
     """A batched pytree (leading axis = members) padded to ``size`` (default
     ``padded_size``) with copies of its first member and placed across the devices.
     Returns ``(sharded pytree, number of real members)``."""
-    import jax
-
     leaves = jax.tree_util.tree_leaves(x)
     if not leaves:
         raise ValueError("shard_batch: empty pytree")
@@ -180,8 +170,6 @@ def shard_batch(x, size: int | None = None):
 
 def _per_device(fn, block: int, on_cpu: bool):
     """``vmap(fn)`` over one device's members; on a CPU in blocks of ``block``."""
-    import jax
-
     def local(*xs):
         n = int(np.shape(jax.tree_util.tree_leaves(xs)[0])[0])
         if n % LANE:
@@ -202,8 +190,6 @@ def batched(fn, block: int | None = None):
     members, a multiple of ``LANE`` per device (``shard_batch`` pads it); every output
     leaf has the members first.  The numbers are those of ``jax.jit(jax.vmap(fn))``, bit
     for bit (``tests/test_devices.py``)."""
-    import jax
-
     block = BLOCK if block is None else int(block)
     if block < 0 or block % LANE:
         raise ValueError(f"batched: block = {block}, must be a multiple of LANE = {LANE} (0: no blocks)")
@@ -218,8 +204,6 @@ def batched(fn, block: int | None = None):
 
 @functools.lru_cache(maxsize=64)
 def _compiled(fn):
-    import jax
-
     return jax.jit(jax.vmap(fn))
 
 
@@ -235,8 +219,6 @@ def run_batch(fn, *batched_args, finish=None, size: int | None = None):
     ``simulate(...).final`` (or ``.final.acc``) and ``finish`` compute what follows, as the
     sweep does (``_sweep``).  ``size``: the padded batch (default ``padded_size``), e.g.
     one size for every chunk of a sweep so that all chunks share one compiled program."""
-    import jax
-
     args, n = shard_batch(batched_args, size)
     out = batched(fn)(*args)
     if finish is not None:

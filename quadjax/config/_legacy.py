@@ -20,6 +20,7 @@ import math
 import warnings
 from typing import Any
 
+import jax
 import numpy as np
 
 from ..core._errors import ConfigError
@@ -132,8 +133,6 @@ def _smoothing_items(items):
 
 
 def _traced(x) -> bool:
-    import jax
-
     return isinstance(x, jax.core.Tracer)
 
 

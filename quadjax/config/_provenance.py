@@ -18,18 +18,19 @@ from __future__ import annotations
 import platform
 import time
 
+import jax
 import numpy as np
+
+from .._version import __version__
 
 __all__ = ["provenance"]
 
 
 def provenance(dtype=None) -> dict:
     """The record for a run in ``dtype`` (default: the current default float dtype)."""
-    import jax
     import jaxlib
 
     from ..core._simulate import float_dtype
-    from ._version import __version__
 
     devs = jax.devices()
     return dict(

@@ -34,8 +34,10 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import TypeVar
 
+import jax
 import numpy as np
 
+from .._version import __version__
 from ..core._errors import ConfigError
 
 _T = TypeVar("_T")
@@ -76,10 +78,6 @@ def parse_dask(text: str) -> tuple[str, int | str]:
 
 def versions() -> dict:
     """The versions a worker must share with the client (its numbers depend on them)."""
-    import jax
-
-    from ._version import __version__
-
     return dict(quadjax=__version__, jax=jax.__version__, numpy=np.__version__)
 
 
@@ -168,8 +166,6 @@ def _same_versions(job: dict) -> None:
 def _x64(on: bool):
     """The client's float width for this task's thread (the worker's global JAX config is
     left alone)."""
-    import jax
-
     if hasattr(jax, "enable_x64"):
         return jax.enable_x64(on)
     from jax.experimental import disable_x64, enable_x64  # type: ignore[attr-defined]  # older JAX only

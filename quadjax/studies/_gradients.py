@@ -16,7 +16,10 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
+import jax
+import jax.numpy as jnp
 import numpy as np
+from jax.flatten_util import ravel_pytree
 
 __all__ = ["value_and_grad", "gradient_mode", "GRAD_MODES", "FORWARD_MAX_LEAVES", "FORWARD_MAX_BATCH"]
 
@@ -40,10 +43,6 @@ def gradient_mode(mode: str, leaves: int, batch: int = 1) -> str:
 
 
 def _forward(cost: Callable) -> Callable:
-    import jax
-    import jax.numpy as jnp
-    from jax.flatten_util import ravel_pytree
-
     def vg(theta, *args):
         flat, unravel = ravel_pytree(theta)
         basis = jnp.eye(flat.shape[0], dtype=flat.dtype)
@@ -71,8 +70,6 @@ def value_and_grad(cost: Callable, mode: str = "auto", batch: int = 1) -> Callab
 
     The two modes agree to rounding (float64: ~1e-12 relative on the paper preset).
     """
-    import jax
-
     gradient_mode(mode, 0)  # a ConfigError for an unknown mode
 
     def vg(theta, *args):

@@ -5,6 +5,10 @@ labelled (``exact`` or ``smoothed, ε=...``)."""
 
 from __future__ import annotations
 
+import jax
+import jax.numpy as jnp
+import optax
+
 from ..core._errors import ConfigError
 
 __all__ = ["check_optimizer", "optimizer_update", "initial_state", "mode_text"]
@@ -21,8 +25,6 @@ def optimizer_update(opt, g, state, theta, value, value_fn):
     """``opt.update`` with what it may need: optimizers with extra arguments (optax's
     ``GradientTransformationExtraArgs``: ``optax.lbfgs``, line searches,
     ``reduce_on_plateau``) also get ``value=``, ``grad=`` and ``value_fn=``."""
-    import optax
-
     if not isinstance(opt, optax.GradientTransformationExtraArgs):
         return opt.update(g, state, theta)
     try:
@@ -36,9 +38,6 @@ def initial_state(opt, theta):
     """``opt.init`` per start, cast to the dtypes its ``update`` returns (found on a cheap
     quadratic): otherwise an optimizer such as ``optax.lbfgs`` retraces the whole
     simulation at the second step."""
-    import jax
-    import jax.numpy as jnp
-
     state = jax.vmap(opt.init)(theta)
     p = theta[0]
     quad = lambda q: jnp.sum(q * q)  # noqa: E731

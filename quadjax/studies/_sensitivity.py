@@ -29,6 +29,8 @@ import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 
 from ..config._advice import advised, ignored_keys, warn_inert
@@ -51,8 +53,6 @@ DEFAULT_ADAPT_KEYS = ("adapt.gamma_p", "adapt.gamma_d", "adapt.k_theta", "adapt.
 
 def index_vector(metrics):
     """The L2 indices of ``Metrics`` as one vector, in ``INDEX_NAMES`` order."""
-    import jax.numpy as jnp
-
     m = metrics
     return jnp.concatenate([m.l2_e, m.l2_ec, m.l2_u, m.pos_rms, jnp.reshape(m.pos_rms_total, (1,))])
 
@@ -112,8 +112,6 @@ def check_params(cfg: Config, params: Sequence[str] | None) -> list[str]:
 
 def _scaled(cfg: Config, keys: Sequence[str], bases: Sequence[np.ndarray], s):
     """``cfg`` with parameter ``j`` at ``bases[j] · exp(s[j])`` (``s`` may be traced)."""
-    import jax.numpy as jnp
-
     for j, (k, b) in enumerate(zip(keys, bases)):
         cfg = set_value(cfg, k, jnp.asarray(b, dtype=s.dtype) * jnp.exp(s[j]))
     return cfg
@@ -156,9 +154,6 @@ def elasticities(cfg: Config, params: Sequence[str] | None = None, *, dtype=None
     elasticities: its indices cover only ``[t0, fail_time)``, so ``values`` are +inf and
     ``elasticity`` NaN (``null`` in strict JSON).
     """
-    import jax
-    import jax.numpy as jnp
-
     from ..config._validate import validate
     from ..core._simulate import float_dtype
 
@@ -352,8 +347,6 @@ def sobol(cfg: Config, params: Sequence[str] | None = None, samples: int = 256, 
     ``diverged``, ``diverged_fraction``, ``note`` (``""`` when the indices are estimated),
     ``seed``.
     """
-    import jax.numpy as jnp
-
     from ..config._validate import validate
     from ..core._simulate import float_dtype
 

@@ -23,6 +23,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+import jax
 import numpy as np
 
 from ..config._advice import advised, warn_inert
@@ -141,8 +142,6 @@ def _replay_files(outp: Path, cfg: Config, spec: SweepSpec, dtype, prov: dict) -
 def _check_single_process() -> None:
     """A sweep is no longer split over ``jax.distributed`` processes (each would run it
     all): refuse, pointing to the Dask executor."""
-    import jax
-
     if jax.process_count() > 1:
         raise ConfigError("jax.distributed", f"{jax.process_count()} processes", "a sweep runs in one process or on a "
                           "Dask cluster: call quadjax.sweep(..., executor=client) from one process (quadjax sweep "
