@@ -430,9 +430,6 @@ def test_levant2_on_sinusoid(amp, freq):
 def test_float64_thirds_and_sixths_are_accurate_and_differentiable():
     # float64 a^(1/3), a^(2/3), a^(1/6) come from a vectorised cube root (bit-level guess and
     # three Halley steps) instead of exp(p log a): compared with NumPy's cbrt over 600 decades
-    import jax
-    import jax.numpy as jnp
-
     from quadjax.core._math import spow
 
     with jax.enable_x64(True):

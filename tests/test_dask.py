@@ -15,6 +15,7 @@ import threading
 import time
 from pathlib import Path
 
+import jax
 import numpy as np
 import pytest
 
@@ -172,8 +173,6 @@ def test_executor_must_be_a_client(spec_file):
 
 
 def test_a_jax_distributed_run_is_refused(spec_file, monkeypatch, tmp_path):
-    import jax
-
     cfg, spec = load_sweep_spec(spec_file)
     monkeypatch.setattr(jax, "process_count", lambda: 2)
     with pytest.raises(ConfigError, match="Dask cluster"):

@@ -10,6 +10,7 @@ import json
 import math
 import re
 
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -257,8 +258,6 @@ def test_full_model_convergence_never_is_never(tmp_path):
 def test_the_batched_convergence_time_agrees_and_never_is_not_the_horizon(err, expect):
     """claimsearch's JAX screen says inf where qj.convergence_time says never (None), never
     the horizon; otherwise the same time."""
-    import jax.numpy as jnp
-
     from quadjax import claimsearch
 
     t = np.arange(5) * 0.1

@@ -4,6 +4,7 @@ numbers are ``null`` (``fail_time: null`` = never diverged)."""
 import json
 import math
 
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -25,8 +26,6 @@ def test_strict_parser_rejects_what_json_dumps_writes_by_default():
 
 
 def test_dumps_strict_turns_non_finite_into_null():
-    import jax.numpy as jnp
-
     obj = {"fail_time": math.inf, "a": [1.0, -math.inf, float("nan")], "n": np.float32(np.nan), "i": np.int64(3),
            "b": np.bool_(True), "arr": np.array([1.5, np.inf]), "j": jnp.asarray([2.0, jnp.nan]), "t": (1, "x"),
            "s": "inf", "z": np.float64(0.25), 4: None}
