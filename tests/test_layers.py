@@ -90,8 +90,9 @@ def test_the_core_imports_only_itself_jax_numpy_and_the_standard_library():
 
 
 def test_matplotlib_is_imported_only_in_viz():
-    rule = lambda me, layer, target: ("matplotlib outside viz" if target.split(".")[0] == "matplotlib"  # noqa: E731
-                                      and layer != "viz" else None)
+    def rule(me, layer, target):
+        return "matplotlib outside viz" if target.split(".")[0] == "matplotlib" and layer != "viz" else None
+
     assert violations(rule) == []
 
 

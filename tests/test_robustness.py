@@ -60,7 +60,9 @@ def test_zero_and_disabled_agree(model):
 
 def test_turbulence_is_seeded():
     t = jnp.linspace(0.0, 10.0, 501)
-    f = lambda seed: np.asarray(jax.vmap(lambda tt: qj.apply_overrides(qj.paper(), {"disturbance.kind": "turbulence", "disturbance.seed": seed}).disturbance(tt)[0])(t))  # noqa: E731
+    def f(seed):
+        cfg = qj.apply_overrides(qj.paper(), {"disturbance.kind": "turbulence", "disturbance.seed": seed})
+        return np.asarray(jax.vmap(lambda tt: cfg.disturbance(tt)[0])(t))
     a, b, c = f(3), f(3), f(4)
     assert np.array_equal(a, b) and not np.allclose(a, c)
     assert np.std(a[:, 0]) > 0.05
