@@ -140,7 +140,7 @@ def main() -> None:
     out = {}
     for name in names:
         out[name] = run_step(name, a.rows)
-        log(f"{name:<13} {a.rows} rows x {COLUMNS} columns: {out[name]['seconds']:7.2f} s wall, {out[name]['cpu_seconds']:7.2f} s CPU, "
+        log(f"{name:<13} {a.rows} rows x {COLUMNS} columns: {out[name]['seconds']:7.2f} " f"s wall, {out[name]['cpu_seconds']:7.2f} s CPU, "
             f"peak memory +{out[name]['peak_growth_mb']:.0f} MB")
     load = (machine_busy_seconds() - busy0) / (time.monotonic() - wall0)
     log(f"machine: {os.cpu_count()} CPUs, busy {load:.2f} CPUs on average during the run (this benchmark ~1)")

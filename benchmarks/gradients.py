@@ -7,8 +7,8 @@ preset with MIT-HOSM, differentiated with respect to six leaves in log space, as
 ``qj.tune`` does (``adapt.gamma_p``, ``adapt.gamma_d``, ``mechanism.alpha_p``,
 ``mechanism.alpha_v``, ``reference.omega_n``, ``reference.zeta``; per-axis fields set to
 one value on all axes), with the smooth laws ``smoothing.kind = "smooth"``,
-``smoothing.eps = 1e-2`` (the starting ε of the tuner's annealed mode).  Batch 64 is ``jax.vmap`` over 64 parameter sets (log-normal spread 0.1 around the
-preset).
+``smoothing.eps = 1e-2`` (the starting ε of the tuner's annealed mode).  Batch 64 is
+``jax.vmap`` over 64 parameter sets (log-normal spread 0.1 around the preset).
 
 Timing (one subprocess per dtype, so that x64 is switched on only for float64): every
 program is compiled first (``lower().compile()``, timed separately), run once as a
@@ -428,7 +428,7 @@ def fit_exponent(h, y, floor: float = 0.0) -> float:
 
 
 def timing_table(rows) -> list[str]:
-    out = ["| dtype | batch | method | compile [s] | wall median [ms] | CPU median [ms] | ratio (wall) | ratio (CPU) | others' CPUs |",
+    out = ["| dtype | batch | method | compile [s] | wall median [ms] | " "CPU median [ms] | ratio (wall) | ratio (CPU) | others' CPUs |",
            "|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         out.append(
@@ -439,7 +439,7 @@ def timing_table(rows) -> list[str]:
 
 
 def memory_table(mem, idle) -> list[str]:
-    out = ["| dtype | method | horizon [s] | peak RSS [MiB] | above idle [MiB] | peak after compile, before run [MiB] | XLA temp buffers [MiB] |",
+    out = ["| dtype | method | horizon [s] | peak RSS [MiB] | above idle [MiB] " "| peak after compile, before run [MiB] | XLA temp buffers [MiB] |",
            "|---|---|---|---|---|---|---|"]
     for r in mem:
         if "peak_rss_bytes" not in r:
@@ -476,7 +476,7 @@ def goals(res: dict) -> list[dict]:
         g.append(dict(
             id=f"memory_{dt}_B{MEM_BATCH}_{top['horizon_s']:g}s", goal="peak RSS < 2 GiB",
             met=bool(top["peak_rss_bytes"] < GOAL_MEM_BYTES),
-            measured=f"{top['peak_rss_bytes'] / 2**20:.0f} MiB peak ({(top['peak_rss_bytes'] - res['idle'][dt]) / 2**20:.0f} MiB above idle)",
+            measured=f"{top['peak_rss_bytes'] / 2**20:.0f} MiB peak " f"({(top['peak_rss_bytes'] - res['idle'][dt]) / 2**20:.0f} MiB above idle)",
         ))
         hs = [r["horizon_s"] for r in lib]
         above = [r["peak_rss_bytes"] - res["idle"][dt] for r in lib]
@@ -485,7 +485,7 @@ def goals(res: dict) -> list[dict]:
         g.append(dict(
             id=f"memory_growth_{dt}", goal="clearly sublinear growth in the horizon",
             met=bool(growth < 0.5 * hs[-1] / hs[0]),
-            measured=f"RSS above idle x{growth:.2f} for horizon x{hs[-1] / hs[0]:g}; XLA temp bytes ~ T^{fit_exponent(hs, temp):.2f}",
+            measured=f"RSS above idle x{growth:.2f} for horizon x{hs[-1] / hs[0]:g}; " f"XLA temp bytes ~ T^{fit_exponent(hs, temp):.2f}",
         ))
     if auto:
         worst = max(auto, key=lambda r: r["ratio_wall"])
@@ -498,7 +498,7 @@ def goals(res: dict) -> list[dict]:
             target=GOAL_RATIO, measured=worst["ratio_wall"], reached=reached, others_cpus=others,
             met=bool(reached and others <= 0.15 and not res.get("quick")),
             detail="value_and_grad(auto) / forward (wall, one pinned CPU): "
-                   + ", ".join(f"{r['dtype']} B={r['batch']} {r['ratio_wall']:.2f}× (picks {'forward' if r['batch'] <= 8 else 'reverse'})" for r in auto)
+                   + ", ".join(f"{r['dtype']} B={r['batch']} {r['ratio_wall']:.2f}× " f"(picks {'forward' if r['batch'] <= 8 else 'reverse'})" for r in auto)
                    + "; memory: " + ("; ".join(x["measured"] for x in growth) if growth else "not measured in this run"),
         ))
     return g
@@ -548,16 +548,16 @@ def main(argv=None) -> int:
     log("quadjax gradient benchmark" + (" (QUICK)" if quick else ""))
     for k in ("cpu", "os_cpu_count", "jax", "jaxlib", "devices", "xla_flags", "git_head", "quadjax_dirty"):
         log(f"  {k}: {env[k]}")
-    log(f"  mechanism {MECHANISM}, cost qj.tuning_cost(default CostWeights), smoothing.eps {SMOOTHING:g}, d/d log of {', '.join(KEYS)}")
-    log(f"  timing: dtypes {DTYPES}, batches {BATCHES}, horizon {horizon:g} s at dt = 1 ms, {repeats} interleaved rounds after a warm-up")
-    log(f"  memory: batch {MEM_BATCH}, horizons {mem_h} s, methods {mem_methods}; other processes now use {others_load():.2f} CPUs")
+    log(f"  mechanism {MECHANISM}, cost qj.tuning_cost(default CostWeights), " f"smoothing.eps {SMOOTHING:g}, d/d log of {', '.join(KEYS)}")
+    log(f"  timing: dtypes {DTYPES}, batches {BATCHES}, horizon {horizon:g} " f"s at dt = 1 ms, {repeats} interleaved rounds after a warm-up")
+    log(f"  memory: batch {MEM_BATCH}, horizons {mem_h} s, methods " f"{mem_methods}; other processes now use {others_load():.2f} CPUs")
     res: dict = dict(
         kind="quadjax-gradients", quick=quick, env=env,
         setup=dict(mechanism=MECHANISM, keys=list(KEYS), smoothing=SMOOTHING, spread=SPREAD, cost="qj.tuning_cost, CostWeights()",
                    timing_horizon_s=horizon, batches=list(BATCHES), repeats=repeats, dt_s=1e-3,
                    short_segment_steps={dt: SHORT_SEGMENT_BYTES // (3 * np.dtype(dt).itemsize) for dt in DTYPES},
                    sqrt_segment_steps=math.isqrt(int(round(horizon / 1e-3))),
-                   library_checkpoint="qj.Checkpoint() (segments of 40 steps in float32, 20 in float64, per-step remat; grouped isqrt(#segments) at a time beyond 512 segments)",
+                   library_checkpoint="qj.Checkpoint() (segments of 40 steps in float32, 20 in float64, " "per-step remat; grouped isqrt(#segments) at a time beyond 512 segments)",
                    mem_batch=MEM_BATCH, mem_horizons_s=list(mem_h), methods=list(methods), mem_methods=list(mem_methods)),
         timing=[], grads_b1={}, memory=[], idle={},
     )

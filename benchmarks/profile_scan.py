@@ -130,8 +130,8 @@ def main(argv=None) -> int:
                 r["ratio_vs_default"] = base["per_iteration_us"] / r["per_iteration_us"] if ok else float("nan")
                 rows.append(r)
                 h = r["hlo"]
-                print(f"{dt} B={b:<5d} {v:8s} {r['per_iteration_us']:9.2f} us/iter  overhead {r['per_call_overhead_ms']:7.2f} ms  "
-                      f"{(r['member_steps_per_s'] or 0) / 1e6:7.2f} M member-steps/s  speed vs default {r['ratio_vs_default']:.2f}  "
+                print(f"{dt} B={b:<5d} {v:8s} {r['per_iteration_us']:9.2f} " f"us/iter  overhead {r['per_call_overhead_ms']:7.2f} ms  "
+                      f"{(r['member_steps_per_s'] or 0) / 1e6:7.2f} M member-steps/s " f" speed vs default {r['ratio_vs_default']:.2f}  "
                       f"bit-identical {same}  fusions {h['fusion_computations']} while {h['while_loops']} "
                       f"carried {h['while_tuple_elements']}  [{load()}]", flush=True)
     if args.json:

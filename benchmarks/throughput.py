@@ -670,7 +670,7 @@ def goals(res: dict) -> list[dict]:
     ok = q32 is not None and r is not None and q32 >= 40e6 and r >= 4.5 and worst <= 1e-3
     add("f32_rate", "float32 ≥ 40 M member-steps/s and ≥ 4.5× the faster numba kernel; every index within 1e-3 of float64",
         40e6, "rate", q32, ok, load("quadjax_f32", "numba_best"),
-        f"{fmt_rate(q32)} member-steps/s, {r or float('nan'):.2f}× numba ({fmt_rate(nb)}){sp}; float32 vs float64 max rel. "
+        f"{fmt_rate(q32)} member-steps/s, {r or float('nan'):.2f}× " f"numba ({fmt_rate(nb)}){sp}; float32 vs float64 max rel. "
         f"diff {f32.get('max_rel', float('nan')):.1e} (batch {f32.get('batch')}, {f32.get('horizon_s')} s)"
         + (f", {f32_40['max_rel']:.1e} over {f32_40['members']} members at {f32_40['horizon_s']:g} s" if f32_40 else ""))
     r, sp = ratio("quadjax_f64", "numba_best")
@@ -682,7 +682,7 @@ def goals(res: dict) -> list[dict]:
     r, sp = ratio("quadjax_f64_b64", "numpy_b64")
     add("vs_numpy_64", f"≥ 100× NumPy (float64) at batch {gr.get('small_batch')}", 100.0, "ratio", r,
         r is not None and r >= 100.0, load("quadjax_f64_b64", "numpy_b64"),
-        f"{fmt_rate(rate('quadjax_f64_b64'))} vs {fmt_rate(rate('numpy_b64'))} ({gr.get('small_horizon_s')} s horizon){sp}")
+        f"{fmt_rate(rate('quadjax_f64_b64'))} vs {fmt_rate(rate('numpy_b64'))} " f"({gr.get('small_horizon_s')} s horizon){sp}")
     full = rate("quadjax_full_f32")
     add("full_f32", "full model float32 ≥ 12 M member-steps/s", 12e6, "rate", full, full is not None and full >= 12e6,
         load("quadjax_full_f32"), f"MIT-HOSM batch {gr.get('batch')}: {fmt_rate(full)}")
@@ -763,7 +763,7 @@ def markdown(res: dict) -> str:
     L.append("|---|---|---|---|---|---|")
     for g in res["goals"]:
         oth = "—" if g["others_cpus"] is None else f"{g['others_cpus']:.2f}"
-        L.append(f"| {g['goal']} | {fmt_goal(g, 'target')} | {fmt_goal(g, 'measured')} | {met_label(g)} | {oth} | {g['detail']} |")
+        L.append(f"| {g['goal']} | {fmt_goal(g, 'target')} | {fmt_goal(g, 'measured')} " f"| {met_label(g)} | {oth} | {g['detail']} |")
     L.append("")
     L.append("### quadjax, member-steps per second")
     L.append("")
@@ -858,7 +858,7 @@ def goals_markdown(res: dict) -> str:
     L += ["| goal | target | measured | met | others' CPU | detail |", "|---|---|---|---|---|---|"]
     for g in res["goals"]:
         oth = "—" if g["others_cpus"] is None else f"{g['others_cpus']:.2f}"
-        L.append(f"| {g['goal']} | {fmt_goal(g, 'target')} | {fmt_goal(g, 'measured')} | {met_label(g)} | {oth} | {g['detail']} |")
+        L.append(f"| {g['goal']} | {fmt_goal(g, 'target')} | {fmt_goal(g, 'measured')} " f"| {met_label(g)} | {oth} | {g['detail']} |")
     names = list(gr["summary"])
     L += ["", "| round | " + " | ".join(names) + " |", "|---|" + "---|" * len(names)]
     for i, rd in enumerate(gr["rounds"]):
@@ -1146,12 +1146,12 @@ def main(argv=None) -> int:
     n40 = 64 if quick else 512
     h40 = 4.0 if quick else 40.0
     res["checks"]["float32_vs_float64_40s"] = f32_check_40s(n40, h40)
-    log(f"float32 vs float64 ({n40} members, {h40:g} s): max rel. diff {res['checks']['float32_vs_float64_40s']['max_rel']:.2e}")
+    log(f"float32 vs float64 ({n40} members, {h40:g} s): max rel. diff " f"{res['checks']['float32_vs_float64_40s']['max_rel']:.2e}")
     res["checks"]["equal_work_40s"] = equal_work_check_40s(
         n40, 16 if quick else 64, 2, h40, levels_at=(1.0, 2.0) if quick else (4.0, 10.0, 20.0))
     d = res["checks"]["equal_work_40s"]
     log(f"equal work at {h40:g} s (default XLA flags): numba {d['numba']['max_rel']:.1e}, "
-        f"numba_explog {d['numba_explog']['max_rel']:.1e} (vs numba {d['numba_explog_vs_numba']['max_rel']:.1e}), numpy {d['numpy']['max_rel']:.1e}, "
+        f"numba_explog {d['numba_explog']['max_rel']:.1e} (vs numba " f"{d['numba_explog_vs_numba']['max_rel']:.1e}), numpy {d['numpy']['max_rel']:.1e}, "
         f"python {d['python']['max_rel']:.1e}; numba by horizon {d['numba_max_rel_by_horizon']}")
     if not args.skip_extras:
         s = run_worker("strict", {"XLA_FLAGS": STRICT_XLA_FLAGS}, (n40, 16 if quick else 64, 2, h40))
@@ -1168,13 +1168,13 @@ def main(argv=None) -> int:
         for mode, key in (("sweep", "chunked"), ("unchunked", "unchunked")):
             r = run_worker("memory", None, (mem_members, mem_chunk, mem_h, mode))
             res["extras"]["memory"][key] = r
-            log(f"memory {key}: {r.get('peak_rss_gib', float('nan')):.2f} GiB peak RSS ({r.get('method', r.get('error'))})")
+            log(f"memory {key}: {r.get('peak_rss_gib', float('nan')):.2f} " f"GiB peak RSS ({r.get('method', r.get('error'))})")
         sb = [256] if quick else [4096, 16384]
         r = run_worker("sharded", {"XLA_FLAGS": (os.environ.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=2").strip()},
                        (",".join(map(str, sb)), repeats))
         res["extras"]["sharded"] = r
         for x in r.get("rows", []):
-            log(f"2 devices: {x['variant']:42s} {x['dtype']} B={x['batch']}: {x['member_steps_per_s'] / 1e6:.3f} M member-steps/s")
+            log(f"2 devices: {x['variant']:42s} {x['dtype']} B={x['batch']}: " f"{x['member_steps_per_s'] / 1e6:.3f} M member-steps/s")
         if "error" in r:
             log(r["error"][:500])
         r = run_worker("single_core", None, (bq, repeats))
@@ -1191,7 +1191,7 @@ def main(argv=None) -> int:
         wait_budget_s=QUIET["budget_s"], threshold_cpus=QUIET["threshold"],
         note="CPU used by other processes (from /proc/stat minus this process) during the timed calls; "
              "the machine is shared, so cells with others_cpus > threshold are pessimistic",
-        busy_cells=[f"{r.get('model', '')} {r.get('mechanism', r.get('baseline'))} {r.get('dtype', 'float64')} B={r['batch']}: {r['others_cpus']:.2f}"
+        busy_cells=[f"{r.get('model', '')} {r.get('mechanism', r.get('baseline'))} " f"{r.get('dtype', 'float64')} B={r['batch']}: {r['others_cpus']:.2f}"
                     for r in res["quadjax"] + res["baselines"] if r.get("others_cpus", 0) > QUIET["threshold"]],
     )
     res["goals"] = goals(res)

@@ -209,7 +209,7 @@ def worker(dtype_name: str, mechanisms, horizon: float, steps: int, pin: bool = 
 
         # 1. the price of a gradient, in forward runs, at the tuner's batch
         ratio = measure_ratio(qj, jax, jnp, cfg, keys, np.log(x0), TUNE["starts"], dtype, weights, RATIO_ROUNDS)
-        log(f"  [{dtype_name} {mech}] gradient = {ratio['ratio_cpu']:.2f} forward runs (CPU time; wall {ratio['ratio_wall']:.2f})")
+        log(f"  [{dtype_name} {mech}] gradient = {ratio['ratio_cpu']:.2f} " f"forward runs (CPU time; wall {ratio['ratio_wall']:.2f})")
 
         # 2. gradient tuning
         t0 = time.perf_counter()
@@ -223,8 +223,8 @@ def worker(dtype_name: str, mechanisms, horizon: float, steps: int, pin: bool = 
         grads = steps * TUNE["starts"]
         budget = {k: grads * ratio[f"ratio_{k}"] + n_exact for k in ("cpu", "wall")}
         members = {k: int(math.ceil(v)) for k, v in budget.items()}
-        log(f"  [{dtype_name} {mech}] tune: preset J {tr.initial_cost:.6f} -> tuned J {tr.tuned_cost:.6f} (exact; re-simulated {tuned_check:.6f}) "
-            f"in {tune_wall:.1f} s; budget {budget['cpu']:.0f} simulations ({grads} gradients + {n_exact} exact evaluations)")
+        log(f"  [{dtype_name} {mech}] tune: preset J {tr.initial_cost:.6f} -> " f"tuned J {tr.tuned_cost:.6f} (exact; re-simulated {tuned_check:.6f}) "
+            f"in {tune_wall:.1f} s; budget {budget['cpu']:.0f} simulations " f"({grads} gradients + {n_exact} exact evaluations)")
 
         # 2b. sensitivity checks (not the verdict): other tuner settings, each with its own
         #     measured budget (exact-mode gradients have their own cost ratio)
@@ -242,7 +242,7 @@ def worker(dtype_name: str, mechanisms, horizon: float, steps: int, pin: bool = 
             alts.append(dict(**alt, tuned_cost=ta.tuned_cost, tuned_values=ta.tuned_values, ratio_cpu=r_alt["ratio_cpu"],
                              budget=grads * r_alt["ratio_cpu"] + len(ta.history["exact_candidates"]),
                              exact_candidates=[c["cost"] for c in ta.history["exact_candidates"]], wall_s=time.perf_counter() - t0))
-            log(f"  [{dtype_name} {mech}] sensitivity: tune lr {alt['learning_rate']:g}, smoothing {alt['smoothing']}: tuned J {ta.tuned_cost:.6f} "
+            log(f"  [{dtype_name} {mech}] sensitivity: tune lr {alt['learning_rate']:g}, " f"smoothing {alt['smoothing']}: tuned J {ta.tuned_cost:.6f} "
                 f"(gradient = {r_alt['ratio_cpu']:.1f} forward runs, budget {alts[-1]['budget']:.0f})")
         budget_fm = grads * ratio["forward_mode_ratio_cpu"] + n_exact
 
@@ -316,10 +316,10 @@ def worker(dtype_name: str, mechanisms, horizon: float, steps: int, pin: bool = 
         tuned = tr.tuned_cost
         winner = "tune" if tuned < rnd["median_best"] else "random"
         margin = (rnd["median_best"] - tuned) / rnd["median_best"]
-        log(f"  [{dtype_name} {mech}] random search ({rnd['members']} members x {REPLICATES}): best J median {rnd['median_best']:.6f} "
+        log(f"  [{dtype_name} {mech}] random search ({rnd['members']} members " f"x {REPLICATES}): best J median {rnd['median_best']:.6f} "
             f"[{rnd['min_best']:.6f} .. {rnd['max_best']:.6f}] in {sweep_wall:.1f} s -> {winner} "
             f"({100 * margin:+.1f} % vs the median random best); column cost vs qj.tuning_cost: formula max rel diff "
-            f"{max(c['rel_diff'] for c in checks if c['kind'] == 'formula'):.1e}, fresh simulation {max(c['rel_diff'] for c in checks if c['kind'] != 'formula'):.1e}")
+            f"{max(c['rel_diff'] for c in checks if c['kind'] == 'formula'):.1e}, fresh " f"simulation {max(c['rel_diff'] for c in checks if c['kind'] != 'formula'):.1e}")
         # best-so-far of the whole i.i.d. sample against the number of members (for context)
         sizes = sorted({int(s) for s in np.unique(np.geomspace(1, J.size, 25).astype(int))})
         curve = [dict(members=s, best=float(np.min(J[:s]))) for s in sizes]
@@ -371,10 +371,10 @@ def table(rows) -> list[str]:
     for r in rows:
         rnd = r["random"]["cpu"]
         out.append(
-            f"| {r['dtype']} | {r['mechanism']} | {len(r['keys'])} | {r['tune']['initial_cost']:.4f} | {r['tune']['tuned_cost']:.4f} | "
-            f"{r['ratio']['ratio_cpu']:.1f} (wall {r['ratio']['ratio_wall']:.1f}) | {r['budget_simulations']['cpu']:.0f} | "
+            f"| {r['dtype']} | {r['mechanism']} | {len(r['keys'])} | " f"{r['tune']['initial_cost']:.4f} | {r['tune']['tuned_cost']:.4f} | "
+            f"{r['ratio']['ratio_cpu']:.1f} (wall {r['ratio']['ratio_wall']:.1f}) " f"| {r['budget_simulations']['cpu']:.0f} | "
             f"{rnd['median_best']:.4f} [{rnd['min_best']:.4f}, {rnd['max_best']:.4f}] | {r['winner']} | "
-            f"{100 * r['margin_vs_median_random']:+.1f} % | {r['tune']['wall_s']:.0f} | {r['random_sweep_wall_s']:.0f} | "
+            f"{100 * r['margin_vs_median_random']:+.1f} % | " f"{r['tune']['wall_s']:.0f} | {r['random_sweep_wall_s']:.0f} | "
             f"{r['ratio']['forward_mode_ratio_cpu']:.1f}, {r['forward_mode_budget']['simulations']:.0f}, "
             f"{r['forward_mode_budget']['random_median_best']:.4f} |"
         )
@@ -388,8 +388,8 @@ def sensitivity_table(rows) -> list[str]:
     for r in rows:
         for a in r["sensitivity"]:
             out.append(
-                f"| {r['dtype']} | {r['mechanism']} | {a['learning_rate']:g} | {tuple(a['smoothing'])} | {a['tuned_cost']:.4f} | "
-                f"{a['ratio_cpu']:.1f} | {a['budget']:.0f} | {a['random_median_best']:.4f} [{min(a['random_best']):.4f}] | {a['winner']} |"
+                f"| {r['dtype']} | {r['mechanism']} | {a['learning_rate']:g} " f"| {tuple(a['smoothing'])} | {a['tuned_cost']:.4f} | "
+                f"{a['ratio_cpu']:.1f} | {a['budget']:.0f} | {a['random_median_best']:.4f} " f"[{min(a['random_best']):.4f}] | {a['winner']} |"
             )
     return out
 
@@ -416,7 +416,7 @@ def main(argv=None) -> int:
     log("quadjax: gradient tuning vs random search at an equal simulation budget" + (" (QUICK)" if quick else ""))
     for k in ("jax", "jaxlib", "devices", "os_cpu_count", "git_head", "quadjax_dirty"):
         log(f"  {k}: {env[k]}")
-    log(f"  paper preset, sim.duration = {horizon:g} s (dt = 1 ms) for every method; ranges x/÷{FACTOR:g} around the preset; "
+    log(f"  paper preset, sim.duration = {horizon:g} s (dt = 1 ms) " f"for every method; ranges x/÷{FACTOR:g} around the preset; "
         f"cost qj.tuning_cost(CostWeights()); tune {dict(TUNE, steps=steps)}; dtypes {dtypes}")
     t_all = time.perf_counter()
     rows = []
@@ -446,7 +446,7 @@ def main(argv=None) -> int:
     res = dict(kind="quadjax-tuning-vs-random", quick=quick, env=env,
                setup=dict(horizon_s=horizon, factor=FACTOR, params=PARAMS, tune={**TUNE, "steps": steps}, replicates=REPLICATES,
                           seed=SEED, design="loguniform", cost="qj.tuning_cost(CostWeights())",
-                          budget="steps*starts*r + exact evaluations, r = median CPU time of value_and_grad / forward at the tuner's batch"),
+                          budget="steps*starts*r + exact evaluations, r = median CPU " "time of value_and_grad / forward at the tuner's batch"),
                rows=rows, wall_s=time.perf_counter() - t_all)
     res["summary"] = {f"{r['dtype']}/{r['mechanism']}": dict(winner=r["winner"], tuned=r["tune"]["tuned_cost"],
                                                            random_median_best=r["random"]["cpu"]["median_best"],

@@ -55,7 +55,8 @@ fin = run_batch(run, alphas)
 # the same 13 members padded to 48, in blocks of 8 per device (qj.batched: 3 blocks per device on 2)
 xs, _ = qj.shard_batch(alphas, 48)
 blk = qj.batched(run, block=8)(xs)
-flat = lambda t, n: np.concatenate([np.asarray(x, dtype=np.float64).reshape(n, -1) for x in jax.tree_util.tree_leaves(t)], axis=1)
+flat = lambda t, n: np.concatenate(
+    [np.asarray(x, dtype=np.float64).reshape(n, -1) for x in jax.tree_util.tree_leaves(t)], axis=1)
 np.save(sys.argv[3], np.concatenate([flat(fin, 13), flat(blk, 48)[:13]], axis=1))
 np.save(sys.argv[3] + ".blk.npy", flat(blk, 48))
 print(json.dumps(dict(n=n, devices=len(jax.devices()), local=len(jax.local_devices()))))
@@ -169,7 +170,7 @@ def _cli(args, env_extra=None, **kw):
 
 def test_cli_devices_option(tmp_path):
     # --devices N takes effect before anything runs (any subcommand), also from the environment
-    code = "import sys, jax, quadjax.cli._cli as c; s = c.main(); print('DEVICES', len(jax.devices()), s)"  # as the program
+    code = "import sys, jax, quadjax.cli._cli as c; s = " "c.main(); print('DEVICES', len(jax.devices()), s)"  # as the program
     p = _cli(["-c", code, "config", "--devices", "3"])
     assert p.returncode == 0, p.stderr[-2000:]
     assert p.stdout.strip().splitlines()[-1] == "DEVICES 3 0"

@@ -195,7 +195,8 @@ def test_plot_helpers_never_change_the_backend_and_the_cli_picks_agg():
         from quadjax.studies._table import SweepResult
         import tempfile
         cols = ["mechanism", "member", "quad.c1", *METRIC_COLUMNS, "status"]
-        rows = [["mit", i, float(i), *([1.0 + i] * (len(METRIC_COLUMNS) - 2)), float("inf"), "none", "ok"] for i in range(3)]
+        rows = [["mit", i, float(i), *([1.0 + i] * (len(METRIC_COLUMNS) - 2)), float("inf"), "none", "ok"]
+                for i in range(3)]
         spec = SweepSpec((SweepParam("quad.c1", values=(0.0, 1.0, 2.0)),), mechanisms=("mit",))
         qj.plot_sweep(SweepResult(cols, rows), spec, tempfile.mkdtemp())
         print(before, matplotlib.get_backend())

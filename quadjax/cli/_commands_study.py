@@ -70,7 +70,7 @@ def cmd_sweep(args) -> int:
     atomic_write(out / "best.md", best_table(res, spec, index) + advice_markdown(notes))
     write_command(out, args, "spec.toml", dtype)  # spec.toml and base.toml: written by sweep()
     status = res.column("status")
-    print(f"{int((status != 'ok').sum())} of {len(status)} runs diverged (a diverged run is never ranked above a healthy one)")
+    print(f"{int((status != 'ok').sum())} of {len(status)} runs diverged " "(a diverged run is never ranked above a healthy one)")
     print("\n".join(sweep_summary(res, spec, index)))
     print(f"wrote {out}/results.csv, manifest.json, spec.toml, base.toml, command.json, best.md and plots")
     return 0
@@ -281,20 +281,20 @@ def cmd_robustness(args) -> int:
     from ..viz._plots import plot_robustness
 
     cfg, perturbs, mechs, out, dtype = _robust_request(args)
-    print(f"quadjax robustness: {args.samples} samples x {len(mechs)} mechanisms, {name_of(cfg.model)} model, {cfg.sim.duration:g} s, {dtype}; "
+    print(f"quadjax robustness: {args.samples} samples x {len(mechs)} mechanisms, " f"{name_of(cfg.model)} model, {cfg.sim.duration:g} s, {dtype}; "
           + ", ".join(p.text() for p in perturbs), flush=True)
     with dask_client(getattr(args, "dask", None)) as executor:
         rep = robustness(cfg, perturbs, args.samples, mechanisms=mechs, seed=args.seed, bound=args.bound, out=out,
                          resume=args.resume, chunk=args.chunk, progress=not args.quiet, executor=executor)
     _robust_report(args, cfg, perturbs, rep, out, dtype)
     plot_robustness(rep.result, mechs, out, fmt=args.format)
-    print(f"{'mechanism':<14}{'stable':>9}{'diverged':>10}{'within':>9}{'med pitch L2[e]':>17}{'p90':>9}{'med pos RMS':>13}")
+    print(f"{'mechanism':<14}{'stable':>9}{'diverged':>10}{'within':>9}" f"{'med pitch L2[e]':>17}{'p90':>9}{'med pos RMS':>13}")
     for m, s in rep.summary.items():
         ix = s["indices"]
         pitch, pos = ix.get("l2_e_pitch", {}), ix.get("pos_rms_total", {})
         print(f"{label_of(m):<14}{100 * s['stable']:>8.1f}%{s['diverged']:>10d}{100 * s['within_bound']:>8.1f}%"
               f"{_cell(pitch, 'median'):>17}{_cell(pitch, 'p90'):>9}{_cell(pos, 'median'):>13}")
     if any(s["diverged"] for s in rep.summary.values()):
-        print("quantiles count a diverged run as +inf (inf: at least that share diverged); stable-only ones in report.json")
+        print("quantiles count a diverged run as +inf (inf: at least " "that share diverged); stable-only ones in report.json")
     print(f"wrote {out}/report.md, report.json, results.csv, manifest.json, config.toml, command.json and plots")
     return 0

@@ -93,7 +93,7 @@ def _rows(prefix: str, obj) -> list[str]:
     for f in dataclasses.fields(obj):
         meta, v, key = f.metadata, getattr(obj, f.name), f"{prefix}{f.name}"
         if meta.get("kind") == "key":
-            rows.append(f"| `{prefix}seed` | - | - | integer in [0, 2^32) | seed of the PRNG key (or give the raw `{key}` as 2 integers) |")
+            rows.append(f"| `{prefix}seed` | - | - | integer in [0, 2^32) | seed of " f"the PRNG key (or give the raw `{key}` as 2 integers) |")
         elif meta.get("kind") == "choice":
             rows.append(f"| `{key}` | {name_of(v)} | - | {_allowed(meta)} | {_cell(meta.get('doc', ''))} |")
         elif dataclasses.is_dataclass(v):

@@ -232,7 +232,7 @@ def _coerce_choice(key, value, meta, current):
         return current if type(current) is cls else cls()
     missing = [m for m in PROTOCOLS[family] if not hasattr(value, m)]
     if missing or isinstance(value, type):
-        raise ConfigError(key, value if isinstance(value, (int, float, list)) else repr(value), f"must be one of {', '.join(map(repr, FAMILIES[family]))} or a {family} object (with {', '.join(PROTOCOLS[family])})")
+        raise ConfigError(key, value if isinstance(value, (int, float, list)) else repr(value), f"must be one of {', '.join(map(repr, FAMILIES[family]))} or " f"a {family} object (with {', '.join(PROTOCOLS[family])})")
     return value
 
 

@@ -150,7 +150,7 @@ def check_log_memory(cfgs, dtype, budget=None) -> int:
     runs = f" x {len(cfgs)} runs" if len(cfgs) > 1 else ""
     raise ConfigError("sim.duration", c.sim.duration,
                       f"a logged run of {n:.4g} steps keeps {n // c.sim.log_every:.4g} samples x {record_bytes(c, dtype)} B{runs} "
-                      f"= {format_bytes(total)} of logs, over the memory budget of {format_bytes(limit)}; set sim.log_every >= {fit}, "
+                      f"= {format_bytes(total)} of logs, over the memory budget " f"of {format_bytes(limit)}; set sim.log_every >= {fit}, "
                       f"run without logs (log=False), shorten sim.duration, or raise the budget ({_how_to_raise()})")
 
 

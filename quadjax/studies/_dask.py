@@ -55,7 +55,7 @@ TASKS_PER_WORKER = 2
 MAX_LOCAL = 1024
 
 _ADDRESS = re.compile(r"^(tcp|tls|inproc|ucx)://[^\s/:]+(:\d{1,5})?/?$")
-_ALLOWED = "must be local:N (N worker processes here, 1 <= N <= 1024), tcp://HOST:PORT, tls://HOST:PORT or an existing scheduler file"
+_ALLOWED = "must be local:N (N worker processes here, 1 <= N <= 1024), " "tcp://HOST:PORT, tls://HOST:PORT or an existing scheduler file"
 
 
 def parse_dask(text: str) -> tuple[str, int | str]:

@@ -312,13 +312,13 @@ def _axis_table(n: int, axis: str, results: Mapping[str, dict]) -> list[str]:
     lines = [
         f"## Table {n}: {axis} angle",
         "",
-        "| controller | L2[e] ours [deg] | L2[e_c] ours [deg] | L2[u] ours [rad²/s²] | L2[e] paper [deg] | L2[u] paper [?] |",
+        "| controller | L2[e] ours [deg] | L2[e_c] ours [deg] | L2[u] " "ours [rad²/s²] | L2[e] paper [deg] | L2[u] paper [?] |",
         "|---|---|---|---|---|---|",
     ]
     for m, r in results.items():
         pe, pu = paper_values(axis, m)
         e = failure_text(r) or _num(r, r["l2_e"][axis], ".4f")
-        lines.append(f"| {label_of(m)} | {e} | {_num(r, r['l2_ec'][axis], '.4f')} | {_num(r, r['l2_u'][axis], '.4g')} | {pe} | {pu} |")
+        lines.append(f"| {label_of(m)} | {e} | {_num(r, r['l2_ec'][axis], '.4f')} " f"| {_num(r, r['l2_u'][axis], '.4g')} | {pe} | {pu} |")
     return lines + [""]
 
 
@@ -341,7 +341,7 @@ def _diverged_section(results: Mapping[str, dict]) -> list[str]:
              "These runs diverged: their indices above read diverged and every claim naming them is undecided.",
              "For diagnosis only, their **partial** indices over [t0, fail time) (not comparable with a",
              "finished run's):", "",
-             "| controller | fail time [s] (criterion) | partial L2[e] pitch / roll / yaw [deg] | partial L2[u] pitch / roll / yaw [rad²/s²] |",
+             "| controller | fail time [s] (criterion) | partial L2[e] pitch / " "roll / yaw [deg] | partial L2[u] pitch / roll / yaw [rad²/s²] |",
              "|---|---|---|---|"]
     for m, r in gone.items():
         p = r.get("partial") or {}

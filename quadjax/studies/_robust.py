@@ -96,7 +96,7 @@ def _check(cfg: Config, perturbs: Sequence[Perturbation]):
         check = meta.get("check")
         lo = scalar_value(cfg, p.key) * (1 - p.a) if p.dist == "relative" else p.a  # lowest value drawn (normal: unbounded)
         if p.dist == "normal" and check in ("positive", "nonneg"):
-            raise ConfigError(f"--perturb {p.key}", p.text(), f"{p.key} must stay {'> 0' if check == 'positive' else '>= 0'}: use a bounded (relative, uniform or loguniform) range")
+            raise ConfigError(f"--perturb {p.key}", p.text(), f"{p.key} must stay {'> 0' if check == 'positive' else '>= 0'}: " "use a bounded (relative, uniform or loguniform) range")
         if check == "positive" and not lo > 0:
             raise ConfigError(f"--perturb {p.key}", p.text(), f"{p.key} must stay > 0 over the range")
         if check == "nonneg" and not lo >= 0:
@@ -276,7 +276,7 @@ def _worst_md(report: RobustnessReport, s: dict) -> list[str]:
              "|---" * (5 + len(report.keys)) + "|"]
     for w in s["worst"]:
         bad = w["status"] != "ok"
-        lines.append(f"| {w['member']} | {'**DIVERGED**' if bad else 'ok'} | {format(w['fail_time'], '.4g') if bad else 'never'} | "
+        lines.append(f"| {w['member']} | {'**DIVERGED**' if bad else 'ok'} | " f"{format(w['fail_time'], '.4g') if bad else 'never'} | "
                      f"{w['fail_reason']} | "
                      f"{'— (diverged)' if bad else format(w['pos_rms_total'], '.4g')} | "
                      + " | ".join(f"{w['params'][k]:.4g}" for k in report.keys) + " |")
@@ -288,18 +288,18 @@ def report_markdown(report: RobustnessReport, perturbs, header: str = "") -> str
     count a diverged run as +inf (``∞`` once diverged runs reach the quantile), beside the
     stable fraction; ``report.json`` also has them over the stable runs only."""
     lines = [header] if header else []
-    lines += ["| mechanism | samples | stable | diverged | within bound | median pitch L2[e] [deg] | p90 | median position RMS [m] | p90 |",
+    lines += ["| mechanism | samples | stable | diverged | within bound | " "median pitch L2[e] [deg] | p90 | median position RMS [m] | p90 |",
               "|---|---|---|---|---|---|---|---|---|"]
     for m, s in report.summary.items():
         pe, pp = s["indices"].get("l2_e_pitch", {}), s["indices"].get("pos_rms_total", {})
         lines.append(
-            f"| {label_of(m)} | {s['samples']} | {100 * s['stable']:.1f}% | {s['diverged']} | {100 * s['within_bound']:.1f}% | "
+            f"| {label_of(m)} | {s['samples']} | {100 * s['stable']:.1f}% " f"| {s['diverged']} | {100 * s['within_bound']:.1f}% | "
             f"{_q(pe, 'median')} | {_q(pe, 'p90')} | {_q(pp, 'median')} | {_q(pp, 'p90')} |"
         )
     bound = next(iter(report.summary.values()))["bound_m"]
     lines += ["", f"Within bound: stable and RMS position error ≤ {bound} m. Quantiles are over every sample, a diverged "
               "run counted as +∞ (its indices cover only the time before it failed, so they are never mixed with a stable "
-              "run's): ∞ where the diverged runs reach the quantile (p90: roughly more than 10 % of the runs diverged; median: 50 %). `report.json` gives the quantiles over the "
+              "run's): ∞ where the diverged runs reach the quantile (p90: roughly more than 10 % " "of the runs diverged; median: 50 %). `report.json` gives the quantiles over the "
               "stable runs only as well (`stable`)."]
     if report.disturbance:
         lines += ["", f"Disturbance: {report.disturbance}."]

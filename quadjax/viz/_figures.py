@@ -1,9 +1,10 @@
-"""Shared figure helpers: pyplot (the user's backend, never changed), atomic saving in PNG, PDF or SVG, logs as arrays,
-the label and colour of each mechanism (from its class: ``label_of``, ``color_of``; a
-mechanism without a colour takes the next colour of matplotlib's cycle that no other
-mechanism in the figure uses), the marking of a run that diverged (its legend label says so,
-its curves end at the fail time, a dotted vertical line marks it), and a description of each saved figure (axis labels, scales,
-line z-orders, axis and colour limits) that the tests and callers can inspect."""
+"""Shared figure helpers: pyplot (the user's backend, never changed), atomic saving in PNG,
+PDF or SVG, logs as arrays, the label and colour of each mechanism (from its class:
+``label_of``, ``color_of``; a mechanism without a colour takes the next colour of
+matplotlib's cycle that no other mechanism in the figure uses), the marking of a run that
+diverged (its legend label says so, its curves end at the fail time, a dotted vertical line
+marks it), and a description of each saved figure (axis labels, scales, line z-orders, axis
+and colour limits) that the tests and callers can inspect."""
 
 from __future__ import annotations
 

@@ -183,7 +183,7 @@ def _diverged_line(result, sel, ok) -> list[str]:
     ft = result.column("fail_time").astype(float)
     first = bad[np.argmin(ft[bad])]
     members = ", ".join(str(result.rows[i][1]) for i in bad[:20]) + (", …" if bad.size > 20 else "")
-    return [f"Diverged (not ranked): member{'s' if bad.size > 1 else ''} {members}; earliest member {result.rows[first][1]} at "
+    return [f"Diverged (not ranked): member{'s' if bad.size > 1 else ''} " f"{members}; earliest member {result.rows[first][1]} at "
             f"{ft[first]:.4g} s ({result.column('fail_reason')[first]}).", ""]
 
 
@@ -231,7 +231,7 @@ def sweep_summary(result, spec, index: str = "l2_e_pitch") -> list[str]:
             bad = np.nonzero(sel & ~ok)[0]
             if bad.size:
                 i = bad[np.argmin(val[bad])]
-                text += f"; earliest failure: member {result.rows[i][1]} at {val[i]:.4g} s ({result.column('fail_reason')[i]})"
+                text += f"; earliest failure: member {result.rows[i][1]} at " f"{val[i]:.4g} s ({result.column('fail_reason')[i]})"
         else:
             rows = rank_members(result, index, select=sel)
             text += (f"; best healthy by {index}: member {result.rows[rows[0]][1]} ({val[rows[0]]:.5g})" if rows.size
