@@ -21,7 +21,7 @@ import time
 import jax
 import numpy as np
 
-from .._version import __version__
+from .. import _version  # read at call time, like the workers' version check
 
 __all__ = ["provenance"]
 
@@ -34,7 +34,7 @@ def provenance(dtype=None) -> dict:
 
     devs = jax.devices()
     return dict(
-        quadjax=__version__, jax=jax.__version__, jaxlib=jaxlib.__version__, numpy=np.__version__,
+        quadjax=_version.__version__, jax=jax.__version__, jaxlib=jaxlib.__version__, numpy=np.__version__,
         python=platform.python_version(), precision=np.dtype(dtype or float_dtype()).name,
         platform=devs[0].platform, devices=len(devs), device_kind=str(devs[0].device_kind),
         processes=int(jax.process_count()), created=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),

@@ -37,7 +37,7 @@ from typing import TypeVar
 import jax
 import numpy as np
 
-from .._version import __version__
+from .. import _version  # read at call time (a test stands in another version)
 from ..core._errors import ConfigError
 
 _T = TypeVar("_T")
@@ -78,7 +78,7 @@ def parse_dask(text: str) -> tuple[str, int | str]:
 
 def versions() -> dict:
     """The versions a worker must share with the client (its numbers depend on them)."""
-    return dict(quadjax=__version__, jax=jax.__version__, numpy=np.__version__)
+    return dict(quadjax=_version.__version__, jax=jax.__version__, numpy=np.__version__)
 
 
 def _distributed():
