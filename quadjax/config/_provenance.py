@@ -18,23 +18,22 @@ from __future__ import annotations
 import platform
 import time
 
-import jax
 import numpy as np
-
-from .. import _version  # read at call time, like the workers' version check
 
 __all__ = ["provenance"]
 
 
 def provenance(dtype=None) -> dict:
     """The record for a run in ``dtype`` (default: the current default float dtype)."""
+    import jax
     import jaxlib
 
     from ..core._simulate import float_dtype
+    from .._version import __version__
 
     devs = jax.devices()
     return dict(
-        quadjax=_version.__version__, jax=jax.__version__, jaxlib=jaxlib.__version__, numpy=np.__version__,
+        quadjax=__version__, jax=jax.__version__, jaxlib=jaxlib.__version__, numpy=np.__version__,
         python=platform.python_version(), precision=np.dtype(dtype or float_dtype()).name,
         platform=devs[0].platform, devices=len(devs), device_kind=str(devs[0].device_kind),
         processes=int(jax.process_count()), created=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),

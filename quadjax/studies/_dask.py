@@ -34,10 +34,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import TypeVar
 
-import jax
 import numpy as np
 
-from .. import _version  # read at call time (a test stands in another version)
 from ..core._errors import ConfigError
 
 _T = TypeVar("_T")
@@ -78,7 +76,11 @@ def parse_dask(text: str) -> tuple[str, int | str]:
 
 def versions() -> dict:
     """The versions a worker must share with the client (its numbers depend on them)."""
-    return dict(quadjax=_version.__version__, jax=jax.__version__, numpy=np.__version__)
+    import jax
+
+    from .._version import __version__
+
+    return dict(quadjax=__version__, jax=jax.__version__, numpy=np.__version__)
 
 
 def _distributed():
@@ -166,6 +168,8 @@ def _same_versions(job: dict) -> None:
 def _x64(on: bool):
     """The client's float width for this task's thread (the worker's global JAX config is
     left alone)."""
+    import jax
+
     if hasattr(jax, "enable_x64"):
         return jax.enable_x64(on)
     from jax.experimental import disable_x64, enable_x64  # type: ignore[attr-defined]  # older JAX only

@@ -35,8 +35,8 @@ import numpy as np
 
 from ..config._advice import advised, ignored_keys, warn_inert
 from ..config._config import Config
-from ..config._keys import field_meta, get_value, leaf_keys, set_value
 from ..core._errors import ConfigError
+from ..config._keys import field_meta, get_value, leaf_keys, set_value
 from ..core._metrics import METRIC_COLUMNS
 from ..core._registry import name_of
 
@@ -53,6 +53,8 @@ DEFAULT_ADAPT_KEYS = ("adapt.gamma_p", "adapt.gamma_d", "adapt.k_theta", "adapt.
 
 def index_vector(metrics):
     """The L2 indices of ``Metrics`` as one vector, in ``INDEX_NAMES`` order."""
+    import jax.numpy as jnp
+
     m = metrics
     return jnp.concatenate([m.l2_e, m.l2_ec, m.l2_u, m.pos_rms, jnp.reshape(m.pos_rms_total, (1,))])
 

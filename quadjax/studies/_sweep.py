@@ -29,34 +29,16 @@ import numpy as np
 from ..config._advice import advised, warn_inert
 from ..config._config import Config, num_steps
 from ..config._configfile import config_to_dict
-from ..config._jsonio import dumps_strict
-from ..config._provenance import provenance
-from ..core._errors import ConfigError
-from ..core._metrics import FAIL_REASONS, METRIC_COLUMNS, metrics_matrix
 from ..parallel import device_count, padded_size, run_batch
-from ._designs import (
-    DESIGNS,
-    SweepParam,
-    SweepSpec,
-    apply_row,
-    check_design,
-    check_keys,
-    design_points,
-    mechanism_configs,
-    validate_spec,
-)
+from ._designs import (DESIGNS, SweepParam, SweepSpec, apply_row, check_design, check_keys, design_points,
+                       mechanism_configs, validate_spec)
+from ..core._errors import ConfigError
+from ..config._jsonio import dumps_strict
+from ..core._metrics import FAIL_REASONS, METRIC_COLUMNS, metrics_matrix
 from ._progress import Progress
-from ._store import (
-    atomic_write,
-    chunk_header,
-    deferred_sigint,
-    load_or_none,
-    locked,
-    open_store,
-    read_manifest,
-    work_hash,
-    write_chunk,
-)
+from ..config._provenance import provenance
+from ._store import (atomic_write, chunk_header, deferred_sigint, load_or_none, locked, open_store, read_manifest, work_hash,
+                     write_chunk)
 from ._sweepspec import load_sweep_spec
 from ._table import SweepResult
 
