@@ -548,16 +548,16 @@ def main(argv=None) -> int:
     log("quadjax gradient benchmark" + (" (QUICK)" if quick else ""))
     for k in ("cpu", "os_cpu_count", "jax", "jaxlib", "devices", "xla_flags", "git_head", "quadjax_dirty"):
         log(f"  {k}: {env[k]}")
-    log(f"  mechanism {MECHANISM}, cost qj.tuning_cost(default CostWeights), " f"smoothing.eps {SMOOTHING:g}, d/d log of {', '.join(KEYS)}")
-    log(f"  timing: dtypes {DTYPES}, batches {BATCHES}, horizon {horizon:g} " f"s at dt = 1 ms, {repeats} interleaved rounds after a warm-up")
-    log(f"  memory: batch {MEM_BATCH}, horizons {mem_h} s, methods " f"{mem_methods}; other processes now use {others_load():.2f} CPUs")
+    log(f"  mechanism {MECHANISM}, cost qj.tuning_cost(default CostWeights), smoothing.eps {SMOOTHING:g}, d/d log of {', '.join(KEYS)}")
+    log(f"  timing: dtypes {DTYPES}, batches {BATCHES}, horizon {horizon:g} s at dt = 1 ms, {repeats} interleaved rounds after a warm-up")
+    log(f"  memory: batch {MEM_BATCH}, horizons {mem_h} s, methods {mem_methods}; other processes now use {others_load():.2f} CPUs")
     res: dict = dict(
         kind="quadjax-gradients", quick=quick, env=env,
         setup=dict(mechanism=MECHANISM, keys=list(KEYS), smoothing=SMOOTHING, spread=SPREAD, cost="qj.tuning_cost, CostWeights()",
                    timing_horizon_s=horizon, batches=list(BATCHES), repeats=repeats, dt_s=1e-3,
                    short_segment_steps={dt: SHORT_SEGMENT_BYTES // (3 * np.dtype(dt).itemsize) for dt in DTYPES},
                    sqrt_segment_steps=math.isqrt(int(round(horizon / 1e-3))),
-                   library_checkpoint="qj.Checkpoint() (segments of 40 steps in float32, 20 in float64, " "per-step remat; grouped isqrt(#segments) at a time beyond 512 segments)",
+                   library_checkpoint="qj.Checkpoint() (segments of 40 steps in float32, 20 in float64, per-step remat; grouped isqrt(#segments) at a time beyond 512 segments)",
                    mem_batch=MEM_BATCH, mem_horizons_s=list(mem_h), methods=list(methods), mem_methods=list(mem_methods)),
         timing=[], grads_b1={}, memory=[], idle={},
     )

@@ -316,10 +316,10 @@ def worker(dtype_name: str, mechanisms, horizon: float, steps: int, pin: bool = 
         tuned = tr.tuned_cost
         winner = "tune" if tuned < rnd["median_best"] else "random"
         margin = (rnd["median_best"] - tuned) / rnd["median_best"]
-        log(f"  [{dtype_name} {mech}] random search ({rnd['members']} members " f"x {REPLICATES}): best J median {rnd['median_best']:.6f} "
+        log(f"  [{dtype_name} {mech}] random search ({rnd['members']} members x {REPLICATES}): best J median {rnd['median_best']:.6f} "
             f"[{rnd['min_best']:.6f} .. {rnd['max_best']:.6f}] in {sweep_wall:.1f} s -> {winner} "
             f"({100 * margin:+.1f} % vs the median random best); column cost vs qj.tuning_cost: formula max rel diff "
-            f"{max(c['rel_diff'] for c in checks if c['kind'] == 'formula'):.1e}, fresh " f"simulation {max(c['rel_diff'] for c in checks if c['kind'] != 'formula'):.1e}")
+            f"{max(c['rel_diff'] for c in checks if c['kind'] == 'formula'):.1e}, fresh simulation {max(c['rel_diff'] for c in checks if c['kind'] != 'formula'):.1e}")
         # best-so-far of the whole i.i.d. sample against the number of members (for context)
         sizes = sorted({int(s) for s in np.unique(np.geomspace(1, J.size, 25).astype(int))})
         curve = [dict(members=s, best=float(np.min(J[:s]))) for s in sizes]
@@ -416,7 +416,7 @@ def main(argv=None) -> int:
     log("quadjax: gradient tuning vs random search at an equal simulation budget" + (" (QUICK)" if quick else ""))
     for k in ("jax", "jaxlib", "devices", "os_cpu_count", "git_head", "quadjax_dirty"):
         log(f"  {k}: {env[k]}")
-    log(f"  paper preset, sim.duration = {horizon:g} s (dt = 1 ms) " f"for every method; ranges x/÷{FACTOR:g} around the preset; "
+    log(f"  paper preset, sim.duration = {horizon:g} s (dt = 1 ms) for every method; ranges x/÷{FACTOR:g} around the preset; "
         f"cost qj.tuning_cost(CostWeights()); tune {dict(TUNE, steps=steps)}; dtypes {dtypes}")
     t_all = time.perf_counter()
     rows = []
@@ -446,7 +446,7 @@ def main(argv=None) -> int:
     res = dict(kind="quadjax-tuning-vs-random", quick=quick, env=env,
                setup=dict(horizon_s=horizon, factor=FACTOR, params=PARAMS, tune={**TUNE, "steps": steps}, replicates=REPLICATES,
                           seed=SEED, design="loguniform", cost="qj.tuning_cost(CostWeights())",
-                          budget="steps*starts*r + exact evaluations, r = median CPU " "time of value_and_grad / forward at the tuner's batch"),
+                          budget="steps*starts*r + exact evaluations, r = median CPU time of value_and_grad / forward at the tuner's batch"),
                rows=rows, wall_s=time.perf_counter() - t_all)
     res["summary"] = {f"{r['dtype']}/{r['mechanism']}": dict(winner=r["winner"], tuned=r["tune"]["tuned_cost"],
                                                            random_median_best=r["random"]["cpu"]["median_best"],

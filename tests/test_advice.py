@@ -11,25 +11,10 @@ import pytest
 import quadjax as qj
 
 try:  # public once quadjax/__init__ exports them
-    from quadjax import (
-        QuadjaxInertSettingWarning,
-        advice,
-        default_index,
-        default_perturbations,
-        disturbance_text,
-        index_advice,
-        perturbed_plants,
-        warn_inert,
-    )
+    from quadjax import (QuadjaxInertSettingWarning, advice, default_index, default_perturbations, disturbance_text,
+                         index_advice, perturbed_plants, warn_inert)
 except ImportError:  # pragma: no cover - until the lead exports the names
-    from quadjax.config._advice import (
-        QuadjaxInertSettingWarning,
-        advice,
-        default_index,
-        disturbance_text,
-        index_advice,
-        warn_inert,
-    )
+    from quadjax.config._advice import QuadjaxInertSettingWarning, advice, default_index, disturbance_text, index_advice, warn_inert
     from quadjax.studies._robust import default_perturbations
     from quadjax.studies._tune import perturbed_plants
 

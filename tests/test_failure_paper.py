@@ -10,15 +10,14 @@ import json
 import math
 import re
 
-import jax.numpy as jnp
 import numpy as np
 import pytest
 
 import quadjax as qj
-from quadjax.cli._cli import main
 from quadjax.studies import _paper
-from quadjax.studies._paper import CONVERGENCE_TOL
 from quadjax.viz import _plots
+from quadjax.cli._cli import main
+from quadjax.studies._paper import CONVERGENCE_TOL
 
 # The issue's case: at γp = γd = 3e7 MIT diverges (gain) at 0.417 s, MIT-Twisting (rate)
 # at 3.591 s and MIT-HOSM (rate) at 1.129 s; MIT-SM finishes.
@@ -258,6 +257,8 @@ def test_full_model_convergence_never_is_never(tmp_path):
 def test_the_batched_convergence_time_agrees_and_never_is_not_the_horizon(err, expect):
     """claimsearch's JAX screen says inf where qj.convergence_time says never (None), never
     the horizon; otherwise the same time."""
+    import jax.numpy as jnp
+
     from quadjax import claimsearch
 
     t = np.arange(5) * 0.1

@@ -10,8 +10,9 @@ import numpy as np
 import pytest
 
 import quadjax as qj
-from quadjax import elasticities, sobol, sobol_uniform
 from quadjax.cli._cli import main
+
+from quadjax import elasticities, sobol, sobol_uniform
 from quadjax.studies._sensitivity import default_params
 
 SHORT = {"sim.duration": 1.0}
