@@ -209,7 +209,7 @@ def worker(dtype_name: str, mechanisms, horizon: float, steps: int, pin: bool = 
 
         # 1. the price of a gradient, in forward runs, at the tuner's batch
         ratio = measure_ratio(qj, jax, jnp, cfg, keys, np.log(x0), TUNE["starts"], dtype, weights, RATIO_ROUNDS)
-        log(f"  [{dtype_name} {mech}] gradient = {ratio['ratio_cpu']:.2f} forward runs (CPU time; wall {ratio['ratio_wall']:.2f})")
+        log(f"  [{dtype_name} {mech}] gradient = {ratio['ratio_cpu']:.2f} " f"forward runs (CPU time; wall {ratio['ratio_wall']:.2f})")
 
         # 2. gradient tuning
         t0 = time.perf_counter()
@@ -223,8 +223,8 @@ def worker(dtype_name: str, mechanisms, horizon: float, steps: int, pin: bool = 
         grads = steps * TUNE["starts"]
         budget = {k: grads * ratio[f"ratio_{k}"] + n_exact for k in ("cpu", "wall")}
         members = {k: int(math.ceil(v)) for k, v in budget.items()}
-        log(f"  [{dtype_name} {mech}] tune: preset J {tr.initial_cost:.6f} -> tuned J {tr.tuned_cost:.6f} (exact; re-simulated {tuned_check:.6f}) "
-            f"in {tune_wall:.1f} s; budget {budget['cpu']:.0f} simulations ({grads} gradients + {n_exact} exact evaluations)")
+        log(f"  [{dtype_name} {mech}] tune: preset J {tr.initial_cost:.6f} -> " f"tuned J {tr.tuned_cost:.6f} (exact; re-simulated {tuned_check:.6f}) "
+            f"in {tune_wall:.1f} s; budget {budget['cpu']:.0f} simulations " f"({grads} gradients + {n_exact} exact evaluations)")
 
         # 2b. sensitivity checks (not the verdict): other tuner settings, each with its own
         #     measured budget (exact-mode gradients have their own cost ratio)
@@ -242,7 +242,7 @@ def worker(dtype_name: str, mechanisms, horizon: float, steps: int, pin: bool = 
             alts.append(dict(**alt, tuned_cost=ta.tuned_cost, tuned_values=ta.tuned_values, ratio_cpu=r_alt["ratio_cpu"],
                              budget=grads * r_alt["ratio_cpu"] + len(ta.history["exact_candidates"]),
                              exact_candidates=[c["cost"] for c in ta.history["exact_candidates"]], wall_s=time.perf_counter() - t0))
-            log(f"  [{dtype_name} {mech}] sensitivity: tune lr {alt['learning_rate']:g}, smoothing {alt['smoothing']}: tuned J {ta.tuned_cost:.6f} "
+            log(f"  [{dtype_name} {mech}] sensitivity: tune lr {alt['learning_rate']:g}, " f"smoothing {alt['smoothing']}: tuned J {ta.tuned_cost:.6f} "
                 f"(gradient = {r_alt['ratio_cpu']:.1f} forward runs, budget {alts[-1]['budget']:.0f})")
         budget_fm = grads * ratio["forward_mode_ratio_cpu"] + n_exact
 
@@ -272,7 +272,7 @@ def worker(dtype_name: str, mechanisms, horizon: float, steps: int, pin: bool = 
         # ... and, exactly, the formula: qj.studies.tuning_cost of the members' own table metrics
         ax = ("roll", "pitch", "yaw")
         rows_m = [int(np.argmin(J)), 0]
-        def colv(n, i):
+        def colv(n, i, sw=sw):
             return float(np.asarray(sw.column(n))[i])
 
         for i in rows_m:
@@ -371,10 +371,10 @@ def table(rows) -> list[str]:
     for r in rows:
         rnd = r["random"]["cpu"]
         out.append(
-            f"| {r['dtype']} | {r['mechanism']} | {len(r['keys'])} | {r['tune']['initial_cost']:.4f} | {r['tune']['tuned_cost']:.4f} | "
-            f"{r['ratio']['ratio_cpu']:.1f} (wall {r['ratio']['ratio_wall']:.1f}) | {r['budget_simulations']['cpu']:.0f} | "
+            f"| {r['dtype']} | {r['mechanism']} | {len(r['keys'])} | " f"{r['tune']['initial_cost']:.4f} | {r['tune']['tuned_cost']:.4f} | "
+            f"{r['ratio']['ratio_cpu']:.1f} (wall {r['ratio']['ratio_wall']:.1f}) " f"| {r['budget_simulations']['cpu']:.0f} | "
             f"{rnd['median_best']:.4f} [{rnd['min_best']:.4f}, {rnd['max_best']:.4f}] | {r['winner']} | "
-            f"{100 * r['margin_vs_median_random']:+.1f} % | {r['tune']['wall_s']:.0f} | {r['random_sweep_wall_s']:.0f} | "
+            f"{100 * r['margin_vs_median_random']:+.1f} % | " f"{r['tune']['wall_s']:.0f} | {r['random_sweep_wall_s']:.0f} | "
             f"{r['ratio']['forward_mode_ratio_cpu']:.1f}, {r['forward_mode_budget']['simulations']:.0f}, "
             f"{r['forward_mode_budget']['random_median_best']:.4f} |"
         )
@@ -388,8 +388,8 @@ def sensitivity_table(rows) -> list[str]:
     for r in rows:
         for a in r["sensitivity"]:
             out.append(
-                f"| {r['dtype']} | {r['mechanism']} | {a['learning_rate']:g} | {tuple(a['smoothing'])} | {a['tuned_cost']:.4f} | "
-                f"{a['ratio_cpu']:.1f} | {a['budget']:.0f} | {a['random_median_best']:.4f} [{min(a['random_best']):.4f}] | {a['winner']} |"
+                f"| {r['dtype']} | {r['mechanism']} | {a['learning_rate']:g} " f"| {tuple(a['smoothing'])} | {a['tuned_cost']:.4f} | "
+                f"{a['ratio_cpu']:.1f} | {a['budget']:.0f} | {a['random_median_best']:.4f} " f"[{min(a['random_best']):.4f}] | {a['winner']} |"
             )
     return out
 

@@ -169,7 +169,7 @@ def _cli(args, env_extra=None, **kw):
 
 def test_cli_devices_option(tmp_path):
     # --devices N takes effect before anything runs (any subcommand), also from the environment
-    code = "import sys, jax, quadjax.cli._cli as c; s = c.main(); print('DEVICES', len(jax.devices()), s)"  # as the program
+    code = "import sys, jax, quadjax.cli._cli as c; s = " "c.main(); print('DEVICES', len(jax.devices()), s)"  # as the program
     p = _cli(["-c", code, "config", "--devices", "3"])
     assert p.returncode == 0, p.stderr[-2000:]
     assert p.stdout.strip().splitlines()[-1] == "DEVICES 3 0"

@@ -14,16 +14,16 @@ from pathlib import Path
 import numpy as np
 
 from ..config._advice import advice, advice_markdown, default_index, index_advice, warn_inert
-from ._commands import atomic_write, check_name, resolve, run_dtype
 from ..config._configfile import config_to_dict, config_to_toml, spec_precision
-from ..studies._dask import dask_client
-from ..core._errors import ConfigError
 from ..config._jsonio import dumps_strict
-from ._outdir import check_out, staged_output
 from ..config._provenance import provenance
-from ._rerun import write_command
-from ..core._registry import label_of, name_of, names
 from ..config._validate import check_representable
+from ..core._errors import ConfigError
+from ..core._registry import label_of, name_of, names
+from ..studies._dask import dask_client
+from ._commands import atomic_write, check_name, resolve, run_dtype
+from ._outdir import check_out, staged_output
+from ._rerun import write_command
 
 __all__ = ["cmd_sweep", "cmd_tune", "cmd_robustness", "parse_float", "parse_smoothing", "parse_bounds",
            "parse_weights"]
@@ -44,11 +44,11 @@ def check_columns(keys, points, dtype, prefix: str = "") -> None:
 
 def cmd_sweep(args) -> int:
     from ..studies._designs import design_points, mechanism_configs
-    from ..viz._plots import best_table, plot_sweep
-    from ..viz._plots_study import sweep_summary
     from ..studies._sweep import sweep
     from ..studies._sweepspec import load_sweep_spec
     from ..studies._table import check_index
+    from ..viz._plots import best_table, plot_sweep
+    from ..viz._plots_study import sweep_summary
 
     if args.index is not None:  # before the spec is even read
         check_index(args.index)
@@ -70,7 +70,7 @@ def cmd_sweep(args) -> int:
     atomic_write(out / "best.md", best_table(res, spec, index) + advice_markdown(notes))
     write_command(out, args, "spec.toml", dtype)  # spec.toml and base.toml: written by sweep()
     status = res.column("status")
-    print(f"{int((status != 'ok').sum())} of {len(status)} runs diverged (a diverged run is never ranked above a healthy one)")
+    print(f"{int((status != 'ok').sum())} of {len(status)} runs diverged " "(a diverged run is never ranked above a healthy one)")
     print("\n".join(sweep_summary(res, spec, index)))
     print(f"wrote {out}/results.csv, manifest.json, spec.toml, base.toml, command.json, best.md and plots")
     return 0
@@ -176,8 +176,8 @@ def _tune_outputs(tmp: Path, cfg, res, before, after, mb, ma, weights, dtype: st
 
 
 def _before_after(cfg, res, weights):
-    from ..studies._paper import metrics_dict
     from ..config._run import simulate
+    from ..studies._paper import metrics_dict
     from ..studies._tune import tuning_cost
 
     before, after = simulate(cfg, log=True), simulate(res.config, log=True)
@@ -277,24 +277,24 @@ def _cell(d: dict, what: str) -> str:
 
 
 def cmd_robustness(args) -> int:
-    from ..viz._plots import plot_robustness
     from ..studies._robust import robustness
+    from ..viz._plots import plot_robustness
 
     cfg, perturbs, mechs, out, dtype = _robust_request(args)
-    print(f"quadjax robustness: {args.samples} samples x {len(mechs)} mechanisms, {name_of(cfg.model)} model, {cfg.sim.duration:g} s, {dtype}; "
+    print(f"quadjax robustness: {args.samples} samples x {len(mechs)} mechanisms, " f"{name_of(cfg.model)} model, {cfg.sim.duration:g} s, {dtype}; "
           + ", ".join(p.text() for p in perturbs), flush=True)
     with dask_client(getattr(args, "dask", None)) as executor:
         rep = robustness(cfg, perturbs, args.samples, mechanisms=mechs, seed=args.seed, bound=args.bound, out=out,
                          resume=args.resume, chunk=args.chunk, progress=not args.quiet, executor=executor)
     _robust_report(args, cfg, perturbs, rep, out, dtype)
     plot_robustness(rep.result, mechs, out, fmt=args.format)
-    print(f"{'mechanism':<14}{'stable':>9}{'diverged':>10}{'within':>9}{'med pitch L2[e]':>17}{'p90':>9}{'med pos RMS':>13}")
+    print(f"{'mechanism':<14}{'stable':>9}{'diverged':>10}{'within':>9}" f"{'med pitch L2[e]':>17}{'p90':>9}{'med pos RMS':>13}")
     for m, s in rep.summary.items():
         ix = s["indices"]
         pitch, pos = ix.get("l2_e_pitch", {}), ix.get("pos_rms_total", {})
         print(f"{label_of(m):<14}{100 * s['stable']:>8.1f}%{s['diverged']:>10d}{100 * s['within_bound']:>8.1f}%"
               f"{_cell(pitch, 'median'):>17}{_cell(pitch, 'p90'):>9}{_cell(pos, 'median'):>13}")
     if any(s["diverged"] for s in rep.summary.values()):
-        print("quantiles count a diverged run as +inf (inf: at least that share diverged); stable-only ones in report.json")
+        print("quantiles count a diverged run as +inf (inf: at least " "that share diverged); stable-only ones in report.json")
     print(f"wrote {out}/report.md, report.json, results.csv, manifest.json, config.toml, command.json and plots")
     return 0

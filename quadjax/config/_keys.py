@@ -15,15 +15,16 @@ from __future__ import annotations
 
 import dataclasses
 import re
-from typing import Any, Iterable, Mapping, NamedTuple
+from collections.abc import Iterable, Mapping
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import _legacy
 from ..core._errors import NO_VALUE, ConfigError
 from ..core._registry import FAMILIES, PROTOCOLS, lookup, name_of
+from . import _legacy
 
 __all__ = ["KeyPath", "parse", "get_value", "set_value", "set_many", "field_meta", "leaf_keys",
            "scalar_value", "is_traced", "fold_stream"]
@@ -41,7 +42,7 @@ _CHECK_TEXT = {
 class KeyPath(NamedTuple):
     text: str
     parts: tuple[str, ...]
-    index: int | None
+    index: int | None  # type: ignore[assignment]  # the field shadows tuple.index; a public name since 0.2
 
 
 def parse(key: str, value=NO_VALUE) -> KeyPath:
@@ -70,7 +71,7 @@ def _valid_here(prefix: str, obj) -> str:
 
 class _Target(NamedTuple):
     chain: list  # [(owner, field name)] from the config down to the field
-    field: dataclasses.Field | None  # None for the pseudo fields kind and seed
+    field: dataclasses.Field  # for the pseudo fields kind and seed: the choice field, the key field
     pseudo: str | None  # "kind" or "seed"
 
 
@@ -86,8 +87,7 @@ def _walk(cfg, path: KeyPath, value=NO_VALUE) -> _Target:
                 return _Target(chain, fields[part], None)
             obj = getattr(obj, part)
             continue
-        parent = chain[-1][1] if chain else None
-        parent_f = _fields(chain[-1][0]).get(parent) if chain else None
+        parent_f = _fields(chain[-1][0]).get(chain[-1][1]) if chain else None
         if last and part == "kind" and parent_f is not None and parent_f.metadata.get("kind") == "choice":
             return _Target(chain, parent_f, "kind")
         if last and part == "seed" and any(f.metadata.get("kind") == "key" for f in fields.values()):
@@ -232,7 +232,7 @@ def _coerce_choice(key, value, meta, current):
         return current if type(current) is cls else cls()
     missing = [m for m in PROTOCOLS[family] if not hasattr(value, m)]
     if missing or isinstance(value, type):
-        raise ConfigError(key, value if isinstance(value, (int, float, list)) else repr(value), f"must be one of {', '.join(map(repr, FAMILIES[family]))} or a {family} object (with {', '.join(PROTOCOLS[family])})")
+        raise ConfigError(key, value if isinstance(value, (int, float, list)) else repr(value), f"must be one of {', '.join(map(repr, FAMILIES[family]))} or " f"a {family} object (with {', '.join(PROTOCOLS[family])})")
     return value
 
 

@@ -18,7 +18,9 @@ from __future__ import annotations
 
 import math
 import warnings
+from typing import Any
 
+import jax
 import numpy as np
 
 from ..core._errors import ConfigError
@@ -47,7 +49,7 @@ _VARIANTS = ("mechanism", "model", "integrator", "smoothing", "trajectory", "dis
 #: 0.2 keys in other units: old key -> (new key, old unit, new unit, factor old -> new).
 _CONVERTED = {"sim.angle_limit": ("sim.tilt_limit", "deg", "rad", math.pi / 180.0)}
 #: The translation tables, read-only, for the generated docs/config.md (quadjax.cli._docgen).
-TABLES = dict(renames=_RENAMES, altitude=_ALTITUDE, smoothing=_SMOOTH, mechanism_sections=_MECH_SECTIONS,
+TABLES: dict[str, Any] = dict(renames=_RENAMES, altitude=_ALTITUDE, smoothing=_SMOOTH, mechanism_sections=_MECH_SECTIONS,
               converted=_CONVERTED)
 
 
@@ -131,8 +133,6 @@ def _smoothing_items(items):
 
 
 def _traced(x) -> bool:
-    import jax
-
     return isinstance(x, jax.core.Tracer)
 
 

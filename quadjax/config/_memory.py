@@ -18,6 +18,7 @@ import functools
 import math
 import os
 import re
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -45,7 +46,7 @@ def parse_bytes(text, key: str = ENV_VAR) -> float:
     else:
         m = _SIZE.match(text) if isinstance(text, str) else None
         unit = m.group(2).lower() if m else None
-        if unit not in _UNITS:
+        if m is None or unit not in _UNITS:
             raise ConfigError(key, text, "must be a size in bytes, e.g. 8e9, 16G, 512MiB")
         value = float(m.group(1)) * _UNITS[unit]
     if not (math.isfinite(value) and value > 0):
@@ -71,8 +72,9 @@ def memory_budget(budget=None) -> float:
     else ``default_budget()``."""
     if budget is not None:
         return parse_bytes(budget, "memory_budget")
-    if _OVERRIDE.get() is not None:
-        return _OVERRIDE.get()
+    override = _OVERRIDE.get()
+    if override is not None:
+        return override
     env = os.environ.get(ENV_VAR)
     return parse_bytes(env) if env not in (None, "") else default_budget()
 
@@ -148,7 +150,7 @@ def check_log_memory(cfgs, dtype, budget=None) -> int:
     runs = f" x {len(cfgs)} runs" if len(cfgs) > 1 else ""
     raise ConfigError("sim.duration", c.sim.duration,
                       f"a logged run of {n:.4g} steps keeps {n // c.sim.log_every:.4g} samples x {record_bytes(c, dtype)} B{runs} "
-                      f"= {format_bytes(total)} of logs, over the memory budget of {format_bytes(limit)}; set sim.log_every >= {fit}, "
+                      f"= {format_bytes(total)} of logs, over the memory budget " f"of {format_bytes(limit)}; set sim.log_every >= {fit}, "
                       f"run without logs (log=False), shorten sim.duration, or raise the budget ({_how_to_raise()})")
 
 

@@ -10,7 +10,8 @@ velocity and acceleration come from forward-mode differentiation, so they are ex
 from __future__ import annotations
 
 import math
-from typing import Any, Callable, NamedTuple
+from collections.abc import Callable
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp

@@ -27,8 +27,10 @@ from __future__ import annotations
 
 import sys
 import time
-from typing import Callable, Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 
 from ..config._advice import advised, ignored_keys, warn_inert
@@ -121,8 +123,6 @@ def check_params(cfg: Config, params: Sequence[str] | None) -> list[str]:
 
 def _scaled(cfg: Config, keys: Sequence[str], bases: Sequence[np.ndarray], s):
     """``cfg`` with parameter ``j`` at ``bases[j] · exp(s[j])`` (``s`` may be traced)."""
-    import jax.numpy as jnp
-
     for j, (k, b) in enumerate(zip(keys, bases)):
         cfg = set_value(cfg, k, jnp.asarray(b, dtype=s.dtype) * jnp.exp(s[j]))
     return cfg
@@ -165,11 +165,8 @@ def elasticities(cfg: Config, params: Sequence[str] | None = None, *, dtype=None
     elasticities: its indices cover only ``[t0, fail_time)``, so ``values`` are +inf and
     ``elasticity`` NaN (``null`` in strict JSON).
     """
-    import jax
-    import jax.numpy as jnp
-
-    from ..core._simulate import float_dtype
     from ..config._validate import validate
+    from ..core._simulate import float_dtype
 
     validate(cfg)
     keys = check_params(cfg, params)
@@ -313,8 +310,10 @@ class _Batch:
             return (block_values(self.fn, b, self.dtype, self.chunk) for b in blocks)
         from ._dask import run_blocks
 
-        self.job["calls"] += 1
-        return run_blocks(self.executor, dict(self.job, call=f"{self.job['run']}-{self.job['calls']}"), blocks)
+        job = self.job
+        assert job is not None  # made in __init__ whenever there is an executor
+        job["calls"] += 1
+        return run_blocks(self.executor, dict(job, call=f"{job['run']}-{job['calls']}"), blocks)
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
         pts = np.asarray(x, dtype=np.float64).T
@@ -359,10 +358,8 @@ def sobol(cfg: Config, params: Sequence[str] | None = None, samples: int = 256, 
     ``diverged``, ``diverged_fraction``, ``note`` (``""`` when the indices are estimated),
     ``seed``.
     """
-    import jax.numpy as jnp
-
-    from ..core._simulate import float_dtype
     from ..config._validate import validate
+    from ..core._simulate import float_dtype
 
     validate(cfg)
     _check_executor(executor)
@@ -413,9 +410,9 @@ def _check_executor(executor) -> None:
 def check_request(cfg: Config, mechanisms, params, samples, ranges) -> dict[str, Config]:
     """Every check of a ``sensitivity`` request, for every mechanism, before anything
     compiles; the config of each mechanism."""
-    from ._designs import check_mechanism_names, mechanism_config
-    from ..core._registry import names
     from ..config._validate import validate
+    from ..core._registry import names
+    from ._designs import check_mechanism_names, mechanism_config
 
     mechs = check_mechanism_names(list(names("mechanism")) if mechanisms is None else list(mechanisms), "--mechanisms")
     check_samples(samples)

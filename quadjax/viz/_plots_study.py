@@ -10,17 +10,28 @@ takes ``fmt`` (``"png"``, ``"pdf"``, ``"svg"``) and returns a ``Figures`` list.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 
-from ._figures import Figures, log_arrays, mechanism_styles, pyplot, save_figure
 from ..core._registry import name_of
 from ..core._metrics import METRIC_COLUMNS
 from ..studies._table import INDEX_DIRECTIONS, check_index, healthy, rank_members
-from ._plot import (axis_log, ecdf_line, heatmap, index_label, key_label, log_colorbar, param_axis, result_grid, scatter_index,
-                   shared_norm, wants_log)
+from ._figures import Figures, log_arrays, mechanism_styles, pyplot, save_figure
+from ._plot import (
+    axis_log,
+    ecdf_line,
+    heatmap,
+    index_label,
+    key_label,
+    log_colorbar,
+    param_axis,
+    result_grid,
+    scatter_index,
+    shared_norm,
+    wants_log,
+)
 
 __all__ = ["plot_sweep", "best_table", "sweep_summary", "plot_tune", "plot_robustness", "ROBUST_INDICES"]
 
@@ -189,7 +200,7 @@ def _diverged_line(result, sel, ok) -> list[str]:
     ft = result.column("fail_time").astype(float)
     first = bad[np.argmin(ft[bad])]
     members = ", ".join(str(result.rows[i][1]) for i in bad[:20]) + (", …" if bad.size > 20 else "")
-    return [f"Diverged (not ranked): member{'s' if bad.size > 1 else ''} {members}; earliest member {result.rows[first][1]} at "
+    return [f"Diverged (not ranked): member{'s' if bad.size > 1 else ''} " f"{members}; earliest member {result.rows[first][1]} at "
             f"{ft[first]:.4g} s ({result.column('fail_reason')[first]}).", ""]
 
 
@@ -237,7 +248,7 @@ def sweep_summary(result, spec, index: str = "l2_e_pitch") -> list[str]:
             bad = np.nonzero(sel & ~ok)[0]
             if bad.size:
                 i = bad[np.argmin(val[bad])]
-                text += f"; earliest failure: member {result.rows[i][1]} at {val[i]:.4g} s ({result.column('fail_reason')[i]})"
+                text += f"; earliest failure: member {result.rows[i][1]} at " f"{val[i]:.4g} s ({result.column('fail_reason')[i]})"
         else:
             rows = rank_members(result, index, select=sel)
             text += (f"; best healthy by {index}: member {result.rows[rows[0]][1]} ({val[rows[0]]:.5g})" if rows.size
