@@ -10,7 +10,7 @@ In the reduced model a torque enters as ``τ / I`` per axis (rad/s²) and a forc
 
 A disturbance says when it can act: ``active_window() -> (start, end)`` in seconds
 (``end`` may be ``inf``), or ``None`` when its numbers make it vanish identically.  It is
-read on concrete numbers by ``quadjax.advice`` (a disturbance outside the run's window
+read on concrete numbers by ``quadjax.config.advice`` (a disturbance outside the run's window
 changes nothing); reading a traced number raises a JAX type error, and the window is then
 unknown.  A disturbance without the method has an unknown window.  Every class registers
 itself (``@register("disturbance")``, ``@register("noise")``).

@@ -115,7 +115,7 @@ class MITTwisting:
         return TwistingState(self.diff.init(zeros), zeros)
 
     def check(self, cfg, key: str) -> None:
-        """Cross-field rule (``quadjax.validate``): classic twisting needs ``r1 > r2`` on
+        """Cross-field rule (``quadjax.config.validate``): classic twisting needs ``r1 > r2`` on
         every axis (concrete values; a traced one raises a JAX type error, and is skipped)."""
         if self.form == "classic":
             r1, r2 = np.asarray(self.r1), np.asarray(self.r2)

@@ -25,9 +25,9 @@ Class attributes (facts the edge reads before tracing):
 * ``name``: the config name (``@register("model")``);
 * ``has_rotor_speeds``: whether ``rotor`` means anything (``False``: the saved run drops
   ``rotor_speeds``; a model without the attribute is taken to have them);
-* ``reads`` / ``force_reads``: the vehicle fields it reads (``quadjax.advice``);
+* ``reads`` / ``force_reads``: the vehicle fields it reads (``quadjax.config.advice``);
 * ``check(cfg, key)``: optional cross-field rules on concrete values, raising
-  ``ConfigError`` (``quadjax.validate``).
+  ``ConfigError`` (``quadjax.config.validate``).
 """
 
 from __future__ import annotations
@@ -113,7 +113,7 @@ class Full:
         return euler_rates(ang, rate)
 
     def check(self, cfg, key: str) -> None:
-        """Cross-field rule (``quadjax.validate``): the simulated vehicle must be able to
+        """Cross-field rule (``quadjax.config.validate``): the simulated vehicle must be able to
         hover, ``plant.thrust_to_weight >= 1`` (concrete values)."""
         ttw = np.asarray(cfg.plant.thrust_to_weight)
         if np.any(ttw < 1.0):

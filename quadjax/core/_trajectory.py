@@ -2,7 +2,7 @@
 
 Each shape stores only its defining numbers (leaves) and registers itself
 (``@register("trajectory")``); an optional ``check(cfg, key)`` holds its cross-field
-rules on concrete values (``quadjax.validate``, as ``Waypoints``' rows and times).
+rules on concrete values (``quadjax.config.validate``, as ``Waypoints``' rows and times).
 ``Custom`` wraps any pure function of ``t`` returning ``(position (3,), yaw)``; its
 velocity and acceleration come from forward-mode differentiation, so they are exact.
 """
@@ -151,7 +151,7 @@ class Waypoints:
     yaw: Any = leaf(math.radians(5.0), "desired yaw ψd", "rad")
 
     def check(self, cfg, key: str) -> None:
-        """Cross-field rules (``quadjax.validate``): at least 2 rows of x, y, z, one time per
+        """Cross-field rules (``quadjax.config.validate``): at least 2 rows of x, y, z, one time per
         row, strictly increasing times (concrete values)."""
         pts, times = np.asarray(self.points), np.asarray(self.times)
         if pts.ndim != 2 or pts.shape[1] != 3 or pts.shape[0] < 2:

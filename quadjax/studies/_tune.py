@@ -140,7 +140,7 @@ class TuneResult:
     initial_cost: float  # exact-mode cost of the starting config
     tuned_cost: float  # exact-mode cost of the tuned config
     history: dict[str, Any]  # per-step smoothed costs per start, ε, parameters, exact evaluations
-    # settings that cannot act, products tuned together, keys with a zero gradient at the start (quadjax.advice)
+    # settings that cannot act, products tuned together, keys with a zero gradient at the start (quadjax.config.advice)
     advice: list[str] = dataclasses.field(default_factory=list)
 
 
