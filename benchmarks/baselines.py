@@ -52,8 +52,17 @@ import math
 
 import numpy as np
 
-__all__ = ["Params", "paper_params", "run_numpy", "run_python", "run_numba", "run_numba_explog", "run_numba_cbrt", "METRIC_NAMES",
-           "NUMBA_VARIANTS"]
+__all__ = [
+    "Params",
+    "paper_params",
+    "run_numpy",
+    "run_python",
+    "run_numba",
+    "run_numba_explog",
+    "run_numba_cbrt",
+    "METRIC_NAMES",
+    "NUMBA_VARIANTS",
+]
 
 METRIC_NAMES = ("l2_e", "l2_ec", "l2_u", "pos_rms")
 RAD2DEG = 180.0 / math.pi
@@ -143,7 +152,10 @@ def run_numpy(p: Params, alpha_p) -> dict:
     p23, p12, p16 = 2.0 / 3.0, 0.5, 1.0 / 6.0
     z3 = lambda: np.zeros((3, B), f8)  # noqa: E731
     # plant (x, y only: z ≡ z_d in the reduced model)
-    x = np.zeros(B); y = np.zeros(B); vx = np.zeros(B); vy = np.zeros(B)  # noqa: E702
+    x = np.zeros(B)
+    y = np.zeros(B)
+    vx = np.zeros(B)
+    vy = np.zeros(B)  # noqa: E702
     ang, rate = z3(), z3()
     # controller
     mc, dmc, xi, dxi = z3(), z3(), z3(), z3()
@@ -152,7 +164,8 @@ def run_numpy(p: Params, alpha_p) -> dict:
     prev = z3()
     x0, x1, x2 = z3(), z3(), z3()
     e2, ec2, u2 = z3(), z3(), z3()
-    px2 = np.zeros(B); py2 = np.zeros(B)  # noqa: E702
+    px2 = np.zeros(B)
+    py2 = np.zeros(B)  # noqa: E702
     n = 0.0
     cy, sy = math.cos(p.yaw), math.sin(p.yaw)
     rw, rww = -p.radius * p.omega, -p.radius * p.omega * p.omega
@@ -164,8 +177,7 @@ def run_numpy(p: Params, alpha_p) -> dict:
         axd, ayd = rww * c, rww * s
         ax_c = p.kp_x * (xd - x) + p.kd_x * (vxd - vx) + axd
         ay_c = p.kp_y * (yd - y) + p.kd_y * (vyd - vy) + ayd
-        thc = np.stack([(ax_c * sy - ay_c * cy) / p.g, (ax_c * cy + ay_c * sy) / p.g,
-                        np.full(B, p.yaw)])
+        thc = np.stack([(ax_c * sy - ay_c * cy) / p.g, (ax_c * cy + ay_c * sy) / p.g, np.full(B, p.yaw)])
         dthc = (thc - prev) / dt if k > 0 else z3()
         e = mc - ang
         ec = thc - ang
@@ -268,9 +280,7 @@ def _python_member(p: Params, alpha_p: float):
             u = a / c2[j]
             sigma = dmc[j] - rate[j] + p.k_theta * e
             a0, a1 = abs(x0[j]), abs(x1[j])
-            h = x2[j] + 2.0 * (a1 * a1 * a1 + a0 * a0) ** (1.0 / 6.0) * _sign(
-                x1[j] + a0 ** (2.0 / 3.0) * _sign(x0[j])
-            )
+            h = x2[j] + 2.0 * (a1 * a1 * a1 + a0 * a0) ** (1.0 / 6.0) * _sign(x1[j] + a0 ** (2.0 / 3.0) * _sign(x0[j]))
             d0 = x0[j] - sigma
             v0 = -p.lambda0 * (abs(d0) ** (2.0 / 3.0) * _sign(d0)) + x1[j]
             d1 = x1[j] - v0
@@ -326,12 +336,14 @@ def _build_numba(powers: str = "pow"):
         return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)
 
     if powers == "explog":
+
         @njit(inline="always")
         def spow(a, q):  # a >= 0; quadjax's _math.spow: sqrt for 1/2, else exp(q log a); 0 at 0
             if q == 0.5:
                 return math.sqrt(a)
             return math.exp(q * math.log(a)) if a > 0.0 else 0.0
     elif powers == "cbrt":
+
         @njit(inline="always")
         def spow(a, q):  # a >= 0; quadjax's float64 rule: sqrt for 1/2, the thirds and sixths from a cube root
             if a <= 0.0:
@@ -345,17 +357,37 @@ def _build_numba(powers: str = "pow"):
                 return math.sqrt(c)
             return math.exp(q * math.log(a))
     else:
+
         @njit(inline="always")
         def spow(a, q):  # a >= 0; pow(0, q) = 0 for q > 0
             return math.pow(a, q)
 
     @njit(parallel=True, fastmath=False, error_model="numpy", cache=False)
     def kernel(alpha_p, c2, cst, n_steps, out):
-        (dt, wn, zeta, c1, gp, gd, kth, kp0, kd0, av, l0, l1, l2, kpx, kdx, kpy, kdy,
-         rad, om, yaw, g, t0) = (cst[0], cst[1], cst[2], cst[3], cst[4], cst[5], cst[6],
-                                cst[7], cst[8], cst[9], cst[10], cst[11], cst[12],
-                                cst[13], cst[14], cst[15], cst[16], cst[17], cst[18],
-                                cst[19], cst[20], cst[21])
+        (dt, wn, zeta, c1, gp, gd, kth, kp0, kd0, av, l0, l1, l2, kpx, kdx, kpy, kdy, rad, om, yaw, g, t0) = (
+            cst[0],
+            cst[1],
+            cst[2],
+            cst[3],
+            cst[4],
+            cst[5],
+            cst[6],
+            cst[7],
+            cst[8],
+            cst[9],
+            cst[10],
+            cst[11],
+            cst[12],
+            cst[13],
+            cst[14],
+            cst[15],
+            cst[16],
+            cst[17],
+            cst[18],
+            cst[19],
+            cst[20],
+            cst[21],
+        )
         B = alpha_p.shape[0]
         two_zw_neg = -2 * zeta * wn
         two_zw = 2 * zeta * wn
@@ -369,8 +401,13 @@ def _build_numba(powers: str = "pow"):
         rwp = rad * om
         for m in prange(B):
             ap = alpha_p[m]
-            x = 0.0; y = 0.0; vx = 0.0; vy = 0.0  # noqa: E702
-            px2 = 0.0; py2 = 0.0; n = 0.0  # noqa: E702
+            x = 0.0
+            y = 0.0
+            vx = 0.0
+            vy = 0.0  # noqa: E702
+            px2 = 0.0
+            py2 = 0.0
+            n = 0.0  # noqa: E702
             # per-axis state in scalars (axis 0 roll, 1 pitch, 2 yaw)
             st = np.zeros((16, 3))  # ang rate mc dmc xi dxi kap kad prev x0 x1 x2 e2 ec2 u2 -
             for j in range(3):
@@ -399,9 +436,17 @@ def _build_numba(powers: str = "pow"):
                         thc = (ax_c * cy + ay_c * sy) / g
                     else:
                         thc = yaw
-                    ang = st[0, j]; rate = st[1, j]; mc = st[2, j]; dmc = st[3, j]  # noqa: E702
-                    xi = st[4, j]; dxi = st[5, j]; kap = st[6, j]; kad = st[7, j]  # noqa: E702
-                    x0 = st[9, j]; x1 = st[10, j]; x2 = st[11, j]  # noqa: E702
+                    ang = st[0, j]
+                    rate = st[1, j]
+                    mc = st[2, j]
+                    dmc = st[3, j]  # noqa: E702
+                    xi = st[4, j]
+                    dxi = st[5, j]
+                    kap = st[6, j]
+                    kad = st[7, j]  # noqa: E702
+                    x0 = st[9, j]
+                    x1 = st[10, j]
+                    x2 = st[11, j]  # noqa: E702
                     dthc = (thc - st[8, j]) / dt if k > 0 else 0.0
                     e = mc - ang
                     ec = thc - ang
@@ -410,8 +455,7 @@ def _build_numba(powers: str = "pow"):
                     sigma = dmc - rate + kth * e
                     a0 = abs(x0)
                     a1 = abs(x1)
-                    h = x2 + 2.0 * spow(a1 * a1 * a1 + a0 * a0, p16) * sgn(
-                        x1 + spow(a0, p23) * sgn(x0))
+                    h = x2 + 2.0 * spow(a1 * a1 * a1 + a0 * a0, p16) * sgn(x1 + spow(a0, p23) * sgn(x0))
                     d0 = x0 - sigma
                     v0 = -l0 * (spow(abs(d0), p23) * sgn(d0)) + x1
                     d1 = x1 - v0
@@ -456,9 +500,30 @@ def _build_numba(powers: str = "pow"):
 
 def _numba_constants(p: Params):
     return np.array(
-        [p.dt, p.omega_n, p.zeta, p.c1, p.gamma_p, p.gamma_d, p.k_theta, p.kp0_scale,
-         p.kd0_scale, p.alpha_v, p.lambda0, p.lambda1, p.lambda2, p.kp_x, p.kd_x, p.kp_y,
-         p.kd_y, p.radius, p.omega, p.yaw, p.g, p.t0],
+        [
+            p.dt,
+            p.omega_n,
+            p.zeta,
+            p.c1,
+            p.gamma_p,
+            p.gamma_d,
+            p.k_theta,
+            p.kp0_scale,
+            p.kd0_scale,
+            p.alpha_v,
+            p.lambda0,
+            p.lambda1,
+            p.lambda2,
+            p.kp_x,
+            p.kd_x,
+            p.kp_y,
+            p.kd_y,
+            p.radius,
+            p.omega,
+            p.yaw,
+            p.g,
+            p.t0,
+        ],
         dtype=np.float64,
     )
 
@@ -466,7 +531,7 @@ def _numba_constants(p: Params):
 def numba_compile(powers: str | None = None):
     """Compile the numba kernel(s) (once per process); returns the numba module.
     ``powers=None`` compiles both variants (``NUMBA_VARIANTS``)."""
-    for pw in ((powers,) if powers else tuple(NUMBA_VARIANTS.values())):
+    for pw in (powers,) if powers else tuple(NUMBA_VARIANTS.values()):
         if pw not in _numba_kernels:
             numba, kernel = _build_numba(pw)
             out = np.zeros((4, 2, 3))

@@ -37,14 +37,26 @@ def cases(duration: float):
         for model in ("reduced", "full"):
             for smoothing in ("exact", "smooth"):
                 for reg in ("paper", "textbook"):
-                    out.append((f"{mech}/{model}/{smoothing}/{reg}",
-                                {"mechanism": mech, "model": model, "smoothing": smoothing, "adapt.regressor": reg}))
+                    out.append(
+                        (
+                            f"{mech}/{model}/{smoothing}/{reg}",
+                            {"mechanism": mech, "model": model, "smoothing": smoothing, "adapt.regressor": reg},
+                        )
+                    )
     out += [
         ("diverge/tilt", {"mechanism": "mit", "sim.tilt_limit": 0.02}),
         ("diverge/gain", {"mechanism": "mit_sm", "adapt.gamma_p": 5e9, "adapt.gamma_d": 5e9}),
         ("diverge/position", {"mechanism": "mit_hosm", "model": "full", "sim.position_limit": 0.05}),
-        ("full/turbulence/noise0/rk4", {"mechanism": "mit_twisting", "model": "full", "integrator": "rk4",
-                                       "disturbance": "turbulence", "noise": "gaussian"}),
+        (
+            "full/turbulence/noise0/rk4",
+            {
+                "mechanism": "mit_twisting",
+                "model": "full",
+                "integrator": "rk4",
+                "disturbance": "turbulence",
+                "noise": "gaussian",
+            },
+        ),
     ]
     for _, sets in out:
         sets["sim.duration"] = duration

@@ -97,7 +97,11 @@ def step(name: str, rows: int, tmp: Path) -> dict:
         fn = lambda: _table(results, plan)  # noqa: E731
     elif name.startswith("new_"):
         res = _table(results, plan)
-        fn = (lambda: res.write_csv(tmp / "new.csv")) if name == "new_csv" else (lambda: res.to_parquet(tmp / "new.parquet"))
+        fn = (
+            (lambda: res.write_csv(tmp / "new.csv"))
+            if name == "new_csv"
+            else (lambda: res.to_parquet(tmp / "new.parquet"))
+        )
     elif name == "old_assemble":
         fn = lambda: old_table(results, points, keys)  # noqa: E731
     else:
@@ -106,16 +110,25 @@ def step(name: str, rows: int, tmp: Path) -> dict:
     before = _status("VmRSS")
     t0, c0 = time.perf_counter(), time.process_time()
     fn()
-    return dict(step=name, rows=rows, seconds=time.perf_counter() - t0, cpu_seconds=time.process_time() - c0,
-                peak_growth_mb=_status("VmHWM") - before)
+    return dict(
+        step=name,
+        rows=rows,
+        seconds=time.perf_counter() - t0,
+        cpu_seconds=time.process_time() - c0,
+        peak_growth_mb=_status("VmHWM") - before,
+    )
 
 
 def run_step(name: str, rows: int) -> dict:
     import json
     import subprocess
 
-    p = subprocess.run([sys.executable, __file__, "--step", name, "--rows", str(rows)], capture_output=True, text=True,
-                       env=dict(os.environ, PYTHONPATH=os.pathsep.join([str(HERE.parent), os.environ.get("PYTHONPATH", "")])))
+    p = subprocess.run(
+        [sys.executable, __file__, "--step", name, "--rows", str(rows)],
+        capture_output=True,
+        text=True,
+        env=dict(os.environ, PYTHONPATH=os.pathsep.join([str(HERE.parent), os.environ.get("PYTHONPATH", "")])),
+    )
     if p.returncode:
         raise RuntimeError(p.stderr[-2000:])
     return json.loads(p.stdout.strip().splitlines()[-1])
@@ -126,7 +139,9 @@ def main() -> None:
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rows", type=int, default=10**6)
-    ap.add_argument("--old", action=argparse.BooleanOptionalAction, default=True, help="also the former list-of-rows assembly")
+    ap.add_argument(
+        "--old", action=argparse.BooleanOptionalAction, default=True, help="also the former list-of-rows assembly"
+    )
     ap.add_argument("--step", default=None, help=argparse.SUPPRESS)
     ap.add_argument("--json", default=str(HERE / "results" / "columns.json"))
     a = ap.parse_args()
@@ -140,13 +155,26 @@ def main() -> None:
     out = {}
     for name in names:
         out[name] = run_step(name, a.rows)
-        log(f"{name:<13} {a.rows} rows x {COLUMNS} columns: {out[name]['seconds']:7.2f} " f"s wall, {out[name]['cpu_seconds']:7.2f} s CPU, "
-            f"peak memory +{out[name]['peak_growth_mb']:.0f} MB")
+        log(
+            f"{name:<13} {a.rows} rows x {COLUMNS} columns: {out[name]['seconds']:7.2f} "
+            f"s wall, {out[name]['cpu_seconds']:7.2f} s CPU, "
+            f"peak memory +{out[name]['peak_growth_mb']:.0f} MB"
+        )
     load = (machine_busy_seconds() - busy0) / (time.monotonic() - wall0)
     log(f"machine: {os.cpu_count()} CPUs, busy {load:.2f} CPUs on average during the run (this benchmark ~1)")
-    write_json(Path(a.json), dict(steps=out, rows=a.rows, columns=COLUMNS, machine_busy_cpus=load, cpus=os.cpu_count(),
-                                  python=platform.python_version(), numpy=np.__version__,
-                                  note="each step in a fresh process; peak growth = VmHWM after - VmRSS before; single runs"))
+    write_json(
+        Path(a.json),
+        dict(
+            steps=out,
+            rows=a.rows,
+            columns=COLUMNS,
+            machine_busy_cpus=load,
+            cpus=os.cpu_count(),
+            python=platform.python_version(),
+            numpy=np.__version__,
+            note="each step in a fresh process; peak growth = VmHWM after - VmRSS before; single runs",
+        ),
+    )
 
 
 if __name__ == "__main__":

@@ -39,9 +39,13 @@ def spec_for(members: int, horizon: float):
     import quadjax as qj
 
     cfg = qj.apply_overrides(qj.paper(), {"sim.duration": horizon})
-    spec = qj.SweepSpec((qj.SweepParam("mechanism.alpha_p", 1e-4, 1e-1, "log"),
-                         qj.SweepParam("reference.omega_n", 2.0, 10.0)), design="lhs", samples=members, seed=1,
-                        mechanisms=("mit_hosm",))
+    spec = qj.SweepSpec(
+        (qj.SweepParam("mechanism.alpha_p", 1e-4, 1e-1, "log"), qj.SweepParam("reference.omega_n", 2.0, 10.0)),
+        design="lhs",
+        samples=members,
+        seed=1,
+        mechanisms=("mit_hosm",),
+    )
     return cfg, spec
 
 
@@ -71,27 +75,44 @@ def on_cluster(cfg, spec, chunk: int, workers: int, tmp: Path) -> dict:
 
     import quadjax as qj
 
-    with distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
-                                  silence_logs=40) as lc, distributed.Client(lc) as client:
+    with (
+        distributed.LocalCluster(
+            n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None, silence_logs=40
+        ) as lc,
+        distributed.Client(lc) as client,
+    ):
         t_start = time.perf_counter()
         qj.sweep(cfg, spec, tmp / f"w{workers}_cold", chunk=chunk, dtype="float32", progress=False, executor=client)
         cold = time.perf_counter() - t_start
-        dt, busy = timed(lambda: qj.sweep(cfg, spec, tmp / f"w{workers}", chunk=chunk, dtype="float32", progress=False,
-                                          executor=client))
+        dt, busy = timed(
+            lambda: qj.sweep(
+                cfg, spec, tmp / f"w{workers}", chunk=chunk, dtype="float32", progress=False, executor=client
+            )
+        )
     members = spec.samples
-    return dict(workers=workers, seconds=dt, busy_cpus=busy, first_sweep_s=cold, members_per_s=members / dt,
-                tasks=-(-members // chunk))
+    return dict(
+        workers=workers,
+        seconds=dt,
+        busy_cpus=busy,
+        first_sweep_s=cold,
+        members_per_s=members / dt,
+        tasks=-(-members // chunk),
+    )
 
 
 def measure(members: int, chunk: int, horizon: float, tmp: Path) -> dict:
     cfg, spec = spec_for(members, horizon)
     out = dict(members=members, chunk=chunk, horizon_s=horizon, one_process=one_process(cfg, spec, chunk))
-    log(f"  one process  : {out['one_process']['members_per_s']:9.1f} members/s "
-        f"({out['one_process']['seconds']:.2f} s, machine busy {out['one_process']['busy_cpus']:.2f} CPUs)")
+    log(
+        f"  one process  : {out['one_process']['members_per_s']:9.1f} members/s "
+        f"({out['one_process']['seconds']:.2f} s, machine busy {out['one_process']['busy_cpus']:.2f} CPUs)"
+    )
     for w in (1, 2):
         out[f"dask_{w}"] = r = on_cluster(cfg, spec, chunk, w, tmp)
-        log(f"  dask {w} worker{'s' if w > 1 else ' '}: {r['members_per_s']:9.1f} members/s ({r['seconds']:.2f} s, "
-            f"machine busy {r['busy_cpus']:.2f} CPUs; first sweep with compile {r['first_sweep_s']:.1f} s)")
+        log(
+            f"  dask {w} worker{'s' if w > 1 else ' '}: {r['members_per_s']:9.1f} members/s ({r['seconds']:.2f} s, "
+            f"machine busy {r['busy_cpus']:.2f} CPUs; first sweep with compile {r['first_sweep_s']:.1f} s)"
+        )
     return out
 
 
@@ -107,8 +128,10 @@ def main() -> None:
     import quadjax as qj
 
     devices = qj.parallel.use_all_cores()  # the one-process run uses every core, as the command line does
-    log(f"jax {jax.__version__}, {os.cpu_count()} CPUs, float32, reduced model, MIT-HOSM; one process: {devices} "
-        "JAX CPU devices; each Dask worker: one process, one thread, one device")
+    log(
+        f"jax {jax.__version__}, {os.cpu_count()} CPUs, float32, reduced model, MIT-HOSM; one process: {devices} "
+        "JAX CPU devices; each Dask worker: one process, one thread, one device"
+    )
     with tempfile.TemporaryDirectory() as d:
         log(f"throughput: {a.members} members, chunk {a.chunk}, {a.horizon:g} s horizon")
         rate = measure(a.members, a.chunk, a.horizon, Path(d))
@@ -116,11 +139,23 @@ def main() -> None:
         over = measure(256, 8, 0.01, Path(d) / "o")
     per_chunk = over["one_process"]["seconds"] / over["one_process"]["chunks"]
     overhead = {f"dask_{w}": over[f"dask_{w}"]["seconds"] * w / over[f"dask_{w}"]["tasks"] - per_chunk for w in (1, 2)}
-    log(f"overhead per task: {1e3 * overhead['dask_1']:.1f} ms on 1 worker ({1e3 * per_chunk:.1f} ms per chunk in one "
-        f"process); {1e3 * overhead['dask_2']:.1f} ms worker-time per task on 2 workers")
-    write_json(Path(a.json), dict(throughput=rate, overhead_run=over, overhead_per_task_s=overhead, cpus=os.cpu_count(),
-                                  one_process_devices=devices, jax=jax.__version__, python=platform.python_version(),
-                                  note="single timed runs; busy_cpus = all CPUs busy on the machine during the run"))
+    log(
+        f"overhead per task: {1e3 * overhead['dask_1']:.1f} ms on 1 worker ({1e3 * per_chunk:.1f} ms per chunk in one "
+        f"process); {1e3 * overhead['dask_2']:.1f} ms worker-time per task on 2 workers"
+    )
+    write_json(
+        Path(a.json),
+        dict(
+            throughput=rate,
+            overhead_run=over,
+            overhead_per_task_s=overhead,
+            cpus=os.cpu_count(),
+            one_process_devices=devices,
+            jax=jax.__version__,
+            python=platform.python_version(),
+            note="single timed runs; busy_cpus = all CPUs busy on the machine during the run",
+        ),
+    )
 
 
 if __name__ == "__main__":

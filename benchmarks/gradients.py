@@ -98,8 +98,6 @@ SHORT_SEGMENT_BYTES = 480
 # ------------------------------------------------------------------------ machine load
 
 
-
-
 def others_load(seconds: float = 1.0) -> float:
     """CPUs used by other processes over ``seconds`` while this one sleeps."""
     b0, c0, t0 = machine_busy_seconds(), time.process_time(), time.perf_counter()
@@ -157,8 +155,10 @@ def _setup_jax(dtype_name: str):
 def base_config(horizon: float):
     import quadjax as qj
 
-    return qj.apply_overrides(qj.paper(), {"sim.duration": horizon, "mechanism": MECHANISM,
-                                           "smoothing.kind": "smooth", "smoothing.eps": SMOOTHING})
+    return qj.apply_overrides(
+        qj.paper(),
+        {"sim.duration": horizon, "mechanism": MECHANISM, "smoothing.kind": "smooth", "smoothing.eps": SMOOTHING},
+    )
 
 
 def make_cost(horizon: float, dtype, checkpoint="default"):
@@ -301,10 +301,20 @@ def worker_timing(dtype_name: str, horizon: float, repeats: int, methods, pin: b
         for m in progs:
             wall, cpu = float(np.median(rec[m]["wall"])), float(np.median(rec[m]["cpu"]))
             row = dict(
-                dtype=dtype_name, batch=batch, horizon_s=horizon, steps=int(round(horizon / 1e-3)), method=m,
-                compile_s=progs[m][2], wall_median_s=wall, cpu_median_s=cpu,
-                wall_min_s=float(np.min(rec[m]["wall"])), cpu_min_s=float(np.min(rec[m]["cpu"])),
-                ratio_wall=wall / fw_wall, ratio_cpu=cpu / fw_cpu, repeats=repeats, others_cpus=others,
+                dtype=dtype_name,
+                batch=batch,
+                horizon_s=horizon,
+                steps=int(round(horizon / 1e-3)),
+                method=m,
+                compile_s=progs[m][2],
+                wall_median_s=wall,
+                cpu_median_s=cpu,
+                wall_min_s=float(np.min(rec[m]["wall"])),
+                cpu_min_s=float(np.min(rec[m]["cpu"])),
+                ratio_wall=wall / fw_wall,
+                ratio_cpu=cpu / fw_cpu,
+                repeats=repeats,
+                others_cpus=others,
                 pinned_cpu=cpu_pinned,
             )
             if m != "forward" and ref is not None:
@@ -334,8 +344,13 @@ def worker_memory(dtype_name: str, method: str, horizon: float, batch: int) -> d
     rss_compiled = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
     out = jax.block_until_ready(compiled(arg))
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
-    res = dict(peak_rss_bytes=peak, peak_rss_after_compile_bytes=rss_compiled, compile_s=tc,
-               wall_s=time.perf_counter() - t0, finite=bool(np.all(np.isfinite(grad_of(method, out)))))
+    res = dict(
+        peak_rss_bytes=peak,
+        peak_rss_after_compile_bytes=rss_compiled,
+        compile_s=tc,
+        wall_s=time.perf_counter() - t0,
+        finite=bool(np.all(np.isfinite(grad_of(method, out)))),
+    )
     try:
         ma = compiled.memory_analysis()
         res["xla_temp_bytes"] = int(ma.temp_size_in_bytes)
@@ -355,7 +370,7 @@ def run_worker(args: list[str], timeout: float = 1800.0) -> dict:
     if p.returncode != 0:
         raise RuntimeError(f"worker {args} failed ({p.returncode}):\n{p.stderr[-3000:]}")
     last = [ln for ln in p.stdout.splitlines() if ln.startswith("RESULT ")][-1]
-    return json.loads(last[len("RESULT "):])
+    return json.loads(last[len("RESULT ") :])
 
 
 def run_workers_parallel(jobs: list[list[str]], parallel: int) -> list[dict]:
@@ -367,7 +382,9 @@ def run_workers_parallel(jobs: list[list[str]], parallel: int) -> list[dict]:
         while todo and len(running) < parallel:
             i, a = todo.pop(0)
             cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", *a]
-            running.append((i, subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=str(ROOT))))
+            running.append(
+                (i, subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=str(ROOT)))
+            )
         time.sleep(0.2)
         for i, p in list(running):
             if p.poll() is None:
@@ -378,9 +395,15 @@ def run_workers_parallel(jobs: list[list[str]], parallel: int) -> list[dict]:
                 results[i] = dict(error=err[-2000:], returncode=p.returncode)
             else:
                 last = [ln for ln in out.splitlines() if ln.startswith("RESULT ")][-1]
-                results[i] = json.loads(last[len("RESULT "):])
-            log(f"  memory {' '.join(jobs[i][1:]):38s} -> " + (
-                f"peak RSS {results[i]['peak_rss_bytes'] / 2**20:8.1f} MiB" if "peak_rss_bytes" in results[i] else "FAILED"))
+                results[i] = json.loads(last[len("RESULT ") :])
+            log(
+                f"  memory {' '.join(jobs[i][1:]):38s} -> "
+                + (
+                    f"peak RSS {results[i]['peak_rss_bytes'] / 2**20:8.1f} MiB"
+                    if "peak_rss_bytes" in results[i]
+                    else "FAILED"
+                )
+            )
     return results  # type: ignore[return-value]
 
 
@@ -395,7 +418,11 @@ def environment() -> dict:
 
     try:
         head = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, cwd=ROOT).stdout.strip()
-        dirty = bool(subprocess.run(["git", "status", "--porcelain", "quadjax"], capture_output=True, text=True, cwd=ROOT).stdout.strip())
+        dirty = bool(
+            subprocess.run(
+                ["git", "status", "--porcelain", "quadjax"], capture_output=True, text=True, cwd=ROOT
+            ).stdout.strip()
+        )
     except OSError:
         head, dirty = "", None
     cpu = platform.processor()
@@ -409,9 +436,17 @@ def environment() -> dict:
         pass
     return dict(
         date=datetime.datetime.now().isoformat(timespec="seconds"),
-        python=platform.python_version(), jax=jax.__version__, jaxlib=jaxlib.__version__, numpy=np.__version__,
-        quadjax=qj.__version__, devices=[str(d) for d in jax.devices()], cpu=cpu, os_cpu_count=os.cpu_count(),
-        xla_flags=os.environ.get("XLA_FLAGS", ""), git_head=head, quadjax_dirty=dirty,
+        python=platform.python_version(),
+        jax=jax.__version__,
+        jaxlib=jaxlib.__version__,
+        numpy=np.__version__,
+        quadjax=qj.__version__,
+        devices=[str(d) for d in jax.devices()],
+        cpu=cpu,
+        os_cpu_count=os.cpu_count(),
+        xla_flags=os.environ.get("XLA_FLAGS", ""),
+        git_head=head,
+        quadjax_dirty=dirty,
     )
 
 
@@ -428,8 +463,11 @@ def fit_exponent(h, y, floor: float = 0.0) -> float:
 
 
 def timing_table(rows) -> list[str]:
-    out = ["| dtype | batch | method | compile [s] | wall median [ms] | " "CPU median [ms] | ratio (wall) | ratio (CPU) | others' CPUs |",
-           "|---|---|---|---|---|---|---|---|---|"]
+    out = [
+        "| dtype | batch | method | compile [s] | wall median [ms] | "
+        "CPU median [ms] | ratio (wall) | ratio (CPU) | others' CPUs |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
     for r in rows:
         out.append(
             f"| {r['dtype']} | {r['batch']} | {r['method']} | {r['compile_s']:.1f} | {r['wall_median_s'] * 1e3:.1f} | "
@@ -439,8 +477,11 @@ def timing_table(rows) -> list[str]:
 
 
 def memory_table(mem, idle) -> list[str]:
-    out = ["| dtype | method | horizon [s] | peak RSS [MiB] | above idle [MiB] " "| peak after compile, before run [MiB] | XLA temp buffers [MiB] |",
-           "|---|---|---|---|---|---|---|"]
+    out = [
+        "| dtype | method | horizon [s] | peak RSS [MiB] | above idle [MiB] "
+        "| peak after compile, before run [MiB] | XLA temp buffers [MiB] |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for r in mem:
         if "peak_rss_bytes" not in r:
             out.append(f"| {r['dtype']} | {r['method']} | {r['horizon_s']:g} | failed | | | |")
@@ -462,45 +503,68 @@ def goals(res: dict) -> list[dict]:
     g = []
     auto = [r for r in res["timing"] if r["method"] == "vg_auto"]
     for r in auto:
-        g.append(dict(
-            id=f"grad_ratio_{r['dtype']}_B{r['batch']}", goal=f"value_and_grad(auto) <= {GOAL_RATIO:g}x forward",
-            met=bool(r["ratio_wall"] <= GOAL_RATIO), others_cpus=r["others_cpus"],
-            measured=f"{r['ratio_wall']:.2f}x wall, {r['ratio_cpu']:.2f}x CPU",
-        ))
+        g.append(
+            dict(
+                id=f"grad_ratio_{r['dtype']}_B{r['batch']}",
+                goal=f"value_and_grad(auto) <= {GOAL_RATIO:g}x forward",
+                met=bool(r["ratio_wall"] <= GOAL_RATIO),
+                others_cpus=r["others_cpus"],
+                measured=f"{r['ratio_wall']:.2f}x wall, {r['ratio_cpu']:.2f}x CPU",
+            )
+        )
     mem = [r for r in res["memory"] if "peak_rss_bytes" in r]
     for dt in DTYPES:
         lib = sorted((r for r in mem if r["dtype"] == dt and r["method"] == "library"), key=lambda r: r["horizon_s"])
         if not lib:
             continue
         top = lib[-1]
-        g.append(dict(
-            id=f"memory_{dt}_B{MEM_BATCH}_{top['horizon_s']:g}s", goal="peak RSS < 2 GiB",
-            met=bool(top["peak_rss_bytes"] < GOAL_MEM_BYTES),
-            measured=f"{top['peak_rss_bytes'] / 2**20:.0f} MiB peak " f"({(top['peak_rss_bytes'] - res['idle'][dt]) / 2**20:.0f} MiB above idle)",
-        ))
+        g.append(
+            dict(
+                id=f"memory_{dt}_B{MEM_BATCH}_{top['horizon_s']:g}s",
+                goal="peak RSS < 2 GiB",
+                met=bool(top["peak_rss_bytes"] < GOAL_MEM_BYTES),
+                measured=f"{top['peak_rss_bytes'] / 2**20:.0f} MiB peak "
+                f"({(top['peak_rss_bytes'] - res['idle'][dt]) / 2**20:.0f} MiB above idle)",
+            )
+        )
         hs = [r["horizon_s"] for r in lib]
         above = [r["peak_rss_bytes"] - res["idle"][dt] for r in lib]
         temp = [r.get("xla_temp_bytes", float("nan")) for r in lib]
         growth = above[-1] / above[0] if above[0] > 0 else float("nan")
-        g.append(dict(
-            id=f"memory_growth_{dt}", goal="clearly sublinear growth in the horizon",
-            met=bool(growth < 0.5 * hs[-1] / hs[0]),
-            measured=f"RSS above idle x{growth:.2f} for horizon x{hs[-1] / hs[0]:g}; " f"XLA temp bytes ~ T^{fit_exponent(hs, temp):.2f}",
-        ))
+        g.append(
+            dict(
+                id=f"memory_growth_{dt}",
+                goal="clearly sublinear growth in the horizon",
+                met=bool(growth < 0.5 * hs[-1] / hs[0]),
+                measured=f"RSS above idle x{growth:.2f} for horizon x{hs[-1] / hs[0]:g}; "
+                f"XLA temp bytes ~ T^{fit_exponent(hs, temp):.2f}",
+            )
+        )
     if auto:
         worst = max(auto, key=lambda r: r["ratio_wall"])
         growth = [x for x in g if x["id"].startswith("memory_growth_")]
         reached = all(r["ratio_wall"] <= GOAL_RATIO for r in auto) and bool(growth) and all(x["met"] for x in growth)
         others = max(r["others_cpus"] for r in auto)
-        g.append(dict(
-            id="gradient_cost", goal=f"gradient w.r.t. six leaves ≤ {GOAL_RATIO:g}× a forward run at batch 1 and 64, "
-                                     "reverse-mode memory sublinear in the horizon",
-            target=GOAL_RATIO, measured=worst["ratio_wall"], reached=reached, others_cpus=others,
-            met=bool(reached and others <= 0.15 and not res.get("quick")),
-            detail="value_and_grad(auto) / forward (wall, one pinned CPU): "
-                   + ", ".join(f"{r['dtype']} B={r['batch']} {r['ratio_wall']:.2f}× " f"(picks {'forward' if r['batch'] <= 8 else 'reverse'})" for r in auto)
-                   + "; memory: " + ("; ".join(x["measured"] for x in growth) if growth else "not measured in this run"),
-        ))
+        g.append(
+            dict(
+                id="gradient_cost",
+                goal=f"gradient w.r.t. six leaves ≤ {GOAL_RATIO:g}× a forward run at batch 1 and 64, "
+                "reverse-mode memory sublinear in the horizon",
+                target=GOAL_RATIO,
+                measured=worst["ratio_wall"],
+                reached=reached,
+                others_cpus=others,
+                met=bool(reached and others <= 0.15 and not res.get("quick")),
+                detail="value_and_grad(auto) / forward (wall, one pinned CPU): "
+                + ", ".join(
+                    f"{r['dtype']} B={r['batch']} {r['ratio_wall']:.2f}× "
+                    f"(picks {'forward' if r['batch'] <= 8 else 'reverse'})"
+                    for r in auto
+                )
+                + "; memory: "
+                + ("; ".join(x["measured"] for x in growth) if growth else "not measured in this run"),
+            )
+        )
     return g
 
 
@@ -516,14 +580,22 @@ def main(argv=None) -> int:
     ap.add_argument("--skip-timing", action="store_true")
     ap.add_argument("--parallel", type=int, default=2, help="memory subprocesses at a time")
     ap.add_argument("--no-pin", action="store_true", help="do not pin the timing subprocesses to one CPU")
-    ap.add_argument("--keep", action="store_true", help="keep the sections of the existing JSON that are skipped in this run")
+    ap.add_argument(
+        "--keep", action="store_true", help="keep the sections of the existing JSON that are skipped in this run"
+    )
     ap.add_argument("--worker", nargs="+", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
 
     if args.worker:
         kind, rest = args.worker[0], args.worker[1:]
         if kind == "timing":
-            dt, horizon, repeats, methods, pin = rest[0], float(rest[1]), int(rest[2]), rest[3].split(","), rest[4] == "pin"
+            dt, horizon, repeats, methods, pin = (
+                rest[0],
+                float(rest[1]),
+                int(rest[2]),
+                rest[3].split(","),
+                rest[4] == "pin",
+            )
             res = worker_timing(dt, horizon, repeats, methods, pin)
         elif kind == "memory":
             dt, method, horizon, batch = rest[0], rest[1], float(rest[2]), int(rest[3])
@@ -538,7 +610,16 @@ def main(argv=None) -> int:
     repeats = args.repeats or (QUICK["repeats"] if quick else 7)
     mem_h = QUICK["mem_horizons"] if quick else MEM_HORIZONS
     mem_methods = QUICK["mem_methods"] if quick else MEM_METHODS
-    methods = ("library", "plain", "short_segments", "sqrt_segments", "forward_mode", "vg_forward", "vg_reverse", "vg_auto")
+    methods = (
+        "library",
+        "plain",
+        "short_segments",
+        "sqrt_segments",
+        "forward_mode",
+        "vg_forward",
+        "vg_reverse",
+        "vg_auto",
+    )
     out_dir = Path(args.out)
     out_dir.mkdir(parents=True, exist_ok=True)
     stem = "gradients_quick" if quick else "gradients"
@@ -548,25 +629,57 @@ def main(argv=None) -> int:
     log("quadjax gradient benchmark" + (" (QUICK)" if quick else ""))
     for k in ("cpu", "os_cpu_count", "jax", "jaxlib", "devices", "xla_flags", "git_head", "quadjax_dirty"):
         log(f"  {k}: {env[k]}")
-    log(f"  mechanism {MECHANISM}, cost qj.studies.tuning_cost(default CostWeights), smoothing.eps {SMOOTHING:g}, d/d log of {', '.join(KEYS)}")
-    log(f"  timing: dtypes {DTYPES}, batches {BATCHES}, horizon {horizon:g} s at dt = 1 ms, {repeats} interleaved rounds after a warm-up")
-    log(f"  memory: batch {MEM_BATCH}, horizons {mem_h} s, methods {mem_methods}; other processes now use {others_load():.2f} CPUs")
+    log(
+        f"  mechanism {MECHANISM}, cost qj.studies.tuning_cost(default CostWeights), smoothing.eps {SMOOTHING:g}, "
+        f"d/d log of {', '.join(KEYS)}"
+    )
+    log(
+        f"  timing: dtypes {DTYPES}, batches {BATCHES}, horizon {horizon:g} s at dt = 1 ms, {repeats} interleaved "
+        "rounds after a warm-up"
+    )
+    log(
+        f"  memory: batch {MEM_BATCH}, horizons {mem_h} s, methods {mem_methods}; other processes now use "
+        f"{others_load():.2f} CPUs"
+    )
     res: dict = dict(
-        kind="quadjax-gradients", quick=quick, env=env,
-        setup=dict(mechanism=MECHANISM, keys=list(KEYS), smoothing=SMOOTHING, spread=SPREAD, cost="qj.studies.tuning_cost, CostWeights()",
-                   timing_horizon_s=horizon, batches=list(BATCHES), repeats=repeats, dt_s=1e-3,
-                   short_segment_steps={dt: SHORT_SEGMENT_BYTES // (3 * np.dtype(dt).itemsize) for dt in DTYPES},
-                   sqrt_segment_steps=math.isqrt(int(round(horizon / 1e-3))),
-                   library_checkpoint="qj.core.Checkpoint() (segments of 40 steps in float32, 20 in float64, per-step remat; grouped isqrt(#segments) at a time beyond 512 segments)",
-                   mem_batch=MEM_BATCH, mem_horizons_s=list(mem_h), methods=list(methods), mem_methods=list(mem_methods)),
-        timing=[], grads_b1={}, memory=[], idle={},
+        kind="quadjax-gradients",
+        quick=quick,
+        env=env,
+        setup=dict(
+            mechanism=MECHANISM,
+            keys=list(KEYS),
+            smoothing=SMOOTHING,
+            spread=SPREAD,
+            cost="qj.studies.tuning_cost, CostWeights()",
+            timing_horizon_s=horizon,
+            batches=list(BATCHES),
+            repeats=repeats,
+            dt_s=1e-3,
+            short_segment_steps={dt: SHORT_SEGMENT_BYTES // (3 * np.dtype(dt).itemsize) for dt in DTYPES},
+            sqrt_segment_steps=math.isqrt(int(round(horizon / 1e-3))),
+            library_checkpoint="qj.core.Checkpoint() (segments of 40 steps in float32, 20 in float64, per-step "
+            "remat; grouped isqrt(#segments) at a time beyond 512 segments)",
+            mem_batch=MEM_BATCH,
+            mem_horizons_s=list(mem_h),
+            methods=list(methods),
+            mem_methods=list(mem_methods),
+        ),
+        timing=[],
+        grads_b1={},
+        memory=[],
+        idle={},
     )
 
     path = out_dir / f"{stem}.json"
     if args.keep and path.exists():
         old = json.loads(path.read_text())
         if args.skip_timing:
-            for k in ("timing", "grads_b1", "grad_float32_vs_float64_rel_diff", "grad_float32_vs_float64_componentwise"):
+            for k in (
+                "timing",
+                "grads_b1",
+                "grad_float32_vs_float64_rel_diff",
+                "grad_float32_vs_float64_componentwise",
+            ):
                 if k in old:
                     res[k] = old[k]
             res["env_timing"] = old.get("env_timing", old["env"])
@@ -580,7 +693,9 @@ def main(argv=None) -> int:
         for dt in DTYPES:
             log(f"timing {dt} ...")
             t0 = time.perf_counter()
-            r = run_worker(["timing", dt, str(horizon), str(repeats), ",".join(methods), "nopin" if args.no_pin else "pin"])
+            r = run_worker(
+                ["timing", dt, str(horizon), str(repeats), ",".join(methods), "nopin" if args.no_pin else "pin"]
+            )
             res["timing"] += r["rows"]
             res["grads_b1"][dt] = r["grads_b1"]
             log(f"  ({time.perf_counter() - t0:.0f} s)")
@@ -589,8 +704,10 @@ def main(argv=None) -> int:
             a, b = np.asarray(g32["library"]), np.asarray(g64["library"])
             res["grad_float32_vs_float64_rel_diff"] = float(np.max(np.abs(a - b)) / np.max(np.abs(b)))
             res["grad_float32_vs_float64_componentwise"] = dict(zip(KEYS, (np.abs(a - b) / np.abs(b)).tolist()))
-            log("batch-1 gradient, float32 against float64, per leaf (relative): "
-                + ", ".join(f"{k} {v:.1e}" for k, v in res["grad_float32_vs_float64_componentwise"].items()))
+            log(
+                "batch-1 gradient, float32 against float64, per leaf (relative): "
+                + ", ".join(f"{k} {v:.1e}" for k, v in res["grad_float32_vs_float64_componentwise"].items())
+            )
         log("")
         for line in timing_table(res["timing"]):
             log(line)
@@ -612,27 +729,42 @@ def main(argv=None) -> int:
 
     if res["memory"]:
         log("")
-        log("idle baseline (import + one tiny simulation): " + ", ".join(f"{dt} {v / 2**20:.0f} MiB" for dt, v in res["idle"].items()))
+        log(
+            "idle baseline (import + one tiny simulation): "
+            + ", ".join(f"{dt} {v / 2**20:.0f} MiB" for dt, v in res["idle"].items())
+        )
         for line in memory_table(res["memory"], res["idle"]):
             log(line)
         res["memory_exponents"] = {}
         for dt in DTYPES:
             for m in sorted({r["method"] for r in res["memory"]}, key=list(MEM_METHODS).index):
-                rs = sorted((r for r in res["memory"] if r["dtype"] == dt and r["method"] == m and "peak_rss_bytes" in r), key=lambda r: r["horizon_s"])
+                rs = sorted(
+                    (r for r in res["memory"] if r["dtype"] == dt and r["method"] == m and "peak_rss_bytes" in r),
+                    key=lambda r: r["horizon_s"],
+                )
                 if len(rs) >= 2:
                     hs = [r["horizon_s"] for r in rs]
                     res["memory_exponents"][f"{dt}/{m}"] = dict(
-                        rss_above_idle=fit_exponent(hs, [r["peak_rss_bytes"] - res["idle"][dt] for r in rs], floor=32 * 2**20),
+                        rss_above_idle=fit_exponent(
+                            hs, [r["peak_rss_bytes"] - res["idle"][dt] for r in rs], floor=32 * 2**20
+                        ),
                         xla_temp=fit_exponent(hs, [r.get("xla_temp_bytes", float("nan")) for r in rs]),
                     )
         for k, v in res["memory_exponents"].items():
-            rss = "flat (< 32 MiB above idle)" if not np.isfinite(v["rss_above_idle"]) else f"~ T^{v['rss_above_idle']:.2f}"
+            rss = (
+                "flat (< 32 MiB above idle)"
+                if not np.isfinite(v["rss_above_idle"])
+                else f"~ T^{v['rss_above_idle']:.2f}"
+            )
             log(f"  growth exponent {k:24s}: RSS above idle {rss}, XLA temp ~ T^{v['xla_temp']:.2f}")
 
     res["goals"] = goals(res)
     log("")
     for g in res["goals"]:
-        log(f"goal {g['id']:28s} {'MET' if g['met'] else 'NOT MET':8s} {g['measured']}" + (f"  ({g['detail']})" if "detail" in g else ""))
+        log(
+            f"goal {g['id']:28s} {'MET' if g['met'] else 'NOT MET':8s} {g['measured']}"
+            + (f"  ({g['detail']})" if "detail" in g else "")
+        )
     res["wall_s"] = time.perf_counter() - t_all
     write_json(path, res)
     log(f"wrote {path}  (total {res['wall_s']:.0f} s)")

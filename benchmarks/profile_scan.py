@@ -72,8 +72,13 @@ def hlo_summary(text: str) -> dict:
     fusions = len(re.findall(r"^%?fused_computation[\w.\-]* ", text, flags=re.M)) or text.count("fused_computation")
     whiles = re.findall(r"= \(([^\n]*?)\) while\(", text)
     carried = [len(re.findall(r"\b(?:f32|f64|s32|u32|pred)\[", w)) for w in whiles]
-    return dict(fusion_computations=fusions, fusion_calls=len(re.findall(r" fusion\(", text)),
-                while_loops=len(whiles), while_tuple_elements=carried, hlo_lines=text.count("\n"))
+    return dict(
+        fusion_computations=fusions,
+        fusion_calls=len(re.findall(r" fusion\(", text)),
+        while_loops=len(whiles),
+        while_tuple_elements=carried,
+        hlo_lines=text.count("\n"),
+    )
 
 
 def timed(compiled, a, repeats: int) -> float:
@@ -96,9 +101,20 @@ def per_iteration(batch: int, steps: int, dtype, variant: str, repeats: int) -> 
     t1, t2 = timed(c1, a, repeats), timed(c2, a, repeats)
     out1 = jax.tree_util.tree_map(np.asarray, c2(a))
     it = (t2 - t1) / steps
-    return dict(batch=batch, dtype=str(np.dtype(dtype)), variant=variant, steps=steps, t_n=t1, t_2n=t2,
-                per_iteration_us=it * 1e6, per_call_overhead_ms=(t1 - it * steps) * 1e3,
-                member_steps_per_s=batch / it if it > 0 else None, load=os.getloadavg(), out=out1, hlo=hlo_summary(c1.as_text()))
+    return dict(
+        batch=batch,
+        dtype=str(np.dtype(dtype)),
+        variant=variant,
+        steps=steps,
+        t_n=t1,
+        t_2n=t2,
+        per_iteration_us=it * 1e6,
+        per_call_overhead_ms=(t1 - it * steps) * 1e3,
+        member_steps_per_s=batch / it if it > 0 else None,
+        load=os.getloadavg(),
+        out=out1,
+        hlo=hlo_summary(c1.as_text()),
+    )
 
 
 def main(argv=None) -> int:
@@ -122,18 +138,25 @@ def main(argv=None) -> int:
                 r = per_iteration(b, args.steps, np.dtype(dt), v, args.repeats)
                 out = r.pop("out")
                 ref = out if ref is None else ref
-                same = all(np.asarray(x).tobytes() == np.asarray(y).tobytes()
-                           for x, y in zip(jax.tree_util.tree_leaves(out), jax.tree_util.tree_leaves(ref)))
+                same = all(
+                    np.asarray(x).tobytes() == np.asarray(y).tobytes()
+                    for x, y in zip(jax.tree_util.tree_leaves(out), jax.tree_util.tree_leaves(ref))
+                )
                 r["bit_identical_to_default"] = bool(same)
                 base = next((x for x in rows if (x["batch"], x["dtype"], x["variant"]) == (b, dt, "default")), r)
                 ok = r["per_iteration_us"] > 0 and base["per_iteration_us"] > 0
                 r["ratio_vs_default"] = base["per_iteration_us"] / r["per_iteration_us"] if ok else float("nan")
                 rows.append(r)
                 h = r["hlo"]
-                print(f"{dt} B={b:<5d} {v:8s} {r['per_iteration_us']:9.2f} " f"us/iter  overhead {r['per_call_overhead_ms']:7.2f} ms  "
-                      f"{(r['member_steps_per_s'] or 0) / 1e6:7.2f} M member-steps/s " f" speed vs default {r['ratio_vs_default']:.2f}  "
-                      f"bit-identical {same}  fusions {h['fusion_computations']} while {h['while_loops']} "
-                      f"carried {h['while_tuple_elements']}  [{load()}]", flush=True)
+                print(
+                    f"{dt} B={b:<5d} {v:8s} {r['per_iteration_us']:9.2f} "
+                    f"us/iter  overhead {r['per_call_overhead_ms']:7.2f} ms  "
+                    f"{(r['member_steps_per_s'] or 0) / 1e6:7.2f} M member-steps/s "
+                    f" speed vs default {r['ratio_vs_default']:.2f}  "
+                    f"bit-identical {same}  fusions {h['fusion_computations']} while {h['while_loops']} "
+                    f"carried {h['while_tuple_elements']}  [{load()}]",
+                    flush=True,
+                )
     if args.json:
         from pathlib import Path
 

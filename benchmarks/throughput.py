@@ -117,8 +117,6 @@ def cpu_seconds() -> float:
     return r.ru_utime + r.ru_stime
 
 
-
-
 #: Largest CPU load (in CPUs) seen from other processes during any timed call.
 OTHERS = {"max": 0.0}
 
@@ -139,8 +137,7 @@ def settle(cap_s: float = 45.0) -> None:
     while the run's budget lasts) for them to go quiet."""
     load = others_load(0.25)
     said, t_cell = False, time.perf_counter()
-    while (load > QUIET["threshold"] and QUIET["waited_s"] < QUIET["budget_s"]
-           and time.perf_counter() - t_cell < cap_s):
+    while load > QUIET["threshold"] and QUIET["waited_s"] < QUIET["budget_s"] and time.perf_counter() - t_cell < cap_s:
         if not said:
             log(f"  machine busy (other processes use {load:.2f} CPUs): waiting")
             said = True
@@ -214,21 +211,44 @@ def check_params_match(p: bl.Params) -> list[str]:
     _, _, qj = _jax()
     cfg = qj.paper()
     pairs = {
-        "quad.mass": p.mass, "quad.arm": p.arm, "quad.ix": p.ix, "quad.iy": p.iy, "quad.iz": p.iz,
-        "quad.b": p.b, "quad.d": p.d, "quad.g": p.g, "quad.c1": p.c1,
-        "reference.zeta": p.zeta, "reference.omega_n": p.omega_n,
-        "adapt.gamma_p": p.gamma_p, "adapt.gamma_d": p.gamma_d, "adapt.k_theta": p.k_theta,
-        "adapt.kp0_scale": p.kp0_scale, "adapt.kd0_scale": p.kd0_scale, "mechanism.alpha_v": p.alpha_v,
-        "mechanism.diff.lambda0": p.lambda0, "mechanism.diff.lambda1": p.lambda1, "mechanism.diff.lambda2": p.lambda2,
-        "planner.kp_x": p.kp_x, "planner.kd_x": p.kd_x, "planner.kp_y": p.kp_y, "planner.kd_y": p.kd_y,
-        "trajectory.radius": p.radius, "trajectory.omega": p.omega, "trajectory.altitude": p.altitude,
-        "trajectory.yaw": p.yaw, "sim.t0": p.t0,
+        "quad.mass": p.mass,
+        "quad.arm": p.arm,
+        "quad.ix": p.ix,
+        "quad.iy": p.iy,
+        "quad.iz": p.iz,
+        "quad.b": p.b,
+        "quad.d": p.d,
+        "quad.g": p.g,
+        "quad.c1": p.c1,
+        "reference.zeta": p.zeta,
+        "reference.omega_n": p.omega_n,
+        "adapt.gamma_p": p.gamma_p,
+        "adapt.gamma_d": p.gamma_d,
+        "adapt.k_theta": p.k_theta,
+        "adapt.kp0_scale": p.kp0_scale,
+        "adapt.kd0_scale": p.kd0_scale,
+        "mechanism.alpha_v": p.alpha_v,
+        "mechanism.diff.lambda0": p.lambda0,
+        "mechanism.diff.lambda1": p.lambda1,
+        "mechanism.diff.lambda2": p.lambda2,
+        "planner.kp_x": p.kp_x,
+        "planner.kd_x": p.kd_x,
+        "planner.kp_y": p.kp_y,
+        "planner.kd_y": p.kd_y,
+        "trajectory.radius": p.radius,
+        "trajectory.omega": p.omega,
+        "trajectory.altitude": p.altitude,
+        "trajectory.yaw": p.yaw,
+        "sim.t0": p.t0,
     }
     bad = [k for k, v in pairs.items() if not np.all(np.asarray(cfg.get(k), np.float64) == v)]
     if cfg.sim.dt != p.dt or cfg.get("integrator.kind") != "euler" or cfg.get("integrator.substeps") != 1:
         bad.append("sim.dt/integrator/integrator.substeps")
     kinds = {k: cfg.get(f"{k}.kind") for k in ("mechanism", "model", "smoothing", "trajectory")}
-    if kinds != dict(mechanism="mit_hosm", model="reduced", smoothing="exact", trajectory="circle") or cfg.get("mechanism.form") != "paper":
+    if (
+        kinds != dict(mechanism="mit_hosm", model="reduced", smoothing="exact", trajectory="circle")
+        or cfg.get("mechanism.form") != "paper"
+    ):
         bad.append(f"variants {kinds}")
     if cfg.get("adapt.regressor.kind") != "paper" or np.any(np.asarray(cfg.get("init.position")) != (0, 0, 1)):
         bad.append("adapt.regressor/init")
@@ -291,11 +311,22 @@ def bench_cell(mech, model, dtype_name, batch, horizon, repeats=REPEATS, shardin
     run_s = float(np.median(times))
     m = metrics_np(out)
     row = dict(
-        mechanism=mech, model=model, dtype=dtype_name, batch=batch, horizon_s=horizon,
-        n_steps=n_steps, sweep_key=SWEEP_KEYS[mech][0], compile_s=compile_s, first_run_s=first_s,
-        run_s=run_s, run_s_all=times, member_steps_per_s=batch * n_steps / run_s,
+        mechanism=mech,
+        model=model,
+        dtype=dtype_name,
+        batch=batch,
+        horizon_s=horizon,
+        n_steps=n_steps,
+        sweep_key=SWEEP_KEYS[mech][0],
+        compile_s=compile_s,
+        first_run_s=first_s,
+        run_s=run_s,
+        run_s_all=times,
+        member_steps_per_s=batch * n_steps / run_s,
         member_steps_per_cpu_s=batch * n_steps / (run_s * cpu_wall) if cpu_wall > 0 else None,
-        cpu_per_wall=cpu_wall, others_cpus=others, attempts=attempts,
+        cpu_per_wall=cpu_wall,
+        others_cpus=others,
+        attempts=attempts,
         members_ok=None if m["ok"] is None else int(np.sum(m["ok"])),
     )
     return row, m, vals
@@ -305,14 +336,26 @@ def bench_cell(mech, model, dtype_name, batch, horizon, repeats=REPEATS, shardin
 
 
 def bench_baseline(name, batch, horizon, alphas, repeats=REPEATS, cap_s=45.0, attempts=3):
-    fn = {"numpy": bl.run_numpy, "python": bl.run_python, "numba": bl.run_numba, "numba_explog": bl.run_numba_explog,
-          "numba_cbrt": bl.run_numba_cbrt}[name]
+    fn = {
+        "numpy": bl.run_numpy,
+        "python": bl.run_python,
+        "numba": bl.run_numba,
+        "numba_explog": bl.run_numba_explog,
+        "numba_cbrt": bl.run_numba_cbrt,
+    }[name]
     p = bl.paper_params(horizon)
     out, times, cpu_wall, others, attempts = measure(lambda: fn(p, alphas), repeats, attempts, cap_s)
     run_s = float(np.median(times))
     return dict(
-        baseline=name, batch=batch, horizon_s=horizon, n_steps=p.n_steps, run_s=run_s, run_s_all=times,
-        member_steps_per_s=batch * p.n_steps / run_s, cpu_per_wall=cpu_wall, others_cpus=others,
+        baseline=name,
+        batch=batch,
+        horizon_s=horizon,
+        n_steps=p.n_steps,
+        run_s=run_s,
+        run_s_all=times,
+        member_steps_per_s=batch * p.n_steps / run_s,
+        cpu_per_wall=cpu_wall,
+        others_cpus=others,
         member_steps_per_cpu_s=batch * p.n_steps / (run_s * cpu_wall) if cpu_wall > 0 else None,
         attempts=attempts,
     ), out
@@ -373,20 +416,31 @@ def goal_rounds(bq: int, horizon: float, rounds: int, py_members: int, py_horizo
     bl.numba_compile()
     numba_compile_s = time.perf_counter() - t0
     cont = {}
-    for key, (model, dt, b, h) in {"quadjax_f64": ("reduced", "float64", bq, horizon),
-                                   "quadjax_f32": ("reduced", "float32", bq, horizon),
-                                   "quadjax_full_f32": ("full", "float32", bq, horizon),
-                                   "quadjax_f64_b64": ("reduced", "float64", SMALL_BATCH, SMALL_HORIZON)}.items():
+    for key, (model, dt, b, h) in {
+        "quadjax_f64": ("reduced", "float64", bq, horizon),
+        "quadjax_f32": ("reduced", "float32", bq, horizon),
+        "quadjax_full_f32": ("full", "float32", bq, horizon),
+        "quadjax_f64_b64": ("reduced", "float64", SMALL_BATCH, SMALL_HORIZON),
+    }.items():
         call, comp, n_steps, _ = make_runner("mit_hosm", model, dt, b, h)
         t1 = time.perf_counter()
         call()
-        cont[key] = dict(fn=call, member_steps=b * n_steps, compile_s=comp, first_run_s=time.perf_counter() - t1,
-                         model=model, dtype=dt, batch=b)
+        cont[key] = dict(
+            fn=call,
+            member_steps=b * n_steps,
+            compile_s=comp,
+            first_run_s=time.perf_counter() - t1,
+            model=model,
+            dtype=dt,
+            batch=b,
+        )
     cont["numba"] = dict(fn=lambda: bl.run_numba(p, vals), member_steps=bq * p.n_steps, compile_s=numba_compile_s)
-    cont["numba_explog"] = dict(fn=lambda: bl.run_numba_explog(p, vals), member_steps=bq * p.n_steps,
-                                compile_s=numba_compile_s)
-    cont["numba_cbrt"] = dict(fn=lambda: bl.run_numba_cbrt(p, vals), member_steps=bq * p.n_steps,
-                              compile_s=numba_compile_s)
+    cont["numba_explog"] = dict(
+        fn=lambda: bl.run_numba_explog(p, vals), member_steps=bq * p.n_steps, compile_s=numba_compile_s
+    )
+    cont["numba_cbrt"] = dict(
+        fn=lambda: bl.run_numba_cbrt(p, vals), member_steps=bq * p.n_steps, compile_s=numba_compile_s
+    )
     cont["numpy"] = dict(fn=lambda: bl.run_numpy(p, vals), member_steps=bq * p.n_steps)
     p64, (_, vals64) = bl.paper_params(SMALL_HORIZON), member_values("mit_hosm", SMALL_BATCH)
     cont["numpy_b64"] = dict(fn=lambda: bl.run_numpy(p64, vals64), member_steps=SMALL_BATCH * p64.n_steps)
@@ -406,28 +460,46 @@ def goal_rounds(bq: int, horizon: float, rounds: int, py_members: int, py_horizo
             w = time.perf_counter() - t1
             cpu = cpu_seconds() - c0
             others = (machine_busy_seconds() - b0 - cpu) / w if w >= 0.5 else others_load(0.3)
-            row[k] = dict(run_s=w, rate=c["member_steps"] / w, cpu_per_wall=cpu / w,
-                          others_cpus=float(min(max(others, 0.0), os.cpu_count() or 1)))
+            row[k] = dict(
+                run_s=w,
+                rate=c["member_steps"] / w,
+                cpu_per_wall=cpu / w,
+                others_cpus=float(min(max(others, 0.0), os.cpu_count() or 1)),
+            )
         best = max(("numba", "numba_explog", "numba_cbrt"), key=lambda k: row[k]["rate"])
         row["numba_best"] = dict(row[best], kernel=best)  # the faster numba kernel of this round
         per_round.append(row)
-        log(f"  round {r + 1}/{rounds}: " + ", ".join(f"{k} {v['rate'] / 1e6:.2f} M (others {v['others_cpus']:.1f})" for k, v in row.items()))
+        log(
+            f"  round {r + 1}/{rounds}: "
+            + ", ".join(f"{k} {v['rate'] / 1e6:.2f} M (others {v['others_cpus']:.1f})" for k, v in row.items())
+        )
     summary = {}
     cont["numba_best"] = dict(member_steps=bq * p.n_steps, compile_s=numba_compile_s)
     for k, c in cont.items():
         rates = [row[k]["rate"] for row in per_round]
         summary[k] = dict(
-            median_rate=float(np.median(rates)), rates=rates,
+            median_rate=float(np.median(rates)),
+            rates=rates,
             run_s_all=[row[k]["run_s"] for row in per_round],
             cpu_per_wall=float(np.median([row[k]["cpu_per_wall"] for row in per_round])),
             others_cpus=float(np.median([row[k]["others_cpus"] for row in per_round])),
-            member_steps=c["member_steps"], compile_s=c.get("compile_s"), first_run_s=c.get("first_run_s"),
+            member_steps=c["member_steps"],
+            compile_s=c.get("compile_s"),
+            first_run_s=c.get("first_run_s"),
         )
     ratios = {}
-    for num, den in (("quadjax_f64", "numba_best"), ("quadjax_f32", "numba_best"), ("quadjax_f64", "numba"),
-                     ("quadjax_f64", "numba_explog"), ("quadjax_f64", "numba_cbrt"), ("quadjax_f64", "numpy"),
-                     ("quadjax_f32", "numpy"), ("quadjax_f64", "python"), ("quadjax_f32", "python"),
-                     ("quadjax_f64_b64", "numpy_b64")):
+    for num, den in (
+        ("quadjax_f64", "numba_best"),
+        ("quadjax_f32", "numba_best"),
+        ("quadjax_f64", "numba"),
+        ("quadjax_f64", "numba_explog"),
+        ("quadjax_f64", "numba_cbrt"),
+        ("quadjax_f64", "numpy"),
+        ("quadjax_f32", "numpy"),
+        ("quadjax_f64", "python"),
+        ("quadjax_f32", "python"),
+        ("quadjax_f64_b64", "numpy_b64"),
+    ):
         rr = [row[num]["rate"] / row[den]["rate"] for row in per_round]
         ratios[f"{num}/{den}"] = dict(median=float(np.median(rr)), min=float(min(rr)), max=float(max(rr)), per_round=rr)
     for row in per_round:
@@ -435,12 +507,22 @@ def goal_rounds(bq: int, horizon: float, rounds: int, py_members: int, py_horizo
             OTHERS["max"] = max(OTHERS["max"], v["others_cpus"])
     outs.pop("numba_best", None)
     outs["quadjax_f64_b64_vs_numpy_b64"] = compare(metrics_np(outs["quadjax_f64_b64"]), outs["numpy_b64"])
-    return dict(batch=bq, horizon_s=horizon, python_members=pick.tolist(), python_horizon_s=py_horizon,
-                small_batch=SMALL_BATCH, small_horizon_s=SMALL_HORIZON, devices=_jax()[2].device_count(),
-                rounds=per_round, summary=summary, ratios=ratios, outs=outs,
-                numba_explog_vs_numba=compare(outs["numba_explog"], outs["numba"]),
-                numba_cbrt_vs_numba=compare(outs["numba_cbrt"], outs["numba"]),
-                quadjax_f64_vs_numba_cbrt=compare(metrics_np(outs["quadjax_f64"]), outs["numba_cbrt"]))
+    return dict(
+        batch=bq,
+        horizon_s=horizon,
+        python_members=pick.tolist(),
+        python_horizon_s=py_horizon,
+        small_batch=SMALL_BATCH,
+        small_horizon_s=SMALL_HORIZON,
+        devices=_jax()[2].device_count(),
+        rounds=per_round,
+        summary=summary,
+        ratios=ratios,
+        outs=outs,
+        numba_explog_vs_numba=compare(outs["numba_explog"], outs["numba"]),
+        numba_cbrt_vs_numba=compare(outs["numba_cbrt"], outs["numba"]),
+        quadjax_f64_vs_numba_cbrt=compare(metrics_np(outs["quadjax_f64"]), outs["numba_cbrt"]),
+    )
 
 
 def compile_and_paper_run(bq: int, horizon: float, repeats: int = 7) -> dict:
@@ -467,9 +549,20 @@ def compile_and_paper_run(bq: int, horizon: float, repeats: int = 7) -> dict:
             jax.block_until_ready(qj.simulate(cfg, log=lg, dtype=dt))
             first = time.perf_counter() - t0
             settle(30.0)
-            out, times, cpu_wall, others = timed(lambda lg=lg, dt=dt: jax.block_until_ready(qj.simulate(cfg, log=lg, dtype=dt)), repeats)
-            runs.append(dict(dtype=dt, log=lg, horizon_s=float(cfg.sim.duration), first_call_s=first,
-                             run_s=float(np.median(times)), run_s_all=times, others_cpus=others))
+            out, times, cpu_wall, others = timed(
+                lambda lg=lg, dt=dt: jax.block_until_ready(qj.simulate(cfg, log=lg, dtype=dt)), repeats
+            )
+            runs.append(
+                dict(
+                    dtype=dt,
+                    log=lg,
+                    horizon_s=float(cfg.sim.duration),
+                    first_call_s=first,
+                    run_s=float(np.median(times)),
+                    run_s_all=times,
+                    others_cpus=others,
+                )
+            )
             log(f"  paper run 40 s, batch 1, {dt}, log={lg}: {np.median(times) * 1e3:.1f} ms (others {others:.2f})")
     return dict(compile=comp, paper_run=runs)
 
@@ -507,7 +600,8 @@ def worker_memory(members: int, chunk: int, horizon: float, mode: str) -> dict:
             try:
                 spec = qj.SweepSpec(
                     params=(qj.SweepParam("mechanism.alpha_p", values=tuple(float(v) for v in vals)),),
-                    design="grid", mechanisms=("mit_hosm",),
+                    design="grid",
+                    mechanisms=("mit_hosm",),
                 )
                 res = qj.sweep(cfg, spec, None, chunk=chunk, dtype=jnp.float64, progress=False)
                 st = res.column("status")
@@ -521,25 +615,37 @@ def worker_memory(members: int, chunk: int, horizon: float, mode: str) -> dict:
             mode = "chunks"
     if mode == "chunks":
         used = "python loop over fixed-size chunks of jit(vmap)"
-        fn = jax.jit(jax.vmap(lambda a: qj.simulate(cfg.set("mechanism.alpha_p", a), log=False, dtype=jnp.float64).metrics))
+        fn = jax.jit(
+            jax.vmap(lambda a: qj.simulate(cfg.set("mechanism.alpha_p", a), log=False, dtype=jnp.float64).metrics)
+        )
         l2 = []
         for lo in range(0, members, chunk):
-            blk = vals[lo:lo + chunk]
+            blk = vals[lo : lo + chunk]
             if blk.size < chunk:  # same compiled shape: pad
                 blk = np.concatenate([blk, np.repeat(blk[:1], chunk - blk.size)])
             l2.append(np.asarray(fn(jnp.asarray(blk)).l2_e))
         n_ok = int(np.sum(np.all(np.isfinite(np.concatenate(l2)[:members]), axis=1)))
     elif mode == "unchunked":
         used = "one jit(vmap) over all members"
-        fn = jax.jit(jax.vmap(lambda a: qj.simulate(cfg.set("mechanism.alpha_p", a), log=False, dtype=jnp.float64).metrics))
+        fn = jax.jit(
+            jax.vmap(lambda a: qj.simulate(cfg.set("mechanism.alpha_p", a), log=False, dtype=jnp.float64).metrics)
+        )
         out = fn(jnp.asarray(vals))
         n_ok = int(np.sum(np.all(np.isfinite(np.asarray(out.l2_e)), axis=1)))
     wall = time.perf_counter() - t0
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024**2  # KiB -> GiB
     return dict(
-        members=members, chunk=chunk if mode != "unchunked" else members, horizon_s=horizon, dtype="float64",
-        method=used, note=note, peak_rss_gib=peak, rss_after_import_gib=rss_import, run_s=wall,
-        members_ok=n_ok, member_steps_per_s=members * round(horizon / 1e-3) / wall,
+        members=members,
+        chunk=chunk if mode != "unchunked" else members,
+        horizon_s=horizon,
+        dtype="float64",
+        method=used,
+        note=note,
+        peak_rss_gib=peak,
+        rss_after_import_gib=rss_import,
+        run_s=wall,
+        members_ok=n_ok,
+        member_steps_per_s=members * round(horizon / 1e-3) / wall,
     )
 
 
@@ -593,7 +699,9 @@ def environment() -> dict:
     import numba
 
     try:
-        head = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "HEAD"], capture_output=True, text=True).stdout.strip()
+        head = subprocess.run(
+            ["git", "-C", str(ROOT), "rev-parse", "HEAD"], capture_output=True, text=True
+        ).stdout.strip()
         dirty = subprocess.run(
             ["git", "-C", str(ROOT), "status", "--porcelain", "quadjax"], capture_output=True, text=True
         ).stdout.strip()
@@ -609,12 +717,23 @@ def environment() -> dict:
         pass
     return dict(
         date=datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
-        host=platform.node(), cpu=cpu, os_cpu_count=os.cpu_count(), affinity=sorted(os.sched_getaffinity(0)),
-        python=platform.python_version(), jax=jax.__version__, jaxlib=getattr(jax.lib, "__version__", jax.__version__),
-        numpy=np.__version__, numba=numba.__version__, quadjax=qj.__version__,
-        devices=[str(d) for d in jax.devices()], backend=jax.default_backend(),
-        xla_flags=os.environ.get("XLA_FLAGS", ""), numba_threads=numba.get_num_threads(),
-        git_head=head, quadjax_dirty=bool(dirty), quadjax_source_sha256=h.hexdigest()[:16],
+        host=platform.node(),
+        cpu=cpu,
+        os_cpu_count=os.cpu_count(),
+        affinity=sorted(os.sched_getaffinity(0)),
+        python=platform.python_version(),
+        jax=jax.__version__,
+        jaxlib=getattr(jax.lib, "__version__", jax.__version__),
+        numpy=np.__version__,
+        numba=numba.__version__,
+        quadjax=qj.__version__,
+        devices=[str(d) for d in jax.devices()],
+        backend=jax.default_backend(),
+        xla_flags=os.environ.get("XLA_FLAGS", ""),
+        numba_threads=numba.get_num_threads(),
+        git_head=head,
+        quadjax_dirty=bool(dirty),
+        quadjax_source_sha256=h.hexdigest()[:16],
     )
 
 
@@ -652,8 +771,20 @@ def goals(res: dict) -> list[dict]:
 
     def add(gid, text, target, unit, measured, ok, others, detail):
         quiet = others is not None and others <= th
-        out.append(dict(id=gid, goal=text, target=target, unit=unit, measured=measured,
-                        met=bool(ok) and quiet, reached=bool(ok), quiet=quiet, others_cpus=others, detail=detail))
+        out.append(
+            dict(
+                id=gid,
+                goal=text,
+                target=target,
+                unit=unit,
+                measured=measured,
+                met=bool(ok) and quiet,
+                reached=bool(ok),
+                quiet=quiet,
+                others_cpus=others,
+                detail=detail,
+            )
+        )
 
     def rate(k):
         return sm.get(k, {}).get("median_rate")
@@ -668,48 +799,120 @@ def goals(res: dict) -> list[dict]:
     q32, nb = rate("quadjax_f32"), rate("numba_best")
     r, sp = ratio("quadjax_f32", "numba_best")
     ok = q32 is not None and r is not None and q32 >= 40e6 and r >= 4.5 and worst <= 1e-3
-    add("f32_rate", "float32 ≥ 40 M member-steps/s and ≥ 4.5× the faster numba kernel; every index within 1e-3 of float64",
-        40e6, "rate", q32, ok, load("quadjax_f32", "numba_best"),
-        f"{fmt_rate(q32)} member-steps/s, {r or float('nan'):.2f}× " f"numba ({fmt_rate(nb)}){sp}; float32 vs float64 max rel. "
+    add(
+        "f32_rate",
+        "float32 ≥ 40 M member-steps/s and ≥ 4.5× the faster numba kernel; every index within 1e-3 of float64",
+        40e6,
+        "rate",
+        q32,
+        ok,
+        load("quadjax_f32", "numba_best"),
+        f"{fmt_rate(q32)} member-steps/s, {r or float('nan'):.2f}× "
+        f"numba ({fmt_rate(nb)}){sp}; float32 vs float64 max rel. "
         f"diff {f32.get('max_rel', float('nan')):.1e} (batch {f32.get('batch')}, {f32.get('horizon_s')} s)"
-        + (f", {f32_40['max_rel']:.1e} over {f32_40['members']} members at {f32_40['horizon_s']:g} s" if f32_40 else ""))
+        + (
+            f", {f32_40['max_rel']:.1e} over {f32_40['members']} members at {f32_40['horizon_s']:g} s" if f32_40 else ""
+        ),
+    )
     r, sp = ratio("quadjax_f64", "numba_best")
-    add("f64_vs_numba", "float64 ≥ 2× the faster numba kernel", 2.0, "ratio", r, r is not None and r >= 2.0,
-        load("quadjax_f64", "numba_best"), f"{fmt_rate(rate('quadjax_f64'))} vs {fmt_rate(nb)} member-steps/s{sp}")
+    add(
+        "f64_vs_numba",
+        "float64 ≥ 2× the faster numba kernel",
+        2.0,
+        "ratio",
+        r,
+        r is not None and r >= 2.0,
+        load("quadjax_f64", "numba_best"),
+        f"{fmt_rate(rate('quadjax_f64'))} vs {fmt_rate(nb)} member-steps/s{sp}",
+    )
     r, sp = ratio("quadjax_f64", "numpy")
-    add("vs_numpy_4096", f"≥ 10× NumPy (float64) at batch {gr.get('batch')}", 10.0, "ratio", r, r is not None and r >= 10.0,
-        load("quadjax_f64", "numpy"), f"{fmt_rate(rate('quadjax_f64'))} vs {fmt_rate(rate('numpy'))}{sp}")
+    add(
+        "vs_numpy_4096",
+        f"≥ 10× NumPy (float64) at batch {gr.get('batch')}",
+        10.0,
+        "ratio",
+        r,
+        r is not None and r >= 10.0,
+        load("quadjax_f64", "numpy"),
+        f"{fmt_rate(rate('quadjax_f64'))} vs {fmt_rate(rate('numpy'))}{sp}",
+    )
     r, sp = ratio("quadjax_f64_b64", "numpy_b64")
-    add("vs_numpy_64", f"≥ 100× NumPy (float64) at batch {gr.get('small_batch')}", 100.0, "ratio", r,
-        r is not None and r >= 100.0, load("quadjax_f64_b64", "numpy_b64"),
-        f"{fmt_rate(rate('quadjax_f64_b64'))} vs {fmt_rate(rate('numpy_b64'))} " f"({gr.get('small_horizon_s')} s horizon){sp}")
+    add(
+        "vs_numpy_64",
+        f"≥ 100× NumPy (float64) at batch {gr.get('small_batch')}",
+        100.0,
+        "ratio",
+        r,
+        r is not None and r >= 100.0,
+        load("quadjax_f64_b64", "numpy_b64"),
+        f"{fmt_rate(rate('quadjax_f64_b64'))} vs {fmt_rate(rate('numpy_b64'))} "
+        f"({gr.get('small_horizon_s')} s horizon){sp}",
+    )
     full = rate("quadjax_full_f32")
-    add("full_f32", "full model float32 ≥ 12 M member-steps/s", 12e6, "rate", full, full is not None and full >= 12e6,
-        load("quadjax_full_f32"), f"MIT-HOSM batch {gr.get('batch')}: {fmt_rate(full)}")
+    add(
+        "full_f32",
+        "full model float32 ≥ 12 M member-steps/s",
+        12e6,
+        "rate",
+        full,
+        full is not None and full >= 12e6,
+        load("quadjax_full_f32"),
+        f"MIT-HOSM batch {gr.get('batch')}: {fmt_rate(full)}",
+    )
     gg = _gradient_goal()
     if gg:
-        add("gradient_cost", gg["goal"], gg["target"], "ratio", gg["measured"], gg.get("reached", gg.get("met")),
-            gg.get("others_cpus"), "from benchmarks/gradients.py (results/gradients.json): " + gg["detail"])
+        add(
+            "gradient_cost",
+            gg["goal"],
+            gg["target"],
+            "ratio",
+            gg["measured"],
+            gg.get("reached", gg.get("met")),
+            gg.get("others_cpus"),
+            "from benchmarks/gradients.py (results/gradients.json): " + gg["detail"],
+        )
     ex = res.get("goal_extras", {})
     comp = ex.get("compile", [])
     if comp:
         worst_c = max(comp, key=lambda c: c["compile_s"])
-        add("compile", "compile ≤ 2 s per mechanism", 2.0, "s", worst_c["compile_s"], worst_c["compile_s"] <= 2.0,
+        add(
+            "compile",
+            "compile ≤ 2 s per mechanism",
+            2.0,
+            "s",
+            worst_c["compile_s"],
+            worst_c["compile_s"] <= 2.0,
             max(c["others_cpus"] for c in comp),
             f"slowest {worst_c['mechanism']} {worst_c['dtype']} (batch {worst_c['batch']}); all: "
-            + ", ".join(f"{c['mechanism']}/{c['dtype'][-2:]} {c['compile_s']:.2f}" for c in comp))
+            + ", ".join(f"{c['mechanism']}/{c['dtype'][-2:]} {c['compile_s']:.2f}" for c in comp),
+        )
     runs = ex.get("paper_run", [])
     if runs:
         main_run = next(x for x in runs if x["log"] and x["dtype"] == "float64")
-        add("paper_run_b1", "a 40 s paper run at batch 1 ≤ 25 ms after compile", 0.025, "s", main_run["run_s"],
-            main_run["run_s"] <= 0.025, max(x["others_cpus"] for x in runs),
+        add(
+            "paper_run_b1",
+            "a 40 s paper run at batch 1 ≤ 25 ms after compile",
+            0.025,
+            "s",
+            main_run["run_s"],
+            main_run["run_s"] <= 0.025,
+            max(x["others_cpus"] for x in runs),
             "qj.simulate(qj.paper()) float64 with logs; all: "
-            + ", ".join(f"{x['dtype']} log={x['log']} {x['run_s'] * 1e3:.1f} ms" for x in runs))
+            + ", ".join(f"{x['dtype']} log={x['log']} {x['run_s'] * 1e3:.1f} ms" for x in runs),
+        )
     mem = res["extras"].get("memory", {}).get("chunked", {})
     pk = mem.get("peak_rss_gib")
     if pk is not None:
-        add("memory_100k", "100k-member sweep peak RSS < 2 GiB", 2.0, "GiB", pk, pk < 2.0, 0.0,
-            f"{pk:.2f} GiB via {mem.get('method')} (chunk {mem.get('chunk')}, {mem.get('horizon_s')} s horizon)")
+        add(
+            "memory_100k",
+            "100k-member sweep peak RSS < 2 GiB",
+            2.0,
+            "GiB",
+            pk,
+            pk < 2.0,
+            0.0,
+            f"{pk:.2f} GiB via {mem.get('method')} (chunk {mem.get('chunk')}, {mem.get('horizon_s')} s horizon)",
+        )
     return out
 
 
@@ -738,24 +941,34 @@ def markdown(res: dict) -> str:
     env, qrows = res["env"], res["quadjax"]
     batches = sorted({r["batch"] for r in qrows})
     L = []
-    L.append(f"Run {env['date']} on {env['cpu']} ({env['os_cpu_count']} CPUs), JAX {env['jax']}, "
-             f"numba {env['numba']} ({env['numba_threads']} threads), NumPy {env['numpy']}, quadjax "
-             f"{env['quadjax']} at {env['git_head'][:10]}{' + uncommitted changes' if env['quadjax_dirty'] else ''}; "
-             f"wall time {res['wall_time_s'] / 60:.1f} min{' (QUICK run)' if res['quick'] else ''}.")
+    L.append(
+        f"Run {env['date']} on {env['cpu']} ({env['os_cpu_count']} CPUs), JAX {env['jax']}, "
+        f"numba {env['numba']} ({env['numba_threads']} threads), NumPy {env['numpy']}, quadjax "
+        f"{env['quadjax']} at {env['git_head'][:10]}{' + uncommitted changes' if env['quadjax_dirty'] else ''}; "
+        f"wall time {res['wall_time_s'] / 60:.1f} min{' (QUICK run)' if res['quick'] else ''}."
+    )
     L.append("")
-    L.append("Horizon per batch (throughput is per member-step): "
-             + ", ".join(f"{b}: {h:g} s" for b, h in res["plan"]["horizon_s"].items())
-             + f"; median of {res['plan']['repeats']} runs after a warm-up.")
+    L.append(
+        "Horizon per batch (throughput is per member-step): "
+        + ", ".join(f"{b}: {h:g} s" for b, h in res["plan"]["horizon_s"].items())
+        + f"; median of {res['plan']['repeats']} runs after a warm-up."
+    )
     L.append("")
     ml = res.get("machine_load", {})
     if ml.get("busy_cells"):
-        L.append(f"**Shared machine:** other processes used up to {ml['others_cpus_max_in_timed_calls']:.2f} CPUs during "
-                 f"some timed calls ({len(ml['busy_cells'])} cells above {ml['threshold_cpus']} CPUs, after waiting "
-                 f"{ml['waited_for_quiet_s']:.0f} s for quiet); those cells are pessimistic: "
-                 + "; ".join(ml["busy_cells"][:12]) + ("; ..." if len(ml["busy_cells"]) > 12 else "") + ".")
+        L.append(
+            f"**Shared machine:** other processes used up to {ml['others_cpus_max_in_timed_calls']:.2f} CPUs during "
+            f"some timed calls ({len(ml['busy_cells'])} cells above {ml['threshold_cpus']} CPUs, after waiting "
+            f"{ml['waited_for_quiet_s']:.0f} s for quiet); those cells are pessimistic: "
+            + "; ".join(ml["busy_cells"][:12])
+            + ("; ..." if len(ml["busy_cells"]) > 12 else "")
+            + "."
+        )
     else:
-        L.append(f"Other processes stayed below {ml.get('threshold_cpus', 0.15)} CPUs during every timed call "
-                 f"(max {ml.get('others_cpus_max_in_timed_calls', float('nan')):.2f}).")
+        L.append(
+            f"Other processes stayed below {ml.get('threshold_cpus', 0.15)} CPUs during every timed call "
+            f"(max {ml.get('others_cpus_max_in_timed_calls', float('nan')):.2f})."
+        )
     L.append("")
     L.append("### Goals (batch 4096, paper preset, reduced model, MIT-HOSM, one run)")
     L.append("")
@@ -763,11 +976,18 @@ def markdown(res: dict) -> str:
     L.append("|---|---|---|---|---|---|")
     for g in res["goals"]:
         oth = "—" if g["others_cpus"] is None else f"{g['others_cpus']:.2f}"
-        L.append(f"| {g['goal']} | {fmt_goal(g, 'target')} | {fmt_goal(g, 'measured')} " f"| {met_label(g)} | {oth} | {g['detail']} |")
+        L.append(
+            f"| {g['goal']} | {fmt_goal(g, 'target')} | {fmt_goal(g, 'measured')} "
+            f"| {met_label(g)} | {oth} | {g['detail']} |"
+        )
     L.append("")
     L.append("### quadjax, member-steps per second")
     L.append("")
-    L.append("| model | mechanism | dtype | " + " | ".join(f"B={b}" for b in batches) + f" | compile (B={GOAL_BATCH if GOAL_BATCH in batches else batches[-1]}) |")
+    L.append(
+        "| model | mechanism | dtype | "
+        + " | ".join(f"B={b}" for b in batches)
+        + f" | compile (B={GOAL_BATCH if GOAL_BATCH in batches else batches[-1]}) |"
+    )
     L.append("|---|---|---|" + "---|" * len(batches) + "---|")
     cb = GOAL_BATCH if GOAL_BATCH in batches else batches[-1]
     for model in MODELS:
@@ -775,7 +995,14 @@ def markdown(res: dict) -> str:
             for dt in DTYPES:
                 cells, comp = [], "—"
                 for b in batches:
-                    r = next((x for x in qrows if (x["model"], x["mechanism"], x["dtype"], x["batch"]) == (model, mech, dt, b)), None)
+                    r = next(
+                        (
+                            x
+                            for x in qrows
+                            if (x["model"], x["mechanism"], x["dtype"], x["batch"]) == (model, mech, dt, b)
+                        ),
+                        None,
+                    )
                     cells.append(fmt_rate(r["member_steps_per_s"]) if r else "—")
                     if r and b == cb:
                         comp = f"{r['compile_s']:.1f} s"
@@ -796,9 +1023,11 @@ def markdown(res: dict) -> str:
         L.append(f"| {name} | " + " | ".join(cells) + f" | {worst:.1e} |")
     pr = next((x for x in res["baselines"] if x["baseline"] == "python"), None)
     if pr:
-        L.append(f"| python (per member; {pr['batch']} members, {pr['horizon_s']:g} s) | "
-                 + " | ".join(fmt_rate(pr["member_steps_per_s"]) if i == 0 else "" for i in range(len(bb)))
-                 + f" | {pr.get('check', {}).get('max_rel', float('nan')):.1e} |")
+        L.append(
+            f"| python (per member; {pr['batch']} members, {pr['horizon_s']:g} s) | "
+            + " | ".join(fmt_rate(pr["member_steps_per_s"]) if i == 0 else "" for i in range(len(bb)))
+            + f" | {pr.get('check', {}).get('max_rel', float('nan')):.1e} |"
+        )
     L.append("")
     ch = res["checks"]
     d40, s40 = ch.get("equal_work_40s", {}), ch.get("equal_work_40s_strict", {})
@@ -809,41 +1038,65 @@ def markdown(res: dict) -> str:
         L.append("|---|---|---|---|")
         for lbl, d in (("default", d40), (f"`{STRICT_XLA_FLAGS}`", s40)):
             if d and "numba" in d:
-                L.append(f"| {lbl} | " + " | ".join(
-                    f"max {d[k]['max_rel']:.1e} ({d[k]['members_over_1e9']}/{d[k]['members']} members > 1e-9)"
-                    for k in ("numba", "numpy", "python")) + " |")
+                L.append(
+                    f"| {lbl} | "
+                    + " | ".join(
+                        f"max {d[k]['max_rel']:.1e} ({d[k]['members_over_1e9']}/{d[k]['members']} members > 1e-9)"
+                        for k in ("numba", "numpy", "python")
+                    )
+                    + " |"
+                )
         lv = d40.get("numba_max_rel_by_horizon", {})
         if lv:
             L.append("")
-            L.append("numba vs quadjax at default flags, max rel. diff by horizon: "
-                     + ", ".join(f"{h} s: {v:.1e}" for h, v in lv.items()) + ".")
+            L.append(
+                "numba vs quadjax at default flags, max rel. diff by horizon: "
+                + ", ".join(f"{h} s: {v:.1e}" for h, v in lv.items())
+                + "."
+            )
         L.append("")
     ex = res["extras"]
     L.append("### Extras")
     L.append("")
-    L.append(f"* XLA threads: quadjax's CPU-time/wall-time ratio at B={cb} (reduced, MIT-HOSM) is "
-             + ", ".join(f"{r['dtype']} {r['cpu_per_wall']:.2f}" for r in qrows
-                         if r["batch"] == cb and r["model"] == "reduced" and r["mechanism"] == "mit_hosm")
-             + "; numba's is " + ", ".join(f"{r['cpu_per_wall']:.2f}" for r in res["baselines"] if r["baseline"] == "numba" and r["batch"] == cb)
-             + f" ({env['numba_threads']} threads).")
+    L.append(
+        f"* XLA threads: quadjax's CPU-time/wall-time ratio at B={cb} (reduced, MIT-HOSM) is "
+        + ", ".join(
+            f"{r['dtype']} {r['cpu_per_wall']:.2f}"
+            for r in qrows
+            if r["batch"] == cb and r["model"] == "reduced" and r["mechanism"] == "mit_hosm"
+        )
+        + "; numba's is "
+        + ", ".join(
+            f"{r['cpu_per_wall']:.2f}" for r in res["baselines"] if r["baseline"] == "numba" and r["batch"] == cb
+        )
+        + f" ({env['numba_threads']} threads)."
+    )
     sc = ex.get("single_core", {})
     if "rows" in sc:
-        L.append("* One core (affinity pinned, numba 1 thread), B=" + str(sc["rows"][0]["batch"]) + ": "
-                 + ", ".join(f"quadjax {r['dtype']} {fmt_rate(r['member_steps_per_s'])}" for r in sc["rows"])
-                 + f", numba {fmt_rate(sc['numba']['member_steps_per_s'])} member-steps/s.")
+        L.append(
+            "* One core (affinity pinned, numba 1 thread), B="
+            + str(sc["rows"][0]["batch"])
+            + ": "
+            + ", ".join(f"quadjax {r['dtype']} {fmt_rate(r['member_steps_per_s'])}" for r in sc["rows"])
+            + f", numba {fmt_rate(sc['numba']['member_steps_per_s'])} member-steps/s."
+        )
     sh = ex.get("sharded", {})
     if "rows" in sh:
         for r in sh["rows"]:
-            L.append(f"* `--xla_force_host_platform_device_count=2`, {r['variant']}, {r['dtype']}, B={r['batch']}: "
-                     f"{fmt_rate(r['member_steps_per_s'])} member-steps/s (cpu/wall {r['cpu_per_wall']:.2f}).")
+            L.append(
+                f"* `--xla_force_host_platform_device_count=2`, {r['variant']}, {r['dtype']}, B={r['batch']}: "
+                f"{fmt_rate(r['member_steps_per_s'])} member-steps/s (cpu/wall {r['cpu_per_wall']:.2f})."
+            )
     elif sh:
         L.append(f"* sharded run failed: {sh.get('error', '')[:300]}")
     mem = ex.get("memory", {})
     for k, m in mem.items():
         if "peak_rss_gib" in m:
-            L.append(f"* Memory ({k}): {m['members']} members, {m['method']}, chunk {m['chunk']}, "
-                     f"{m['horizon_s']:g} s horizon: peak RSS {m['peak_rss_gib']:.2f} GiB "
-                     f"({m['rss_after_import_gib']:.2f} GiB after importing quadjax); {m['run_s']:.0f} s. {m['note']}")
+            L.append(
+                f"* Memory ({k}): {m['members']} members, {m['method']}, chunk {m['chunk']}, "
+                f"{m['horizon_s']:g} s horizon: peak RSS {m['peak_rss_gib']:.2f} GiB "
+                f"({m['rss_after_import_gib']:.2f} GiB after importing quadjax); {m['run_s']:.0f} s. {m['note']}"
+            )
         elif m:
             L.append(f"* Memory ({k}) failed: {m.get('error', '')[:300]}")
     return "\n".join(L) + "\n"
@@ -852,17 +1105,27 @@ def markdown(res: dict) -> str:
 def goals_markdown(res: dict) -> str:
     """The goals table and the per-round rates of a ``--goals-only`` run."""
     env, gr = res["env"], res["goal_rounds"]
-    L = [f"Goals-only run {env['date']} (quadjax at {env['git_head'][:10]}"
-         f"{' + uncommitted changes' if env['quadjax_dirty'] else ''}), batch {gr['batch']}, {gr['horizon_s']:g} s, "
-         f"{len(gr['rounds'])} interleaved rounds; wall time {res['wall_time_s'] / 60:.1f} min.", ""]
+    L = [
+        f"Goals-only run {env['date']} (quadjax at {env['git_head'][:10]}"
+        f"{' + uncommitted changes' if env['quadjax_dirty'] else ''}), batch {gr['batch']}, {gr['horizon_s']:g} s, "
+        f"{len(gr['rounds'])} interleaved rounds; wall time {res['wall_time_s'] / 60:.1f} min.",
+        "",
+    ]
     L += ["| goal | target | measured | met | others' CPU | detail |", "|---|---|---|---|---|---|"]
     for g in res["goals"]:
         oth = "—" if g["others_cpus"] is None else f"{g['others_cpus']:.2f}"
-        L.append(f"| {g['goal']} | {fmt_goal(g, 'target')} | {fmt_goal(g, 'measured')} " f"| {met_label(g)} | {oth} | {g['detail']} |")
+        L.append(
+            f"| {g['goal']} | {fmt_goal(g, 'target')} | {fmt_goal(g, 'measured')} "
+            f"| {met_label(g)} | {oth} | {g['detail']} |"
+        )
     names = list(gr["summary"])
     L += ["", "| round | " + " | ".join(names) + " |", "|---|" + "---|" * len(names)]
     for i, rd in enumerate(gr["rounds"]):
-        L.append(f"| {i + 1} | " + " | ".join(f"{fmt_rate(rd[k]['rate'])} (others {rd[k]['others_cpus']:.1f})" for k in names) + " |")
+        L.append(
+            f"| {i + 1} | "
+            + " | ".join(f"{fmt_rate(rd[k]['rate'])} (others {rd[k]['others_cpus']:.1f})" for k in names)
+            + " |"
+        )
     L.append("")
     L.append("Rates in member-steps/s; *others* is the CPU load of other processes during that call (2 = both CPUs).")
     return "\n".join(L) + "\n"
@@ -888,15 +1151,31 @@ def plot(res: dict, path: Path) -> None:
     for ax, model in zip(axes, MODELS):
         for mech in MECHANISMS:
             for dt, ls in (("float32", "-"), ("float64", "--")):
-                rows = sorted((r for r in res["quadjax"] if (r["model"], r["mechanism"], r["dtype"]) == (model, mech, dt)),
-                              key=lambda r: r["batch"])
-                ax.plot([r["batch"] for r in rows], [r["member_steps_per_s"] for r in rows], ls, marker="o",
-                        color=colors[mech], label=f"quadjax {mech} {dt}", ms=4)
+                rows = sorted(
+                    (r for r in res["quadjax"] if (r["model"], r["mechanism"], r["dtype"]) == (model, mech, dt)),
+                    key=lambda r: r["batch"],
+                )
+                ax.plot(
+                    [r["batch"] for r in rows],
+                    [r["member_steps_per_s"] for r in rows],
+                    ls,
+                    marker="o",
+                    color=colors[mech],
+                    label=f"quadjax {mech} {dt}",
+                    ms=4,
+                )
         if model == "reduced":
             for name, c in (("numba", "k"), ("numpy", "0.5")):
                 rows = sorted((r for r in res["baselines"] if r["baseline"] == name), key=lambda r: r["batch"])
-                ax.plot([r["batch"] for r in rows], [r["member_steps_per_s"] for r in rows], ":", marker="s",
-                        color=c, label=f"{name} (float64, MIT-HOSM)", ms=4)
+                ax.plot(
+                    [r["batch"] for r in rows],
+                    [r["member_steps_per_s"] for r in rows],
+                    ":",
+                    marker="s",
+                    color=c,
+                    label=f"{name} (float64, MIT-HOSM)",
+                    ms=4,
+                )
             py = next((r for r in res["baselines"] if r["baseline"] == "python"), None)
             if py:
                 ax.axhline(py["member_steps_per_s"], color="0.3", lw=1, ls="-.", label="per-member Python loop")
@@ -910,8 +1189,11 @@ def plot(res: dict, path: Path) -> None:
         ax.legend(fontsize=6, ncol=2)
     axes[0].set_ylabel("member-steps per second")
     env = res["env"]
-    fig.suptitle(f"quadjax throughput — {env['cpu']}, {env['os_cpu_count']} CPUs, JAX {env['jax']}"
-                 f"{' (quick)' if res['quick'] else ''}", fontsize=10)
+    fig.suptitle(
+        f"quadjax throughput — {env['cpu']}, {env['os_cpu_count']} CPUs, JAX {env['jax']}"
+        f"{' (quick)' if res['quick'] else ''}",
+        fontsize=10,
+    )
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
@@ -926,13 +1208,24 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=str(HERE / "results"), help="results directory")
     ap.add_argument("--no-readme", action="store_true", help="do not rewrite benchmarks/README.md")
     ap.add_argument("--skip-extras", action="store_true", help="skip the subprocess extras")
-    ap.add_argument("--goals-only", action="store_true",
-                    help="only the interleaved goal rounds at batch 4096 (writes <stem>_goals.json)")
-    ap.add_argument("--wait-quiet", type=float, default=None,
-                    help="seconds the run may wait in total for other processes to go quiet before timed "
-                         "cells (default 900, quick 0)")
-    ap.add_argument("--devices", type=int, default=None,
-                    help="CPU devices for quadjax's default path (default: one per core, as the command line)")
+    ap.add_argument(
+        "--goals-only",
+        action="store_true",
+        help="only the interleaved goal rounds at batch 4096 (writes <stem>_goals.json)",
+    )
+    ap.add_argument(
+        "--wait-quiet",
+        type=float,
+        default=None,
+        help="seconds the run may wait in total for other processes to go quiet before timed "
+        "cells (default 900, quick 0)",
+    )
+    ap.add_argument(
+        "--devices",
+        type=int,
+        default=None,
+        help="CPU devices for quadjax's default path (default: one per core, as the command line)",
+    )
     ap.add_argument("--worker", help=argparse.SUPPRESS)
     ap.add_argument("worker_args", nargs="*", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
@@ -971,20 +1264,44 @@ def main(argv=None) -> int:
 
     env = environment()
     log("quadjax throughput benchmark" + (" (QUICK)" if quick else ""))
-    for k in ("cpu", "os_cpu_count", "affinity", "jax", "jaxlib", "numpy", "numba", "numba_threads", "devices", "xla_flags", "git_head", "quadjax_dirty"):
+    for k in (
+        "cpu",
+        "os_cpu_count",
+        "affinity",
+        "jax",
+        "jaxlib",
+        "numpy",
+        "numba",
+        "numba_threads",
+        "devices",
+        "xla_flags",
+        "git_head",
+        "quadjax_dirty",
+    ):
         log(f"  {k}: {env[k]}")
     log(f"  batches/horizons: {plan}; repeats {repeats} after a warm-up; dtypes {DTYPES}")
     p = bl.paper_params()
     bad = check_params_match(p)
     log(f"  baseline parameters match quadjax's paper preset: {not bad} {bad or ''}")
 
-    res = dict(quick=quick, env=env, plan=dict(horizon_s={str(b): h for b, h in plan.items()}, repeats=repeats,
-                                                 note="throughput is per member-step; the big batches use short "
-                                                      "horizons (the full 40 s is used only for the equal-work "
-                                                      "checks); compile_s is lower+compile, first_run_s the first "
-                                                      "call of the compiled program, run_s the median of the repeats",
-                                                 sweep_keys={m: list(v) for m, v in SWEEP_KEYS.items()}),
-               baseline_params_mismatch=bad, quadjax=[], baselines=[], checks={}, extras={})
+    res = dict(
+        quick=quick,
+        env=env,
+        plan=dict(
+            horizon_s={str(b): h for b, h in plan.items()},
+            repeats=repeats,
+            note="throughput is per member-step; the big batches use short "
+            "horizons (the full 40 s is used only for the equal-work "
+            "checks); compile_s is lower+compile, first_run_s the first "
+            "call of the compiled program, run_s the median of the repeats",
+            sweep_keys={m: list(v) for m, v in SWEEP_KEYS.items()},
+        ),
+        baseline_params_mismatch=bad,
+        quadjax=[],
+        baselines=[],
+        checks={},
+        extras={},
+    )
 
     bq = GOAL_BATCH if GOAL_BATCH in plan else max(plan)
     ref64, ref32, qcells, bcells = {}, {}, {}, {}
@@ -996,9 +1313,11 @@ def main(argv=None) -> int:
         qcells[(model, mech, dt, b)] = row
         if model == "reduced" and mech == "mit_hosm":
             (ref64 if dt == "float64" else ref32)[b] = m
-        log(f"quadjax {model:7s} {mech:12s} {dt} B={b:<5d} T={plan[b]:g}s  compile {row['compile_s']:5.2f}s  "
+        log(
+            f"quadjax {model:7s} {mech:12s} {dt} B={b:<5d} T={plan[b]:g}s  compile {row['compile_s']:5.2f}s  "
             f"run {row['run_s']:7.3f}s  {row['member_steps_per_s'] / 1e6:7.3f} M member-steps/s  "
-            f"cpu/wall {row['cpu_per_wall']:.2f}  others {row['others_cpus']:.2f}")
+            f"cpu/wall {row['cpu_per_wall']:.2f}  others {row['others_cpus']:.2f}"
+        )
 
     numba_compile = {}
 
@@ -1016,8 +1335,10 @@ def main(argv=None) -> int:
         if name.startswith("numba"):
             row["compile_s"] = numba_compile["s"]
         bcells[(name, b)] = row
-        log(f"{name:6s} B={b:<5d} T={plan[b]:g}s  run {row['run_s']:7.3f}s  {row['member_steps_per_s'] / 1e6:7.3f} M "
-            f"member-steps/s  max rel. diff vs quadjax {row['check']['max_rel']:.1e}  others {row['others_cpus']:.2f}")
+        log(
+            f"{name:6s} B={b:<5d} T={plan[b]:g}s  run {row['run_s']:7.3f}s  {row['member_steps_per_s'] / 1e6:7.3f} M "
+            f"member-steps/s  max rel. diff vs quadjax {row['check']['max_rel']:.1e}  others {row['others_cpus']:.2f}"
+        )
 
     def python_cell(cap):
         # a few members on a short horizon, reported per member-step
@@ -1030,8 +1351,10 @@ def main(argv=None) -> int:
         row["check"] = compare(out, {k: ref_py[k][pick] for k in bl.METRIC_NAMES})
         row["note"] = f"members {pick.tolist()} of the batch-{bq} sweep; rate per member-step"
         bcells[("python", nb_py)] = row
-        log(f"python {nb_py} members T={h_py:g}s  run {row['run_s']:.3f}s  {row['member_steps_per_s'] / 1e3:.1f} k "
-            f"member-steps/s  max rel. diff {row['check']['max_rel']:.1e}  others {row['others_cpus']:.2f}")
+        log(
+            f"python {nb_py} members T={h_py:g}s  run {row['run_s']:.3f}s  {row['member_steps_per_s'] / 1e3:.1f} k "
+            f"member-steps/s  max rel. diff {row['check']['max_rel']:.1e}  others {row['others_cpus']:.2f}"
+        )
 
     def finish_goals_only():
         res["goal_batch"] = bq
@@ -1063,31 +1386,57 @@ def main(argv=None) -> int:
         log("-- compile per mechanism and the 40 s paper run at batch 1")
         res["goal_extras"] = compile_and_paper_run(bq, plan[bq], 3 if quick else 7)
         res["checks"]["float32_vs_float64_40s"] = f32_check_40s(64 if quick else 512, 4.0 if quick else 40.0)
-        log(f"  float32 vs float64 at {res['checks']['float32_vs_float64_40s']['horizon_s']:g} s: "
-            f"max rel. diff {res['checks']['float32_vs_float64_40s']['max_rel']:.2e}")
+        log(
+            f"  float32 vs float64 at {res['checks']['float32_vs_float64_40s']['horizon_s']:g} s: "
+            f"max rel. diff {res['checks']['float32_vs_float64_40s']['max_rel']:.2e}"
+        )
         res.setdefault("goal_rounds_all", []).append(gr)
         res["goal_rounds"] = gr
         ref64[bq], ref32[bq] = metrics_np(outs["quadjax_f64"]), metrics_np(outs["quadjax_f32"])
         numba_compile["s"] = gr["summary"]["numba"]["compile_s"]
-        for key, (model, dt) in {"quadjax_f64": ("reduced", "float64"), "quadjax_f32": ("reduced", "float32"),
-                                 "quadjax_full_f32": ("full", "float32")}.items():
+        for key, (model, dt) in {
+            "quadjax_f64": ("reduced", "float64"),
+            "quadjax_f32": ("reduced", "float32"),
+            "quadjax_full_f32": ("full", "float32"),
+        }.items():
             sm = gr["summary"][key]
             n_steps = sm["member_steps"] // bq
             qcells[(model, "mit_hosm", dt, bq)] = dict(
-                mechanism="mit_hosm", model=model, dtype=dt, batch=bq, horizon_s=plan[bq], n_steps=n_steps,
-                sweep_key=SWEEP_KEYS["mit_hosm"][0], compile_s=sm["compile_s"], first_run_s=sm["first_run_s"],
-                run_s=float(np.median(sm["run_s_all"])), run_s_all=sm["run_s_all"], member_steps_per_s=sm["median_rate"],
+                mechanism="mit_hosm",
+                model=model,
+                dtype=dt,
+                batch=bq,
+                horizon_s=plan[bq],
+                n_steps=n_steps,
+                sweep_key=SWEEP_KEYS["mit_hosm"][0],
+                compile_s=sm["compile_s"],
+                first_run_s=sm["first_run_s"],
+                run_s=float(np.median(sm["run_s_all"])),
+                run_s_all=sm["run_s_all"],
+                member_steps_per_s=sm["median_rate"],
                 member_steps_per_cpu_s=sm["median_rate"] / sm["cpu_per_wall"] if sm["cpu_per_wall"] > 0 else None,
-                cpu_per_wall=sm["cpu_per_wall"], others_cpus=sm["others_cpus"], attempts=n_rounds,
-                method="interleaved goal rounds (median)")
+                cpu_per_wall=sm["cpu_per_wall"],
+                others_cpus=sm["others_cpus"],
+                attempts=n_rounds,
+                method="interleaved goal rounds (median)",
+            )
         for name in ("numba", "numba_explog", "numba_cbrt", "numpy"):
             sm = gr["summary"][name]
             bcells[(name, bq)] = dict(
-                baseline=name, batch=bq, horizon_s=plan[bq], n_steps=sm["member_steps"] // bq,
-                run_s=float(np.median(sm["run_s_all"])), run_s_all=sm["run_s_all"], member_steps_per_s=sm["median_rate"],
-                cpu_per_wall=sm["cpu_per_wall"], others_cpus=sm["others_cpus"],
+                baseline=name,
+                batch=bq,
+                horizon_s=plan[bq],
+                n_steps=sm["member_steps"] // bq,
+                run_s=float(np.median(sm["run_s_all"])),
+                run_s_all=sm["run_s_all"],
+                member_steps_per_s=sm["median_rate"],
+                cpu_per_wall=sm["cpu_per_wall"],
+                others_cpus=sm["others_cpus"],
                 member_steps_per_cpu_s=sm["median_rate"] / sm["cpu_per_wall"] if sm["cpu_per_wall"] > 0 else None,
-                attempts=n_rounds, method="interleaved goal rounds (median)", check=compare(outs[name], ref64[bq]))
+                attempts=n_rounds,
+                method="interleaved goal rounds (median)",
+                check=compare(outs[name], ref64[bq]),
+            )
             if name.startswith("numba"):
                 bcells[(name, bq)]["compile_s"] = numba_compile["s"]
         sm = gr["summary"]["python"]
@@ -1095,12 +1444,21 @@ def main(argv=None) -> int:
         ref_py = metrics_np(call())
         pick = np.asarray(gr["python_members"])
         bcells[("python", py_m)] = dict(
-            baseline="python", batch=py_m, horizon_s=py_h, n_steps=sm["member_steps"] // py_m,
-            run_s=float(np.median(sm["run_s_all"])), run_s_all=sm["run_s_all"], member_steps_per_s=sm["median_rate"],
-            cpu_per_wall=sm["cpu_per_wall"], others_cpus=sm["others_cpus"], attempts=n_rounds,
+            baseline="python",
+            batch=py_m,
+            horizon_s=py_h,
+            n_steps=sm["member_steps"] // py_m,
+            run_s=float(np.median(sm["run_s_all"])),
+            run_s_all=sm["run_s_all"],
+            member_steps_per_s=sm["median_rate"],
+            cpu_per_wall=sm["cpu_per_wall"],
+            others_cpus=sm["others_cpus"],
+            attempts=n_rounds,
             member_steps_per_cpu_s=sm["median_rate"] / sm["cpu_per_wall"] if sm["cpu_per_wall"] > 0 else None,
-            method="interleaved goal rounds (median)", note=f"members {pick.tolist()} of the batch-{bq} sweep; rate per member-step",
-            check=compare(outs["python"], {k: ref_py[k][pick] for k in bl.METRIC_NAMES}))
+            method="interleaved goal rounds (median)",
+            note=f"members {pick.tolist()} of the batch-{bq} sweep; rate per member-step",
+            check=compare(outs["python"], {k: ref_py[k][pick] for k in bl.METRIC_NAMES}),
+        )
         for k, v in gr["ratios"].items():
             log(f"  ratio {k}: median {v['median']:.2f} (rounds {v['min']:.2f}-{v['max']:.2f})")
         return float(np.median([v["others_cpus"] for v in gr["summary"].values()]))
@@ -1123,8 +1481,13 @@ def main(argv=None) -> int:
             b_cell(name, b, 15)
     if busy_goal > QUIET["threshold"]:
         # the machine was busy during the goal rounds: try once more, keep the quieter set
-        first = (res["goal_rounds"], {k: v for k, v in qcells.items()}, {k: v for k, v in bcells.items()},
-                 dict(ref64), dict(ref32))
+        first = (
+            res["goal_rounds"],
+            {k: v for k, v in qcells.items()},
+            {k: v for k, v in bcells.items()},
+            dict(ref64),
+            dict(ref32),
+        )
         busy2 = goal_phase(" (again: the first rounds ran on a busy machine)")
         if busy2 >= busy_goal:
             res["goal_rounds"], qc, bc, r64, r32 = first
@@ -1132,11 +1495,16 @@ def main(argv=None) -> int:
             bcells.update(bc)
             ref64.update(r64)
             ref32.update(r32)
-        log(f"  goal rounds kept: median other-process load {min(busy_goal, busy2):.2f} CPUs "
-            f"(first {busy_goal:.2f}, second {busy2:.2f})")
-    res["quadjax"] = [qcells[(model, mech, dt, b)] for model in MODELS for mech in MECHANISMS for dt in DTYPES for b in plan]
+        log(
+            f"  goal rounds kept: median other-process load {min(busy_goal, busy2):.2f} CPUs "
+            f"(first {busy_goal:.2f}, second {busy2:.2f})"
+        )
+    res["quadjax"] = [
+        qcells[(model, mech, dt, b)] for model in MODELS for mech in MECHANISMS for dt in DTYPES for b in plan
+    ]
     res["baselines"] = [bcells[(n, b)] for n in ("numba", "numba_explog", "numpy") for b in plan] + [
-        v for k, v in bcells.items() if k[0] == "python"]
+        v for k, v in bcells.items() if k[0] == "python"
+    ]
 
     res["goal_batch"] = bq
     # ---- checks
@@ -1146,19 +1514,28 @@ def main(argv=None) -> int:
     n40 = 64 if quick else 512
     h40 = 4.0 if quick else 40.0
     res["checks"]["float32_vs_float64_40s"] = f32_check_40s(n40, h40)
-    log(f"float32 vs float64 ({n40} members, {h40:g} s): max rel. diff " f"{res['checks']['float32_vs_float64_40s']['max_rel']:.2e}")
+    log(
+        f"float32 vs float64 ({n40} members, {h40:g} s): max rel. diff "
+        f"{res['checks']['float32_vs_float64_40s']['max_rel']:.2e}"
+    )
     res["checks"]["equal_work_40s"] = equal_work_check_40s(
-        n40, 16 if quick else 64, 2, h40, levels_at=(1.0, 2.0) if quick else (4.0, 10.0, 20.0))
+        n40, 16 if quick else 64, 2, h40, levels_at=(1.0, 2.0) if quick else (4.0, 10.0, 20.0)
+    )
     d = res["checks"]["equal_work_40s"]
-    log(f"equal work at {h40:g} s (default XLA flags): numba {d['numba']['max_rel']:.1e}, "
-        f"numba_explog {d['numba_explog']['max_rel']:.1e} (vs numba " f"{d['numba_explog_vs_numba']['max_rel']:.1e}), numpy {d['numpy']['max_rel']:.1e}, "
-        f"python {d['python']['max_rel']:.1e}; numba by horizon {d['numba_max_rel_by_horizon']}")
+    log(
+        f"equal work at {h40:g} s (default XLA flags): numba {d['numba']['max_rel']:.1e}, "
+        f"numba_explog {d['numba_explog']['max_rel']:.1e} (vs numba "
+        f"{d['numba_explog_vs_numba']['max_rel']:.1e}), numpy {d['numpy']['max_rel']:.1e}, "
+        f"python {d['python']['max_rel']:.1e}; numba by horizon {d['numba_max_rel_by_horizon']}"
+    )
     if not args.skip_extras:
         s = run_worker("strict", {"XLA_FLAGS": STRICT_XLA_FLAGS}, (n40, 16 if quick else 64, 2, h40))
         res["checks"]["equal_work_40s_strict"] = s
         if "numba" in s:
-            log(f"equal work at {h40:g} s ({STRICT_XLA_FLAGS}): numba {s['numba']['max_rel']:.1e}, "
-                f"numpy {s['numpy']['max_rel']:.1e}, python {s['python']['max_rel']:.1e}")
+            log(
+                f"equal work at {h40:g} s ({STRICT_XLA_FLAGS}): numba {s['numba']['max_rel']:.1e}, "
+                f"numpy {s['numpy']['max_rel']:.1e}, python {s['python']['max_rel']:.1e}"
+            )
         else:
             log(f"strict check failed: {s.get('error')}")
 
@@ -1168,13 +1545,22 @@ def main(argv=None) -> int:
         for mode, key in (("sweep", "chunked"), ("unchunked", "unchunked")):
             r = run_worker("memory", None, (mem_members, mem_chunk, mem_h, mode))
             res["extras"]["memory"][key] = r
-            log(f"memory {key}: {r.get('peak_rss_gib', float('nan')):.2f} " f"GiB peak RSS ({r.get('method', r.get('error'))})")
+            log(
+                f"memory {key}: {r.get('peak_rss_gib', float('nan')):.2f} "
+                f"GiB peak RSS ({r.get('method', r.get('error'))})"
+            )
         sb = [256] if quick else [4096, 16384]
-        r = run_worker("sharded", {"XLA_FLAGS": (os.environ.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=2").strip()},
-                       (",".join(map(str, sb)), repeats))
+        r = run_worker(
+            "sharded",
+            {"XLA_FLAGS": (os.environ.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=2").strip()},
+            (",".join(map(str, sb)), repeats),
+        )
         res["extras"]["sharded"] = r
         for x in r.get("rows", []):
-            log(f"2 devices: {x['variant']:42s} {x['dtype']} B={x['batch']}: " f"{x['member_steps_per_s'] / 1e6:.3f} M member-steps/s")
+            log(
+                f"2 devices: {x['variant']:42s} {x['dtype']} B={x['batch']}: "
+                f"{x['member_steps_per_s'] / 1e6:.3f} M member-steps/s"
+            )
         if "error" in r:
             log(r["error"][:500])
         r = run_worker("single_core", None, (bq, repeats))
@@ -1187,12 +1573,18 @@ def main(argv=None) -> int:
     res["wall_time_s"] = time.perf_counter() - t_start
     res["machine_load"] = dict(
         others_cpus_max_in_timed_calls=OTHERS.get("kept_max", 0.0),
-        others_cpus_max_in_any_attempt=OTHERS["max"], waited_for_quiet_s=QUIET["waited_s"],
-        wait_budget_s=QUIET["budget_s"], threshold_cpus=QUIET["threshold"],
+        others_cpus_max_in_any_attempt=OTHERS["max"],
+        waited_for_quiet_s=QUIET["waited_s"],
+        wait_budget_s=QUIET["budget_s"],
+        threshold_cpus=QUIET["threshold"],
         note="CPU used by other processes (from /proc/stat minus this process) during the timed calls; "
-             "the machine is shared, so cells with others_cpus > threshold are pessimistic",
-        busy_cells=[f"{r.get('model', '')} {r.get('mechanism', r.get('baseline'))} " f"{r.get('dtype', 'float64')} B={r['batch']}: {r['others_cpus']:.2f}"
-                    for r in res["quadjax"] + res["baselines"] if r.get("others_cpus", 0) > QUIET["threshold"]],
+        "the machine is shared, so cells with others_cpus > threshold are pessimistic",
+        busy_cells=[
+            f"{r.get('model', '')} {r.get('mechanism', r.get('baseline'))} "
+            f"{r.get('dtype', 'float64')} B={r['batch']}: {r['others_cpus']:.2f}"
+            for r in res["quadjax"] + res["baselines"]
+            if r.get("others_cpus", 0) > QUIET["threshold"]
+        ],
     )
     res["goals"] = goals(res)
     for g in res["goals"]:

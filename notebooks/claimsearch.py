@@ -27,9 +27,32 @@ from quadjax import SweepParam, SweepSpec, apply_overrides, paper, run_paper, si
 from quadjax.config import parse
 from quadjax.studies import CLAIMS, CONVERGENCE_TOL, PAPER_MECHANISMS, design_points, ordering_claims
 
-__all__ = ["ClaimSearch", "TOL", "MECHS", "ROBUST", "SHARED", "COLS", "CLAIM_IDS", "with_common", "twisting_form", "set_own", "value_of",
-           "own_params", "own_keys_of", "claims_matrix", "axis_gaps", "best_axis", "split", "rank_settings", "compose",
-           "n_hold", "toml_snippet", "rounded", "preset_snippet", "convergence_time_jax"]
+__all__ = [
+    "ClaimSearch",
+    "TOL",
+    "MECHS",
+    "ROBUST",
+    "SHARED",
+    "COLS",
+    "CLAIM_IDS",
+    "with_common",
+    "twisting_form",
+    "set_own",
+    "value_of",
+    "own_params",
+    "own_keys_of",
+    "claims_matrix",
+    "axis_gaps",
+    "best_axis",
+    "split",
+    "rank_settings",
+    "compose",
+    "n_hold",
+    "toml_snippet",
+    "rounded",
+    "preset_snippet",
+    "convergence_time_jax",
+]
 
 MECHS = PAPER_MECHANISMS  # the paper's four: its claims are about them
 ROBUST = MECHS[1:]
@@ -68,6 +91,7 @@ def value_of(cfg, key: str) -> float:
 
 def own_params(mech: str, form: str | None = None, lo: float = 1e-5, hi: float = 1.0) -> tuple:
     """The per-axis own gains of a robust mechanism, as log-uniform ``SweepParam``s."""
+
     def logs(keys, i, lo_=lo, hi_=hi):
         return [SweepParam(f"mechanism.{k}[{i}]", low=lo_, high=hi_, scale="log") for k in keys]
 
@@ -98,14 +122,21 @@ def convergence_time_jax(t, err, tol: float = CONVERGENCE_TOL):
 def _batched(keys):
     """The jitted, vmapped metrics of one config with ``keys`` set to each row (cached per keys)."""
     if keys not in _JIT:
+
         def one(c, row):
             for j, k in enumerate(keys):
                 c = c.set(k, row[j])
             r = simulate(c, log=True)
             m, lg = r.metrics, r.log
             err = lg.position_desired - lg.position
-            return dict(l2_e=m.l2_e, l2_u=m.l2_u, ok=m.ok, tx=convergence_time_jax(lg.time, err[:, 0]),
-                        ty=convergence_time_jax(lg.time, err[:, 1]), t_end=lg.time[-1])
+            return dict(
+                l2_e=m.l2_e,
+                l2_u=m.l2_u,
+                ok=m.ok,
+                tx=convergence_time_jax(lg.time, err[:, 0]),
+                ty=convergence_time_jax(lg.time, err[:, 1]),
+                t_end=lg.time[-1],
+            )
 
         _JIT[keys] = jax.jit(lambda c, x: jax.vmap(lambda row: one(c, row))(x))
     return _JIT[keys]
@@ -163,12 +194,20 @@ def axis_gaps(tb: dict, ax: str):
     G = {}
     if ax != "yaw":
         for name, c in (("e", cols[0]), ("u", cols[1])):
-            G[name] = _min([lead(L(M[c]) - L(S[c])[s_], len(S[c]), 0), L(S[c])[s_] - L(T[c])[t_], L(T[c])[t_] - L(H[c])[h_]])
+            G[name] = _min(
+                [lead(L(M[c]) - L(S[c])[s_], len(S[c]), 0), L(S[c])[s_] - L(T[c])[t_], L(T[c])[t_] - L(H[c])[h_]]
+            )
         c = conv
         G["c"] = _min([lead(L(M[c]) - L(H[c])[h_], len(H[c]), 2), L(S[c])[s_] - L(H[c])[h_], L(T[c])[t_] - L(H[c])[h_]])
     else:
         e, u = cols
-        G["e"] = _min([L(T[e])[t_] - L(H[e])[h_], lead(L(H[e])[h_] - L(M[e]), len(H[e]), 2), lead(L(M[e]) - L(S[e])[s_], len(S[e]), 0)])
+        G["e"] = _min(
+            [
+                L(T[e])[t_] - L(H[e])[h_],
+                lead(L(H[e])[h_] - L(M[e]), len(H[e]), 2),
+                lead(L(M[e]) - L(S[e])[s_], len(S[e]), 0),
+            ]
+        )
         G["u"] = _min([L(H[u])[h_] - L(T[u])[t_], L(T[u])[t_] - L(S[u])[s_], lead(L(S[u])[s_] - L(M[u]), len(S[u]), 0)])
     return (idx["mit_sm"], idx["mit_twisting"], idx["mit_hosm"]), G
 
@@ -196,7 +235,10 @@ def best_axis(tb: dict, ax: str):
 
 def split(d: dict, s: int) -> dict:
     """The tables of ``joint_run`` result ``d`` restricted to shared setting ``s``."""
-    return {m: {k: (v[t["setting"] == s] if isinstance(v, np.ndarray) else v) for k, v in t.items()} for m, t in d["tabs"].items()}
+    return {
+        m: {k: (v[t["setting"] == s] if isinstance(v, np.ndarray) else v) for k, v in t.items()}
+        for m, t in d["tabs"].items()
+    }
 
 
 def rank_settings(d: dict) -> list:
@@ -222,7 +264,7 @@ def compose(d: dict, s: int, r: dict) -> dict:
             if r[ax][2] is None:
                 continue
             i = r[ax][2][j]
-            for k in tb[m]["keys"][len(d["skeys"]):]:
+            for k in tb[m]["keys"][len(d["skeys"]) :]:
                 if parse(k).index == ia:
                     ov = set_own(ov, m, k, tb[m][k][i])
     return ov
@@ -296,10 +338,16 @@ class ClaimSearch:
             pad = np.concatenate([pts, np.repeat(pts[:1], (-n) % ch, 0)])
         else:
             pad, ch = pts, n
-        outs = [jax.tree_util.tree_map(np.asarray, fn(cfg, jnp.asarray(pad[i:i + ch]))) for i in range(0, len(pad), ch)]
+        outs = [
+            jax.tree_util.tree_map(np.asarray, fn(cfg, jnp.asarray(pad[i : i + ch]))) for i in range(0, len(pad), ch)
+        ]
         o = {k: np.concatenate([x[k] for x in outs])[:n] for k in outs[0]}
-        res = {"ok": o["ok"].astype(bool), "t_conv_x": o["tx"].astype(float), "t_conv_y": o["ty"].astype(float),
-               "t_end": o["t_end"].astype(float)}
+        res = {
+            "ok": o["ok"].astype(bool),
+            "t_conv_x": o["tx"].astype(float),
+            "t_conv_y": o["ty"].astype(float),
+            "t_end": o["t_end"].astype(float),
+        }
         for i, a in enumerate(AXES):
             res[f"l2_e_{a}"] = o["l2_e"][:, i].astype(float)
             res[f"l2_u_{a}"] = o["l2_u"][:, i].astype(float)
@@ -332,7 +380,9 @@ class ClaimSearch:
         okeys = own_keys_of(ov, m)
         v0 = np.asarray([value_of(cfgs[m], k) for k in okeys])
         box = tuple(SweepParam(k, low=v / F, high=v * F, scale="log") for k, v in zip(okeys, v0))
-        OP = np.concatenate([v0[None], design_points(SweepSpec(box, design="lhs", samples=N - 1, seed=seed + 1 + MECHS.index(m)))])
+        OP = np.concatenate(
+            [v0[None], design_points(SweepSpec(box, design="lhs", samples=N - 1, seed=seed + 1 + MECHS.index(m)))]
+        )
         if m == "mit_twisting" and twisting_form(ov) == "classic":
             for i in range(3):
                 OP[:, 2 * i + 1] = np.minimum(OP[:, 2 * i + 1], 0.99 * OP[:, 2 * i])

@@ -33,8 +33,12 @@ def kernel_manager(tmp: Path):
 
     spec_dir = tmp / "kernels" / "python3"
     spec_dir.mkdir(parents=True)
-    spec = {"argv": [sys.executable, "-m", "ipykernel_launcher", "-f", "{connection_file}"],
-            "display_name": "Python 3", "language": "python", "metadata": {"debugger": False}}
+    spec = {
+        "argv": [sys.executable, "-m", "ipykernel_launcher", "-f", "{connection_file}"],
+        "display_name": "Python 3",
+        "language": "python",
+        "metadata": {"debugger": False},
+    }
     (spec_dir / "kernel.json").write_text(json.dumps(spec, indent=1))
     ksm = KernelSpecManager(kernel_dirs=[str(spec_dir.parent)], ensure_native_kernel=False)
     return KernelManager(kernel_name="python3", kernel_spec_manager=ksm)
@@ -76,8 +80,13 @@ def execute(path: Path, out: Path, fast: bool, timeout: int, mode: str = "modera
         os.environ.pop("MPLBACKEND", None)
         (tmp / "cwd").mkdir()
         t = time.perf_counter()
-        client = nbclient.NotebookClient(nb, km=kernel_manager(tmp), timeout=timeout, allow_errors=False,
-                                         resources={"metadata": {"path": str(tmp / "cwd")}})
+        client = nbclient.NotebookClient(
+            nb,
+            km=kernel_manager(tmp),
+            timeout=timeout,
+            allow_errors=False,
+            resources={"metadata": {"path": str(tmp / "cwd")}},
+        )
         client.execute()
         wall = time.perf_counter() - t
     _scrub_outputs(nb)
@@ -94,8 +103,12 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("names", nargs="*", help="notebook names or prefixes (default: all)")
     ap.add_argument("--fast", action="store_true", help="QUADJAX_NOTEBOOK_FAST=1 (short horizons: a smoke test)")
-    ap.add_argument("--mode", choices=("moderate", "full"), default="moderate",
-                    help="QUADJAX_NOTEBOOK_MODE: a notebook with a long study (03) runs it whole only in full mode")
+    ap.add_argument(
+        "--mode",
+        choices=("moderate", "full"),
+        default="moderate",
+        help="QUADJAX_NOTEBOOK_MODE: a notebook with a long study (03) runs it whole only in full mode",
+    )
     ap.add_argument("--out", help="directory for the executed notebooks (default: in place)")
     ap.add_argument("--timeout", type=int, default=3600, help="per cell [s]")
     args = ap.parse_args(argv)

@@ -28,7 +28,19 @@ import jax
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-__all__ = ["LANE", "BLOCK", "batched", "use_all_cores", "setup_devices", "available_cores", "device_count", "padded_size", "batch_sharding", "shard_batch", "run_batch"]
+__all__ = [
+    "LANE",
+    "BLOCK",
+    "batched",
+    "use_all_cores",
+    "setup_devices",
+    "available_cores",
+    "device_count",
+    "padded_size",
+    "batch_sharding",
+    "shard_batch",
+    "run_batch",
+]
 
 #: Every compiled call's per-device batch is a multiple of this many members: XLA's CPU
 #: code then rounds each member identically whatever the batch (docs/reliability.md).
@@ -91,9 +103,11 @@ def use_all_cores(n: int | None = None) -> int:
     except RuntimeError:
         have = len(jax.devices("cpu"))
         if have != n:
-            raise RuntimeError(f"use_all_cores({n}): JAX has already started with {have} CPU device(s); "
-                               "call quadjax.parallel.use_all_cores() before any JAX computation "
-                               f"(or set {_ENV}={n} / XLA_FLAGS=--xla_force_host_platform_device_count={n})") from None
+            raise RuntimeError(
+                f"use_all_cores({n}): JAX has already started with {have} CPU device(s); "
+                "call quadjax.parallel.use_all_cores() before any JAX computation "
+                f"(or set {_ENV}={n} / XLA_FLAGS=--xla_force_host_platform_device_count={n})"
+            ) from None
     return n
 
 
@@ -170,11 +184,14 @@ def shard_batch(x, size: int | None = None):
 
 def _per_device(fn, block: int, on_cpu: bool):
     """``vmap(fn)`` over one device's members; on a CPU in blocks of ``block``."""
+
     def local(*xs):
         n = int(np.shape(jax.tree_util.tree_leaves(xs)[0])[0])
         if n % LANE:
-            raise ValueError(f"batched: {n} members on a device, not a multiple of LANE = {LANE}; "
-                             "pad the batch with quadjax.parallel.shard_batch (run_batch does)")
+            raise ValueError(
+                f"batched: {n} members on a device, not a multiple of LANE = {LANE}; "
+                "pad the batch with quadjax.parallel.shard_batch (run_batch does)"
+            )
         if on_cpu and block and n > block:
             return jax.lax.map(lambda a: fn(*a), xs, batch_size=block)
         return jax.vmap(fn)(*xs)

@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 
 import quadjax as qj
-
 from quadjax.config import QuadjaxInertSettingWarning, advice, disturbance_text, warn_inert
 from quadjax.config._advice import default_index, index_advice
 from quadjax.studies import default_perturbations
@@ -66,11 +65,14 @@ def test_fields_the_reduced_model_does_not_read():
     unread = ["plant.iw", "plant.k_rd", "plant.thrust_to_weight", "plant.tau_m"]
     msgs = advice(cfg, perturbed_keys=unread)
     for k in unread:
-        assert any(m.startswith(f"{k}: the reduced model does not read") and "read by the full model" in m for m in msgs), k
+        assert any(
+            m.startswith(f"{k}: the reduced model does not read") and "read by the full model" in m for m in msgs
+        ), k
     assert advice(cfg.with_model("full"), perturbed_keys=unread + ["plant.mass"]) == []
     # a plant value that differs from the nominal one, not swept: said as well
     assert advice(cfg.set("plant.tau_m", 0.02)) == [
-        "plant.tau_m: the reduced model does not read tau_m (read by the full model): setting it changes nothing"]
+        "plant.tau_m: the reduced model does not read tau_m (read by the full model): setting it changes nothing"
+    ]
     # the controller reads the nominal inertia: no advice for quad.ix
     assert advice(cfg, swept_keys=["quad.ix", "plant.c1"]) == []
 
@@ -92,7 +94,12 @@ def test_mass_on_the_reduced_model_without_force_perturbs_nothing():
 
 
 def test_report_says_when_the_gust_acts():
-    cfg = _short(qj.paper("mit")).set("disturbance", "gust").set("disturbance.start", 0.05).set("disturbance.duration", 0.1)
+    cfg = (
+        _short(qj.paper("mit"))
+        .set("disturbance", "gust")
+        .set("disturbance.start", 0.05)
+        .set("disturbance.duration", 0.1)
+    )
     rep = qj.robustness(cfg, [qj.studies.parse_perturbation("ix=±30%")], 2, mechanisms=("mit",), progress=False)
     assert rep.disturbance == "gust acts on [0.05, 0.15] s"
     assert "Disturbance: gust acts on [0.05, 0.15] s." in qj.studies.report_markdown(rep, [])
@@ -115,8 +122,10 @@ def test_mit_ignores_k_theta_and_the_sweep_says_so():
 
 def test_twisting_forms_and_differentiators():
     classic = qj.paper("mit_twisting").set("mechanism.form", "classic")
-    msgs = advice(classic, tuned_keys=["mechanism.beta_x", "mechanism.alpha_x", "mechanism.s_x", "mechanism.r1",
-                                       "mechanism.diff.lambda0"])
+    msgs = advice(
+        classic,
+        tuned_keys=["mechanism.beta_x", "mechanism.alpha_x", "mechanism.s_x", "mechanism.r1", "mechanism.diff.lambda0"],
+    )
     assert [m.split(":")[0] for m in msgs] == ["mechanism.alpha_x", "mechanism.beta_x", "mechanism.s_x"]
     assert all("classic form" in m and "zero gradient" in m for m in msgs)
     paper_form = advice(qj.paper("mit_twisting"), swept_keys=["mechanism.r1", "mechanism.r2[1]", "mechanism.beta_x"])
@@ -179,8 +188,10 @@ def test_cli_prints_each_advice_once_and_records_it(tmp_path, capsys):
     from quadjax.cli._cli import main  # the command line has no public Python entry besides main
 
     spec = tmp_path / "spec.toml"
-    spec.write_text('preset = "paper"\nmechanisms = ["mit"]\n[set]\n"sim.duration" = 0.2\n'
-                    '[params."reference.omega_n"]\nvalues = [4.0, 6.0]\n[params."adapt.k_theta"]\nvalues = [1.0, 3.0]\n')
+    spec.write_text(
+        'preset = "paper"\nmechanisms = ["mit"]\n[set]\n"sim.duration" = 0.2\n'
+        '[params."reference.omega_n"]\nvalues = [4.0, 6.0]\n[params."adapt.k_theta"]\nvalues = [1.0, 3.0]\n'
+    )
     out = tmp_path / "sweep"
     assert main(["sweep", str(spec), "--out", str(out), "--quiet", "--format", "png"]) == 0
     err = capsys.readouterr().err
@@ -190,8 +201,20 @@ def test_cli_prints_each_advice_once_and_records_it(tmp_path, capsys):
     assert best.startswith("# Best members by pos_rms_total") and "## Advice" in best and "adapt.k_theta" in best
 
     rob = tmp_path / "rob"
-    argv = ["robustness", "--mechanisms", "mit", "--samples", "2", "--set", "sim.duration=0.2", "--disturbance", "gust",
-            "--out", str(rob), "--quiet"]
+    argv = [
+        "robustness",
+        "--mechanisms",
+        "mit",
+        "--samples",
+        "2",
+        "--set",
+        "sim.duration=0.2",
+        "--disturbance",
+        "gust",
+        "--out",
+        str(rob),
+        "--quiet",
+    ]
     assert main(argv) == 0
     err = capsys.readouterr().err
     assert sum("gust starts at 10 s" in ln for ln in err.splitlines() if ln.startswith("quadjax: warning: ")) == 1, err

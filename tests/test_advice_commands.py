@@ -31,8 +31,10 @@ NOISE = "noise: gaussian noise has every deviation zero"
 def _inert_cfg(mechanism="mit"):
     """The reduced model with four settings that cannot act: a gust after the end,
     plant.mass, quad.tau_m and zero-deviation gaussian noise."""
-    return qj.set_many(qj.paper(mechanism), {**SHORT, "disturbance": "gust", "quad.tau_m": 0.02, "plant.mass": 2.0,
-                                             "noise": "gaussian"})
+    return qj.set_many(
+        qj.paper(mechanism),
+        {**SHORT, "disturbance": "gust", "quad.tau_m": 0.02, "plant.mass": 2.0, "noise": "gaussian"},
+    )
 
 
 def _inert_messages(texts):
@@ -103,8 +105,20 @@ def test_cli_simulate_and_paper_record_their_advice(tmp_path, capsys, monkeypatc
     import quadjax.viz._plots
 
     monkeypatch.setattr(quadjax.viz._plots, "plot_paper", lambda *a, **k: None)  # the figures are not the point here
-    sets = ["--set", "sim.duration=0.2", "--set", "sim.log_every=20", "--set", 'disturbance.kind="gust"',
-            "--set", "quad.tau_m=0.02", "--set", "plant.mass=2", "--set", 'noise.kind="gaussian"']
+    sets = [
+        "--set",
+        "sim.duration=0.2",
+        "--set",
+        "sim.log_every=20",
+        "--set",
+        'disturbance.kind="gust"',
+        "--set",
+        "quad.tau_m=0.02",
+        "--set",
+        "plant.mass=2",
+        "--set",
+        'noise.kind="gaussian"',
+    ]
     assert main(["simulate", *sets, "--mechanism", "mit", "--out", str(tmp_path / "s"), "--no-plots"]) == 0
     err = capsys.readouterr().err.splitlines()
     assert _inert_messages([e.removeprefix("quadjax: warning: ") for e in err]) == [1, 1, 1, 1], err
@@ -145,20 +159,38 @@ def test_sensitivity_default_list_follows_what_each_form_reads():
     # analysing a product pair is said (names both, suggests fixing one), without a compile
     from quadjax.studies._sensitivity import warn_analysed
 
-    with pytest.warns(Warn, match=r"adapt.gamma_p, mechanism.beta_p: MIT-SM uses them only through their product.*fix one"):
-        notes = warn_analysed(check_request(qj.paper(), ["mit_sm"], ["adapt.gamma_p", "mechanism.beta_p"], 2, None),
-                              ["adapt.gamma_p", "mechanism.beta_p"])
+    with pytest.warns(
+        Warn, match=r"adapt.gamma_p, mechanism.beta_p: MIT-SM uses them only through their product.*fix one"
+    ):
+        notes = warn_analysed(
+            check_request(qj.paper(), ["mit_sm"], ["adapt.gamma_p", "mechanism.beta_p"], 2, None),
+            ["adapt.gamma_p", "mechanism.beta_p"],
+        )
     assert len(notes["mit_sm"]) == 1
 
 
 def test_cli_sensitivity_says_mit_ignores_k_theta(tmp_path, capsys):
     out = tmp_path / "sens"
-    argv = ["sensitivity", "--mechanisms", "mit", "--params", "adapt.k_theta,adapt.gamma_p", "--samples", "2",
-            "--set", "sim.duration=0.2", "--out", str(out), "--quiet"]
+    argv = [
+        "sensitivity",
+        "--mechanisms",
+        "mit",
+        "--params",
+        "adapt.k_theta,adapt.gamma_p",
+        "--samples",
+        "2",
+        "--set",
+        "sim.duration=0.2",
+        "--out",
+        str(out),
+        "--quiet",
+    ]
     assert main(argv) == 0
     err = [e for e in capsys.readouterr().err.splitlines() if e.startswith("quadjax: warning:")]
-    assert err == ["quadjax: warning: adapt.k_theta: MIT ignores it (it never uses the sliding variable σ, s = e): "
-                   "analysing it costs compute for nothing (its sensitivities are zero)"], err
+    assert err == [
+        "quadjax: warning: adapt.k_theta: MIT ignores it (it never uses the sliding variable σ, s = e): "
+        "analysing it costs compute for nothing (its sensitivities are zero)"
+    ], err
     rep = json.loads((out / "sensitivity.json").read_text())["mechanisms"]["mit"]
     assert rep["advice"] == [err[0].removeprefix("quadjax: warning: ")]
     el = np.asarray(rep["elasticities"]["elasticity"], dtype=float)  # the advice is true: zero elasticity
@@ -205,10 +237,15 @@ def test_the_readme_gamma_beta_tuning_is_a_ridge():
         assert pairs == [f"adapt.gamma_p, mechanism.{p}", f"adapt.gamma_d, mechanism.{v}"], msgs
         assert all("tuning both moves along a ridge of equal cost; fix one of them" in m for m in msgs)
     # one factor only, or different axes: no ridge
-    assert not [m for m in advice(qj.paper("mit_sm"), tuned_keys=["adapt.gamma_p", "mechanism.beta_v"]) if "product" in m]
-    assert not [m for m in advice(qj.paper("mit_sm"), swept_keys=["adapt.gamma_p[0]", "mechanism.beta_p[1]"]) if "product" in m]
-    assert [m.split(":")[0] for m in advice(qj.paper("mit_sm"), swept_keys=["adapt.gamma_p[1]", "mechanism.beta_p[1]"])] \
-        == ["adapt.gamma_p[1], mechanism.beta_p[1]"]
+    assert not [
+        m for m in advice(qj.paper("mit_sm"), tuned_keys=["adapt.gamma_p", "mechanism.beta_v"]) if "product" in m
+    ]
+    assert not [
+        m for m in advice(qj.paper("mit_sm"), swept_keys=["adapt.gamma_p[0]", "mechanism.beta_p[1]"]) if "product" in m
+    ]
+    assert [
+        m.split(":")[0] for m in advice(qj.paper("mit_sm"), swept_keys=["adapt.gamma_p[1]", "mechanism.beta_p[1]"])
+    ] == ["adapt.gamma_p[1], mechanism.beta_p[1]"]
 
 
 # ------------------------------------------------------------------ tune
@@ -220,8 +257,10 @@ class DeadZone:
     """The README's dead-zone MIT rule: the width's gradient is exactly zero."""
 
     name = "advice_deadzone"
-    width: Any = dataclasses.field(default_factory=lambda: np.full(3, 1e-3), metadata=dict(
-        kind="leaf", doc="dead-zone half-width", unit="rad", shape=(3,), check="positive"))
+    width: Any = dataclasses.field(
+        default_factory=lambda: np.full(3, 1e-3),
+        metadata=dict(kind="leaf", doc="dead-zone half-width", unit="rad", shape=(3,), check="positive"),
+    )
 
     def init(self, zeros):
         return ()
@@ -242,21 +281,43 @@ def deadzone():
 
 def test_tune_says_a_zero_gradient_at_the_start(deadzone):
     cfg = qj.set_many(qj.paper(DeadZone.name), {"sim.duration": 0.1})
-    with pytest.warns(Warn, match=r"mechanism.width: the gradient of the tuning cost with respect to it is exactly zero "
-                                  r"at the start point") as rec:
+    with pytest.warns(
+        Warn,
+        match=r"mechanism.width: the gradient of the tuning cost with respect to it is exactly zero "
+        r"at the start point",
+    ) as rec:
         res = qj.tune(cfg, ["mechanism.width", "gamma"], steps=2, progress=False)
     texts = [str(w.message) for w in rec if issubclass(w.category, Warn)]
     assert len(texts) == 1 and res.advice == texts  # gamma's gradient is not zero: not named
     width, gamma_p, _ = res.history["values"][-1][0]  # after the last step, first start
-    assert width == pytest.approx(1e-3, rel=1e-12) and gamma_p != pytest.approx(5e4, rel=1e-3)  # true: only width stayed
+    assert width == pytest.approx(1e-3, rel=1e-12) and gamma_p != pytest.approx(
+        5e4, rel=1e-3
+    )  # true: only width stayed
 
 
 def test_tune_console_marks_a_diverged_run(tmp_path, capsys, monkeypatch):
     import quadjax.viz._plots
 
     monkeypatch.setattr(quadjax.viz._plots, "plot_tune", lambda *a, **k: None)  # the figures are not the point here
-    argv = ["tune", "--mechanism", "mit", "--params", "kp0", "--steps", "1", "--set", "adapt.gamma_p=3e7",
-            "--set", "adapt.gamma_d=3e7", "--set", "sim.duration=0.45", "--set", "sim.log_every=20", "--out", str(tmp_path / "t")]
+    argv = [
+        "tune",
+        "--mechanism",
+        "mit",
+        "--params",
+        "kp0",
+        "--steps",
+        "1",
+        "--set",
+        "adapt.gamma_p=3e7",
+        "--set",
+        "adapt.gamma_d=3e7",
+        "--set",
+        "sim.duration=0.45",
+        "--set",
+        "sim.log_every=20",
+        "--out",
+        str(tmp_path / "t"),
+    ]
     assert main(argv) == 0
     out = capsys.readouterr().out
     m = json.loads((tmp_path / "t" / "metrics.json").read_text())

@@ -18,17 +18,40 @@ def test_exports_exist():
 def test_layers_above_the_core_are_exported():
     """``quadjax/__init__`` imports these layers inside ImportError guards: a broken import
     would silently drop them."""
-    for name in ("simulate", "paper", "paper_tuned", "Config", "load_config", "load_paper_configs", "config_to_toml",
-                 "register", "unregister", "FAMILIES", "run_paper", "tables_markdown", "ordering_claims",
-                 "PAPER_TABLES", "CLAIMS", "plot_run", "plot_paper", "plot_sweep", "plot_tune", "plot_robustness"):
+    for name in (
+        "simulate",
+        "paper",
+        "paper_tuned",
+        "Config",
+        "load_config",
+        "load_paper_configs",
+        "config_to_toml",
+        "register",
+        "unregister",
+        "FAMILIES",
+        "run_paper",
+        "tables_markdown",
+        "ordering_claims",
+        "PAPER_TABLES",
+        "CLAIMS",
+        "plot_run",
+        "plot_paper",
+        "plot_sweep",
+        "plot_tune",
+        "plot_robustness",
+    ):
         assert name in qj.__all__, name
 
 
 def test_mechanisms_are_registered_with_labels():
     for name, cls in qj.FAMILIES["mechanism"].items():
         assert cls.name == name and isinstance(cls.label, str) and cls.label
-    assert [qj.FAMILIES["mechanism"][n].label for n in ("mit", "mit_sm", "mit_twisting", "mit_hosm")] == \
-        ["MIT", "MIT-SM", "MIT-Twisting", "MIT-HOSM"]
+    assert [qj.FAMILIES["mechanism"][n].label for n in ("mit", "mit_sm", "mit_twisting", "mit_hosm")] == [
+        "MIT",
+        "MIT-SM",
+        "MIT-Twisting",
+        "MIT-HOSM",
+    ]
 
 
 @pytest.mark.parametrize("x64", ["0", "1"])

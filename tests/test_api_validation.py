@@ -215,8 +215,18 @@ def test_misspelt_key_lists_the_valid_keys(base):
     assert _error(base.set, "adaptation.gamma_p", 1).key == "adaptation.gamma_p"
 
 
-@pytest.mark.parametrize("key", ["adapt.gamma_p", "reference.omega_n", "mechanism.alpha_p", "quad.mass", "plant.ix",
-                                 "sim.tilt_limit", "mechanism.diff.lambda1"])
+@pytest.mark.parametrize(
+    "key",
+    [
+        "adapt.gamma_p",
+        "reference.omega_n",
+        "mechanism.alpha_p",
+        "quad.mass",
+        "plant.ix",
+        "sim.tilt_limit",
+        "mechanism.diff.lambda1",
+    ],
+)
 @pytest.mark.parametrize("bad", [-1.0, float("nan"), float("inf"), -float("inf")])
 def test_bad_numbers_are_refused(base, key, bad):
     err = _error(base.set, key, bad)

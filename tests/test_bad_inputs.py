@@ -58,19 +58,53 @@ def case(argv: str, named: str, value: str | None = None, *, files=None, f32=Fal
 
 
 SIM = "simulate --out {out} --no-plots"
-BAD_POSITIVE = {"0": "0", "-1": "-1", "nan": "nan", "inf": "inf", "-inf": "-inf", "abc": "'abc'", "true": "True",
-                "[1,2]": "[1, 2]", '"1"': "'1'"}
-POSITIVE_KEYS = ("quad.mass", "quad.arm", "quad.ix", "quad.iy", "quad.iz", "quad.b", "quad.d", "quad.g",
-                 "quad.thrust_to_weight", "plant.mass", "planner.kp_x", "planner.kd_y", "trajectory.radius",
-                 "sim.tilt_limit", "sim.rate_limit")
+BAD_POSITIVE = {
+    "0": "0",
+    "-1": "-1",
+    "nan": "nan",
+    "inf": "inf",
+    "-inf": "-inf",
+    "abc": "'abc'",
+    "true": "True",
+    "[1,2]": "[1, 2]",
+    '"1"': "'1'",
+}
+POSITIVE_KEYS = (
+    "quad.mass",
+    "quad.arm",
+    "quad.ix",
+    "quad.iy",
+    "quad.iz",
+    "quad.b",
+    "quad.d",
+    "quad.g",
+    "quad.thrust_to_weight",
+    "plant.mass",
+    "planner.kp_x",
+    "planner.kd_y",
+    "trajectory.radius",
+    "sim.tilt_limit",
+    "sim.rate_limit",
+)
 AXIS_KEYS = ("reference.zeta", "reference.omega_n", "adapt.k_theta", "mechanism.alpha_p", "mechanism.diff.lambda1")
-BAD_AXIS = {"[1,2]": "[1, 2]", "[1,2,3,4]": "[1, 2, 3, 4]", "[[1,2,3]]": "[[1, 2, 3]]", "[1,-1,1]": "[1, -1, 1]",
-            "[1,nan,1]": "nan", '[1,"a",1]': "'a'", "[]": "[]"}
+BAD_AXIS = {
+    "[1,2]": "[1, 2]",
+    "[1,2,3,4]": "[1, 2, 3, 4]",
+    "[[1,2,3]]": "[[1, 2, 3]]",
+    "[1,-1,1]": "[1, -1, 1]",
+    "[1,nan,1]": "nan",
+    '[1,"a",1]': "'a'",
+    "[]": "[]",
+}
 NONNEG_KEYS = ("adapt.gamma_p", "adapt.gamma_d", "quad.c1", "quad.iw", "sim.t0", "quad.tau_m")
 BAD_NONNEG = {"-1": "-1", "-1e-9": "-1e-09", "nan": "nan", "-inf": "-inf"}
 
 GENERATED = (
-    [case(f"{SIM} --set {shlex.quote(f'{k}={v}')}", k, shown) for k in POSITIVE_KEYS for v, shown in BAD_POSITIVE.items()]
+    [
+        case(f"{SIM} --set {shlex.quote(f'{k}={v}')}", k, shown)
+        for k in POSITIVE_KEYS
+        for v, shown in BAD_POSITIVE.items()
+    ]
     + [case(f"{SIM} --set {shlex.quote(f'{k}={v}')}", k, shown) for k in AXIS_KEYS for v, shown in BAD_AXIS.items()]
     + [case(f"{SIM} --set {shlex.quote(f'{k}={v}')}", k, shown) for k in NONNEG_KEYS for v, shown in BAD_NONNEG.items()]
 )
@@ -90,16 +124,44 @@ FLOAT32 = [  # finite in float64, not representable in float32 (the default run 
     case("tune --params gamma --smoothing 1e308:1e308 --out {out}", "--smoothing", "1e+308", f32=True),
     case("tune --params gamma --lr 1e300 --out {out}", "--lr", "1e+300", f32=True),
     case("tune --params gamma --weights e=1e308 --out {out}", "--weights e", "1e+308", f32=True),
-    case("robustness --samples 2 --perturb mass=±20% --set quad.mass=1e308 --out {out}", "quad.mass", "1e+308", f32=True),
+    case(
+        "robustness --samples 2 --perturb mass=±20% --set quad.mass=1e308 --out {out}", "quad.mass", "1e+308", f32=True
+    ),
     case("robustness --samples 2 --perturb quad.ix=±20% --set quad.ix=1e-60 --out {out}", "quad.ix", "1e-60", f32=True),
-    case("robustness --samples 2 --perturb init.angles[0]=normal:1e308:1 --out {out}", "--perturb init.angles[0]", "1e+308", f32=True),
-    case("sweep {tmp}/s.toml --out {out}", "params.adapt.gamma_p", "1e+308", f32=True,
-         files={"s.toml": spec(params=param("adapt.gamma_p", "low = 1.0\nhigh = 1e308\nnum = 2"))}),
-    case("sweep {tmp}/s.toml --out {out}", "params.quad.ix", "1e-60", f32=True,
-         files={"s.toml": spec(params=param("quad.ix", "low = 1e-60\nhigh = 1.0\nnum = 2"))}),
-    case("sweep {tmp}/s.toml --out {out}", "params.reference.zeta", "1e+308", f32=True,
-         files={"s.toml": spec(params=param("reference.zeta", "values = [0.5, 1e308]"))}),
-    case("sweep {tmp}/s.toml --out {out}", "quad.mass", "1e+308", f32=True, files={"s.toml": spec(sets=SHORT + '"quad.mass" = 1e308\n')}),
+    case(
+        "robustness --samples 2 --perturb init.angles[0]=normal:1e308:1 --out {out}",
+        "--perturb init.angles[0]",
+        "1e+308",
+        f32=True,
+    ),
+    case(
+        "sweep {tmp}/s.toml --out {out}",
+        "params.adapt.gamma_p",
+        "1e+308",
+        f32=True,
+        files={"s.toml": spec(params=param("adapt.gamma_p", "low = 1.0\nhigh = 1e308\nnum = 2"))},
+    ),
+    case(
+        "sweep {tmp}/s.toml --out {out}",
+        "params.quad.ix",
+        "1e-60",
+        f32=True,
+        files={"s.toml": spec(params=param("quad.ix", "low = 1e-60\nhigh = 1.0\nnum = 2"))},
+    ),
+    case(
+        "sweep {tmp}/s.toml --out {out}",
+        "params.reference.zeta",
+        "1e+308",
+        f32=True,
+        files={"s.toml": spec(params=param("reference.zeta", "values = [0.5, 1e308]"))},
+    ),
+    case(
+        "sweep {tmp}/s.toml --out {out}",
+        "quad.mass",
+        "1e+308",
+        f32=True,
+        files={"s.toml": spec(sets=SHORT + '"quad.mass" = 1e308\n')},
+    ),
 ]
 
 SIMULATE = [
@@ -120,7 +182,11 @@ SIMULATE = [
     case(f"{SIM} --set integrator.substeps=0", "integrator.substeps", "0"),
     case(f"{SIM} --set integrator.substeps=1e10", "integrator.substeps", "10000000000.0"),
     case(f"{SIM} --set integrator.substeps=4294967296", "integrator.substeps", "4294967296"),
-    case(f"{SIM} --set disturbance.kind=turbulence --set disturbance.modes=100000000000", "disturbance.modes", "100000000000"),
+    case(
+        f"{SIM} --set disturbance.kind=turbulence --set disturbance.modes=100000000000",
+        "disturbance.modes",
+        "100000000000",
+    ),
     case(f"{SIM} --set disturbance.kind=turbulence --set disturbance.modes=0", "disturbance.modes", "0"),
     case(f"{SIM} --set trajectory.kind=[1]", "trajectory.kind", "[1]"),
     case(f"{SIM} --set trajectory.kind=spiral", "trajectory.kind", "'spiral'"),
@@ -147,7 +213,9 @@ SIMULATE = [
     case(f"{SIM} --set trajectory.kind=waypoints --set trajectory.times=[0,1,1,2,3]", "trajectory.times"),
     case(f"{SIM} --set trajectory.kind=waypoints --set trajectory.times=[0,1,2]", "trajectory.times"),
     case(f"{SIM} --set trajectory.kind=waypoints --set trajectory.points=[[0,0],[1,1]]", "trajectory.points"),
-    case(f"{SIM} --set disturbance.kind=turbulence --set disturbance.seed=4294967296", "disturbance.seed", "4294967296"),
+    case(
+        f"{SIM} --set disturbance.kind=turbulence --set disturbance.seed=4294967296", "disturbance.seed", "4294967296"
+    ),
     case(f"{SIM} --set disturbance.kind=turbulence --set disturbance.seed=-1", "disturbance.seed", "-1"),
     case(f"{SIM} --set disturbance.kind=turbulence --set disturbance.seed=1.5", "disturbance.seed", "1.5"),
     case(f"{SIM} --set disturbance.kind=turbulence --set disturbance.seed=true", "disturbance.seed", "True"),
@@ -197,45 +265,127 @@ SIMULATE = [
 ]
 
 OUTPUTS = [  # --out checked before anything runs, for every command that writes
-    *[case(f"{cmd} --out ''", "--out", "''", files={"s.toml": spec()}) for cmd in ("simulate", "paper", "tune --params gamma", "sweep {tmp}/s.toml",
-                                                        "robustness --samples 2 --perturb mass=±20%")],
-    *[case(f"{cmd} --out {{tmp}}/afile", "--out", "afile", files={"afile": "x", "s.toml": spec()})
-      for cmd in ("simulate", "paper", "tune --params gamma", "sweep {tmp}/s.toml", "robustness --samples 2 --perturb mass=±20%")],
-    *[case(f"{cmd} --out {{tmp}}/afile/sub", "--out", "afile/sub", files={"afile": "x", "s.toml": spec()})
-      for cmd in ("simulate", "tune --params gamma", "sweep {tmp}/s.toml")],
-    *[case(f"{cmd} --out {{tmp}}/{'x' * 256}", "--out", "x" * 64, files={"s.toml": spec()})
-      for cmd in ("simulate", "paper", "sweep {tmp}/s.toml", "robustness --samples 2 --perturb mass=±20%")],
+    *[
+        case(f"{cmd} --out ''", "--out", "''", files={"s.toml": spec()})
+        for cmd in (
+            "simulate",
+            "paper",
+            "tune --params gamma",
+            "sweep {tmp}/s.toml",
+            "robustness --samples 2 --perturb mass=±20%",
+        )
+    ],
+    *[
+        case(f"{cmd} --out {{tmp}}/afile", "--out", "afile", files={"afile": "x", "s.toml": spec()})
+        for cmd in (
+            "simulate",
+            "paper",
+            "tune --params gamma",
+            "sweep {tmp}/s.toml",
+            "robustness --samples 2 --perturb mass=±20%",
+        )
+    ],
+    *[
+        case(f"{cmd} --out {{tmp}}/afile/sub", "--out", "afile/sub", files={"afile": "x", "s.toml": spec()})
+        for cmd in ("simulate", "tune --params gamma", "sweep {tmp}/s.toml")
+    ],
+    *[
+        case(f"{cmd} --out {{tmp}}/{'x' * 256}", "--out", "x" * 64, files={"s.toml": spec()})
+        for cmd in ("simulate", "paper", "sweep {tmp}/s.toml", "robustness --samples 2 --perturb mass=±20%")
+    ],
     case("simulate --out {tmp}/" + "/".join(["d" * 200] * 21), "--out", "ddd"),
-    *[case(f"{cmd} --out {{tmp}}/mine", "--out", "mine", files={"mine/notes.txt": "keep me"})
-      for cmd in ("simulate", "paper", "tune --params gamma")],  # a directory that is not a quadjax output
-    case("simulate --out {tmp}/mine", "--out", "experiment.toml", files={"mine/experiment.toml": "[quad]\nmass = 1.0\n"}),
+    *[
+        case(f"{cmd} --out {{tmp}}/mine", "--out", "mine", files={"mine/notes.txt": "keep me"})
+        for cmd in ("simulate", "paper", "tune --params gamma")
+    ],  # a directory that is not a quadjax output
+    case(
+        "simulate --out {tmp}/mine", "--out", "experiment.toml", files={"mine/experiment.toml": "[quad]\nmass = 1.0\n"}
+    ),
     case("simulate --out {tmp}/mine", "--out", "sub", files={"mine/sub/run.npz": "x"}),
     case("simulate --out .", "--out", "'.'"),
     case("simulate --out /", "--out", "'/'"),
-    *[case(f"{cmd} --out {{unwritable}}/x", "--out", "x", files={"s.toml": spec()})
-      for cmd in ("simulate", "paper", "tune --params gamma", "sweep {tmp}/s.toml", "robustness --samples 2 --perturb mass=±20%")],
+    *[
+        case(f"{cmd} --out {{unwritable}}/x", "--out", "x", files={"s.toml": spec()})
+        for cmd in (
+            "simulate",
+            "paper",
+            "tune --params gamma",
+            "sweep {tmp}/s.toml",
+            "robustness --samples 2 --perturb mass=±20%",
+        )
+    ],
 ]
 
 FILES = [  # config files
-    case(f"{SIM.replace('simulate', 'simulate {tmp}/c.toml')}", "CONFIG", "c.toml", files={"c.toml": b"\x00\x01\xff\xfe binary"}),
-    case(f"{SIM.replace('simulate', 'simulate {tmp}/c.toml')}", "CONFIG", "UTF-8", files={"c.toml": "# caf\xe9\n".encode("latin-1")}),
+    case(
+        f"{SIM.replace('simulate', 'simulate {tmp}/c.toml')}",
+        "CONFIG",
+        "c.toml",
+        files={"c.toml": b"\x00\x01\xff\xfe binary"},
+    ),
+    case(
+        f"{SIM.replace('simulate', 'simulate {tmp}/c.toml')}",
+        "CONFIG",
+        "UTF-8",
+        files={"c.toml": "# caf\xe9\n".encode("latin-1")},
+    ),
     case(f"{SIM.replace('simulate', 'simulate {tmp}/c.toml')}", "CONFIG", "TOML", files={"c.toml": "x = \n"}),
-    case(f"{SIM.replace('simulate', 'simulate {tmp}/c.toml')}", "preset", "['paper']", files={"c.toml": 'preset = ["paper"]\n'}),
+    case(
+        f"{SIM.replace('simulate', 'simulate {tmp}/c.toml')}",
+        "preset",
+        "['paper']",
+        files={"c.toml": 'preset = ["paper"]\n'},
+    ),
     case(f"{SIM.replace('simulate', 'simulate {tmp}/c.toml')}", "preset", "5", files={"c.toml": "preset = 5\n"}),
-    case(f"{SIM.replace('simulate', 'simulate {tmp}/c.toml')}", "quad.mass", "'heavy'", files={"c.toml": '[quad]\nmass = "heavy"\n'}),
-    case(f"{SIM.replace('simulate', 'simulate {tmp}/c.toml')}", "quad.massx", "1", files={"c.toml": "[quad]\nmassx = 1\n"}),
+    case(
+        f"{SIM.replace('simulate', 'simulate {tmp}/c.toml')}",
+        "quad.mass",
+        "'heavy'",
+        files={"c.toml": '[quad]\nmass = "heavy"\n'},
+    ),
+    case(
+        f"{SIM.replace('simulate', 'simulate {tmp}/c.toml')}",
+        "quad.massx",
+        "1",
+        files={"c.toml": "[quad]\nmassx = 1\n"},
+    ),
     case(f"{SIM.replace('simulate', 'simulate {tmp}/c.toml')}", "quad", "5", files={"c.toml": "quad = 5\n"}),
     case(f"{SIM.replace('simulate', 'simulate {tmp}/c.toml')}", "sim.dt", "0", files={"c.toml": "[sim]\ndt = 0\n"}),
-    case(f"{SIM.replace('simulate', 'simulate {tmp}/c.toml')}", "sim.duration", "1e+308", files={"c.toml": "[sim]\nduration = 1e308\n"}),
-    case(f"{SIM.replace('simulate', 'simulate {tmp}/c.toml')}", "mechanism.beta_p", "-1", files={"c.toml": '[adapt]\nmechanism = "mit_sm"\n[sm]\nbeta_p = -1\n'}),
-    case(f"{SIM.replace('simulate', 'simulate {tmp}/c.toml')}", "mechanism", "'pid'", files={"c.toml": '[adapt]\nmechanism = "pid"\n'}),
-    case(f"{SIM.replace('simulate', 'simulate {tmp}/c.toml')}", "sim.smooth", "'yes'", files={"c.toml": '[sim]\nsmooth = "yes"\n'}),
+    case(
+        f"{SIM.replace('simulate', 'simulate {tmp}/c.toml')}",
+        "sim.duration",
+        "1e+308",
+        files={"c.toml": "[sim]\nduration = 1e308\n"},
+    ),
+    case(
+        f"{SIM.replace('simulate', 'simulate {tmp}/c.toml')}",
+        "mechanism.beta_p",
+        "-1",
+        files={"c.toml": '[adapt]\nmechanism = "mit_sm"\n[sm]\nbeta_p = -1\n'},
+    ),
+    case(
+        f"{SIM.replace('simulate', 'simulate {tmp}/c.toml')}",
+        "mechanism",
+        "'pid'",
+        files={"c.toml": '[adapt]\nmechanism = "pid"\n'},
+    ),
+    case(
+        f"{SIM.replace('simulate', 'simulate {tmp}/c.toml')}",
+        "sim.smooth",
+        "'yes'",
+        files={"c.toml": '[sim]\nsmooth = "yes"\n'},
+    ),
     case(f"{SIM.replace('simulate', 'simulate {tmp}/nope.toml')}", "CONFIG", "nope.toml"),
     case(f"{SIM.replace('simulate', 'simulate {tmp}')}", "CONFIG"),
     case("paper {tmp}/c.toml --out {out}", "CONFIG", "UTF-8", files={"c.toml": "# r\xe9sum\xe9\n".encode("latin-1")}),
     case("config {tmp}/c.toml", "CONFIG", "c.toml", files={"c.toml": b"\xff\xfe"}),
     case("tune {tmp}/c.toml --params gamma --out {out}", "quad.mass", "-1", files={"c.toml": "[quad]\nmass = -1\n"}),
-    case("robustness {tmp}/c.toml --samples 2 --perturb mass=±20% --out {out}", "preset", "'nope'", files={"c.toml": 'preset = "nope"\n'}),
+    case(
+        "robustness {tmp}/c.toml --samples 2 --perturb mass=±20% --out {out}",
+        "preset",
+        "'nope'",
+        files={"c.toml": 'preset = "nope"\n'},
+    ),
 ]
 
 PAPER = [
@@ -260,35 +410,73 @@ CONFIG = [
 ]
 
 TUNE = [
-    *[case(f"tune --params gamma --out {{out}} {opt}", key, *shown[:1]) for opt, key, *shown in (
-        ("--seed -1", "--seed", "'-1'"), ("--seed 4294967296", "--seed", "'4294967296'"), ("--seed 1.5", "--seed", "'1.5'"),
-        ("--lr nan", "--lr", "'nan'"), ("--lr inf", "--lr", "'inf'"), ("--lr -1", "--lr", "'-1'"), ("--lr 0", "--lr", "'0'"),
-        ("--lr abc", "--lr", "'abc'"), ("--steps 0", "--steps", "'0'"), ("--steps -1", "--steps", "'-1'"),
-        ("--steps 2.5", "--steps", "'2.5'"), ("--steps 10000000000", "--steps", "'10000000000'"),
-        ("--starts 0", "--starts", "'0'"), ("--starts 10000000000", "--starts", "'10000000000'"),
-        ("--robust -1", "--robust", "'-1'"), ("--robust 10000000000", "--robust", "'10000000000'"),
-        ("--risk max", "--risk", "'max'"),
-        ("--smoothing -1:0", "--smoothing", "'-1:0'"), ("--smoothing 1:0", "--smoothing", "'1:0'"),
-        ("--smoothing 1", "--smoothing", "'1'"), ("--smoothing a:b", "--smoothing", "'a:b'"),
-        ("--smoothing nan:nan", "--smoothing", "'nan:nan'"), ("--smoothing inf:1", "--smoothing", "'inf:1'"),
-        ("--smoothing 1:2:3", "--smoothing", "'1:2:3'"), ("--smoothing=-1e-3:-1e-5", "--smoothing", "'-1e-3:-1e-5'"),
-        ("--bounds x", "--bounds", "'x'"), ("--bounds adapt.gamma_p=1", "--bounds", "'adapt.gamma_p=1'"),
-        ("--bounds adapt.gamma_p=a:b", "--bounds", "'adapt.gamma_p=a:b'"), ("--bounds =1:2", "--bounds", "'=1:2'"),
-        ("--bounds adapt.gamma_p=2:1", "--bounds", "adapt.gamma_p"), ("--bounds adapt.gamma_p=-1:1e6", "--bounds", "adapt.gamma_p"),
-        ("--bounds adapt.gamma_p=1:inf", "--bounds", "'adapt.gamma_p=1:inf'"), ("--bounds quad.mass=1:2", "--bounds", "quad.mass"),
-        ("--bounds adapt.gamma_p=1:2", "--bounds", "adapt.gamma_p"), ("--bounds adapt.gamma_p=1:2:3", "--bounds", "'adapt.gamma_p=1:2:3'"),
-        ("--bounds adapt.gamma_p=1:1e6 --bounds adapt.gamma_p=2:1e6", "--bounds", "twice"),
-        ("--weights e", "--weights", "'e'"), ("--weights x=1", "--weights", "'x=1'"), ("--weights e=-1", "--weights", "'e=-1'"),
-        ("--weights e=nan", "--weights", "'e=nan'"), ("--weights e=abc", "--weights", "'e=abc'"),
-        ("--weights e=0,ec=0,pos=0,u=0", "--weights", "'e=0,ec=0,pos=0,u=0'"), ("--weights e=inf", "--weights", "'e=inf'"),
-        ("--mechanism nope", "--mechanism", "'nope'"), ("--model nope", "--model", "'nope'"), ("--preset nope", "preset", "'nope'"),
-        ("--set quad.mass=-1", "quad.mass", "-1"), ("--set nope.x=1", "nope.x", "1"), ("--unknown 1", "--unknown"),
-    )],
-    *[case(f"tune --params {p} --out {{out}}", key, *shown[:1]) for p, key, *shown in (
-        ("nope", "--params", "'nope'"), (",", "--params", "[]"), ("''", "--params", "[]"),
-        ("quad.nope", "quad.nope"), ("sim.dt", "--params", "'sim.dt'"), ("init.position", "--params", "'init.position'"),
-        ("reference.zeta[7]", "reference.zeta[7]"), ("mechanism.beta_p", "mechanism.beta_p"),
-    )],
+    *[
+        case(f"tune --params gamma --out {{out}} {opt}", key, *shown[:1])
+        for opt, key, *shown in (
+            ("--seed -1", "--seed", "'-1'"),
+            ("--seed 4294967296", "--seed", "'4294967296'"),
+            ("--seed 1.5", "--seed", "'1.5'"),
+            ("--lr nan", "--lr", "'nan'"),
+            ("--lr inf", "--lr", "'inf'"),
+            ("--lr -1", "--lr", "'-1'"),
+            ("--lr 0", "--lr", "'0'"),
+            ("--lr abc", "--lr", "'abc'"),
+            ("--steps 0", "--steps", "'0'"),
+            ("--steps -1", "--steps", "'-1'"),
+            ("--steps 2.5", "--steps", "'2.5'"),
+            ("--steps 10000000000", "--steps", "'10000000000'"),
+            ("--starts 0", "--starts", "'0'"),
+            ("--starts 10000000000", "--starts", "'10000000000'"),
+            ("--robust -1", "--robust", "'-1'"),
+            ("--robust 10000000000", "--robust", "'10000000000'"),
+            ("--risk max", "--risk", "'max'"),
+            ("--smoothing -1:0", "--smoothing", "'-1:0'"),
+            ("--smoothing 1:0", "--smoothing", "'1:0'"),
+            ("--smoothing 1", "--smoothing", "'1'"),
+            ("--smoothing a:b", "--smoothing", "'a:b'"),
+            ("--smoothing nan:nan", "--smoothing", "'nan:nan'"),
+            ("--smoothing inf:1", "--smoothing", "'inf:1'"),
+            ("--smoothing 1:2:3", "--smoothing", "'1:2:3'"),
+            ("--smoothing=-1e-3:-1e-5", "--smoothing", "'-1e-3:-1e-5'"),
+            ("--bounds x", "--bounds", "'x'"),
+            ("--bounds adapt.gamma_p=1", "--bounds", "'adapt.gamma_p=1'"),
+            ("--bounds adapt.gamma_p=a:b", "--bounds", "'adapt.gamma_p=a:b'"),
+            ("--bounds =1:2", "--bounds", "'=1:2'"),
+            ("--bounds adapt.gamma_p=2:1", "--bounds", "adapt.gamma_p"),
+            ("--bounds adapt.gamma_p=-1:1e6", "--bounds", "adapt.gamma_p"),
+            ("--bounds adapt.gamma_p=1:inf", "--bounds", "'adapt.gamma_p=1:inf'"),
+            ("--bounds quad.mass=1:2", "--bounds", "quad.mass"),
+            ("--bounds adapt.gamma_p=1:2", "--bounds", "adapt.gamma_p"),
+            ("--bounds adapt.gamma_p=1:2:3", "--bounds", "'adapt.gamma_p=1:2:3'"),
+            ("--bounds adapt.gamma_p=1:1e6 --bounds adapt.gamma_p=2:1e6", "--bounds", "twice"),
+            ("--weights e", "--weights", "'e'"),
+            ("--weights x=1", "--weights", "'x=1'"),
+            ("--weights e=-1", "--weights", "'e=-1'"),
+            ("--weights e=nan", "--weights", "'e=nan'"),
+            ("--weights e=abc", "--weights", "'e=abc'"),
+            ("--weights e=0,ec=0,pos=0,u=0", "--weights", "'e=0,ec=0,pos=0,u=0'"),
+            ("--weights e=inf", "--weights", "'e=inf'"),
+            ("--mechanism nope", "--mechanism", "'nope'"),
+            ("--model nope", "--model", "'nope'"),
+            ("--preset nope", "preset", "'nope'"),
+            ("--set quad.mass=-1", "quad.mass", "-1"),
+            ("--set nope.x=1", "nope.x", "1"),
+            ("--unknown 1", "--unknown"),
+        )
+    ],
+    *[
+        case(f"tune --params {p} --out {{out}}", key, *shown[:1])
+        for p, key, *shown in (
+            ("nope", "--params", "'nope'"),
+            (",", "--params", "[]"),
+            ("''", "--params", "[]"),
+            ("quad.nope", "quad.nope"),
+            ("sim.dt", "--params", "'sim.dt'"),
+            ("init.position", "--params", "'init.position'"),
+            ("reference.zeta[7]", "reference.zeta[7]"),
+            ("mechanism.beta_p", "mechanism.beta_p"),
+        )
+    ],
     case("tune --params beta --mechanism mit --out {out}", "--params", "'beta'"),
     case("tune --params adapt.gamma_p --set adapt.gamma_p=0 --out {out}", "--params", "'adapt.gamma_p'"),
     case("tune --params hosm.alpha_p --mechanism mit --out {out}", "--params", "hosm.alpha_p"),
@@ -296,41 +484,65 @@ TUNE = [
 ]
 
 ROBUST = [
-    *[case(f"robustness --samples 2 --out {{out}} {opt}", key, *shown[:1]) for opt, key, *shown in (
-        ("--perturb mass=±20% --mechanisms ,", "--mechanisms", "','"), ("--perturb mass=±20% --mechanisms ''", "--mechanisms", "''"),
-        ("--perturb mass=±20% --mechanisms mit,pid", "--mechanisms", "'pid'"),
-        ("--perturb mass=±20% --mechanisms mit,mit", "--mechanisms", "'mit,mit'"),
-        ("--perturb mass=±20% --seed -1", "--seed", "'-1'"), ("--perturb mass=±20% --seed 4294967296", "--seed", "'4294967296'"),
-        ("--perturb mass=±20% --seed x", "--seed", "'x'"), ("--perturb mass=±20% --chunk 0", "--chunk", "'0'"),
-        ("--perturb mass=±20% --chunk 1000000000", "--chunk", "'1000000000'"), ("--perturb mass=±20% --bound 0", "--bound", "'0'"),
-        ("--perturb mass=±20% --bound nan", "--bound", "'nan'"), ("--perturb mass=±20% --bound inf", "--bound", "'inf'"),
-        ("--perturb mass=±20% --bound -1", "--bound", "'-1'"),
-        ("--perturb mass", "--perturb", "'mass'"),
-        ("--perturb mass=±120%", "--perturb plant.mass", "'±120%'"), ("--perturb mass=±0%", "--perturb plant.mass", "'±0%'"),
-        ("--perturb mass=20%", "--perturb plant.mass", "'20%'"), ("--perturb mass=uniform:1", "--perturb plant.mass", "'uniform:1'"),
-        ("--perturb mass=uniform:2:1", "--perturb plant.mass", "'uniform:2:1'"),
-        ("--perturb mass=uniform:a:b", "--perturb plant.mass", "'uniform:a:b'"),
-        ("--perturb mass=uniform:-1:1", "--perturb plant.mass", "uniform:-1"),
-        ("--perturb mass=uniform:0:inf", "--perturb plant.mass", "'uniform:0:inf'"),
-        ("--perturb mass=loguniform:0:1", "--perturb plant.mass", "'loguniform:0:1'"),
-        ("--perturb mass=normal:1:0", "--perturb plant.mass", "'normal:1:0'"),
-        ("--perturb mass=normal:1:0.1", "--perturb plant.mass", "normal:1"), ("--perturb mass=gamma:1:2", "--perturb plant.mass", "'gamma:1:2'"),
-        ("--perturb nope=±20%", "nope"), ("--perturb quad.nope=±20%", "quad.nope"), ("--perturb sim.dt=±20%", "sim.dt"),
-        ("--perturb mass=±20% --perturb mass=±10%", "--perturb plant.mass", "±10%"),
-        ("--perturb disturbance.force[0]=uniform:0:2", "disturbance.force[0]"),
-        ("--perturb noise.key=uniform:0:1 --noise gaussian", "--perturb noise.key"),
-        ("--perturb mass=±20% --disturbance nope", "--disturbance", "'nope'"), ("--perturb mass=±20% --noise nope", "--noise", "'nope'"),
-        ("--perturb mass=±20% --set quad.mass=0", "quad.mass", "0"), ("--perturb mass=±20% --model nope", "--model", "'nope'"),
-    )],
-    *[case(f"robustness --perturb mass=±20% --out {{out}} --samples {n}", "--samples", f"'{n}'") for n in ("0", "-1", "100000000", "x")],
+    *[
+        case(f"robustness --samples 2 --out {{out}} {opt}", key, *shown[:1])
+        for opt, key, *shown in (
+            ("--perturb mass=±20% --mechanisms ,", "--mechanisms", "','"),
+            ("--perturb mass=±20% --mechanisms ''", "--mechanisms", "''"),
+            ("--perturb mass=±20% --mechanisms mit,pid", "--mechanisms", "'pid'"),
+            ("--perturb mass=±20% --mechanisms mit,mit", "--mechanisms", "'mit,mit'"),
+            ("--perturb mass=±20% --seed -1", "--seed", "'-1'"),
+            ("--perturb mass=±20% --seed 4294967296", "--seed", "'4294967296'"),
+            ("--perturb mass=±20% --seed x", "--seed", "'x'"),
+            ("--perturb mass=±20% --chunk 0", "--chunk", "'0'"),
+            ("--perturb mass=±20% --chunk 1000000000", "--chunk", "'1000000000'"),
+            ("--perturb mass=±20% --bound 0", "--bound", "'0'"),
+            ("--perturb mass=±20% --bound nan", "--bound", "'nan'"),
+            ("--perturb mass=±20% --bound inf", "--bound", "'inf'"),
+            ("--perturb mass=±20% --bound -1", "--bound", "'-1'"),
+            ("--perturb mass", "--perturb", "'mass'"),
+            ("--perturb mass=±120%", "--perturb plant.mass", "'±120%'"),
+            ("--perturb mass=±0%", "--perturb plant.mass", "'±0%'"),
+            ("--perturb mass=20%", "--perturb plant.mass", "'20%'"),
+            ("--perturb mass=uniform:1", "--perturb plant.mass", "'uniform:1'"),
+            ("--perturb mass=uniform:2:1", "--perturb plant.mass", "'uniform:2:1'"),
+            ("--perturb mass=uniform:a:b", "--perturb plant.mass", "'uniform:a:b'"),
+            ("--perturb mass=uniform:-1:1", "--perturb plant.mass", "uniform:-1"),
+            ("--perturb mass=uniform:0:inf", "--perturb plant.mass", "'uniform:0:inf'"),
+            ("--perturb mass=loguniform:0:1", "--perturb plant.mass", "'loguniform:0:1'"),
+            ("--perturb mass=normal:1:0", "--perturb plant.mass", "'normal:1:0'"),
+            ("--perturb mass=normal:1:0.1", "--perturb plant.mass", "normal:1"),
+            ("--perturb mass=gamma:1:2", "--perturb plant.mass", "'gamma:1:2'"),
+            ("--perturb nope=±20%", "nope"),
+            ("--perturb quad.nope=±20%", "quad.nope"),
+            ("--perturb sim.dt=±20%", "sim.dt"),
+            ("--perturb mass=±20% --perturb mass=±10%", "--perturb plant.mass", "±10%"),
+            ("--perturb disturbance.force[0]=uniform:0:2", "disturbance.force[0]"),
+            ("--perturb noise.key=uniform:0:1 --noise gaussian", "--perturb noise.key"),
+            ("--perturb mass=±20% --disturbance nope", "--disturbance", "'nope'"),
+            ("--perturb mass=±20% --noise nope", "--noise", "'nope'"),
+            ("--perturb mass=±20% --set quad.mass=0", "quad.mass", "0"),
+            ("--perturb mass=±20% --model nope", "--model", "'nope'"),
+        )
+    ],
+    *[
+        case(f"robustness --perturb mass=±20% --out {{out}} --samples {n}", "--samples", f"'{n}'")
+        for n in ("0", "-1", "100000000", "x")
+    ],
 ]
 
 SWEEP_OPTIONS = [
-    case(f"sweep {{tmp}}/s.toml --out {{out}} {opt}", key, *shown[:1], files={"s.toml": spec()}) for opt, key, *shown in (
-        ("--chunk 0", "--chunk", "'0'"), ("--chunk -5", "--chunk", "'-5'"), ("--chunk abc", "--chunk", "'abc'"),
-        ("--chunk 1000000000", "--chunk", "'1000000000'"), ("--index nope", "--index", "'nope'"),
-        ("--set quad.mass=-1", "quad.mass", "-1"), ("--set mechanism.alpha_p=-1", "mechanism.alpha_p", "-1"),
-        ("--set foo", "foo"), ("--mechanism mit", "--mechanism"),
+    case(f"sweep {{tmp}}/s.toml --out {{out}} {opt}", key, *shown[:1], files={"s.toml": spec()})
+    for opt, key, *shown in (
+        ("--chunk 0", "--chunk", "'0'"),
+        ("--chunk -5", "--chunk", "'-5'"),
+        ("--chunk abc", "--chunk", "'abc'"),
+        ("--chunk 1000000000", "--chunk", "'1000000000'"),
+        ("--index nope", "--index", "'nope'"),
+        ("--set quad.mass=-1", "quad.mass", "-1"),
+        ("--set mechanism.alpha_p=-1", "mechanism.alpha_p", "-1"),
+        ("--set foo", "foo"),
+        ("--mechanism mit", "--mechanism"),
     )
 ] + [
     case("sweep {tmp}/nope.toml --out {out}", "SPEC", "nope.toml"),
@@ -339,68 +551,132 @@ SWEEP_OPTIONS = [
 ]
 
 BUG_SWEEP = "_sweepspec/_designs accept or crash on this spec"
-SWEEP_SPECS = [case("sweep {tmp}/s.toml --out {out} --quiet", key, shown, files={"s.toml": text}, bug=bug) for text, key, shown, bug in (
-    (b'mechanisms = ["mit_hosm"]\n\xff\xfe\x00\x01\n', "SPEC", "UTF-8", None),
-    ("# caf\xe9\n".encode("latin-1") + spec().encode(), "SPEC", "UTF-8", None),
-    ("x = = 1\n", "SPEC", "TOML", None),
-    (spec('design = "lhs"\nsamples = true'), "samples", "True", None),
-    (spec("samples = -1"), "samples", "-1", None),
-    (spec('design = "uniform"\nsamples = 0', ZETA.replace("num = 2\n", "")), "samples", "0", None),
-    (spec("seed = 1.5"), "seed", "1.5", None),
-    (spec('design = "cubic"'), "design", "'cubic'", None),
-    (spec("design = 5"), "design", "5", None),
-    (spec("foo = 5"), "foo", "5", None),
-    (spec("preset = 5"), "preset", "5", None),
-    (spec('preset = ["paper"]'), "preset", "['paper']", None),
-    (spec('mechanisms = ["pid"]'), "mechanisms", "'pid'", None),
-    (spec("mechanisms = []"), "mechanisms", "[]", None),
-    (spec('mechanisms = ["mit", "mit_hosm"]', param("mechanism.alpha_p", "low = 0.1\nhigh = 1.0\nnum = 2")), "mechanism.alpha_p", None, None),
-    (spec('base = "nope.toml"'), "CONFIG", "nope.toml", None),
-    ("set = 5\n" + ZETA, "set", "5", None),
-    ("params = 5\n", "params", "5", None),
-    (spec(params=""), "params", None, None),
-    (spec(sets=SHORT + '"quad.mass" = -1\n'), "quad.mass", "-1", None),
-    (spec(sets=SHORT + '"quad.nope" = 1\n'), "quad.nope", "1", None),
-    (spec(params=ZETA.replace("num = 2", "num = 0")), "params.reference.zeta.num", "0", None),
-    (spec(params=ZETA.replace("num = 2", "num = -3")), "params.reference.zeta.num", "-3", None),
-    (spec(params=ZETA.replace("num = 2", "num = 2.5")), "params.reference.zeta.num", "2.5", None),
-    (spec(params=ZETA.replace("num = 2", "num = true")), "params.reference.zeta.num", "True", None),
-    (spec(params=ZETA.replace("num = 2\n", "")), "params.reference.zeta.num", None, None),
-    (spec(params=param("reference.zeta", "low = 1.0\nhigh = 0.1\nnum = 2")), "params.reference.zeta.high", "0.1", None),
-    (spec(params=param("reference.zeta", "low = -1.0\nhigh = 1.0\nnum = 2")), "params.reference.zeta", "-1", None),
-    (spec(params=param("reference.zeta", "low = 0.0\nhigh = 1.0\nnum = 2\nscale = \"log\"")), "params.reference.zeta", None, None),
-    (spec(params=ZETA + 'scale = "cubic"\n'), "params.reference.zeta.scale", "'cubic'", None),
-    (spec(params=ZETA + "foo = 1\n"), "params.reference.zeta.foo", "1", None),
-    (spec(params=param("reference.zeta", 'low = "a"\nhigh = 1.0\nnum = 2')), "params.reference.zeta.low", "'a'", None),
-    (spec(params=param("reference.zeta", "high = 1.0\nnum = 2")), "params.reference.zeta", None, None),
-    (spec(params=param("reference.nope", "low = 0.1\nhigh = 1.0\nnum = 2")), "reference.nope", None, None),
-    (spec(params=param("sim.dt", "low = 0.1\nhigh = 1.0\nnum = 2")), "sim.dt", None, None),
-    (spec(params=param("reference.zeta[5]", "low = 0.1\nhigh = 1.0\nnum = 2")), "reference.zeta[5]", None, None),
-    (spec(params=param("reference.zeta", "values = []")), "params.reference.zeta.values", "[]", None),
-    (spec(params=param("reference.zeta", 'values = "a"')), "params.reference.zeta.values", "'a'", None),
-    (spec(params=param("reference.zeta", "values = [true]")), "params.reference.zeta.values", "True", None),
-    (spec(params=param("reference.zeta", "values = [0.5, nan]")), "params.reference.zeta", "nan", None),
-    (spec(params=ZETA + param("reference.zeta", "values = [1.0]")), "SPEC", None, None),  # a TOML error: the table twice
-    # refused by _sweepspec / _designs themselves, before any design is built
-    (spec("base = 5"), "base", "5", None),
-    (spec("mechanisms = 5"), "mechanisms", "5", None),
-    (spec('mechanisms = ["mit", "mit"]'), "mechanisms", "'mit'", None),
-    (spec("seed = -1"), "seed", "-1", None),
-    (spec("seed = 4294967296"), "seed", "4294967296", None),
-    (spec(params=param("reference.zeta", "low = 0.5\nhigh = 1.0\nnum = 10000000000")), "params.reference.zeta.num", "10000000000", None),
-    (spec(params=param("reference.zeta", "low = 0.5\nhigh = 1.0\nnum = 100000") + param("adapt.gamma_p", "low = 0.5\nhigh = 1.0\nnum = 100000")),
-     "params", None, None),
-    (spec('design = "lhs"\nsamples = 10000000000'), "samples", "10000000000", None),
-    # non-finite values and bounds, overlapping keys, empty L2 windows, stream indices out of range
-    (spec(params=param("reference.zeta", "values = [0.5, inf]")), "params.reference.zeta", "inf", None),
-    (spec(params=param("init.position", "values = [0.5, nan]")), "params.init.position", "nan", None),
-    (spec(params=param("reference.zeta", "low = 0.5\nhigh = inf\nnum = 2")), "params.reference.zeta.high", "inf", None),
-    (spec(params=param("reference.zeta", "low = 0.5\nhigh = nan\nnum = 2")), "params.reference.zeta.high", "nan", None),
-    (spec(params=param("adapt.gamma_p", "low = 1.0\nhigh = 2.0\nnum = 2") + param("adapt.gamma_p[1]", "low = 1.0\nhigh = 2.0\nnum = 2")),
-     "params.adapt.gamma_p[1]", None, None),
-    (spec(params=param("sim.t0", "low = 0.0\nhigh = 100.0\nnum = 2")), "params.sim.t0", "100", None),
-    (spec(sets=SHORT + '"noise.kind" = "gaussian"\n', params=param("noise.key", "low = 0.0\nhigh = 1e12\nnum = 2")), "params.noise.key", "1e+12", None),
-)]
+SWEEP_SPECS = [
+    case("sweep {tmp}/s.toml --out {out} --quiet", key, shown, files={"s.toml": text}, bug=bug)
+    for text, key, shown, bug in (
+        (b'mechanisms = ["mit_hosm"]\n\xff\xfe\x00\x01\n', "SPEC", "UTF-8", None),
+        ("# caf\xe9\n".encode("latin-1") + spec().encode(), "SPEC", "UTF-8", None),
+        ("x = = 1\n", "SPEC", "TOML", None),
+        (spec('design = "lhs"\nsamples = true'), "samples", "True", None),
+        (spec("samples = -1"), "samples", "-1", None),
+        (spec('design = "uniform"\nsamples = 0', ZETA.replace("num = 2\n", "")), "samples", "0", None),
+        (spec("seed = 1.5"), "seed", "1.5", None),
+        (spec('design = "cubic"'), "design", "'cubic'", None),
+        (spec("design = 5"), "design", "5", None),
+        (spec("foo = 5"), "foo", "5", None),
+        (spec("preset = 5"), "preset", "5", None),
+        (spec('preset = ["paper"]'), "preset", "['paper']", None),
+        (spec('mechanisms = ["pid"]'), "mechanisms", "'pid'", None),
+        (spec("mechanisms = []"), "mechanisms", "[]", None),
+        (
+            spec('mechanisms = ["mit", "mit_hosm"]', param("mechanism.alpha_p", "low = 0.1\nhigh = 1.0\nnum = 2")),
+            "mechanism.alpha_p",
+            None,
+            None,
+        ),
+        (spec('base = "nope.toml"'), "CONFIG", "nope.toml", None),
+        ("set = 5\n" + ZETA, "set", "5", None),
+        ("params = 5\n", "params", "5", None),
+        (spec(params=""), "params", None, None),
+        (spec(sets=SHORT + '"quad.mass" = -1\n'), "quad.mass", "-1", None),
+        (spec(sets=SHORT + '"quad.nope" = 1\n'), "quad.nope", "1", None),
+        (spec(params=ZETA.replace("num = 2", "num = 0")), "params.reference.zeta.num", "0", None),
+        (spec(params=ZETA.replace("num = 2", "num = -3")), "params.reference.zeta.num", "-3", None),
+        (spec(params=ZETA.replace("num = 2", "num = 2.5")), "params.reference.zeta.num", "2.5", None),
+        (spec(params=ZETA.replace("num = 2", "num = true")), "params.reference.zeta.num", "True", None),
+        (spec(params=ZETA.replace("num = 2\n", "")), "params.reference.zeta.num", None, None),
+        (
+            spec(params=param("reference.zeta", "low = 1.0\nhigh = 0.1\nnum = 2")),
+            "params.reference.zeta.high",
+            "0.1",
+            None,
+        ),
+        (spec(params=param("reference.zeta", "low = -1.0\nhigh = 1.0\nnum = 2")), "params.reference.zeta", "-1", None),
+        (
+            spec(params=param("reference.zeta", 'low = 0.0\nhigh = 1.0\nnum = 2\nscale = "log"')),
+            "params.reference.zeta",
+            None,
+            None,
+        ),
+        (spec(params=ZETA + 'scale = "cubic"\n'), "params.reference.zeta.scale", "'cubic'", None),
+        (spec(params=ZETA + "foo = 1\n"), "params.reference.zeta.foo", "1", None),
+        (
+            spec(params=param("reference.zeta", 'low = "a"\nhigh = 1.0\nnum = 2')),
+            "params.reference.zeta.low",
+            "'a'",
+            None,
+        ),
+        (spec(params=param("reference.zeta", "high = 1.0\nnum = 2")), "params.reference.zeta", None, None),
+        (spec(params=param("reference.nope", "low = 0.1\nhigh = 1.0\nnum = 2")), "reference.nope", None, None),
+        (spec(params=param("sim.dt", "low = 0.1\nhigh = 1.0\nnum = 2")), "sim.dt", None, None),
+        (spec(params=param("reference.zeta[5]", "low = 0.1\nhigh = 1.0\nnum = 2")), "reference.zeta[5]", None, None),
+        (spec(params=param("reference.zeta", "values = []")), "params.reference.zeta.values", "[]", None),
+        (spec(params=param("reference.zeta", 'values = "a"')), "params.reference.zeta.values", "'a'", None),
+        (spec(params=param("reference.zeta", "values = [true]")), "params.reference.zeta.values", "True", None),
+        (spec(params=param("reference.zeta", "values = [0.5, nan]")), "params.reference.zeta", "nan", None),
+        (
+            spec(params=ZETA + param("reference.zeta", "values = [1.0]")),
+            "SPEC",
+            None,
+            None,
+        ),  # a TOML error: the table twice
+        # refused by _sweepspec / _designs themselves, before any design is built
+        (spec("base = 5"), "base", "5", None),
+        (spec("mechanisms = 5"), "mechanisms", "5", None),
+        (spec('mechanisms = ["mit", "mit"]'), "mechanisms", "'mit'", None),
+        (spec("seed = -1"), "seed", "-1", None),
+        (spec("seed = 4294967296"), "seed", "4294967296", None),
+        (
+            spec(params=param("reference.zeta", "low = 0.5\nhigh = 1.0\nnum = 10000000000")),
+            "params.reference.zeta.num",
+            "10000000000",
+            None,
+        ),
+        (
+            spec(
+                params=param("reference.zeta", "low = 0.5\nhigh = 1.0\nnum = 100000")
+                + param("adapt.gamma_p", "low = 0.5\nhigh = 1.0\nnum = 100000")
+            ),
+            "params",
+            None,
+            None,
+        ),
+        (spec('design = "lhs"\nsamples = 10000000000'), "samples", "10000000000", None),
+        # non-finite values and bounds, overlapping keys, empty L2 windows, stream indices out of range
+        (spec(params=param("reference.zeta", "values = [0.5, inf]")), "params.reference.zeta", "inf", None),
+        (spec(params=param("init.position", "values = [0.5, nan]")), "params.init.position", "nan", None),
+        (
+            spec(params=param("reference.zeta", "low = 0.5\nhigh = inf\nnum = 2")),
+            "params.reference.zeta.high",
+            "inf",
+            None,
+        ),
+        (
+            spec(params=param("reference.zeta", "low = 0.5\nhigh = nan\nnum = 2")),
+            "params.reference.zeta.high",
+            "nan",
+            None,
+        ),
+        (
+            spec(
+                params=param("adapt.gamma_p", "low = 1.0\nhigh = 2.0\nnum = 2")
+                + param("adapt.gamma_p[1]", "low = 1.0\nhigh = 2.0\nnum = 2")
+            ),
+            "params.adapt.gamma_p[1]",
+            None,
+            None,
+        ),
+        (spec(params=param("sim.t0", "low = 0.0\nhigh = 100.0\nnum = 2")), "params.sim.t0", "100", None),
+        (
+            spec(
+                sets=SHORT + '"noise.kind" = "gaussian"\n', params=param("noise.key", "low = 0.0\nhigh = 1e12\nnum = 2")
+            ),
+            "params.noise.key",
+            "1e+12",
+            None,
+        ),
+    )
+]
 
 CASES = GENERATED + FLOAT32 + SIMULATE + OUTPUTS + FILES + PAPER + CONFIG + TUNE + ROBUST + SWEEP_OPTIONS + SWEEP_SPECS
 
@@ -435,7 +711,17 @@ def _unwritable(tmp_path):
 @pytest.fixture(scope="module")
 def parse_only():
     """The functions a parse-only command traces (PRNG seeds, small casts): allowed."""
-    argv = ["config", "--set", "disturbance.kind=turbulence", "--set", "disturbance.seed=7", "--set", "noise.kind=gaussian", "--set", "noise.seed=3"]
+    argv = [
+        "config",
+        "--set",
+        "disturbance.kind=turbulence",
+        "--set",
+        "disturbance.seed=7",
+        "--set",
+        "noise.kind=gaussian",
+        "--set",
+        "noise.seed=3",
+    ]
     _EVENTS.clear()
     for f32 in (True, False):
         _run(argv, f32)
@@ -485,7 +771,9 @@ def test_bad_input(text, named, value, files, f32, tmp_path, monkeypatch, capsys
     lines = captured.err.splitlines()
     errors = [line for line in lines if line.startswith("quadjax: error: ")]
     assert status == 2, captured.err
-    assert len(errors) == 1 and all(line.startswith(("quadjax: error: ", "quadjax: warning: ")) for line in lines), lines
+    assert len(errors) == 1 and all(line.startswith(("quadjax: error: ", "quadjax: warning: ")) for line in lines), (
+        lines
+    )
     assert errors[0].startswith(f"quadjax: error: {named}"), errors[0]
     assert value is None or value in errors[0], errors[0]
     # at most the command's header (tune's own checks run inside tune(), after it)
@@ -502,15 +790,36 @@ def test_there_are_enough_cases():
 
 def test_detectors_see_a_real_run(tmp_path, watch, parse_only, capsys):
     """The two detectors are not blind: a good run (a new horizon, so a new program) trips both."""
-    assert main(["simulate", "--set", "sim.duration=0.013", "--set", "sim.log_every=1", "--no-plots", "--out", str(tmp_path / "ok")]) == 0
+    assert (
+        main(
+            [
+                "simulate",
+                "--set",
+                "sim.duration=0.013",
+                "--set",
+                "sim.log_every=1",
+                "--no-plots",
+                "--out",
+                str(tmp_path / "ok"),
+            ]
+        )
+        == 0
+    )
     assert watch and set(_EVENTS) - parse_only
     assert (tmp_path / "ok" / "metrics.json").is_file()
 
 
 def test_console_script_bad_input_is_one_line(tmp_path):
     """The real console entry point, float32 by default: one line, status 2, no traceback."""
-    p = subprocess.run([sys.executable, "-m", "quadjax.cli._cli", "simulate", "--set", "quad.ix=1e-60", "--out", str(tmp_path / "x")],
-                       capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    p = subprocess.run(
+        [sys.executable, "-m", "quadjax.cli._cli", "simulate", "--set", "quad.ix=1e-60", "--out", str(tmp_path / "x")],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=tmp_path,
+    )
     assert p.returncode == 2, p.stderr
-    assert p.stderr.splitlines() == [p.stderr.strip()] and p.stderr.startswith("quadjax: error: quad.ix = 1e-60: "), p.stderr
+    assert p.stderr.splitlines() == [p.stderr.strip()] and p.stderr.startswith("quadjax: error: quad.ix = 1e-60: "), (
+        p.stderr
+    )
     assert os.listdir(tmp_path) == []

@@ -22,7 +22,10 @@ def _bits(tree):
 @pytest.mark.parametrize("dtype", ["float32", "float64"])
 def test_forward_bits_do_not_depend_on_the_scheme(dtype):
     cfg = qj.paper().set("sim.duration", 0.3).with_mechanism("mit_hosm")
-    runs = [qj.simulate(cfg, log=False, dtype=dtype, checkpoint=ck).final for ck in (NESTED, FLAT, qj.core.Checkpoint(), None)]
+    runs = [
+        qj.simulate(cfg, log=False, dtype=dtype, checkpoint=ck).final
+        for ck in (NESTED, FLAT, qj.core.Checkpoint(), None)
+    ]
     for r in runs[1:]:
         assert _bits(r) == _bits(runs[0])
 
@@ -34,7 +37,9 @@ def _cost(T, ck):
         c = cfg.set("adapt.gamma_p", jnp.exp(lg[0])).set("reference.omega_n", jnp.exp(lg[1]))
         return jnp.sum(qj.simulate(c, log=False, dtype="float64", checkpoint=ck).metrics.l2_e)
 
-    x0 = jnp.log(jnp.asarray([float(np.ravel(cfg.get("adapt.gamma_p"))[0]), float(np.ravel(cfg.get("reference.omega_n"))[0])]))
+    x0 = jnp.log(
+        jnp.asarray([float(np.ravel(cfg.get("adapt.gamma_p"))[0]), float(np.ravel(cfg.get("reference.omega_n"))[0])])
+    )
     return cost, x0
 
 

@@ -32,15 +32,24 @@ def table(l2, t_conv):
     """One mechanism's batched table (pitch columns only, every member stable)."""
     n = len(t_conv)
     col = lambda v: np.full(n, float(v))  # noqa: E731
-    return {"ok": np.ones(n, bool), "l2_e_pitch": col(l2), "l2_u_pitch": col(l2),
-            "t_conv_x": np.asarray(t_conv, float), "t_end": col(T_END)}
+    return {
+        "ok": np.ones(n, bool),
+        "l2_e_pitch": col(l2),
+        "l2_u_pitch": col(l2),
+        "t_conv_x": np.asarray(t_conv, float),
+        "t_end": col(T_END),
+    }
 
 
 def tables(hosm_times):
     """MIT > MIT-SM > MIT-Twisting > MIT-HOSM by 10× in pitch L2[e] and L2[u] (log margin
     ln 10); nobody but MIT-HOSM settles in x (MIT-SM has two members, MIT-Twisting one)."""
-    return {"mit": table(1000.0, [INF]), "mit_sm": table(100.0, [INF, INF]),
-            "mit_twisting": table(10.0, [INF]), "mit_hosm": table(1.0, hosm_times)}
+    return {
+        "mit": table(1000.0, [INF]),
+        "mit_sm": table(100.0, [INF, INF]),
+        "mit_twisting": table(10.0, [INF]),
+        "mit_hosm": table(1.0, hosm_times),
+    }
 
 
 def best(tb):
@@ -90,12 +99,15 @@ def test_an_undefined_margin_does_not_hide_the_triples_that_hold():
     assert abs(margin - math.log(10.0)) < 1e-12
 
 
-@pytest.mark.parametrize("err, expect", [
-    ([0.2, 0.1, 0.01, 0.0, 0.0], 0.2),        # last out at t = 0.1: converged from the next sample
-    ([0.01, 0.0, 0.02, 0.0, 0.01], 0.0),     # never out
-    ([0.2, 0.1, 0.01, 0.0, 0.3], None),      # out at the last sample: never settles
-    ([0.2, 0.1, 0.01, 0.0, float("nan")], None),
-])
+@pytest.mark.parametrize(
+    "err, expect",
+    [
+        ([0.2, 0.1, 0.01, 0.0, 0.0], 0.2),  # last out at t = 0.1: converged from the next sample
+        ([0.01, 0.0, 0.02, 0.0, 0.01], 0.0),  # never out
+        ([0.2, 0.1, 0.01, 0.0, 0.3], None),  # out at the last sample: never settles
+        ([0.2, 0.1, 0.01, 0.0, float("nan")], None),
+    ],
+)
 def test_the_batched_convergence_time_agrees_and_never_is_not_the_horizon(err, expect):
     """claimsearch's JAX screen says inf where qj.studies.convergence_time says never (None), never
     the horizon; otherwise the same time."""

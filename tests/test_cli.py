@@ -20,10 +20,31 @@ SHORT = ["--set", "sim.duration=0.6", "--set", "sim.log_every=5"]
 def test_simulate_writes_everything(tmp_path, capsys):
     out = tmp_path / "run"
     assert main(["simulate", *SHORT, "--mechanism", "mit_sm", "--out", str(out)]) == 0
-    for name in ("run.npz", "metrics.json", "config.toml", "tracking.png", "top_view.png", "angles.png", "control.png", "gains.png"):
+    for name in (
+        "run.npz",
+        "metrics.json",
+        "config.toml",
+        "tracking.png",
+        "top_view.png",
+        "angles.png",
+        "control.png",
+        "gains.png",
+    ):
         assert (out / name).is_file(), name
     data = np.load(out / "run.npz")
-    for name in ("time", "position", "position_desired", "angles", "angles_command", "angles_reference", "u", "kp", "kd", "sigma", "cost"):
+    for name in (
+        "time",
+        "position",
+        "position_desired",
+        "angles",
+        "angles_command",
+        "angles_reference",
+        "u",
+        "kp",
+        "kd",
+        "sigma",
+        "cost",
+    ):
         assert name in data.files, name
     assert "rotor_speeds" not in data.files  # reduced model
     n = data["time"].shape[0]
@@ -54,7 +75,16 @@ def test_resolved_config_reproduces_run(tmp_path):
 def test_mechanism_option_goes_before_set(tmp_path):
     """``--mechanism`` selects first, so ``--set mechanism.*`` sets that mechanism's numbers."""
     out = tmp_path / "o"
-    argv = ["simulate", *SHORT, "--mechanism", "mit_sm", "--set", "mechanism.beta_p=0.01", "--set", "mechanism.beta_v=[0.01, 0.02, 0.03]"]
+    argv = [
+        "simulate",
+        *SHORT,
+        "--mechanism",
+        "mit_sm",
+        "--set",
+        "mechanism.beta_p=0.01",
+        "--set",
+        "mechanism.beta_v=[0.01, 0.02, 0.03]",
+    ]
     assert main([*argv, "--out", str(out), "--no-plots"]) == 0
     d = tomllib.loads((out / "config.toml").read_text())
     assert d["mechanism"]["kind"] == "mit_sm"
@@ -69,7 +99,11 @@ def test_old_keys_warn_once_each(capsys):
     assert lines and all(line.startswith("quadjax: warning: ") for line in lines), lines
     assert len(lines) == len(set(lines))
     text = " ".join(lines)
-    for words in ("adapt.mechanism is now mechanism", "sm.beta_p is now mechanism.beta_p", "sim.integrator is now integrator"):
+    for words in (
+        "adapt.mechanism is now mechanism",
+        "sm.beta_p is now mechanism.beta_p",
+        "sim.integrator is now integrator",
+    ):
         assert words in text, text
     d = tomllib.loads(captured.out)
     assert d["mechanism"] == {"kind": "mit_sm", "beta_p": [0.02] * 3, "beta_v": [0.005] * 3}
@@ -108,7 +142,9 @@ def test_bad_input_writes_nothing(tmp_path, capsys, argv, named):
 def test_console_script_exit_code(tmp_path):
     p = subprocess.run(
         [sys.executable, "-m", "quadjax.cli._cli", "simulate", "--set", "sim.duration=0", "--out", str(tmp_path / "x")],
-        capture_output=True, text=True, timeout=120,
+        capture_output=True,
+        text=True,
+        timeout=120,
     )
     assert p.returncode == 2
     assert "sim.duration = 0" in p.stderr and "> 0" in p.stderr
@@ -139,13 +175,30 @@ def toy():
 
 def test_registered_mechanism_is_accepted(tmp_path, toy, capsys):
     out = tmp_path / "toy"
-    assert main(["simulate", *SHORT, "--mechanism", "toy_cli", "--set", "mechanism.gain=0.25", "--out", str(out), "--no-plots"]) == 0
+    assert (
+        main(
+            [
+                "simulate",
+                *SHORT,
+                "--mechanism",
+                "toy_cli",
+                "--set",
+                "mechanism.gain=0.25",
+                "--out",
+                str(out),
+                "--no-plots",
+            ]
+        )
+        == 0
+    )
     m = json.loads((out / "metrics.json").read_text())
     assert m["mechanism"] == "toy_cli" and m["ok"] is True
     d = tomllib.loads((out / "config.toml").read_text())
     assert d["mechanism"] == {"kind": "toy_cli", "gain": [0.25] * 3}
     # the numbers are those of the toy run, not of the default mechanism
-    ref = qj.simulate(qj.paper().set("mechanism", Toy(gain=np.full(3, 0.25))).set("sim.duration", 0.6).set("sim.log_every", 5)).metrics
+    ref = qj.simulate(
+        qj.paper().set("mechanism", Toy(gain=np.full(3, 0.25))).set("sim.duration", 0.6).set("sim.log_every", 5)
+    ).metrics
     np.testing.assert_array_equal([m["l2_e"][a] for a in ("roll", "pitch", "yaw")], np.asarray(ref.l2_e))
     assert main(["simulate", *SHORT, "--mechanism", "toy_cli", "--out", str(tmp_path / "x"), "--no-plots"]) == 0
 
@@ -154,14 +207,25 @@ def test_paper_job(tmp_path, capsys):
     """The paper job under the tuned preset: each mechanism runs with its own tuned
     numbers; a 0.1.0 key is translated with one warning, however many configs use it."""
     out = tmp_path / "paper"
-    argv = ["paper", "--preset", "paper-tuned", "--set", "sim.duration=1.0", "--set", "sim.log_every=20", "--set", "sim.integrator=euler"]
+    argv = [
+        "paper",
+        "--preset",
+        "paper-tuned",
+        "--set",
+        "sim.duration=1.0",
+        "--set",
+        "sim.log_every=20",
+        "--set",
+        "sim.integrator=euler",
+    ]
     assert main([*argv, "--out", str(out)]) == 0
     captured = capsys.readouterr()
     text = captured.out
     assert len(re.findall(r"^\[\d/4\] MIT", text, flags=re.M)) == 4  # one progress line per mechanism
     assert "ordering claims" in text
-    assert [line for line in captured.err.splitlines() if line.startswith("quadjax: warning:")] == \
-        ["quadjax: warning: quadjax 0.1.0 keys: sim.integrator is now integrator"]
+    assert [line for line in captured.err.splitlines() if line.startswith("quadjax: warning:")] == [
+        "quadjax: warning: quadjax 0.1.0 keys: sim.integrator is now integrator"
+    ]
     tables = json.loads((out / "tables.json").read_text())
     assert set(tables["ours"]) == {"mit", "mit_sm", "mit_twisting", "mit_hosm"}
     for r in tables["ours"].values():
@@ -169,7 +233,9 @@ def test_paper_job(tmp_path, capsys):
             assert all(np.isfinite(v) for v in r[idx].values())
     assert len(tables["claims"]) == 8 and all(isinstance(c["holds"], bool) for c in tables["claims"][:6])
     # in 1 s no mechanism stays within 0.05 m: the convergence claims are undecided, not ties at the horizon
-    assert [(c["holds"], c["why"]) for c in tables["claims"][6:]] == [(None, "no mechanism converges within the horizon")] * 2
+    assert [(c["holds"], c["why"]) for c in tables["claims"][6:]] == [
+        (None, "no mechanism converges within the horizon")
+    ] * 2
     for mech in ("mit_sm", "mit_twisting", "mit_hosm"):  # each mechanism's own tuned numbers
         written = tables["configs"][mech]["mechanism"]
         for key, value in qj.config.PAPER_TUNED[mech].items():

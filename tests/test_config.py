@@ -89,8 +89,12 @@ def test_unknown_preset_lists_valid():
 
 def test_classic_twisting_needs_r1_above_r2():
     with pytest.raises(ConfigError, match="r1 > r2"):
-        load_config(sets=["mechanism=mit_twisting", "mechanism.form=classic", "mechanism.r1=0.001", "mechanism.r2=0.002"])
-    load_config(sets=["mechanism=mit_twisting", "mechanism.r1=0.001", "mechanism.r2=0.002"])  # the paper form ignores r1, r2
+        load_config(
+            sets=["mechanism=mit_twisting", "mechanism.form=classic", "mechanism.r1=0.001", "mechanism.r2=0.002"]
+        )
+    load_config(
+        sets=["mechanism=mit_twisting", "mechanism.r1=0.001", "mechanism.r2=0.002"]
+    )  # the paper form ignores r1, r2
 
 
 def test_waypoint_times_must_increase():
@@ -99,7 +103,9 @@ def test_waypoint_times_must_increase():
 
 
 def test_waypoints_of_any_count():
-    ok = load_config(sets=["trajectory.kind=waypoints", "trajectory.points=[[0,0,1],[1,0,1],[1,1,1]]", "trajectory.times=[0,2,4]"])
+    ok = load_config(
+        sets=["trajectory.kind=waypoints", "trajectory.points=[[0,0,1],[1,0,1],[1,1,1]]", "trajectory.times=[0,2,4]"]
+    )
     assert ok.trajectory.points.shape == (3, 3)
     with pytest.raises(ConfigError, match="one time per point"):
         load_config(sets=["trajectory.kind=waypoints", "trajectory.times=[0,2,4]"])
@@ -179,19 +185,37 @@ def test_written_config_round_trips_exactly(tmp_path, preset, model):
 
 
 def test_round_trip_of_every_variant_and_a_mismatch(tmp_path):
-    cfg = load_config(sets=[
-        "trajectory.kind=helix", "trajectory.climb_rate=0.3", "mechanism=mit_twisting", "mechanism.form=classic",
-        "mechanism.diff.lambda1=[20, 21, 22]", "reference.zeta=[0.6,0.7,0.8]", "integrator=rk4", "integrator.substeps=2",
-        "smoothing=smooth", "smoothing.eps=0.02", "adapt.regressor=textbook", "plant.mass=1.3", "quad.ix=9e-3",
-        "disturbance=turbulence", "disturbance.seed=7", "noise=gaussian", "noise.angle_std=1e-3", "noise.seed=3",
-    ])
+    cfg = load_config(
+        sets=[
+            "trajectory.kind=helix",
+            "trajectory.climb_rate=0.3",
+            "mechanism=mit_twisting",
+            "mechanism.form=classic",
+            "mechanism.diff.lambda1=[20, 21, 22]",
+            "reference.zeta=[0.6,0.7,0.8]",
+            "integrator=rk4",
+            "integrator.substeps=2",
+            "smoothing=smooth",
+            "smoothing.eps=0.02",
+            "adapt.regressor=textbook",
+            "plant.mass=1.3",
+            "quad.ix=9e-3",
+            "disturbance=turbulence",
+            "disturbance.seed=7",
+            "noise=gaussian",
+            "noise.angle_std=1e-3",
+            "noise.seed=3",
+        ]
+    )
     again = _reload(tmp_path, cfg)
     assert _same(again, cfg)
     assert isinstance(again.trajectory, qj.Helix) and isinstance(again.integrator, qj.core.RK4)
     assert float(again.plant.mass) == 1.3 and float(again.quad.mass) == 1.0 and float(again.plant.ix) == 9e-3
     # a different seed is a different stream: the comparison can fail
-    assert not _same(load_config(sets=["disturbance=turbulence", "disturbance.seed=8"]),
-                     load_config(sets=["disturbance=turbulence", "disturbance.seed=7"]))
+    assert not _same(
+        load_config(sets=["disturbance=turbulence", "disturbance.seed=8"]),
+        load_config(sets=["disturbance=turbulence", "disturbance.seed=7"]),
+    )
 
 
 OLD = """\
@@ -266,7 +290,9 @@ def test_config_command_output_reloads(tmp_path, capsys):
     assert main(["config", "--preset", "os4", "--mechanism", "mit_sm", "--model", "full", *sets]) == 0
     p = tmp_path / "printed.toml"
     p.write_text(capsys.readouterr().out)
-    direct = load_config(sets=["mechanism=mit_sm", "model=full", "quad.mass=1.5", "mechanism.beta_p=0.02", "plant.c1=0.3"], preset="os4")
+    direct = load_config(
+        sets=["mechanism=mit_sm", "model=full", "quad.mass=1.5", "mechanism.beta_p=0.02", "plant.c1=0.3"], preset="os4"
+    )
     again = load_config(p)
     assert _same(again, direct)
     assert float(again.quad.mass) == 1.5 and float(again.plant.c1) == 0.3 and float(again.quad.c1) == 0.5
@@ -297,7 +323,7 @@ def test_reference_documents_every_key():
                     if key.startswith(section + "."):
                         assert f"`{key}`" in text, key
     for key in qj.config.leaf_keys(qj.Config()):
-        key = "quad." + key[len("plant."):] if key.startswith("plant.") else key  # plant.X: the keys of quad
+        key = "quad." + key[len("plant.") :] if key.startswith("plant.") else key  # plant.X: the keys of quad
         assert f"`{key}`" in text, key
     assert "`plant.X` sets the simulated vehicle only" in text
     for old in ("adapt.mechanism", "sim.model", "sm.*", "diff2.*", "planner.kp_z", "sim.smoothing"):

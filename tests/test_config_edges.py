@@ -73,7 +73,9 @@ def test_every_angle_of_a_config_is_in_radians():
 
 
 def test_the_0_2_key_is_translated_with_a_warning_giving_the_new_value(tmp_path):
-    with pytest.warns(qj.QuadjaxDeprecationWarning, match=r"sim\.angle_limit = 30 \[deg\] is now sim\.tilt_limit = 0\.523599 \[rad\]"):
+    with pytest.warns(
+        qj.QuadjaxDeprecationWarning, match=r"sim\.angle_limit = 30 \[deg\] is now sim\.tilt_limit = 0\.523599 \[rad\]"
+    ):
         cfg = qj.paper().set("sim.angle_limit", 30)
     assert float(cfg.sim.tilt_limit) == math.radians(30.0)
     (tmp_path / "old.toml").write_text("[sim]\nangle_limit = 45.0\n")  # a config file written by 0.2
@@ -103,12 +105,17 @@ def test_the_divergence_test_reads_the_limit_in_radians(healthy, factor, diverge
         assert qj.core.FAIL_REASONS[int(m.fail_reason)] == "angle"
 
 
-@pytest.mark.parametrize("text,named", [
-    ("sweep s.toml --out {out} --quiet", "params.sim.angle_limit"),
-    ("robustness --samples 2 --perturb sim.angle_limit=uniform:10:20 --out {out}", "sim.angle_limit"),
-    ("tune --params sim.angle_limit --out {out}", "--params"),
-])
-def test_the_0_2_key_is_refused_where_its_values_would_be_read_in_degrees(text, named, tmp_path, monkeypatch, capsys, runs):
+@pytest.mark.parametrize(
+    "text,named",
+    [
+        ("sweep s.toml --out {out} --quiet", "params.sim.angle_limit"),
+        ("robustness --samples 2 --perturb sim.angle_limit=uniform:10:20 --out {out}", "sim.angle_limit"),
+        ("tune --params sim.angle_limit --out {out}", "--params"),
+    ],
+)
+def test_the_0_2_key_is_refused_where_its_values_would_be_read_in_degrees(
+    text, named, tmp_path, monkeypatch, capsys, runs
+):
     files = {"s.toml": spec(params='[params."sim.angle_limit"]\nvalues = [30.0, 80.0]\n')}
     status, errors, err = cli(text + " " + " ".join(SHORT), tmp_path, monkeypatch, capsys, files)
     assert status == 2 and len(errors) == 1, err
@@ -119,7 +126,9 @@ def test_the_0_2_key_is_refused_where_its_values_would_be_read_in_degrees(text, 
 def test_the_cli_translates_the_0_2_key_with_a_warning(tmp_path, monkeypatch, capsys):
     status, errors, err = cli("config --set sim.angle_limit=1.4", tmp_path, monkeypatch, capsys)
     assert status == 0, err
-    assert "quadjax: warning: quadjax 0.2 key: sim.angle_limit = 1.4 [deg] is now sim.tilt_limit = 0.0244346 [rad]" in err
+    assert (
+        "quadjax: warning: quadjax 0.2 key: sim.angle_limit = 1.4 [deg] is now sim.tilt_limit = 0.0244346 [rad]" in err
+    )
 
 
 # ------------------------------------------------- messages name what the user gave
@@ -135,21 +144,70 @@ NO_VALUE_CASES = [  # (command, files, the key the line starts with, what the us
     ("robustness --samples 2 --out {out} --perturb nope=±20%", None, "nope:", None),
     ("robustness --samples 2 --out {out} --perturb quad.nope=±20%", None, "quad.nope:", None),
     ("robustness --samples 2 --out {out} --perturb sim.dt=±20%", None, "sim.dt:", None),
-    ("robustness --samples 2 --out {out} --perturb disturbance.force[0]=uniform:0:2", None, "disturbance.force[0]:", None),
+    (
+        "robustness --samples 2 --out {out} --perturb disturbance.force[0]=uniform:0:2",
+        None,
+        "disturbance.force[0]:",
+        None,
+    ),
     ("sweep s.toml --out {out} --set foo", {"s.toml": spec()}, "foo:", None),
-    ("sweep s.toml --out {out}", {"s.toml": spec('mechanisms = ["mit", "mit_hosm"]', '[params."mechanism.alpha_p"]\nlow = 0.1\nhigh = 1.0\nnum = 2\n')},
-     "mechanism.alpha_p:", None),
-    ("sweep s.toml --out {out}", {"s.toml": spec(params=ZETA.replace("num = 2\n", ""))}, "params.reference.zeta.num:", None),
-    ("sweep s.toml --out {out}", {"s.toml": spec(params='[params."reference.zeta"]\nhigh = 1.0\nnum = 2\n')}, "params.reference.zeta:", None),
-    ("sweep s.toml --out {out}", {"s.toml": spec(params='[params."reference.nope"]\nlow = 0.1\nhigh = 1.0\nnum = 2\n')}, "reference.nope:", None),
-    ("sweep s.toml --out {out}", {"s.toml": spec(params='[params."sim.dt"]\nlow = 0.1\nhigh = 1.0\nnum = 2\n')}, "sim.dt:", None),
-    ("sweep s.toml --out {out}", {"s.toml": spec(params='[params."reference.zeta[5]"]\nlow = 0.1\nhigh = 1.0\nnum = 2\n')}, "reference.zeta[5]:", None),
-    ("sweep s.toml --out {out}", {"s.toml": spec(params='[params."adapt.gamma_p"]\nlow = 1.0\nhigh = 2.0\nnum = 2\n'
-                                                 '[params."adapt.gamma_p[1]"]\nlow = 1.0\nhigh = 2.0\nnum = 2\n')}, "params.adapt.gamma_p[1]:", None),
+    (
+        "sweep s.toml --out {out}",
+        {
+            "s.toml": spec(
+                'mechanisms = ["mit", "mit_hosm"]', '[params."mechanism.alpha_p"]\nlow = 0.1\nhigh = 1.0\nnum = 2\n'
+            )
+        },
+        "mechanism.alpha_p:",
+        None,
+    ),
+    (
+        "sweep s.toml --out {out}",
+        {"s.toml": spec(params=ZETA.replace("num = 2\n", ""))},
+        "params.reference.zeta.num:",
+        None,
+    ),
+    (
+        "sweep s.toml --out {out}",
+        {"s.toml": spec(params='[params."reference.zeta"]\nhigh = 1.0\nnum = 2\n')},
+        "params.reference.zeta:",
+        None,
+    ),
+    (
+        "sweep s.toml --out {out}",
+        {"s.toml": spec(params='[params."reference.nope"]\nlow = 0.1\nhigh = 1.0\nnum = 2\n')},
+        "reference.nope:",
+        None,
+    ),
+    (
+        "sweep s.toml --out {out}",
+        {"s.toml": spec(params='[params."sim.dt"]\nlow = 0.1\nhigh = 1.0\nnum = 2\n')},
+        "sim.dt:",
+        None,
+    ),
+    (
+        "sweep s.toml --out {out}",
+        {"s.toml": spec(params='[params."reference.zeta[5]"]\nlow = 0.1\nhigh = 1.0\nnum = 2\n')},
+        "reference.zeta[5]:",
+        None,
+    ),
+    (
+        "sweep s.toml --out {out}",
+        {
+            "s.toml": spec(
+                params='[params."adapt.gamma_p"]\nlow = 1.0\nhigh = 2.0\nnum = 2\n'
+                '[params."adapt.gamma_p[1]"]\nlow = 1.0\nhigh = 2.0\nnum = 2\n'
+            )
+        },
+        "params.adapt.gamma_p[1]:",
+        None,
+    ),
 ]
 
 
-@pytest.mark.parametrize("text,files,starts,_", NO_VALUE_CASES, ids=[f"{c[0].split()[0]}-{c[2]}" for c in NO_VALUE_CASES])
+@pytest.mark.parametrize(
+    "text,files,starts,_", NO_VALUE_CASES, ids=[f"{c[0].split()[0]}-{c[2]}" for c in NO_VALUE_CASES]
+)
 def test_a_message_names_no_value_the_user_did_not_give(text, files, starts, _, tmp_path, monkeypatch, capsys, runs):
     status, errors, err = cli(text, tmp_path, monkeypatch, capsys, files)
     assert status == 2 and len(errors) == 1, err
@@ -158,13 +216,24 @@ def test_a_message_names_no_value_the_user_did_not_give(text, files, starts, _, 
     assert not runs and not (tmp_path / "out").exists()
 
 
-@pytest.mark.parametrize("call,starts", [
-    (lambda c: c.get("Adapt.k_theta"), "Adapt.k_theta: keys look like"),
-    (lambda c: c.get("quad.nope"), "quad.nope: unknown key"),
-    (lambda c: c.set("quad..mass", 2.0), "quad..mass = 2.0: keys look like"),
-    (lambda c: qj.sweep(c, qj.SweepSpec((qj.SweepParam("adapt.gamma_p", values=(1.0,)), qj.SweepParam("adapt.gamma_p[1]", values=(1.0,)))),
-                        progress=False), "params.adapt.gamma_p[1]: overlaps"),
-])
+@pytest.mark.parametrize(
+    "call,starts",
+    [
+        (lambda c: c.get("Adapt.k_theta"), "Adapt.k_theta: keys look like"),
+        (lambda c: c.get("quad.nope"), "quad.nope: unknown key"),
+        (lambda c: c.set("quad..mass", 2.0), "quad..mass = 2.0: keys look like"),
+        (
+            lambda c: qj.sweep(
+                c,
+                qj.SweepSpec(
+                    (qj.SweepParam("adapt.gamma_p", values=(1.0,)), qj.SweepParam("adapt.gamma_p[1]", values=(1.0,)))
+                ),
+                progress=False,
+            ),
+            "params.adapt.gamma_p[1]: overlaps",
+        ),
+    ],
+)
 def test_python_messages_name_no_value_the_user_did_not_give(call, starts):
     with pytest.raises(qj.ConfigError) as info:
         call(qj.paper().set("sim.duration", 0.05))
@@ -175,7 +244,12 @@ def test_python_messages_name_no_value_the_user_did_not_give(call, starts):
 
 
 def test_an_upward_smoothing_schedule_is_refused(tmp_path, monkeypatch, capsys, runs):
-    status, errors, err = cli("tune --params gamma --steps 1 --smoothing 1e-4:1e-2 --out {out} " + " ".join(SHORT), tmp_path, monkeypatch, capsys)
+    status, errors, err = cli(
+        "tune --params gamma --steps 1 --smoothing 1e-4:1e-2 --out {out} " + " ".join(SHORT),
+        tmp_path,
+        monkeypatch,
+        capsys,
+    )
     assert status == 2 and len(errors) == 1, err
     assert errors[0].startswith("quadjax: error: --smoothing = '1e-4:1e-2': anneals ε upward"), errors[0]
     assert not runs and not (tmp_path / "out").exists()
@@ -185,16 +259,29 @@ def test_an_upward_smoothing_schedule_is_refused(tmp_path, monkeypatch, capsys, 
 
 
 def test_samples_with_a_grid_design_is_refused(tmp_path, monkeypatch, capsys, runs):
-    status, errors, err = cli("sweep s.toml --out {out} --quiet", tmp_path, monkeypatch, capsys, {"s.toml": spec("samples = 8")})
+    status, errors, err = cli(
+        "sweep s.toml --out {out} --quiet", tmp_path, monkeypatch, capsys, {"s.toml": spec("samples = 8")}
+    )
     assert status == 2 and len(errors) == 1, err
     assert errors[0].startswith("quadjax: error: samples = 8: is not used by design = 'grid'"), errors[0]
     assert not runs and not (tmp_path / "out").exists()
     with pytest.raises(qj.ConfigError, match="^samples = 3: "):
-        qj.sweep(qj.paper().set("sim.duration", 0.05), qj.SweepSpec((qj.SweepParam("reference.zeta", values=(0.7,)),), samples=3), progress=False)
+        qj.sweep(
+            qj.paper().set("sim.duration", 0.05),
+            qj.SweepSpec((qj.SweepParam("reference.zeta", values=(0.7,)),), samples=3),
+            progress=False,
+        )
 
 
-@pytest.mark.parametrize("dt,duration,near", [(1e-3, 0.0125, "0.012 or 0.013"), (1e-3, 2.0005, "2 or 2.001"),
-                                              (0.003, 40.0, "39.999 or 40.002"), (0.4, 1.0, "0.8 or 1.2")])
+@pytest.mark.parametrize(
+    "dt,duration,near",
+    [
+        (1e-3, 0.0125, "0.012 or 0.013"),
+        (1e-3, 2.0005, "2 or 2.001"),
+        (0.003, 40.0, "39.999 or 40.002"),
+        (0.4, 1.0, "0.8 or 1.2"),
+    ],
+)
 def test_a_horizon_that_is_not_a_whole_number_of_steps_is_refused(dt, duration, near, runs):
     cfg = qj.paper().set("sim.dt", dt).set("sim.log_every", 1).set("sim.duration", duration)
     with pytest.raises(qj.ConfigError, match=r"^sim\.duration = ") as info:
@@ -202,11 +289,15 @@ def test_a_horizon_that_is_not_a_whole_number_of_steps_is_refused(dt, duration, 
     assert f"nearest valid durations: {near}" in str(info.value), str(info.value)
     assert not runs
     for ok in (0.3, 0.013, 0.05):  # T/dt off a whole number by floating-point rounding only: accepted
-        qj.config.validate(qj.paper().set("sim.dt", 1e-3 if ok != 0.3 else 0.1).set("sim.log_every", 1).set("sim.duration", ok))
+        qj.config.validate(
+            qj.paper().set("sim.dt", 1e-3 if ok != 0.3 else 0.1).set("sim.log_every", 1).set("sim.duration", ok)
+        )
 
 
 def test_the_cli_refuses_a_horizon_that_is_not_a_whole_number_of_steps(tmp_path, monkeypatch, capsys, runs):
-    status, errors, err = cli("simulate --no-plots --out {out} --set sim.duration=0.0125 --set sim.log_every=1", tmp_path, monkeypatch, capsys)
+    status, errors, err = cli(
+        "simulate --no-plots --out {out} --set sim.duration=0.0125 --set sim.log_every=1", tmp_path, monkeypatch, capsys
+    )
     assert status == 2 and len(errors) == 1, err
     assert errors[0].startswith("quadjax: error: sim.duration = 0.0125: is 12.5 steps of sim.dt = 0.001"), errors[0]
     assert "0.012 or 0.013" in errors[0] and not runs
@@ -237,7 +328,9 @@ def test_a_logged_run_over_the_budget_is_refused_before_compiling(logged, health
     with pytest.raises(qj.ConfigError) as info:
         qj.simulate(cfg, memory_budget=8000)
     msg = str(info.value)
-    assert msg.startswith("sim.duration = 0.5: a logged run of 500 steps keeps 50 samples x 280 B = 13.7 KiB of logs"), msg
+    assert msg.startswith(
+        "sim.duration = 0.5: a logged run of 500 steps keeps 50 samples x 280 B = 13.7 KiB of logs"
+    ), msg
     assert "over the memory budget of 7.81 KiB" in msg and "sim.log_every >= 18" in msg and "log=False" in msg, msg
     assert not runs
     monkeypatch.setenv("QUADJAX_MEMORY_BUDGET", "8k")
@@ -252,11 +345,18 @@ def test_a_logged_run_over_the_budget_is_refused_before_compiling(logged, health
 
 
 def test_the_cli_refuses_a_run_over_the_budget_and_takes_a_larger_one(tmp_path, monkeypatch, capsys, runs):
-    status, errors, err = cli("simulate --no-plots --out {out} --set sim.duration=0.3 --memory-budget 4k", tmp_path, monkeypatch, capsys)
+    status, errors, err = cli(
+        "simulate --no-plots --out {out} --set sim.duration=0.3 --memory-budget 4k", tmp_path, monkeypatch, capsys
+    )
     assert status == 2 and len(errors) == 1, err
-    assert errors[0].startswith("quadjax: error: sim.duration = 0.3: a logged run of 300 steps") and "memory budget of 3.91 KiB" in errors[0]
+    assert (
+        errors[0].startswith("quadjax: error: sim.duration = 0.3: a logged run of 300 steps")
+        and "memory budget of 3.91 KiB" in errors[0]
+    )
     assert not runs and not (tmp_path / "out").exists()
-    status, errors, err = cli("paper --out {out} --set sim.duration=0.3 --memory-budget 10k", tmp_path, monkeypatch, capsys)
+    status, errors, err = cli(
+        "paper --out {out} --set sim.duration=0.3 --memory-budget 10k", tmp_path, monkeypatch, capsys
+    )
     assert status == 2 and "x 4 runs" in errors[0], err  # paper keeps every mechanism's log
     assert not runs and not (tmp_path / "out").exists()
     status, errors, err = cli("simulate --no-plots --out {out} --memory-budget 1x", tmp_path, monkeypatch, capsys)

@@ -21,11 +21,19 @@ C1 = 0.5
 
 def _no_adaptation(cfg, dt, duration, trajectory):
     """Adaptation off (γ = 0) at the ideal gains kp* = ωn²/C2, kd* = (2ζωn − C1)/C2."""
-    return qj.set_many(cfg, {
-        "trajectory": trajectory,
-        "adapt.gamma_p": 0.0, "adapt.gamma_d": 0.0, "adapt.kp0_scale": 1.0, "adapt.kd0_scale": 1.0,
-        "sim.dt": dt, "sim.duration": duration, "sim.log_every": 1,
-    })
+    return qj.set_many(
+        cfg,
+        {
+            "trajectory": trajectory,
+            "adapt.gamma_p": 0.0,
+            "adapt.gamma_d": 0.0,
+            "adapt.kp0_scale": 1.0,
+            "adapt.kd0_scale": 1.0,
+            "sim.dt": dt,
+            "sim.duration": duration,
+            "sim.log_every": 1,
+        },
+    )
 
 
 # ------------------------------------------------- reference model step (Eq 15)
@@ -178,7 +186,7 @@ def _np_step(cfg, k, st, eps):
     R, W, psi_d = float(traj.radius), float(traj.omega), float(traj.yaw)
     pd = np.array([R * np.cos(W * t), R * np.sin(W * t)])
     vd = np.array([-R * W * np.sin(W * t), R * W * np.cos(W * t)])
-    ad_ = -W**2 * pd
+    ad_ = -(W**2) * pd
     x, v = f(st.plant.pos), f(st.plant.vel)
     axc = float(pl.kp_x) * (pd[0] - x[0]) + float(pl.kd_x) * (vd[0] - v[0]) + ad_[0]
     ayc = float(pl.kp_y) * (pd[1] - x[1]) + float(pl.kd_y) * (vd[1] - v[1]) + ad_[1]
@@ -224,8 +232,11 @@ def _np_step(cfg, k, st, eps):
         if mc.form == "nested":
             H = _np_sign(H, eps)
         sp, sd = f(mc.alpha_p) * H, f(mc.alpha_v) * H
-        new_mech = dict(zip(("x0", "x1", "x2"),
-                            _np_levant2(f(df.lambda0), f(df.lambda1), f(df.lambda2), x0, x1, x2, sigma, dt, eps)))
+        new_mech = dict(
+            zip(
+                ("x0", "x1", "x2"), _np_levant2(f(df.lambda0), f(df.lambda1), f(df.lambda2), x0, x1, x2, sigma, dt, eps)
+            )
+        )
 
     r = ang - (th_mc if cfg.get("adapt.regressor.kind") == "paper" else th_c)
     Fp, Fd = C2 * xi, C2 * dxi
@@ -276,13 +287,16 @@ def _assert_close(got, want, what):
 def test_one_step_matches_hand_computation(mechanism, forms, regressor, smoothing):
     """``qj.core.step_state`` from a hand-made state vs the NumPy transcription."""
     smooth, eps = SMOOTHINGS[smoothing]
-    cfg = qj.set_many(qj.paper().with_mechanism(mechanism), {
-        **forms,
-        "adapt.regressor": regressor,
-        "adapt.gamma_p": [3e4, 5e4, 7e4],
-        "adapt.gamma_d": [6e4, 2e4, 4e4],
-        "smoothing": smooth,
-    })
+    cfg = qj.set_many(
+        qj.paper().with_mechanism(mechanism),
+        {
+            **forms,
+            "adapt.regressor": regressor,
+            "adapt.gamma_p": [3e4, 5e4, 7e4],
+            "adapt.gamma_d": [6e4, 2e4, 4e4],
+            "smoothing": smooth,
+        },
+    )
 
     # A state away from every special point (k > 0 so Θ̇c is a real backward difference).
     k = 1234
@@ -291,23 +305,27 @@ def test_one_step_matches_hand_computation(mechanism, forms, regressor, smoothin
     mech = base.mechanism
     # differentiator states chosen so that |x0| > Sx on roll only and signs differ per axis
     if mechanism == "mit_twisting":
-        mech = mech._replace(diff=mech.diff._replace(x0=a(0.3, -0.05, 0.02), x1=a(-0.4, 0.2, 0.1)),
-                             delta_x=a(1e-3, -2e-3, 5e-4))
+        mech = mech._replace(
+            diff=mech.diff._replace(x0=a(0.3, -0.05, 0.02), x1=a(-0.4, 0.2, 0.1)), delta_x=a(1e-3, -2e-3, 5e-4)
+        )
     elif mechanism == "mit_hosm":
         mech = mech._replace(x0=a(0.04, -0.02, 0.01), x1=a(-0.3, 0.1, 0.05), x2=a(0.5, -2.0, 1.0))
     st = base._replace(
         k=jnp.asarray(k, jnp.int32),
-        plant=base.plant._replace(pos=a(1.3, 0.9, 1.0), vel=a(-0.4, 0.6, 0.0), ang=a(0.03, -0.05, 0.07),
-                                  rate=a(0.2, -0.1, 0.05)),
-        controller=base.controller._replace(planner=base.planner._replace(prev_theta_c=a(0.02, -0.04, np.radians(5.0))),
-        reference=base.reference._replace(theta_mc=a(0.025, -0.06, 0.08), dtheta_mc=a(0.15, -0.05, 0.02)),
-        adaptive=base.adaptive._replace(
-            xi=a(2e-3, -1e-3, 5e-4),
-            dxi=a(-4e-3, 3e-3, 1e-3),
-            kappa_p=a(0.7, 0.6, 0.9) * WN**2,
-            kappa_d=a(0.4, 0.8, 0.5) * (2 * ZETA * WN - C1),
+        plant=base.plant._replace(
+            pos=a(1.3, 0.9, 1.0), vel=a(-0.4, 0.6, 0.0), ang=a(0.03, -0.05, 0.07), rate=a(0.2, -0.1, 0.05)
         ),
-        mechanism=mech),
+        controller=base.controller._replace(
+            planner=base.planner._replace(prev_theta_c=a(0.02, -0.04, np.radians(5.0))),
+            reference=base.reference._replace(theta_mc=a(0.025, -0.06, 0.08), dtheta_mc=a(0.15, -0.05, 0.02)),
+            adaptive=base.adaptive._replace(
+                xi=a(2e-3, -1e-3, 5e-4),
+                dxi=a(-4e-3, 3e-3, 1e-3),
+                kappa_p=a(0.7, 0.6, 0.9) * WN**2,
+                kappa_d=a(0.4, 0.8, 0.5) * (2 * ZETA * WN - C1),
+            ),
+            mechanism=mech,
+        ),
     )
     nxt, rec = qj.core.step_state(cfg, st)
 

@@ -23,8 +23,8 @@ distributed = pytest.importorskip("distributed")
 psutil = pytest.importorskip("psutil")  # a dependency of distributed
 
 import quadjax as qj  # noqa: E402
-from quadjax import ConfigError, sweep# noqa: E402
-from quadjax.studies import load_sweep_spec
+from quadjax import ConfigError, sweep  # noqa: E402
+from quadjax.studies import load_sweep_spec  # noqa: E402
 from quadjax.studies._table import SweepResult  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -56,8 +56,13 @@ def _env(**extra):
 
 
 def _cli(*args, env=None):
-    return subprocess.Popen([sys.executable, "-m", "quadjax.cli._cli", *map(str, args)], env=env or _env(),
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    return subprocess.Popen(
+        [sys.executable, "-m", "quadjax.cli._cli", *map(str, args)],
+        env=env or _env(),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
 
 
 def _done(p, timeout=400):
@@ -98,8 +103,12 @@ def cluster():
     old = os.environ.get("QUADJAX_SWEEP_THROTTLE")
     os.environ["QUADJAX_SWEEP_THROTTLE"] = THROTTLE  # inherited by the worker processes
     try:
-        with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
-                                      silence_logs=50) as lc, distributed.Client(lc) as client:
+        with (
+            distributed.LocalCluster(
+                n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None, silence_logs=50
+            ) as lc,
+            distributed.Client(lc) as client,
+        ):
             yield client
     finally:
         if old is None:
@@ -111,8 +120,21 @@ def cluster():
 # ------------------------------------------------------------------- bad input
 
 
-@pytest.mark.parametrize("value", ["local", "local:0", "local:x", "local:-1", "local:2000", "tcp://", "tcp://host:port",
-                                   "http//x", "nosuchfile.json", ""])
+@pytest.mark.parametrize(
+    "value",
+    [
+        "local",
+        "local:0",
+        "local:x",
+        "local:-1",
+        "local:2000",
+        "tcp://",
+        "tcp://host:port",
+        "http//x",
+        "nosuchfile.json",
+        "",
+    ],
+)
 def test_malformed_dask_value_is_one_line_exit_2_nothing_written(tmp_path, capsys, spec_file, value):
     from quadjax.cli._cli import main
     from quadjax.studies._dask import parse_dask
@@ -147,8 +169,18 @@ def test_well_formed_values_parse(tmp_path):
 def test_unreachable_scheduler_is_one_line_before_anything_runs(tmp_path, spec_file):
     out = tmp_path / "o"
     t0 = time.monotonic()
-    code, _, err = _done(_cli("sweep", spec_file, "--out", out, "--dask", f"tcp://127.0.0.1:{_free_port()}",
-                              env=_env(QUADJAX_DASK_TIMEOUT="1")), timeout=120)
+    code, _, err = _done(
+        _cli(
+            "sweep",
+            spec_file,
+            "--out",
+            out,
+            "--dask",
+            f"tcp://127.0.0.1:{_free_port()}",
+            env=_env(QUADJAX_DASK_TIMEOUT="1"),
+        ),
+        timeout=120,
+    )
     lines = [ln for ln in err.splitlines() if ln.strip()]
     assert code == 2 and len(lines) == 1 and "no scheduler answered within 1 s" in lines[0], err
     assert not out.exists() and time.monotonic() - t0 < 60
@@ -232,7 +264,9 @@ def test_worker_killed_mid_sweep_table_byte_identical(cluster, spec_file, refere
     rng = random.Random(20261221)
     cfg, spec = load_sweep_spec(spec_file)
     out, box = tmp_path / "dask", {}
-    run = threading.Thread(target=lambda: box.update(res=sweep(cfg, spec, out, chunk=4, progress=False, executor=cluster)))
+    run = threading.Thread(
+        target=lambda: box.update(res=sweep(cfg, spec, out, chunk=4, progress=False, executor=cluster))
+    )
     run.start()
     victim = _kill_one_worker_when(cluster, out, rng.randint(1, 4), rng, run)
     at_kill = len(list((out / "chunks").glob("*.npy")))
@@ -245,10 +279,25 @@ def test_worker_killed_mid_sweep_table_byte_identical(cluster, spec_file, refere
     res = box["res"]
     assert isinstance(res.column("l2_e_pitch"), np.ndarray) and len(res) == 48
     # the robustness study goes through the same executor
-    rep = qj.robustness(cfg, [qj.studies.parse_perturbation("ix=±20%")], 4, mechanisms=["mit"], chunk=2, progress=False,
-                        executor=cluster, out=tmp_path / "rob")
-    one = qj.robustness(cfg, [qj.studies.parse_perturbation("ix=±20%")], 4, mechanisms=["mit"], chunk=2, progress=False,
-                        out=tmp_path / "rob1")
+    rep = qj.robustness(
+        cfg,
+        [qj.studies.parse_perturbation("ix=±20%")],
+        4,
+        mechanisms=["mit"],
+        chunk=2,
+        progress=False,
+        executor=cluster,
+        out=tmp_path / "rob",
+    )
+    one = qj.robustness(
+        cfg,
+        [qj.studies.parse_perturbation("ix=±20%")],
+        4,
+        mechanisms=["mit"],
+        chunk=2,
+        progress=False,
+        out=tmp_path / "rob1",
+    )
     assert (tmp_path / "rob" / "results.csv").read_bytes() == (tmp_path / "rob1" / "results.csv").read_bytes()
     assert rep.summary == one.summary
 
@@ -290,8 +339,13 @@ def test_columns_and_csv_bytes_match_the_row_writer():
     n = 3000
     x = rng.standard_normal(n) * 10.0 ** rng.integers(-30, 30, n)
     x[:8] = [np.inf, -np.inf, 0.0, -0.0, 1e16, 1e-5, 5e-324, 0.1]
-    data = {"mechanism": np.repeat(np.array(["mit", "mit_sm"]), n // 2), "member": np.arange(n), "k": x,
-            "fail_reason": np.array(["none", "angle", "nan"])[np.arange(n) % 3], "y": np.round(rng.random(n), 3)}
+    data = {
+        "mechanism": np.repeat(np.array(["mit", "mit_sm"]), n // 2),
+        "member": np.arange(n),
+        "k": x,
+        "fail_reason": np.array(["none", "angle", "nan"])[np.arange(n) % 3],
+        "y": np.round(rng.random(n), 3),
+    }
     res = SweepResult.from_columns(data)
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
@@ -306,14 +360,29 @@ def test_columns_and_csv_bytes_match_the_row_writer():
 
 # ----------------------------------------------------------------- sensitivity
 
-SENS = ["sensitivity", "--mechanisms", "mit", "--params", "adapt.gamma_p,reference.omega_n", "--samples", "8",
-        "--set", "sim.duration=0.4", "--quiet"]
+SENS = [
+    "sensitivity",
+    "--mechanisms",
+    "mit",
+    "--params",
+    "adapt.gamma_p,reference.omega_n",
+    "--samples",
+    "8",
+    "--set",
+    "sim.duration=0.4",
+    "--quiet",
+]
 
 
 def _sobol_workers(dask_scheduler) -> list:
     """On the scheduler: the workers now running a Sobol' block."""
-    return sorted({ts.processing_on.address for ts in dask_scheduler.tasks.values()
-                   if str(ts.key).startswith("quadjax-sobol-") and ts.state == "processing" and ts.processing_on})
+    return sorted(
+        {
+            ts.processing_on.address
+            for ts in dask_scheduler.tasks.values()
+            if str(ts.key).startswith("quadjax-sobol-") and ts.state == "processing" and ts.processing_on
+        }
+    )
 
 
 def _kill_a_sobol_worker(client, sightings: int, box: dict, stop: threading.Event) -> None:

@@ -55,7 +55,9 @@ fin = run_batch(run, alphas)
 # the same 13 members padded to 48, in blocks of 8 per device (qj.parallel.batched: 3 blocks per device on 2)
 xs, _ = qj.parallel.shard_batch(alphas, 48)
 blk = qj.parallel.batched(run, block=8)(xs)
-flat = lambda t, n: np.concatenate([np.asarray(x, dtype=np.float64).reshape(n, -1) for x in jax.tree_util.tree_leaves(t)], axis=1)
+def flat(t, n):
+    leaves = jax.tree_util.tree_leaves(t)
+    return np.concatenate([np.asarray(x, dtype=np.float64).reshape(n, -1) for x in leaves], axis=1)
 np.save(sys.argv[3], np.concatenate([flat(fin, 13), flat(blk, 48)[:13]], axis=1))
 np.save(sys.argv[3] + ".blk.npy", flat(blk, 48))
 print(json.dumps(dict(n=n, devices=len(jax.devices()), local=len(jax.local_devices()))))
@@ -71,8 +73,13 @@ def _worker(tmp_path, devices: int, flags: str = ""):
     env["QUADJAX_DEVICES"] = str(devices)
     out = tmp_path / f"sweep{devices}"
     arr = tmp_path / f"batch{devices}.npy"
-    p = subprocess.run([sys.executable, str(script), str(spec), str(out), str(arr)], env=env,
-                       capture_output=True, text=True, timeout=600)
+    p = subprocess.run(
+        [sys.executable, str(script), str(spec), str(out), str(arr)],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert p.returncode == 0, p.stderr[-3000:]
     return json.loads(p.stdout.strip().splitlines()[-1]), (out / "results.csv").read_bytes(), np.load(arr)
 
@@ -169,7 +176,10 @@ def _cli(args, env_extra=None, **kw):
 
 def test_cli_devices_option(tmp_path):
     # --devices N takes effect before anything runs (any subcommand), also from the environment
-    code = "import sys, jax, quadjax.cli._cli as c; s = " "c.main(); print('DEVICES', len(jax.devices()), s)"  # as the program
+    code = (
+        "import sys, jax, quadjax.cli._cli as c; s = "
+        "c.main(); print('DEVICES', len(jax.devices()), s)"
+    )  # as the program
     p = _cli(["-c", code, "config", "--devices", "3"])
     assert p.returncode == 0, p.stderr[-2000:]
     assert p.stdout.strip().splitlines()[-1] == "DEVICES 3 0"
@@ -186,9 +196,21 @@ def test_cli_devices_option(tmp_path):
     tables = []
     for n in (1, 2):
         out = tmp_path / f"o{n}"
-        p = _cli(["-m", "quadjax.cli._cli", "sweep", str(spec), "--out", str(out), "--chunk", "6", "--quiet", "--devices", str(n)])
+        p = _cli(
+            [
+                "-m",
+                "quadjax.cli._cli",
+                "sweep",
+                str(spec),
+                "--out",
+                str(out),
+                "--chunk",
+                "6",
+                "--quiet",
+                "--devices",
+                str(n),
+            ]
+        )
         assert p.returncode == 0, p.stderr[-2000:]
         tables.append((out / "results.csv").read_bytes())
     assert tables[0] == tables[1]
-
-

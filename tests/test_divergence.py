@@ -15,7 +15,13 @@ def _reason(cfg):
 def test_saturating_mit_yaw_step_is_gain_runaway():
     """Full model, MIT, a 2-rad yaw step with saturating rotors: k̂d winds up until the
     Euler-discretised loop is past its stability bound (0.1.0 reported this run as ok)."""
-    cfg = qj.paper("mit").set("model", "full").set("trajectory", "hover").set("trajectory.yaw", 2.0).set("sim.duration", 3.0)
+    cfg = (
+        qj.paper("mit")
+        .set("model", "full")
+        .set("trajectory", "hover")
+        .set("trajectory.yaw", 2.0)
+        .set("sim.duration", 3.0)
+    )
     ok, t, why = _reason(cfg)
     assert not ok and why == "gain" and 0.0 < t < 3.0
     # the bound itself: 4 − 2 dt (C1 + κd) + dt² κp ≤ 0 is where the sampled loop's
@@ -27,11 +33,14 @@ def test_saturating_mit_yaw_step_is_gain_runaway():
         assert bool(qj.core._metrics.gain_runaway(kp, kd, c1, dt)) == unstable
 
 
-@pytest.mark.parametrize("key,value,reason", [
-    ("sim.tilt_limit", np.radians(1.0), "angle"),  # the circle's start-up tilts beyond 1 degree
-    ("sim.position_limit", 0.5, "position"),    # the run starts 2 m off the circle
-    ("sim.rate_limit", 0.05, "rate"),           # start-up rates exceed 0.05 rad/s
-])
+@pytest.mark.parametrize(
+    "key,value,reason",
+    [
+        ("sim.tilt_limit", np.radians(1.0), "angle"),  # the circle's start-up tilts beyond 1 degree
+        ("sim.position_limit", 0.5, "position"),  # the run starts 2 m off the circle
+        ("sim.rate_limit", 0.05, "rate"),  # start-up rates exceed 0.05 rad/s
+    ],
+)
 def test_each_limit_names_itself(key, value, reason):
     ok, t, why = _reason(qj.paper("mit_hosm").set("sim.duration", 2.0).set(key, value))
     assert not ok and why == reason

@@ -19,7 +19,9 @@ def gamma_scan():
     """The README recipe: vmap over γ, 15 values in logspace(3, 10), a 5 s run."""
     cfg = qj.paper("mit_hosm").set("sim.duration", 5.0)
     gammas = jnp.logspace(3, 10, 15)
-    run = jax.jit(jax.vmap(lambda g: qj.simulate(cfg.set("adapt.gamma_p", g).set("adapt.gamma_d", g), log=False).metrics))
+    run = jax.jit(
+        jax.vmap(lambda g: qj.simulate(cfg.set("adapt.gamma_p", g).set("adapt.gamma_d", g), log=False).metrics)
+    )
     return gammas, run(gammas)
 
 

@@ -14,10 +14,10 @@ import numpy as np
 import pytest
 
 import quadjax as qj
-from quadjax.studies import _paper
-from quadjax.viz import _plots
 from quadjax.cli._cli import main
+from quadjax.studies import _paper
 from quadjax.studies._paper import CONVERGENCE_TOL
+from quadjax.viz import _plots
 
 # The issue's case: at γp = γd = 3e7 MIT diverges (gain) at 0.417 s, MIT-Twisting (rate)
 # at 3.591 s and MIT-HOSM (rate) at 1.129 s; MIT-SM finishes.
@@ -35,6 +35,7 @@ def gamma_run():
 
 # --- convergence_time: a convergence that did not happen is None ----------------------------
 
+
 def test_convergence_time_is_none_when_it_never_settles():
     t = np.arange(6) * 0.5  # 0 .. 2.5 s
     assert qj.studies.convergence_time(t, [0.2, 0.1, 0.06, 0.04, 0.01, 0.0]) == 1.5  # last |e| > tol at 1.0 s
@@ -47,10 +48,21 @@ def test_convergence_time_is_none_when_it_never_settles():
 
 # --- claims on hand-made results ----------------------------------------------------------
 
+
 def _res(l2e=1.0, l2u=1.0, tx=1.0, ty=1.0, fail=None):
     """A run_paper entry: the same value on every axis; ``fail``: (reason, time) if diverged."""
-    r = dict(l2_e={a: l2e for a in AXES}, l2_ec={a: l2e for a in AXES}, l2_u={a: l2u for a in AXES},
-             pos_rms=dict(x=0.1, y=0.1, z=0.0), t_conv_x=tx, t_conv_y=ty, status="ok", ok=True, fail_time=math.inf, fail_reason="none")
+    r = dict(
+        l2_e={a: l2e for a in AXES},
+        l2_ec={a: l2e for a in AXES},
+        l2_u={a: l2u for a in AXES},
+        pos_rms=dict(x=0.1, y=0.1, z=0.0),
+        t_conv_x=tx,
+        t_conv_y=ty,
+        status="ok",
+        ok=True,
+        fail_time=math.inf,
+        fail_reason="none",
+    )
     if fail:
         r.update(status="diverged", ok=False, fail_reason=fail[0], fail_time=fail[1])
     return r
@@ -83,16 +95,25 @@ def test_claims_on_healthy_runs_still_decide():
     assert all(c["why"] is None for c in claims.values())
 
 
-@pytest.mark.parametrize("times, holds, why", [
-    ({"mit": None, "mit_sm": None, "mit_twisting": None, "mit_hosm": 2.0}, True, None),  # only HOSM converges
-    ({"mit": 1.0, "mit_sm": None, "mit_twisting": None, "mit_hosm": 2.0}, False, None),
-    ({"mit": None, "mit_sm": 3.0, "mit_twisting": None, "mit_hosm": None}, False, None),  # HOSM never: fails
-    ({"mit": None, "mit_sm": None, "mit_twisting": None, "mit_hosm": None}, None,
-     "no mechanism converges within the horizon"),
-    ({"mit": 3.99, "mit_sm": 3.99, "mit_twisting": 5.0, "mit_hosm": 3.99}, None,
-     "MIT-HOSM ties with MIT, MIT-SM at 3.99 s"),  # a tie is not a decided claim
-    ({"mit": 3.0, "mit_sm": 3.99, "mit_twisting": 5.0, "mit_hosm": 3.99}, False, None),  # beaten outright
-])
+@pytest.mark.parametrize(
+    "times, holds, why",
+    [
+        ({"mit": None, "mit_sm": None, "mit_twisting": None, "mit_hosm": 2.0}, True, None),  # only HOSM converges
+        ({"mit": 1.0, "mit_sm": None, "mit_twisting": None, "mit_hosm": 2.0}, False, None),
+        ({"mit": None, "mit_sm": 3.0, "mit_twisting": None, "mit_hosm": None}, False, None),  # HOSM never: fails
+        (
+            {"mit": None, "mit_sm": None, "mit_twisting": None, "mit_hosm": None},
+            None,
+            "no mechanism converges within the horizon",
+        ),
+        (
+            {"mit": 3.99, "mit_sm": 3.99, "mit_twisting": 5.0, "mit_hosm": 3.99},
+            None,
+            "MIT-HOSM ties with MIT, MIT-SM at 3.99 s",
+        ),  # a tie is not a decided claim
+        ({"mit": 3.0, "mit_sm": 3.99, "mit_twisting": 5.0, "mit_hosm": 3.99}, False, None),  # beaten outright
+    ],
+)
 def test_convergence_claims_compare_never_and_ties_honestly(times, holds, why):
     results = {m: _res(tx=t, ty=t) for m, t in times.items()}
     conv = [c for c in qj.studies.ordering_claims(results) if c["id"].startswith("hosm_fastest")]
@@ -113,6 +134,7 @@ def test_a_tie_in_a_table_claim_is_undecided_and_a_reversal_fails():
 
 
 # --- the issue's case, in Python ----------------------------------------------------------
+
 
 def test_the_diverged_mechanisms_are_marked_in_the_results(gamma_run):
     results, _, _ = gamma_run
@@ -139,7 +161,9 @@ def test_no_claim_is_decided_on_a_diverged_run(gamma_run):
 
 
 def _rows(md: str, label: str) -> list[list[str]]:
-    return [[x.strip() for x in line.strip("|").split("|")] for line in md.splitlines() if line.startswith(f"| {label} |")]
+    return [
+        [x.strip() for x in line.strip("|").split("|")] for line in md.splitlines() if line.startswith(f"| {label} |")
+    ]
 
 
 def test_tables_md_shows_no_number_of_a_diverged_run_as_a_result(gamma_run):
@@ -162,6 +186,7 @@ def test_tables_md_shows_no_number_of_a_diverged_run_as_a_result(gamma_run):
 
 
 # --- the issue's commands, end to end -----------------------------------------------------
+
 
 def _recording(monkeypatch, name: str) -> list:
     """Wrap ``_plots.<name>`` so that the ``Figures`` it returns (with their descriptions) are kept."""
@@ -191,16 +216,31 @@ def test_paper_cli_marks_the_diverged_mechanisms(gamma_run, tmp_path, capsys, mo
     assert set(tables["diverged"]) == set(DIVERGED)
     for m, (reason, t) in DIVERGED.items():
         d, r = tables["diverged"][m], tables["ours"][m]
-        assert (d["fail_reason"], d["fail_time"], d["text"]) == (reason, pytest.approx(t, abs=1e-6), f"diverged ({reason}) at {t:g} s")
+        assert (d["fail_reason"], d["fail_time"], d["text"]) == (
+            reason,
+            pytest.approx(t, abs=1e-6),
+            f"diverged ({reason}) at {t:g} s",
+        )
         assert r["status"] == "diverged" and r["l2_e"]["pitch"] is None and r["t_conv_x"] is None
         assert r["partial"]["l2_e"]["pitch"] > 0
     assert all(c["holds"] is None and "MIT diverged (gain) at 0.417 s" in c["why"] for c in tables["claims"])
     md = (out / "tables.md").read_text()
-    assert "**Diverged: MIT diverged (gain) at 0.417 s; MIT-Twisting diverged (rate) at 3.591 s; " \
-           "MIT-HOSM diverged (rate) at 1.129 s.**" in md
+    assert (
+        "**Diverged: MIT diverged (gain) at 0.417 s; MIT-Twisting diverged (rate) at 3.591 s; "
+        "MIT-HOSM diverged (rate) at 1.129 s.**" in md
+    )
     info = _figure_info(figs[0])  # the legends, and a dotted line at each fail time
-    assert _legend(info["fig04_x"]) == ["MIT (diverged 0.42 s)", "MIT-SM", "MIT-Twisting (diverged 3.59 s)",
-                                        "MIT-HOSM (diverged 1.13 s)", "reference"] + ["_diverged"] * 3
+    assert (
+        _legend(info["fig04_x"])
+        == [
+            "MIT (diverged 0.42 s)",
+            "MIT-SM",
+            "MIT-Twisting (diverged 3.59 s)",
+            "MIT-HOSM (diverged 1.13 s)",
+            "reference",
+        ]
+        + ["_diverged"] * 3
+    )
     assert "MIT (diverged 0.42 s)" in info["fig11_mit_control"]["suptitle"]
     assert "diverged" not in info["fig15_mit_sm_control"]["suptitle"]
     assert _legend(info["fig11_mit_control"]).count("_diverged") == 1
@@ -242,7 +282,11 @@ def test_full_model_convergence_never_is_never(tmp_path):
     assert claims["hosm_fastest_y"]["why"] == "no mechanism converges within the horizon"
     tx = {m: results[m]["t_conv_x"] for m in results}
     others = [v for m, v in tx.items() if m != "mit_hosm"]
-    if tx["mit_hosm"] is not None and tx["mit_hosm"] in others and all(o is None or o >= tx["mit_hosm"] for o in others):
+    if (
+        tx["mit_hosm"] is not None
+        and tx["mit_hosm"] in others
+        and all(o is None or o >= tx["mit_hosm"] for o in others)
+    ):
         assert claims["hosm_fastest_x"]["holds"] is None  # a tie decides nothing
     md = qj.studies.tables_markdown(results, list(claims.values()))
     assert all(_rows(md, LABEL[m])[3][4] == "never" for m in results) and "3.99" not in md

@@ -15,9 +15,11 @@ from quadjax.viz._plots import plot_paper, plot_run, plot_sweep
 
 SHORT = ["sim.duration=1.0"]
 UNIT = re.compile(r"\[[^\]]+\]")  # "[m]", "[deg]", "[-]", ...
-PAPER_FILES = (["fig04_x", "fig05_y", "fig06_top", "fig07_3d", "fig08_pitch", "fig09_roll", "fig10_yaw"]
-               + [f"fig{11 + 4 * k + j:02d}_{m}_{kind}" for k, m in enumerate(("mit", "mit_sm", "mit_twisting", "mit_hosm"))
-                  for j, kind in enumerate(("control", "cost", "kp", "kd"))])
+PAPER_FILES = ["fig04_x", "fig05_y", "fig06_top", "fig07_3d", "fig08_pitch", "fig09_roll", "fig10_yaw"] + [
+    f"fig{11 + 4 * k + j:02d}_{m}_{kind}"
+    for k, m in enumerate(("mit", "mit_sm", "mit_twisting", "mit_hosm"))
+    for j, kind in enumerate(("control", "cost", "kp", "kd"))
+]
 
 
 @pytest.fixture(scope="module")
@@ -85,7 +87,9 @@ def test_gains_normalised_by_the_ideal_gains(paper_run, paper_figs):
     C2 = np.asarray(qj.core.c2(cfg.quad), float)
     wn, z = np.asarray(cfg.reference.omega_n, float), np.asarray(cfg.reference.zeta, float)
     np.testing.assert_allclose(np.asarray(logs["mit"].kp)[-1] / kp[-1], wn**2 / C2, rtol=1e-5)
-    np.testing.assert_allclose(np.asarray(logs["mit"].kd)[-1] / kd[-1], (2 * z * wn - float(cfg.quad.c1)) / C2, rtol=1e-5)
+    np.testing.assert_allclose(
+        np.asarray(logs["mit"].kd)[-1] / kd[-1], (2 * z * wn - float(cfg.quad.c1)) / C2, rtol=1e-5
+    )
     info = _by_name(paper_figs)["fig13_mit_kp"][1]
     assert all("[-]" in ax["ylabel"] for ax in info["axes"])
 
@@ -99,7 +103,9 @@ def test_3d_view_has_a_sensible_z_range(paper_figs):
 def test_run_figures_svg(paper_run, tmp_path):
     configs, logs = paper_run
     figs = plot_run(logs["mit_hosm"], tmp_path, "MIT-HOSM", cfg=configs["mit_hosm"], fmt="svg")
-    assert sorted(p.name for p in figs) == sorted(f"{n}.svg" for n in ("tracking", "top_view", "angles", "control", "gains"))
+    assert sorted(p.name for p in figs) == sorted(
+        f"{n}.svg" for n in ("tracking", "top_view", "angles", "control", "gains")
+    )
     for p in figs:
         assert p.read_text()[:200].lstrip().startswith("<?xml") and "<svg" in p.read_text()[:2000]
     with pytest.raises(qj.ConfigError, match="--format"):
@@ -109,8 +115,14 @@ def test_run_figures_svg(paper_run, tmp_path):
 @pytest.fixture(scope="module")
 def grid_sweep():
     cfg = qj.apply_overrides(qj.paper(), {"sim.duration": 0.5})
-    spec = qj.SweepSpec((qj.SweepParam("adapt.gamma_p[1]", low=0.1, high=10, scale="log", num=2),
-                         qj.SweepParam("reference.omega_n[1]", low=3, high=6, num=2)), design="grid", mechanisms=("mit", "mit_sm"))
+    spec = qj.SweepSpec(
+        (
+            qj.SweepParam("adapt.gamma_p[1]", low=0.1, high=10, scale="log", num=2),
+            qj.SweepParam("reference.omega_n[1]", low=3, high=6, num=2),
+        ),
+        design="grid",
+        mechanisms=("mit", "mit_sm"),
+    )
     return cfg, spec, qj.sweep(cfg, spec, progress=False)
 
 
@@ -129,8 +141,12 @@ def test_heatmaps_share_one_colour_scale(grid_sweep, tmp_path):
 
 def test_random_design_scatter_and_ecdf(tmp_path):
     cfg = qj.apply_overrides(qj.paper(), {"sim.duration": 0.5})
-    spec = qj.SweepSpec((qj.SweepParam("mechanism.beta_p[1]", low=0.01, high=1, scale="log"),), design="lhs", samples=4,
-                        mechanisms=("mit_sm",))
+    spec = qj.SweepSpec(
+        (qj.SweepParam("mechanism.beta_p[1]", low=0.01, high=1, scale="log"),),
+        design="lhs",
+        samples=4,
+        mechanisms=("mit_sm",),
+    )
     res = qj.sweep(cfg, spec, progress=False)
     figs = plot_sweep(res, spec, tmp_path, "l2_e_pitch", cfg=cfg, fmt="pdf")
     assert [p.name for p in figs] == ["scatter_l2_e_pitch.pdf", "ecdf_l2_e_pitch.pdf"]

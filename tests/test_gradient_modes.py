@@ -6,15 +6,15 @@ import numpy as np
 import pytest
 
 import quadjax as qj
-
 from quadjax.studies import gradient_mode, value_and_grad
 
 KEYS = ("adapt.gamma_p", "mechanism.alpha_p", "reference.omega_n")
 
 
 def _cost():
-    cfg = qj.apply_overrides(qj.paper(), {"sim.duration": 0.25, "mechanism": "mit_hosm",
-                                          "smoothing.kind": "smooth", "smoothing.eps": 1e-2})
+    cfg = qj.apply_overrides(
+        qj.paper(), {"sim.duration": 0.25, "mechanism": "mit_hosm", "smoothing.kind": "smooth", "smoothing.eps": 1e-2}
+    )
     weights = qj.studies.CostWeights()
 
     def cost(theta, scale):

@@ -10,14 +10,25 @@ import pytest
 import quadjax as qj
 
 COMMON = [
-    "adapt.gamma_p", "adapt.gamma_d", "adapt.k_theta", "adapt.kp0_scale", "adapt.kd0_scale",
-    "reference.zeta", "reference.omega_n",
+    "adapt.gamma_p",
+    "adapt.gamma_d",
+    "adapt.k_theta",
+    "adapt.kp0_scale",
+    "adapt.kd0_scale",
+    "reference.zeta",
+    "reference.omega_n",
 ]
 SPECIFIC = {
     "mit": [],
     "mit_sm": ["mechanism.beta_p", "mechanism.beta_v"],
     "mit_twisting": ["mechanism.beta_x", "mechanism.alpha_x", "mechanism.diff.lambda0", "mechanism.diff.lambda1"],
-    "mit_hosm": ["mechanism.alpha_p", "mechanism.alpha_v", "mechanism.diff.lambda0", "mechanism.diff.lambda1", "mechanism.diff.lambda2"],
+    "mit_hosm": [
+        "mechanism.alpha_p",
+        "mechanism.alpha_v",
+        "mechanism.diff.lambda0",
+        "mechanism.diff.lambda1",
+        "mechanism.diff.lambda2",
+    ],
 }
 # Larger adaptation rates than the preset so every leaf visibly moves the cost in 0.4 s.
 SHORT = {"sim.duration": 0.4, "adapt.gamma_p": 5e6, "adapt.gamma_d": 5e6}
@@ -57,8 +68,15 @@ def test_smooth_gradients_match_finite_differences(mech):
 
 @pytest.mark.parametrize(
     "mech,forms",
-    [("mit", {}), ("mit_sm", {}), ("mit_twisting", {"mechanism.form": "paper"}), ("mit_twisting", {"mechanism.form": "classic"}),
-     ("mit_hosm", {"mechanism.form": "paper"}), ("mit_hosm", {"mechanism.form": "nested"}), ("mit_hosm", {"adapt.regressor": "textbook"})],
+    [
+        ("mit", {}),
+        ("mit_sm", {}),
+        ("mit_twisting", {"mechanism.form": "paper"}),
+        ("mit_twisting", {"mechanism.form": "classic"}),
+        ("mit_hosm", {"mechanism.form": "paper"}),
+        ("mit_hosm", {"mechanism.form": "nested"}),
+        ("mit_hosm", {"adapt.regressor": "textbook"}),
+    ],
 )
 @pytest.mark.parametrize("steps", [300])
 def test_exact_gradients_are_finite(mech, forms, steps):
@@ -78,5 +96,7 @@ def test_exact_gradients_are_finite(mech, forms, steps):
 
 def test_gradient_through_full_model_is_finite():
     cfg = qj.apply_overrides(qj.paper(), {"sim.duration": 0.3, "model": "full", "mechanism": "mit_hosm"})
-    g = jax.grad(lambda a: qj.simulate(cfg.set("mechanism.alpha_p", a), log=False, dtype=jnp.float64).metrics.l2_e[1])(0.005)
+    g = jax.grad(lambda a: qj.simulate(cfg.set("mechanism.alpha_p", a), log=False, dtype=jnp.float64).metrics.l2_e[1])(
+        0.005
+    )
     assert np.isfinite(float(g))

@@ -26,12 +26,33 @@ def test_strict_parser_rejects_what_json_dumps_writes_by_default():
 
 
 def test_dumps_strict_turns_non_finite_into_null():
-    obj = {"fail_time": math.inf, "a": [1.0, -math.inf, float("nan")], "n": np.float32(np.nan), "i": np.int64(3),
-           "b": np.bool_(True), "arr": np.array([1.5, np.inf]), "j": jnp.asarray([2.0, jnp.nan]), "t": (1, "x"),
-           "s": "inf", "z": np.float64(0.25), 4: None}
+    obj = {
+        "fail_time": math.inf,
+        "a": [1.0, -math.inf, float("nan")],
+        "n": np.float32(np.nan),
+        "i": np.int64(3),
+        "b": np.bool_(True),
+        "arr": np.array([1.5, np.inf]),
+        "j": jnp.asarray([2.0, jnp.nan]),
+        "t": (1, "x"),
+        "s": "inf",
+        "z": np.float64(0.25),
+        4: None,
+    }
     back = strict_loads(dumps_strict(obj))
-    assert back == {"fail_time": None, "a": [1.0, None, None], "n": None, "i": 3, "b": True, "arr": [1.5, None],
-                    "j": [2.0, None], "t": [1, "x"], "s": "inf", "z": 0.25, "4": None}
+    assert back == {
+        "fail_time": None,
+        "a": [1.0, None, None],
+        "n": None,
+        "i": 3,
+        "b": True,
+        "arr": [1.5, None],
+        "j": [2.0, None],
+        "t": [1, "x"],
+        "s": "inf",
+        "z": 0.25,
+        "4": None,
+    }
     assert type(back["i"]) is int and back["b"] is True
     assert to_strict(np.float64(2.5)) == 2.5 and type(to_strict(np.float64(2.5))) is float
 
@@ -50,15 +71,26 @@ def outputs(tmp_path_factory):
     """Each command's output directory, run once with tiny horizons."""
     base = tmp_path_factory.mktemp("cli")
     spec = base / "sweep.toml"
-    spec.write_text('preset = "paper"\nmechanisms = ["mit_hosm"]\n[set]\n"sim.duration" = 1.5\n'
-                    '[params."mechanism.alpha_p"]\nvalues = [0.005, 50.0]\n')  # α = 50 diverges
+    spec.write_text(
+        'preset = "paper"\nmechanisms = ["mit_hosm"]\n[set]\n"sim.duration" = 1.5\n'
+        '[params."mechanism.alpha_p"]\nvalues = [0.005, 50.0]\n'
+    )  # α = 50 diverges
     runs = {
         "simulate": ["simulate", *SHORT, "--no-plots"],
         "paper": ["paper", "--set", "sim.duration=1", "--set", "sim.log_every=20"],
         "sweep": ["sweep", str(spec), "--quiet"],
         "tune": ["tune", *SHORT, "--mechanism", "mit", "--params", "gamma", "--steps", "2"],
-        "robustness": ["robustness", *SHORT, "--samples", "4", "--perturb", "ix=±10%", "--mechanisms", "mit,mit_hosm",
-                       "--quiet"],
+        "robustness": [
+            "robustness",
+            *SHORT,
+            "--samples",
+            "4",
+            "--perturb",
+            "ix=±10%",
+            "--mechanisms",
+            "mit,mit_hosm",
+            "--quiet",
+        ],
     }
     out = {}
     for name, argv in runs.items():
@@ -68,9 +100,16 @@ def outputs(tmp_path_factory):
     return out
 
 
-@pytest.mark.parametrize("command, expected", [
-    ("simulate", ["metrics.json"]), ("paper", ["tables.json"]), ("sweep", ["manifest.json"]),
-    ("tune", ["history.json", "metrics.json"]), ("robustness", ["manifest.json", "report.json"])])
+@pytest.mark.parametrize(
+    "command, expected",
+    [
+        ("simulate", ["metrics.json"]),
+        ("paper", ["tables.json"]),
+        ("sweep", ["manifest.json"]),
+        ("tune", ["history.json", "metrics.json"]),
+        ("robustness", ["manifest.json", "report.json"]),
+    ],
+)
 def test_every_json_the_cli_writes_is_strict(outputs, command, expected):
     docs = _all_json(outputs[command])
     for name in expected:

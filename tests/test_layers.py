@@ -50,7 +50,11 @@ def imports(path: Path) -> list[tuple[int, str]]:
                 target = node.module or ""
             out.append((node.lineno, target))
             if node.module is None or node.level:  # "from . import x": x may be a module
-                out += [(node.lineno, f"{target}.{a.name}") for a in node.names if (PKG.parent / (target + "." + a.name).replace(".", "/")).with_suffix(".py").exists()]
+                out += [
+                    (node.lineno, f"{target}.{a.name}")
+                    for a in node.names
+                    if (PKG.parent / (target + "." + a.name).replace(".", "/")).with_suffix(".py").exists()
+                ]
     return out
 
 

@@ -57,7 +57,9 @@ def test_notebook_runs(path: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPat
     monkeypatch.setenv("MPLCONFIGDIR", str(tmp_path / "mpl"))
     monkeypatch.delenv("MPLBACKEND", raising=False)  # let the kernel use its inline backend
     # a notebook's own helper (notebooks/claimsearch.py for 03) is found as when opened in notebooks/
-    monkeypatch.setenv("PYTHONPATH", os.pathsep.join([str(NOTEBOOK_DIR), *filter(None, [os.environ.get("PYTHONPATH")])]))
+    monkeypatch.setenv(
+        "PYTHONPATH", os.pathsep.join([str(NOTEBOOK_DIR), *filter(None, [os.environ.get("PYTHONPATH")])])
+    )
     work = tmp_path / "cwd"
     work.mkdir()
 

@@ -96,6 +96,7 @@ def test_interrupt_while_writing_keeps_the_old_directory(tmp_path, monkeypatch, 
 
 def test_interrupt_of_a_new_directory_leaves_nothing(tmp_path, monkeypatch, capsys):
     """No output, no temporary directory, and not even the parents it created."""
+
     def interrupted(*a, **k):
         raise KeyboardInterrupt
 

@@ -39,8 +39,16 @@ def _build_wheel(src: Path, out: Path) -> Path:
     wheels = list(out.glob("quadjax-*.whl"))
     if proc.returncode != 0 or not wheels:
         text = proc.stderr + proc.stdout
-        if any(s in text for s in ("NewConnectionError", "No matching distribution", "Could not find a version",
-                                   "Temporary failure in name resolution", "Network is unreachable")):
+        if any(
+            s in text
+            for s in (
+                "NewConnectionError",
+                "No matching distribution",
+                "Could not find a version",
+                "Temporary failure in name resolution",
+                "Network is unreachable",
+            )
+        ):
             pytest.skip("cannot fetch the build backend (offline)")
         pytest.fail(f"pip wheel failed:\n{text[-3000:]}")
     return wheels[0]
@@ -58,7 +66,10 @@ def test_wheel_contains_only_quadjax(tmp_path):
         assert top == ["quadjax"]
     assert not any("quadjax-paper" in f or f.startswith("tests/") for f in files)
     # every module of the package is in it (and nothing was left out by the include pattern)
-    modules = {f"quadjax/{p.relative_to(ROOT / 'quadjax').as_posix()}" for p in (ROOT / "quadjax").rglob("*.py")
-               if "__pycache__" not in p.parts}
+    modules = {
+        f"quadjax/{p.relative_to(ROOT / 'quadjax').as_posix()}"
+        for p in (ROOT / "quadjax").rglob("*.py")
+        if "__pycache__" not in p.parts
+    }
     assert modules <= set(files), sorted(modules - set(files))
     assert "quadjax/studies/_table.py" in files and "quadjax/config/_jsonio.py" in files

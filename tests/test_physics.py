@@ -97,10 +97,17 @@ def test_closed_loop_full_model_holds_hover_position():
     the 5° yaw command turns the vehicle in place (the mixer keeps T and τx, τy exactly),
     so the position must not move (rounding only) while yaw does."""
     start = np.array([0.3, -0.2, 1.5])
-    cfg = qj.set_many(qj.paper().with_model("full"), {
-        "trajectory": "hover", "trajectory.position": start.tolist(), "trajectory.yaw": np.radians(5.0),
-        "init.position": start.tolist(), "sim.duration": 3.0, "sim.log_every": 50,
-    })
+    cfg = qj.set_many(
+        qj.paper().with_model("full"),
+        {
+            "trajectory": "hover",
+            "trajectory.position": start.tolist(),
+            "trajectory.yaw": np.radians(5.0),
+            "init.position": start.tolist(),
+            "sim.duration": 3.0,
+            "sim.log_every": 50,
+        },
+    )
     r = qj.simulate(cfg, log=True)
     pos = np.asarray(r.log.position)
     assert np.abs(pos - start).max() < 1e-9
@@ -259,7 +266,8 @@ def tumbling():
 
 
 @pytest.mark.parametrize(
-    "method, substeps, order, tol", [(qj.core.Euler, (25, 50, 100, 200), 1.0, 0.15), (qj.core.RK4, (8, 16, 32, 64), 4.0, 0.3)]
+    "method, substeps, order, tol",
+    [(qj.core.Euler, (25, 50, 100, 200), 1.0, 0.15), (qj.core.RK4, (8, 16, 32, 64), 4.0, 0.3)],
 )
 def test_integrator_convergence_order(tumbling, method, substeps, order, tol):
     """Global error at T vs step size T/n, fitted log-log slope (cf. diffrax test_ode_order)."""

@@ -84,8 +84,10 @@ def test_without_the_plugin_the_name_is_unknown(plugin_dir, capsys):
 def test_plugin_option_registers_a_mechanism_for_simulate(plugin_dir, tmp_path, capsys):
     """``--plugin`` is imported before the config is read; the run is MIT-SM's, bit for bit."""
     out, ref = tmp_path / "plugged", tmp_path / "mit_sm"
-    assert main(["simulate", "--plugin", MODULE, "--set", f"mechanism={NEW}", *SHORT, "--out", str(out),
-                 "--no-plots"]) == 0
+    assert (
+        main(["simulate", "--plugin", MODULE, "--set", f"mechanism={NEW}", *SHORT, "--out", str(out), "--no-plots"])
+        == 0
+    )
     assert main(["simulate", "--mechanism", "mit_sm", *SHORT, "--out", str(ref), "--no-plots"]) == 0
     got, want = (json.loads((d / "metrics.json").read_text()) for d in (out, ref))
     assert got["mechanism"] == NEW and want["mechanism"] == "mit_sm" and got["ok"] is True
@@ -127,8 +129,14 @@ def test_an_entry_point_that_fails_is_one_line_naming_it(plugin_dir, monkeypatch
 def test_the_console_script_takes_a_plugin_from_pythonpath(plugin_dir, tmp_path):
     root = Path(__file__).resolve().parents[1]
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(plugin_dir), str(root), os.environ.get("PYTHONPATH", "")])}
-    p = subprocess.run([sys.executable, "-m", "quadjax.cli._cli", "config", "--plugin", MODULE, "--set",
-                        f"mechanism={NEW}"], capture_output=True, text=True, timeout=300, env=env, cwd=tmp_path)
+    p = subprocess.run(
+        [sys.executable, "-m", "quadjax.cli._cli", "config", "--plugin", MODULE, "--set", f"mechanism={NEW}"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env=env,
+        cwd=tmp_path,
+    )
     assert p.returncode == 0, p.stderr
     assert f'kind = "{NEW}"' in p.stdout
 

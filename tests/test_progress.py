@@ -10,7 +10,6 @@ import optax
 import pytest
 
 import quadjax as qj
-
 from quadjax.studies import Progress
 
 
@@ -47,7 +46,9 @@ def _rows(res):
 
 def test_sweep_resume_progress_is_sane(tmp_path, capsys):
     cfg = qj.paper("mit_sm").set("sim.duration", 0.1)
-    spec = qj.SweepSpec((qj.SweepParam("mechanism.beta_p", values=(0.001, 0.002, 0.004, 0.008)),), mechanisms=("mit_sm",))
+    spec = qj.SweepSpec(
+        (qj.SweepParam("mechanism.beta_p", values=(0.001, 0.002, 0.004, 0.008)),), mechanisms=("mit_sm",)
+    )
     out = tmp_path / "s"
     first = qj.sweep(cfg, spec, out, chunk=1, progress=False)
     assert capsys.readouterr().err == ""  # progress=False: silent

@@ -62,8 +62,12 @@ def test_the_star_import_gives_exactly_all():
 
 
 def test_plumbing_stays_in_its_layer():
-    for ns, name in (("parallel", "LANE"), ("parallel", "padded_size"), ("config", "dumps_strict"),
-                     ("config", "warn_inert")):
+    for ns, name in (
+        ("parallel", "LANE"),
+        ("parallel", "padded_size"),
+        ("config", "dumps_strict"),
+        ("config", "warn_inert"),
+    ):
         assert not hasattr(qj, name) and hasattr(getattr(qj, ns), name), name
 
 

@@ -42,7 +42,9 @@ def _assert_trees_close(a, b, rtol, atol=0.0):
     lb, tb = jax.tree_util.tree_flatten(b)
     assert ta == tb
     for (path, x), y in zip(la, lb):
-        np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=rtol, atol=atol, err_msg=jax.tree_util.keystr(path))
+        np.testing.assert_allclose(
+            np.asarray(x), np.asarray(y), rtol=rtol, atol=atol, err_msg=jax.tree_util.keystr(path)
+        )
 
 
 def _assert_trees_equal(a, b):
@@ -81,7 +83,9 @@ def test_jit_equals_no_jit(variant):
     # the eager final state is the state the compiled run logs one row later
     nxt = jax.tree_util.tree_map(lambda x: x[rows], fast.log)
     np.testing.assert_allclose(np.asarray(slow.final.plant.ang), np.asarray(nxt.angles), rtol=1e-10, atol=1e-13)
-    np.testing.assert_allclose(np.asarray(slow.final.reference.theta_mc), np.asarray(nxt.angles_reference), rtol=1e-10, atol=1e-13)
+    np.testing.assert_allclose(
+        np.asarray(slow.final.reference.theta_mc), np.asarray(nxt.angles_reference), rtol=1e-10, atol=1e-13
+    )
     C2 = np.asarray(qj.core.c2(cfg.quad))
     np.testing.assert_allclose(np.asarray(slow.final.adaptive.kappa_p) / C2, np.asarray(nxt.kp), rtol=1e-10)
     assert bool(fast.metrics.ok)
@@ -104,7 +108,9 @@ def test_vmap_over_gains_equals_loop(variant):
     """``vmap`` over ``adapt.gamma_p`` and the mechanism's own first gain (set through the
     key paths under tracing) vs one run per pair."""
     family, name, cfg = variant
-    batched = jax.vmap(lambda g, s: qj.simulate(_gains(cfg, g, s), log=True).metrics)(jnp.asarray(GAMMAS), jnp.asarray(SCALES))
+    batched = jax.vmap(lambda g, s: qj.simulate(_gains(cfg, g, s), log=True).metrics)(
+        jnp.asarray(GAMMAS), jnp.asarray(SCALES)
+    )
     for i, (g, s) in enumerate(zip(GAMMAS, SCALES)):
         one = qj.simulate(_gains(cfg, float(g), float(s)), log=True).metrics
         _assert_trees_close(jax.tree_util.tree_map(lambda x, i=i: x[i], batched), one, rtol=1e-10, atol=1e-14)
@@ -171,7 +177,9 @@ def test_smooth_mode_gradients_match_finite_differences(variant, rng):
     family, name, cfg = variant
     cfg = cfg.set("smoothing", qj.Smooth(eps=SMOOTH_EPS))
     p0 = _params(cfg)
-    direction = {k: jnp.asarray(rng.choice([-1.0, 1.0], np.shape(v)) * rng.uniform(0.5, 1.0, np.shape(v))) for k, v in p0.items()}
+    direction = {
+        k: jnp.asarray(rng.choice([-1.0, 1.0], np.shape(v)) * rng.uniform(0.5, 1.0, np.shape(v))) for k, v in p0.items()
+    }
 
     def at(h):
         return {k: p0[k] * jnp.exp(h * direction[k]) for k in p0}

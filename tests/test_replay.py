@@ -185,8 +185,10 @@ def test_sweep_replays_from_its_spec(tmp_path, x64_off, capsys):
     """A sweep run with ``--x64`` in a float32 process reruns (``sweep DIR/spec.toml``,
     ``rerun DIR``) in float64 with the same table, bit for bit."""
     spec = tmp_path / "spec.toml"
-    spec.write_text('preset = "paper-tuned"\nmechanisms = ["mit_hosm"]\n[set]\n"sim.duration" = 0.5\n'
-                    '"mechanism.alpha_v" = 0.003\n[params."adapt.gamma_p"]\nvalues = [2e5, 4e5]\n')
+    spec.write_text(
+        'preset = "paper-tuned"\nmechanisms = ["mit_hosm"]\n[set]\n"sim.duration" = 0.5\n'
+        '"mechanism.alpha_v" = 0.003\n[params."adapt.gamma_p"]\nvalues = [2e5, 4e5]\n'
+    )
     a, b, c = tmp_path / "a", tmp_path / "b", tmp_path / "c"
     assert main(["sweep", str(spec), "--x64", "--quiet", "--out", str(a)]) == 0
     x64_off()
@@ -203,8 +205,24 @@ def test_sweep_replays_from_its_spec(tmp_path, x64_off, capsys):
 
 def test_tune_replays_from_its_command(tmp_path, capsys):
     a, b = tmp_path / "a", tmp_path / "b"
-    argv = ["tune", *SHORT, "--mechanism", "mit", "--params", "gamma", "--steps", "2", "--lr", "0.1",
-            "--weights", "e=1,u=0.5", "--bounds", "adapt.gamma_p=1e3:1e7", "--out", str(a)]
+    argv = [
+        "tune",
+        *SHORT,
+        "--mechanism",
+        "mit",
+        "--params",
+        "gamma",
+        "--steps",
+        "2",
+        "--lr",
+        "0.1",
+        "--weights",
+        "e=1,u=0.5",
+        "--bounds",
+        "adapt.gamma_p=1e3:1e7",
+        "--out",
+        str(a),
+    ]
     assert main(argv) == 0
     assert main(["rerun", str(a), "--out", str(b)]) == 0
     record = _json(a / "command.json")
@@ -216,8 +234,25 @@ def test_tune_replays_from_its_command(tmp_path, capsys):
 
 def test_robustness_replays_from_its_command(tmp_path, capsys):
     a, b = tmp_path / "a", tmp_path / "b"
-    argv = ["robustness", *SHORT, "--samples", "3", "--mechanisms", "mit", "--perturb", "mass=±20%",
-            "--perturb", "c1=uniform:0:1", "--seed", "5", "--bound", "2.5", "--quiet", "--out", str(a)]
+    argv = [
+        "robustness",
+        *SHORT,
+        "--samples",
+        "3",
+        "--mechanisms",
+        "mit",
+        "--perturb",
+        "mass=±20%",
+        "--perturb",
+        "c1=uniform:0:1",
+        "--seed",
+        "5",
+        "--bound",
+        "2.5",
+        "--quiet",
+        "--out",
+        str(a),
+    ]
     assert main(argv) == 0
     assert main(["rerun", str(a), "--out", str(b)]) == 0
     _same_outputs(a, b, ["report.json", "report.md", "results.csv", "config.toml", "command.json"])
@@ -227,8 +262,20 @@ def test_robustness_replays_from_its_command(tmp_path, capsys):
 
 def test_sensitivity_replays_from_its_command(tmp_path, capsys):
     a, b = tmp_path / "a", tmp_path / "b"
-    argv = ["sensitivity", "--set", "sim.duration=0.3", "--samples", "2", "--mechanisms", "mit",
-            "--params", "adapt.gamma_p,adapt.gamma_d", "--quiet", "--out", str(a)]
+    argv = [
+        "sensitivity",
+        "--set",
+        "sim.duration=0.3",
+        "--samples",
+        "2",
+        "--mechanisms",
+        "mit",
+        "--params",
+        "adapt.gamma_p,adapt.gamma_d",
+        "--quiet",
+        "--out",
+        str(a),
+    ]
     assert main(argv) == 0
     assert main(["rerun", str(a), "--out", str(b)]) == 0
     _same_outputs(a, b, ["sensitivity.json", "sensitivity.md", "config.toml", "command.json"])
@@ -278,6 +325,9 @@ def test_custom_trajectory_refused_where_saved_and_run_elsewhere(tmp_path):
     _refuses(lambda: qj.config_to_toml(cfg))
     _refuses(lambda: qj.config.config_to_dict(cfg))
     _refuses(lambda: qj.sweep(cfg, spec, tmp_path / "sw", progress=False))
-    _refuses(lambda: qj.robustness(cfg, [qj.studies.parse_perturbation("ix=±10%")], 2, mechanisms=["mit"],
-                                   out=tmp_path / "rb", progress=False))
+    _refuses(
+        lambda: qj.robustness(
+            cfg, [qj.studies.parse_perturbation("ix=±10%")], 2, mechanisms=["mit"], out=tmp_path / "rb", progress=False
+        )
+    )
     assert not (tmp_path / "sw").exists() and not (tmp_path / "rb").exists()

@@ -18,8 +18,14 @@ from quadjax.studies._robust import report_markdown
 
 def _hover_yaw(model, duration=12.0, extra=None):
     items = {
-        "trajectory.kind": "hover", "trajectory.yaw": 0.1, "trajectory.step_time": 0.0,
-        "adapt.gamma_p": 0.0, "adapt.gamma_d": 0.0, "sim.duration": duration, "model": model, "sim.log_every": 1,
+        "trajectory.kind": "hover",
+        "trajectory.yaw": 0.1,
+        "trajectory.step_time": 0.0,
+        "adapt.gamma_p": 0.0,
+        "adapt.gamma_d": 0.0,
+        "sim.duration": duration,
+        "model": model,
+        "sim.log_every": 1,
     }
     items.update(extra or {})
     return qj.apply_overrides(qj.paper(), items)
@@ -60,9 +66,11 @@ def test_zero_and_disabled_agree(model):
 
 def test_turbulence_is_seeded():
     t = jnp.linspace(0.0, 10.0, 501)
+
     def f(seed):
         cfg = qj.apply_overrides(qj.paper(), {"disturbance.kind": "turbulence", "disturbance.seed": seed})
         return np.asarray(jax.vmap(lambda tt: cfg.disturbance(tt)[0])(t))
+
     a, b, c = f(3), f(3), f(4)
     assert np.array_equal(a, b) and not np.allclose(a, c)
     assert np.std(a[:, 0]) > 0.05
@@ -72,7 +80,13 @@ def test_turbulence_spectrum_matches_design():
     """Measured power spectrum (periodogram over whole periods, so no leakage) against
     the design spectrum integrated over bands, and the variance against its closed form."""
     sigma, tau, fmax, modes = 0.4, 0.3, 5.0, 128
-    turb = qj.Turbulence(force_std=np.array([0.0, sigma, 0.0]), torque_std=np.zeros(3), time_constant=np.asarray(tau), f_max=np.asarray(fmax), modes=modes)
+    turb = qj.Turbulence(
+        force_std=np.array([0.0, sigma, 0.0]),
+        torque_std=np.zeros(3),
+        time_constant=np.asarray(tau),
+        f_max=np.asarray(fmax),
+        modes=modes,
+    )
     period = modes / fmax  # the process repeats after 1/Δf
     dt = 0.01
     n = int(round(2 * period / dt))
@@ -106,11 +120,19 @@ def test_sensor_noise_is_seeded_and_matters():
 
 
 def _climb(tau_m):
-    return qj.apply_overrides(qj.paper(), {
-        "model": "full", "sim.duration": 0.2, "sim.log_every": 1,
-        "trajectory.kind": "hover", "trajectory.yaw": 0.0, "trajectory.step": [0.0, 0.0, 5.0], "trajectory.step_time": 0.0,
-        "quad.tau_m": tau_m,
-    })
+    return qj.apply_overrides(
+        qj.paper(),
+        {
+            "model": "full",
+            "sim.duration": 0.2,
+            "sim.log_every": 1,
+            "trajectory.kind": "hover",
+            "trajectory.yaw": 0.0,
+            "trajectory.step": [0.0, 0.0, 5.0],
+            "trajectory.step_time": 0.0,
+            "quad.tau_m": tau_m,
+        },
+    )
 
 
 def test_saturation_closed_form_on_a_step():
@@ -169,8 +191,25 @@ def test_bad_perturbations_fail_before_compile(tmp_path, capsys, argv, words):
     assert not out.exists()
 
 
-ARGS = ["--samples", "6", "--perturb", "mass=±20%", "--perturb", "ix=±30%", "--perturb", "c1=uniform:0:1",
-        "--disturbance", "turbulence", "--set", "sim.duration=0.4", "--mechanisms", "mit_sm,mit_hosm", "--quiet", "--chunk", "4"]
+ARGS = [
+    "--samples",
+    "6",
+    "--perturb",
+    "mass=±20%",
+    "--perturb",
+    "ix=±30%",
+    "--perturb",
+    "c1=uniform:0:1",
+    "--disturbance",
+    "turbulence",
+    "--set",
+    "sim.duration=0.4",
+    "--mechanisms",
+    "mit_sm,mit_hosm",
+    "--quiet",
+    "--chunk",
+    "4",
+]
 
 
 def test_monte_carlo_is_seeded_resumable_and_reported(tmp_path):
@@ -205,7 +244,9 @@ def test_monte_carlo_is_seeded_resumable_and_reported(tmp_path):
 def test_large_seeds_keep_streams_distinct():
     """Each sample has its own turbulence stream, whatever the seed (stream indices stay
     exact in float32; the seed goes into the base key)."""
-    cfg = qj.apply_overrides(qj.paper(), {"sim.duration": 0.3, "disturbance.kind": "turbulence", "disturbance.torque_std": 0.01})
+    cfg = qj.apply_overrides(
+        qj.paper(), {"sim.duration": 0.3, "disturbance.kind": "turbulence", "disturbance.torque_std": 0.01}
+    )
     for seed in (2024, 987654):
         rep = qj.robustness(cfg, [], 8, mechanisms=("mit",), seed=seed, progress=False)
         assert len(set(rep.result.column("l2_e_pitch").tolist())) == 8
@@ -233,7 +274,9 @@ class HalfMIT:
     name = "half_mit_robust_test"
     label = "Half-MIT"
     color = "tab:gray"
-    gain: Any = dataclasses.field(default_factory=lambda: np.full(3, 0.5), metadata=dict(kind="leaf", shape=(3,), check="positive", doc="gain"))
+    gain: Any = dataclasses.field(
+        default_factory=lambda: np.full(3, 0.5), metadata=dict(kind="leaf", shape=(3,), check="positive", doc="gain")
+    )
 
     def init(self, zeros):
         return ()

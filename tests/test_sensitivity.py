@@ -11,7 +11,6 @@ import pytest
 
 import quadjax as qj
 from quadjax.cli._cli import main
-
 from quadjax.studies import elasticities, sobol, sobol_uniform
 from quadjax.studies._sensitivity import default_params
 
@@ -34,8 +33,9 @@ def _scaled(cfg, key, f):
     return qj.set_value(cfg, key, np.asarray(qj.get_value(cfg, key), dtype=np.float64) * f)
 
 
-@pytest.mark.parametrize("keys", [("reference.omega_n", "adapt.kp0_scale", "mechanism.alpha_v"),
-                                  ("adapt.gamma_d", "mechanism.diff.lambda0")])
+@pytest.mark.parametrize(
+    "keys", [("reference.omega_n", "adapt.kp0_scale", "mechanism.alpha_v"), ("adapt.gamma_d", "mechanism.diff.lambda0")]
+)
 def test_elasticities_match_central_differences_in_log_space(keys):
     cfg = _cfg()
     res = elasticities(cfg, list(keys))
@@ -63,16 +63,30 @@ def test_reverse_mode_agrees_with_forward_mode():
     rev = elasticities(cfg, keys)
     fwd = elasticities(cfg, keys[:4])
     assert rev["mode"] == "reverse" and fwd["mode"] == "forward"
-    np.testing.assert_allclose(np.asarray(rev["elasticity"])[:, :4], np.asarray(fwd["elasticity"]), rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(
+        np.asarray(rev["elasticity"])[:, :4], np.asarray(fwd["elasticity"]), rtol=1e-9, atol=1e-12
+    )
 
 
 def test_default_parameters_are_the_positive_tunable_leaves():
     cfg = _cfg()
     keys = [p["key"] for p in elasticities(cfg)["params"]]
-    assert keys[:7] == ["adapt.gamma_p", "adapt.gamma_d", "adapt.k_theta", "adapt.kp0_scale", "adapt.kd0_scale",
-                        "reference.zeta", "reference.omega_n"]
-    assert set(keys[7:]) == {"mechanism.alpha_p", "mechanism.alpha_v", "mechanism.diff.lambda0",
-                             "mechanism.diff.lambda1", "mechanism.diff.lambda2"}
+    assert keys[:7] == [
+        "adapt.gamma_p",
+        "adapt.gamma_d",
+        "adapt.k_theta",
+        "adapt.kp0_scale",
+        "adapt.kd0_scale",
+        "reference.zeta",
+        "reference.omega_n",
+    ]
+    assert set(keys[7:]) == {
+        "mechanism.alpha_p",
+        "mechanism.alpha_v",
+        "mechanism.diff.lambda0",
+        "mechanism.diff.lambda1",
+        "mechanism.diff.lambda2",
+    }
 
 
 @pytest.mark.parametrize("n", [256, 1024])
@@ -112,8 +126,20 @@ def test_sobol_indices_of_divergence_name_the_parameter_that_destabilises():
 
 def test_sensitivity_command_writes_its_files(tmp_path, capsys):
     out = tmp_path / "sens"
-    rc = main(["sensitivity", "--set", "sim.duration=1", "--samples", "64", "--mechanisms", "mit,mit_hosm",
-               "--out", str(out), "--quiet"])
+    rc = main(
+        [
+            "sensitivity",
+            "--set",
+            "sim.duration=1",
+            "--samples",
+            "64",
+            "--mechanisms",
+            "mit,mit_hosm",
+            "--out",
+            str(out),
+            "--quiet",
+        ]
+    )
     assert rc == 0
     for name in ("sensitivity.md", "sensitivity.json", "mit_sensitivity.png", "mit_hosm_sensitivity.png"):
         assert (out / name).stat().st_size > 0, name
@@ -129,18 +155,24 @@ def test_sensitivity_command_writes_its_files(tmp_path, capsys):
     assert "most influential" in capsys.readouterr().out
 
 
-@pytest.mark.parametrize("argv, needle", [
-    (["--params", "adapt.nonsense"], "adapt.nonsense"),
-    (["--params", "mechanism.alpha_p"], "mechanism.alpha_p"),  # mit has no alpha_p
-    (["--samples", "0"], "--samples"),
-    (["--samples", "100"], "power of two"),
-    (["--mechanisms", "pid"], "pid"),
-    (["--range", "2:1"], "--range"),
-])
+@pytest.mark.parametrize(
+    "argv, needle",
+    [
+        (["--params", "adapt.nonsense"], "adapt.nonsense"),
+        (["--params", "mechanism.alpha_p"], "mechanism.alpha_p"),  # mit has no alpha_p
+        (["--samples", "0"], "--samples"),
+        (["--samples", "100"], "power of two"),
+        (["--mechanisms", "pid"], "pid"),
+        (["--range", "2:1"], "--range"),
+    ],
+)
 def test_bad_input_is_one_line_exit_2(tmp_path, capsys, argv, needle):
     out = tmp_path / "bad"
-    rc = main(["sensitivity", "--set", "sim.duration=1", "--mechanisms", "mit", "--out", str(out), *argv]
-              if "--mechanisms" not in argv else ["sensitivity", "--out", str(out), *argv])
+    rc = main(
+        ["sensitivity", "--set", "sim.duration=1", "--mechanisms", "mit", "--out", str(out), *argv]
+        if "--mechanisms" not in argv
+        else ["sensitivity", "--out", str(out), *argv]
+    )
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2
     assert len(err) == 1 and err[0].startswith("quadjax: error:") and needle in err[0], err
@@ -152,8 +184,12 @@ def test_qmc_sweep_designs_are_stratified(design):
     # a scrambled Sobol' design of 2^k points and a Latin hypercube both put exactly one
     # point in each of the n equal strata of every key
     n = 64
-    spec = qj.SweepSpec((qj.SweepParam("quad.c1", 0.0, 1.0), qj.SweepParam("mechanism.alpha_p", 1e-3, 1e-1, "log")),
-                        design=design, samples=n, seed=7)
+    spec = qj.SweepSpec(
+        (qj.SweepParam("quad.c1", 0.0, 1.0), qj.SweepParam("mechanism.alpha_p", 1e-3, 1e-1, "log")),
+        design=design,
+        samples=n,
+        seed=7,
+    )
     pts = qj.studies.design_points(spec)
     u = np.stack([pts[:, 0], (np.log(pts[:, 1]) - np.log(1e-3)) / (np.log(1e-1) - np.log(1e-3))], axis=1)
     for j in range(2):

@@ -68,7 +68,9 @@ def _flip(p, other):
 def _nan(p, other):  # right shape, a consistent header and checksum, but NaN metrics
     data, head = read_chunk(p)
     bad = np.full_like(data, np.nan)
-    write_chunk(p, bad, chunk_header(head["work"], head["mechanism"], head["chunk"], head["lo"], head["hi"], head["dtype"], bad))
+    write_chunk(
+        p, bad, chunk_header(head["work"], head["mechanism"], head["chunk"], head["lo"], head["hi"], head["dtype"], bad)
+    )
 
 
 @pytest.mark.parametrize("fault", [_truncate, _garbage, _swap, _flip, _nan], ids=lambda f: f.__name__[1:])
@@ -133,8 +135,25 @@ def _cli(spec, out, *extra, throttle=None):
     env = dict(os.environ)
     if throttle:
         env["QUADJAX_SWEEP_THROTTLE"] = str(throttle)
-    return subprocess.Popen([sys.executable, "-m", "quadjax.cli._cli", "sweep", str(spec), "--out", str(out), "--chunk", "1",
-                             "--quiet", *extra], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    return subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "quadjax.cli._cli",
+            "sweep",
+            str(spec),
+            "--out",
+            str(out),
+            "--chunk",
+            "1",
+            "--quiet",
+            *extra,
+        ],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
 
 
 def _wait_locked(out, p, timeout=120):

@@ -18,9 +18,9 @@ import pytest
 
 import quadjax as qj
 import quadjax.viz as qp
-from quadjax.studies import METRIC_COLUMNS
 from quadjax import SweepParam, SweepSpec
 from quadjax.cli._cli import main
+from quadjax.studies import METRIC_COLUMNS
 from quadjax.studies._robust import RobustnessReport, report_markdown, summarise
 from quadjax.studies._table import SweepResult
 from quadjax.viz._plots_study import best_table, plot_robustness, plot_sweep
@@ -48,7 +48,12 @@ def _result(keys, members, mechanisms=("mit",), diverged="truncated") -> SweepRe
 INF = float("inf")
 MIT = ("mit",)
 # member 1 diverged early with a tiny truncated index, member 3 later: neither may be "best"
-ONE_KEY = [((1.0,), 2.0, INF, "none"), ((2.0,), 0.01, 0.12, "gain"), ((3.0,), 1.0, INF, "none"), ((4.0,), 0.5, 0.40, "rate")]
+ONE_KEY = [
+    ((1.0,), 2.0, INF, "none"),
+    ((2.0,), 0.01, 0.12, "gain"),
+    ((3.0,), 1.0, INF, "none"),
+    ((4.0,), 0.5, 0.40, "rate"),
+]
 
 
 def _lines(info) -> list[str]:
@@ -172,7 +177,9 @@ def test_explicit_values_spanning_decades_get_a_log_axis_never_below_zero(tmp_pa
     keys = ["adapt.gamma_p", "quad.c1"]
     pts = [(g, c) for g in (5e4, 1e9) for c in (0.0, 0.5, 1.0)]
     res = _result(keys, [(p, 1.0 + i, INF, "none") for i, p in enumerate(pts)])
-    spec = SweepSpec((SweepParam("adapt.gamma_p", values=(5e4, 1e9)), SweepParam("quad.c1", values=(0.0, 0.5, 1.0))), mechanisms=MIT)
+    spec = SweepSpec(
+        (SweepParam("adapt.gamma_p", values=(5e4, 1e9)), SweepParam("quad.c1", values=(0.0, 0.5, 1.0))), mechanisms=MIT
+    )
     ax = plot_sweep(res, spec, tmp_path, "l2_e_pitch").info[0]["axes"][0]
     assert ax["xscale"] == "log" and ax["xlim"][0] > 0
     assert ax["yscale"] == "linear" and ax["ylim"][0] >= 0.0  # c1 >= 0: no cell reaches below 0
@@ -207,8 +214,10 @@ def test_plot_helpers_never_change_the_backend_and_the_cli_picks_agg():
     r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     assert r.stdout.split() == ["svg", "svg"], r.stdout
-    cli = ("import matplotlib; from quadjax.cli._cli import main; main(['sweep', 'missing.toml', '--out', 'x']); "
-           "print(matplotlib.rcParams._get_backend_or_none())")
+    cli = (
+        "import matplotlib; from quadjax.cli._cli import main; main(['sweep', 'missing.toml', '--out', 'x']); "
+        "print(matplotlib.rcParams._get_backend_or_none())"
+    )
     env.pop("MPLBACKEND")
     r = subprocess.run([sys.executable, "-c", cli], env=env, capture_output=True, text=True, timeout=300)
     assert r.stdout.split()[-1].lower() == "agg", (r.stdout, r.stderr)
@@ -255,7 +264,12 @@ def test_sensitivity_never_mixes_diverged_runs_into_its_indices():
 @pytest.mark.parametrize("diverged", ["truncated", "inf"])
 def test_robustness_quantiles_count_diverged_runs_as_worse_than_any_stable_run(tmp_path, diverged):
     keys = ["plant.mass"]
-    members = [((1.0,), 1.0, INF, "none"), ((1.1,), 2.0, INF, "none"), ((1.2,), 0.01, 0.2, "gain"), ((1.3,), 0.02, 0.3, "rate")]
+    members = [
+        ((1.0,), 1.0, INF, "none"),
+        ((1.1,), 2.0, INF, "none"),
+        ((1.2,), 0.01, 0.2, "gain"),
+        ((1.3,), 0.02, 0.3, "rate"),
+    ]
     res = _result(keys, members, diverged=diverged)
     s = summarise(res, ["mit"], keys, bound=10.0)["mit"]
     pitch = s["indices"]["l2_e_pitch"]
@@ -280,24 +294,45 @@ def test_robustness_quantiles_count_diverged_runs_as_worse_than_any_stable_run(t
 def test_sweep_figures_mark_diverged_members_in_legends_and_titles(tmp_path, diverged):
     res = _result(["quad.c1"], ONE_KEY, diverged=diverged)
     md = best_table(res, SweepSpec((SweepParam("quad.c1", values=(1.0, 2.0, 3.0, 4.0)),), mechanisms=MIT))
-    assert _ranked(md, "MIT") == [2, 0] and "Diverged (not ranked): members 1, 3; earliest member 1 at 0.12 s (gain)" in md
+    assert (
+        _ranked(md, "MIT") == [2, 0] and "Diverged (not ranked): members 1, 3; earliest member 1 at 0.12 s (gain)" in md
+    )
     spec = SweepSpec((SweepParam("quad.c1", values=(1.0, 2.0, 3.0, 4.0)),), mechanisms=MIT)
     scatter, ecdf = plot_sweep(res, spec, tmp_path, "l2_e_pitch").info
     assert "MIT (2 of 4 diverged)" in _lines(ecdf) and "MIT (2 of 4 diverged)" in _lines(scatter)
     assert "2 of 4 members diverged" in scatter["suptitle"]
     x, f = qp.ecdf([1.0, 2.0, INF, INF], count_inf=True)  # the curve ends at the stable fraction
     np.testing.assert_allclose(f, [0.25, 0.5])
-    grid = _result(["quad.c1", "quad.mass"], [((c, m), 1.0, INF if c < 2 else 0.3, "none" if c < 2 else "angle")
-                                               for c in (1.0, 2.0) for m in (1.0, 2.0)], diverged=diverged)
-    gspec = SweepSpec((SweepParam("quad.c1", values=(1.0, 2.0)), SweepParam("quad.mass", values=(1.0, 2.0))), mechanisms=MIT)
+    grid = _result(
+        ["quad.c1", "quad.mass"],
+        [((c, m), 1.0, INF if c < 2 else 0.3, "none" if c < 2 else "angle") for c in (1.0, 2.0) for m in (1.0, 2.0)],
+        diverged=diverged,
+    )
+    gspec = SweepSpec(
+        (SweepParam("quad.c1", values=(1.0, 2.0)), SweepParam("quad.mass", values=(1.0, 2.0))), mechanisms=MIT
+    )
     ax = plot_sweep(grid, gspec, tmp_path, "l2_e_pitch").info[0]["axes"][0]
     assert "(2 of 4 diverged)" in ax["title"] and "diverged" in [label for label, *_ in ax["lines"]]
 
 
 def test_robustness_command_reports_diverged_runs_everywhere(tmp_path, capsys):
     out = tmp_path / "rob"
-    argv = ["robustness", "--mechanisms", "mit", "--samples", "8", "--seed", "3", "--set", "sim.duration=0.5",
-            "--perturb", "adapt.gamma_d=loguniform:1e3:1e10", "--out", str(out), "--quiet"]
+    argv = [
+        "robustness",
+        "--mechanisms",
+        "mit",
+        "--samples",
+        "8",
+        "--seed",
+        "3",
+        "--set",
+        "sim.duration=0.5",
+        "--perturb",
+        "adapt.gamma_d=loguniform:1e3:1e10",
+        "--out",
+        str(out),
+        "--quiet",
+    ]
     assert main(argv) == 0
     console = capsys.readouterr().out
     res = _load_csv(out / "results.csv")

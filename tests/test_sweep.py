@@ -24,7 +24,9 @@ def _cfg():
 
 
 def test_grid_is_cartesian_product():
-    spec = SweepSpec((SweepParam("mechanism.alpha_p", 1e-3, 1e-1, "log", 3), SweepParam("quad.mass", values=(0.9, 1.1))))
+    spec = SweepSpec(
+        (SweepParam("mechanism.alpha_p", 1e-3, 1e-1, "log", 3), SweepParam("quad.mass", values=(0.9, 1.1)))
+    )
     pts = design_points(spec)
     assert pts.shape == (6, 2)
     np.testing.assert_allclose(sorted(set(pts[:, 0])), [1e-3, 1e-2, 1e-1])
@@ -47,7 +49,9 @@ def test_random_designs_are_seeded_and_in_range(design):
 
 def test_lhs_has_one_sample_per_stratum():
     n = 50
-    pts = design_points(SweepSpec((SweepParam("quad.c1", 0.0, 1.0), SweepParam("quad.mass", 1.0, 2.0)), design="lhs", samples=n, seed=0))
+    pts = design_points(
+        SweepSpec((SweepParam("quad.c1", 0.0, 1.0), SweepParam("quad.mass", 1.0, 2.0)), design="lhs", samples=n, seed=0)
+    )
     for j, (lo, hi) in enumerate(((0.0, 1.0), (1.0, 2.0))):
         strata = np.floor((pts[:, j] - lo) / (hi - lo) * n).astype(int)
         assert sorted(strata) == list(range(n))
@@ -71,12 +75,24 @@ BAD_SPECS = [
     ("design = 'grid'", "at least one swept key"),
     ('[set]\n"quad.mass" = 0\n[params."quad.c1"]\nlow = 0.1\nhigh = 1\nnum = 2', "quad.mass"),
     # every swept or fixed key must exist for every mechanism of the spec
-    ('mechanisms = ["mit", "mit_hosm"]\n[params."mechanism.alpha_p"]\nvalues = [0.01]', "mechanism 'mit' has no such key"),
-    ('mechanisms = ["mit_sm"]\n[set]\n"mechanism.alpha_p" = 0.1\n[params."quad.c1"]\nvalues = [0.5]', "valid keys of 'mit_sm': mechanism.beta_p, mechanism.beta_v"),
-    ('mechanisms = ["mit_twisting", "mit_hosm"]\n[params."mechanism.diff.lambda2"]\nvalues = [1.0]', "mechanism 'mit_twisting' has no such key"),
+    (
+        'mechanisms = ["mit", "mit_hosm"]\n[params."mechanism.alpha_p"]\nvalues = [0.01]',
+        "mechanism 'mit' has no such key",
+    ),
+    (
+        'mechanisms = ["mit_sm"]\n[set]\n"mechanism.alpha_p" = 0.1\n[params."quad.c1"]\nvalues = [0.5]',
+        "valid keys of 'mit_sm': mechanism.beta_p, mechanism.beta_v",
+    ),
+    (
+        'mechanisms = ["mit_twisting", "mit_hosm"]\n[params."mechanism.diff.lambda2"]\nvalues = [1.0]',
+        "mechanism 'mit_twisting' has no such key",
+    ),
     # a 0.1.0 mechanism key is only translated when every mechanism of the spec owns it
     ('mechanisms = ["mit", "mit_hosm"]\n[params."hosm.alpha_p"]\nvalues = [0.01]', "mechanism.alpha_p"),
-    ('mechanisms = ["mit_sm"]\n[set]\n"hosm.alpha_p" = 0.1\n[params."quad.c1"]\nvalues = [0.5]', "mechanism.alpha_p of mechanism 'mit_hosm' only"),
+    (
+        'mechanisms = ["mit_sm"]\n[set]\n"hosm.alpha_p" = 0.1\n[params."quad.c1"]\nvalues = [0.5]',
+        "mechanism.alpha_p of mechanism 'mit_hosm' only",
+    ),
 ]
 
 
@@ -102,7 +118,10 @@ def test_bad_spec_cli_writes_nothing(tmp_path, capsys):
 
 def test_sweep_matches_individual_runs_and_axis_index():
     cfg = _cfg()
-    spec = SweepSpec((SweepParam("reference.omega_n[1]", values=(3.0, 6.0)), SweepParam("quad.mass", values=(0.8, 1.2))), mechanisms=("mit_sm",))
+    spec = SweepSpec(
+        (SweepParam("reference.omega_n[1]", values=(3.0, 6.0)), SweepParam("quad.mass", values=(0.8, 1.2))),
+        mechanisms=("mit_sm",),
+    )
     res = sweep(cfg, spec, None, chunk=2, progress=False)
     assert len(res.rows) == 4
     for row in res.rows:
@@ -115,12 +134,16 @@ def test_sweep_matches_individual_runs_and_axis_index():
 
 def test_nominal_and_plant_keys_sweep_independently_in_any_order():
     cfg = qj.apply_overrides(qj.paper("mit"), {"sim.duration": 0.3})
-    spec = SweepSpec((SweepParam("plant.mass", values=(0.8, 1.3)), SweepParam("quad.mass", values=(0.9, 1.1))), mechanisms=("mit",))
+    spec = SweepSpec(
+        (SweepParam("plant.mass", values=(0.8, 1.3)), SweepParam("quad.mass", values=(0.9, 1.1))), mechanisms=("mit",)
+    )
     res = sweep(cfg, spec, None, chunk=4, progress=False)
     for i, (p, q) in enumerate(zip(res.column("plant.mass"), res.column("quad.mass"))):
         ref = cfg.set("quad.mass", float(q)).set("plant.mass", float(p))
         assert float(ref.plant.mass) == p and float(ref.quad.mass) == q
-        np.testing.assert_allclose(res.column("l2_e_pitch")[i], float(qj.simulate(ref, log=False).metrics.l2_e[1]), rtol=1e-12)
+        np.testing.assert_allclose(
+            res.column("l2_e_pitch")[i], float(qj.simulate(ref, log=False).metrics.l2_e[1]), rtol=1e-12
+        )
     with pytest.raises(ConfigError, match=r"0\.1\.0 key \(now mechanism\.alpha_p\)"):
         sweep(cfg, SweepSpec((SweepParam("hosm.alpha_p", values=(0.01,)),)), progress=False)
 
@@ -136,7 +159,13 @@ def test_diverging_member_is_flagged_and_others_unaffected():
     assert np.isinf(ft[0]) and np.isinf(ft[2]) and 0 < ft[1] < 3.0
     for col in res.columns[3:-3]:  # every index but fail_time, fail_reason and status
         assert np.all(np.isfinite(res.column(col).astype(float)[[0, 2]])), col
-    alone = sweep(cfg, SweepSpec((SweepParam("mechanism.alpha_p", values=(0.005, 0.01, 0.01)),), mechanisms=("mit_hosm",)), None, chunk=3, progress=False)
+    alone = sweep(
+        cfg,
+        SweepSpec((SweepParam("mechanism.alpha_p", values=(0.005, 0.01, 0.01)),), mechanisms=("mit_hosm",)),
+        None,
+        chunk=3,
+        progress=False,
+    )
     for col in ("l2_e_pitch", "l2_u_roll", "pos_rms_total"):
         v, w = res.column(col).astype(float), alone.column(col).astype(float)
         assert v[0] == w[0] and v[2] == w[1], col
@@ -144,25 +173,33 @@ def test_diverging_member_is_flagged_and_others_unaffected():
 
 def test_spec_file_keys_of_0_1_0_translate_with_one_warning_each(tmp_path):
     p = tmp_path / "old.toml"
-    p.write_text('mechanisms = ["mit_hosm"]\n[set]\n"sim.duration" = 0.3\n"hosm.alpha_v" = 0.007\n'
-                 '[params."hosm.alpha_p"]\nvalues = [0.004, 0.02]\n')
+    p.write_text(
+        'mechanisms = ["mit_hosm"]\n[set]\n"sim.duration" = 0.3\n"hosm.alpha_v" = 0.007\n'
+        '[params."hosm.alpha_p"]\nvalues = [0.004, 0.02]\n'
+    )
     with pytest.warns(qj.QuadjaxDeprecationWarning) as rec:
         cfg, spec = load_sweep_spec(p)
     msgs = [str(w.message) for w in rec if issubclass(w.category, qj.QuadjaxDeprecationWarning)]
-    assert len(msgs) == 2 and any("mechanism.alpha_p" in m for m in msgs) and any("mechanism.alpha_v" in m for m in msgs)
+    assert (
+        len(msgs) == 2 and any("mechanism.alpha_p" in m for m in msgs) and any("mechanism.alpha_v" in m for m in msgs)
+    )
     assert [q.key for q in spec.params] == ["mechanism.alpha_p"] and spec.fixed == (("mechanism.alpha_v", 0.007),)
     res = sweep(cfg, spec, None, chunk=2, progress=False)
     for i, a in enumerate((0.004, 0.02)):
         ref = qj.simulate(cfg.set("mechanism.alpha_v", 0.007).set("mechanism.alpha_p", a), log=False).metrics
-        np.testing.assert_allclose(res.column("l2_e_pitch")[i], float(ref.l2_e[1]), rtol=1e-12)  # vmap: last-bit rounding
+        np.testing.assert_allclose(
+            res.column("l2_e_pitch")[i], float(ref.l2_e[1]), rtol=1e-12
+        )  # vmap: last-bit rounding
 
 
 def test_each_mechanism_runs_its_own_object_with_the_fixed_keys(tmp_path):
     """A spec name equal to the base config's mechanism runs that object (its numbers);
     another name runs the registered defaults; [set] mechanism.* keys apply to each."""
     p = tmp_path / "spec.toml"
-    p.write_text('preset = "paper"\nmechanisms = ["mit_twisting", "mit_hosm"]\n[set]\n"sim.duration" = 0.3\n'
-                 '"mechanism.diff.lambda0" = 2.5\n[params."quad.c1"]\nvalues = [0.2, 0.9]\n')
+    p.write_text(
+        'preset = "paper"\nmechanisms = ["mit_twisting", "mit_hosm"]\n[set]\n"sim.duration" = 0.3\n'
+        '"mechanism.diff.lambda0" = 2.5\n[params."quad.c1"]\nvalues = [0.2, 0.9]\n'
+    )
     with pytest.raises(ConfigError, match="mechanism 'mit_twisting' has no such key"):
         load_sweep_spec(p, ["mechanism.alpha_v=0.02"])  # alpha_v is HOSM's only
     cfg, spec = load_sweep_spec(p)
@@ -195,7 +232,14 @@ high = 1.0
 
 
 def _run_cli(args, env=None, **kw):
-    return subprocess.Popen([sys.executable, "-m", "quadjax.cli._cli", *args], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kw)
+    return subprocess.Popen(
+        [sys.executable, "-m", "quadjax.cli._cli", *args],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        **kw,
+    )
 
 
 def test_kill_and_resume_gives_identical_table(tmp_path):

@@ -24,16 +24,25 @@ def _cfg(duration=0.3):
 
 def _expected(m, i=None):
     """The flat names, built field by field from the Metrics record (independent of the view)."""
-    g = (lambda x: np.asarray(x, dtype=np.float64).reshape(-1, *np.shape(x)[np.ndim(m.ok):])[i]) if i is not None else np.asarray
+    g = (
+        (lambda x: np.asarray(x, dtype=np.float64).reshape(-1, *np.shape(x)[np.ndim(m.ok) :])[i])
+        if i is not None
+        else np.asarray
+    )
     out = {}
     for field, names in (("l2_e", "l2_e_{}"), ("l2_ec", "l2_ec_{}"), ("l2_u", "l2_u_{}")):
         for k, a in enumerate(("roll", "pitch", "yaw")):
             out[names.format(a)] = float(g(getattr(m, field))[k])
     for k, a in enumerate("xyz"):
         out[f"pos_rms_{a}"] = float(g(m.pos_rms)[k])
-    out.update(pos_rms_total=float(g(m.pos_rms_total)), max_angle_deg=float(g(m.max_angle)),
-               saturated_fraction=float(g(m.saturated_fraction)), fail_time=float(g(m.fail_time)),
-               fail_reason=FAIL_REASONS[int(g(m.fail_reason))], status="ok" if bool(g(m.ok)) else "diverged")
+    out.update(
+        pos_rms_total=float(g(m.pos_rms_total)),
+        max_angle_deg=float(g(m.max_angle)),
+        saturated_fraction=float(g(m.saturated_fraction)),
+        fail_time=float(g(m.fail_time)),
+        fail_reason=FAIL_REASONS[int(g(m.fail_reason))],
+        status="ok" if bool(g(m.ok)) else "diverged",
+    )
     return out
 
 
@@ -62,15 +71,22 @@ def test_batched_metrics_are_one_dataframe_and_match_single_runs():
     assert df["fail_reason"][1] in FAIL_REASONS[1:] and df["fail_time"][1] < 3.0
     # member 4 (row 1, column 1) alone gives the same numbers (C order of the flattened axes)
     alone = qj.simulate(hosm.set("mechanism.alpha_p", 0.004), log=False).metrics.to_dict()
-    np.testing.assert_allclose([df.iloc[4][c] for c in qj.studies.METRIC_COLUMNS if c != "fail_reason"],
-                               [alone[c] for c in qj.studies.METRIC_COLUMNS if c != "fail_reason"], rtol=1e-6)
+    np.testing.assert_allclose(
+        [df.iloc[4][c] for c in qj.studies.METRIC_COLUMNS if c != "fail_reason"],
+        [alone[c] for c in qj.studies.METRIC_COLUMNS if c != "fail_reason"],
+        rtol=1e-6,
+    )
 
 
 def test_metrics_dict_uses_the_same_names():
     m = qj.simulate(_cfg()).metrics
     flat, nested = m.to_dict(), qj.studies.metrics_dict(m)
-    for group, keys in (("l2_e", ("roll", "pitch", "yaw")), ("l2_ec", ("roll", "pitch", "yaw")),
-                        ("l2_u", ("roll", "pitch", "yaw")), ("pos_rms", ("x", "y", "z"))):
+    for group, keys in (
+        ("l2_e", ("roll", "pitch", "yaw")),
+        ("l2_ec", ("roll", "pitch", "yaw")),
+        ("l2_u", ("roll", "pitch", "yaw")),
+        ("pos_rms", ("x", "y", "z")),
+    ):
         assert nested[group] == {k: flat[f"{group}_{k}"] for k in keys}
     for k in ("pos_rms_total", "max_angle_deg", "saturated_fraction", "fail_time", "fail_reason", "status"):
         assert nested[k] == flat[k]
@@ -105,7 +121,10 @@ def test_sweep_csv_parquet_and_dataframes_agree(swept):
         assert list(df["fail_reason"]) == [str(x) for x in res.column("fail_reason")]
         for c in ("mechanism.alpha_p", *qj.studies.METRIC_COLUMNS[:-1]):
             np.testing.assert_array_equal(df[c].to_numpy(dtype=float), res.column(c).astype(float), err_msg=c)
-    assert res.column("fail_reason")[1] in FAIL_REASONS[1:] and list(res.column("fail_reason")[[0, 2]]) == ["none", "none"]
+    assert res.column("fail_reason")[1] in FAIL_REASONS[1:] and list(res.column("fail_reason")[[0, 2]]) == [
+        "none",
+        "none",
+    ]
     assert res.to_arrow().schema.field("member").type == pa.int64()
     assert res.to_polars().schema["fail_reason"] == pl.String
     # the sweep's rows are the single runs' flat dicts
@@ -122,8 +141,10 @@ def test_to_parquet_round_trip(swept, tmp_path):
     assert back.columns == res.columns and back["fail_time"].to_list()[0] == math.inf
 
 
-@pytest.mark.parametrize("method, module", [("to_pandas", "pandas"), ("to_polars", "polars"), ("to_arrow", "pyarrow"),
-                                            ("parquet_bytes", "pyarrow")])
+@pytest.mark.parametrize(
+    "method, module",
+    [("to_pandas", "pandas"), ("to_polars", "polars"), ("to_arrow", "pyarrow"), ("parquet_bytes", "pyarrow")],
+)
 def test_missing_library_names_the_tables_extra(method, module, monkeypatch):
     res = SweepResult(["mechanism", "member", "l2_e_pitch"], [["mit", 0, 1.5]])
     monkeypatch.setitem(sys.modules, module, None)  # import now raises ImportError

@@ -135,7 +135,9 @@ def test_simulate_and_exact_limits(deadzone):
     frozen = qj.simulate(base.with_mechanism("mit_deadzone").set("mechanism.width", 1e6), log=True)
     still = qj.simulate(qj.set_many(base.with_mechanism("mit"), {"adapt.gamma_p": 0.0, "adapt.gamma_d": 0.0}), log=True)
     _assert_runs_equal(frozen, still)
-    np.testing.assert_array_equal(np.asarray(frozen.log.kp), np.broadcast_to(np.asarray(frozen.log.kp[0]), frozen.log.kp.shape))
+    np.testing.assert_array_equal(
+        np.asarray(frozen.log.kp), np.broadcast_to(np.asarray(frozen.log.kp[0]), frozen.log.kp.shape)
+    )
 
 
 def test_toml_round_trip(deadzone, tmp_path):
@@ -153,7 +155,9 @@ def test_toml_round_trip(deadzone, tmp_path):
 
 def test_sweep_over_width(deadzone):
     cfg = _base()
-    spec = qj.SweepSpec(params=(qj.SweepParam("mechanism.width", low=1e-4, high=1e-2, num=3),), mechanisms=("mit_deadzone",))
+    spec = qj.SweepSpec(
+        params=(qj.SweepParam("mechanism.width", low=1e-4, high=1e-2, num=3),), mechanisms=("mit_deadzone",)
+    )
     res = qj.sweep(cfg, spec, progress=False)
     assert len(res.rows) == 3
     assert set(res.column("mechanism")) == {"mit_deadzone"}
@@ -191,7 +195,11 @@ def test_paper_tables_have_a_dead_zone_row(deadzone):
     results, logs = qj.run_paper(cfg, mechanisms=["mit", "mit_deadzone"])
     assert list(results) == ["mit", "mit_deadzone"]
     md = qj.studies.tables_markdown(results, qj.studies.ordering_claims(results))
-    rows = [[c.strip() for c in line.strip().strip("|").split("|")] for line in md.splitlines() if line.startswith("| MIT dead-zone |")]
+    rows = [
+        [c.strip() for c in line.strip().strip("|").split("|")]
+        for line in md.splitlines()
+        if line.startswith("| MIT dead-zone |")
+    ]
     assert len(rows) == 4, md  # the three angle tables and the position table
     m = qj.simulate(cfg.with_mechanism("mit_deadzone"), log=True).metrics
     for axis, row in zip((1, 0, 2), rows[:3]):  # pitch, roll, yaw

@@ -133,8 +133,9 @@ def _all_toys():
 def test_toy_controller_is_the_paper_law_with_adaptation_off(toys):
     paper = _base(**{"adapt.gamma_p": 0.0, "adapt.gamma_d": 0.0})
     kp0 = np.asarray(paper.adapt.kp0_scale) * np.asarray(paper.reference.omega_n) ** 2
-    kd0 = np.asarray(paper.adapt.kd0_scale) * (2 * np.asarray(paper.reference.zeta) * np.asarray(paper.reference.omega_n)
-                                               - np.asarray(paper.quad.c1))
+    kd0 = np.asarray(paper.adapt.kd0_scale) * (
+        2 * np.asarray(paper.reference.zeta) * np.asarray(paper.reference.omega_n) - np.asarray(paper.quad.c1)
+    )
     toy = qj.set_many(_base(controller="toy_fixed_pd"), {"controller.kp": kp0, "controller.kd": kd0})
     assert isinstance(toy.controller, FixedPD)
     a, b = qj.simulate(paper), qj.simulate(toy)
@@ -204,8 +205,9 @@ def test_toys_in_tune(toys):
 
 
 def test_toys_in_robustness(toys):
-    rep = qj.robustness(_all_toys(), [qj.studies.parse_perturbation("plant.c1=uniform:0.5:1.5")], 4, mechanisms=("mit",),
-                        progress=False)
+    rep = qj.robustness(
+        _all_toys(), [qj.studies.parse_perturbation("plant.c1=uniform:0.5:1.5")], 4, mechanisms=("mit",), progress=False
+    )
     ind = rep.summary["mit"]["indices"]
     assert "itae_e_pitch" in ind and ind["itae_e_pitch"]["stable"]["n"] == 4
 

@@ -139,7 +139,9 @@ def test_float32_matches_float64_paper_preset(mechanism):
     assert m32.l2_e.dtype == jnp.float32 and m64.l2_e.dtype == jnp.float64
     assert bool(m32.ok) and bool(m64.ok)
     for name in ("l2_e", "l2_ec", "l2_u"):
-        np.testing.assert_allclose(np.asarray(getattr(m32, name), np.float64), getattr(m64, name), rtol=1e-2, err_msg=name)
+        np.testing.assert_allclose(
+            np.asarray(getattr(m32, name), np.float64), getattr(m64, name), rtol=1e-2, err_msg=name
+        )
     # z is not simulated in the reduced model (its RMS is exactly 0): compare x and y
     np.testing.assert_allclose(np.asarray(m32.pos_rms[:2], np.float64), m64.pos_rms[:2], rtol=1e-2)
 
@@ -158,8 +160,12 @@ def _loss(cfg):
 _grad = jax.jit(jax.grad(_loss))
 
 #: the mechanism's own gain whose gradient must be non-zero (MIT has none: its rate)
-OWN_GAIN = {"mit": "adapt.gamma_p", "mit_sm": "mechanism.beta_p", "mit_twisting": "mechanism.beta_x",
-            "mit_hosm": "mechanism.alpha_p"}
+OWN_GAIN = {
+    "mit": "adapt.gamma_p",
+    "mit_sm": "mechanism.beta_p",
+    "mit_twisting": "mechanism.beta_x",
+    "mit_hosm": "mechanism.alpha_p",
+}
 
 
 def _grad_cfg(mechanism, duration=0.4):
@@ -168,7 +174,9 @@ def _grad_cfg(mechanism, duration=0.4):
         # MIT itself is smooth; its case carries the full model's own square roots instead:
         # a 2 rad yaw step makes the mixer ask for negative w² on two rotors, clipped to 0
         # (w = √0), while roll and pitch errors stay exactly 0 (L2 = √0).
-        cfg = cfg.with_model("full").set("trajectory", qj.Hover(position=np.array([0.0, 0.0, 1.0]), yaw=np.asarray(2.0)))
+        cfg = cfg.with_model("full").set(
+            "trajectory", qj.Hover(position=np.array([0.0, 0.0, 1.0]), yaw=np.asarray(2.0))
+        )
     return cfg
 
 
@@ -204,7 +212,9 @@ def _direction(cfg, scales):
     d = jax.tree_util.tree_map(lambda x: np.zeros_like(np.asarray(x)), cfg)
     for (section, field), s in scales.items():
         sec = getattr(d, section)
-        d = d.replace(**{section: dataclasses.replace(sec, **{field: np.broadcast_to(s, np.shape(getattr(sec, field))).copy()})})
+        d = d.replace(
+            **{section: dataclasses.replace(sec, **{field: np.broadcast_to(s, np.shape(getattr(sec, field))).copy()})}
+        )
     return d
 
 
@@ -227,7 +237,10 @@ def test_gradient_equals_central_differences():
         },
     )
     g = _grad(cfg)
-    ad = sum(float(np.sum(np.asarray(a) * np.asarray(b))) for a, b in zip(jax.tree_util.tree_leaves(g), jax.tree_util.tree_leaves(direction)))
+    ad = sum(
+        float(np.sum(np.asarray(a) * np.asarray(b)))
+        for a, b in zip(jax.tree_util.tree_leaves(g), jax.tree_util.tree_leaves(direction))
+    )
     fd = _directional_fd(cfg, direction, 1e-4)
     fd2 = _directional_fd(cfg, direction, 2e-4)
     assert abs(fd - fd2) < 1e-3 * abs(fd)  # the finite difference itself has converged

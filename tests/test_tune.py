@@ -24,16 +24,28 @@ def test_tune_lowers_cost_and_compiles_once():
     assert res.history["compiles"] == 1  # one trace of the update step for 8 steps with 8 values of ε
     # the returned config's exact cost is what the tuner reports
     m = qj.simulate(res.config, log=False).metrics
-    assert float(qj.studies.tuning_cost(m, res.config, qj.studies.CostWeights())) == pytest.approx(res.tuned_cost, rel=1e-4)
+    assert float(qj.studies.tuning_cost(m, res.config, qj.studies.CostWeights())) == pytest.approx(
+        res.tuned_cost, rel=1e-4
+    )
     assert isinstance(res.config.smoothing, qj.Exact)
     assert res.keys == ["mechanism.alpha_p", "mechanism.alpha_v", "reference.omega_n"]
     assert res.tuned_values["mechanism.alpha_p"] != res.initial_values["mechanism.alpha_p"]
-    np.testing.assert_array_equal(res.config.get("mechanism.alpha_p"), np.full(3, res.tuned_values["mechanism.alpha_p"]))
+    np.testing.assert_array_equal(
+        res.config.get("mechanism.alpha_p"), np.full(3, res.tuned_values["mechanism.alpha_p"])
+    )
 
 
 def test_multistart_robust_and_bounds():
     cfg = _cfg("mit_sm")
-    res = qj.tune(cfg, ["beta"], steps=3, starts=3, robust=qj.studies.Robust(samples=3, risk="cvar", alpha=0.5), bounds={"mechanism.beta_p": (1e-3, 2e-2)}, progress=False)
+    res = qj.tune(
+        cfg,
+        ["beta"],
+        steps=3,
+        starts=3,
+        robust=qj.studies.Robust(samples=3, risk="cvar", alpha=0.5),
+        bounds={"mechanism.beta_p": (1e-3, 2e-2)},
+        progress=False,
+    )
     cost = np.asarray(res.history["smoothed_cost"])
     assert cost.shape == (3, 3) and np.all(np.isfinite(cost))
     vals = np.asarray(res.history["values"])[:, :, 0]
@@ -49,10 +61,14 @@ def test_smoothed_tuning_anneals_and_returns_exact_mode():
     assert res.history["compiles"] == 1  # ε is traced: annealing never recompiles
     # the first smoothed cost is the start's cost with Smooth(ε = 1e-2), computed here independently
     m = qj.simulate(cfg.set("smoothing", "smooth").set("smoothing.eps", 1e-2), log=False).metrics
-    assert res.history["smoothed_cost"][0][0] == pytest.approx(float(qj.studies.tuning_cost(m, cfg, qj.studies.CostWeights())), rel=1e-9)
+    assert res.history["smoothed_cost"][0][0] == pytest.approx(
+        float(qj.studies.tuning_cost(m, cfg, qj.studies.CostWeights())), rel=1e-9
+    )
     assert isinstance(res.config.smoothing, qj.Exact) and isinstance(cfg.smoothing, qj.Exact)
     m = qj.simulate(res.config, log=False).metrics
-    assert float(qj.studies.tuning_cost(m, res.config, qj.studies.CostWeights())) == pytest.approx(res.tuned_cost, rel=1e-4)
+    assert float(qj.studies.tuning_cost(m, res.config, qj.studies.CostWeights())) == pytest.approx(
+        res.tuned_cost, rel=1e-4
+    )
     assert res.tuned_cost <= res.initial_cost
 
 
@@ -87,7 +103,10 @@ def test_bad_requests(kwargs, words):
     [
         (["--mechanism", "mit", "--params", "beta", "--steps", "3"], "does not apply"),
         (["--mechanism", "mit_hosm", "--params", "alpha", "--steps", "0"], "--steps"),
-        (["--mechanism", "mit_hosm", "--params", "alpha", "--steps", "3", "--bounds", "mechanism.alpha_p=0.1:1"], "excludes the start"),
+        (
+            ["--mechanism", "mit_hosm", "--params", "alpha", "--steps", "3", "--bounds", "mechanism.alpha_p=0.1:1"],
+            "excludes the start",
+        ),
         (["--mechanism", "mit_hosm", "--params", "alpha", "--bounds", "mechanism.alpha_p"], "KEY=LOW:HIGH"),
         (["--mechanism", "mit_hosm", "--params", "alpha", "--weights", "x=1"], "--weights"),
         (["--mechanism", "mit_hosm", "--params", "wobble"], "unknown parameter"),
@@ -102,8 +121,32 @@ def test_cli_bad_requests_write_nothing(tmp_path, capsys, argv, words):
 
 def test_cli_tune_then_simulate_reproduces(tmp_path, capsys):
     out = tmp_path / "t"
-    assert main(["tune", "--mechanism", "mit_sm", "--params", "gamma,beta", "--steps", "4", "--set", "sim.duration=0.8", "--out", str(out)]) == 0
-    for name in ("config.toml", "config_initial.toml", "history.json", "metrics.json", "convergence.png", "before_after.png"):
+    assert (
+        main(
+            [
+                "tune",
+                "--mechanism",
+                "mit_sm",
+                "--params",
+                "gamma,beta",
+                "--steps",
+                "4",
+                "--set",
+                "sim.duration=0.8",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
+    for name in (
+        "config.toml",
+        "config_initial.toml",
+        "history.json",
+        "metrics.json",
+        "convergence.png",
+        "before_after.png",
+    ):
         assert (out / name).is_file(), name
     m = json.loads((out / "metrics.json").read_text())
     assert m["after"]["cost"] <= m["before"]["cost"]

@@ -32,23 +32,39 @@ import threading
 import warnings
 
 from ..config._advice import QuadjaxInertSettingWarning
-from ._commands import cmd_config, cmd_paper, cmd_simulate
-from ._commands_study import cmd_robustness, cmd_sweep, cmd_tune
-from ._commands_sensitivity import cmd_sensitivity
-from ..parallel import setup_devices
-from ..core._errors import ConfigError
-from ..viz._figures import FORMATS, use_agg_unless_chosen
 from ..config._legacy import QuadjaxDeprecationWarning
 from ..config._memory import budget_override
+from ..core._errors import ConfigError
+from ..parallel import setup_devices
+from ..viz._figures import FORMATS, use_agg_unless_chosen
+from ._commands import cmd_config, cmd_paper, cmd_simulate
+from ._commands_sensitivity import cmd_sensitivity
+from ._commands_study import cmd_robustness, cmd_sweep, cmd_tune
 from ._outdir import check_interrupt, interrupt_guard
 from ._rerun import cmd_rerun
 
-__all__ = ["main", "build_parser", "COMMANDS", "UsageError", "MAX_BATCH", "MAX_CHUNK", "PLUGIN_GROUP", "PluginError",
-           "load_plugins"]
+__all__ = [
+    "main",
+    "build_parser",
+    "COMMANDS",
+    "UsageError",
+    "MAX_BATCH",
+    "MAX_CHUNK",
+    "PLUGIN_GROUP",
+    "PluginError",
+    "load_plugins",
+]
 
-COMMANDS = {"simulate": cmd_simulate, "paper": cmd_paper, "sweep": cmd_sweep, "tune": cmd_tune,
-            "robustness": cmd_robustness, "sensitivity": cmd_sensitivity, "config": cmd_config,
-            "rerun": cmd_rerun}
+COMMANDS = {
+    "simulate": cmd_simulate,
+    "paper": cmd_paper,
+    "sweep": cmd_sweep,
+    "tune": cmd_tune,
+    "robustness": cmd_robustness,
+    "sensitivity": cmd_sensitivity,
+    "config": cmd_config,
+    "rerun": cmd_rerun,
+}
 MAX_BATCH = 10**5  # --starts, --robust: vmapped lanes of a gradient run
 MAX_CHUNK = 2**16  # members per compiled call
 MAX_STEPS = 10**6  # tuning steps
@@ -76,8 +92,11 @@ def load_plugins(modules=()) -> None:
             if inspect.isfunction(obj):
                 obj()
         except Exception as exc:  # noqa: BLE001  (whatever the plugin raised: one line naming it)
-            raise PluginError(f"plugin entry point {ep.name} = {ep.value} (group {PLUGIN_GROUP}) failed to load: "
-                              f"{type(exc).__name__}: {exc}", 1) from None
+            raise PluginError(
+                f"plugin entry point {ep.name} = {ep.value} (group {PLUGIN_GROUP}) failed to load: "
+                f"{type(exc).__name__}: {exc}",
+                1,
+            ) from None
     for name in modules:
         try:
             importlib.import_module(name)
@@ -96,6 +115,7 @@ def _bad(text, allowed: str):
 
 def integer(lo: int, hi: int):
     """An argparse type: an integer in ``[lo, hi]``."""
+
     def parse(text: str) -> int:
         try:
             v = int(text, 10)
@@ -104,6 +124,7 @@ def integer(lo: int, hi: int):
         if not lo <= v <= hi:
             raise _bad(text, f"must be an integer in [{lo}, {hi}]")
         return v
+
     return parse
 
 
@@ -123,6 +144,7 @@ def one_of(*choices: str):
         if text not in choices:
             raise _bad(text, "must be one of " + ", ".join(map(repr, choices)))
         return text
+
     return parse
 
 
@@ -141,15 +163,28 @@ def byte_size(text: str) -> float:
 
 def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("config", nargs="?", help="TOML experiment file (default: the paper preset)")
-    p.add_argument("--preset", default=None, help="base preset: paper, os4 or paper-tuned (default: the file's `preset`, else paper)")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="override one key, e.g. --set sim.dt=0.002 or --set mechanism.alpha_p=0.01 (repeatable)")
-    p.add_argument("--model", metavar="NAME", help="plant model, a registered name such as reduced or full (sets model)")
+    p.add_argument(
+        "--preset",
+        default=None,
+        help="base preset: paper, os4 or paper-tuned (default: the file's `preset`, else paper)",
+    )
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override one key, e.g. --set sim.dt=0.002 or --set mechanism.alpha_p=0.01 (repeatable)",
+    )
+    p.add_argument(
+        "--model", metavar="NAME", help="plant model, a registered name such as reduced or full (sets model)"
+    )
     p.add_argument("--x64", action="store_true", help="compute in float64 (default float32)")
 
 
 def _figure_format(p) -> None:
-    p.add_argument("--format", type=one_of(*FORMATS), default="png", help="figure file format: png (default), or vector pdf, svg")
+    p.add_argument(
+        "--format", type=one_of(*FORMATS), default="png", help="figure file format: png (default), or vector pdf, svg"
+    )
 
 
 def _staged_command(sub, name: str, text: str, out_default: str | None = None):
@@ -158,20 +193,35 @@ def _staged_command(sub, name: str, text: str, out_default: str | None = None):
     p = sub.add_parser(name, help=text)
     _common(p)
     where = f" (default: ./{out_default})" if out_default else ""
-    p.add_argument("--out", required=out_default is None, default=out_default,
-                   help=f"output directory{where}; replaced as a whole when the run is complete")
+    p.add_argument(
+        "--out",
+        required=out_default is None,
+        default=out_default,
+        help=f"output directory{where}; replaced as a whole when the run is complete",
+    )
     _figure_format(p)
     return p
 
 
 def _add_simulate(sub) -> None:
-    s = _staged_command(sub, "simulate", "run one closed-loop simulation and write run.npz, metrics.json, config.toml and figures")
-    s.add_argument("--mechanism", metavar="NAME", help="adjustment mechanism, a registered name such as mit_sm (applied before --set)")
+    s = _staged_command(
+        sub, "simulate", "run one closed-loop simulation and write run.npz, metrics.json, config.toml and figures"
+    )
+    s.add_argument(
+        "--mechanism",
+        metavar="NAME",
+        help="adjustment mechanism, a registered name such as mit_sm (applied before --set)",
+    )
     s.add_argument("--no-plots", action="store_true", help="skip the figures")
 
 
 def _add_paper(sub) -> None:
-    _staged_command(sub, "paper", "the main job: every registered mechanism on the paper preset, Tables 1-3 and Figs 4-26", "quadjax-paper")
+    _staged_command(
+        sub,
+        "paper",
+        "the main job: every registered mechanism on the paper preset, Tables 1-3 and Figs 4-26",
+        "quadjax-paper",
+    )
 
 
 def dask_address(text: str) -> str:
@@ -187,20 +237,37 @@ def dask_address(text: str) -> str:
 
 
 def _dask_option(p) -> None:
-    p.add_argument("--dask", type=dask_address, default=None, metavar="ADDRESS",
-                   help="run the chunks as Dask tasks: local:N (N worker processes here), tcp://HOST:PORT or a "
-                        "scheduler file of a running cluster (needs quadjax[dask]; docs/cluster.md)")
+    p.add_argument(
+        "--dask",
+        type=dask_address,
+        default=None,
+        metavar="ADDRESS",
+        help="run the chunks as Dask tasks: local:N (N worker processes here), tcp://HOST:PORT or a "
+        "scheduler file of a running cluster (needs quadjax[dask]; docs/cluster.md)",
+    )
 
 
 def _add_sweep(sub) -> None:
-    w = sub.add_parser("sweep", help="sweep thousands of settings (vmapped, chunked, resumable); writes results.csv, manifest.json and plots")
+    w = sub.add_parser(
+        "sweep",
+        help="sweep thousands of settings (vmapped, chunked, resumable); writes results.csv, manifest.json and plots",
+    )
     w.add_argument("spec", help="sweep spec TOML (base config, mechanisms, swept keys with ranges)")
     w.add_argument("--out", required=True, help="output directory")
     w.add_argument("--resume", action="store_true", help="continue an interrupted sweep in --out")
-    w.add_argument("--chunk", type=integer(1, MAX_CHUNK), default=None, help="members per compiled call (default: from a memory budget)")
-    w.add_argument("--index", default=None, help="index for the plots and the best-members table (default l2_e_pitch; "
-                   "pos_rms_total when the reference model is swept: L2[e] rewards a slow reference model; "
-                   "fail_time ranks the latest failure best; smaller is better for every other index)")
+    w.add_argument(
+        "--chunk",
+        type=integer(1, MAX_CHUNK),
+        default=None,
+        help="members per compiled call (default: from a memory budget)",
+    )
+    w.add_argument(
+        "--index",
+        default=None,
+        help="index for the plots and the best-members table (default l2_e_pitch; "
+        "pos_rms_total when the reference model is swept: L2[e] rewards a slow reference model; "
+        "fail_time ranks the latest failure best; smaller is better for every other index)",
+    )
     w.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a base-config key")
     w.add_argument("--x64", action="store_true", help="compute in float64")
     w.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -209,36 +276,85 @@ def _add_sweep(sub) -> None:
 
 
 def _add_tune(sub) -> None:
-    t = sub.add_parser("tune", help="gradient-based tuning of mechanism / reference-model parameters (optax); writes the tuned config.toml")
+    t = sub.add_parser(
+        "tune",
+        help="gradient-based tuning of mechanism / reference-model parameters (optax); writes the tuned config.toml",
+    )
     _common(t)
-    t.add_argument("--mechanism", metavar="NAME", help="adjustment mechanism to tune, a registered name (applied before --set)")
-    t.add_argument("--params", required=True, help="comma-separated: gamma, beta, alpha, lambda, zeta, omega_n, k_theta, kp0, kd0, or dotted keys")
+    t.add_argument(
+        "--mechanism", metavar="NAME", help="adjustment mechanism to tune, a registered name (applied before --set)"
+    )
+    t.add_argument(
+        "--params",
+        required=True,
+        help="comma-separated: gamma, beta, alpha, lambda, zeta, omega_n, k_theta, kp0, kd0, or dotted keys",
+    )
     t.add_argument("--steps", type=integer(1, MAX_STEPS), default=50, help="optimizer steps (default 50)")
     t.add_argument("--out", required=True, help="output directory (replaced as a whole when complete)")
     t.add_argument("--lr", type=positive, default=0.2, help="Adam learning rate in log-parameter units (default 0.2)")
-    t.add_argument("--starts", type=integer(1, MAX_BATCH), default=1, help="multi-start: number of vmapped initial guesses (default 1)")
-    t.add_argument("--smoothing", default="0:0", help="ε annealed FROM:TO, e.g. 1e-2:1e-4 (default 0:0, exact-mode gradients)")
-    t.add_argument("--bounds", action="append", default=[], metavar="KEY=LO:HI", help="bounds on a tuned key (repeatable)")
+    t.add_argument(
+        "--starts",
+        type=integer(1, MAX_BATCH),
+        default=1,
+        help="multi-start: number of vmapped initial guesses (default 1)",
+    )
+    t.add_argument(
+        "--smoothing", default="0:0", help="ε annealed FROM:TO, e.g. 1e-2:1e-4 (default 0:0, exact-mode gradients)"
+    )
+    t.add_argument(
+        "--bounds", action="append", default=[], metavar="KEY=LO:HI", help="bounds on a tuned key (repeatable)"
+    )
     t.add_argument("--weights", default="", help="cost weights, e.g. e=1,ec=1,pos=1,u=0 (the defaults)")
-    t.add_argument("--robust", type=integer(0, MAX_BATCH), default=0, metavar="N",
-                   help="optimise over N perturbed plants (inertias ±30%%, arm, b, d ±10%%, C1 in [0, 1]; "
-                   "mass ±20%% where the model reads it)")
-    t.add_argument("--risk", type=one_of("mean", "cvar"), default="mean", help="robust aggregate: mean or cvar (default mean)")
-    t.add_argument("--seed", type=SEED, default=0, help="seed of the multi-start guesses and the robust plants, in [0, 2**32)")
+    t.add_argument(
+        "--robust",
+        type=integer(0, MAX_BATCH),
+        default=0,
+        metavar="N",
+        help="optimise over N perturbed plants (inertias ±30%%, arm, b, d ±10%%, C1 in [0, 1]; "
+        "mass ±20%% where the model reads it)",
+    )
+    t.add_argument(
+        "--risk", type=one_of("mean", "cvar"), default="mean", help="robust aggregate: mean or cvar (default mean)"
+    )
+    t.add_argument(
+        "--seed", type=SEED, default=0, help="seed of the multi-start guesses and the robust plants, in [0, 2**32)"
+    )
     _figure_format(t)
 
 
 def _add_robustness(sub) -> None:
-    r = sub.add_parser("robustness", help="Monte Carlo over perturbed plants, disturbances and noise for every mechanism")
+    r = sub.add_parser(
+        "robustness", help="Monte Carlo over perturbed plants, disturbances and noise for every mechanism"
+    )
     _common(r)
-    r.add_argument("--samples", type=integer(1, 2**24), default=1000, help="Monte Carlo samples per mechanism (default 1000)")
-    r.add_argument("--perturb", action="append", default=[], metavar="KEY=SPEC", help="e.g. mass=±20%%, ix=+-30%%, c1=uniform:0:1, disturbance.force[0]=uniform:0:2 (repeatable; "
-                   "default without a random disturbance or noise: inertias ±30%%, arm, b, d ±10%%, C1 in [0, 1], "
-                   "mass ±20%% where the model reads it)")
-    r.add_argument("--disturbance", metavar="KIND", help="disturbance kind, e.g. constant, step, sinusoid, gust, turbulence (its numbers via --set disturbance.*)")
+    r.add_argument(
+        "--samples", type=integer(1, 2**24), default=1000, help="Monte Carlo samples per mechanism (default 1000)"
+    )
+    r.add_argument(
+        "--perturb",
+        action="append",
+        default=[],
+        metavar="KEY=SPEC",
+        help="e.g. mass=±20%%, ix=+-30%%, c1=uniform:0:1, disturbance.force[0]=uniform:0:2 (repeatable; "
+        "default without a random disturbance or noise: inertias ±30%%, arm, b, d ±10%%, C1 in [0, 1], "
+        "mass ±20%% where the model reads it)",
+    )
+    r.add_argument(
+        "--disturbance",
+        metavar="KIND",
+        help="disturbance kind, e.g. constant, step, sinusoid, gust, turbulence (its numbers via --set disturbance.*)",
+    )
     r.add_argument("--noise", metavar="KIND", help="sensor noise kind, e.g. gaussian (its numbers via --set noise.*)")
-    r.add_argument("--mechanisms", default=None, help="comma-separated registered names (default: every registered mechanism)")
-    r.add_argument("--bound", type=positive, default=1.0, help="RMS position error [m] a stable run must stay within (default 1.0; the paper preset starts 2 m off the circle)")
+    r.add_argument(
+        "--mechanisms", default=None, help="comma-separated registered names (default: every registered mechanism)"
+    )
+    r.add_argument(
+        "--bound",
+        type=positive,
+        default=1.0,
+        help="RMS position error [m] a stable run must stay within (default 1.0; the paper preset starts 2 m off "
+        "the circle)",
+    )
     r.add_argument("--seed", type=SEED, default=0, help="seed of the samples, in [0, 2**32) (default 0)")
     r.add_argument("--out", required=True, help="output directory")
     r.add_argument("--resume", action="store_true", help="continue an interrupted study in --out")
@@ -249,12 +365,32 @@ def _add_robustness(sub) -> None:
 
 
 def _add_sensitivity(sub) -> None:
-    e = sub.add_parser("sensitivity", help="elasticities and Sobol' indices of the L2 indices w.r.t. the tunable parameters, per mechanism")
+    e = sub.add_parser(
+        "sensitivity",
+        help="elasticities and Sobol' indices of the L2 indices w.r.t. the tunable parameters, per mechanism",
+    )
     _common(e)
-    e.add_argument("--mechanisms", default=None, help="comma-separated registered names (default: every registered mechanism)")
-    e.add_argument("--params", default=None, help="comma-separated keys or aliases (default: adapt.*, reference.zeta, reference.omega_n and every positive mechanism.* number)")
-    e.add_argument("--samples", type=integer(1, 2**20), default=256, help="Sobol' base samples, a power of two (default 256; samples x (params + 2) runs)")
-    e.add_argument("--range", default=None, metavar="LO:HI", help="factor range of every parameter around its value (default 0.5:2, log-uniform)")
+    e.add_argument(
+        "--mechanisms", default=None, help="comma-separated registered names (default: every registered mechanism)"
+    )
+    e.add_argument(
+        "--params",
+        default=None,
+        help="comma-separated keys or aliases (default: adapt.*, reference.zeta, reference.omega_n and every "
+        "positive mechanism.* number)",
+    )
+    e.add_argument(
+        "--samples",
+        type=integer(1, 2**20),
+        default=256,
+        help="Sobol' base samples, a power of two (default 256; samples x (params + 2) runs)",
+    )
+    e.add_argument(
+        "--range",
+        default=None,
+        metavar="LO:HI",
+        help="factor range of every parameter around its value (default 0.5:2, log-uniform)",
+    )
     e.add_argument("--seed", type=SEED, default=0, help="seed of the Sobol' design, in [0, 2**32) (default 0)")
     e.add_argument("--out", required=True, help="output directory (replaced as a whole when complete)")
     e.add_argument("--quiet", action="store_true", help="no progress lines")
@@ -268,30 +404,60 @@ def _add_config(sub) -> None:
 
 
 def _add_rerun(sub) -> None:
-    r = sub.add_parser("rerun", help="run an output directory's command again, bit for bit, from its own files (command.json)")
-    r.add_argument("dir", metavar="DIR", help="an output directory of simulate, paper, sweep, tune, robustness or sensitivity")
+    r = sub.add_parser(
+        "rerun", help="run an output directory's command again, bit for bit, from its own files (command.json)"
+    )
+    r.add_argument(
+        "dir", metavar="DIR", help="an output directory of simulate, paper, sweep, tune, robustness or sensitivity"
+    )
     r.add_argument("--out", required=True, help="output directory of the new run")
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = _Parser(prog="quadjax", description="Adaptive robust quadrotor control, simulated in JAX.",
-                 epilog=f"Plugins: every entry point of group {PLUGIN_GROUP!r} is loaded before a command runs, and "
-                        "each command's --plugin MODULE imports MODULE, so that the variants it registers "
-                        "(quadjax.register) are names the command accepts.")
+    ap = _Parser(
+        prog="quadjax",
+        description="Adaptive robust quadrotor control, simulated in JAX.",
+        epilog=f"Plugins: every entry point of group {PLUGIN_GROUP!r} is loaded before a command runs, and "
+        "each command's --plugin MODULE imports MODULE, so that the variants it registers "
+        "(quadjax.register) are names the command accepts.",
+    )
     sub = ap.add_subparsers(dest="command", metavar="COMMAND", required=True)
-    for add in (_add_simulate, _add_paper, _add_sweep, _add_tune, _add_robustness, _add_sensitivity, _add_config,
-                _add_rerun):
+    for add in (
+        _add_simulate,
+        _add_paper,
+        _add_sweep,
+        _add_tune,
+        _add_robustness,
+        _add_sensitivity,
+        _add_config,
+        _add_rerun,
+    ):
         add(sub)
     for p in sub.choices.values():  # global: JAX CPU devices, set before anything runs
-        p.add_argument("--devices", type=int, default=None, metavar="N",
-                       help="JAX CPU devices to split batches over (default: $QUADJAX_DEVICES, else one per core; "
-                            "nothing changes on GPU/TPU)")
-        p.add_argument("--memory-budget", type=byte_size, default=None, metavar="SIZE",
-                       help="memory a run's logs may take, e.g. 16G (default: $QUADJAX_MEMORY_BUDGET, else "
-                            "min(8 GiB, half the physical memory)); a larger run is refused before it starts")
-        p.add_argument("--plugin", action="append", default=[], metavar="MODULE",
-                       help="import MODULE before the config is read, so that its quadjax.register(...) calls "
-                            f"take effect (repeatable; the entry points of group {PLUGIN_GROUP!r} load too)")
+        p.add_argument(
+            "--devices",
+            type=int,
+            default=None,
+            metavar="N",
+            help="JAX CPU devices to split batches over (default: $QUADJAX_DEVICES, else one per core; "
+            "nothing changes on GPU/TPU)",
+        )
+        p.add_argument(
+            "--memory-budget",
+            type=byte_size,
+            default=None,
+            metavar="SIZE",
+            help="memory a run's logs may take, e.g. 16G (default: $QUADJAX_MEMORY_BUDGET, else "
+            "min(8 GiB, half the physical memory)); a larger run is refused before it starts",
+        )
+        p.add_argument(
+            "--plugin",
+            action="append",
+            default=[],
+            metavar="MODULE",
+            help="import MODULE before the config is read, so that its quadjax.register(...) calls "
+            f"take effect (repeatable; the entry points of group {PLUGIN_GROUP!r} load too)",
+        )
     return ap
 
 

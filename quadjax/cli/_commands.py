@@ -16,25 +16,45 @@ import sys
 import time
 import warnings
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from ..config._advice import advice_markdown, advice_of
-from ..config._configfile import (config_to_dict, config_to_toml, load_config, load_paper_configs, load_precision, paper_table,
-                          resolved_preset)
-from ..core._errors import ConfigError
+from ..config._configfile import (
+    config_to_dict,
+    config_to_toml,
+    load_config,
+    load_paper_configs,
+    load_precision,
+    paper_table,
+    resolved_preset,
+)
 from ..config._jsonio import dumps_strict
-from ..core._models import has_rotor_speeds
-from ._outdir import check_out, staged_output
 from ..config._provenance import provenance
-from ..core._registry import label_of, lookup, name_of
-from ._rerun import write_command
-from ..studies._store import atomic_write
 from ..config._validate import validate
+from ..core._errors import ConfigError
+from ..core._models import has_rotor_speeds
+from ..core._registry import label_of, lookup, name_of
 from ..core._vehicle import c2
+from ..studies._store import atomic_write
+from ._outdir import check_out, staged_output
+from ._rerun import write_command
 
-__all__ = ["cmd_simulate", "cmd_paper", "cmd_config", "front_sets", "resolve", "enable_x64", "atomic_write",
-           "atomic_npz", "npz_arrays", "check_name", "run_dtype", "set_precision"]
+__all__ = [
+    "cmd_simulate",
+    "cmd_paper",
+    "cmd_config",
+    "front_sets",
+    "resolve",
+    "enable_x64",
+    "atomic_write",
+    "atomic_npz",
+    "npz_arrays",
+    "check_name",
+    "run_dtype",
+    "set_precision",
+]
 
 _AXES = ("roll", "pitch", "yaw")
 
@@ -49,8 +69,12 @@ def front_sets(args) -> list[str]:
     """The variant choices from the options, as ``--set`` items that go first (so that
     ``--mechanism mit_sm --set mechanism.beta_p=0.01`` sets the new mechanism's number)."""
     out = []
-    for option, family, key in (("mechanism", "mechanism", "mechanism"), ("model", "model", "model"),
-                                ("disturbance", "disturbance", "disturbance.kind"), ("noise", "noise", "noise.kind")):
+    for option, family, key in (
+        ("mechanism", "mechanism", "mechanism"),
+        ("model", "model", "model"),
+        ("disturbance", "disturbance", "disturbance.kind"),
+        ("noise", "noise", "noise.kind"),
+    ):
         value = getattr(args, option, None)
         if value is not None:
             out.append(f"{key}={json.dumps(check_name(family, value, '--' + option))}")
@@ -69,6 +93,7 @@ def run_dtype(args, *configs, recorded: str | None = None) -> str:
     records (``recorded``: what the command read elsewhere, e.g. a sweep spec's base
     file), else the default (float32 unless x64 is on already).  The command line
     restores the process's x64 setting when the command is over (``_cli``)."""
+    want: str | None
     if getattr(args, "x64", False):
         want = "float64"
     elif recorded is not None:
@@ -135,8 +160,10 @@ def _run_metrics(cfg, r, dtype: str, wall: float) -> dict:
 
 
 def _l2_line(m: dict) -> str:
-    return ("L2[e] deg  roll {roll:.4f}  pitch {pitch:.4f}  yaw {yaw:.4f}".format(**m["l2_e"])
-            + f"   position RMS {m['pos_rms_total']:.4f} m")
+    return (
+        "L2[e] deg  roll {roll:.4f}  pitch {pitch:.4f}  yaw {yaw:.4f}".format(**m["l2_e"])
+        + f"   position RMS {m['pos_rms_total']:.4f} m"
+    )
 
 
 def _simulate_summary(m: dict) -> None:
@@ -145,8 +172,11 @@ def _simulate_summary(m: dict) -> None:
     if m["status"] != "diverged":
         print(f"status ok   {_l2_line(m)}   ({m['wall_s']:.2f} s)")
         return
-    print(f"status DIVERGED ({m['fail_reason']}) at {m['fail_time']:.4g} s: the run did not finish; its indices are not results "
-          "(null in metrics.json; the partial ones under \"partial\")")
+    print(
+        f"status DIVERGED ({m['fail_reason']}) at {m['fail_time']:.4g} s: the run did not finish; its indices are "
+        "not results "
+        '(null in metrics.json; the partial ones under "partial")'
+    )
     print(f"  partial, over [t0, {m['fail_time']:.4g} s) only: {_l2_line(m['partial'])}   ({m['wall_s']:.2f} s)")
 
 
@@ -157,7 +187,9 @@ def cmd_simulate(args) -> int:
     from ..config._run import simulate
 
     mech, model = name_of(cfg.mechanism), name_of(cfg.model)
-    print(f"quadjax simulate: {mech}, {model} model, {cfg.sim.duration:g} s at dt={cfg.sim.dt:g} s, {dtype}", flush=True)
+    print(
+        f"quadjax simulate: {mech}, {model} model, {cfg.sim.duration:g} s at dt={cfg.sim.dt:g} s, {dtype}", flush=True
+    )
     t0 = time.perf_counter()
     r = simulate(cfg, log=True)
     r.metrics.l2_e.block_until_ready()
@@ -186,7 +218,7 @@ def _paper_main(args, sets, configs) -> str:
             own = name_of(load_config(args.config, sets, preset=args.preset).mechanism)
     except ConfigError:  # only picks which of the resolved configs is shown as config.toml
         own = None
-    return own if own in configs else next(iter(configs))
+    return own if own is not None and own in configs else next(iter(configs))
 
 
 def _paper_json(configs, main: str, results, claims, dtype: str, notes=(), prov: dict | None = None) -> str:
@@ -194,30 +226,55 @@ def _paper_json(configs, main: str, results, claims, dtype: str, notes=(), prov:
 
     paper = {a: {m: dict(l2_e=v[0], l2_u=v[1]) for m, v in t.items()} for a, t in PAPER_TABLES.items()}
     cfg = configs[main]
-    gone = {m: dict(fail_time=r["fail_time"], fail_reason=r["fail_reason"], text=failure_text(r))
-            for m, r in results.items() if failure_text(r)}
-    return dumps_strict(dict(model=name_of(cfg.model), dtype=dtype, diverged=gone, ours=results, paper=paper, claims=claims,
-                             advice=list(notes), config=config_to_dict(cfg),
-                             configs={m: config_to_dict(c) for m, c in configs.items()}, provenance=prov), indent=2)
+    gone = {
+        m: dict(fail_time=r["fail_time"], fail_reason=r["fail_reason"], text=failure_text(r))
+        for m, r in results.items()
+        if failure_text(r)
+    }
+    return dumps_strict(
+        dict(
+            model=name_of(cfg.model),
+            dtype=dtype,
+            diverged=gone,
+            ours=results,
+            paper=paper,
+            claims=claims,
+            advice=list(notes),
+            config=config_to_dict(cfg),
+            configs={m: config_to_dict(c) for m, c in configs.items()},
+            provenance=prov,
+        ),
+        indent=2,
+    )
 
 
 def _paper_summary(results, claims, out: Path, last_fig: int) -> None:
     from ..studies._paper import TABLE_ORDER, claim_counts, failure_text, is_diverged
 
     print()
-    print(f"{'L2[e] deg':<14}" + "".join(f"{a:>10}" for a in TABLE_ORDER) + f"{'  L2[u] pitch':>14}{'roll':>10}{'yaw':>10}")
+    print(
+        f"{'L2[e] deg':<14}"
+        + "".join(f"{a:>10}" for a in TABLE_ORDER)
+        + f"{'  L2[u] pitch':>14}{'roll':>10}{'yaw':>10}"
+    )
     for m, r in results.items():
         if is_diverged(r):
             print(f"{label_of(m):<14}{failure_text(r)}: its indices are not results (partial ones in tables.md)")
             continue
-        print(f"{label_of(m):<14}" + "".join(f"{r['l2_e'][a]:>10.4f}" for a in TABLE_ORDER)
-              + f"{r['l2_u']['pitch']:>14.4g}{r['l2_u']['roll']:>10.4g}{r['l2_u']['yaw']:>10.4g}")
+        print(
+            f"{label_of(m):<14}"
+            + "".join(f"{r['l2_e'][a]:>10.4f}" for a in TABLE_ORDER)
+            + f"{r['l2_u']['pitch']:>14.4g}{r['l2_u']['roll']:>10.4g}{r['l2_u']['yaw']:>10.4g}"
+        )
     print()
     print(f"paper's ordering claims here: {claim_counts(claims)}")
     for c in claims:
         why = f"{c['why']}; " if c["why"] else ""
         print(f"  [{c['status']}] {c['claim']}   ({why}ours: {c['ours']})")
-    print(f"\nwrote {out}/tables.md, tables.json, config.toml, config_*.toml, run_*.npz and figures fig04-fig{last_fig:02d}")
+    print(
+        f"\nwrote {out}/tables.md, tables.json, config.toml, config_*.toml, run_*.npz and figures "
+        f"fig04-fig{last_fig:02d}"
+    )
 
 
 def _paper_header(cfg, dtype: str) -> str:
@@ -232,20 +289,33 @@ def _paper_header(cfg, dtype: str) -> str:
 def _paper_configs(tmp: Path, configs, main: str, preset: str, dtype: str, prov: dict) -> None:
     """config.toml (the whole comparison: ``quadjax paper config.toml`` replays it) and
     config_<mechanism>.toml (one run each: ``quadjax simulate config_<m>.toml``)."""
-    run = dict(preset=preset, precision=dtype, provenance=prov)
+    run: dict[str, Any] = dict(preset=preset, precision=dtype, provenance=prov)
     atomic_write(tmp / "config.toml", config_to_toml(configs[main], paper=paper_table(configs, main), **run))
     for m, c in configs.items():
         atomic_write(tmp / f"config_{m}.toml", config_to_toml(c, **run))
 
 
-def _paper_files(tmp: Path, configs, main: str, results, logs, claims, dtype: str, fmt: str = "png",
-                 preset: str = "paper", prov: dict | None = None, notes=()) -> None:
+def _paper_files(
+    tmp: Path,
+    configs,
+    main: str,
+    results,
+    logs,
+    claims,
+    dtype: str,
+    fmt: str = "png",
+    preset: str = "paper",
+    prov: dict | None = None,
+    notes=(),
+) -> None:
     from ..studies._paper import tables_markdown
     from ..viz._plots import plot_paper
 
     cfg, prov = configs[main], prov or provenance(dtype)
     _paper_configs(tmp, configs, main, preset, dtype, prov)
-    atomic_write(tmp / "tables.md", tables_markdown(results, claims, _paper_header(cfg, dtype)) + advice_markdown(notes))
+    atomic_write(
+        tmp / "tables.md", tables_markdown(results, claims, _paper_header(cfg, dtype)) + advice_markdown(notes)
+    )
     atomic_write(tmp / "tables.json", _paper_json(configs, main, results, claims, dtype, notes, prov))
     for m, log in logs.items():
         atomic_npz(tmp / f"run_{m}.npz", npz_arrays(log, configs[m].model))
@@ -264,13 +334,28 @@ def cmd_paper(args) -> int:
 
     check_log_memory(list(configs.values()), dtype)  # every mechanism's log is kept
 
-    print(f"quadjax paper: {len(configs)} mechanisms, {name_of(cfg.model)} model, {cfg.sim.duration:g} s at dt={cfg.sim.dt:g} s, {dtype}", flush=True)
+    print(
+        f"quadjax paper: {len(configs)} mechanisms, {name_of(cfg.model)} model, {cfg.sim.duration:g} s at "
+        f"dt={cfg.sim.dt:g} s, {dtype}",
+        flush=True,
+    )
     results, logs = run_paper(configs, progress=lambda s: print(s, flush=True))
     claims = ordering_claims(results)
     prov = provenance(dtype)
     with staged_output(out, "paper", prov) as tmp:
-        _paper_files(tmp, configs, main, results, logs, claims, dtype, args.format, resolved_preset(args.config, args.preset), prov,
-                     advice_of(configs.values()))
+        _paper_files(
+            tmp,
+            configs,
+            main,
+            results,
+            logs,
+            claims,
+            dtype,
+            args.format,
+            resolved_preset(args.config, args.preset),
+            prov,
+            advice_of(configs.values()),
+        )
         write_command(tmp, args, "config.toml", dtype)
     _paper_summary(results, claims, out, 10 + 4 * len(logs))
     return 0

@@ -25,8 +25,7 @@ from ._commands import atomic_write, check_name, resolve, run_dtype
 from ._outdir import check_out, staged_output
 from ._rerun import write_command
 
-__all__ = ["cmd_sweep", "cmd_tune", "cmd_robustness", "parse_float", "parse_smoothing", "parse_bounds",
-           "parse_weights"]
+__all__ = ["cmd_sweep", "cmd_tune", "cmd_robustness", "parse_float", "parse_smoothing", "parse_bounds", "parse_weights"]
 
 
 def check_columns(keys, points, dtype, prefix: str = "") -> None:
@@ -60,8 +59,11 @@ def cmd_sweep(args) -> int:
     dtype = run_dtype(args, *mcfgs, recorded=spec_precision(args.spec))
     points = design_points(spec)
     check_columns(keys, points, dtype, "params.")
-    print(f"quadjax sweep: {points.shape[0]} members x {len(spec.mechanisms)} mechanisms ({spec.design}), "
-          f"{name_of(cfg.model)} model, {cfg.sim.duration:g} s, {dtype}; ranked by {index}", flush=True)
+    print(
+        f"quadjax sweep: {points.shape[0]} members x {len(spec.mechanisms)} mechanisms ({spec.design}), "
+        f"{name_of(cfg.model)} model, {cfg.sim.duration:g} s, {dtype}; ranked by {index}",
+        flush=True,
+    )
     notes = warn_inert([], extra=index_advice(keys, index))  # sweep() says the settings' own advice
     notes = list(dict.fromkeys([m for c in mcfgs for m in advice(c, keys)] + notes))
     with dask_client(getattr(args, "dask", None)) as executor:  # connected and checked before anything runs
@@ -70,7 +72,10 @@ def cmd_sweep(args) -> int:
     atomic_write(out / "best.md", best_table(res, spec, index) + advice_markdown(notes))
     write_command(out, args, "spec.toml", dtype)  # spec.toml and base.toml: written by sweep()
     status = res.column("status")
-    print(f"{int((status != 'ok').sum())} of {len(status)} runs diverged " "(a diverged run is never ranked above a healthy one)")
+    print(
+        f"{int((status != 'ok').sum())} of {len(status)} runs diverged "
+        "(a diverged run is never ranked above a healthy one)"
+    )
     print("\n".join(sweep_summary(res, spec, index)))
     print(f"wrote {out}/results.csv, manifest.json, spec.toml, base.toml, command.json, best.md and plots")
     return 0
@@ -146,8 +151,16 @@ def _tune_request(args, cfg):
     smoothing, bounds = parse_smoothing(args.smoothing), parse_bounds(args.bounds)
     weights = CostWeights(**parse_weights(args.weights))
     robust = Robust(samples=args.robust, risk=args.risk, seed=args.seed) if args.robust else None
-    return names_, dict(steps=args.steps, learning_rate=args.lr, weights=weights, smoothing=smoothing,
-                        starts=args.starts, seed=args.seed, bounds=bounds, robust=robust)
+    return names_, dict(
+        steps=args.steps,
+        learning_rate=args.lr,
+        weights=weights,
+        smoothing=smoothing,
+        starts=args.starts,
+        seed=args.seed,
+        bounds=bounds,
+        robust=robust,
+    )
 
 
 def _tune_dtype(args, cfg, options) -> str:
@@ -166,12 +179,30 @@ def _tune_outputs(tmp: Path, cfg, res, before, after, mb, ma, weights, dtype: st
     prov = prov or provenance(dtype)
     atomic_write(tmp / "config.toml", config_to_toml(res.config, precision=dtype, provenance=prov))
     atomic_write(tmp / "config_initial.toml", config_to_toml(cfg, precision=dtype, provenance=prov))
-    history = dict(res.history, initial_values=res.initial_values, tuned_values=res.tuned_values,
-                   initial_cost=res.initial_cost, tuned_cost=res.tuned_cost, provenance=prov)
+    history = dict(
+        res.history,
+        initial_values=res.initial_values,
+        tuned_values=res.tuned_values,
+        initial_cost=res.initial_cost,
+        tuned_cost=res.tuned_cost,
+        provenance=prov,
+    )
     atomic_write(tmp / "history.json", dumps_strict(history, indent=2))
-    atomic_write(tmp / "metrics.json", dumps_strict(dict(mechanism=name_of(cfg.mechanism), dtype=dtype, before=mb, after=ma,
-                                                       weights=dataclasses.asdict(weights), advice=res.advice,
-                                                       provenance=prov), indent=2))
+    atomic_write(
+        tmp / "metrics.json",
+        dumps_strict(
+            dict(
+                mechanism=name_of(cfg.mechanism),
+                dtype=dtype,
+                before=mb,
+                after=ma,
+                weights=dataclasses.asdict(weights),
+                advice=res.advice,
+                provenance=prov,
+            ),
+            indent=2,
+        ),
+    )
     plot_tune(res.history, before.log, after.log, tmp, fmt=fmt)
 
 
@@ -207,8 +238,11 @@ def cmd_tune(args) -> int:
 
     check_log_memory([cfg, cfg], dtype)  # the before and after runs are logged
     # Checks of the parameters against the config happen inside tune() before compiling.
-    print(f"quadjax tune: {name_of(cfg.mechanism)}, {name_of(cfg.model)} model, {cfg.sim.duration:g} s, {dtype}; "
-          f"params {args.params}; {args.steps} steps x {args.starts} start(s)", flush=True)
+    print(
+        f"quadjax tune: {name_of(cfg.mechanism)}, {name_of(cfg.model)} model, {cfg.sim.duration:g} s, {dtype}; "
+        f"params {args.params}; {args.steps} steps x {args.starts} start(s)",
+        flush=True,
+    )
     res = tune(cfg, names_, **options)
     before, after, mb, ma = _before_after(cfg, res, options["weights"])
     prov = provenance(dtype)
@@ -218,8 +252,10 @@ def cmd_tune(args) -> int:
     print(f"cost (exact mode): {mb['cost']:.5g}{_diverged_text(mb)} -> {ma['cost']:.5g}{_diverged_text(ma)}")
     for k in res.keys:
         print(f"  {k:<22} {res.initial_values[k]:.6g} -> {res.tuned_values[k]:.6g}")
-    print(f"wrote {out}/config.toml (run it with quadjax simulate), config_initial.toml, command.json (quadjax rerun), "
-          "history.json, metrics.json, convergence.png, before_after.png")
+    print(
+        f"wrote {out}/config.toml (run it with quadjax simulate), config_initial.toml, command.json (quadjax rerun), "
+        "history.json, metrics.json, convergence.png, before_after.png"
+    )
     return 0
 
 
@@ -264,9 +300,22 @@ def _robust_report(args, cfg, perturbs, rep, out: Path, dtype: str) -> None:
     )
     atomic_write(out / "report.md", report_markdown(rep, perturbs, header))
     prov = provenance(dtype)
-    atomic_write(out / "report.json", dumps_strict(dict(summary=rep.summary, perturbations=[p.text() for p in perturbs], samples=args.samples,
-                                                      seed=args.seed, config=config_to_dict(cfg), disturbance=rep.disturbance,
-                                                      advice=rep.advice, provenance=prov), indent=2))
+    atomic_write(
+        out / "report.json",
+        dumps_strict(
+            dict(
+                summary=rep.summary,
+                perturbations=[p.text() for p in perturbs],
+                samples=args.samples,
+                seed=args.seed,
+                config=config_to_dict(cfg),
+                disturbance=rep.disturbance,
+                advice=rep.advice,
+                provenance=prov,
+            ),
+            indent=2,
+        ),
+    )
     atomic_write(out / "config.toml", config_to_toml(cfg, precision=dtype, provenance=prov))
     write_command(out, args, "config.toml", dtype, mechanisms=",".join(rep.summary))
 
@@ -281,20 +330,42 @@ def cmd_robustness(args) -> int:
     from ..viz._plots import plot_robustness
 
     cfg, perturbs, mechs, out, dtype = _robust_request(args)
-    print(f"quadjax robustness: {args.samples} samples x {len(mechs)} mechanisms, " f"{name_of(cfg.model)} model, {cfg.sim.duration:g} s, {dtype}; "
-          + ", ".join(p.text() for p in perturbs), flush=True)
+    print(
+        f"quadjax robustness: {args.samples} samples x {len(mechs)} mechanisms, "
+        f"{name_of(cfg.model)} model, {cfg.sim.duration:g} s, {dtype}; " + ", ".join(p.text() for p in perturbs),
+        flush=True,
+    )
     with dask_client(getattr(args, "dask", None)) as executor:
-        rep = robustness(cfg, perturbs, args.samples, mechanisms=mechs, seed=args.seed, bound=args.bound, out=out,
-                         resume=args.resume, chunk=args.chunk, progress=not args.quiet, executor=executor)
+        rep = robustness(
+            cfg,
+            perturbs,
+            args.samples,
+            mechanisms=mechs,
+            seed=args.seed,
+            bound=args.bound,
+            out=out,
+            resume=args.resume,
+            chunk=args.chunk,
+            progress=not args.quiet,
+            executor=executor,
+        )
     _robust_report(args, cfg, perturbs, rep, out, dtype)
     plot_robustness(rep.result, mechs, out, fmt=args.format)
-    print(f"{'mechanism':<14}{'stable':>9}{'diverged':>10}{'within':>9}" f"{'med pitch L2[e]':>17}{'p90':>9}{'med pos RMS':>13}")
+    print(
+        f"{'mechanism':<14}{'stable':>9}{'diverged':>10}{'within':>9}"
+        f"{'med pitch L2[e]':>17}{'p90':>9}{'med pos RMS':>13}"
+    )
     for m, s in rep.summary.items():
         ix = s["indices"]
         pitch, pos = ix.get("l2_e_pitch", {}), ix.get("pos_rms_total", {})
-        print(f"{label_of(m):<14}{100 * s['stable']:>8.1f}%{s['diverged']:>10d}{100 * s['within_bound']:>8.1f}%"
-              f"{_cell(pitch, 'median'):>17}{_cell(pitch, 'p90'):>9}{_cell(pos, 'median'):>13}")
+        print(
+            f"{label_of(m):<14}{100 * s['stable']:>8.1f}%{s['diverged']:>10d}{100 * s['within_bound']:>8.1f}%"
+            f"{_cell(pitch, 'median'):>17}{_cell(pitch, 'p90'):>9}{_cell(pos, 'median'):>13}"
+        )
     if any(s["diverged"] for s in rep.summary.values()):
-        print("quantiles count a diverged run as +inf (inf: at least " "that share diverged); stable-only ones in report.json")
+        print(
+            "quantiles count a diverged run as +inf (inf: at least "
+            "that share diverged); stable-only ones in report.json"
+        )
     print(f"wrote {out}/report.md, report.json, results.csv, manifest.json, config.toml, command.json and plots")
     return 0

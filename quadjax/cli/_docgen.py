@@ -93,13 +93,18 @@ def _rows(prefix: str, obj) -> list[str]:
     for f in dataclasses.fields(obj):
         meta, v, key = f.metadata, getattr(obj, f.name), f"{prefix}{f.name}"
         if meta.get("kind") == "key":
-            rows.append(f"| `{prefix}seed` | - | - | integer in [0, 2^32) | seed of " f"the PRNG key (or give the raw `{key}` as 2 integers) |")
+            rows.append(
+                f"| `{prefix}seed` | - | - | integer in [0, 2^32) | seed of "
+                f"the PRNG key (or give the raw `{key}` as 2 integers) |"
+            )
         elif meta.get("kind") == "choice":
             rows.append(f"| `{key}` | {name_of(v)} | - | {_allowed(meta)} | {_cell(meta.get('doc', ''))} |")
         elif dataclasses.is_dataclass(v):
             rows += _rows(key + ".", v)
         else:
-            rows.append(f"| `{key}` | {_show(v)} | {meta.get('unit', '-')} | {_allowed(meta)} | {_cell(meta.get('doc', ''))} |")
+            rows.append(
+                f"| `{key}` | {_show(v)} | {meta.get('unit', '-')} | {_allowed(meta)} | {_cell(meta.get('doc', ''))} |"
+            )
     return rows
 
 
@@ -111,10 +116,16 @@ def _table(prefix: str, obj) -> list[str]:
 def _variant(sec: str, field: dataclasses.Field, current) -> list[str]:
     family = field.metadata["family"]
     kinds = FAMILIES[family]
-    lines = [f"## `{sec}`", "", f"{field.metadata.get('doc', '').capitalize()}. `{sec}.kind` selects the {family}: "
-             + ", ".join(f"`{k}`" for k in kinds) + f" (default `{name_of(current)}`).", ""]
+    lines = [
+        f"## `{sec}`",
+        "",
+        f"{field.metadata.get('doc', '').capitalize()}. `{sec}.kind` selects the {family}: "
+        + ", ".join(f"`{k}`" for k in kinds)
+        + f" (default `{name_of(current)}`).",
+        "",
+    ]
     for kind, cls in kinds.items():
-        lines += [f"### `{sec}.kind = \"{kind}\"`", "", _summary(cls), ""]
+        lines += [f'### `{sec}.kind = "{kind}"`', "", _summary(cls), ""]
         lines += _table(f"{sec}.", cls())
     return lines
 
@@ -132,32 +143,58 @@ def _record(sec: str, obj) -> list[str]:
 
 
 def _legacy_table() -> list[str]:
-    rows = ["## 0.1.0 keys and their new names", "",
-            "Configs written by quadjax 0.1.0 still load: each old key is translated, with one",
-            "`QuadjaxDeprecationWarning` naming the new key. Numbers of a mechanism the config does",
-            "not run are dropped (with a warning when they differ from that mechanism's defaults);",
-            "`quadjax paper` gives each mechanism its own.", "",
-            "| 0.1.0 key | now |", "|---|---|"]
+    rows = [
+        "## 0.1.0 keys and their new names",
+        "",
+        "Configs written by quadjax 0.1.0 still load: each old key is translated, with one",
+        "`QuadjaxDeprecationWarning` naming the new key. Numbers of a mechanism the config does",
+        "not run are dropped (with a warning when they differ from that mechanism's defaults);",
+        "`quadjax paper` gives each mechanism its own.",
+        "",
+        "| 0.1.0 key | now |",
+        "|---|---|",
+    ]
     rows += [f"| `{old}` | `{new}` |" for old, new in TABLES["renames"].items()]
-    rows += [f"| `{old}.*` | `{prefix}*` of mechanism `{mech}` |" for old, (mech, prefix) in TABLES["mechanism_sections"].items()]
+    rows += [
+        f"| `{old}.*` | `{prefix}*` of mechanism `{mech}` |"
+        for old, (mech, prefix) in TABLES["mechanism_sections"].items()
+    ]
     rows += [f"| `{old}` | `{new}` (of the `full` model) |" for old, new in TABLES["altitude"].items()]
-    rows += ["| " + " / ".join(f"`{k}`" for k in TABLES["smoothing"])
-             + " | `smoothing.kind = \"exact\"` or `\"smooth\"`, and `smoothing.eps` |"]
-    rows += ["", "## 0.2 keys in other units", "",
-             "Every angle of a config is in radians. A 0.2 key in degrees is translated with a",
-             "`QuadjaxDeprecationWarning` giving the new key and the converted value; a sweep,",
-             "perturbation or tuned parameter naming it is refused (its range would be read in the old unit).", "",
-             "| 0.2 key | now |", "|---|---|"]
-    rows += [f"| `{old}` [{u0}] | `{new}` [{u1}] = value × {f:.6g} |" for old, (new, u0, u1, f) in TABLES["converted"].items()]
+    rows += [
+        "| "
+        + " / ".join(f"`{k}`" for k in TABLES["smoothing"])
+        + ' | `smoothing.kind = "exact"` or `"smooth"`, and `smoothing.eps` |'
+    ]
+    rows += [
+        "",
+        "## 0.2 keys in other units",
+        "",
+        "Every angle of a config is in radians. A 0.2 key in degrees is translated with a",
+        "`QuadjaxDeprecationWarning` giving the new key and the converted value; a sweep,",
+        "perturbation or tuned parameter naming it is refused (its range would be read in the old unit).",
+        "",
+        "| 0.2 key | now |",
+        "|---|---|",
+    ]
+    rows += [
+        f"| `{old}` [{u0}] | `{new}` [{u1}] = value × {f:.6g} |"
+        for old, (new, u0, u1, f) in TABLES["converted"].items()
+    ]
     return rows + [""]
 
 
 def _metrics_section(current) -> list[str]:
-    lines = ["## `metrics`", "", "The metrics computed: a list of names of the metric family (default: every registered",
-             "metric). Each adds its columns to every table; a run that diverged has every index +inf.", "",
-             "| metric | column | unit | what |", "|---|---|---|---|"]
+    lines = [
+        "## `metrics`",
+        "",
+        "The metrics computed: a list of names of the metric family (default: every registered",
+        "metric). Each adds its columns to every table; a run that diverged has every index +inf.",
+        "",
+        "| metric | column | unit | what |",
+        "|---|---|---|---|",
+    ]
     for name, cls in FAMILIES["metric"].items():
-        for fld in cls.fields:
+        for fld in getattr(cls, "fields", ()):
             what = _summary(cls).replace("``", "`").replace("|", "\\|")
             lines.append(f"| `{name}` | `{'`, `'.join(fld.columns)}` | {fld.unit} | {fld.label}: {what} |")
     return lines + ["", "`fail_time` [s] (inf: never) and `fail_reason` follow every metric's columns.", ""]
@@ -172,7 +209,12 @@ def field_table() -> str:
         if f.metadata.get("kind") == "choice":
             lines += _variant(f.name, f, v)
         elif f.name == "plant":
-            lines += ["## `plant`", "", "The simulated vehicle: the keys of `quad` (`plant.mass`, `plant.ix`, ...). See `quad`.", ""]
+            lines += [
+                "## `plant`",
+                "",
+                "The simulated vehicle: the keys of `quad` (`plant.mass`, `plant.ix`, ...). See `quad`.",
+                "",
+            ]
         elif f.metadata.get("kind") == "metrics":
             lines += _metrics_section(v)
         else:

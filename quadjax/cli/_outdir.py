@@ -25,8 +25,15 @@ from pathlib import Path
 from ..config._jsonio import dumps_strict
 from ..core._errors import ConfigError
 
-__all__ = ["MARKER", "OUTPUT_PATTERNS", "check_out", "staged_output", "deferred_interrupts", "interrupt_guard",
-           "check_interrupt"]
+__all__ = [
+    "MARKER",
+    "OUTPUT_PATTERNS",
+    "check_out",
+    "staged_output",
+    "deferred_interrupts",
+    "interrupt_guard",
+    "check_interrupt",
+]
 
 #: Written last into every complete simulate/paper/tune/sensitivity output directory: the
 #: command, its files and the provenance record (``quadjax.config._provenance``).
@@ -34,9 +41,23 @@ MARKER = ".quadjax-output.json"
 _FIGURES = ("tracking", "top_view", "angles", "control", "gains", "convergence", "before_after", "fig[0-9][0-9]_*")
 #: The files a quadjax simulate, paper or tune directory holds (0.1.0 ones included): a
 #: directory of only these may be replaced even without the marker.
-OUTPUT_PATTERNS = ("config.toml", "config_*.toml", "command.json", "run.npz", "run_*.npz", "metrics.json", "history.json", "tables.json",
-                   "tables.md", ".*.tmp[0-9]*", "*.tmp.png", "*.tmp.svg", "*.tmp.pdf", MARKER,
-                   *(f"{stem}.{ext}" for stem in _FIGURES for ext in ("png", "svg", "pdf")))
+OUTPUT_PATTERNS = (
+    "config.toml",
+    "config_*.toml",
+    "command.json",
+    "run.npz",
+    "run_*.npz",
+    "metrics.json",
+    "history.json",
+    "tables.json",
+    "tables.md",
+    ".*.tmp[0-9]*",
+    "*.tmp.png",
+    "*.tmp.svg",
+    "*.tmp.pdf",
+    MARKER,
+    *(f"{stem}.{ext}" for stem in _FIGURES for ext in ("png", "svg", "pdf")),
+)
 
 
 def _nearest_existing(p: Path) -> Path:
@@ -72,11 +93,18 @@ def _probe(where: Path, text: str, option: str) -> None:
 
 
 def _replaceable(p: Path, text: str, option: str) -> None:
-    others = [e for e in sorted(os.listdir(p)) if not any(fnmatch.fnmatch(e, pat) for pat in OUTPUT_PATTERNS)
-              or not (p / e).is_file()]
+    others = [
+        e
+        for e in sorted(os.listdir(p))
+        if not any(fnmatch.fnmatch(e, pat) for pat in OUTPUT_PATTERNS) or not (p / e).is_file()
+    ]
     if others and not (p / MARKER).is_file():
-        raise ConfigError(option, text, f"exists and holds other files (e.g. {others[0]!r}); quadjax replaces only "
-                          "an empty directory or one of its own outputs: choose a new directory")
+        raise ConfigError(
+            option,
+            text,
+            f"exists and holds other files (e.g. {others[0]!r}); quadjax replaces only "
+            "an empty directory or one of its own outputs: choose a new directory",
+        )
 
 
 def check_out(text, option: str = "--out", replace: bool = True) -> Path:
@@ -100,7 +128,9 @@ def check_out(text, option: str = "--out", replace: bool = True) -> Path:
     if replace and p.is_dir():
         cwd = Path.cwd().resolve()
         if cwd == p or p in cwd.parents:
-            raise ConfigError(option, text, "is (or contains) the current directory, which would be replaced; name another directory")
+            raise ConfigError(
+                option, text, "is (or contains) the current directory, which would be replaced; name another directory"
+            )
         _replaceable(p, text, option)
         if not os.access(p, os.W_OK | os.X_OK):
             raise ConfigError(option, text, "cannot be replaced: no write permission in it")
@@ -138,6 +168,7 @@ def _quiet_interrupts(original):
         if isinstance(unraisable.exc_value, KeyboardInterrupt):
             return  # remembered in _PENDING: check_interrupt raises it where it can act
         original(unraisable)
+
     return hook
 
 
@@ -219,4 +250,3 @@ def staged_output(out: Path, command: str, provenance: dict | None = None):
                 with contextlib.suppress(OSError):
                     os.rmdir(d)
         raise
-

@@ -31,8 +31,25 @@ __all__ = ["COMMAND_FILE", "command_record", "write_command", "cmd_rerun", "reru
 COMMAND_FILE = "command.json"
 #: Options folded into the written config file, or that say where rather than what (a Dask
 #: address is where: a rerun runs in one process unless given ``--dask`` again).
-_FOLDED = frozenset({"config", "spec", "set", "preset", "model", "mechanism", "disturbance", "noise", "x64", "out",
-                     "resume", "quiet", "devices", "dask", "help"})
+_FOLDED = frozenset(
+    {
+        "config",
+        "spec",
+        "set",
+        "preset",
+        "model",
+        "mechanism",
+        "disturbance",
+        "noise",
+        "x64",
+        "out",
+        "resume",
+        "quiet",
+        "devices",
+        "dask",
+        "help",
+    }
+)
 
 
 def _subparser(command: str) -> argparse.ArgumentParser:
@@ -79,8 +96,12 @@ def rerun_argv(directory, out: str) -> list[str]:
         rec = json.loads(path.read_text())
         argv = [rec["command"], str(d / rec["config"]), *rec["argv"]]
     except FileNotFoundError:
-        raise ConfigError("DIR", str(directory), f"holds no {COMMAND_FILE}: not a quadjax output directory "
-                          "(or one written before quadjax recorded its commands)") from None
+        raise ConfigError(
+            "DIR",
+            str(directory),
+            f"holds no {COMMAND_FILE}: not a quadjax output directory "
+            "(or one written before quadjax recorded its commands)",
+        ) from None
     except (OSError, ValueError, KeyError, TypeError) as exc:
         raise ConfigError("DIR", str(directory), f"{COMMAND_FILE} is damaged ({type(exc).__name__})") from None
     if not all(isinstance(a, str) for a in argv):

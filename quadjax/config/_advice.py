@@ -21,19 +21,33 @@ import contextvars
 import dataclasses
 import functools
 import warnings
-from typing import Iterable, Sequence
+from collections.abc import Iterable, Sequence
 
 import jax
 import numpy as np
 
-from ._keys import parse
 from ..core._disturbance import NoDisturbance, NoNoise
 from ..core._registry import FAMILIES, label_of, name_of
 from ..core._vehicle import Quad
+from ._keys import parse
 
-__all__ = ["QuadjaxInertSettingWarning", "advice", "warn_inert", "disturbance_window", "disturbance_text",
-           "ignored_keys", "product_groups", "plant_field_acts", "index_advice", "advice_markdown", "default_index",
-           "CONTROLLER_READS", "advised", "advise_run", "advice_of"]
+__all__ = [
+    "QuadjaxInertSettingWarning",
+    "advice",
+    "warn_inert",
+    "disturbance_window",
+    "disturbance_text",
+    "ignored_keys",
+    "product_groups",
+    "plant_field_acts",
+    "index_advice",
+    "advice_markdown",
+    "default_index",
+    "CONTROLLER_READS",
+    "advised",
+    "advise_run",
+    "advice_of",
+]
 
 #: Nominal-vehicle (``quad``) fields the controller itself reads: C2 = (l b/Ix, l b/Iy,
 #: d/Iz), C1 for the initial gains and g for the planner.
@@ -98,7 +112,9 @@ def disturbance_text(cfg) -> str:
         return "no disturbance"
     w = disturbance_window(dist)
     if w is None:
-        return f"{name} does nothing (zero amplitude)" if _zero(dist) else f"{name} (when it acts is not known to quadjax)"
+        return (
+            f"{name} does nothing (zero amplitude)" if _zero(dist) else f"{name} (when it acts is not known to quadjax)"
+        )
     lo, hi, T = w[0], w[1], float(cfg.sim.duration)
     if lo >= T or hi < 0:
         return f"{name} never acts in the {_fmt(T)} s run (it would act on [{_fmt(lo)}, {_fmt(hi)}] s)"
@@ -111,7 +127,11 @@ def disturbance_text(cfg) -> str:
 
 def _disturbance_advice(cfg, varied: set[str]) -> list[str]:
     dist = cfg.disturbance
-    if isinstance(dist, NoDisturbance) or not hasattr(dist, "name") or any(k.startswith("disturbance.") for k in varied):
+    if (
+        isinstance(dist, NoDisturbance)
+        or not hasattr(dist, "name")
+        or any(k.startswith("disturbance.") for k in varied)
+    ):
         return []
     w, T, t0 = disturbance_window(dist), float(cfg.sim.duration), _concrete(cfg.sim.t0)
     name = name_of(dist)
@@ -119,11 +139,16 @@ def _disturbance_advice(cfg, varied: set[str]) -> list[str]:
         return [f"disturbance: {name} has zero amplitude: it does nothing"] if _zero(dist) else []
     lo, hi = w
     if lo >= T:
-        return [f"disturbance: {name} starts at {_fmt(lo)} s, at or after the end of the {_fmt(T)} s run: it never acts "
-                f"(set disturbance.start below {_fmt(T)} or sim.duration above {_fmt(lo)})"]
+        return [
+            f"disturbance: {name} starts at {_fmt(lo)} s, at or after the end of the {_fmt(T)} s run: it never acts "
+            f"(set disturbance.start below {_fmt(T)} or sim.duration above {_fmt(lo)})"
+        ]
     if t0 is not None and hi < float(t0):
-        return [f"disturbance: {name} acts on [{_fmt(lo)}, {_fmt(hi)}] s, before the L2 window [{_fmt(float(t0))}, {_fmt(T)}] s "
-                f"starts (sim.t0): the L2 indices do not see it"]
+        return [
+            f"disturbance: {name} acts on [{_fmt(lo)}, {_fmt(hi)}] s, before the L2 window [{_fmt(float(t0))}, "
+            f"{_fmt(T)}] s "
+            f"starts (sim.t0): the L2 indices do not see it"
+        ]
     return []
 
 
@@ -232,8 +257,10 @@ def _vehicle_advice(cfg, roles: dict[str, set[str]]) -> list[str]:
         if f not in reads:
             out.append(f"{k}: the {mname} model does not read {f}{_readers(f)}: {verb} it changes nothing")
         elif f in force_only and not force:
-            out.append(f"{k}: the {mname} model uses {f} only to turn a disturbance force into an acceleration, and this "
-                       f"run has no horizontal disturbance force: {verb} it changes nothing")
+            out.append(
+                f"{k}: the {mname} model uses {f} only to turn a disturbance force into an acceleration, and this "
+                f"run has no horizontal disturbance force: {verb} it changes nothing"
+            )
     return out
 
 
@@ -242,12 +269,18 @@ def _noise_advice(cfg, varied: set[str]) -> list[str]:
     noise = cfg.noise
     if isinstance(noise, NoNoise) or not hasattr(noise, "name") or any(k.startswith("noise.") for k in varied):
         return []
-    stds = [f.name for f in dataclasses.fields(noise) if f.name.endswith("_std")] if dataclasses.is_dataclass(noise) else []
+    stds = (
+        [f.name for f in dataclasses.fields(noise) if f.name.endswith("_std")]
+        if dataclasses.is_dataclass(noise)
+        else []
+    )
     vals = [_concrete(getattr(noise, n)) for n in stds]
     if not stds or any(v is None or np.any(v != 0) for v in vals):
         return []
-    return [f"noise: {name_of(noise)} noise has every deviation zero ({', '.join('noise.' + n for n in stds)}): it adds "
-            f"nothing (set one above 0, or noise.kind = \"none\")"]
+    return [
+        f"noise: {name_of(noise)} noise has every deviation zero ({', '.join('noise.' + n for n in stds)}): it adds "
+        f'nothing (set one above 0, or noise.kind = "none")'
+    ]
 
 
 def ignored_keys(mechanism) -> dict[str, str]:
@@ -267,8 +300,11 @@ def _label(mechanism) -> str:
     return label_of(mechanism) if hasattr(mechanism, "name") else type(mechanism).__name__
 
 
-_COST = {"sweeping": "costs compute for nothing", "perturbing": "costs compute for nothing",
-         "analysing": "costs compute for nothing (its sensitivities are zero)"}
+_COST = {
+    "sweeping": "costs compute for nothing",
+    "perturbing": "costs compute for nothing",
+    "analysing": "costs compute for nothing (its sensitivities are zero)",
+}
 
 
 def _mechanism_advice(cfg, roles: dict[str, set[str]]) -> list[str]:
@@ -278,13 +314,17 @@ def _mechanism_advice(cfg, roles: dict[str, set[str]]) -> list[str]:
         base = k.split("[", 1)[0]
         if base in ign:
             verb = _verb(k, roles)
-            out.append(f"{k}: {label} ignores it ({ign[base]}): {verb} it {_COST.get(verb, 'changes nothing (zero gradient)')}")
+            out.append(
+                f"{k}: {label} ignores it ({ign[base]}): {verb} it {_COST.get(verb, 'changes nothing (zero gradient)')}"
+            )
     return out
 
 
-_RIDGE = {"tuning": "tuning {all} moves along a ridge of equal cost",
-          "sweeping": "sweeping {all} repeats the same runs along that ridge",
-          "analysing": "their sensitivities are tied (the elasticities of the first group sum to those of the second)"}
+_RIDGE = {
+    "tuning": "tuning {all} moves along a ridge of equal cost",
+    "sweeping": "sweeping {all} repeats the same runs along that ridge",
+    "analysing": "their sensitivities are tied (the elasticities of the first group sum to those of the second)",
+}
 
 
 def _product_advice(cfg, roles: dict[str, set[str]]) -> list[str]:
@@ -294,29 +334,42 @@ def _product_advice(cfg, roles: dict[str, set[str]]) -> list[str]:
     for a, b in product_groups(cfg.mechanism):
         for verb in ("tuning", "sweeping", "analysing"):
             keys = roles[verb]
-            for sfx in sorted({k[k.index("["):] if "[" in k else "" for k in keys}):
+            for sfx in sorted({k[k.index("[") :] if "[" in k else "" for k in keys}):
                 ka, kb = [k + sfx for k in a], [k + sfx for k in b]
                 if all(k in keys for k in ka + kb):
                     ridge = _RIDGE[verb].format(all="both" if len(ka + kb) == 2 else "all of them")
-                    out.append(f"{', '.join(ka + kb)}: {label} uses them only through their product (scaling "
-                               f"{', '.join(ka)} by c and {', '.join(kb)} by 1/c changes nothing): {ridge}; "
-                               f"fix one of them (e.g. leave {kb[-1]} out)")
+                    out.append(
+                        f"{', '.join(ka + kb)}: {label} uses them only through their product (scaling "
+                        f"{', '.join(ka)} by c and {', '.join(kb)} by 1/c changes nothing): {ridge}; "
+                        f"fix one of them (e.g. leave {kb[-1]} out)"
+                    )
     return out
 
 
-def advice(cfg, swept_keys: Iterable[str] = (), tuned_keys: Iterable[str] = (),
-           perturbed_keys: Iterable[str] = (), analysed_keys: Iterable[str] = ()) -> list[str]:
+def advice(
+    cfg,
+    swept_keys: Iterable[str] = (),
+    tuned_keys: Iterable[str] = (),
+    perturbed_keys: Iterable[str] = (),
+    analysed_keys: Iterable[str] = (),
+) -> list[str]:
     """Every setting of ``cfg`` that cannot act in this run, one message each.
 
     ``swept_keys``, ``tuned_keys``, ``perturbed_keys`` and ``analysed_keys`` are the
     dotted keys a sweep, tuning, robustness or sensitivity study varies (they are checked
     even where their nominal value looks harmless; keys that act only through a product
     are named when all of them are varied).  Only concrete values are inspected."""
-    roles = dict(sweeping=set(swept_keys), tuning=set(tuned_keys), perturbing=set(perturbed_keys),
-                 analysing=set(analysed_keys))
+    roles = dict(
+        sweeping=set(swept_keys), tuning=set(tuned_keys), perturbing=set(perturbed_keys), analysing=set(analysed_keys)
+    )
     varied = set().union(*roles.values())
-    msgs = (_disturbance_advice(cfg, varied) + _vehicle_advice(cfg, roles) + _noise_advice(cfg, varied)
-            + _mechanism_advice(cfg, roles) + _product_advice(cfg, roles))
+    msgs = (
+        _disturbance_advice(cfg, varied)
+        + _vehicle_advice(cfg, roles)
+        + _noise_advice(cfg, varied)
+        + _mechanism_advice(cfg, roles)
+        + _product_advice(cfg, roles)
+    )
     return list(dict.fromkeys(msgs))
 
 
@@ -335,8 +388,11 @@ def index_advice(swept_keys: Sequence[str], index: str) -> list[str]:
     """A warning when a sweep of the reference model is ranked by ``l2_e_*``."""
     ref = [k for k in swept_keys if k.startswith("reference.")]
     if ref and index.startswith("l2_e_"):
-        return [f"--index {index}: ranking a sweep of {', '.join(ref)} by {index} is degenerate (the error to the reference "
-                f"model is small when the reference model is slow); rank by l2_ec_{index[5:]} or pos_rms_total"]
+        return [
+            f"--index {index}: ranking a sweep of {', '.join(ref)} by {index} is degenerate (the error to the "
+            "reference "
+            f"model is small when the reference model is slow); rank by l2_ec_{index[5:]} or pos_rms_total"
+        ]
     return []
 
 
@@ -347,8 +403,16 @@ def advice_markdown(notes: Sequence[str]) -> str:
     return "\n## Advice: settings that cannot act in this run\n\n" + "".join(f"- {m}\n" for m in notes)
 
 
-def warn_inert(cfg, swept_keys: Iterable[str] = (), tuned_keys: Iterable[str] = (), perturbed_keys: Iterable[str] = (),
-               *, analysed_keys: Iterable[str] = (), extra: Sequence[str] = (), stacklevel: int = 3) -> list[str]:
+def warn_inert(
+    cfg,
+    swept_keys: Iterable[str] = (),
+    tuned_keys: Iterable[str] = (),
+    perturbed_keys: Iterable[str] = (),
+    *,
+    analysed_keys: Iterable[str] = (),
+    extra: Sequence[str] = (),
+    stacklevel: int = 3,
+) -> list[str]:
     """Raise every ``advice`` message of ``cfg`` (a config, or a list of configs such as
     a sweep's one per mechanism) and ``extra`` once each as a
     ``QuadjaxInertSettingWarning``; returns the messages."""

@@ -25,8 +25,8 @@ from ..core._metrics import default_metrics
 from ..core._models import Reduced
 from ..core._planner import Planner
 from ..core._reference import Reference
-from ..core._smoothing import Exact
 from ..core._simulate import num_steps
+from ..core._smoothing import Exact
 from ..core._trajectory import Circle
 from ..core._vehicle import Quad
 
@@ -51,10 +51,24 @@ class Sim:
     duration: float = static(40.0, "horizon T, a whole number N = T/dt of steps", check="positive", unit="s")
     log_every: int = static(10, "keep one logged sample every this many steps", check="ge1")
     t0: Any = leaf(0.0, "start of the L2 window [t0, T]", "s", check="nonneg")
-    tilt_limit: Any = leaf(math.radians(80.0), "a run is marked diverged when |roll| or |pitch| exceeds this (80 deg)", "rad", check="positive")
-    position_limit: Any = leaf(50.0, "a run is marked diverged when the position error norm exceeds this", "m", check="positive")
-    rate_limit: Any = leaf(20.0, "a run is marked diverged when a body rate (reduced model: Euler rate) exceeds this", "rad/s", check="positive")
-    saturation_limit: Any = leaf(0.5, "a run is marked diverged when a rotor command stays clipped this long (full model)", "s", check="positive")
+    tilt_limit: Any = leaf(
+        math.radians(80.0),
+        "a run is marked diverged when |roll| or |pitch| exceeds this (80 deg)",
+        "rad",
+        check="positive",
+    )
+    position_limit: Any = leaf(
+        50.0, "a run is marked diverged when the position error norm exceeds this", "m", check="positive"
+    )
+    rate_limit: Any = leaf(
+        20.0,
+        "a run is marked diverged when a body rate (reduced model: Euler rate) exceeds this",
+        "rad/s",
+        check="positive",
+    )
+    saturation_limit: Any = leaf(
+        0.5, "a run is marked diverged when a rotor command stays clipped this long (full model)", "s", check="positive"
+    )
 
 
 @pytree_dataclass
@@ -62,15 +76,23 @@ class Config:
     """Everything one simulation needs, in the order of the paper's block diagram."""
 
     trajectory: Any = choice(Circle, "desired trajectory", "trajectory")
-    controller: Any = choice(AdaptivePD, "the controller at the top of the step (the paper's: adaptive PD with its "
-                             "planner, reference model and mechanism)", "controller")
+    controller: Any = choice(
+        AdaptivePD,
+        "the controller at the top of the step (the paper's: adaptive PD with its "
+        "planner, reference model and mechanism)",
+        "controller",
+    )
     planner: Planner = dataclasses.field(default_factory=Planner)
     reference: Reference = dataclasses.field(default_factory=Reference)
     adapt: Adaptation = dataclasses.field(default_factory=Adaptation)
     mechanism: Any = choice(MITHOSM, "adjustment mechanism", "mechanism")
     quad: Quad = dataclasses.field(default_factory=Quad)
-    plant: Any = dataclasses.field(default=None, metadata=dict(
-        kind="vehicle", doc="the simulated vehicle (model mismatch); the constructor's None means: equal to quad"))
+    plant: Any = dataclasses.field(
+        default=None,
+        metadata=dict(
+            kind="vehicle", doc="the simulated vehicle (model mismatch); the constructor's None means: equal to quad"
+        ),
+    )
     model: Any = choice(Reduced, "plant model", "model")
     integrator: Any = choice(Euler, "plant integrator", "integrator")
     smoothing: Any = choice(Exact, "switching laws: exact, or smooth surrogates for gradients", "smoothing")
@@ -78,19 +100,25 @@ class Config:
     noise: Any = choice(NoNoise, "sensor noise", "noise")
     init: Initial = dataclasses.field(default_factory=Initial)
     sim: Sim = dataclasses.field(default_factory=Sim)
-    metrics: tuple = dataclasses.field(default_factory=default_metrics, metadata=dict(
-        kind="metrics", static=True, doc="the metrics computed (names of the metric family; default: every registered one)"))
+    metrics: tuple = dataclasses.field(
+        default_factory=default_metrics,
+        metadata=dict(
+            kind="metrics",
+            static=True,
+            doc="the metrics computed (names of the metric family; default: every registered one)",
+        ),
+    )
 
     def __post_init__(self):
         if self.plant is None:  # resolved once, here: the stored plant is always explicit
             object.__setattr__(self, "plant", self.quad)
 
-    def replace(self, **changes) -> "Config":
+    def replace(self, **changes) -> Config:
         """``dataclasses.replace`` (no validation; ``plant`` is not changed with ``quad``:
         use ``with_vehicle``)."""
         return dataclasses.replace(self, **changes)
 
-    def set(self, key: str, value) -> "Config":
+    def set(self, key: str, value) -> Config:
         """A copy with the value at dotted ``key`` replaced, validated like the CLI.
 
         Concrete values get every check (unknown key, type, shape, range, name); traced
@@ -109,15 +137,15 @@ class Config:
 
         return get_value(self, key)
 
-    def with_mechanism(self, mechanism) -> "Config":
+    def with_mechanism(self, mechanism) -> Config:
         """This config with another mechanism: a registered name (its defaults) or an object."""
         return self.set("mechanism", mechanism)
 
-    def with_model(self, model) -> "Config":
+    def with_model(self, model) -> Config:
         """This config with another plant model (``"reduced"``, ``"full"`` or an object)."""
         return self.set("model", model)
 
-    def with_vehicle(self, quad: Quad) -> "Config":
+    def with_vehicle(self, quad: Quad) -> Config:
         """Nominal and simulated vehicle both ``quad``."""
         return dataclasses.replace(self, quad=quad, plant=quad)
 
@@ -133,14 +161,16 @@ def os4(mechanism: str | None = None) -> Config:
     import numpy as np
 
     q = Quad(mass=0.65, arm=0.23, ix=7.5e-3, iy=7.5e-3, iz=1.3e-2, iw=6e-5, b=3.13e-5, d=7.5e-7)
-    q = dataclasses.replace(q, **{f.name: np.asarray(getattr(q, f.name), dtype=np.float64) for f in dataclasses.fields(q)})
+    q = dataclasses.replace(
+        q, **{f.name: np.asarray(getattr(q, f.name), dtype=np.float64) for f in dataclasses.fields(q)}
+    )
     return paper(mechanism).with_vehicle(q)
 
 
 #: Found by the reproduction study (docs/reproduction.md): the paper preset with per-axis
 #: gains for each mechanism under which all eight of the paper's ordering claims hold in
 #: the exact 40 s reduced-model run.  It reproduces the orderings, not the magnitudes.
-PAPER_TUNED = {
+PAPER_TUNED: dict[str, dict[str, Any]] = {
     "common": {
         "adapt.gamma_p": 418800.0,
         "adapt.gamma_d": 441500.0,
@@ -154,7 +184,10 @@ PAPER_TUNED = {
         "mechanism.alpha_x": [0.01293, 8.496e-06, 0.01866],
         "mechanism.s_x": [0.001128, 0.8501, 0.1261],
     },
-    "mit_hosm": {"mechanism.alpha_p": [0.06984, 0.00043, 0.08866], "mechanism.alpha_v": [0.007857, 0.001577, 5.976e-06]},
+    "mit_hosm": {
+        "mechanism.alpha_p": [0.06984, 0.00043, 0.08866],
+        "mechanism.alpha_v": [0.007857, 0.001577, 5.976e-06],
+    },
 }
 
 

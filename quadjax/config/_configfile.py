@@ -20,8 +20,22 @@ from ._config import PRESETS, Config
 from ._keys import set_many
 from ._validate import validate
 
-__all__ = ["load_config", "load_paper_configs", "load_precision", "spec_precision", "resolved_preset", "paper_table", "META_TABLES", "PRECISIONS", "apply_overrides", "parse_set", "config_to_dict", "config_to_toml",
-           "read_toml", "flatten"]
+__all__ = [
+    "load_config",
+    "load_paper_configs",
+    "load_precision",
+    "spec_precision",
+    "resolved_preset",
+    "paper_table",
+    "META_TABLES",
+    "PRECISIONS",
+    "apply_overrides",
+    "parse_set",
+    "config_to_dict",
+    "config_to_toml",
+    "read_toml",
+    "flatten",
+]
 
 
 def flatten(d: Mapping, prefix: str = "") -> dict[str, Any]:
@@ -141,8 +155,12 @@ def _drop_other_mechanism(items: dict, over: dict) -> None:
     for k in dropped + [k for k in items if k in _PICKS]:
         items.pop(k)
     if dropped:
-        warnings.warn(f"the file's {', '.join(dropped)} belong to its mechanism {own or 'the preset default'!r}; "
-                      f"{picked!r} runs with its own defaults", UserWarning, stacklevel=4)
+        warnings.warn(
+            f"the file's {', '.join(dropped)} belong to its mechanism {own or 'the preset default'!r}; "
+            f"{picked!r} runs with its own defaults",
+            UserWarning,
+            stacklevel=4,
+        )
 
 
 def load_config(path: str | Path | None = None, sets: Iterable[str] = (), preset: str | None = None) -> Config:
@@ -160,7 +178,9 @@ def _paper_tables(meta: dict) -> tuple[list[str] | None, dict[str, dict]]:
     """A paper config's ``[paper]`` table: the mechanisms compared and, per mechanism,
     its own ``mechanism.*`` numbers (``paper.mit_sm.beta_p`` -> ``mechanism.beta_p``)."""
     listed = meta.get("paper.mechanisms")
-    if listed is not None and (not isinstance(listed, list) or not listed or not all(isinstance(m, str) for m in listed)):
+    if listed is not None and (
+        not isinstance(listed, list) or not listed or not all(isinstance(m, str) for m in listed)
+    ):
         raise ConfigError("paper.mechanisms", listed, "must be a non-empty list of mechanism names")
     own: dict[str, dict] = {}
     for k, v in meta.items():
@@ -172,7 +192,9 @@ def _paper_tables(meta: dict) -> tuple[list[str] | None, dict[str, dict]]:
     return listed, own
 
 
-def load_paper_configs(path=None, sets: Iterable[str] = (), preset: str | None = None, mechanisms: Sequence[str] | None = None) -> dict[str, Config]:
+def load_paper_configs(
+    path=None, sets: Iterable[str] = (), preset: str | None = None, mechanisms: Sequence[str] | None = None
+) -> dict[str, Config]:
     """One config per mechanism for ``quadjax paper``: the preset's numbers for each
     mechanism, the file's common keys for all, its ``mechanism.*`` keys for the mechanism
     it names, and each other mechanism's numbers from its ``[paper.<mechanism>]`` table
@@ -209,10 +231,13 @@ def _plain(x):
 
 def _unwritable(path: str, obj, name: str, value) -> ConfigError:
     section = path.split(".", 1)[0]
-    return ConfigError(section, f"{type(obj).__name__}({name}={getattr(value, '__name__', type(value).__name__)})",
-                       f"cannot be written to a config file: {path}.{name} is a Python function, not data, so the file "
-                       "would not load back; run it from Python (qj.simulate, qj.sweep without an output directory), "
-                       "or register a trajectory class whose numbers are leaves")
+    return ConfigError(
+        section,
+        f"{type(obj).__name__}({name}={getattr(value, '__name__', type(value).__name__)})",
+        f"cannot be written to a config file: {path}.{name} is a Python function, not data, so the file "
+        "would not load back; run it from Python (qj.simulate, qj.sweep without an output directory), "
+        "or register a trajectory class whose numbers are leaves",
+    )
 
 
 def _record_dict(obj, path: str = "") -> dict:
@@ -237,9 +262,14 @@ def _metric_names(metrics) -> list[str]:
     load back as the same object)."""
     table = FAMILIES["metric"]
     for m in metrics:
-        if table.get(m.name) is not type(m) or dataclasses.fields(m):
-            raise ConfigError("metrics", m.name, "cannot be written to a config file: only registered metrics without "
-                              "parameters can (register the class with qj.register('metric', cls))")
+        own = dataclasses.fields(m) if dataclasses.is_dataclass(m) else tuple(vars(m))
+        if table.get(m.name) is not type(m) or own:
+            raise ConfigError(
+                "metrics",
+                m.name,
+                "cannot be written to a config file: only registered metrics without "
+                "parameters can (register the class with qj.register('metric', cls))",
+            )
     return [m.name for m in metrics]
 
 
@@ -276,8 +306,14 @@ def paper_table(configs: Mapping[str, Config], main: str) -> dict[str, Any]:
     return table
 
 
-def config_to_toml(cfg: Config, *, precision: str | None = None, provenance: Mapping | None = None,
-                   preset: str | None = None, paper: Mapping | None = None) -> str:
+def config_to_toml(
+    cfg: Config,
+    *,
+    precision: str | None = None,
+    provenance: Mapping | None = None,
+    preset: str | None = None,
+    paper: Mapping | None = None,
+) -> str:
     """``config_to_dict(cfg)`` as TOML; with the optional run description a command
     writes: ``preset``, ``[run] precision`` (the float dtype, honoured on reload by the
     command line), ``[provenance]`` (``quadjax.config._provenance``; ignored on reload) and a
@@ -291,6 +327,9 @@ def config_to_toml(cfg: Config, *, precision: str | None = None, provenance: Map
             raise ConfigError("precision", precision, "must be one of " + ", ".join(map(repr, PRECISIONS)))
         head["run"] = {"precision": precision}
     tail = {k: dict(v) for k, v in (("paper", paper), ("provenance", provenance)) if v is not None}
-    header = ("# quadjax comparison: run it again with `quadjax paper config.toml`\n" if paper is not None else
-              "# quadjax resolved configuration: run it again with `quadjax simulate config.toml`\n")
+    header = (
+        "# quadjax comparison: run it again with `quadjax paper config.toml`\n"
+        if paper is not None
+        else "# quadjax resolved configuration: run it again with `quadjax simulate config.toml`\n"
+    )
     return header + tomli_w.dumps({**head, **body, **tail})

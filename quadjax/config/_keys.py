@@ -26,8 +26,18 @@ from ..core._errors import NO_VALUE, ConfigError
 from ..core._registry import FAMILIES, PROTOCOLS, lookup, name_of
 from . import _legacy
 
-__all__ = ["KeyPath", "parse", "get_value", "set_value", "set_many", "field_meta", "leaf_keys",
-           "scalar_value", "is_traced", "fold_stream"]
+__all__ = [
+    "KeyPath",
+    "parse",
+    "get_value",
+    "set_value",
+    "set_many",
+    "field_meta",
+    "leaf_keys",
+    "scalar_value",
+    "is_traced",
+    "fold_stream",
+]
 
 _KEY = re.compile(r"^([a-z_][a-z0-9_]*(?:\.[a-z_][a-z0-9_]*)*)(?:\[(\d+)\])?$")
 MAX_INT = 2**31 - 1  # static sizes are int32 under jit
@@ -161,7 +171,11 @@ def _as_array(key, value, meta) -> np.ndarray:
         if isinstance(value, (list, tuple)) and not all(_is_number(x) for x in np.asarray(value, dtype=object).ravel()):
             raise ConfigError(key, value, allowed)
         variable = meta.get("variable_rows", False)
-        if len(shape) == 0 or arr.ndim != len(shape) or (arr.shape != shape and not (variable and arr.shape[1:] == shape[1:])):
+        if (
+            len(shape) == 0
+            or arr.ndim != len(shape)
+            or (arr.shape != shape and not (variable and arr.shape[1:] == shape[1:]))
+        ):
             raise ConfigError(key, _plain(value), allowed)
         return arr
     raise ConfigError(key, value, allowed)
@@ -187,7 +201,9 @@ def _coerce_leaf(path: KeyPath, value, meta, current):
     shape = tuple(meta.get("shape", ()))
     if path.index is not None:
         if len(shape) != 1 or path.index >= shape[0]:
-            raise ConfigError(path.text, _plain(value), f"has no axis index {path.index} (only per-axis numbers take [i])")
+            raise ConfigError(
+                path.text, _plain(value), f"has no axis index {path.index} (only per-axis numbers take [i])"
+            )
         elem_meta = dict(meta, shape=())
         elem = _coerce_leaf(path._replace(index=None), value, elem_meta, None)
         if is_traced(elem) or is_traced(current):
@@ -200,7 +216,9 @@ def _coerce_leaf(path: KeyPath, value, meta, current):
             return value
         if jnp.ndim(value) == 0 and len(shape) == 1:
             return jnp.broadcast_to(value, shape)
-        raise ConfigError(path.text, f"<traced {jnp.shape(value)}>", f"needs shape {shape} (or a scalar for a per-axis field)")
+        raise ConfigError(
+            path.text, f"<traced {jnp.shape(value)}>", f"needs shape {shape} (or a scalar for a per-axis field)"
+        )
     arr = _as_array(path.text, value, meta)
     check_range(path.text, arr, meta, shown=_plain(value))
     return arr
@@ -218,7 +236,9 @@ def _coerce_static(key, value, meta):
     if check == "ge1":
         top = meta.get("maximum") or MAX_INT
         if not (isinstance(value, (int, np.integer)) and not isinstance(value, bool)) or not 1 <= value <= top:
-            raise ConfigError(key, value, _CHECK_TEXT["ge1"] + f" and <= {top}" + (" (int32)" if top == MAX_INT else ""))
+            raise ConfigError(
+                key, value, _CHECK_TEXT["ge1"] + f" and <= {top}" + (" (int32)" if top == MAX_INT else "")
+            )
         return int(value)
     if not _is_number(value) or not np.isfinite(value) or (check == "positive" and not value > 0):
         raise ConfigError(key, value, _CHECK_TEXT.get(check, "must be a finite number"))
@@ -232,7 +252,12 @@ def _coerce_choice(key, value, meta, current):
         return current if type(current) is cls else cls()
     missing = [m for m in PROTOCOLS[family] if not hasattr(value, m)]
     if missing or isinstance(value, type):
-        raise ConfigError(key, value if isinstance(value, (int, float, list)) else repr(value), f"must be one of {', '.join(map(repr, FAMILIES[family]))} or " f"a {family} object (with {', '.join(PROTOCOLS[family])})")
+        raise ConfigError(
+            key,
+            value if isinstance(value, (int, float, list)) else repr(value),
+            f"must be one of {', '.join(map(repr, FAMILIES[family]))} or "
+            f"a {family} object (with {', '.join(PROTOCOLS[family])})",
+        )
     return value
 
 
@@ -250,7 +275,9 @@ def _coerce_key(key, value):
             raise ConfigError(key, "<traced>", "PRNG key data has shape (2,)")
         return value
     ok = isinstance(value, (list, tuple, np.ndarray)) and len(value) == 2
-    ok = ok and all(isinstance(v, (int, np.integer)) and not isinstance(v, bool) and 0 <= v < 2**32 for v in list(value))
+    ok = ok and all(
+        isinstance(v, (int, np.integer)) and not isinstance(v, bool) and 0 <= v < 2**32 for v in list(value)
+    )
     if not ok:
         raise ConfigError(key, _plain(value), "must be a list of 2 unsigned 32-bit integers (or set .seed instead)")
     return np.asarray(value, dtype=np.uint32)
@@ -326,7 +353,11 @@ def _plant_follows(old, new, path: KeyPath):
             changes[n] = getattr(new.quad, n)
             continue
         if is_traced(a) or is_traced(b):
-            raise ConfigError(f"quad.{n}", "<traced>", f"cannot tell under tracing whether plant.{n} follows quad.{n}; set plant.{n} explicitly")
+            raise ConfigError(
+                f"quad.{n}",
+                "<traced>",
+                f"cannot tell under tracing whether plant.{n} follows quad.{n}; set plant.{n} explicitly",
+            )
         if np.array_equal(np.asarray(a), np.asarray(b)):
             changes[n] = getattr(new.quad, n)
     return dataclasses.replace(new, plant=dataclasses.replace(new.plant, **changes)) if changes else new
@@ -338,7 +369,7 @@ def set_many(cfg, items: Mapping[str, Any] | Iterable[tuple[str, Any]], *, other
     each (``others`` collects 0.1.0 numbers of mechanisms this config does not run)."""
     items = list(items.items() if isinstance(items, Mapping) else items)
     items = _legacy.translate(cfg, items, others)
-    order = lambda kv: (0 if _legacy.selects_variant(kv[0]) else 1 + kv[0].startswith("plant."))  # noqa: E731
+    order = lambda kv: 0 if _legacy.selects_variant(kv[0]) else 1 + kv[0].startswith("plant.")  # noqa: E731
     for key, value in sorted(items, key=order):
         cfg = set_value(cfg, key, value, legacy=False)
     return cfg

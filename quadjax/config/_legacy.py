@@ -41,16 +41,21 @@ _MECH_SECTIONS = {
     "diff1": ("mit_twisting", "mechanism.diff."),
     "diff2": ("mit_hosm", "mechanism.diff."),
 }
-_RENAMES = {"adapt.mechanism": "mechanism", "sim.model": "model", "sim.integrator": "integrator",
-            "sim.substeps": "integrator.substeps"}
+_RENAMES = {
+    "adapt.mechanism": "mechanism",
+    "sim.model": "model",
+    "sim.integrator": "integrator",
+    "sim.substeps": "integrator.substeps",
+}
 _ALTITUDE = {"planner.kp_z": "model.kp_z", "planner.kd_z": "model.kd_z"}
 _SMOOTH = ("sim.smoothing", "sim.smooth")
 _VARIANTS = ("mechanism", "model", "integrator", "smoothing", "trajectory", "disturbance", "noise", "adapt.regressor")
 #: 0.2 keys in other units: old key -> (new key, old unit, new unit, factor old -> new).
 _CONVERTED = {"sim.angle_limit": ("sim.tilt_limit", "deg", "rad", math.pi / 180.0)}
 #: The translation tables, read-only, for the generated docs/config.md (quadjax.cli._docgen).
-TABLES: dict[str, Any] = dict(renames=_RENAMES, altitude=_ALTITUDE, smoothing=_SMOOTH, mechanism_sections=_MECH_SECTIONS,
-              converted=_CONVERTED)
+TABLES: dict[str, Any] = dict(
+    renames=_RENAMES, altitude=_ALTITUDE, smoothing=_SMOOTH, mechanism_sections=_MECH_SECTIONS, converted=_CONVERTED
+)
 
 
 def _base(key: str) -> str:
@@ -73,11 +78,17 @@ def _convert(key: str, value):
     if _traced(value):
         return new, value * factor, f"{key} [{old_unit}] is now {new} [{unit}] (the value times {factor:.6g})"
     try:
-        ok = not isinstance(value, (bool, str, np.bool_)) and np.ndim(value) == 0 and bool(np.isfinite(value) & (np.asarray(value) > 0))
+        ok = (
+            not isinstance(value, (bool, str, np.bool_))
+            and np.ndim(value) == 0
+            and bool(np.isfinite(value) & (np.asarray(value) > 0))
+        )
     except (TypeError, ValueError):
         ok = False
     if not ok:
-        raise ConfigError(key, value, f"must be a finite number > 0 [{old_unit}] (quadjax 0.2 key; now {new} in {unit})")
+        raise ConfigError(
+            key, value, f"must be a finite number > 0 [{old_unit}] (quadjax 0.2 key; now {new} in {unit})"
+        )
     conv = float(value) * factor
     return new, conv, f"{key} = {float(value):g} [{old_unit}] is now {new} = {conv:.6g} [{unit}]"
 
@@ -101,7 +112,9 @@ def _is_default(mech: str, new_key: str, value) -> bool:
     for part in _base(new_key).split(".")[1:]:
         obj = getattr(obj, part, None)
     try:
-        return obj is not None and np.allclose(np.asarray(value, dtype=float), np.asarray(obj, dtype=float), rtol=1e-12, atol=0)
+        return obj is not None and np.allclose(
+            np.asarray(value, dtype=float), np.asarray(obj, dtype=float), rtol=1e-12, atol=0
+        )
     except (TypeError, ValueError):
         return False
 
@@ -118,7 +131,9 @@ def _check_smoothing(eps, smooth) -> None:
     except (TypeError, ValueError):
         ok = False
     if not ok:
-        raise ConfigError("sim.smoothing", eps, "must be a finite number >= 0 (0.1.0 key; now smoothing.eps, 0 = exact)")
+        raise ConfigError(
+            "sim.smoothing", eps, "must be a finite number >= 0 (0.1.0 key; now smoothing.eps, 0 = exact)"
+        )
 
 
 def _smoothing_items(items):
@@ -147,25 +162,29 @@ def translate(cfg, items, others=None):
         b = _base(k)
         sec = b.split(".")[0]
         if b in _RENAMES:
-            new = _RENAMES[b] + k[len(b):]
+            new = _RENAMES[b] + k[len(b) :]
             out.append((new, v))
             notes.setdefault(b, []).append(f"{k} is now {new}")
         elif sec in _MECH_SECTIONS:
             owner, prefix = _MECH_SECTIONS[sec]
-            new = prefix + k[len(sec) + 1:]
+            new = prefix + k[len(sec) + 1 :]
             if owner == mech:
                 out.append((new, v))
                 notes.setdefault(sec, []).append(f"{k} is now {new}")
             elif others is not None:
                 others.setdefault(owner, []).append((new, v))
             elif not _is_default(owner, new, v):
-                notes.setdefault(sec, []).append(f"{k} (now {new} of mechanism {owner!r}) is ignored: this config runs {mech!r}")
+                notes.setdefault(sec, []).append(
+                    f"{k} (now {new} of mechanism {owner!r}) is ignored: this config runs {mech!r}"
+                )
         elif b in _ALTITUDE:
             if model == "full":
-                out.append((_ALTITUDE[b] + k[len(b):], v))
+                out.append((_ALTITUDE[b] + k[len(b) :], v))
                 notes.setdefault("planner", []).append(f"{k} is now {_ALTITUDE[b]}")
             elif not np.allclose(np.asarray(v, dtype=float), 4.0):
-                notes.setdefault("planner", []).append(f"{k} (now {_ALTITUDE[b]} of the full model) is ignored: this config runs the {model!r} model")
+                notes.setdefault("planner", []).append(
+                    f"{k} (now {_ALTITUDE[b]} of the full model) is ignored: this config runs the {model!r} model"
+                )
         elif b in _CONVERTED:
             new, conv, note = _convert(k, v)
             out.append((new, conv))
@@ -175,7 +194,9 @@ def translate(cfg, items, others=None):
     if any(_base(k) in _SMOOTH for k, _ in items):
         new = _smoothing_items(items)
         out += new
-        notes.setdefault("sim", []).append("sim.smoothing/sim.smooth are now smoothing.kind = 'exact' | 'smooth' and smoothing.eps")
+        notes.setdefault("sim", []).append(
+            "sim.smoothing/sim.smooth are now smoothing.kind = 'exact' | 'smooth' and smoothing.eps"
+        )
     for sec, msgs in notes.items():
         version = "0.2 key" if sec in _CONVERTED else "0.1.0 keys"
         warnings.warn(f"quadjax {version}: " + "; ".join(msgs), QuadjaxDeprecationWarning, stacklevel=4)

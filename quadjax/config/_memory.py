@@ -25,13 +25,35 @@ import numpy as np
 
 from ..core._errors import ConfigError
 
-__all__ = ["ENV_VAR", "memory_budget", "parse_bytes", "log_bytes", "check_log_memory", "check_batch_memory",
-           "budget_override", "format_bytes"]
+__all__ = [
+    "ENV_VAR",
+    "memory_budget",
+    "parse_bytes",
+    "log_bytes",
+    "check_log_memory",
+    "check_batch_memory",
+    "budget_override",
+    "format_bytes",
+]
 
 ENV_VAR = "QUADJAX_MEMORY_BUDGET"
 GIB = 2**30
-_UNITS = {"": 1, "b": 1, "k": 1e3, "kb": 1e3, "kib": 2**10, "m": 1e6, "mb": 1e6, "mib": 2**20,
-          "g": 1e9, "gb": 1e9, "gib": 2**30, "t": 1e12, "tb": 1e12, "tib": 2**40}
+_UNITS = {
+    "": 1,
+    "b": 1,
+    "k": 1e3,
+    "kb": 1e3,
+    "kib": 2**10,
+    "m": 1e6,
+    "mb": 1e6,
+    "mib": 2**20,
+    "g": 1e9,
+    "gb": 1e9,
+    "gib": 2**30,
+    "t": 1e12,
+    "tb": 1e12,
+    "tib": 2**40,
+}
 _SIZE = re.compile(r"^\s*([0-9]*\.?[0-9]+(?:[eE][+-]?[0-9]+)?)\s*([a-zA-Z]*)\s*$")
 #: An upper bound of one logged sample (the paper's Record is 35 numbers, 140 B in
 #: float32): runs whose samples fit the budget at this size are not traced to be measured.
@@ -148,10 +170,14 @@ def check_log_memory(cfgs, dtype, budget=None) -> int:
     n = num_steps(c.sim)
     fit = max(1, math.ceil(c.sim.log_every * total / limit))
     runs = f" x {len(cfgs)} runs" if len(cfgs) > 1 else ""
-    raise ConfigError("sim.duration", c.sim.duration,
-                      f"a logged run of {n:.4g} steps keeps {n // c.sim.log_every:.4g} samples x {record_bytes(c, dtype)} B{runs} "
-                      f"= {format_bytes(total)} of logs, over the memory budget " f"of {format_bytes(limit)}; set sim.log_every >= {fit}, "
-                      f"run without logs (log=False), shorten sim.duration, or raise the budget ({_how_to_raise()})")
+    raise ConfigError(
+        "sim.duration",
+        c.sim.duration,
+        f"a logged run of {n:.4g} steps keeps {n // c.sim.log_every:.4g} samples x {record_bytes(c, dtype)} B{runs} "
+        f"= {format_bytes(total)} of logs, over the memory budget "
+        f"of {format_bytes(limit)}; set sim.log_every >= {fit}, "
+        f"run without logs (log=False), shorten sim.duration, or raise the budget ({_how_to_raise()})",
+    )
 
 
 def check_batch_memory(members: int, per_member: float, key: str, budget=None) -> None:
@@ -160,9 +186,13 @@ def check_batch_memory(members: int, per_member: float, key: str, budget=None) -
     limit = memory_budget(budget)
     if members * per_member > limit:
         fit = max(1, int(limit // per_member))
-        raise ConfigError(key, members, f"{members} members x {format_bytes(per_member)} = {format_bytes(members * per_member)}, "
-                          f"over the memory budget of {format_bytes(limit)}; use a chunk of at most {fit} or raise the budget "
-                          f"({_how_to_raise()})")
+        raise ConfigError(
+            key,
+            members,
+            f"{members} members x {format_bytes(per_member)} = {format_bytes(members * per_member)}, "
+            f"over the memory budget of {format_bytes(limit)}; use a chunk of at most {fit} or raise the budget "
+            f"({_how_to_raise()})",
+        )
 
 
 def _how_to_raise() -> str:

@@ -28,13 +28,20 @@ def provenance(dtype=None) -> dict:
     import jax
     import jaxlib
 
-    from ..core._simulate import float_dtype
     from .._version import __version__
+    from ..core._simulate import float_dtype
 
     devs = jax.devices()
     return dict(
-        quadjax=__version__, jax=jax.__version__, jaxlib=jaxlib.__version__, numpy=np.__version__,
-        python=platform.python_version(), precision=np.dtype(dtype or float_dtype()).name,
-        platform=devs[0].platform, devices=len(devs), device_kind=str(devs[0].device_kind),
-        processes=int(jax.process_count()), created=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        quadjax=__version__,
+        jax=jax.__version__,
+        jaxlib=jaxlib.__version__,
+        numpy=np.__version__,
+        python=platform.python_version(),
+        precision=np.dtype(dtype or float_dtype()).name,
+        platform=devs[0].platform,
+        devices=len(devs),
+        device_kind=str(devs[0].device_kind),
+        processes=int(jax.process_count()),
+        created=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
     )

@@ -21,8 +21,9 @@ def init_state(cfg, dtype=None) -> State:
     return initial_state(cfg, dtype)
 
 
-def simulate(cfg, *, log: bool = True, dtype=None, jit: bool = True, checkpoint=Checkpoint(),
-             memory_budget=None) -> Result:
+def simulate(
+    cfg, *, log: bool = True, dtype=None, jit: bool = True, checkpoint=Checkpoint(), memory_budget=None
+) -> Result:
     """Simulate the closed loop over ``cfg.sim.duration``.
 
     Args:

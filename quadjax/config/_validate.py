@@ -18,8 +18,8 @@ import jax
 import numpy as np
 
 from ..core._errors import ConfigError
-from ._keys import MAX_INT, check_range, is_traced
 from ..core._registry import FAMILIES, PROTOCOLS
+from ._keys import MAX_INT, check_range, is_traced
 
 __all__ = ["validate", "check_representable", "variants"]
 
@@ -31,15 +31,23 @@ def _check_object(prefix: str, obj) -> None:
         if kind == "choice":
             family = meta["family"]
             if isinstance(v, (str, type)) or any(not hasattr(v, m) for m in PROTOCOLS[family]):
-                raise ConfigError(key, v if isinstance(v, str) else repr(v),
-                                  f"must be a {family} object, e.g. one of " + ", ".join(map(repr, FAMILIES[family])) + " (set names with Config.set)")
+                raise ConfigError(
+                    key,
+                    v if isinstance(v, str) else repr(v),
+                    f"must be a {family} object, e.g. one of "
+                    + ", ".join(map(repr, FAMILIES[family]))
+                    + " (set names with Config.set)",
+                )
         if dataclasses.is_dataclass(v):
             _check_object(key + ".", v)
         elif kind == "leaf" and v is not None and not is_traced(v):
             arr = np.asarray(v, dtype=np.float64)
             shape = tuple(meta.get("shape", ()))
-            if arr.shape != shape and not (len(shape) == 2 and arr.ndim == 2 and arr.shape[1:] == shape[1:]) and not (
-                    len(shape) == 1 and arr.ndim == 1 and prefix.startswith("trajectory")):
+            if (
+                arr.shape != shape
+                and not (len(shape) == 2 and arr.ndim == 2 and arr.shape[1:] == shape[1:])
+                and not (len(shape) == 1 and arr.ndim == 1 and prefix.startswith("trajectory"))
+            ):
                 if arr.ndim <= len(shape):  # a batch axis (vmap in_axes) is allowed on top
                     raise ConfigError(key, arr.tolist(), f"must have shape {shape}")
             check_range(key, arr, meta)
@@ -53,8 +61,12 @@ def _whole_steps(sim) -> None:
     if abs(ratio - n) < 1e-9 * ratio:
         return
     near = [k * sim.dt for k in (math.floor(ratio), math.ceil(ratio)) if k >= 1]
-    raise ConfigError("sim.duration", sim.duration, f"is {ratio:.6g} steps of sim.dt = {sim.dt:g}, not a whole number; "
-                      "nearest valid durations: " + " or ".join(f"{t:.12g}" for t in near))
+    raise ConfigError(
+        "sim.duration",
+        sim.duration,
+        f"is {ratio:.6g} steps of sim.dt = {sim.dt:g}, not a whole number; "
+        "nearest valid durations: " + " or ".join(f"{t:.12g}" for t in near),
+    )
 
 
 def _sim(cfg) -> None:
@@ -76,8 +88,9 @@ def variants(obj, prefix: str = "") -> Iterator[tuple[str, object]]:
     order."""
     for f in dataclasses.fields(obj):
         key, v = f"{prefix}{f.name}", getattr(obj, f.name)
-        named = isinstance(v, (tuple, list)) and len(v) > 0 and all(isinstance(getattr(x, "name", None), str)
-                                                                    for x in v)
+        named = (
+            isinstance(v, (tuple, list)) and len(v) > 0 and all(isinstance(getattr(x, "name", None), str) for x in v)
+        )
         if f.metadata.get("kind") == "choice" or named:
             for i, x in enumerate(v) if isinstance(v, (tuple, list)) else ((None, v),):
                 yield (key if i is None else f"{key}[{i}]"), x
@@ -108,8 +121,12 @@ def check_representable(key: str, value, dtype) -> None:
     if np.any(a > info.max) or np.any((a > 0) & (a < info.tiny)):
         big = bool(np.any(a > info.max))
         bound = f"|x| > {info.max:.3g}" if big else f"0 < |x| < {info.tiny:.3g}"
-        raise ConfigError(key, np.asarray(value).tolist(), f"is not representable in {np.dtype(dtype).name}, the run's dtype "
-                          f"({bound}); use float64 (--x64) or another value")
+        raise ConfigError(
+            key,
+            np.asarray(value).tolist(),
+            f"is not representable in {np.dtype(dtype).name}, the run's dtype "
+            f"({bound}); use float64 (--x64) or another value",
+        )
 
 
 def _representable(prefix: str, obj, dtype) -> None:
@@ -118,7 +135,12 @@ def _representable(prefix: str, obj, dtype) -> None:
         key, v = f"{prefix}{f.name}", getattr(obj, f.name)
         if dataclasses.is_dataclass(v):
             _representable(key + ".", v, dtype)
-        elif f.metadata.get("kind") in ("leaf", "static") and v is not None and not is_traced(v) and not isinstance(v, (bool, str)):
+        elif (
+            f.metadata.get("kind") in ("leaf", "static")
+            and v is not None
+            and not is_traced(v)
+            and not isinstance(v, (bool, str))
+        ):
             try:
                 np.asarray(v, dtype=np.float64)
             except (TypeError, ValueError):

@@ -27,9 +27,9 @@ import jax
 
 from ._adaptive import AdaptiveState, adaptive_init, pd_law, sliding_variable, update_gains
 from ._fields import pytree_dataclass
-from ._registry import register
 from ._planner import PlannerState, plan, planner_init
 from ._reference import ReferenceState, reference_init, reference_step
+from ._registry import register
 from ._vehicle import c2
 
 __all__ = ["Observation", "Command", "ControlInfo", "AdaptivePD", "AdaptivePDState", "info"]
@@ -65,8 +65,14 @@ class ControlInfo(NamedTuple):
 def info(angles_command, angles_reference=None, kp=None, kd=None, sigma=None, gains=None) -> ControlInfo:
     """A ``ControlInfo`` with zeros (and ``Θmc = Θc``) where a controller has nothing to show."""
     z = angles_command * 0.0
-    return ControlInfo(angles_command, angles_command if angles_reference is None else angles_reference,
-                       z if kp is None else kp, z if kd is None else kd, z if sigma is None else sigma, gains)
+    return ControlInfo(
+        angles_command,
+        angles_command if angles_reference is None else angles_reference,
+        z if kp is None else kp,
+        z if kd is None else kd,
+        z if sigma is None else sigma,
+        gains,
+    )
 
 
 class AdaptivePDState(NamedTuple):
@@ -87,8 +93,12 @@ class AdaptivePD:
     sections = ("planner", "reference", "adapt", "mechanism", "smoothing")
 
     def init(self, cfg, zeros) -> AdaptivePDState:
-        return AdaptivePDState(planner_init(zeros), reference_init(cfg.init.angles, zeros),
-                               adaptive_init(cfg.adapt, cfg.reference, cfg.quad.c1, zeros), cfg.mechanism.init(zeros))
+        return AdaptivePDState(
+            planner_init(zeros),
+            reference_init(cfg.init.angles, zeros),
+            adaptive_init(cfg.adapt, cfg.reference, cfg.quad.c1, zeros),
+            cfg.mechanism.init(zeros),
+        )
 
     def update(self, cfg, s: AdaptivePDState, obs: Observation, tp, k, dt):
         (theta_c, dtheta_c), planner = plan(cfg.planner, s.planner, tp, obs.pos, obs.vel, cfg.quad.g, k, dt)
@@ -99,8 +109,14 @@ class AdaptivePD:
         r = cfg.adapt.regressor(obs.ang, s.reference.theta_mc, theta_c)
         adaptive = update_gains(cfg.adapt, cfg.reference, s.adaptive, r, s_p, s_d, dt)
         reference = reference_step(cfg.reference, s.reference, theta_c, dt)
-        shown = ControlInfo(theta_c, s.reference.theta_mc, s.adaptive.kappa_p / C2, s.adaptive.kappa_d / C2, sigma,
-                            (adaptive.kappa_p, adaptive.kappa_d))
+        shown = ControlInfo(
+            theta_c,
+            s.reference.theta_mc,
+            s.adaptive.kappa_p / C2,
+            s.adaptive.kappa_d / C2,
+            sigma,
+            (adaptive.kappa_p, adaptive.kappa_d),
+        )
         return Command(a), AdaptivePDState(planner, reference, adaptive, mechanism), shown
 
 

@@ -69,8 +69,9 @@ def reduced_rhs(quad: Quad, state: PlantState, accel_cmd, dist=None, force_acc=N
     ang_acc = -quad.c1 * state.rate + accel_cmd
     if dist is not None:
         ang_acc = ang_acc + dist
-    return PlantState(pos=state.vel.at[2].set(0.0), vel=acc, ang=state.rate, rate=ang_acc,
-                      rotor=jnp.zeros_like(state.rotor))
+    return PlantState(
+        pos=state.vel.at[2].set(0.0), vel=acc, ang=state.rate, rate=ang_acc, rotor=jnp.zeros_like(state.rotor)
+    )
 
 
 def mix(quad: Quad, thrust, u):
@@ -82,7 +83,9 @@ def mix(quad: Quad, thrust, u):
     """
     s = thrust / quad.b
     uf, ut, up = u[0], u[1], u[2]
-    return jnp.stack([s / 4 - ut / 2 - up / 4, s / 4 - uf / 2 + up / 4, s / 4 + ut / 2 - up / 4, s / 4 + uf / 2 + up / 4])
+    return jnp.stack(
+        [s / 4 - ut / 2 - up / 4, s / 4 - uf / 2 + up / 4, s / 4 + ut / 2 - up / 4, s / 4 + uf / 2 + up / 4]
+    )
 
 
 def forces_torques(quad: Quad, w_sq):
@@ -121,5 +124,10 @@ def full_rhs(quad: Quad, state: PlantState, w_sq, force_dist=None, torque_dist=N
     dwx = (tq[0] - (iz - iy) * wy * wz - quad.iw * wy * om_r) / ix - quad.c1 * wx
     dwy = (tq[1] - (ix - iz) * wx * wz + quad.iw * wx * om_r) / iy - quad.c1 * wy
     dwz = (tq[2] - (iy - ix) * wx * wy) / iz - quad.c1 * wz
-    return PlantState(pos=state.vel, vel=acc, ang=euler_rates(state.ang, state.rate),
-                      rate=jnp.stack([dwx, dwy, dwz]), rotor=jnp.zeros_like(state.rotor))
+    return PlantState(
+        pos=state.vel,
+        vel=acc,
+        ang=euler_rates(state.ang, state.rate),
+        rate=jnp.stack([dwx, dwy, dwz]),
+        rotor=jnp.zeros_like(state.rotor),
+    )

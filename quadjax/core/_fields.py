@@ -56,7 +56,13 @@ def key_leaf(seed: int = 0):
     """A PRNG key (raw uint32 key data; never cast to float).  Set with ``seed``."""
     return dataclasses.field(
         default_factory=lambda: np.asarray(jax.random.key_data(jax.random.key(seed))),
-        metadata=dict(kind="key", doc="PRNG key data (set it with the `seed` key in config files)", unit="-", shape=(2,), check="any"),
+        metadata=dict(
+            kind="key",
+            doc="PRNG key data (set it with the `seed` key in config files)",
+            unit="-",
+            shape=(2,),
+            check="any",
+        ),
     )
 
 

@@ -115,5 +115,8 @@ def step(cfg, s: State):
     # A diverged run is frozen at its last healthy state: its logs show where it failed (not
     # NaN), and reverse-mode derivatives of the partial indices stay finite (no 0·NaN).
     stop = acc.fail_time < jnp.inf
-    nxt = jax.tree_util.tree_map(lambda old, new: jnp.where(stop, old, new), (s.plant, s.controller), (plant, controller))
-    return State(s.k + 1, *nxt, acc), record
+    nxt = jax.tree_util.tree_map(
+        lambda old, new: jnp.where(stop, old, new), (s.plant, s.controller), (plant, controller)
+    )
+    plant_next, controller_next = nxt
+    return State(s.k + 1, plant_next, controller_next, acc), record

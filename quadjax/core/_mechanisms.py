@@ -100,10 +100,16 @@ class MITTwisting:
     name = "mit_twisting"
     label = "MIT-Twisting"
     color = "tab:green"
-    aliases = {"beta": ("mechanism.beta_x",), "alpha": ("mechanism.alpha_x",),
-               "lambda": ("mechanism.diff.lambda0", "mechanism.diff.lambda1")}
-    form: str = static("paper", "'paper': δ = βx sign σ + δx with the bounded integrator of Eq 27; "
-                       "'classic': δ = r1 sign σ + r2 sign σ̇", choices=("paper", "classic"))
+    aliases = {
+        "beta": ("mechanism.beta_x",),
+        "alpha": ("mechanism.alpha_x",),
+        "lambda": ("mechanism.diff.lambda0", "mechanism.diff.lambda1"),
+    }
+    form: str = static(
+        "paper",
+        "'paper': δ = βx sign σ + δx with the bounded integrator of Eq 27; 'classic': δ = r1 sign σ + r2 sign σ̇",
+        choices=("paper", "classic"),
+    )
     beta_x: Any = leaf(0.005, "βx", "rad", shape=(3,), check="positive")
     alpha_x: Any = leaf(0.01, "αx (integrator rate inside |σ| ≤ Sx)", "rad/s", shape=(3,), check="positive")
     s_x: Any = leaf(0.1, "Sx (integrator boundary on |σ|)", "rad/s", shape=(3,), check="positive")
@@ -163,10 +169,15 @@ class MITHOSM:
     name = "mit_hosm"
     label = "MIT-HOSM"
     color = "tab:red"
-    aliases = {"alpha": ("mechanism.alpha_p", "mechanism.alpha_v"),
-               "lambda": ("mechanism.diff.lambda0", "mechanism.diff.lambda1", "mechanism.diff.lambda2")}
-    form: str = static("paper", "'paper': s = α H; 'nested': s = α sign(H) (Levant's 3-sliding controller)",
-                       choices=("paper", "nested"))
+    aliases = {
+        "alpha": ("mechanism.alpha_p", "mechanism.alpha_v"),
+        "lambda": ("mechanism.diff.lambda0", "mechanism.diff.lambda1", "mechanism.diff.lambda2"),
+    }
+    form: str = static(
+        "paper",
+        "'paper': s = α H; 'nested': s = α sign(H) (Levant's 3-sliding controller)",
+        choices=("paper", "nested"),
+    )
     alpha_p: Any = leaf(0.005, "αp (H is in rad/s^3)", "s^3", shape=(3,), check="positive")
     alpha_v: Any = leaf(0.005, "αv", "s^3", shape=(3,), check="positive")
     diff: Any = child(Levant2, "second-order Levant differentiator of σ (Eq 28)")
@@ -185,4 +196,3 @@ class MITHOSM:
         ``κ̇d = −γd ξ̇ αv H`` (Eqs 28–29; ``H`` does not depend on α), so scaling ``A`` by
         ``c`` and ``B`` by ``1/c`` changes nothing (``quadjax.config._advice``)."""
         return ((("adapt.gamma_p",), ("mechanism.alpha_p",)), (("adapt.gamma_d",), ("mechanism.alpha_v",)))
-

@@ -41,7 +41,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any, NamedTuple
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -50,10 +50,36 @@ import numpy as np
 from ._math import spow
 from ._registry import FAMILIES, register
 
-__all__ = ["Field", "Sample", "Carry", "Accum", "Metrics", "Indices", "PartialIndices", "INDEX_FIELDS", "accum_init",
-           "accumulate", "finalize", "RAD2DEG", "FAIL_REASONS", "gain_runaway", "METRIC_COLUMNS", "metrics_table",
-           "metrics_matrix", "metric_columns", "default_metrics", "index_fields", "field_of", "rms",
-           "L2Error", "L2CommandError", "L2Input", "PositionRMS", "MaxAngle", "Saturation"]
+__all__ = [
+    "Field",
+    "Sample",
+    "Carry",
+    "Accum",
+    "Metrics",
+    "Indices",
+    "PartialIndices",
+    "INDEX_FIELDS",
+    "accum_init",
+    "accumulate",
+    "finalize",
+    "RAD2DEG",
+    "FAIL_REASONS",
+    "gain_runaway",
+    "METRIC_COLUMNS",
+    "metrics_table",
+    "metrics_matrix",
+    "metric_columns",
+    "default_metrics",
+    "index_fields",
+    "field_of",
+    "rms",
+    "L2Error",
+    "L2CommandError",
+    "L2Input",
+    "PositionRMS",
+    "MaxAngle",
+    "Saturation",
+]
 
 #: ``Metrics.fail_reason`` codes.
 FAIL_REASONS = ("none", "nonfinite", "angle", "position", "gain", "rate", "saturation")
@@ -159,8 +185,7 @@ class PositionRMS:
     """RMS position error per world axis and of its norm [m]."""
 
     name = "pos_rms"
-    fields = (Field("pos_rms", "m", "position RMS", ("x", "y", "z")),
-              Field("pos_rms_total", "m", "total position RMS"))
+    fields = (Field("pos_rms", "m", "position RMS", ("x", "y", "z")), Field("pos_rms_total", "m", "total position RMS"))
 
     def init(self, zeros):
         return zeros
@@ -296,8 +321,9 @@ class Metrics:
         try:
             return self.__dict__["indices"]._values[name]
         except KeyError:
-            raise AttributeError(f"Metrics has no {name!r}: its indices are "
-                                 f"{', '.join(self.__dict__['indices']._values)}") from None
+            raise AttributeError(
+                f"Metrics has no {name!r}: its indices are {', '.join(self.__dict__['indices']._values)}"
+            ) from None
 
     def __setattr__(self, name, value):
         raise AttributeError("Metrics is immutable")
@@ -315,8 +341,13 @@ class Metrics:
         return metric_columns(self.metrics)
 
     def _asdict(self) -> dict:
-        return {**self.indices._values, "ok": self.ok, "fail_time": self.fail_time, "fail_reason": self.fail_reason,
-                "partial": self.partial}
+        return {
+            **self.indices._values,
+            "ok": self.ok,
+            "fail_time": self.fail_time,
+            "fail_reason": self.fail_reason,
+            "partial": self.partial,
+        }
 
     def to_dict(self) -> dict:
         """The flat view of one run, ``metrics_row(self)``."""
@@ -330,11 +361,17 @@ class Metrics:
         return cls(*children, metrics)
 
 
-def accum_init(zeros, metrics) -> "Carry":
+def accum_init(zeros, metrics) -> Carry:
     """The carry at t = 0 for ``metrics`` (a tuple of metric objects)."""
     zero = jnp.zeros((), zeros.dtype)
-    return Carry(zero, jnp.asarray(jnp.inf, zeros.dtype), zero, jnp.zeros((), jnp.int32),
-                 tuple(m.init(zeros) for m in metrics), tuple(metrics))
+    return Carry(
+        zero,
+        jnp.asarray(jnp.inf, zeros.dtype),
+        zero,
+        jnp.zeros((), jnp.int32),
+        tuple(m.init(zeros) for m in metrics),
+        tuple(metrics),
+    )
 
 
 @jax.tree_util.register_pytree_node_class
@@ -346,9 +383,15 @@ class Carry:
 
     def __init__(self, n, fail_time, sat_run, reason, values, metrics):
         self.n, self.fail_time, self.sat_run, self.reason, self.values, self.metrics = (
-            n, fail_time, sat_run, reason, values, metrics)
+            n,
+            fail_time,
+            sat_run,
+            reason,
+            values,
+            metrics,
+        )
 
-    def replace(self, **kw) -> "Carry":
+    def replace(self, **kw) -> Carry:
         d = {k: getattr(self, k) for k in self.__slots__}
         d.update(kw)
         return Carry(**d)
@@ -459,8 +502,10 @@ def metrics_table(m: Metrics) -> dict:
 def metrics_row(m: Metrics) -> dict:
     """One run's ``metrics_table`` as plain Python values (floats and strings)."""
     if np.size(m.fail_time) != 1:
-        raise ValueError(f"metrics_row: one run's metrics expected, got a batch of {np.size(m.fail_time)}; "
-                         "use metrics_table for a batch")
+        raise ValueError(
+            f"metrics_row: one run's metrics expected, got a batch of {np.size(m.fail_time)}; "
+            "use metrics_table for a batch"
+        )
     return {k: (str(v[0]) if v.dtype.kind == "U" else float(v[0])) for k, v in _columns(m).items()}
 
 

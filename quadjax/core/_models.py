@@ -117,13 +117,18 @@ class Full:
         hover, ``plant.thrust_to_weight >= 1`` (concrete values)."""
         ttw = np.asarray(cfg.plant.thrust_to_weight)
         if np.any(ttw < 1.0):
-            raise ConfigError("plant.thrust_to_weight", ttw.tolist(),
-                              "must be >= 1 (the vehicle must be able to hover)")
+            raise ConfigError(
+                "plant.thrust_to_weight", ttw.tolist(), "must be >= 1 (the vehicle must be able to hover)"
+            )
 
     def thrust(self, q, tp, m_pos, m_vel, m_ang):
         """Altitude loop: total thrust [N] for ``z̈ = z̈d + kpz (zd − z) + kdz (żd − ż)``."""
         cf, ct = jnp.cos(m_ang[0]), jnp.cos(m_ang[1])
-        return q.mass * (q.g + tp.acc[2] + self.kp_z * (tp.pos[2] - m_pos[2]) + self.kd_z * (tp.vel[2] - m_vel[2])) / (cf * ct)
+        return (
+            q.mass
+            * (q.g + tp.acc[2] + self.kp_z * (tp.pos[2] - m_pos[2]) + self.kd_z * (tp.vel[2] - m_vel[2]))
+            / (cf * ct)
+        )
 
     def advance(self, cfg, state: PlantState, a, u, tp, meas, dist, dt):
         q, qp = cfg.quad, cfg.plant

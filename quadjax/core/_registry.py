@@ -90,7 +90,9 @@ def name_of(obj) -> str:
 def label_of(obj_or_name) -> str:
     """A mechanism's label for tables and figures."""
     cls = FAMILIES["mechanism"].get(obj_or_name) if isinstance(obj_or_name, str) else type(obj_or_name)
-    return getattr(cls, "label", obj_or_name if isinstance(obj_or_name, str) else cls.__name__)
+    if isinstance(obj_or_name, str):
+        return getattr(cls, "label", obj_or_name)
+    return getattr(cls, "label", type(obj_or_name).__name__)
 
 
 def color_of(obj_or_name) -> str | None:

@@ -122,8 +122,13 @@ def rollout(cfg, state: State, steps: int, *, log_every: int | None = None, chec
 
 def _run(cfg, log: bool, dtype, checkpoint) -> Result:
     cfg = _loop.cast(cfg, dtype)
-    final, series = rollout(cfg, _loop.init(cfg, dtype), num_steps(cfg.sim),
-                            log_every=cfg.sim.log_every if log else None, checkpoint=checkpoint)
+    final, series = rollout(
+        cfg,
+        _loop.init(cfg, dtype),
+        num_steps(cfg.sim),
+        log_every=cfg.sim.log_every if log else None,
+        checkpoint=checkpoint,
+    )
     return Result(finalize(final.acc), series, final)
 
 

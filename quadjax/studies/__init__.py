@@ -1,24 +1,70 @@
 """Studies over many runs: sweeps and their store, tuning, robustness, sensitivity, the paper comparison."""
 
-from ._progress import Progress
-from ._sweep import DESIGNS, METRIC_COLUMNS, SweepParam, SweepResult, SweepSpec, design_points, load_sweep_spec, sweep
 from ._designs import apply_row
 from ._gradients import GRAD_MODES, gradient_mode, value_and_grad
-from ._tune import CostWeights, Robust, TuneResult, expand_params, tune, tuning_cost
-from ._robust import (Perturbation, RobustnessReport, default_perturbations, parse_perturbation, report_markdown,
-                      robustness, sample_perturbations)
+from ._paper import (
+    CLAIMS,
+    CONVERGENCE_TOL,
+    PAPER_MECHANISMS,
+    PAPER_TABLES,
+    convergence_time,
+    metrics_dict,
+    ordering_claims,
+    run_paper,
+    tables_markdown,
+)
+from ._progress import Progress
+from ._robust import (
+    Perturbation,
+    RobustnessReport,
+    default_perturbations,
+    parse_perturbation,
+    report_markdown,
+    robustness,
+    sample_perturbations,
+)
 from ._sensitivity import elasticities, sensitivity, sobol, sobol_uniform
-from ._paper import (CLAIMS, CONVERGENCE_TOL, PAPER_MECHANISMS, PAPER_TABLES, convergence_time, metrics_dict,
-                     ordering_claims, run_paper, tables_markdown)
+from ._sweep import DESIGNS, METRIC_COLUMNS, SweepParam, SweepResult, SweepSpec, design_points, load_sweep_spec, sweep
+from ._tune import CostWeights, Robust, TuneResult, expand_params, tune, tuning_cost
 
 __all__ = [
-    "sweep", "SweepSpec", "SweepParam", "SweepResult", "design_points", "load_sweep_spec", "apply_row", "DESIGNS",
-    "METRIC_COLUMNS", "Progress",
-    "tune", "TuneResult", "CostWeights", "Robust", "expand_params", "tuning_cost",
-    "value_and_grad", "gradient_mode", "GRAD_MODES",
-    "robustness", "Perturbation", "parse_perturbation", "sample_perturbations", "RobustnessReport", "report_markdown",
+    "sweep",
+    "SweepSpec",
+    "SweepParam",
+    "SweepResult",
+    "design_points",
+    "load_sweep_spec",
+    "apply_row",
+    "DESIGNS",
+    "METRIC_COLUMNS",
+    "Progress",
+    "tune",
+    "TuneResult",
+    "CostWeights",
+    "Robust",
+    "expand_params",
+    "tuning_cost",
+    "value_and_grad",
+    "gradient_mode",
+    "GRAD_MODES",
+    "robustness",
+    "Perturbation",
+    "parse_perturbation",
+    "sample_perturbations",
+    "RobustnessReport",
+    "report_markdown",
     "default_perturbations",
-    "sensitivity", "elasticities", "sobol", "sobol_uniform",
-    "run_paper", "ordering_claims", "tables_markdown", "convergence_time", "metrics_dict", "PAPER_TABLES", "CLAIMS",
-    "PAPER_MECHANISMS", "CONVERGENCE_TOL",
+    "sensitivity",
+    "elasticities",
+    "sobol",
+    "sobol_uniform",
+    "run_paper",
+    "ordering_claims",
+    "tables_markdown",
+    "convergence_time",
+    "metrics_dict",
+    "PAPER_TABLES",
+    "CLAIMS",
+    "PAPER_MECHANISMS",
+    "CONVERGENCE_TOL",
 ]

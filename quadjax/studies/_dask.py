@@ -40,8 +40,21 @@ from ..core._errors import ConfigError
 
 _T = TypeVar("_T")
 
-__all__ = ["parse_dask", "dask_client", "check_workers", "check_executor", "cluster_chunk", "run_on_cluster", "run_chunk",
-           "run_blocks", "run_block", "versions", "RETRIES", "TIMEOUT", "TASKS_PER_WORKER"]
+__all__ = [
+    "parse_dask",
+    "dask_client",
+    "check_workers",
+    "check_executor",
+    "cluster_chunk",
+    "run_on_cluster",
+    "run_chunk",
+    "run_blocks",
+    "run_block",
+    "versions",
+    "RETRIES",
+    "TIMEOUT",
+    "TASKS_PER_WORKER",
+]
 
 #: Retries of a task that raised (a worker that died is handled by the scheduler).
 RETRIES = 2
@@ -53,7 +66,10 @@ TASKS_PER_WORKER = 2
 MAX_LOCAL = 1024
 
 _ADDRESS = re.compile(r"^(tcp|tls|inproc|ucx)://[^\s/:]+(:\d{1,5})?/?$")
-_ALLOWED = "must be local:N (N worker processes here, 1 <= N <= 1024), " "tcp://HOST:PORT, tls://HOST:PORT or an existing scheduler file"
+_ALLOWED = (
+    "must be local:N (N worker processes here, 1 <= N <= 1024), "
+    "tcp://HOST:PORT, tls://HOST:PORT or an existing scheduler file"
+)
 
 
 def parse_dask(text: str) -> tuple[str, int | str]:
@@ -61,7 +77,7 @@ def parse_dask(text: str) -> tuple[str, int | str]:
     ``--dask`` value; a ConfigError naming the value otherwise (nothing is contacted)."""
     raw = str(text).strip()
     if raw.startswith("local:") or raw == "local":
-        n = raw[len("local:"):]
+        n = raw[len("local:") :]
         if not n.isdigit() or not 1 <= int(n) <= MAX_LOCAL:
             raise ConfigError("--dask", text, _ALLOWED)
         return "local", int(n)
@@ -87,21 +103,26 @@ def _distributed():
     try:
         import distributed
     except ImportError:
-        raise ConfigError("--dask", "", "needs dask.distributed, which is not installed: pip install 'quadjax[dask]'") from None
+        raise ConfigError(
+            "--dask", "", "needs dask.distributed, which is not installed: pip install 'quadjax[dask]'"
+        ) from None
     return distributed
 
 
 def _connect(distributed, kind: str, value, text: str, timeout: float):
     """(client, cluster or None) for a parsed ``--dask`` value."""
     if kind == "local":
-        cluster = distributed.LocalCluster(n_workers=value, threads_per_worker=1, processes=True, dashboard_address=":0",
-                                           silence_logs=logging.ERROR)
+        cluster = distributed.LocalCluster(
+            n_workers=value, threads_per_worker=1, processes=True, dashboard_address=":0", silence_logs=logging.ERROR
+        )
         return distributed.Client(cluster), cluster
     where = dict(address=value) if kind == "address" else dict(scheduler_file=value)
     try:
         return distributed.Client(**where, timeout=timeout), None
     except (OSError, TimeoutError, ValueError) as exc:  # refused, unreachable, a bad scheduler file
-        raise ConfigError("--dask", text, f"no scheduler answered within {timeout:g} s ({type(exc).__name__})") from None
+        raise ConfigError(
+            "--dask", text, f"no scheduler answered within {timeout:g} s ({type(exc).__name__})"
+        ) from None
 
 
 def check_workers(client, text: str = "executor", timeout: float = TIMEOUT) -> int:
@@ -114,8 +135,11 @@ def check_workers(client, text: str = "executor", timeout: float = TIMEOUT) -> i
     mine, theirs = versions(), client.run(versions)
     for addr, v in sorted(theirs.items()):
         if v != mine:
-            raise ConfigError("--dask", text, f"worker {addr} runs {_text(v)}, this process {_text(mine)}: "
-                              "install the same versions on every worker")
+            raise ConfigError(
+                "--dask",
+                text,
+                f"worker {addr} runs {_text(v)}, this process {_text(mine)}: install the same versions on every worker",
+            )
     return len(theirs)
 
 
@@ -134,7 +158,11 @@ def dask_client(text: str | None, timeout: float = TIMEOUT):
     client, cluster = _connect(_distributed(), kind, value, text, timeout)
     try:
         n = check_workers(client, text, timeout)
-        board = f"; dashboard {client.dashboard_link}" if importlib.util.find_spec("bokeh") else " (no dashboard: pip install bokeh)"
+        board = (
+            f"; dashboard {client.dashboard_link}"
+            if importlib.util.find_spec("bokeh")
+            else " (no dashboard: pip install bokeh)"
+        )
         print(f"quadjax: dask: {n} worker{'s' * (n != 1)} at {client.scheduler.address}{board}", flush=True)
         yield client
     finally:
@@ -186,8 +214,15 @@ def run_chunk(job: dict) -> tuple[bytes, bool]:
     from ._sweep import _Plan, _Runner
 
     _same_versions(job)
-    plan = _Plan(job["keys"], np.zeros((0, len(job["keys"]))), job["chunk"], np.dtype(job["dtype"]), None, job["work"],
-                 columns=metric_columns(job["mcfg"].metrics))
+    plan = _Plan(
+        job["keys"],
+        np.zeros((0, len(job["keys"]))),
+        job["chunk"],
+        np.dtype(job["dtype"]),
+        None,
+        job["work"],
+        columns=metric_columns(job["mcfg"].metrics),
+    )
     runner, compiled = _cached(_RUNNERS, (job["work"], job["mech"]), lambda: _Runner(job["mcfg"], job["mech"], plan))
     with _x64(np.dtype(job["dtype"]) == np.float64):
         data = runner.compute(job["points"])
@@ -225,8 +260,18 @@ def _jobs(mcfgs: dict, plan, results: dict) -> dict:
             if part is None:
                 lo, hi = plan.bounds(ci)
                 jobs[f"quadjax-chunk-{plan.work[:16]}-{mech}-{ci:06d}"] = dict(
-                    mcfg=mcfgs[mech], mech=mech, keys=list(plan.keys), points=np.ascontiguousarray(plan.points[lo:hi]),
-                    dtype=str(plan.dtype), chunk=plan.chunk, work=plan.work, ci=ci, lo=lo, hi=hi, versions=mine)
+                    mcfg=mcfgs[mech],
+                    mech=mech,
+                    keys=list(plan.keys),
+                    points=np.ascontiguousarray(plan.points[lo:hi]),
+                    dtype=str(plan.dtype),
+                    chunk=plan.chunk,
+                    work=plan.work,
+                    ci=ci,
+                    lo=lo,
+                    hi=hi,
+                    versions=mine,
+                )
     return jobs
 
 
@@ -270,9 +315,16 @@ def run_blocks(executor, job: dict, blocks: list):
     """The values of each of ``blocks`` (``run_block``), one task each on ``executor``'s
     workers, yielded in the order of ``blocks`` (a lost worker's tasks rerun elsewhere)."""
     mine = versions()
-    futures = [executor.submit(run_block, dict(job, points=np.ascontiguousarray(b), versions=mine), retries=RETRIES,
-                               pure=False, key=f"quadjax-sobol-{job['batch'][:16]}-{job['call']}-{i:06d}")
-               for i, b in enumerate(blocks)]
+    futures = [
+        executor.submit(
+            run_block,
+            dict(job, points=np.ascontiguousarray(b), versions=mine),
+            retries=RETRIES,
+            pure=False,
+            key=f"quadjax-sobol-{job['batch'][:16]}-{job['call']}-{i:06d}",
+        )
+        for i, b in enumerate(blocks)
+    ]
     try:
         for fut, block in zip(futures, blocks):
             vals, _ = fut.result()

@@ -25,9 +25,23 @@ from ..config._validate import validate
 from ..core._errors import NO_VALUE, ConfigError
 from ..core._registry import lookup, name_of, names
 
-__all__ = ["DESIGNS", "SweepParam", "SweepSpec", "validate_spec", "design_points", "apply_row", "sweepable_meta",
-           "mechanism_config", "mechanism_configs", "unit_design", "legacy_target", "translate_key", "check_mechanism_names",
-           "check_design", "check_keys"]
+__all__ = [
+    "DESIGNS",
+    "SweepParam",
+    "SweepSpec",
+    "validate_spec",
+    "design_points",
+    "apply_row",
+    "sweepable_meta",
+    "mechanism_config",
+    "mechanism_configs",
+    "unit_design",
+    "legacy_target",
+    "translate_key",
+    "check_mechanism_names",
+    "check_design",
+    "check_keys",
+]
 
 #: Design names: a grid, i.i.d. uniform (or log-uniform) samples, and the scrambled,
 #: seeded quasi-random designs of ``scipy.stats.qmc``: Latin hypercube (one sample per
@@ -108,8 +122,12 @@ def legacy_target(key: str) -> tuple[str | None, str | None]:
 def _unit_changed(key: str, where: str | None = None) -> ConfigError:
     """A 0.2 key in another unit, named where its values would be read in the old unit."""
     new, old_unit, unit, factor = converted(key)
-    shown: tuple[str, Any] = (where, key) if where and where.startswith("--") else (f"{where}.{key}" if where else key, NO_VALUE)
-    return ConfigError(*shown, f"is the quadjax 0.2 key in {old_unit}; name {new} [{unit}] instead (values times {factor:.6g})")
+    shown: tuple[str, Any] = (
+        (where, key) if where and where.startswith("--") else (f"{where}.{key}" if where else key, NO_VALUE)
+    )
+    return ConfigError(
+        *shown, f"is the quadjax 0.2 key in {old_unit}; name {new} [{unit}] instead (values times {factor:.6g})"
+    )
 
 
 def translate_key(key: str, mechanisms: Sequence[str], where: str = "params") -> str:
@@ -125,11 +143,18 @@ def translate_key(key: str, mechanisms: Sequence[str], where: str = "params") ->
         raise ConfigError(f"{where}.{key}", NO_VALUE, "is a quadjax 0.1.0 key with no single numeric equivalent now")
     lacking = [m for m in mechanisms if owner is not None and m != owner]
     if lacking and where.startswith("--"):
-        raise ConfigError(where, key, f"the 0.1.0 key {key} is now {new} of mechanism {owner!r} only, "
-                          f"not of {', '.join(map(repr, lacking))}")
+        raise ConfigError(
+            where,
+            key,
+            f"the 0.1.0 key {key} is now {new} of mechanism {owner!r} only, not of {', '.join(map(repr, lacking))}",
+        )
     if lacking:
-        raise ConfigError(new, key, f"the 0.1.0 key {key} is now {new} of mechanism {owner!r} only, but this spec also "
-                          f"runs {', '.join(map(repr, lacking))}; use {new} with mechanisms = [{owner!r}]")
+        raise ConfigError(
+            new,
+            key,
+            f"the 0.1.0 key {key} is now {new} of mechanism {owner!r} only, but this spec also "
+            f"runs {', '.join(map(repr, lacking))}; use {new} with mechanisms = [{owner!r}]",
+        )
     warnings.warn(f"quadjax 0.1.0 key: {where}.{key} is now {new}", QuadjaxDeprecationWarning, stacklevel=3)
     return new
 
@@ -170,8 +195,12 @@ def mechanism_config(cfg: Config, name: str) -> Config:
 
 def _lacking(key: str, name: str, mcfg: Config, value=NO_VALUE) -> ConfigError:
     valid = [k for k in leaf_keys(mcfg) if k.startswith("mechanism.")]
-    return ConfigError(key, value, f"mechanism {name!r} has no such key (every mechanism of the spec needs it); "
-                       f"valid keys of {name!r}: " + (", ".join(valid) or "none"))
+    return ConfigError(
+        key,
+        value,
+        f"mechanism {name!r} has no such key (every mechanism of the spec needs it); "
+        f"valid keys of {name!r}: " + (", ".join(valid) or "none"),
+    )
 
 
 def mechanism_configs(cfg: Config, spec: SweepSpec) -> dict[str, Config]:
@@ -201,7 +230,9 @@ def sweepable_meta(cfg: Config, key: str, mechanism: str | None = None) -> dict:
         raise _unit_changed(key)
     if is_legacy(key):
         new = legacy_target(key)[0]
-        raise ConfigError(key, NO_VALUE, f"is a quadjax 0.1.0 key (now {new}); spec files are translated by load_sweep_spec")
+        raise ConfigError(
+            key, NO_VALUE, f"is a quadjax 0.1.0 key (now {new}); spec files are translated by load_sweep_spec"
+        )
     try:
         meta = field_meta(cfg, key)
     except ConfigError as exc:
@@ -227,15 +258,23 @@ def check_design(spec: SweepSpec) -> None:
     if spec.design != "grid" and spec.samples < 1:
         raise ConfigError("samples", spec.samples, f"design {spec.design!r} needs samples >= 1")
     if spec.design == "grid" and spec.samples > 0:
-        raise ConfigError("samples", spec.samples, "is not used by design = 'grid' (its members are the grid's points, "
-                          "params.*.num or values); remove it, or pick a random design: " + ", ".join(map(repr, DESIGNS[1:])))
+        raise ConfigError(
+            "samples",
+            spec.samples,
+            "is not used by design = 'grid' (its members are the grid's points, "
+            "params.*.num or values); remove it, or pick a random design: " + ", ".join(map(repr, DESIGNS[1:])),
+        )
     keys = [p.key for p in spec.params]
     for k in keys:
         if keys.count(k) > 1:
             raise ConfigError(f"params.{k}", NO_VALUE, "is swept twice")
         base = k.split("[", 1)[0]
         if base != k and base in keys or any(o != k and o.split("[", 1)[0] == base and "[" not in o for o in keys):
-            raise ConfigError(f"params.{k}", NO_VALUE, f"overlaps another swept key of {base}: sweep {base} or its axes {base}[i], not both")
+            raise ConfigError(
+                f"params.{k}",
+                NO_VALUE,
+                f"overlaps another swept key of {base}: sweep {base} or its axes {base}[i], not both",
+            )
     _check_members(spec)
 
 
@@ -303,10 +342,14 @@ def validate_spec(cfg: Config, spec: SweepSpec) -> None:
             raise ConfigError(k, vals.tolist(), f"{p.key} must be > 0: the range must stay positive")
         if check == "nonneg" and not np.all(vals >= 0):
             raise ConfigError(k, vals.tolist(), f"{p.key} must be >= 0: the range must stay non-negative")
-        if meta.get("kind") == "key" and not (np.all(vals >= 0) and np.all(vals < 2**32) and np.all(vals == np.round(vals))):
+        if meta.get("kind") == "key" and not (
+            np.all(vals >= 0) and np.all(vals < 2**32) and np.all(vals == np.round(vals))
+        ):
             raise ConfigError(k, f"{float(vals.max()):g}", "a swept PRNG key is a stream index: integers in [0, 2**32)")
         if p.key.split("[", 1)[0] == "sim.t0" and not np.all(vals < cfg.sim.duration):
-            raise ConfigError(k, float(vals.max()), f"must stay < sim.duration = {cfg.sim.duration} (the L2 window would be empty)")
+            raise ConfigError(
+                k, float(vals.max()), f"must stay < sim.duration = {cfg.sim.duration} (the L2 window would be empty)"
+            )
 
 
 # ---------------------------------------------------------------------- designs

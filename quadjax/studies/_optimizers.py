@@ -17,8 +17,12 @@ __all__ = ["check_optimizer", "optimizer_update", "initial_state", "mode_text"]
 def check_optimizer(opt) -> None:
     """An optax ``GradientTransformation`` (``init``, ``update``), or a ``ConfigError``."""
     if not (callable(getattr(opt, "init", None)) and callable(getattr(opt, "update", None))):
-        raise ConfigError("optimizer", type(opt).__name__, "must be an optax GradientTransformation (optax.adam(0.2), "
-                          "optax.sgd(...), optax.lbfgs(), ...) with init and update")
+        raise ConfigError(
+            "optimizer",
+            type(opt).__name__,
+            "must be an optax GradientTransformation (optax.adam(0.2), "
+            "optax.sgd(...), optax.lbfgs(), ...) with init and update",
+        )
 
 
 def optimizer_update(opt, g, state, theta, value, value_fn):
@@ -30,8 +34,12 @@ def optimizer_update(opt, g, state, theta, value, value_fn):
     try:
         return opt.update(g, state, theta, value=value, grad=g, value_fn=value_fn)
     except TypeError as exc:
-        raise ConfigError("optimizer", type(opt).__name__, "its update needs arguments quadjax cannot give: supported are "
-                          f"optax transformations whose update takes at most value=, grad=, value_fn= ({exc})") from None
+        raise ConfigError(
+            "optimizer",
+            type(opt).__name__,
+            "its update needs arguments quadjax cannot give: supported are "
+            f"optax transformations whose update takes at most value=, grad=, value_fn= ({exc})",
+        ) from None
 
 
 def initial_state(opt, theta):

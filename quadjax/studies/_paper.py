@@ -19,9 +19,25 @@ from ..config._config import Config
 from ..core._metrics import default_metrics, index_fields, metrics_row
 from ..core._registry import label_of, name_of, names
 
-__all__ = ["PAPER_TABLES", "CLAIMS", "TABLE_ORDER", "PAPER_MECHANISMS", "CONVERGENCE_TOL", "run_paper",
-           "paper_configs", "ordering_claims", "convergence_time", "tables_markdown", "metrics_dict",
-           "paper_values", "is_diverged", "failure_text", "claim_counts", "claim_verdict", "progress_line"]
+__all__ = [
+    "PAPER_TABLES",
+    "CLAIMS",
+    "TABLE_ORDER",
+    "PAPER_MECHANISMS",
+    "CONVERGENCE_TOL",
+    "run_paper",
+    "paper_configs",
+    "ordering_claims",
+    "convergence_time",
+    "tables_markdown",
+    "metrics_dict",
+    "paper_values",
+    "is_diverged",
+    "failure_text",
+    "claim_counts",
+    "claim_verdict",
+    "progress_line",
+]
 
 #: The paper's Tables 1–3 (L2[e] in degrees, L2[u] in unknown units).
 PAPER_TABLES = {
@@ -56,8 +72,20 @@ CLAIMS = (
     ("pitch_effort", "pitch L2[u]: MIT > MIT-SM > MIT-Twisting > MIT-HOSM", "pitch", "l2_u", _DEC),
     ("roll_error", "roll L2[e]: MIT > MIT-SM > MIT-Twisting > MIT-HOSM", "roll", "l2_e", _DEC),
     ("roll_effort", "roll L2[u]: MIT > MIT-SM > MIT-Twisting > MIT-HOSM", "roll", "l2_u", _DEC),
-    ("yaw_error", "yaw L2[e]: MIT-Twisting > MIT-HOSM > MIT > MIT-SM", "yaw", "l2_e", ("mit_twisting", "mit_hosm", "mit", "mit_sm")),
-    ("yaw_effort", "yaw L2[u]: MIT-HOSM > MIT-Twisting > MIT-SM > MIT", "yaw", "l2_u", ("mit_hosm", "mit_twisting", "mit_sm", "mit")),
+    (
+        "yaw_error",
+        "yaw L2[e]: MIT-Twisting > MIT-HOSM > MIT > MIT-SM",
+        "yaw",
+        "l2_e",
+        ("mit_twisting", "mit_hosm", "mit", "mit_sm"),
+    ),
+    (
+        "yaw_effort",
+        "yaw L2[u]: MIT-HOSM > MIT-Twisting > MIT-SM > MIT",
+        "yaw",
+        "l2_u",
+        ("mit_hosm", "mit_twisting", "mit_sm", "mit"),
+    ),
 )
 #: The paper's "MIT-HOSM converges fastest" claim (in x and in y).
 FASTEST = "mit_hosm"
@@ -119,23 +147,30 @@ def _convergence_claim(results: Mapping[str, dict], rivals: Sequence[str], axis:
     cid = f"hosm_fastest_{axis}"
     why = _who_diverged(results, rivals)
     if why:
-        ours = ", ".join(f"{label_of(m)} {'diverged' if is_diverged(results[m]) else _t_text(results[m][key])}"
-                         for m in rivals)
+        ours = ", ".join(
+            f"{label_of(m)} {'diverged' if is_diverged(results[m]) else _t_text(results[m][key])}" for m in rivals
+        )
         return _claim(cid, text, None, ours, why)
     t = {m: np.inf if results[m][key] is None else results[m][key] for m in rivals}  # never: after any time
     ours = ", ".join(f"{label_of(m)} {_t_text(results[m][key])}" for m in rivals)
     holds = _verdict([(t[m], t[FASTEST]) for m in rivals if m != FASTEST])
     if holds is None:
         tied = [label_of(m) for m in rivals if m != FASTEST and t[m] == t[FASTEST]]
-        why = ("no mechanism converges within the horizon" if all(v == np.inf for v in t.values())
-               else f"{label_of(FASTEST)} ties with {', '.join(tied)} at {_t_text(results[FASTEST][key])}")
+        why = (
+            "no mechanism converges within the horizon"
+            if all(v == np.inf for v in t.values())
+            else f"{label_of(FASTEST)} ties with {', '.join(tied)} at {_t_text(results[FASTEST][key])}"
+        )
     return _claim(cid, text, holds, ours, why)
 
 
 def _convergence_claims(results: Mapping[str, dict]) -> list[dict]:
     rivals = [m for m in PAPER_MECHANISMS if m in results]
-    return [_convergence_claim(results, rivals, axis) for axis in ("x", "y")
-            if FASTEST in results and all(f"t_conv_{axis}" in results[m] for m in rivals)]
+    return [
+        _convergence_claim(results, rivals, axis)
+        for axis in ("x", "y")
+        if FASTEST in results and all(f"t_conv_{axis}" in results[m] for m in rivals)
+    ]
 
 
 def _ordering_claim(results: Mapping[str, dict], cid, text, axis, idx, order) -> dict:
@@ -149,7 +184,11 @@ def _ordering_claim(results: Mapping[str, dict], cid, text, axis, idx, order) ->
     vals = [results[m][idx][axis] for m in order]
     holds = _verdict(list(zip(vals, vals[1:])))
     ours = " > ".join(label_of(m) for m in sorted(order, key=lambda m: -results[m][idx][axis]))
-    tied = [f"{label_of(a)} = {label_of(b)}" for a, b in zip(order, order[1:]) if results[a][idx][axis] == results[b][idx][axis]]
+    tied = [
+        f"{label_of(a)} = {label_of(b)}"
+        for a, b in zip(order, order[1:])
+        if results[a][idx][axis] == results[b][idx][axis]
+    ]
     return _claim(cid, text, holds, ours, "" if holds is not None else "tie: " + ", ".join(tied))
 
 
@@ -219,7 +258,7 @@ def paper_configs(cfg: Config, mechanisms: Sequence | None = None) -> dict[str, 
     mechanism's defaults, an object is used as given."""
     own = name_of(cfg.mechanism)
     out = {}
-    for m in (names("mechanism") if mechanisms is None else mechanisms):
+    for m in names("mechanism") if mechanisms is None else mechanisms:
         name = m if isinstance(m, str) else name_of(m)
         out[name] = cfg if (isinstance(m, str) and m == own) else cfg.with_mechanism(m)
     return out
@@ -301,24 +340,38 @@ def _axis_table(n: int, axis: str, results: Mapping[str, dict]) -> list[str]:
     lines = [
         f"## Table {n}: {axis} angle",
         "",
-        "| controller | L2[e] ours [deg] | L2[e_c] ours [deg] | L2[u] " "ours [rad²/s²] | L2[e] paper [deg] | L2[u] paper [?] |",
+        "| controller | L2[e] ours [deg] | L2[e_c] ours [deg] | L2[u] "
+        "ours [rad²/s²] | L2[e] paper [deg] | L2[u] paper [?] |",
         "|---|---|---|---|---|---|",
     ]
     for m, r in results.items():
         pe, pu = paper_values(axis, m)
         e = failure_text(r) or _num(r, r["l2_e"][axis], ".4f")
-        lines.append(f"| {label_of(m)} | {e} | {_num(r, r['l2_ec'][axis], '.4f')} " f"| {_num(r, r['l2_u'][axis], '.4g')} | {pe} | {pu} |")
+        lines.append(
+            f"| {label_of(m)} | {e} | {_num(r, r['l2_ec'][axis], '.4f')} "
+            f"| {_num(r, r['l2_u'][axis], '.4g')} | {pe} | {pu} |"
+        )
     return lines + [""]
 
 
 def _position_table(results: Mapping[str, dict]) -> list[str]:
-    lines = ["## Position", "", "| controller | RMS x [m] | RMS y [m] | t_conv x [s] | t_conv y [s] |", "|---|---|---|---|---|"]
+    lines = [
+        "## Position",
+        "",
+        "| controller | RMS x [m] | RMS y [m] | t_conv x [s] | t_conv y [s] |",
+        "|---|---|---|---|---|",
+    ]
     for m, r in results.items():
         x = failure_text(r) or _num(r, r["pos_rms"]["x"], ".4f")
-        lines.append(f"| {label_of(m)} | {x} | {_num(r, r['pos_rms']['y'], '.4f')} | {_num(r, r['t_conv_x'], '.2f')} "
-                     f"| {_num(r, r['t_conv_y'], '.2f')} |")
-    return lines + ["", "t_conv: the time after which |e| stays within "
-                    f"{CONVERGENCE_TOL} m; never: not within the horizon.", ""]
+        lines.append(
+            f"| {label_of(m)} | {x} | {_num(r, r['pos_rms']['y'], '.4f')} | {_num(r, r['t_conv_x'], '.2f')} "
+            f"| {_num(r, r['t_conv_y'], '.2f')} |"
+        )
+    return lines + [
+        "",
+        f"t_conv: the time after which |e| stays within {CONVERGENCE_TOL} m; never: not within the horizon.",
+        "",
+    ]
 
 
 #: The indices Tables 1–3 and the position table show; every other metric is in *Other indices*.
@@ -327,15 +380,19 @@ _PAPER_FIELDS = ("l2_e", "l2_ec", "l2_u", "pos_rms")
 
 def _other_table(results: Mapping[str, dict], fields) -> list[str]:
     """Every other metric field of the runs (built-in or registered), one column each."""
-    cols = [(f, c, a) for f in fields if (f.column or f.name) not in _PAPER_FIELDS
-            for c, a in (zip(f.columns, f.axes) if f.axes else [(f.column or f.name, None)])]
+    cols = [
+        (f, c, a)
+        for f in fields
+        if (f.column or f.name) not in _PAPER_FIELDS
+        for c, a in (zip(f.columns, f.axes) if f.axes else [(f.column or f.name, None)])
+    ]
     if not cols:
         return []
     head = [f"{f.label}{' ' + a if a else ''} [{f.unit}]" for f, _, a in cols]
     lines = ["## Other indices", "", "| controller | " + " | ".join(head) + " |", "|---" * (len(cols) + 1) + "|"]
     for m, r in results.items():
         cells = []
-        for f, c, a in cols:
+        for f, _c, a in cols:
             v = r.get(f.column or f.name)
             v = v.get(a) if isinstance(v, dict) else v
             cells.append(_num(r, v, ".4g"))
@@ -348,12 +405,17 @@ def _diverged_section(results: Mapping[str, dict]) -> list[str]:
     gone = {m: r for m, r in results.items() if is_diverged(r)}
     if not gone:
         return []
-    lines = ["## Diverged runs", "",
-             "These runs diverged: their indices above read diverged and every claim naming them is undecided.",
-             "For diagnosis only, their **partial** indices over [t0, fail time) (not comparable with a",
-             "finished run's):", "",
-             "| controller | fail time [s] (criterion) | partial L2[e] pitch / " "roll / yaw [deg] | partial L2[u] pitch / roll / yaw [rad²/s²] |",
-             "|---|---|---|---|"]
+    lines = [
+        "## Diverged runs",
+        "",
+        "These runs diverged: their indices above read diverged and every claim naming them is undecided.",
+        "For diagnosis only, their **partial** indices over [t0, fail time) (not comparable with a",
+        "finished run's):",
+        "",
+        "| controller | fail time [s] (criterion) | partial L2[e] pitch / "
+        "roll / yaw [deg] | partial L2[u] pitch / roll / yaw [rad²/s²] |",
+        "|---|---|---|---|",
+    ]
     for m, r in gone.items():
         p = r.get("partial") or {}
         e = " / ".join(f"{p['l2_e'][a]:.4f}" for a in TABLE_ORDER) if "l2_e" in p else "—"
@@ -371,8 +433,11 @@ def _warning(results: Mapping[str, dict]) -> list[str]:
     gone = [f"{label_of(m)} {failure_text(r)}" for m, r in results.items() if is_diverged(r)]
     if not gone:
         return []
-    return [f"**Diverged: {'; '.join(gone)}.** Their indices are not results (see *Diverged runs*); every claim "
-            "naming them is undecided.", ""]
+    return [
+        f"**Diverged: {'; '.join(gone)}.** Their indices are not results (see *Diverged runs*); every claim "
+        "naming them is undecided.",
+        "",
+    ]
 
 
 def tables_markdown(results: Mapping[str, dict], claims: list[dict], header: str = "", fields=None) -> str:
@@ -385,8 +450,14 @@ def tables_markdown(results: Mapping[str, dict], claims: list[dict], header: str
         lines += _axis_table(n, axis, results)
     fields = index_fields(default_metrics()) if fields is None else fields
     lines += _position_table(results) + _other_table(results, fields) + _diverged_section(results)
-    lines += ["## The paper's ordering claims in this run", "", claim_counts(claims), "",
-              "| claim | holds here | our order |", "|---|---|---|"]
+    lines += [
+        "## The paper's ordering claims in this run",
+        "",
+        claim_counts(claims),
+        "",
+        "| claim | holds here | our order |",
+        "|---|---|---|",
+    ]
     for c in claims:
         cells = (c["claim"], claim_verdict(c), c["ours"])
         lines.append("| " + " | ".join(x.replace("|", "\\|") for x in cells) + " |")  # |e_x| would end the cell

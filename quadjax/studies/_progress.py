@@ -30,8 +30,18 @@ class Progress:
       file: where the text bar goes (default: stderr at construction).
     """
 
-    def __init__(self, total: int, *, desc: str = "", unit: str = "members", per_unit: float = 1.0,
-                 rate_unit: str = "members/s", rate_scale: float = 1.0, enabled: bool = True, file=None):
+    def __init__(
+        self,
+        total: int,
+        *,
+        desc: str = "",
+        unit: str = "members",
+        per_unit: float = 1.0,
+        rate_unit: str = "members/s",
+        rate_scale: float = 1.0,
+        enabled: bool = True,
+        file=None,
+    ):
         self.total, self.unit, self.per_unit = int(total), unit, float(per_unit)
         self.rate_unit, self.rate_scale, self.enabled = rate_unit, float(rate_scale), bool(enabled)
         self.done = self.reused = self.timed_units = 0
@@ -42,8 +52,16 @@ class Progress:
         if self.enabled:
             from tqdm.auto import tqdm
 
-            self.bar = tqdm(total=self.total, desc=desc, unit=f" {unit}", file=file, leave=True, dynamic_ncols=True,
-                            mininterval=0.0, bar_format="{desc}: {percentage:3.0f}%|{bar}| {n_fmt}/{total_fmt}{unit}{postfix}")
+            self.bar = tqdm(
+                total=self.total,
+                desc=desc,
+                unit=f" {unit}",
+                file=file,
+                leave=True,
+                dynamic_ncols=True,
+                mininterval=0.0,
+                bar_format="{desc}: {percentage:3.0f}%|{bar}| {n_fmt}/{total_fmt}{unit}{postfix}",
+            )
 
     def note(self, text: str) -> None:
         """One line above the bar (``"resuming: 3 of 8 chunks done"``)."""
@@ -78,8 +96,9 @@ class Progress:
             parts.append(f"{rate:.3g} {self.rate_unit}, left {_duration(self.eta)}")
         return ", ".join(parts)
 
-    def update(self, n: int, *, computed: bool = True, compiled: bool = False, desc: str | None = None,
-               info: str | None = None) -> None:
+    def update(
+        self, n: int, *, computed: bool = True, compiled: bool = False, desc: str | None = None, info: str | None = None
+    ) -> None:
         """``n`` more units done: ``computed=False`` for units reused from disk,
         ``compiled=True`` for an update whose time includes compiling."""
         now = time.perf_counter()

@@ -22,8 +22,18 @@ from ..core._vehicle import Quad
 from ._designs import SweepParam, SweepSpec, check_mechanism_names, mechanism_configs, sweepable_meta
 from ._sweep import sweep
 
-__all__ = ["Perturbation", "parse_perturbation", "sample_perturbations", "robustness", "RobustnessReport", "summarise",
-           "report_markdown", "seeded_streams", "stream_keys", "default_perturbations"]
+__all__ = [
+    "Perturbation",
+    "parse_perturbation",
+    "sample_perturbations",
+    "robustness",
+    "RobustnessReport",
+    "summarise",
+    "report_markdown",
+    "seeded_streams",
+    "stream_keys",
+    "default_perturbations",
+]
 
 _NUM = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
 _REL = re.compile(rf"^(?:±|\+-|\+/-)\s*({_NUM})\s*%$")
@@ -94,9 +104,16 @@ def _check(cfg: Config, perturbs: Sequence[Perturbation]):
             raise ConfigError(f"--perturb {p.key}", p.text(), "is perturbed twice")
         seen.add(p.key)
         check = meta.get("check")
-        lo = scalar_value(cfg, p.key) * (1 - p.a) if p.dist == "relative" else p.a  # lowest value drawn (normal: unbounded)
+        lo = (
+            scalar_value(cfg, p.key) * (1 - p.a) if p.dist == "relative" else p.a
+        )  # lowest value drawn (normal: unbounded)
         if p.dist == "normal" and check in ("positive", "nonneg"):
-            raise ConfigError(f"--perturb {p.key}", p.text(), f"{p.key} must stay {'> 0' if check == 'positive' else '>= 0'}: " "use a bounded (relative, uniform or loguniform) range")
+            raise ConfigError(
+                f"--perturb {p.key}",
+                p.text(),
+                f"{p.key} must stay {'> 0' if check == 'positive' else '>= 0'}: "
+                "use a bounded (relative, uniform or loguniform) range",
+            )
         if check == "positive" and not lo > 0:
             raise ConfigError(f"--perturb {p.key}", p.text(), f"{p.key} must stay > 0 over the range")
         if check == "nonneg" and not lo >= 0:
@@ -151,7 +168,9 @@ def sample_perturbations(cfg: Config, perturbs: Sequence[Perturbation], samples:
         keys.append(key)
         cols.append(np.arange(samples, dtype=np.float64))
     if not keys:
-        raise ConfigError("--perturb", [], "nothing is random: give at least one --perturb or a random disturbance/noise")
+        raise ConfigError(
+            "--perturb", [], "nothing is random: give at least one --perturb or a random disturbance/noise"
+        )
     return keys, np.stack(cols, axis=1)
 
 
@@ -178,8 +197,6 @@ class RobustnessReport:
     disturbance: str = ""  # when the disturbance acts, in words ("gust acts on [10, 12] s")
 
 
-
-
 def _indices(result) -> list[str]:
     """The result's metric columns (every registered metric's, in table order), not ``fail_time``."""
     from ._table import index_directions
@@ -195,11 +212,20 @@ def _index_summary(v: np.ndarray, ok: np.ndarray) -> dict:
     from ._table import quantile
 
     allv = np.where(ok, v, np.inf)
-    s: dict[str, Any] = dict(median=quantile(allv, 0.5), p90=quantile(allv, 0.9), max=float(allv.max()) if allv.size else float("nan"),
-             stable_fraction=float(ok.mean()) if ok.size else float("nan"))
+    s: dict[str, Any] = dict(
+        median=quantile(allv, 0.5),
+        p90=quantile(allv, 0.9),
+        max=float(allv.max()) if allv.size else float("nan"),
+        stable_fraction=float(ok.mean()) if ok.size else float("nan"),
+    )
     good = v[ok]
-    s["stable"] = dict(n=int(good.size), median=quantile(good, 0.5), p90=quantile(good, 0.9),
-                       max=float(good.max()) if good.size else float("nan"), mean=float(good.mean()) if good.size else float("nan"))
+    s["stable"] = dict(
+        n=int(good.size),
+        median=quantile(good, 0.5),
+        p90=quantile(good, 0.9),
+        max=float(good.max()) if good.size else float("nan"),
+        mean=float(good.mean()) if good.size else float("nan"),
+    )
     return s
 
 
@@ -209,10 +235,17 @@ def _worst(result, sel, ok, keys, worst: int) -> list[dict]:
     pos, ft = result.column("pos_rms_total").astype(float), result.column("fail_time").astype(float)
     rows = np.nonzero(sel)[0]
     order = np.lexsort((np.where(ok[rows], -pos[rows], 0.0), np.where(ok[rows], np.inf, ft[rows]), ok[rows]))
-    return [dict(member=int(result.rows[i][1]), status="ok" if ok[i] else "diverged", fail_time=float(ft[i]),
-                 fail_reason=str(result.column("fail_reason")[i]), pos_rms_total=float(pos[i]) if ok[i] else float("inf"),
-                 params={k: float(result.column(k)[i]) for k in keys})
-            for i in rows[order[:worst]]]
+    return [
+        dict(
+            member=int(result.rows[i][1]),
+            status="ok" if ok[i] else "diverged",
+            fail_time=float(ft[i]),
+            fail_reason=str(result.column("fail_reason")[i]),
+            pos_rms_total=float(pos[i]) if ok[i] else float("inf"),
+            params={k: float(result.column(k)[i]) for k in keys},
+        )
+        for i in rows[order[:worst]]
+    ]
 
 
 def summarise(result, mechanisms, keys, bound: float, worst: int = 5) -> dict:
@@ -225,8 +258,14 @@ def summarise(result, mechanisms, keys, bound: float, worst: int = 5) -> dict:
     for m in mechanisms:
         sel = mech == m
         n = int(sel.sum())
-        s: dict[str, Any] = dict(samples=n, stable=float(ok[sel].mean()), diverged=int((sel & ~ok).sum()),
-                 within_bound=float((ok[sel] & (pos[sel] <= bound)).mean()), bound_m=bound, indices={})
+        s: dict[str, Any] = dict(
+            samples=n,
+            stable=float(ok[sel].mean()),
+            diverged=int((sel & ~ok).sum()),
+            within_bound=float((ok[sel] & (pos[sel] <= bound)).mean()),
+            bound_m=bound,
+            indices={},
+        )
         for idx in _indices(result):
             s["indices"][idx] = _index_summary(result.column(idx).astype(float)[sel], ok[sel])
         s["worst"] = _worst(result, sel, ok, keys, worst)
@@ -279,14 +318,20 @@ def _q(d: dict, what: str) -> str:
 
 
 def _worst_md(report: RobustnessReport, s: dict) -> list[str]:
-    lines = ["| member | status | fail time [s] | fail reason | position RMS [m] | " + " | ".join(report.keys) + " |",
-             "|---" * (5 + len(report.keys)) + "|"]
+    lines = [
+        "| member | status | fail time [s] | fail reason | position RMS [m] | " + " | ".join(report.keys) + " |",
+        "|---" * (5 + len(report.keys)) + "|",
+    ]
     for w in s["worst"]:
         bad = w["status"] != "ok"
-        lines.append(f"| {w['member']} | {'**DIVERGED**' if bad else 'ok'} | " f"{format(w['fail_time'], '.4g') if bad else 'never'} | "
-                     f"{w['fail_reason']} | "
-                     f"{'— (diverged)' if bad else format(w['pos_rms_total'], '.4g')} | "
-                     + " | ".join(f"{w['params'][k]:.4g}" for k in report.keys) + " |")
+        lines.append(
+            f"| {w['member']} | {'**DIVERGED**' if bad else 'ok'} | "
+            f"{format(w['fail_time'], '.4g') if bad else 'never'} | "
+            f"{w['fail_reason']} | "
+            f"{'— (diverged)' if bad else format(w['pos_rms_total'], '.4g')} | "
+            + " | ".join(f"{w['params'][k]:.4g}" for k in report.keys)
+            + " |"
+        )
     return lines + [""]
 
 
@@ -295,24 +340,38 @@ def report_markdown(report: RobustnessReport, perturbs, header: str = "") -> str
     count a diverged run as +inf (``∞`` once diverged runs reach the quantile), beside the
     stable fraction; ``report.json`` also has them over the stable runs only."""
     lines = [header] if header else []
-    lines += ["| mechanism | samples | stable | diverged | within bound | " "median pitch L2[e] [deg] | p90 | median position RMS [m] | p90 |",
-              "|---|---|---|---|---|---|---|---|---|"]
+    lines += [
+        "| mechanism | samples | stable | diverged | within bound | "
+        "median pitch L2[e] [deg] | p90 | median position RMS [m] | p90 |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
     for m, s in report.summary.items():
         pe, pp = s["indices"].get("l2_e_pitch", {}), s["indices"].get("pos_rms_total", {})
         lines.append(
-            f"| {label_of(m)} | {s['samples']} | {100 * s['stable']:.1f}% " f"| {s['diverged']} | {100 * s['within_bound']:.1f}% | "
+            f"| {label_of(m)} | {s['samples']} | {100 * s['stable']:.1f}% "
+            f"| {s['diverged']} | {100 * s['within_bound']:.1f}% | "
             f"{_q(pe, 'median')} | {_q(pe, 'p90')} | {_q(pp, 'median')} | {_q(pp, 'p90')} |"
         )
     bound = next(iter(report.summary.values()))["bound_m"]
-    lines += ["", f"Within bound: stable and RMS position error ≤ {bound} m. Quantiles are over every sample, a diverged "
-              "run counted as +∞ (its indices cover only the time before it failed, so they are never mixed with a stable "
-              "run's): ∞ where the diverged runs reach the quantile (p90: roughly more than 10 % " "of the runs diverged; median: 50 %). `report.json` gives the quantiles over the "
-              "stable runs only as well (`stable`)."]
+    lines += [
+        "",
+        f"Within bound: stable and RMS position error ≤ {bound} m. Quantiles are over every sample, a diverged "
+        "run counted as +∞ (its indices cover only the time before it failed, so they are never mixed with a stable "
+        "run's): ∞ where the diverged runs reach the quantile (p90: roughly more than 10 % "
+        "of the runs diverged; median: 50 %). `report.json` gives the quantiles over the "
+        "stable runs only as well (`stable`).",
+    ]
     if report.disturbance:
         lines += ["", f"Disturbance: {report.disturbance}."]
     if report.advice:
         lines += ["", "## Advice: settings that cannot act in this run", ""] + [f"- {a}" for a in report.advice]
-    lines += ["", "## Worst cases", "", "Diverged runs first (earliest failure first), then the largest position error.", ""]
+    lines += [
+        "",
+        "## Worst cases",
+        "",
+        "Diverged runs first (earliest failure first), then the largest position error.",
+        "",
+    ]
     for m, s in report.summary.items():
         lines += [f"### {label_of(m)} ({s['diverged']} of {s['samples']} diverged)", ""] + _worst_md(report, s)
     return "\n".join(lines)

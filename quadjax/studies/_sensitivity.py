@@ -35,29 +35,53 @@ import numpy as np
 
 from ..config._advice import advised, ignored_keys, warn_inert
 from ..config._config import Config
-from ..core._errors import ConfigError
 from ..config._keys import field_meta, get_value, leaf_keys, set_value
+from ..core._errors import ConfigError
 from ..core._metrics import METRIC_COLUMNS, default_metrics, index_fields
 from ..core._registry import name_of
 
-__all__ = ["INDEX_NAMES", "index_names", "DEFAULT_ADAPT_KEYS", "default_params", "check_params", "index_vector", "elasticities",
-           "sobol", "sobol_uniform", "scan_fn", "finish_indices", "block_values", "sensitivity", "check_request", "check_samples", "check_ranges", "warn_analysed"]
-
+__all__ = [
+    "INDEX_NAMES",
+    "index_names",
+    "DEFAULT_ADAPT_KEYS",
+    "default_params",
+    "check_params",
+    "index_vector",
+    "elasticities",
+    "sobol",
+    "sobol_uniform",
+    "scan_fn",
+    "finish_indices",
+    "block_values",
+    "sensitivity",
+    "check_request",
+    "check_samples",
+    "check_ranges",
+    "warn_analysed",
+]
 
 
 def index_names(metrics=None) -> tuple[str, ...]:
     """The analysed indices, in the order of ``index_vector``: the columns of the metrics'
     smooth fields (``Field.smooth``; default: the registered metrics) — for the built-ins
     ``l2_e_*``, ``l2_ec_*``, ``l2_u_*`` (roll, pitch, yaw) and ``pos_rms_*`` (x, y, z, total)."""
-    return tuple(c for f in index_fields(default_metrics() if metrics is None else metrics) if f.smooth
-                 for c in f.columns)
+    return tuple(
+        c for f in index_fields(default_metrics() if metrics is None else metrics) if f.smooth for c in f.columns
+    )
 
 
 #: The built-in metrics' analysed indices (``index_names()``).
 INDEX_NAMES = tuple(c for c in METRIC_COLUMNS if c.startswith(("l2_e_", "l2_ec_", "l2_u_", "pos_rms_")))
 #: The adaptive-law and reference-model keys every mechanism has.
-DEFAULT_ADAPT_KEYS = ("adapt.gamma_p", "adapt.gamma_d", "adapt.k_theta", "adapt.kp0_scale", "adapt.kd0_scale",
-                      "reference.zeta", "reference.omega_n")
+DEFAULT_ADAPT_KEYS = (
+    "adapt.gamma_p",
+    "adapt.gamma_d",
+    "adapt.k_theta",
+    "adapt.kp0_scale",
+    "adapt.kd0_scale",
+    "reference.zeta",
+    "reference.omega_n",
+)
 
 
 def index_vector(metrics):
@@ -77,8 +101,13 @@ def default_params(cfg: Config) -> list[str]:
     (``mechanism.diff.*`` included), keeping those whose value is > 0 and that the
     mechanism reads: a key its ``ignores()`` declares (MIT's ``adapt.k_theta``, the numbers
     of Twisting's other form) has a zero sensitivity and is left out."""
-    mech = [k for k in leaf_keys(cfg) if k.startswith("mechanism.") and field_meta(cfg, k).get("check") == "positive"
-            and len(field_meta(cfg, k).get("shape", ())) <= 1]
+    mech = [
+        k
+        for k in leaf_keys(cfg)
+        if k.startswith("mechanism.")
+        and field_meta(cfg, k).get("check") == "positive"
+        and len(field_meta(cfg, k).get("shape", ())) <= 1
+    ]
     ign = ignored_keys(cfg.mechanism)
     return [k for k in (*DEFAULT_ADAPT_KEYS, *mech) if k not in ign and np.all(_base(cfg, k) > 0)]
 
@@ -110,10 +139,15 @@ def check_params(cfg: Config, params: Sequence[str] | None) -> list[str]:
             if not k.startswith("mechanism."):
                 raise ConfigError("--params", k, exc.allowed) from None
             own = [x for x in leaf_keys(cfg) if x.startswith("mechanism.")]
-            raise ConfigError("--params", k, f"mechanism {name_of(cfg.mechanism)!r} has no such key; its keys: "
-                              + (", ".join(own) or "none")) from None
+            raise ConfigError(
+                "--params",
+                k,
+                f"mechanism {name_of(cfg.mechanism)!r} has no such key; its keys: " + (", ".join(own) or "none"),
+            ) from None
         if meta.get("kind") != "leaf" or len(meta.get("shape", ())) > 1:
-            raise ConfigError("--params", k, "not a numeric leaf (name numbers such as mechanism.alpha_p or reference.omega_n[1])")
+            raise ConfigError(
+                "--params", k, "not a numeric leaf (name numbers such as mechanism.alpha_p or reference.omega_n[1])"
+            )
         if meta.get("check") not in ("positive", "nonneg"):
             raise ConfigError("--params", k, "only positive parameters have log-sensitivities")
         if not np.all(_base(cfg, k) > 0):
@@ -176,6 +210,7 @@ def elasticities(cfg: Config, params: Sequence[str] | None = None, *, dtype=None
     def g(s):  # the indices (differentiated) and, as aux, their values and the health flag
         out = f(s)
         return out[0], out
+
     mode = "forward" if len(keys) < len(index_names(cfg.metrics)) else "reverse"
     jac = (jax.jacfwd if mode == "forward" else jax.jacrev)(g, has_aux=True)
     J, (y, ok, fail_time) = jax.jit(jac)(jnp.zeros(len(keys), dtype))
@@ -183,13 +218,27 @@ def elasticities(cfg: Config, params: Sequence[str] | None = None, *, dtype=None
     with np.errstate(divide="ignore", invalid="ignore"):
         E = np.where((y[:, None] > 0) & ok, J / y[:, None], np.nan)
     y = y if ok else np.full_like(y, np.inf)
-    return dict(mechanism=name_of(cfg.mechanism), params=_meta_rows(cfg, keys), indices=list(index_names(cfg.metrics)),
-                values=y.tolist(), elasticity=E.tolist(), mode=mode, ok=ok, fail_time=float(fail_time), dtype=str(dtype))
+    return dict(
+        mechanism=name_of(cfg.mechanism),
+        params=_meta_rows(cfg, keys),
+        indices=list(index_names(cfg.metrics)),
+        values=y.tolist(),
+        elasticity=E.tolist(),
+        mode=mode,
+        ok=ok,
+        fail_time=float(fail_time),
+        dtype=str(dtype),
+    )
 
 
 def check_samples(samples) -> int:
     """``samples`` for a Sobol' estimate: an integer power of two >= 2."""
-    if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or samples < 2 or samples & (samples - 1):
+    if (
+        isinstance(samples, bool)
+        or not isinstance(samples, (int, np.integer))
+        or samples < 2
+        or samples & (samples - 1)
+    ):
         raise ConfigError("--samples", samples, "must be a power of two >= 2 (Sobol' design), e.g. 64, 256 or 1024")
     return int(samples)
 
@@ -302,8 +351,16 @@ class _Batch:
         import uuid
 
         batch = hashlib.sha256(pickle.dumps((cfg, list(keys), str(self.dtype), self.chunk))).hexdigest()
-        return dict(cfg=cfg, keys=list(keys), dtype=str(self.dtype), chunk=self.chunk, batch=batch,
-                    outputs=len(index_names(cfg.metrics)) + 1, run=uuid.uuid4().hex[:8], calls=0)
+        return dict(
+            cfg=cfg,
+            keys=list(keys),
+            dtype=str(self.dtype),
+            chunk=self.chunk,
+            batch=batch,
+            outputs=len(index_names(cfg.metrics)) + 1,
+            run=uuid.uuid4().hex[:8],
+            calls=0,
+        )
 
     def _values(self, blocks: list):
         if self.executor is None:
@@ -317,7 +374,7 @@ class _Batch:
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
         pts = np.asarray(x, dtype=np.float64).T
-        blocks = [pts[lo:lo + self.chunk] for lo in range(0, pts.shape[0], self.chunk)]
+        blocks = [pts[lo : lo + self.chunk] for lo in range(0, pts.shape[0], self.chunk)]
         out = []
         for i, vals in enumerate(self._values(blocks)):
             out.append(vals)
@@ -325,13 +382,25 @@ class _Batch:
             self.done += vals.shape[0]
             if self.progress and (i == len(blocks) - 1 or time.perf_counter() - self.shown > 5.0):
                 self.shown = time.perf_counter()
-                print(f"  sobol {self.label}: {self.done}/{self.total} runs, {self.shown - self.t0:.1f} s",
-                      file=sys.stderr, flush=True)
+                print(
+                    f"  sobol {self.label}: {self.done}/{self.total} runs, {self.shown - self.t0:.1f} s",
+                    file=sys.stderr,
+                    flush=True,
+                )
         return np.concatenate(out, axis=0).T
 
 
-def sobol(cfg: Config, params: Sequence[str] | None = None, samples: int = 256, ranges=None, seed: int = 0, *,
-          dtype=None, progress: bool = False, executor=None) -> dict:
+def sobol(
+    cfg: Config,
+    params: Sequence[str] | None = None,
+    samples: int = 256,
+    ranges=None,
+    seed: int = 0,
+    *,
+    dtype=None,
+    progress: bool = False,
+    executor=None,
+) -> dict:
     """Global Sobol' indices of every L2 index over log-uniform parameter ranges.
 
     Each parameter ``p_j`` is ``value_j · f`` with ``log f`` uniform on
@@ -367,7 +436,14 @@ def sobol(cfg: Config, params: Sequence[str] | None = None, samples: int = 256, 
     n, rng_ = check_samples(samples), check_ranges(keys, ranges)
     dtype = jnp.dtype(dtype or float_dtype())
     rows = [dict(r, range=list(rng_[r["key"]])) for r in _meta_rows(cfg, keys)]
-    out = dict(mechanism=name_of(cfg.mechanism), params=rows, indices=list(index_names(cfg.metrics)), samples=n, seed=seed, dtype=str(dtype))
+    out = dict(
+        mechanism=name_of(cfg.mechanism),
+        params=rows,
+        indices=list(index_names(cfg.metrics)),
+        samples=n,
+        seed=seed,
+        dtype=str(dtype),
+    )
     if len(keys) == 1:
         s1 = st = np.full((len(index_names(cfg.metrics)) + 1, 1), np.nan)
         return dict(out, **_sobol_fields(s1, st, 0, 0), note=ONE_PARAMETER)
@@ -384,20 +460,29 @@ def sobol(cfg: Config, params: Sequence[str] | None = None, samples: int = 256, 
 
 
 #: Why ``sobol`` gives no indices for one parameter.
-ONE_PARAMETER = ("one parameter: Sobol' indices are S1 = ST = 1 trivially for every index that varies, so none were "
-                 "estimated; the elasticities say how the indices move with it")
+ONE_PARAMETER = (
+    "one parameter: Sobol' indices are S1 = ST = 1 trivially for every index that varies, so none were "
+    "estimated; the elasticities say how the indices move with it"
+)
 #: Why ``sobol`` gives no indices of the L2 indices when a run diverged.
-DIVERGED_NOTE = ("{d} of {n} runs ({pct:.1f}%) diverged: a diverged run's indices cover only the time before it failed and "
-                 "cannot be mixed with a stable run's, so the Sobol' indices of the L2 indices were not estimated; those "
-                 "of the divergence indicator say which parameters decide stability (narrow the ranges, --range, until "
-                 "no run diverges)")
+DIVERGED_NOTE = (
+    "{d} of {n} runs ({pct:.1f}%) diverged: a diverged run's indices cover only the time before it failed and "
+    "cannot be mixed with a stable run's, so the Sobol' indices of the L2 indices were not estimated; those "
+    "of the divergence indicator say which parameters decide stability (narrow the ranges, --range, until "
+    "no run diverges)"
+)
 
 
 def _sobol_fields(s1, st, runs: int, diverged: int) -> dict:
     """The index matrices of ``sobol`` (the last row: the divergence indicator) and the counts."""
-    return dict(first_order=s1[:-1].tolist(), total_order=st[:-1].tolist(),
-                divergence=dict(first_order=s1[-1].tolist(), total_order=st[-1].tolist()), runs=runs, diverged=diverged,
-                diverged_fraction=diverged / runs if runs else float("nan"))
+    return dict(
+        first_order=s1[:-1].tolist(),
+        total_order=st[:-1].tolist(),
+        divergence=dict(first_order=s1[-1].tolist(), total_order=st[-1].tolist()),
+        runs=runs,
+        diverged=diverged,
+        diverged_fraction=diverged / runs if runs else float("nan"),
+    )
 
 
 def _check_executor(executor) -> None:
@@ -423,9 +508,18 @@ def check_request(cfg: Config, mechanisms, params, samples, ranges) -> dict[str,
     return mcfgs
 
 
-def sensitivity(cfg: Config, mechanisms: Sequence[str] | None = None, params: Sequence[str] | None = None,
-                samples: int = 256, ranges=None, seed: int = 0, *, dtype=None, progress: bool = False,
-                executor=None) -> dict:
+def sensitivity(
+    cfg: Config,
+    mechanisms: Sequence[str] | None = None,
+    params: Sequence[str] | None = None,
+    samples: int = 256,
+    ranges=None,
+    seed: int = 0,
+    *,
+    dtype=None,
+    progress: bool = False,
+    executor=None,
+) -> dict:
     """``elasticities`` and ``sobol`` for each of ``mechanisms`` (registered names;
     default: every registered mechanism), each run on ``cfg`` with that mechanism (its
     own object if ``cfg`` has it, else the class defaults).  Every check is done for
@@ -440,9 +534,15 @@ def sensitivity(cfg: Config, mechanisms: Sequence[str] | None = None, params: Se
         t0 = time.perf_counter()
         el = elasticities(mcfg, params, dtype=dtype)
         if progress:
-            print(f"  {m}: elasticities ({el['mode']} mode, {len(el['params'])} parameters) in "
-                  f"{time.perf_counter() - t0:.1f} s", file=sys.stderr, flush=True)
-        out[m] = dict(elasticities=el, sobol=sobol(mcfg, params, samples, ranges, seed, dtype=dtype, progress=progress,
-                                                   executor=executor),
-                      advice=notes[m])
+            print(
+                f"  {m}: elasticities ({el['mode']} mode, {len(el['params'])} parameters) in "
+                f"{time.perf_counter() - t0:.1f} s",
+                file=sys.stderr,
+                flush=True,
+            )
+        out[m] = dict(
+            elasticities=el,
+            sobol=sobol(mcfg, params, samples, ranges, seed, dtype=dtype, progress=progress, executor=executor),
+            advice=notes[m],
+        )
     return out

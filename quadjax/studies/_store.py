@@ -36,8 +36,24 @@ import numpy as np
 from ..config._jsonio import dumps_strict
 from ..core._errors import ConfigError
 
-__all__ = ["WORK_KEYS", "work_hash", "atomic_write", "locked", "open_store", "chunk_header", "encode_chunk",
-           "write_chunk", "read_chunk", "decode_chunk", "read_manifest", "same_work", "verify_chunk", "load_or_none", "chunk_files", "deferred_sigint"]
+__all__ = [
+    "WORK_KEYS",
+    "work_hash",
+    "atomic_write",
+    "locked",
+    "open_store",
+    "chunk_header",
+    "encode_chunk",
+    "write_chunk",
+    "read_chunk",
+    "decode_chunk",
+    "read_manifest",
+    "same_work",
+    "verify_chunk",
+    "load_or_none",
+    "chunk_files",
+    "deferred_sigint",
+]
 
 #: Manifest fields that determine the results.
 WORK_KEYS = ("base_config", "spec", "chunk", "dtype", "members", "points_sha256")
@@ -81,8 +97,11 @@ def locked(outp: Path | None):
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:
             holder = os.pread(fd, 4096, 0).decode(errors="replace").strip() or "unknown process"
-            raise ConfigError("--out", str(outp), f"is in use by another sweep ({holder}); wait for it to finish "
-                              "or choose another directory") from None
+            raise ConfigError(
+                "--out",
+                str(outp),
+                f"is in use by another sweep ({holder}); wait for it to finish or choose another directory",
+            ) from None
         stamp = time.strftime("%Y-%m-%dT%H:%M:%S%z")
         os.ftruncate(fd, 0)
         os.pwrite(fd, f"pid {os.getpid()} on host {socket.gethostname()} since {stamp}\n".encode(), 0)
@@ -134,11 +153,15 @@ def read_manifest(mpath: Path) -> dict:
     try:
         m = json.loads(mpath.read_text())
     except (OSError, UnicodeDecodeError, ValueError) as exc:
-        raise ConfigError("manifest", str(mpath), f"is damaged or unreadable ({type(exc).__name__}); remove the "
-                          "directory or choose another") from None
+        raise ConfigError(
+            "manifest",
+            str(mpath),
+            f"is damaged or unreadable ({type(exc).__name__}); remove the directory or choose another",
+        ) from None
     if not isinstance(m, dict) or m.get("kind") != "quadjax-sweep" or not all(k in m for k in WORK_KEYS):
-        raise ConfigError("manifest", str(mpath), "is not a quadjax sweep manifest (damaged?); remove the directory "
-                          "or choose another")
+        raise ConfigError(
+            "manifest", str(mpath), "is not a quadjax sweep manifest (damaged?); remove the directory or choose another"
+        )
     return m
 
 
@@ -148,13 +171,19 @@ def open_store(outp: Path, manifest: dict, resume: bool) -> None:
     if mpath.exists():
         old = read_manifest(mpath)
         if not resume:
-            raise ConfigError("--out", str(outp), "holds a sweep already: pass --resume to continue it, or choose another directory")
+            raise ConfigError(
+                "--out", str(outp), "holds a sweep already: pass --resume to continue it, or choose another directory"
+            )
         same_work(old, manifest, outp)
     else:
         orphans = chunk_files(outp)
         if orphans:
-            raise ConfigError("--out", str(outp), f"holds {len(orphans)} chunk files but no manifest.json: they cannot "
-                              "be checked against this sweep; choose another directory or remove its chunks/")
+            raise ConfigError(
+                "--out",
+                str(outp),
+                f"holds {len(orphans)} chunk files but no manifest.json: they cannot "
+                "be checked against this sweep; choose another directory or remove its chunks/",
+            )
         atomic_write(mpath, dumps_strict(manifest).encode())
     (outp / "chunks").mkdir(parents=True, exist_ok=True)
 
@@ -162,8 +191,13 @@ def open_store(outp: Path, manifest: dict, resume: bool) -> None:
 def same_work(old: dict, manifest: dict, outp: Path) -> None:
     diff = [k for k in WORK_KEYS if old.get(k) != manifest.get(k)]
     if diff:
-        raise ConfigError("--resume", str(outp), "the existing sweep differs in " + ", ".join(diff)
-                          + "; resume needs the identical spec, base config, chunk and dtype")
+        raise ConfigError(
+            "--resume",
+            str(outp),
+            "the existing sweep differs in "
+            + ", ".join(diff)
+            + "; resume needs the identical spec, base config, chunk and dtype",
+        )
 
 
 # -------------------------------------------------------------------------- chunks
@@ -171,8 +205,17 @@ def same_work(old: dict, manifest: dict, outp: Path) -> None:
 
 def chunk_header(work: str, mechanism: str, index: int, lo: int, hi: int, dtype: str, data: np.ndarray) -> dict:
     data = np.ascontiguousarray(data, dtype="<f8")
-    return dict(kind="quadjax-chunk", work=work, mechanism=mechanism, chunk=int(index), lo=int(lo), hi=int(hi),
-                dtype=str(dtype), shape=list(data.shape), sha256=hashlib.sha256(data.tobytes()).hexdigest())
+    return dict(
+        kind="quadjax-chunk",
+        work=work,
+        mechanism=mechanism,
+        chunk=int(index),
+        lo=int(lo),
+        hi=int(hi),
+        dtype=str(dtype),
+        shape=list(data.shape),
+        sha256=hashlib.sha256(data.tobytes()).hexdigest(),
+    )
 
 
 def encode_chunk(data: np.ndarray, header: dict) -> bytes:
@@ -200,8 +243,8 @@ def decode_chunk(raw: bytes) -> tuple[np.ndarray, dict]:
     if n > len(raw) - 16:
         raise ValueError("bad header length")
     try:
-        header = json.loads(raw[-16 - n:-16])
-        data = np.load(io.BytesIO(raw[:-16 - n]), allow_pickle=False)
+        header = json.loads(raw[-16 - n : -16])
+        data = np.load(io.BytesIO(raw[: -16 - n]), allow_pickle=False)
     except Exception as exc:  # noqa: BLE001 - any decoding failure is a damaged file
         raise ValueError(f"unreadable ({type(exc).__name__})") from None
     if not isinstance(header, dict) or not isinstance(data, np.ndarray):

@@ -29,21 +29,50 @@ import numpy as np
 from ..config._advice import advised, warn_inert
 from ..config._config import Config, num_steps
 from ..config._configfile import config_to_dict
-from ..parallel import device_count, padded_size, run_batch
-from ._designs import (DESIGNS, SweepParam, SweepSpec, apply_row, check_design, check_keys, design_points,
-                       mechanism_configs, validate_spec)
-from ..core._errors import ConfigError
 from ..config._jsonio import dumps_strict
-from ..core._metrics import FAIL_REASONS, METRIC_COLUMNS, metric_columns, metrics_matrix
-from ._progress import Progress
 from ..config._provenance import provenance
-from ._store import (atomic_write, chunk_header, deferred_sigint, load_or_none, locked, open_store, read_manifest, work_hash,
-                     write_chunk)
+from ..core._errors import ConfigError
+from ..core._metrics import FAIL_REASONS, METRIC_COLUMNS, metric_columns, metrics_matrix
+from ..parallel import device_count, padded_size, run_batch
+from ._designs import (
+    DESIGNS,
+    SweepParam,
+    SweepSpec,
+    apply_row,
+    check_design,
+    check_keys,
+    design_points,
+    mechanism_configs,
+    validate_spec,
+)
+from ._progress import Progress
+from ._store import (
+    atomic_write,
+    chunk_header,
+    deferred_sigint,
+    load_or_none,
+    locked,
+    open_store,
+    read_manifest,
+    work_hash,
+    write_chunk,
+)
 from ._sweepspec import load_sweep_spec
 from ._table import SweepResult
 
-__all__ = ["SweepParam", "SweepSpec", "sweep", "design_points", "load_sweep_spec", "SweepResult", "DESIGNS",
-           "METRIC_COLUMNS", "apply_row", "validate_spec", "choose_chunk"]
+__all__ = [
+    "SweepParam",
+    "SweepSpec",
+    "sweep",
+    "design_points",
+    "load_sweep_spec",
+    "SweepResult",
+    "DESIGNS",
+    "METRIC_COLUMNS",
+    "apply_row",
+    "validate_spec",
+    "choose_chunk",
+]
 
 _THROTTLE = float(os.environ.get("QUADJAX_SWEEP_THROTTLE", "0") or 0)
 
@@ -76,8 +105,15 @@ def _scan_fn(cfg: Config, keys, dtype):
 
 def _bar(plan: _Plan, mechs, steps: int, enabled: bool, resume: bool) -> Progress:
     """The sweep's progress bar; on resume it first says how many chunks are on disk."""
-    bar = Progress(plan.points.shape[0] * len(mechs), desc="sweep", unit="members", per_unit=steps,
-                   rate_unit="M member-steps/s", rate_scale=1e6, enabled=enabled)
+    bar = Progress(
+        plan.points.shape[0] * len(mechs),
+        desc="sweep",
+        unit="members",
+        per_unit=steps,
+        rate_unit="M member-steps/s",
+        rate_scale=1e6,
+        enabled=enabled,
+    )
     if resume and plan.outp is not None:
         n = plan.n_chunks * len(mechs)
         k = sum((c := plan.chunk_path(m, ci)) is not None and c.is_file() for m in mechs for ci in range(plan.n_chunks))
@@ -90,10 +126,18 @@ def _bar(plan: _Plan, mechs, steps: int, enabled: bool, resume: bool) -> Progres
 
 def _manifest(cfg: Config, spec: SweepSpec, chunk: int, dtype, points: np.ndarray) -> dict:
     prov = provenance(dtype)
-    m = dict(kind="quadjax-sweep", base_config=config_to_dict(cfg), spec=spec.to_dict(), seed=spec.seed, chunk=chunk,
-             dtype=str(np.dtype(dtype)), members=int(points.shape[0]),
-             versions={k: prov[k] for k in ("quadjax", "jax", "jaxlib", "numpy", "python")}, provenance=prov,
-             points_sha256=hashlib.sha256(np.ascontiguousarray(points).tobytes()).hexdigest())
+    m = dict(
+        kind="quadjax-sweep",
+        base_config=config_to_dict(cfg),
+        spec=spec.to_dict(),
+        seed=spec.seed,
+        chunk=chunk,
+        dtype=str(np.dtype(dtype)),
+        members=int(points.shape[0]),
+        versions={k: prov[k] for k in ("quadjax", "jax", "jaxlib", "numpy", "python")},
+        provenance=prov,
+        points_sha256=hashlib.sha256(np.ascontiguousarray(points).tobytes()).hexdigest(),
+    )
     return json.loads(dumps_strict(m))  # compare as it will be read back (strict JSON: inf/NaN -> null)
 
 
@@ -104,12 +148,19 @@ def spec_to_toml(spec: SweepSpec, base: str = "base.toml") -> str:
 
     from ..config._configfile import _plain
 
-    d: dict[str, Any] = dict(base=base, mechanisms=list(spec.mechanisms), design=spec.design, samples=spec.samples,
-                             seed=spec.seed)
+    d: dict[str, Any] = dict(
+        base=base, mechanisms=list(spec.mechanisms), design=spec.design, samples=spec.samples, seed=spec.seed
+    )
     if spec.fixed:
         d["set"] = {k: _plain(v) for k, v in spec.fixed}
-    d["params"] = {p.key: {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(p).items()
-                           if v is not None and k != "key"} for p in spec.params}
+    d["params"] = {
+        p.key: {
+            k: list(v) if isinstance(v, tuple) else v
+            for k, v in dataclasses.asdict(p).items()
+            if v is not None and k != "key"
+        }
+        for p in spec.params
+    }
     return "# quadjax sweep: run it again with `quadjax sweep spec.toml --out NEW`\n" + tomli_w.dumps(d)
 
 
@@ -125,9 +176,13 @@ def _check_single_process() -> None:
     """A sweep is no longer split over ``jax.distributed`` processes (each would run it
     all): refuse, pointing to the Dask executor."""
     if jax.process_count() > 1:
-        raise ConfigError("jax.distributed", f"{jax.process_count()} processes", "a sweep runs in one process or on a "
-                          "Dask cluster: call quadjax.sweep(..., executor=client) from one process (quadjax sweep "
-                          "--dask ADDRESS); see docs/cluster.md")
+        raise ConfigError(
+            "jax.distributed",
+            f"{jax.process_count()} processes",
+            "a sweep runs in one process or on a "
+            "Dask cluster: call quadjax.sweep(..., executor=client) from one process (quadjax sweep "
+            "--dask ADDRESS); see docs/cluster.md",
+        )
 
 
 # -------------------------------------------------------------------------- running
@@ -181,7 +236,9 @@ class _Runner:
         plan = self.plan
         self.fn = self.fn or _scan_fn(self.mcfg, plan.keys, plan.dtype)  # compiled on its first run
         block = np.asarray(points, dtype=plan.dtype)  # padded to the one compiled shape
-        data = np.ascontiguousarray(metrics_matrix(run_batch(self.fn, block, finish=finalize, size=plan.batch)), dtype="<f8")
+        data = np.ascontiguousarray(
+            metrics_matrix(run_batch(self.fn, block, finish=finalize, size=plan.batch)), dtype="<f8"
+        )
         if _THROTTLE:  # testing aid: slow chunks down so a kill lands mid-sweep
             time.sleep(_THROTTLE)
         return data
@@ -221,7 +278,10 @@ def _table(results: dict, plan: _Plan) -> SweepResult:
     n, fr = plan.points.shape[0], cols.index("fail_reason")
     mats = [np.concatenate(parts, axis=0) if parts else np.zeros((0, len(cols))) for parts in results.values()]
     mat = np.concatenate(mats, axis=0) if mats else np.zeros((0, len(cols)))
-    data = {"mechanism": np.repeat(np.asarray(list(results), dtype=str), n), "member": np.tile(np.arange(n, dtype=np.int64), len(results))}
+    data = {
+        "mechanism": np.repeat(np.asarray(list(results), dtype=str), n),
+        "member": np.tile(np.arange(n, dtype=np.int64), len(results)),
+    }
     data.update({k: np.tile(plan.points[:, j], len(results)) for j, k in enumerate(plan.keys)})
     data.update({c: mat[:, j] for j, c in enumerate(cols)})
     data["fail_reason"] = np.asarray(FAIL_REASONS, dtype=str)[mat[:, fr].astype(np.int64)]
@@ -271,13 +331,29 @@ def _plan(cfg, spec, points, out, chunk, memory_budget, dtype, resume=False, exe
     from ..config._memory import check_batch_memory
 
     check_batch_memory(chunk, 4096 * dtype.itemsize, "chunk")  # as choose_chunk counts a member
-    return _Plan([p.key for p in spec.params], points, chunk, dtype, Path(out) if out is not None else None,
-                 columns=metric_columns(cfg.metrics))
+    return _Plan(
+        [p.key for p in spec.params],
+        points,
+        chunk,
+        dtype,
+        Path(out) if out is not None else None,
+        columns=metric_columns(cfg.metrics),
+    )
 
 
-def sweep(cfg: Config, spec: SweepSpec, out: str | Path | None = None, *, resume: bool = False, chunk: int | None = None,
-          memory_budget: float = 512e6, dtype=None, progress: bool = True, points: np.ndarray | None = None,
-          executor=None) -> SweepResult:
+def sweep(
+    cfg: Config,
+    spec: SweepSpec,
+    out: str | Path | None = None,
+    *,
+    resume: bool = False,
+    chunk: int | None = None,
+    memory_budget: float = 512e6,
+    dtype=None,
+    progress: bool = True,
+    points: np.ndarray | None = None,
+    executor=None,
+) -> SweepResult:
     """Run ``spec`` on top of ``cfg``; one compiled program per mechanism.
 
     Args:

@@ -92,7 +92,9 @@ def _check_top(d: dict) -> None:
         raise ConfigError("preset", d["preset"], "must be a preset name (a string)")
     params = d.get("params", {})
     if not isinstance(params, Mapping) or not params:
-        raise ConfigError("params", params, 'needs at least one swept key, e.g. [params."mechanism.alpha_p"] low = 1e-4, high = 1e-1')
+        raise ConfigError(
+            "params", params, 'needs at least one swept key, e.g. [params."mechanism.alpha_p"] low = 1e-4, high = 1e-1'
+        )
 
 
 def load_sweep_spec(path: str | Path, sets: Sequence[str] = ()) -> tuple[Config, SweepSpec]:
@@ -127,7 +129,13 @@ def load_sweep_spec(path: str | Path, sets: Sequence[str] = ()) -> tuple[Config,
     mechs = _mechanisms(d, cfg)
     fixed = tuple((translate_key(k, mechs, "set"), v) for k, v in items if _is_mechanism_key(k))
     params = tuple(_param(translate_key(key, mechs, "params"), pd) for key, pd in d["params"].items())
-    spec = SweepSpec(params, design=d.get("design", "grid"), samples=d.get("samples", 0), seed=d.get("seed", 0),
-                     mechanisms=mechs, fixed=fixed)
+    spec = SweepSpec(
+        params,
+        design=d.get("design", "grid"),
+        samples=d.get("samples", 0),
+        seed=d.get("seed", 0),
+        mechanisms=mechs,
+        fixed=fixed,
+    )
     validate_spec(cfg, spec)
     return cfg, spec

@@ -20,17 +20,25 @@ import dataclasses
 import importlib
 import io
 import os
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 
 from ..core._errors import ConfigError
 from ..core._metrics import default_metrics, index_fields
 
-__all__ = ["SweepResult", "require", "INDEX_DIRECTIONS", "index_directions", "check_index", "ranking_cost", "rank_members", "healthy"]
-
+__all__ = [
+    "SweepResult",
+    "require",
+    "INDEX_DIRECTIONS",
+    "index_directions",
+    "check_index",
+    "ranking_cost",
+    "rank_members",
+    "healthy",
+]
 
 
 def index_directions(metrics=None) -> dict[str, str]:
@@ -59,9 +67,12 @@ class _Directions(Mapping):
 
 #: Column -> ``"min"``/``"max"`` for the registered metrics (``index_directions``).
 INDEX_DIRECTIONS: Mapping[str, str] = _Directions()
-_REFUSED = {"fail_reason": "a failure criterion's name, not a number; rank by fail_time (latest failure best)",
-            "status": "ok/diverged, not a number; rank by fail_time (latest failure best)",
-            "mechanism": "a name, not an index", "member": "a member's number, not an index"}
+_REFUSED = {
+    "fail_reason": "a failure criterion's name, not a number; rank by fail_time (latest failure best)",
+    "status": "ok/diverged, not a number; rank by fail_time (latest failure best)",
+    "mechanism": "a name, not an index",
+    "member": "a member's number, not an index",
+}
 
 
 def check_index(index: str, option: str = "--index") -> str:
@@ -108,8 +119,9 @@ def require(module: str, what: str):
         return importlib.import_module(module)
     except ImportError as exc:
         top = module.split(".")[0]
-        raise ImportError(f"{what} needs {top}, which is not installed: pip install 'quadjax[tables]' "
-                          f"(or pip install {top})") from exc
+        raise ImportError(
+            f"{what} needs {top}, which is not installed: pip install 'quadjax[tables]' (or pip install {top})"
+        ) from exc
 
 
 def _column_array(values) -> np.ndarray:
@@ -191,7 +203,7 @@ class SweepResult:
         w = csv.writer(buf, lineterminator="\n")
         w.writerow(self.columns)
         for lo in range(0, len(self), CSV_BLOCK):
-            w.writerows(zip(*(_csv_text(self.data[c][lo:lo + CSV_BLOCK]) for c in self.columns)))
+            w.writerows(zip(*(_csv_text(self.data[c][lo : lo + CSV_BLOCK]) for c in self.columns)))
             yield buf.getvalue()
             buf.seek(0)
             buf.truncate()
@@ -227,7 +239,9 @@ class SweepResult:
     def to_arrow(self):
         """A ``pyarrow.Table`` (needs pyarrow: ``quadjax[tables]``)."""
         pa = require("pyarrow", "SweepResult.to_arrow")
-        return pa.table({c: pa.array(v, type=pa.string() if v.dtype.kind == "U" else None) for c, v in self.to_dict().items()})
+        return pa.table(
+            {c: pa.array(v, type=pa.string() if v.dtype.kind == "U" else None) for c, v in self.to_dict().items()}
+        )
 
     def parquet_bytes(self) -> bytes:
         """The table as a Parquet file's bytes (needs pyarrow: ``quadjax[tables]``)."""

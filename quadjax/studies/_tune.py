@@ -15,25 +15,37 @@ import dataclasses
 import functools
 import math
 import time
-from typing import Any, Callable, Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
 from ..config._advice import advised, plant_field_acts, warn_inert
 from ..config._config import Config
-from ._designs import apply_row, translate_key
-from ..core._errors import ConfigError
-from ._gradients import gradient_mode, value_and_grad
 from ..config._keys import field_meta, parse, scalar_value
-from ._optimizers import check_optimizer, initial_state, mode_text, optimizer_update
-from ._progress import Progress
+from ..core._errors import ConfigError
 from ..core._registry import FAMILIES, name_of
 from ..core._smoothing import Exact, Smooth
 from ..core._vehicle import c2
+from ._designs import apply_row, translate_key
+from ._gradients import gradient_mode, value_and_grad
+from ._optimizers import check_optimizer, initial_state, mode_text, optimizer_update
+from ._progress import Progress
 
-__all__ = ["CostWeights", "Robust", "TuneResult", "tune", "expand_params", "ALIASES", "COMMON_ALIASES",
-           "mechanism_aliases", "tuning_cost",
-           "perturbed_plants", "start_points", "zero_gradient_advice"]
+__all__ = [
+    "CostWeights",
+    "Robust",
+    "TuneResult",
+    "tune",
+    "expand_params",
+    "ALIASES",
+    "COMMON_ALIASES",
+    "mechanism_aliases",
+    "tuning_cost",
+    "perturbed_plants",
+    "start_points",
+    "zero_gradient_advice",
+]
 
 #: Short names accepted by ``--params`` for the paper controller's own numbers (every
 #: mechanism).  A mechanism adds its own with a class attribute ``aliases``
@@ -172,15 +184,19 @@ def expand_params(names: Sequence[str], mechanism, controller=None) -> list[str]
             applies = ", ".join(m for m in ALIASES[n] if m)
             raise ConfigError("--params", n, f"does not apply to mechanism {mech!r} (it applies to {applies})")
         elif n in ALIASES:
-            raise ConfigError("--params", n, f"does not apply to controller {name_of(controller)!r} (the paper "
-                              "controller's alias)")
+            raise ConfigError(
+                "--params", n, f"does not apply to controller {name_of(controller)!r} (the paper controller's alias)"
+            )
         elif _dotted(n):
             n = translate_key(n, (mech,), "--params")
             keys += [n] if n not in keys else []
         else:
             known = list(dict.fromkeys([*common, *own, *ALIASES]))
-            raise ConfigError("--params", n, "unknown parameter; use one of " + ", ".join(known)
-                              + " or a dotted key such as mechanism.alpha_p")
+            raise ConfigError(
+                "--params",
+                n,
+                "unknown parameter; use one of " + ", ".join(known) + " or a dotted key such as mechanism.alpha_p",
+            )
     if not keys:
         raise ConfigError("--params", list(names), "name at least one parameter")
     return keys
@@ -191,7 +207,9 @@ def _check_request(cfg: Config, keys: Sequence[str], steps, starts, robust: Robu
     for k in keys:
         meta = field_meta(cfg, k)
         if meta.get("kind") != "leaf" or len(meta.get("shape", ())) > 1:
-            raise ConfigError("--params", k, "not a numeric leaf (tune numbers such as mechanism.alpha_p or reference.omega_n[1])")
+            raise ConfigError(
+                "--params", k, "not a numeric leaf (tune numbers such as mechanism.alpha_p or reference.omega_n[1])"
+            )
         if meta.get("check") not in ("positive", "nonneg"):
             raise ConfigError("--params", k, "only positive parameters can be tuned (they are optimised in log space)")
     if not isinstance(steps, int) or isinstance(steps, bool) or steps <= 0:
@@ -327,9 +345,13 @@ def check_smoothing(smoothing, key: str = "smoothing", shown=None) -> tuple[floa
     except (TypeError, ValueError):
         ok = False
     if not ok:
-        raise ConfigError(key, shown, "must be (FROM, TO) with both > 0 (ε annealed, e.g. 1e-2:1e-5) or both 0 (exact mode)")
+        raise ConfigError(
+            key, shown, "must be (FROM, TO) with both > 0 (ε annealed, e.g. 1e-2:1e-5) or both 0 (exact mode)"
+        )
     if e0 < e1:
-        raise ConfigError(key, shown, f"anneals ε upward ({e0:g} -> {e1:g}): annealing goes from large ε to small, e.g. {e1:g}:{e0:g}")
+        raise ConfigError(
+            key, shown, f"anneals ε upward ({e0:g} -> {e1:g}): annealing goes from large ε to small, e.g. {e1:g}:{e0:g}"
+        )
     return e0, e1
 
 
@@ -354,10 +376,12 @@ def _descend(step_fn, opt, theta0, steps: int, smoothing, eval_every: int, dtype
 
     theta = jnp.asarray(theta0, dtype)
     opt_state = initial_state(opt, theta)
-    hist = dict(smoothed_cost=[], smoothing=[], values=[])
+    hist: dict[str, Any] = dict(smoothed_cost=[], smoothing=[], values=[])
     recorded = [np.asarray(theta)]
     smooth = smoothing[0] > 0 or smoothing[1] > 0
-    bar = Progress(steps, desc="tune", unit="steps", rate_unit="steps/s", enabled=bool(progress) and not callable(progress))
+    bar = Progress(
+        steps, desc="tune", unit="steps", rate_unit="steps/s", enabled=bool(progress) and not callable(progress)
+    )
     t_start = time.perf_counter()
     for i in range(steps):
         eps = _eps_at(smoothing, i, steps)
@@ -382,7 +406,9 @@ def _exact_best(cost, exact_base: Config, cand: np.ndarray, x0: np.ndarray, dtyp
     import jax
     import jax.numpy as jnp
 
-    exact = np.asarray(jax.jit(jax.vmap(lambda th: cost(th, None, exact_base)))(jnp.asarray(cand, dtype)), dtype=np.float64)
+    exact = np.asarray(
+        jax.jit(jax.vmap(lambda th: cost(th, None, exact_base)))(jnp.asarray(cand, dtype)), dtype=np.float64
+    )
     exact = np.where(np.isfinite(exact), exact, np.inf)
     best = int(np.argmin(exact))
     values = np.exp(cand[best].astype(np.float64))
@@ -400,9 +426,11 @@ def zero_gradient_advice(keys: Sequence[str], grad: np.ndarray, notes: Sequence[
         if any(n.startswith(f"{k}:") for n in notes) or (np.isfinite(g) and g != 0):
             continue
         what = "exactly zero" if g == 0 else f"not finite ({g})"
-        out.append(f"{k}: the gradient of the tuning cost with respect to it is {what} at the start point: the "
-                   f"optimizer does not move it from there (the key may not act in this run, e.g. a dead zone or a "
-                   f"threshold never crossed)")
+        out.append(
+            f"{k}: the gradient of the tuning cost with respect to it is {what} at the start point: the "
+            f"optimizer does not move it from there (the key may not act in this run, e.g. a dead zone or a "
+            f"threshold never crossed)"
+        )
     return out
 
 
@@ -417,17 +445,40 @@ def _result(exact_base, keys, x0, values, cand, exact, best, history, notes) -> 
     tuned = exact_base
     for k, v in zip(keys, values):
         tuned = tuned.set(k, float(v))
-    history["exact_candidates"] = [dict(values=np.exp(c.astype(np.float64)).tolist(), cost=float(e)) for c, e in zip(cand, exact)]
-    return TuneResult(config=tuned, keys=keys, initial_values=dict(zip(keys, x0.tolist())),
-                      tuned_values=dict(zip(keys, [float(v) for v in values])), initial_cost=float(exact[0]),
-                      tuned_cost=float(exact[best]), history=history, advice=notes)
+    history["exact_candidates"] = [
+        dict(values=np.exp(c.astype(np.float64)).tolist(), cost=float(e)) for c, e in zip(cand, exact)
+    ]
+    return TuneResult(
+        config=tuned,
+        keys=keys,
+        initial_values=dict(zip(keys, x0.tolist())),
+        tuned_values=dict(zip(keys, [float(v) for v in values])),
+        initial_cost=float(exact[0]),
+        tuned_cost=float(exact[best]),
+        history=history,
+        advice=notes,
+    )
 
 
-def tune(cfg: Config, params: Sequence[str], *, steps: int = 50, optimizer=None, learning_rate: float = 0.2,
-         weights: CostWeights = CostWeights(), smoothing: tuple[float, float] = (0.0, 0.0), starts: int = 1,
-         spread: float = 0.5, seed: int = 0, bounds: Mapping[str, tuple[float, float]] | None = None,
-         robust: Robust | None = None, eval_every: int = 5, dtype=None, grad_mode: str = "auto",
-         progress: bool | Callable[[int, float, float], None] = True) -> TuneResult:
+def tune(
+    cfg: Config,
+    params: Sequence[str],
+    *,
+    steps: int = 50,
+    optimizer=None,
+    learning_rate: float = 0.2,
+    weights: CostWeights = CostWeights(),
+    smoothing: tuple[float, float] = (0.0, 0.0),
+    starts: int = 1,
+    spread: float = 0.5,
+    seed: int = 0,
+    bounds: Mapping[str, tuple[float, float]] | None = None,
+    robust: Robust | None = None,
+    eval_every: int = 5,
+    dtype=None,
+    grad_mode: str = "auto",
+    progress: bool | Callable[[int, float, float], None] = True,
+) -> TuneResult:
     """Tune positive leaves of ``cfg`` by gradient descent on the closed-loop cost.
 
     Args:
@@ -476,11 +527,22 @@ def tune(cfg: Config, params: Sequence[str], *, steps: int = 50, optimizer=None,
     cost = _cost_fn(keys, weights, robust, plants, dtype)
     mode = gradient_mode(grad_mode, len(keys), starts * (robust.samples if robust is not None else 1))
     step_fn, traces = _build_update(cost, base, smooth, opt, lo, hi, dtype, mode)
-    theta0, on_start = start_points(x0, lo, hi, starts, spread, seed), functools.partial(_say_zero_gradients, keys, notes)
+    theta0, on_start = (
+        start_points(x0, lo, hi, starts, spread, seed),
+        functools.partial(_say_zero_gradients, keys, notes),
+    )
     with advised():  # said above, with the tuned keys
         hist = _descend(step_fn, opt, theta0, steps, smoothing, eval_every, dtype, progress, on_start)
         cand, t_start = hist.pop("candidates"), hist.pop("t_start")
         exact, best, values = _exact_best(cost, exact_base, cand, x0, dtype)
-    history = dict(keys=keys, steps=steps, starts=starts, **hist, compiles=traces["n"], wall_s=time.perf_counter() - t_start,
-                   weights=dataclasses.asdict(weights), robust=None if robust is None else dataclasses.asdict(robust))
+    history = dict(
+        keys=keys,
+        steps=steps,
+        starts=starts,
+        **hist,
+        compiles=traces["n"],
+        wall_s=time.perf_counter() - t_start,
+        weights=dataclasses.asdict(weights),
+        robust=None if robust is None else dataclasses.asdict(robust),
+    )
     return _result(exact_base, keys, x0, values, cand, exact, best, history, notes)

@@ -16,9 +16,22 @@ import numpy as np
 from ..core._errors import ConfigError
 from ..core._registry import color_of, label_of, name_of
 
-__all__ = ["pyplot", "save_figure", "log_arrays", "mechanism_styles", "AXES", "FORMATS", "Figures",
-           "describe_figure", "check_format", "use_agg_unless_chosen", "failure_of", "failure_label", "cut_after",
-           "mark_failures"]
+__all__ = [
+    "pyplot",
+    "save_figure",
+    "log_arrays",
+    "mechanism_styles",
+    "AXES",
+    "FORMATS",
+    "Figures",
+    "describe_figure",
+    "check_format",
+    "use_agg_unless_chosen",
+    "failure_of",
+    "failure_label",
+    "cut_after",
+    "mark_failures",
+]
 
 AXES = ("roll", "pitch", "yaw")
 FORMATS = ("png", "pdf", "svg")
@@ -74,12 +87,21 @@ def use_agg_unless_chosen() -> None:
 
 
 def _describe_axes(ax) -> dict:
-    d = dict(xlabel=ax.get_xlabel(), ylabel=ax.get_ylabel(), title=ax.get_title(), xscale=ax.get_xscale(),
-             yscale=ax.get_yscale(), xlim=tuple(map(float, ax.get_xlim())), ylim=tuple(map(float, ax.get_ylim())),
-             lines=[(ln.get_label(), ln.get_zorder(), ln.get_linestyle()) for ln in ax.get_lines()])
+    d = dict(
+        xlabel=ax.get_xlabel(),
+        ylabel=ax.get_ylabel(),
+        title=ax.get_title(),
+        xscale=ax.get_xscale(),
+        yscale=ax.get_yscale(),
+        xlim=tuple(map(float, ax.get_xlim())),
+        ylim=tuple(map(float, ax.get_ylim())),
+        lines=[(ln.get_label(), ln.get_zorder(), ln.get_linestyle()) for ln in ax.get_lines()],
+    )
     if hasattr(ax, "get_zlabel"):
         d.update(zlabel=ax.get_zlabel(), zlim=tuple(ax.get_zlim()))
-    d["clim"] = [tuple(float(c) for c in im.get_clim()) for im in ax.collections + ax.images if im.get_array() is not None]
+    d["clim"] = [
+        tuple(float(c) for c in im.get_clim()) for im in ax.collections + ax.images if im.get_array() is not None
+    ]
     return d
 
 

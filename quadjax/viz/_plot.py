@@ -32,16 +32,51 @@ import numpy as np
 from ..core._metrics import field_of
 from ..studies._table import quantile, quantile_summary
 
-__all__ = ["index_label", "key_label", "gain_ratios", "ideal_gain_values", "reference_line", "error_line",
-           "steady_start", "two_spans", "ecdf", "ecdf_line", "quantile", "quantile_summary", "shared_norm", "heatmap",
-           "mark_diverged", "scatter_index", "cell_edges", "log_colorbar", "result_grid", "result_table",
-           "join_labels", "distributions", "set_min_span", "focus_log_axis", "gain_label", "wants_log", "axis_log",
-           "param_axis", "mark_cells", "ERROR_FLOOR", "INDEX_UNITS"]
+__all__ = [
+    "index_label",
+    "key_label",
+    "gain_ratios",
+    "ideal_gain_values",
+    "reference_line",
+    "error_line",
+    "steady_start",
+    "two_spans",
+    "ecdf",
+    "ecdf_line",
+    "quantile",
+    "quantile_summary",
+    "shared_norm",
+    "heatmap",
+    "mark_diverged",
+    "scatter_index",
+    "cell_edges",
+    "log_colorbar",
+    "result_grid",
+    "result_table",
+    "join_labels",
+    "distributions",
+    "set_min_span",
+    "focus_log_axis",
+    "gain_label",
+    "wants_log",
+    "axis_log",
+    "param_axis",
+    "mark_cells",
+    "ERROR_FLOOR",
+    "INDEX_UNITS",
+]
 
 #: Unit of each built-in metric column by its prefix (0.2's table; ``index_label`` reads the
 #: registered metrics' ``Field``s).
-INDEX_UNITS = {"l2_e_": "deg", "l2_ec_": "deg", "l2_u_": "rad²/s²", "pos_rms_": "m", "max_angle_deg": "deg",
-               "saturated_fraction": "-", "fail_time": "s"}
+INDEX_UNITS = {
+    "l2_e_": "deg",
+    "l2_ec_": "deg",
+    "l2_u_": "rad²/s²",
+    "pos_rms_": "m",
+    "max_angle_deg": "deg",
+    "saturated_fraction": "-",
+    "fail_time": "s",
+}
 #: Smallest error drawn on a log axis (an exact zero would vanish).
 ERROR_FLOOR = 1e-9
 
@@ -233,8 +268,19 @@ def param_axis(ax, values, log: bool, axis: str = "x"):
             getattr(ax, f"set_{axis}lim")(0.0, hi)
 
 
-def heatmap(ax, xs, ys, grid, norm, ok=None, cmap: str = "viridis", star=None, log=(False, False), ticks: bool = False,
-            masked: str = "diverged"):
+def heatmap(
+    ax,
+    xs,
+    ys,
+    grid,
+    norm,
+    ok=None,
+    cmap: str = "viridis",
+    star=None,
+    log=(False, False),
+    ticks: bool = False,
+    masked: str = "diverged",
+):
     """``grid`` (``(len(ys), len(xs))``) on the cells centred at ``xs``, ``ys`` with ``norm``;
     cells where ``ok`` is False (or the value is not finite) are grey and marked
     (``mark_cells`` with the label ``masked``: ``"diverged"``, a red ×, by default);
@@ -243,8 +289,14 @@ def heatmap(ax, xs, ys, grid, norm, ok=None, cmap: str = "viridis", star=None, l
     grid = np.asarray(grid, float)
     ok = np.isfinite(grid) if ok is None else np.asarray(ok, bool) & np.isfinite(grid)
     ax.set_facecolor("0.8")
-    mesh = ax.pcolormesh(cell_edges(xs, log[0]), cell_edges(ys, log[1]), np.ma.masked_where(~ok, grid),
-                         norm=norm, cmap=cmap, shading="flat")
+    mesh = ax.pcolormesh(
+        cell_edges(xs, log[0]),
+        cell_edges(ys, log[1]),
+        np.ma.masked_where(~ok, grid),
+        norm=norm,
+        cmap=cmap,
+        shading="flat",
+    )
     yy, xx = np.nonzero(~ok)
     mark_cells(ax, np.asarray(xs)[xx], np.asarray(ys)[yy], masked)
     if star is not None:
@@ -273,8 +325,17 @@ def log_colorbar(fig, mesh, ax, label: str | None = None, ticks: int = 5, **kw):
     return cb
 
 
-def result_grid(result, kx: str, ky: str, value, select=None, sx: float = 1.0, sy: float = 1.0, best: str = "min",
-                stable_only: bool = True):
+def result_grid(
+    result,
+    kx: str,
+    ky: str,
+    value,
+    select=None,
+    sx: float = 1.0,
+    sy: float = 1.0,
+    best: str = "min",
+    stable_only: bool = True,
+):
     """``(xs, ys, Z, OK)``: column ``value`` (a name or an array over the rows) of a sweep
     result on the grid of the unique ``kx`` (columns) and ``ky`` (rows) values, divided by
     ``sx``, ``sy``; where several members share a cell (other keys vary) the ``best``
@@ -349,8 +410,17 @@ def wants_log(values, ratio: float = 20.0) -> bool:
     return bool(v.size) and bool(v.min() > 0) and float(v.max() / v.min()) > ratio
 
 
-def scatter_index(ax, x, y, ok, color=None, label: str | None = None, logy: bool | None = None, top: str = "diverged",
-                  top_label: str | None = None):
+def scatter_index(
+    ax,
+    x,
+    y,
+    ok,
+    color=None,
+    label: str | None = None,
+    logy: bool | None = None,
+    top: str = "diverged",
+    top_label: str | None = None,
+):
     """Index ``y`` against a parameter ``x``: the members where ``ok`` as dots (legend
     ``label``), the others marked along the top of the axes (``mark_cells`` of kind ``top``:
     red crosses for diverged members; for ``fail_time`` pass ``ok`` = diverged and
@@ -365,8 +435,15 @@ def scatter_index(ax, x, y, ok, color=None, label: str | None = None, logy: bool
         ax.set_yscale("log")
     if (~ok).any():
         tr = blended_transform_factory(ax.transData, ax.transAxes)
-        mark_cells(ax, x[~ok], np.full((~ok).sum(), 0.97), top, transform=tr, ms=4,
-                   label=top_label or (f"{top} ({label})" if label else top))
+        mark_cells(
+            ax,
+            x[~ok],
+            np.full((~ok).sum(), 0.97),
+            top,
+            transform=tr,
+            ms=4,
+            label=top_label or (f"{top} ({label})" if label else top),
+        )
 
 
 def set_min_span(ax, values, span: float, axis: str = "z"):
@@ -401,7 +478,14 @@ def distributions(tab, indices, mechanisms, nominal=None, bound=None, title: str
             data.append(v)
             if v.size:
                 share = f"{100 * v.size / max(sel.sum(), 1):.0f}% stable"
-                axs[0, j].step(v, np.arange(1, v.size + 1) / sel.sum(), where="post", color=colour, lw=1.2, label=f"{lab} ({share})")
+                axs[0, j].step(
+                    v,
+                    np.arange(1, v.size + 1) / sel.sum(),
+                    where="post",
+                    color=colour,
+                    lw=1.2,
+                    label=f"{lab} ({share})",
+                )
             if nominal is not None:
                 axs[0, j].axvline(nominal[m][c], color=colour, ls=":", lw=0.8)
         if wants_log(np.concatenate(data + [np.array([np.nan])])):
@@ -412,8 +496,12 @@ def distributions(tab, indices, mechanisms, nominal=None, bound=None, title: str
         axs[0, j].set(xlabel=label, ylim=(0, 1.02))
         axs[1, j].boxplot([d if d.size else [np.nan] for d in data], showfliers=True, flierprops={"markersize": 2})
         bad = [int(np.sum((tab["mechanism"] == m) & ~tab["ok"])) for m in styles]
-        axs[1, j].set_xticks(range(1, len(styles) + 1), [f"{s[0]}\n({b} diverged)" if b else s[0] for s, b in zip(styles.values(), bad)],
-                             rotation=30, fontsize=8)
+        axs[1, j].set_xticks(
+            range(1, len(styles) + 1),
+            [f"{s[0]}\n({b} diverged)" if b else s[0] for s, b in zip(styles.values(), bad)],
+            rotation=30,
+            fontsize=8,
+        )
         if nominal is not None:
             axs[1, j].plot(range(1, len(styles) + 1), [nominal[m][c] for m in styles], "kx", ms=6, label="nominal")
         axs[1, j].set_ylabel(label)

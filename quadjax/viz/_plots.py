@@ -43,8 +43,14 @@ Z_MIN_SPAN = 1.0  # [m] smallest z range of the 3-D view (a level flight would s
 def _with_error(plt, pairs=1, width=8.0):
     """A figure of ``pairs`` value panels, each over a log-scale error panel (shared time axis):
     ``(fig, [(value axes, error axes), ...])``."""
-    fig, ax = plt.subplots(2 * pairs, 1, figsize=(width, 1 + 3.6 * pairs), sharex=True, layout="constrained",
-                           gridspec_kw=dict(height_ratios=(2, 1) * pairs))
+    fig, ax = plt.subplots(
+        2 * pairs,
+        1,
+        figsize=(width, 1 + 3.6 * pairs),
+        sharex=True,
+        layout="constrained",
+        gridspec_kw=dict(height_ratios=(2, 1) * pairs),
+    )
     for ae in ax[1::2]:
         ae.grid(alpha=0.3, which="both")
     ax[-1].set_xlabel("t [s]")
@@ -184,12 +190,17 @@ def plot_run(log, out: Path, title: str = "", cfg=None, fmt: str = "png", metric
 
     flown = failure_label("flown", failure)
     figs = save(_run_tracking(plt, L, title, flown), "tracking.png")
-    figs += save(_top_view(plt, L["position_desired"], {flown: (L["position"], "C0")}, f"{title} top view"),
-                 "top_view.png", timed=False)
+    figs += save(
+        _top_view(plt, L["position_desired"], {flown: (L["position"], "C0")}, f"{title} top view"),
+        "top_view.png",
+        timed=False,
+    )
     figs += save(_run_angles(plt, L, title, failure_label("Θ", failure)), "angles.png")
     t_s = steady_start(t, t0=float(cfg.sim.t0) if cfg is not None else 0.0)
-    figs += save(_spans_figure(plt, t, [(L["u"], dict(color="C0", lw=0.8))], "u_{} [rad²/s²]",
-                               f"{title} control inputs", t_s), "control.png")
+    figs += save(
+        _spans_figure(plt, t, [(L["u"], dict(color="C0", lw=0.8))], "u_{} [rad²/s²]", f"{title} control inputs", t_s),
+        "control.png",
+    )
     return figs + save(_gains_figure(plt, t, L, cfg, "C0", f"{title} adaptive gains"), "gains.png")
 
 
@@ -212,8 +223,16 @@ def _paper_angles(plt, Ls, styles, out, fmt, marks=(), healthy=()):
     curves = {styles[m][0]: (L["angles"], L["angles_reference"], styles[m][1]) for m, L in Ls.items()}
     figs = Figures()
     for fig_no, i, name in ((8, 1, "pitch"), (9, 0, "roll"), (10, 2, "yaw")):
-        fig = _angle_figure(plt, first["time"], first["angles_command"], curves, i, name,
-                            f"Fig {fig_no}: {name} angle responses", f"command Θc ({label_of(first_name)} run)")
+        fig = _angle_figure(
+            plt,
+            first["time"],
+            first["angles_command"],
+            curves,
+            i,
+            name,
+            f"Fig {fig_no}: {name} angle responses",
+            f"command Θc ({label_of(first_name)} run)",
+        )
         mark_failures(fig, marks)
         figs += save_figure(fig, out / f"fig{fig_no:02d}_{name}.png", fmt)
     return figs
@@ -238,11 +257,19 @@ def _paper_per_mechanism(plt, m, L, style, cfg, fig_no, out, fmt, marks=()):
 
     t = L["time"]
     t_s = steady_start(t, t0=float(cfg.sim.t0) if cfg is not None else 0.0)
-    control = _spans_figure(plt, t, [(L["u"], dict(color=colour, lw=0.8))], "u_{} [rad²/s²]",
-                            f"Fig {fig_no}: controller response with {label}", t_s)
+    control = _spans_figure(
+        plt,
+        t,
+        [(L["u"], dict(color=colour, lw=0.8))],
+        "u_{} [rad²/s²]",
+        f"Fig {fig_no}: controller response with {label}",
+        t_s,
+    )
     figs = save(control, f"fig{fig_no:02d}_{m}_control.png")
-    figs += save(_cost_figure(plt, t, L["cost"], colour, f"Fig {fig_no + 1}: minimisation of J with {label}"),
-                 f"fig{fig_no + 1:02d}_{m}_cost.png")
+    figs += save(
+        _cost_figure(plt, t, L["cost"], colour, f"Fig {fig_no + 1}: minimisation of J with {label}"),
+        f"fig{fig_no + 1:02d}_{m}_cost.png",
+    )
     gains = gain_ratios(L, cfg) if cfg is not None else (L["kp"], L["kd"])
     for k, (sym, y) in enumerate(zip("pd", gains)):
         fig, ax = plt.subplots(3, 1, figsize=(8, 6), sharex=True, layout="constrained")
@@ -252,8 +279,10 @@ def _paper_per_mechanism(plt, m, L, style, cfg, fig_no, out, fmt, marks=()):
                 ax[i].axhline(1.0, color="k", ls="--", lw=0.8, zorder=10, label=f"ideal k{sym}*")
             ax[i].set_ylabel(gain_label(sym, name, cfg is not None))
         ax[2].set_xlabel("t [s]")
-        fig.suptitle(f"Fig {fig_no + 2 + k}: convergence of $\\hat k_{sym}$ with {label}"
-                     + (" (normalised by the ideal gain)" if cfg is not None else ""))
+        fig.suptitle(
+            f"Fig {fig_no + 2 + k}: convergence of $\\hat k_{sym}$ with {label}"
+            + (" (normalised by the ideal gain)" if cfg is not None else "")
+        )
         figs += save(fig, f"fig{fig_no + 2 + k:02d}_{m}_k{sym}.png")
     return figs
 

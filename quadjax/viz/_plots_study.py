@@ -15,8 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..core._registry import name_of
 from ..core._metrics import METRIC_COLUMNS
+from ..core._registry import name_of
 from ..studies._table import INDEX_DIRECTIONS, check_index, healthy, rank_members
 from ._figures import Figures, log_arrays, mechanism_styles, pyplot, save_figure
 from ._plot import (
@@ -102,11 +102,19 @@ def _heatmaps(plt, result, spec, mechs, styles, index, cfg, out, fmt):
         xs, ys, grid, cell_ok = grids[m]
         cell_ok = cell_ok & np.isfinite(grid)
         fig, ax = plt.subplots(figsize=(6, 4.8), layout="constrained")
-        log_colorbar(fig, heatmap(ax, xs, ys, grid, norm, ok=cell_ok, log=logs, masked=masked), ax,
-                     label=index_label(index) + extra)
+        log_colorbar(
+            fig,
+            heatmap(ax, xs, ys, grid, norm, ok=cell_ok, log=logs, masked=masked),
+            ax,
+            label=index_label(index) + extra,
+        )
         if not cell_ok.all():
             ax.legend(loc="upper right", fontsize=8)
-        ax.set(xlabel=labels[0], ylabel=labels[1], title=f"{styles[m][0]}: {index_label(index)} ({_diverged(mech == m, ok)})")
+        ax.set(
+            xlabel=labels[0],
+            ylabel=labels[1],
+            title=f"{styles[m][0]}: {index_label(index)} ({_diverged(mech == m, ok)})",
+        )
         figs += save_figure(fig, out / f"heatmap_{m}_{index}.png", fmt)
     return figs
 
@@ -144,13 +152,23 @@ def _scatter(plt, result, spec, mechs, styles, index, cfg, out, fmt):
     n = len(spec.params)
     cols = min(n, 3)
     rows = -(-n // cols)
-    fig, axes = plt.subplots(rows, cols, figsize=(4.6 * cols, 3.8 * rows), squeeze=False, sharey=True, layout="constrained")
+    fig, axes = plt.subplots(
+        rows, cols, figsize=(4.6 * cols, 3.8 * rows), squeeze=False, sharey=True, layout="constrained"
+    )
     for ax, p in zip(axes.ravel(), spec.params):
         x = result.column(p.key).astype(float)
         for m in mechs:
             sel = mech == m
-            scatter_index(ax, x[sel], val[sel], ~ok[sel] if fail else ok[sel], color=styles[m][1],
-                          label=f"{styles[m][0]} ({_diverged(sel, ok)})", top=top, top_label=f"{top} ({styles[m][0]})")
+            scatter_index(
+                ax,
+                x[sel],
+                val[sel],
+                ~ok[sel] if fail else ok[sel],
+                color=styles[m][1],
+                label=f"{styles[m][0]} ({_diverged(sel, ok)})",
+                top=top,
+                top_label=f"{top} ({styles[m][0]})",
+            )
         param_axis(ax, x, _param_log(result, spec, p))
         ax.set_xlabel(key_label(cfg, p.key, mechs))
         ax.grid(alpha=0.3, which="both")
@@ -160,8 +178,10 @@ def _scatter(plt, result, spec, mechs, styles, index, cfg, out, fmt):
         ax.set_visible(False)
     axes[0, 0].legend(fontsize=7)
     mark = "○ at the top: never diverged" if fail else "× at the top: diverged"
-    fig.suptitle(f"{index_label(index)} against each swept key ({spec.design} design; "
-                 f"{int((~ok).sum())} of {ok.size} members diverged; {mark})")
+    fig.suptitle(
+        f"{index_label(index)} against each swept key ({spec.design} design; "
+        f"{int((~ok).sum())} of {ok.size} members diverged; {mark})"
+    )
     return save_figure(fig, out / f"scatter_{index}.png", fmt)
 
 
@@ -176,8 +196,9 @@ def plot_sweep(result, spec, out: Path, index: str = "l2_e_pitch", cfg=None, fmt
     styles = mechanism_styles(mechs)
     if spec.design == "grid" and len(spec.params) >= 2:
         return _heatmaps(plt, result, spec, mechs, styles, index, cfg, out, fmt)
-    return (_scatter(plt, result, spec, mechs, styles, index, cfg, out, fmt)
-            + _ecdf(plt, result, mechs, styles, index, out, fmt))
+    return _scatter(plt, result, spec, mechs, styles, index, cfg, out, fmt) + _ecdf(
+        plt, result, mechs, styles, index, out, fmt
+    )
 
 
 def _num(x: float, digits: int = 4) -> str:
@@ -186,10 +207,14 @@ def _num(x: float, digits: int = 4) -> str:
 
 def _ranking_rule(index: str) -> str:
     if INDEX_DIRECTIONS[index] == "max":
-        return ("Larger `fail_time` is better: the members that never diverged (`never`) first, in member order, "
-                "then the latest failures.")
-    return (f"Smaller `{index}` is better. Only members that never diverged are ranked: a diverged member's indices "
-            "cover only the time before it failed, so they are not comparable.")
+        return (
+            "Larger `fail_time` is better: the members that never diverged (`never`) first, in member order, "
+            "then the latest failures."
+        )
+    return (
+        f"Smaller `{index}` is better. Only members that never diverged are ranked: a diverged member's indices "
+        "cover only the time before it failed, so they are not comparable."
+    )
 
 
 def _diverged_line(result, sel, ok) -> list[str]:
@@ -200,19 +225,28 @@ def _diverged_line(result, sel, ok) -> list[str]:
     ft = result.column("fail_time").astype(float)
     first = bad[np.argmin(ft[bad])]
     members = ", ".join(str(result.rows[i][1]) for i in bad[:20]) + (", …" if bad.size > 20 else "")
-    return [f"Diverged (not ranked): member{'s' if bad.size > 1 else ''} " f"{members}; earliest member {result.rows[first][1]} at "
-            f"{ft[first]:.4g} s ({result.column('fail_reason')[first]}).", ""]
+    return [
+        f"Diverged (not ranked): member{'s' if bad.size > 1 else ''} "
+        f"{members}; earliest member {result.rows[first][1]} at "
+        f"{ft[first]:.4g} s ({result.column('fail_reason')[first]}).",
+        "",
+    ]
 
 
 def _best_rows(result, keys, index, rows, ok) -> list[str]:
     fail = INDEX_DIRECTIONS[index] == "max"
     head = ["fail_time [s]", "fail_reason"] if fail else [index]
-    lines = ["| rank | member | " + " | ".join(keys + head) + " | pos_rms_total |", "|---" * (len(keys) + len(head) + 3) + "|"]
+    lines = [
+        "| rank | member | " + " | ".join(keys + head) + " | pos_rms_total |",
+        "|---" * (len(keys) + len(head) + 3) + "|",
+    ]
     val, pos = result.column(index).astype(float), result.column("pos_rms_total").astype(float)
     for r, i in enumerate(rows, 1):
         cells = [f"{float(result.column(k)[i]):.4g}" for k in keys]
         cells += [_num(val[i]), str(result.column("fail_reason")[i])] if fail else [f"{val[i]:.5g}"]
-        lines.append(f"| {r} | {result.rows[i][1]} | " + " | ".join(cells) + f" | {_num(pos[i]) if ok[i] else '— (diverged)'} |")
+        lines.append(
+            f"| {r} | {result.rows[i][1]} | " + " | ".join(cells) + f" | {_num(pos[i]) if ok[i] else '— (diverged)'} |"
+        )
     return lines
 
 
@@ -223,13 +257,23 @@ def best_table(result, spec, index: str = "l2_e_pitch", top: int = 10) -> str:
     check_index(index, "index")
     keys = [p.key for p in spec.params]
     mech, ok = _row_mechanisms(result), healthy(result)
-    lines = [f"# Best members by {index}", "", _ranking_rule(index), "",
-             f"Over all mechanisms: {int((~ok).sum())} of {ok.size} members diverged.", ""]
+    lines = [
+        f"# Best members by {index}",
+        "",
+        _ranking_rule(index),
+        "",
+        f"Over all mechanisms: {int((~ok).sum())} of {ok.size} members diverged.",
+        "",
+    ]
     for m, (label, _) in mechanism_styles(_names(spec.mechanisms)).items():
         sel = mech == m
         rows = rank_members(result, index, select=sel)[:top]
         lines += [f"## {label} ({_diverged(sel, ok)})", ""]
-        lines += _best_rows(result, keys, index, rows, ok) + [""] if rows.size else ["No member stayed stable: nothing to rank.", ""]
+        lines += (
+            _best_rows(result, keys, index, rows, ok) + [""]
+            if rows.size
+            else ["No member stayed stable: nothing to rank.", ""]
+        )
         lines += [] if INDEX_DIRECTIONS[index] == "max" else _diverged_line(result, sel, ok)
     return "\n".join(lines)
 
@@ -248,11 +292,17 @@ def sweep_summary(result, spec, index: str = "l2_e_pitch") -> list[str]:
             bad = np.nonzero(sel & ~ok)[0]
             if bad.size:
                 i = bad[np.argmin(val[bad])]
-                text += f"; earliest failure: member {result.rows[i][1]} at " f"{val[i]:.4g} s ({result.column('fail_reason')[i]})"
+                text += (
+                    f"; earliest failure: member {result.rows[i][1]} at "
+                    f"{val[i]:.4g} s ({result.column('fail_reason')[i]})"
+                )
         else:
             rows = rank_members(result, index, select=sel)
-            text += (f"; best healthy by {index}: member {result.rows[rows[0]][1]} ({val[rows[0]]:.5g})" if rows.size
-                     else "; no healthy member to rank")
+            text += (
+                f"; best healthy by {index}: member {result.rows[rows[0]][1]} ({val[rows[0]]:.5g})"
+                if rows.size
+                else "; no healthy member to rank"
+            )
         out.append(text)
     return out
 
@@ -311,8 +361,10 @@ def _robust_ecdf(plt, result, styles, out, fmt):
         ax.set(xlabel=index_label(idx), ylabel="fraction of runs ≤ x", ylim=(0, 1.02))
         ax.grid(alpha=0.3, which="both")
     axes[0, 0].legend(fontsize=8)
-    fig.suptitle(f"ECDF over the Monte Carlo samples ({int((~ok).sum())} of {ok.size} runs diverged: "
-                 "counted as +∞, so a curve ends at its stable fraction)")
+    fig.suptitle(
+        f"ECDF over the Monte Carlo samples ({int((~ok).sum())} of {ok.size} runs diverged: "
+        "counted as +∞, so a curve ends at its stable fraction)"
+    )
     return save_figure(fig, out / "ecdf.png", fmt)
 
 
@@ -330,7 +382,9 @@ def _robust_boxes(plt, result, styles, out, fmt):
             ax.set_yscale("log")
         ax.set_ylabel(index_label(idx))
         ax.grid(alpha=0.3, which="both", axis="y")
-    fig.suptitle(f"Distribution of each index per mechanism: stable runs only ({int((~ok).sum())} diverged runs not drawn)")
+    fig.suptitle(
+        f"Distribution of each index per mechanism: stable runs only ({int((~ok).sum())} diverged runs not drawn)"
+    )
     return save_figure(fig, out / "boxplots.png", fmt)
 
 
@@ -345,7 +399,11 @@ def plot_robustness(result, mechanisms: Sequence, out: Path, fmt: str = "png") -
     fig, ax = plt.subplots(figsize=(6, 3.5), layout="constrained")
     frac = [float(ok[mech == m].mean()) for m in styles]
     ax.bar([s[0] for s in styles.values()], frac, color=[s[1] for s in styles.values()])
-    ax.set(ylim=(0, 1.1), ylabel="stable fraction [-]", title=f"runs that stayed stable ({int((~ok).sum())} of {ok.size} diverged)")
+    ax.set(
+        ylim=(0, 1.1),
+        ylabel="stable fraction [-]",
+        title=f"runs that stayed stable ({int((~ok).sum())} of {ok.size} diverged)",
+    )
     for i, f in enumerate(frac):
         ax.text(i, f + 0.01, f"{100 * f:.1f}%", ha="center", fontsize=8)
     return paths + save_figure(fig, out / "stable_fraction.png", fmt)
