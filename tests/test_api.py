@@ -16,31 +16,34 @@ def test_exports_exist():
 
 
 def test_layers_above_the_core_are_exported():
-    """``quadjax/__init__`` imports these layers inside ImportError guards: a broken import
-    would silently drop them."""
-    for name in (
+    """Each layer's namespace exports what it holds (its ``__all__``), and the top level the
+    everyday names: a broken import would silently drop them."""
+    top = (
         "simulate",
         "paper",
         "paper_tuned",
         "Config",
         "load_config",
-        "load_paper_configs",
         "config_to_toml",
         "register",
         "unregister",
         "FAMILIES",
         "run_paper",
-        "tables_markdown",
-        "ordering_claims",
-        "PAPER_TABLES",
-        "CLAIMS",
-        "plot_run",
-        "plot_paper",
-        "plot_sweep",
-        "plot_tune",
-        "plot_robustness",
-    ):
+        "AdaptivePD",
+        "Field",
+    )
+    for name in top:
         assert name in qj.__all__, name
+    layered = dict(
+        config=("simulate", "load_paper_configs", "init_state", "advice", "validate"),
+        studies=("run_paper", "tables_markdown", "ordering_claims", "PAPER_TABLES", "CLAIMS", "elasticities"),
+        viz=("plot_run", "plot_paper", "plot_sweep", "plot_tune", "plot_robustness"),
+        core=("AdaptivePD", "Observation", "Command", "Field", "Sample", "run"),
+    )
+    for layer, names in layered.items():
+        ns = getattr(qj, layer)
+        for name in names:
+            assert name in ns.__all__ and hasattr(ns, name), f"quadjax.{layer}.{name}"
 
 
 def test_mechanisms_are_registered_with_labels():

@@ -43,6 +43,7 @@ class FixedPD:
     """Fixed-gain PD on the planner's angle commands, normalised as the paper's Eq 13."""
 
     name = "toy_fixed_pd"
+    sections = ("planner",)  # the config sections it reads besides its own controller.* numbers
     kp: Any = leaf((12.5, 12.5, 12.5), "normalised proportional gain κp", "1/s^2", shape=(3,), check="positive")
     kd: Any = leaf((1.5, 1.5, 1.5), "normalised derivative gain κd", "1/s", shape=(3,), check="positive")
 
@@ -213,7 +214,10 @@ def test_toys_in_robustness(toys):
 
 
 def test_toys_in_the_paper_tables(toys):
-    results, _ = qj.run_paper(_all_toys(), mechanisms=["mit", "mit_sm"])
+    with pytest.warns(qj.QuadjaxInertSettingWarning, match="does not read the mechanism"):
+        results, _ = qj.run_paper(_all_toys(), mechanisms=["mit", "mit_sm"])
+    # the toy controller reads no mechanism: the two rows are the same run
+    assert results["mit"]["itae_e"] == results["mit_sm"]["itae_e"]
     assert results["mit"]["itae_e"]["pitch"] > 0
     md = qj.studies.tables_markdown(results, qj.studies.ordering_claims(results))
     assert "ITAE[e] pitch [deg s²]" in md
@@ -233,3 +237,17 @@ def test_toys_in_sensitivity(toys):
     mid = float(qj.simulate(cfg, log=False).metrics.itae_e[1])
     fd = (math.log(up) - math.log(dn)) / (2 * h)
     assert abs(E[i, 0] - fd) <= 1e-4 * max(1.0, abs(fd)), (E[i, 0], fd, mid)
+
+
+def test_keys_the_toy_controller_does_not_read_are_named(toys):
+    notes = qj.config.advice(_all_toys(), tuned_keys=["adapt.gamma_p", "controller.kp", "planner.kp_x"])
+    assert any(n.startswith("adapt.gamma_p: the controller") and "does not read adapt.*" in n for n in notes)
+    assert not any(n.startswith(("controller.kp", "planner.")) for n in notes)  # what it reads is not flagged
+    # the paper's controller reads adapt.*: no such note
+    assert not any("does not read" in n for n in qj.config.advice(_base(), tuned_keys=["adapt.gamma_p"]))
+
+
+def test_the_paper_comparison_refuses_configs_without_its_indices(toys):
+    cfg = _base(metrics=["toy_itae", "max_angle"])
+    with pytest.raises(qj.ConfigError, match="l2_e, l2_ec, l2_u, pos_rms, pos_rms_total missing"):
+        qj.run_paper(cfg, mechanisms=["mit"])

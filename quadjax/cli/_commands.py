@@ -18,6 +18,7 @@ import warnings
 from pathlib import Path
 from typing import Any
 
+import jax
 import numpy as np
 
 from ..config._advice import advice_markdown, advice_of
@@ -34,6 +35,7 @@ from ..config._jsonio import dumps_strict
 from ..config._provenance import provenance
 from ..config._validate import validate
 from ..core._errors import ConfigError
+from ..core._metrics import index_fields
 from ..core._models import has_rotor_speeds
 from ..core._registry import label_of, lookup, name_of
 from ..core._vehicle import c2
@@ -138,6 +140,11 @@ def npz_arrays(log, model) -> dict:
     return arrays
 
 
+#: metrics.json entries that are not indices (the console summary skips them)
+_NOT_INDICES = ("status", "ok", "fail_time", "fail_reason", "partial", "units", "advice", "provenance", "wall_s",
+                "mechanism", "model", "dtype", "gamma1_paper_units", "gamma2_paper_units")
+
+
 def _per_axis(v) -> dict:
     return {a: float(x) for a, x in zip(_AXES, np.asarray(v, dtype=np.float64))}
 
@@ -154,16 +161,29 @@ def _run_metrics(cfg, r, dtype: str, wall: float) -> dict:
         wall_s=wall,
         gamma1_paper_units=_per_axis(np.asarray(cfg.adapt.gamma_p) / C2**2),
         gamma2_paper_units=_per_axis(np.asarray(cfg.adapt.gamma_d) / C2**2),
-        units=dict(l2_e="deg", l2_ec="deg", l2_u="rad^2/s^2", pos_rms="m", max_angle_deg="deg"),
+        units={f.column or f.name: f.unit for f in r.metrics.fields},  # the config's metrics
     )
     return m
 
 
 def _l2_line(m: dict) -> str:
-    return (
-        "L2[e] deg  roll {roll:.4f}  pitch {pitch:.4f}  yaw {yaw:.4f}".format(**m["l2_e"])
-        + f"   position RMS {m['pos_rms_total']:.4f} m"
-    )
+    """The paper's L2[e] and the position RMS; a config whose metrics have neither shows its
+    first scalar indices instead."""
+    if "l2_e" in m and "pos_rms_total" in m:
+        return (
+            "L2[e] deg  roll {roll:.4f}  pitch {pitch:.4f}  yaw {yaw:.4f}".format(**m["l2_e"])
+            + f"   position RMS {m['pos_rms_total']:.4f} m"
+        )
+    units = m.get("units", {})
+    shown = []
+    for k, v in m.items():
+        if k in _NOT_INDICES or v is None:
+            continue
+        vals = v.values() if isinstance(v, dict) else [v]
+        if all(isinstance(x, (int, float)) for x in vals):
+            text = "  ".join(f"{a} {x:.4g}" for a, x in v.items()) if isinstance(v, dict) else f"{v:.4g}"
+            shown.append(f"{k} {text} {units.get(k, '')}".rstrip())
+    return "   ".join(shown[:3])
 
 
 def _simulate_summary(m: dict) -> None:
@@ -192,7 +212,7 @@ def cmd_simulate(args) -> int:
     )
     t0 = time.perf_counter()
     r = simulate(cfg, log=True)
-    r.metrics.l2_e.block_until_ready()
+    jax.block_until_ready(r.metrics)
     m = _run_metrics(cfg, r, dtype, time.perf_counter() - t0)
     m["advice"] = advice_of([cfg])  # what simulate() warned about
     m["provenance"] = prov = provenance(dtype)
@@ -314,7 +334,9 @@ def _paper_files(
     cfg, prov = configs[main], prov or provenance(dtype)
     _paper_configs(tmp, configs, main, preset, dtype, prov)
     atomic_write(
-        tmp / "tables.md", tables_markdown(results, claims, _paper_header(cfg, dtype)) + advice_markdown(notes)
+        tmp / "tables.md",
+        tables_markdown(results, claims, _paper_header(cfg, dtype), fields=index_fields(cfg.metrics))
+        + advice_markdown(notes),
     )
     atomic_write(tmp / "tables.json", _paper_json(configs, main, results, claims, dtype, notes, prov))
     for m, log in logs.items():

@@ -26,6 +26,7 @@ from collections.abc import Iterable, Sequence
 import jax
 import numpy as np
 
+from ..core._controllers import AdaptivePD
 from ..core._disturbance import NoDisturbance, NoNoise
 from ..core._registry import FAMILIES, label_of, name_of
 from ..core._vehicle import Quad
@@ -307,7 +308,37 @@ _COST = {
 }
 
 
+#: The config sections that belong to a controller (the paper's reads them all).
+CONTROLLER_SECTIONS = AdaptivePD.sections
+
+
+def controller_reads(cfg, section: str) -> bool:
+    """Whether ``cfg.controller`` reads the config section ``section`` (one of
+    ``CONTROLLER_SECTIONS``).  A controller declares the sections it reads in its class
+    attribute ``sections``; one without it is assumed to read them all."""
+    sections = getattr(cfg.controller, "sections", None)
+    return section not in CONTROLLER_SECTIONS or sections is None or section in sections
+
+
+def _controller_advice(cfg, roles: dict[str, set[str]]) -> list[str]:
+    """Varied keys of a controller section the config's controller does not read."""
+    out = []
+    label = getattr(cfg.controller, "label", None) or _label(cfg.controller)
+    for k in sorted(set().union(*roles.values())):
+        section = k.split(".", 1)[0].split("[", 1)[0]
+        if not controller_reads(cfg, section):
+            verb = _verb(k, roles)
+            out.append(
+                f"{k}: the controller {label} does not read {section}.* (it reads "
+                f"{', '.join(cfg.controller.sections) or 'only its own controller.* numbers'}): "
+                f"{verb} it {_COST.get(verb, 'changes nothing (zero gradient)')}"
+            )
+    return out
+
+
 def _mechanism_advice(cfg, roles: dict[str, set[str]]) -> list[str]:
+    if not controller_reads(cfg, "mechanism"):
+        return []  # said once for the section (_controller_advice)
     ign, label = ignored_keys(cfg.mechanism), _label(cfg.mechanism)
     out = []
     for k in sorted(set().union(*roles.values())):
@@ -367,8 +398,9 @@ def advice(
         _disturbance_advice(cfg, varied)
         + _vehicle_advice(cfg, roles)
         + _noise_advice(cfg, varied)
+        + _controller_advice(cfg, roles)
         + _mechanism_advice(cfg, roles)
-        + _product_advice(cfg, roles)
+        + (_product_advice(cfg, roles) if controller_reads(cfg, "mechanism") else [])
     )
     return list(dict.fromkeys(msgs))
 

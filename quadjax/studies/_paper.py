@@ -10,12 +10,14 @@ every mechanism it names was run.
 from __future__ import annotations
 
 import time
+import warnings
 from collections.abc import Callable, Mapping, Sequence
 
 import numpy as np
 
-from ..config._advice import advised, warn_inert
+from ..config._advice import QuadjaxInertSettingWarning, advised, controller_reads, warn_inert
 from ..config._config import Config
+from ..core._errors import ConfigError
 from ..core._metrics import default_metrics, index_fields, metrics_row
 from ..core._registry import label_of, name_of, names
 
@@ -286,6 +288,14 @@ def progress_line(i: int, n: int, name: str, res: Mapping) -> str:
     return head + f"pitch L2[e] {e['pitch']:.4f} deg  roll {e['roll']:.4f}  yaw {e['yaw']:.4f}  ({res['wall_s']:.1f} s)"
 
 
+def _controller_label(cfg) -> str:
+    return getattr(cfg.controller, "label", None) or name_of(cfg.controller)
+
+
+#: The indices the paper's tables and claims read (each config's metrics must produce them).
+PAPER_INDICES = ("l2_e", "l2_ec", "l2_u", "pos_rms", "pos_rms_total")
+
+
 def run_paper(
     configs: Mapping[str, Config] | Config,
     mechanisms: Sequence | None = None,
@@ -309,6 +319,25 @@ def run_paper(
     elif mechanisms is not None:
         raise TypeError("run_paper: give mechanisms only with a single Config (a mapping names its own)")
     simulate_fn = simulate_fn or simulate
+    for name, cfg in configs.items():
+        have = {f.name for f in index_fields(cfg.metrics)}
+        missing = [n for n in PAPER_INDICES if n not in have]
+        if missing:
+            raise ConfigError(
+                "metrics",
+                [m.name for m in cfg.metrics],
+                f"the paper comparison ({name}) reads the paper's indices {', '.join(PAPER_INDICES)} "
+                f"(Tables 1-3, the position table and the claims); {', '.join(missing)} missing: "
+                "keep the metrics l2_e, l2_ec, l2_u and pos_rms (others may be added)",
+            )
+    deaf = sorted({_controller_label(c) for c in configs.values() if not controller_reads(c, "mechanism")})
+    if len(configs) > 1 and deaf:
+        warnings.warn(
+            f"controller {', '.join(deaf)} does not read the mechanism: the comparison's runs differ only in "
+            "what it reads (the paper's rows compare mechanisms inside the adaptive_pd controller)",
+            QuadjaxInertSettingWarning,
+            stacklevel=2,
+        )
     warn_inert(list(configs.values()))  # once each, attributed to the caller
     results, logs = {}, {}
     for i, (name, cfg) in enumerate(configs.items()):
