@@ -141,8 +141,22 @@ def npz_arrays(log, model) -> dict:
 
 
 #: metrics.json entries that are not indices (the console summary skips them)
-_NOT_INDICES = ("status", "ok", "fail_time", "fail_reason", "partial", "units", "advice", "provenance", "wall_s",
-                "mechanism", "model", "dtype", "gamma1_paper_units", "gamma2_paper_units")
+_NOT_INDICES = (
+    "status",
+    "ok",
+    "fail_time",
+    "fail_reason",
+    "partial",
+    "units",
+    "advice",
+    "provenance",
+    "wall_s",
+    "mechanism",
+    "model",
+    "dtype",
+    "gamma1_paper_units",
+    "gamma2_paper_units",
+)
 
 
 def _per_axis(v) -> dict:
