@@ -18,7 +18,7 @@ from typing import Any
 from ..core._adaptive import Adaptation
 from ..core._controllers import AdaptivePD
 from ..core._disturbance import NoDisturbance, NoNoise
-from ..core._fields import choice, leaf, pytree_dataclass, static
+from ..core._fields import Leaf, choice, leaf, pytree_dataclass, static
 from ..core._integrators import Euler
 from ..core._mechanisms import MITHOSM
 from ..core._metrics import default_metrics
@@ -37,10 +37,10 @@ __all__ = ["Config", "Sim", "Initial", "num_steps", "paper", "os4", "paper_tuned
 class Initial:
     """Initial state: at rest unless set."""
 
-    position: Any = leaf((0.0, 0.0, 1.0), "world position x, y, z (z up)", "m", shape=(3,))
-    velocity: Any = leaf(0.0, "world velocity", "m/s", shape=(3,))
-    angles: Any = leaf(0.0, "Euler angles roll φ, pitch θ, yaw ψ", "rad", shape=(3,))
-    rates: Any = leaf(0.0, "body rates wx, wy, wz (reduced model: Euler rates)", "rad/s", shape=(3,))
+    position: Leaf = leaf((0.0, 0.0, 1.0), "world position x, y, z (z up)", "m", shape=(3,))
+    velocity: Leaf = leaf(0.0, "world velocity", "m/s", shape=(3,))
+    angles: Leaf = leaf(0.0, "Euler angles roll φ, pitch θ, yaw ψ", "rad", shape=(3,))
+    rates: Leaf = leaf(0.0, "body rates wx, wy, wz (reduced model: Euler rates)", "rad/s", shape=(3,))
 
 
 @pytree_dataclass
@@ -50,23 +50,23 @@ class Sim:
     dt: float = static(1e-3, "control step (the plant uses dt/substeps)", check="positive", unit="s")
     duration: float = static(40.0, "horizon T, a whole number N = T/dt of steps", check="positive", unit="s")
     log_every: int = static(10, "keep one logged sample every this many steps", check="ge1")
-    t0: Any = leaf(0.0, "start of the L2 window [t0, T]", "s", check="nonneg")
-    tilt_limit: Any = leaf(
+    t0: Leaf = leaf(0.0, "start of the L2 window [t0, T]", "s", check="nonneg")
+    tilt_limit: Leaf = leaf(
         math.radians(80.0),
         "a run is marked diverged when |roll| or |pitch| exceeds this (80 deg)",
         "rad",
         check="positive",
     )
-    position_limit: Any = leaf(
+    position_limit: Leaf = leaf(
         50.0, "a run is marked diverged when the position error norm exceeds this", "m", check="positive"
     )
-    rate_limit: Any = leaf(
+    rate_limit: Leaf = leaf(
         20.0,
         "a run is marked diverged when a body rate (reduced model: Euler rate) exceeds this",
         "rad/s",
         check="positive",
     )
-    saturation_limit: Any = leaf(
+    saturation_limit: Leaf = leaf(
         0.5, "a run is marked diverged when a rotor command stays clipped this long (full model)", "s", check="positive"
     )
 

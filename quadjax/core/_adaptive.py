@@ -28,7 +28,7 @@ from typing import Any, NamedTuple
 
 import jax
 
-from ._fields import choice, leaf, pytree_dataclass
+from ._fields import Leaf, choice, leaf, pytree_dataclass
 from ._registry import register
 
 __all__ = [
@@ -78,11 +78,11 @@ class Adaptation:
     regressor: Any = choice(
         PaperRegressor, "sensitivity-filter input: 'paper' r = Θ - Θmc, 'textbook' r = Θ - Θc", "regressor"
     )
-    gamma_p: Any = leaf(5e4, "normalised adaptation rate of k̂p, γ1·C2²", "1/(rad^2 s^5)", shape=(3,), check="nonneg")
-    gamma_d: Any = leaf(5e4, "normalised adaptation rate of k̂d, γ2·C2²", "1/(rad^2 s^3)", shape=(3,), check="nonneg")
-    k_theta: Any = leaf(2.0, "sliding-manifold slope kΘ in σ = Θ̇mc - w + kΘ e", "1/s", shape=(3,), check="positive")
-    kp0_scale: Any = leaf(0.5, "initial k̂p as a fraction of the ideal kp* = ωn²/C2", "-", shape=(3,), check="nonneg")
-    kd0_scale: Any = leaf(
+    gamma_p: Leaf = leaf(5e4, "normalised adaptation rate of k̂p, γ1·C2²", "1/(rad^2 s^5)", shape=(3,), check="nonneg")
+    gamma_d: Leaf = leaf(5e4, "normalised adaptation rate of k̂d, γ2·C2²", "1/(rad^2 s^3)", shape=(3,), check="nonneg")
+    k_theta: Leaf = leaf(2.0, "sliding-manifold slope kΘ in σ = Θ̇mc - w + kΘ e", "1/s", shape=(3,), check="positive")
+    kp0_scale: Leaf = leaf(0.5, "initial k̂p as a fraction of the ideal kp* = ωn²/C2", "-", shape=(3,), check="nonneg")
+    kd0_scale: Leaf = leaf(
         0.5, "initial k̂d as a fraction of the ideal kd* = (2ζωn - C1)/C2", "-", shape=(3,), check="nonneg"
     )
 

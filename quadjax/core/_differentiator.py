@@ -12,11 +12,11 @@ References:
 from __future__ import annotations
 
 import math
-from typing import Any, NamedTuple
+from typing import NamedTuple
 
 import jax
 
-from ._fields import leaf, pytree_dataclass
+from ._fields import Leaf, leaf, pytree_dataclass
 from ._math import spow
 
 __all__ = ["Levant1", "Levant2", "Levant1State", "Levant2State", "hosm_bracket"]
@@ -44,8 +44,8 @@ class Levant1:
         \\qquad \\dot x_1 = -\\lambda_1 \\operatorname{sign}(x_1 - v_0)
     """
 
-    lambda0: Any = leaf(1.5 * math.sqrt(_L), "λ0 (1.5 √L)", "-", shape=(3,), check="positive")
-    lambda1: Any = leaf(1.1 * _L, "λ1 (1.1 L)", "-", shape=(3,), check="positive")
+    lambda0: Leaf = leaf(1.5 * math.sqrt(_L), "λ0 (1.5 √L)", "-", shape=(3,), check="positive")
+    lambda1: Leaf = leaf(1.1 * _L, "λ1 (1.1 L)", "-", shape=(3,), check="positive")
 
     def init(self, zeros) -> Levant1State:
         return Levant1State(zeros, zeros)
@@ -69,9 +69,9 @@ class Levant2:
     (the print's ``sign|x2 − v1|`` is read as ``sign(x2 − v1)``).
     """
 
-    lambda0: Any = leaf(2.0 * _L ** (1 / 3), "λ0 (2 L^(1/3))", "-", shape=(3,), check="positive")
-    lambda1: Any = leaf(1.5 * _L**0.5, "λ1 (1.5 L^(1/2))", "-", shape=(3,), check="positive")
-    lambda2: Any = leaf(1.1 * _L, "λ2 (1.1 L)", "-", shape=(3,), check="positive")
+    lambda0: Leaf = leaf(2.0 * _L ** (1 / 3), "λ0 (2 L^(1/3))", "-", shape=(3,), check="positive")
+    lambda1: Leaf = leaf(1.5 * _L**0.5, "λ1 (1.5 L^(1/2))", "-", shape=(3,), check="positive")
+    lambda2: Leaf = leaf(1.1 * _L, "λ2 (1.1 L)", "-", shape=(3,), check="positive")
 
     def init(self, zeros) -> Levant2State:
         return Levant2State(zeros, zeros, zeros)

@@ -19,12 +19,11 @@ itself (``@register("disturbance")``, ``@register("noise")``).
 from __future__ import annotations
 
 import math
-from typing import Any
 
 import jax
 import jax.numpy as jnp
 
-from ._fields import key_leaf, leaf, pytree_dataclass, static
+from ._fields import Leaf, key_leaf, leaf, pytree_dataclass, static
 from ._registry import register
 
 __all__ = [
@@ -59,8 +58,8 @@ class NoDisturbance:
 class _ForceTorque:
     """A force (world) and a torque (body) scaled by a scalar time profile ``shape(t)``."""
 
-    force: Any = leaf(0.0, "force, world x, y, z (times the profile)", "N", shape=(3,))
-    torque: Any = leaf(0.0, "torque, body x, y, z (times the profile)", "N m", shape=(3,))
+    force: Leaf = leaf(0.0, "force, world x, y, z (times the profile)", "N", shape=(3,))
+    torque: Leaf = leaf(0.0, "torque, body x, y, z (times the profile)", "N m", shape=(3,))
 
     def __call__(self, t):
         s = self.shape(t)
@@ -88,7 +87,7 @@ class StepDisturbance(_ForceTorque):
     """Force and torque switched on at ``start``."""
 
     name = "step"
-    start: Any = leaf(5.0, "switch-on time", "s", check="nonneg")
+    start: Leaf = leaf(5.0, "switch-on time", "s", check="nonneg")
 
     def shape(self, t):
         return (t >= self.start).astype(jnp.result_type(t))
@@ -105,8 +104,8 @@ class SinusoidDisturbance(_ForceTorque):
     the amplitudes)."""
 
     name = "sinusoid"
-    frequency: Any = leaf(0.5, "frequency f", "Hz", check="nonneg")
-    phase: Any = leaf(0.0, "phase", "rad")
+    frequency: Leaf = leaf(0.5, "frequency f", "Hz", check="nonneg")
+    phase: Leaf = leaf(0.0, "phase", "rad")
 
     def shape(self, t):
         return jnp.sin(2 * math.pi * self.frequency * t + self.phase)
@@ -128,9 +127,9 @@ class GustDisturbance(_ForceTorque):
     ``[start, start + duration]``, zero elsewhere (``force``, ``torque`` are the peaks)."""
 
     name = "gust"
-    force: Any = leaf((1.0, 0.0, 0.0), "peak force, world x, y, z", "N", shape=(3,))
-    start: Any = leaf(10.0, "gust start", "s", check="nonneg")
-    duration: Any = leaf(2.0, "gust length", "s", check="positive")
+    force: Leaf = leaf((1.0, 0.0, 0.0), "peak force, world x, y, z", "N", shape=(3,))
+    start: Leaf = leaf(10.0, "gust start", "s", check="nonneg")
+    duration: Leaf = leaf(2.0, "gust length", "s", check="positive")
 
     def shape(self, t):
         tau = (t - self.start) / self.duration
@@ -163,12 +162,12 @@ class Turbulence:
 
     name = "turbulence"
 
-    force_std: Any = leaf((0.3, 0.3, 0.0), "force standard deviation per world axis", "N", shape=(3,), check="nonneg")
-    torque_std: Any = leaf(0.0, "torque standard deviation per body axis", "N m", shape=(3,), check="nonneg")
-    time_constant: Any = leaf(0.5, "correlation time τ of the spectrum", "s", check="positive")
-    f_max: Any = leaf(5.0, "highest represented frequency", "Hz", check="positive")
+    force_std: Leaf = leaf((0.3, 0.3, 0.0), "force standard deviation per world axis", "N", shape=(3,), check="nonneg")
+    torque_std: Leaf = leaf(0.0, "torque standard deviation per body axis", "N m", shape=(3,), check="nonneg")
+    time_constant: Leaf = leaf(0.5, "correlation time τ of the spectrum", "s", check="positive")
+    f_max: Leaf = leaf(5.0, "highest represented frequency", "Hz", check="positive")
     modes: int = static(128, "number of sinusoids per channel", check="ge1", maximum=65536)
-    key: Any = key_leaf(0)
+    key: Leaf = key_leaf(0)
 
     def _phases(self):
         k = jax.random.wrap_key_data(jnp.asarray(self.key, dtype=jnp.uint32))
@@ -210,12 +209,12 @@ class SensorNoise:
     values; the metrics use the true ones.
     """
 
-    angle_std: Any = leaf(0.0, "angle noise", "rad", shape=(3,), check="nonneg")
-    rate_std: Any = leaf(0.0, "body-rate noise", "rad/s", shape=(3,), check="nonneg")
-    position_std: Any = leaf(0.0, "position noise", "m", shape=(3,), check="nonneg")
-    velocity_std: Any = leaf(0.0, "velocity noise", "m/s", shape=(3,), check="nonneg")
+    angle_std: Leaf = leaf(0.0, "angle noise", "rad", shape=(3,), check="nonneg")
+    rate_std: Leaf = leaf(0.0, "body-rate noise", "rad/s", shape=(3,), check="nonneg")
+    position_std: Leaf = leaf(0.0, "position noise", "m", shape=(3,), check="nonneg")
+    velocity_std: Leaf = leaf(0.0, "velocity noise", "m/s", shape=(3,), check="nonneg")
     name = "gaussian"
-    key: Any = key_leaf(1)
+    key: Leaf = key_leaf(1)
 
     def measure(self, k, pos, vel, ang, rate):
         """What the controller sees: the true values plus sample ``k`` of the noise."""

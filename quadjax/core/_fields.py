@@ -21,7 +21,11 @@ import typing
 import jax
 import numpy as np
 
-__all__ = ["leaf", "static", "child", "choice", "key_leaf", "pytree_dataclass"]
+__all__ = ["leaf", "static", "child", "choice", "key_leaf", "pytree_dataclass", "Leaf"]
+
+#: The type of a numeric field: a float64 NumPy array as stored by default, a JAX array
+#: under ``jit``/``vmap``/``grad``, or a Python number set by hand.
+Leaf: typing.TypeAlias = "jax.Array | np.ndarray | float"
 
 
 def leaf(default, doc: str, unit: str = "-", shape=(), check: str = "any", variable_rows: bool = False):

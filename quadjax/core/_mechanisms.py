@@ -31,7 +31,7 @@ import numpy as np
 
 from ._differentiator import Levant1, Levant1State, Levant2, Levant2State, hosm_bracket
 from ._errors import ConfigError
-from ._fields import child, leaf, pytree_dataclass, static
+from ._fields import Leaf, child, leaf, pytree_dataclass, static
 from ._registry import register
 
 __all__ = ["MIT", "MITSM", "MITTwisting", "MITHOSM", "TwistingState"]
@@ -66,8 +66,8 @@ class MITSM:
     label = "MIT-SM"
     color = "tab:orange"
     aliases = {"beta": ("mechanism.beta_p", "mechanism.beta_v")}
-    beta_p: Any = leaf(0.005, "βp (plays the role of e in the MIT rule)", "rad", shape=(3,), check="positive")
-    beta_v: Any = leaf(0.005, "βv", "rad", shape=(3,), check="positive")
+    beta_p: Leaf = leaf(0.005, "βp (plays the role of e in the MIT rule)", "rad", shape=(3,), check="positive")
+    beta_v: Leaf = leaf(0.005, "βv", "rad", shape=(3,), check="positive")
 
     def init(self, zeros):
         return ()
@@ -110,11 +110,11 @@ class MITTwisting:
         "'paper': δ = βx sign σ + δx with the bounded integrator of Eq 27; 'classic': δ = r1 sign σ + r2 sign σ̇",
         choices=("paper", "classic"),
     )
-    beta_x: Any = leaf(0.005, "βx", "rad", shape=(3,), check="positive")
-    alpha_x: Any = leaf(0.01, "αx (integrator rate inside |σ| ≤ Sx)", "rad/s", shape=(3,), check="positive")
-    s_x: Any = leaf(0.1, "Sx (integrator boundary on |σ|)", "rad/s", shape=(3,), check="positive")
-    r1: Any = leaf(0.005, "r1 (classic form, r1 > r2 > 0)", "rad", shape=(3,), check="positive")
-    r2: Any = leaf(0.0025, "r2 (classic form)", "rad", shape=(3,), check="positive")
+    beta_x: Leaf = leaf(0.005, "βx", "rad", shape=(3,), check="positive")
+    alpha_x: Leaf = leaf(0.01, "αx (integrator rate inside |σ| ≤ Sx)", "rad/s", shape=(3,), check="positive")
+    s_x: Leaf = leaf(0.1, "Sx (integrator boundary on |σ|)", "rad/s", shape=(3,), check="positive")
+    r1: Leaf = leaf(0.005, "r1 (classic form, r1 > r2 > 0)", "rad", shape=(3,), check="positive")
+    r2: Leaf = leaf(0.0025, "r2 (classic form)", "rad", shape=(3,), check="positive")
     diff: Any = child(Levant1, "first-order Levant differentiator of σ (Eq 24)")
 
     def init(self, zeros):
@@ -178,8 +178,8 @@ class MITHOSM:
         "'paper': s = α H; 'nested': s = α sign(H) (Levant's 3-sliding controller)",
         choices=("paper", "nested"),
     )
-    alpha_p: Any = leaf(0.005, "αp (H is in rad/s^3)", "s^3", shape=(3,), check="positive")
-    alpha_v: Any = leaf(0.005, "αv", "s^3", shape=(3,), check="positive")
+    alpha_p: Leaf = leaf(0.005, "αp (H is in rad/s^3)", "s^3", shape=(3,), check="positive")
+    alpha_v: Leaf = leaf(0.005, "αv", "s^3", shape=(3,), check="positive")
     diff: Any = child(Levant2, "second-order Levant differentiator of σ (Eq 28)")
 
     def init(self, zeros) -> Levant2State:

@@ -32,14 +32,12 @@ Class attributes (facts the edge reads before tracing):
 
 from __future__ import annotations
 
-from typing import Any
-
 import jax.numpy as jnp
 import numpy as np
 
 from ._dynamics import PlantState, euler_rates, full_rhs, mix, reduced_rhs
 from ._errors import ConfigError
-from ._fields import leaf, pytree_dataclass
+from ._fields import Leaf, leaf, pytree_dataclass
 from ._math import spow
 from ._registry import register
 from ._vehicle import c2, hover_speed, max_rotor_speed_sq
@@ -100,8 +98,8 @@ class Full:
     name = "full"
     has_rotor_speeds = True
     reads = ("mass", "arm", "ix", "iy", "iz", "iw", "b", "d", "g", "c1", "k_rd", "thrust_to_weight", "tau_m")
-    kp_z: Any = leaf(4.0, "altitude loop kpz", "1/s^2", check="positive")
-    kd_z: Any = leaf(4.0, "altitude loop kdz", "1/s", check="positive")
+    kp_z: Leaf = leaf(4.0, "altitude loop kpz", "1/s^2", check="positive")
+    kd_z: Leaf = leaf(4.0, "altitude loop kdz", "1/s", check="positive")
 
     def init(self, plant, ini, zeros) -> PlantState:
         return _initial_state(ini, zeros, jnp.full(4, hover_speed(plant), zeros.dtype))

@@ -17,12 +17,12 @@ The command rate ``Θ̇c`` is the backward difference over one control step (0 a
 
 from __future__ import annotations
 
-from typing import Any, NamedTuple
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 
-from ._fields import leaf, pytree_dataclass
+from ._fields import Leaf, leaf, pytree_dataclass
 
 __all__ = ["Planner", "PlannerState", "planner_init", "plan"]
 
@@ -31,10 +31,10 @@ __all__ = ["Planner", "PlannerState", "planner_init", "plan"]
 class Planner:
     """Outer PD position loop (Eqs 8–9)."""
 
-    kp_x: Any = leaf(1.0, "kp1", "1/s^2", check="positive")
-    kd_x: Any = leaf(1.5, "kd1", "1/s", check="positive")
-    kp_y: Any = leaf(1.0, "kp2", "1/s^2", check="positive")
-    kd_y: Any = leaf(1.5, "kd2", "1/s", check="positive")
+    kp_x: Leaf = leaf(1.0, "kp1", "1/s^2", check="positive")
+    kd_x: Leaf = leaf(1.5, "kd1", "1/s", check="positive")
+    kp_y: Leaf = leaf(1.0, "kp2", "1/s^2", check="positive")
+    kd_y: Leaf = leaf(1.5, "kd2", "1/s", check="positive")
 
 
 class PlannerState(NamedTuple):

@@ -8,11 +8,11 @@ per axis, advanced by forward Euler at the control step (``docs/model.md``).
 
 from __future__ import annotations
 
-from typing import Any, NamedTuple
+from typing import NamedTuple
 
 import jax
 
-from ._fields import leaf, pytree_dataclass
+from ._fields import Leaf, leaf, pytree_dataclass
 
 __all__ = ["Reference", "ReferenceState", "reference_init", "reference_step"]
 
@@ -21,8 +21,8 @@ __all__ = ["Reference", "ReferenceState", "reference_init", "reference_step"]
 class Reference:
     """Second-order reference model, Eq 15: ``wn^2 / (s^2 + 2 zeta wn s + wn^2)``."""
 
-    zeta: Any = leaf(0.8, "damping ratio ζ", "-", shape=(3,), check="positive")
-    omega_n: Any = leaf(5.0, "natural frequency ωn", "rad/s", shape=(3,), check="positive")
+    zeta: Leaf = leaf(0.8, "damping ratio ζ", "-", shape=(3,), check="positive")
+    omega_n: Leaf = leaf(5.0, "natural frequency ωn", "rad/s", shape=(3,), check="positive")
 
 
 class ReferenceState(NamedTuple):

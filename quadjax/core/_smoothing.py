@@ -13,9 +13,7 @@ at run time falls back to the exact law).  See ``docs/model.md`` (smoothing).
 
 from __future__ import annotations
 
-from typing import Any
-
-from ._fields import leaf, pytree_dataclass
+from ._fields import Leaf, leaf, pytree_dataclass
 from ._math import sabs, signed_pow, ssign
 from ._registry import register
 
@@ -46,7 +44,7 @@ class Smooth:
     """Smooth surrogates ``tanh(x/ε)`` and ``sqrt(x² + ε²)`` (for gradients)."""
 
     name = "smooth"
-    eps: Any = leaf(1e-3, "ε of the smooth sign/abs surrogates (0 at run time: exact)", "-", check="nonneg")
+    eps: Leaf = leaf(1e-3, "ε of the smooth sign/abs surrogates (0 at run time: exact)", "-", check="nonneg")
 
     def sign(self, x):
         return ssign(x, self.eps)

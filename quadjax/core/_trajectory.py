@@ -11,14 +11,14 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from typing import Any, NamedTuple
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from ._errors import ConfigError
-from ._fields import leaf, pytree_dataclass, static
+from ._fields import Leaf, leaf, pytree_dataclass, static
 from ._registry import register
 
 __all__ = [
@@ -59,10 +59,10 @@ class Circle:
 
     name = "circle"
 
-    radius: Any = leaf(2.0, "circle radius R", "m", check="positive")
-    omega: Any = leaf(0.5, "angular rate Ω", "rad/s", check="any")
-    altitude: Any = leaf(1.0, "altitude z_d", "m")
-    yaw: Any = leaf(math.radians(5.0), "desired yaw ψd", "rad")
+    radius: Leaf = leaf(2.0, "circle radius R", "m", check="positive")
+    omega: Leaf = leaf(0.5, "angular rate Ω", "rad/s", check="any")
+    altitude: Leaf = leaf(1.0, "altitude z_d", "m")
+    yaw: Leaf = leaf(math.radians(5.0), "desired yaw ψd", "rad")
 
     def __call__(self, t):
         c, s = jnp.cos(self.omega * t), jnp.sin(self.omega * t)
@@ -81,10 +81,10 @@ class Hover:
 
     name = "hover"
 
-    position: Any = leaf((0.0, 0.0, 1.0), "hover position", "m", shape=(3,))
-    step: Any = leaf(0.0, "position step added at step_time", "m", shape=(3,))
-    step_time: Any = leaf(1.0, "time of the step", "s", check="nonneg")
-    yaw: Any = leaf(math.radians(5.0), "desired yaw ψd", "rad")
+    position: Leaf = leaf((0.0, 0.0, 1.0), "hover position", "m", shape=(3,))
+    step: Leaf = leaf(0.0, "position step added at step_time", "m", shape=(3,))
+    step_time: Leaf = leaf(1.0, "time of the step", "s", check="nonneg")
+    yaw: Leaf = leaf(math.radians(5.0), "desired yaw ψd", "rad")
 
     def __call__(self, t):
         on = (t >= self.step_time).astype(jnp.result_type(t))
@@ -99,10 +99,10 @@ class Lemniscate:
 
     name = "lemniscate"
 
-    size: Any = leaf(2.0, "half-width a", "m", check="positive")
-    omega: Any = leaf(0.5, "rate Ω", "rad/s")
-    altitude: Any = leaf(1.0, "altitude z_d", "m")
-    yaw: Any = leaf(math.radians(5.0), "desired yaw ψd", "rad")
+    size: Leaf = leaf(2.0, "half-width a", "m", check="positive")
+    omega: Leaf = leaf(0.5, "rate Ω", "rad/s")
+    altitude: Leaf = leaf(1.0, "altitude z_d", "m")
+    yaw: Leaf = leaf(math.radians(5.0), "desired yaw ψd", "rad")
 
     def __call__(self, t):
         def p(tt):
@@ -119,7 +119,7 @@ class Helix(Circle):
     """Circle in x-y with z rising at ``climb_rate`` from ``altitude``."""
 
     name = "helix"
-    climb_rate: Any = leaf(0.1, "vertical speed", "m/s")
+    climb_rate: Leaf = leaf(0.1, "vertical speed", "m/s")
 
     def __call__(self, t):
         base = Circle.__call__(self, t)
@@ -140,15 +140,15 @@ class Waypoints:
 
     name = "waypoints"
 
-    points: Any = leaf(
+    points: Leaf = leaf(
         ((0.0, 0.0, 1.0), (2.0, 0.0, 1.0), (2.0, 2.0, 1.0), (0.0, 2.0, 1.0), (0.0, 0.0, 1.0)),
         "waypoints, one row x, y, z each",
         "m",
         shape=(5, 3),
         variable_rows=True,
     )
-    times: Any = leaf((0.0, 8.0, 16.0, 24.0, 32.0), "arrival times, increasing", "s", shape=(5,), variable_rows=True)
-    yaw: Any = leaf(math.radians(5.0), "desired yaw ψd", "rad")
+    times: Leaf = leaf((0.0, 8.0, 16.0, 24.0, 32.0), "arrival times, increasing", "s", shape=(5,), variable_rows=True)
+    yaw: Leaf = leaf(math.radians(5.0), "desired yaw ψd", "rad")
 
     def check(self, cfg, key: str) -> None:
         """Cross-field rules (``quadjax.config.validate``): at least 2 rows of x, y, z, one time per

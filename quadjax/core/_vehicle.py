@@ -2,11 +2,9 @@
 
 from __future__ import annotations
 
-from typing import Any
-
 import jax.numpy as jnp
 
-from ._fields import leaf, pytree_dataclass
+from ._fields import Leaf, leaf, pytree_dataclass
 
 __all__ = ["Quad", "c2", "hover_speed", "max_rotor_speed_sq"]
 
@@ -15,21 +13,21 @@ __all__ = ["Quad", "c2", "hover_speed", "max_rotor_speed_sq"]
 class Quad:
     """Physical parameters of the vehicle (Bresciani 2008 by default)."""
 
-    mass: Any = leaf(1.0, "vehicle mass m", "kg", check="positive")
-    arm: Any = leaf(0.24, "arm length l (rotor to centre)", "m", check="positive")
-    ix: Any = leaf(8.1e-3, "roll inertia Ix", "kg m^2", check="positive")
-    iy: Any = leaf(8.1e-3, "pitch inertia Iy", "kg m^2", check="positive")
-    iz: Any = leaf(14.2e-3, "yaw inertia Iz", "kg m^2", check="positive")
-    iw: Any = leaf(104e-6, "rotor inertia Iw (gyroscopic term, full model)", "kg m^2", check="nonneg")
-    b: Any = leaf(54.2e-6, "thrust coefficient b (thrust = b w^2)", "N s^2", check="positive")
-    d: Any = leaf(1.1e-6, "drag-torque coefficient d (torque = d w^2)", "N m s^2", check="positive")
-    g: Any = leaf(9.81, "gravitational acceleration", "m/s^2", check="positive")
-    c1: Any = leaf(0.5, "rotational aerodynamic damping C1 (Appendix: in [0, 1])", "1/s", check="nonneg")
-    k_rd: Any = leaf(0.0, "rotor-drag coefficient (the paper's m_w term; full model)", "N s^2/m", check="nonneg")
-    thrust_to_weight: Any = leaf(
+    mass: Leaf = leaf(1.0, "vehicle mass m", "kg", check="positive")
+    arm: Leaf = leaf(0.24, "arm length l (rotor to centre)", "m", check="positive")
+    ix: Leaf = leaf(8.1e-3, "roll inertia Ix", "kg m^2", check="positive")
+    iy: Leaf = leaf(8.1e-3, "pitch inertia Iy", "kg m^2", check="positive")
+    iz: Leaf = leaf(14.2e-3, "yaw inertia Iz", "kg m^2", check="positive")
+    iw: Leaf = leaf(104e-6, "rotor inertia Iw (gyroscopic term, full model)", "kg m^2", check="nonneg")
+    b: Leaf = leaf(54.2e-6, "thrust coefficient b (thrust = b w^2)", "N s^2", check="positive")
+    d: Leaf = leaf(1.1e-6, "drag-torque coefficient d (torque = d w^2)", "N m s^2", check="positive")
+    g: Leaf = leaf(9.81, "gravitational acceleration", "m/s^2", check="positive")
+    c1: Leaf = leaf(0.5, "rotational aerodynamic damping C1 (Appendix: in [0, 1])", "1/s", check="nonneg")
+    k_rd: Leaf = leaf(0.0, "rotor-drag coefficient (the paper's m_w term; full model)", "N s^2/m", check="nonneg")
+    thrust_to_weight: Leaf = leaf(
         2.0, "motor limit as thrust-to-weight ratio: w_max^2 = ttw m g / (4 b) (full model)", "-", check="positive"
     )
-    tau_m: Any = leaf(0.0, "first-order motor time constant (0: no lag; full model)", "s", check="nonneg")
+    tau_m: Leaf = leaf(0.0, "first-order motor time constant (0: no lag; full model)", "s", check="nonneg")
 
 
 def c2(quad: Quad):
