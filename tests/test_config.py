@@ -56,7 +56,7 @@ BAD = [
     (["disturbance.kind=gust", "disturbance.duration=0"], "disturbance.duration", "> 0"),
     (["quad.mas=1"], "quad.mas", "quad.mass"),
     (["plant.nope=1"], "plant.nope", "plant.mass"),
-    (["qaud.mass=1"], "qaud.mass", "valid keys: trajectory, planner"),
+    (["qaud.mass=1"], "qaud.mass", "valid keys: trajectory, controller, planner"),
     (["sim=1"], "sim", "must be a Sim"),
     (["mechanism=pid"], "mechanism", "'mit_hosm'"),
     (["mechanism.kind=pid"], "mechanism.kind", "'mit_twisting'"),
@@ -317,7 +317,9 @@ def test_reference_documents_every_key():
         section = "adapt.regressor" if family == "regressor" else family
         for name in kinds:
             assert f"`{name}`" in text, (family, name)
-            if family != "regressor":
+            if family == "metric":  # a static tuple of objects: their fields are documented in a table
+                assert f"`{name}` |" in text, name
+            elif family != "regressor":
                 cfg = qj.Config().set(f"{section}.kind", name)
                 for key in qj.config.leaf_keys(cfg):
                     if key.startswith(section + "."):
