@@ -245,7 +245,7 @@ def test_paper_job(tmp_path, capsys):
     assert tables["configs"]["mit_hosm"]["adapt"]["k_theta"] == [qj.config.PAPER_TUNED["common"]["adapt.k_theta"]] * 3
     md = (out / "tables.md").read_text()
     assert "Table 1: pitch" in md and "Table 3: yaw" in md and "0.5452" in md
-    assert md.count("| MIT-SM |") == 4  # three angle tables and the position table
+    assert md.count("| MIT-SM |") == 5  # three angle tables, the position table and the other indices
     figs = sorted(p.name for p in out.glob("fig*.png"))
     assert len(figs) == 23 and figs[0].startswith("fig04") and figs[-1].startswith("fig26")
     assert sorted(p.name for p in out.glob("run_*.npz")) == [f"run_{m}.npz" for m in sorted(tables["ours"])]

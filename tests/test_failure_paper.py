@@ -172,7 +172,7 @@ def test_tables_md_shows_no_number_of_a_diverged_run_as_a_result(gamma_run):
     tables, note = md.split("## Diverged runs")
     for m, (reason, t) in DIVERGED.items():
         rows = _rows(tables, LABEL[m])
-        assert len(rows) == 4  # three angle tables and the position table
+        assert len(rows) == 5  # three angle tables, the position table and the other indices
         for row in rows:
             assert row[1] == f"diverged ({reason}) at {t:g} s" and row[2] == row[3] == "diverged", row
         assert _rows(tables, LABEL[m])[3][4] == "diverged"  # t_conv y

@@ -240,7 +240,7 @@ def test_paper_tables_have_a_row(variant):
     assert list(results) == [mech] and list(logs) == [mech]
     md = qj.studies.tables_markdown(results, qj.studies.ordering_claims(results))
     rows = _table_rows(md, _label(mech))
-    assert len(rows) == 4, md  # one per angle table (pitch, roll, yaw) and the position table
+    assert len(rows) == 5, md  # one per angle table (pitch, roll, yaw), the position table and the other indices
     # the rows show this run's numbers: L2[e] and L2[e_c] per axis as simulated
     m = qj.simulate(cfg, log=True).metrics
     for axis, row in zip((1, 0, 2), rows[:3]):  # the paper's table order: pitch, roll, yaw

@@ -200,7 +200,7 @@ def test_paper_tables_have_a_dead_zone_row(deadzone):
         for line in md.splitlines()
         if line.startswith("| MIT dead-zone |")
     ]
-    assert len(rows) == 4, md  # the three angle tables and the position table
+    assert len(rows) == 5, md  # the three angle tables, the position table and the other indices
     m = qj.simulate(cfg.with_mechanism("mit_deadzone"), log=True).metrics
     for axis, row in zip((1, 0, 2), rows[:3]):  # pitch, roll, yaw
         assert row[1] == f"{float(m.l2_e[axis]):.4f}"

@@ -425,6 +425,7 @@ def _other_table(results: Mapping[str, dict], fields) -> list[str]:
             v = r.get(f.column or f.name)
             v = v.get(a) if isinstance(v, dict) else v
             cells.append(_num(r, v, ".4g"))
+        cells[0] = failure_text(r) or cells[0]  # a diverged run says when and why, as in Tables 1-3
         lines.append(f"| {label_of(m)} | " + " | ".join(cells) + " |")
     return lines + [""]
 
