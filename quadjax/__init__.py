@@ -15,7 +15,7 @@ in the layers' own namespaces, in import order:
 * ``quadjax.cli`` — the command line.
 """
 
-import sys
+import sys as _sys
 
 from . import cli, config, core, parallel, studies, viz  # noqa: F401  (the layers' namespaces: qj.core, qj.config, ...)
 from ._version import __version__
@@ -76,7 +76,7 @@ from .core import (
 from .studies import SweepParam, SweepSpec, robustness, run_paper, sensitivity, sweep, tune
 
 plot = viz  # the 0.2 name of the plotting namespace: ``qj.plot`` and ``import quadjax.plot`` both work
-sys.modules[__name__ + ".plot"] = viz
+_sys.modules[__name__ + ".plot"] = viz
 
 __all__ = [
     # configuration: records, presets, key paths, files
