@@ -12,6 +12,7 @@ from ._memory import memory_budget
 from ._provenance import provenance
 from ._run import init_state, simulate
 from ._validate import validate
+from ._vehicles import VEHICLES, Param, Vehicle, published_ranges, vehicle_quad
 
 __all__ = [
     "Config",
@@ -49,4 +50,9 @@ __all__ = [
     "advice_markdown",
     "disturbance_text",
     "warn_inert",
+    "VEHICLES",
+    "Vehicle",
+    "Param",
+    "vehicle_quad",
+    "published_ranges",
 ]

@@ -10,7 +10,8 @@ messages; ``warn_inert`` raises each as a ``QuadjaxInertSettingWarning`` (once p
 distinct message and call).  ``simulate`` and ``run_paper`` give a config's own advice
 (``advise_run``) unless a study that has said it already runs them (``advised()``).
 Only concrete values are checked: a traced value is never inspected.  A vehicle field
-counts as set when it differs from the nearest preset's vehicle (``paper``, ``os4``).
+counts as set when it differs from the nearest preset's vehicle (``paper``, ``os4`` and the vehicle
+presets of ``quadjax.config.VEHICLES``).
 ``disturbance_text`` says in words when the disturbance acts (``"gust acts on [10, 12] s"``).
 """
 
@@ -53,7 +54,7 @@ __all__ = [
 #: Nominal-vehicle (``quad``) fields the controller itself reads: C2 = (l b/Ix, l b/Iy,
 #: d/Iz), C1 for the initial gains and g for the planner.
 CONTROLLER_READS = ("arm", "b", "d", "ix", "iy", "iz", "g", "c1")
-_VEHICLE = tuple(f.name for f in dataclasses.fields(Quad))
+_VEHICLE = tuple(f.name for f in dataclasses.fields(Quad) if f.metadata.get("kind") == "leaf")
 
 
 class QuadjaxInertSettingWarning(UserWarning):
@@ -202,10 +203,10 @@ def _verb(key: str, roles: dict[str, set[str]]) -> str:
 def _preset_vehicles() -> tuple[dict, ...]:
     """The presets' vehicles (each once), as float64 arrays per field."""
     from ._config import PRESETS
+    from ._vehicles import VEHICLES
 
     out: list[dict] = []
-    for make in PRESETS.values():
-        q = make().quad
+    for q in [make().quad for make in PRESETS.values()] + [v.quad() for v in VEHICLES.values()]:
         v = {f: np.asarray(getattr(q, f), dtype=np.float64) for f in _VEHICLE}
         if not any(all(np.array_equal(v[f], o[f]) for f in _VEHICLE) for o in out):
             out.append(v)

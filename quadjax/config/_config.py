@@ -145,8 +145,18 @@ class Config:
         """This config with another plant model (``"reduced"``, ``"full"`` or an object)."""
         return self.set("model", model)
 
-    def with_vehicle(self, quad: Quad) -> Config:
-        """Nominal and simulated vehicle both ``quad``."""
+    def with_vehicle(self, quad: Quad | str) -> Config:
+        """Nominal and simulated vehicle both ``quad``: a ``Quad`` or the name of a vehicle
+        preset (``quadjax.config.VEHICLES``, ``docs/vehicles.md``).  A preset's
+        ``controller`` keys (the few numbers its default controller needs) are set too."""
+        if isinstance(quad, str) or not isinstance(quad, Quad):
+            from ._keys import set_many
+            from ._vehicles import VEHICLES, vehicle_quad
+
+            q = vehicle_quad(quad)
+            cfg = dataclasses.replace(self, quad=q, plant=q)
+            extra = VEHICLES[quad].controller
+            return set_many(cfg, extra) if extra else cfg
         return dataclasses.replace(self, quad=quad, plant=quad)
 
 
@@ -157,14 +167,9 @@ def paper(mechanism: str | None = None) -> Config:
 
 
 def os4(mechanism: str | None = None) -> Config:
-    """The alternative vehicle (Bouabdallah & Siegwart 2005, OS4), same controller."""
-    import numpy as np
-
-    q = Quad(mass=0.65, arm=0.23, ix=7.5e-3, iy=7.5e-3, iz=1.3e-2, iw=6e-5, b=3.13e-5, d=7.5e-7)
-    q = dataclasses.replace(
-        q, **{f.name: np.asarray(getattr(q, f.name), dtype=np.float64) for f in dataclasses.fields(q)}
-    )
-    return paper(mechanism).with_vehicle(q)
+    """The alternative vehicle (Bouabdallah & Siegwart 2005, OS4), same controller: the
+    ``os4`` vehicle preset (``docs/vehicles.md``)."""
+    return paper(mechanism).with_vehicle("os4")
 
 
 #: Found by the reproduction study (docs/reproduction.md): the paper preset with per-axis

@@ -37,10 +37,14 @@ __all__ = [
     "scalar_value",
     "is_traced",
     "fold_stream",
+    "VEHICLE_KEY",
 ]
 
 _KEY = re.compile(r"^([a-z_][a-z0-9_]*(?:\.[a-z_][a-z0-9_]*)*)(?:\[(\d+)\])?$")
-MAX_INT = 2**31 - 1  # static sizes are int32 under jit
+MAX_INT = 2**31 - 1
+#: The pseudo-key of a vehicle preset: ``vehicle=NAME`` sets ``quad`` and ``plant`` to
+#: ``quadjax.config.VEHICLES[NAME]`` before any other key of the same call applies.
+VEHICLE_KEY = "vehicle"  # static sizes are int32 under jit
 _CHECK_TEXT = {
     "positive": "must be a finite number > 0",
     "nonneg": "must be a finite number >= 0",
@@ -233,6 +237,11 @@ def _coerce_static(key, value, meta):
             raise ConfigError(key, value, "must be one of " + ", ".join(repr(c) for c in choices))
         return value
     check = meta.get("check", "any")
+    if check == "frame":  # a registered rotor layout (quadjax.core._frames.FRAMES)
+        from ..core._frames import frame_of
+
+        frame_of(value if isinstance(value, str) else repr(value))
+        return value
     if check == "ge1":
         top = meta.get("maximum") or MAX_INT
         if not (isinstance(value, (int, np.integer)) and not isinstance(value, bool)) or not 1 <= value <= top:
@@ -332,6 +341,10 @@ def set_value(cfg, key: str, value, *, legacy: bool = True):
     """A copy of ``cfg`` with ``key`` set to ``value`` (checked; see the module docstring)."""
     if legacy and _legacy.is_legacy(key):
         return set_many(cfg, {key: value})
+    if key == VEHICLE_KEY:  # a pseudo-key: a vehicle preset for quad and plant (docs/vehicles.md)
+        if is_traced(value):
+            raise ConfigError(key, "<traced>", "is a preset name: give a Python string")
+        return cfg.with_vehicle(value if isinstance(value, str) else _plain(value))
     path = parse(key, _plain(value))
     t = _walk(cfg, path, _plain(value))
     new = _new_value(path, t, value)
@@ -364,12 +377,18 @@ def _plant_follows(old, new, path: KeyPath):
 
 
 def set_many(cfg, items: Mapping[str, Any] | Iterable[tuple[str, Any]], *, others: dict | None = None):
-    """Apply several keys: variant choices first (``X.kind``, ``mechanism``, ...), then the
-    numbers, ``quad.*`` before ``plant.*``.  0.1.0 keys are translated with one warning
-    each (``others`` collects 0.1.0 numbers of mechanisms this config does not run)."""
+    """Apply several keys: a vehicle preset first (``vehicle``), then variant choices
+    (``X.kind``, ``mechanism``, ...), then the numbers, ``quad.*`` before ``plant.*``.
+    0.1.0 keys are translated with one warning each (``others`` collects 0.1.0 numbers of
+    mechanisms this config does not run)."""
     items = list(items.items() if isinstance(items, Mapping) else items)
     items = _legacy.translate(cfg, items, others)
-    order = lambda kv: 0 if _legacy.selects_variant(kv[0]) else 1 + kv[0].startswith("plant.")  # noqa: E731
+
+    def order(kv) -> int:
+        if kv[0] == VEHICLE_KEY:  # the preset first: then quad.* and plant.* change it
+            return -1
+        return 0 if _legacy.selects_variant(kv[0]) else 1 + kv[0].startswith("plant.")
+
     for key, value in sorted(items, key=order):
         cfg = set_value(cfg, key, value, legacy=False)
     return cfg

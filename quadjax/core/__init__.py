@@ -24,6 +24,7 @@ from ._disturbance import (
 )
 from ._errors import ConfigError
 from ._fields import child, choice, key_leaf, leaf, pytree_dataclass, static
+from ._frames import FRAMES, PLUS, Frame, X, allocation, effectiveness, mixer, register_frame
 from ._integrators import RK4, Euler
 from ._loop import Record, State
 from ._mechanisms import MIT, MITHOSM, MITSM, MITTwisting
@@ -91,6 +92,14 @@ __all__ = [
     "Smooth",
     "Quad",
     "c2",
+    "Frame",
+    "FRAMES",
+    "PLUS",
+    "X",
+    "register_frame",
+    "allocation",
+    "mixer",
+    "effectiveness",
     "hover_speed",
     "Reduced",
     "Full",

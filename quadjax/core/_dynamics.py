@@ -13,10 +13,20 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from ._frames import allocation, combine, frame_of, mixer
 from ._math import spow
 from ._vehicle import Quad
 
-__all__ = ["PlantState", "reduced_rhs", "full_rhs", "rotation", "euler_rates", "mix", "forces_torques"]
+__all__ = [
+    "PlantState",
+    "reduced_rhs",
+    "full_rhs",
+    "rotation",
+    "euler_rates",
+    "mix",
+    "forces_torques",
+    "net_rotor_speed",
+]
 
 
 class PlantState(NamedTuple):
@@ -77,24 +87,37 @@ def reduced_rhs(quad: Quad, state: PlantState, accel_cmd, dist=None, force_acc=N
 def mix(quad: Quad, thrust, u):
     """Rotor mixing, before saturation: (4,) commanded squared rotor speeds.
 
+    ``w² = M (T/b, u_φ, u_θ, u_ψ)`` with ``M`` the mixer of ``quad.frame``
+    (``quadjax.core._frames``); for the '+' layout ``w1² = S/4 − u_θ/2 − u_ψ/4``,
+    ``w2² = S/4 − u_φ/2 + u_ψ/4``, ``w3² = S/4 + u_θ/2 − u_ψ/4``, ``w4² = S/4 + u_φ/2 + u_ψ/4``.
+
     Args:
       thrust: total thrust T [N].
       u: (3,) paper-unit inputs (u_φ, u_θ, u_ψ) [rad²/s²].
     """
-    s = thrust / quad.b
-    uf, ut, up = u[0], u[1], u[2]
-    return jnp.stack(
-        [s / 4 - ut / 2 - up / 4, s / 4 - uf / 2 + up / 4, s / 4 + ut / 2 - up / 4, s / 4 + uf / 2 + up / 4]
-    )
+    m = mixer(frame_of(quad.frame))
+    xs = (thrust / quad.b, u[0], u[1], u[2])
+    return jnp.stack([combine(m[i], xs) for i in range(4)])
 
 
 def forces_torques(quad: Quad, w_sq):
-    """Eq 4: total thrust and body torques from squared rotor speeds."""
+    """Eq 4 for any layout: ``T = b Σ w_i²``, ``τx = l b Σ ŷ_i w_i²``, ``τy = −l b Σ x̂_i w_i²``,
+    ``τz = −d Σ s_i w_i²`` (for '+': ``l b (w4² − w2²)``, ``l b (w3² − w1²)``,
+    ``d (w2² + w4² − w1² − w3²)``)."""
+    a = allocation(frame_of(quad.frame))
+    ws = [w_sq[i] for i in range(4)]
     thrust = quad.b * jnp.sum(w_sq)
-    tx = quad.arm * quad.b * (w_sq[3] - w_sq[1])
-    ty = quad.arm * quad.b * (w_sq[2] - w_sq[0])
-    tz = quad.d * (w_sq[1] + w_sq[3] - w_sq[0] - w_sq[2])
+    tx = quad.arm * quad.b * combine(a[1], ws, positive_first=True)
+    ty = quad.arm * quad.b * combine(a[2], ws, positive_first=True)
+    tz = quad.d * combine(a[3], ws, positive_first=True)
     return thrust, jnp.stack([tx, ty, tz])
+
+
+def net_rotor_speed(quad: Quad, w):
+    """``Ω_r = Σ s_i w_i`` [rad/s] (the rotors' angular momentum about z is ``Iw Ω_r``);
+    '+': ``w1 − w2 + w3 − w4``."""
+    spins = [r[2] for r in frame_of(quad.frame).rotors]
+    return combine(spins, [w[i] for i in range(4)])
 
 
 def full_rhs(quad: Quad, state: PlantState, w_sq, force_dist=None, torque_dist=None):
@@ -118,8 +141,8 @@ def full_rhs(quad: Quad, state: PlantState, w_sq, force_dist=None, torque_dist=N
     acc = f / m
     wx, wy, wz = state.rate[0], state.rate[1], state.rate[2]
     ix, iy, iz = quad.ix, quad.iy, quad.iz
-    # net rotor speed: τz = d (w2² + w4² − w1² − w3²) spins rotors 1 and 3 about +z
-    om_r = w[0] - w[1] + w[2] - w[3]
+    # net rotor speed Σ s_i w_i ('+': w1 − w2 + w3 − w4, rotors 1 and 3 spin about +z)
+    om_r = net_rotor_speed(quad, w)
     tq = tau if torque_dist is None else tau + torque_dist
     dwx = (tq[0] - (iz - iy) * wy * wz - quad.iw * wy * om_r) / ix - quad.c1 * wx
     dwy = (tq[1] - (ix - iz) * wx * wz + quad.iw * wx * om_r) / iy - quad.c1 * wy

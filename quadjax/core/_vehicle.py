@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-from ._fields import Leaf, leaf, pytree_dataclass
+from ._fields import Leaf, leaf, pytree_dataclass, static
+from ._frames import effectiveness, frame_of
 
 __all__ = ["Quad", "c2", "hover_speed", "max_rotor_speed_sq"]
 
@@ -28,11 +29,24 @@ class Quad:
         2.0, "motor limit as thrust-to-weight ratio: w_max^2 = ttw m g / (4 b) (full model)", "-", check="positive"
     )
     tau_m: Leaf = leaf(0.0, "first-order motor time constant (0: no lag; full model)", "s", check="nonneg")
+    frame: str = static(
+        "plus",
+        "rotor layout, a registered name: 'plus' (the paper's) or 'x' (docs/vehicles.md)",
+        check="frame",
+    )
 
 
 def c2(quad: Quad):
-    """Control effectiveness per axis (roll, pitch, yaw): ``l b/Ix, l b/Iy, d/Iz``."""
-    return jnp.stack([quad.arm * quad.b / quad.ix, quad.arm * quad.b / quad.iy, quad.d / quad.iz])
+    """Control effectiveness per axis (roll, pitch, yaw): ``e_φ l b/Ix, e_θ l b/Iy, e_ψ d/Iz``.
+
+    ``e`` is the rotor layout's effectiveness (``quadjax.core._frames``): 1 for the paper's
+    '+' layout (``l b/Ix, l b/Iy, d/Iz``), ``1/√2`` on roll and pitch for an X layout."""
+    e = effectiveness(frame_of(quad.frame))
+    lb = quad.arm * quad.b
+    roll = lb / quad.ix if e[0] == 1.0 else lb * e[0] / quad.ix
+    pitch = lb / quad.iy if e[1] == 1.0 else lb * e[1] / quad.iy
+    yaw = quad.d / quad.iz if e[2] == 1.0 else quad.d * e[2] / quad.iz
+    return jnp.stack([roll, pitch, yaw])
 
 
 def hover_speed(quad: Quad):
