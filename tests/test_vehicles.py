@@ -114,3 +114,13 @@ def test_every_preset_flies(flights, name, model):
     # a healthy attitude loop stays near the paper vehicle's peak angle and tracking error
     assert float(m.max_angle) < 1.25 * float(ref.max_angle), (float(m.max_angle), float(ref.max_angle))
     assert float(m.pos_rms_total) < 1.25 * float(ref.pos_rms_total)
+
+
+def test_the_vehicle_table_in_the_docs_is_current():
+    """docs/vehicles.md's table is generated; regenerate with python -m quadjax.cli.docs."""
+    from pathlib import Path
+
+    from quadjax.cli._docgen import refresh_vehicle_doc  # the generator has no public name
+
+    doc = Path(__file__).resolve().parents[1] / "docs" / "vehicles.md"
+    assert doc.read_text() == refresh_vehicle_doc(doc.read_text()), "run python -m quadjax.cli.docs"

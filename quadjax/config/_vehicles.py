@@ -196,7 +196,7 @@ VEHICLES: dict[str, Vehicle] = {
                 "d": _p(7.8e-10, "N m s^2", f"{_ROTORPY_CF}; {_GPD_CF}: km 7.94e-12 N m/rpm^2", _CF_D_GPD, 7.8e-10),
                 "g": _G,
                 "c1": _p(0.0, "1/s", "choice: 0 (neither source models rotational damping)"),
-                "k_rd": _p(1.02506e-6, "N s^2/m", f"{_ROTORPY_CF}: k_d (per rotor, times its speed)", 0.0, 1.02506e-6),
+                "k_rd": _p(1.02506e-6, "N s^2/m", f"{_ROTORPY_CF}: k_d (per rotor, times its speed)"),
                 "thrust_to_weight": _p(
                     _CF_TTW,
                     "-",
