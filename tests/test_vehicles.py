@@ -124,3 +124,21 @@ def test_the_vehicle_table_in_the_docs_is_current():
 
     doc = Path(__file__).resolve().parents[1] / "docs" / "vehicles.md"
     assert doc.read_text() == refresh_vehicle_doc(doc.read_text()), "run python -m quadjax.cli.docs"
+
+
+def test_perturb_vehicle_published_expands_to_the_published_ranges():
+    from quadjax.studies import parse_perturbations
+
+    cfg = qj.Config().with_vehicle("crazyflie2")
+    ps = parse_perturbations(cfg, ["vehicle=published", "plant.g=uniform:9.7:9.9"])
+    expected = {f"plant.{k}": r for k, r in published_ranges("crazyflie2").items()}
+    got = {p.key: (p.a, p.b) for p in ps if p.key != "plant.g"}
+    assert got == expected and all(p.dist == "uniform" for p in ps)
+    assert {p.key for p in parse_perturbations(qj.Config(), ["vehicle=published:hummingbird"])} == {
+        f"plant.{k}" for k in published_ranges("hummingbird")
+    }
+    odd = qj.Config().set("quad.mass", 1.1)  # not a preset: the user must name one
+    for cfg_, text in ((odd, "vehicle=published"), (cfg, "vehicle=published:cf3"), (cfg, "vehicle=typical")):
+        with pytest.raises(qj.ConfigError) as e:
+            parse_perturbations(cfg_, [text])
+        assert "\n" not in str(e.value)

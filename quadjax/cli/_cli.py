@@ -335,7 +335,8 @@ def _add_robustness(sub) -> None:
         action="append",
         default=[],
         metavar="KEY=SPEC",
-        help="e.g. mass=±20%%, ix=+-30%%, c1=uniform:0:1, disturbance.force[0]=uniform:0:2 (repeatable; "
+        help="e.g. mass=±20%%, ix=+-30%%, c1=uniform:0:1, disturbance.force[0]=uniform:0:2, vehicle=published "
+        "(each published range of the vehicle preset, docs/vehicles.md; vehicle=published:NAME names it) (repeatable; "
         "default without a random disturbance or noise: inertias ±30%%, arm, b, d ±10%%, C1 in [0, 1], "
         "mass ±20%% where the model reads it)",
     )

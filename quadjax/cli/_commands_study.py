@@ -274,10 +274,10 @@ def _mechanism_list(text: str | None) -> list[str]:
 
 def _robust_request(args):
     """The config, perturbations and mechanisms, every option checked (the draws too)."""
-    from ..studies._robust import default_perturbations, parse_perturbation, sample_perturbations, stream_keys
+    from ..studies._robust import default_perturbations, parse_perturbations, sample_perturbations, stream_keys
 
     cfg = resolve(args)  # --disturbance and --noise go first, so --set disturbance.* applies to the new kind
-    perturbs = [parse_perturbation(p) for p in args.perturb]
+    perturbs = parse_perturbations(cfg, args.perturb)
     if not perturbs and not stream_keys(cfg):  # nothing random given: what the model reads of the vehicle
         perturbs = default_perturbations(cfg)
     mechs = _mechanism_list(args.mechanisms)

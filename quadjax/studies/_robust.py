@@ -25,6 +25,8 @@ from ._sweep import sweep
 __all__ = [
     "Perturbation",
     "parse_perturbation",
+    "parse_perturbations",
+    "published_perturbations",
     "sample_perturbations",
     "robustness",
     "RobustnessReport",
@@ -38,7 +40,7 @@ __all__ = [
 _NUM = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
 _REL = re.compile(rf"^(?:±|\+-|\+/-)\s*({_NUM})\s*%$")
 _DIST = ("relative", "uniform", "loguniform", "normal")
-_SHORT = frozenset(f.name for f in dataclasses.fields(Quad))  # bare vehicle fields mean the plant's
+_SHORT = frozenset(f.name for f in dataclasses.fields(Quad) if f.metadata.get("kind") == "leaf")  # the plant's
 
 
 @dataclasses.dataclass(frozen=True)
@@ -92,6 +94,55 @@ def parse_perturbation(text: str) -> Perturbation:
     if parts[0] == "normal" and not b > 0:
         raise ConfigError(f"--perturb {key}", spec, "normal needs STD > 0")
     return Perturbation(key, parts[0], a, b)
+
+
+PUBLISHED = "vehicle=published"
+
+
+def published_perturbations(cfg: Config, name: str | None = None) -> list[Perturbation]:
+    """``vehicle=published[:NAME]``: one ``plant.X=uniform:LOW:HIGH`` per parameter of vehicle
+    preset ``NAME`` with a published range (``quadjax.config.VEHICLES``, ``docs/vehicles.md``).
+    Without ``NAME``, the preset the config's nominal vehicle is (every number equal)."""
+    from ..config._vehicles import VEHICLES, vehicle_quad
+
+    if name is None:
+        leaves = [f.name for f in dataclasses.fields(Quad) if f.metadata.get("kind") == "leaf"]
+
+        def same(q) -> bool:
+            return q.frame == cfg.quad.frame and all(
+                np.array_equal(np.asarray(getattr(q, f)), np.asarray(getattr(cfg.quad, f))) for f in leaves
+            )
+
+        found = [n for n, v in VEHICLES.items() if same(v.quad())]
+        if not found:
+            raise ConfigError(
+                "--perturb vehicle",
+                "published",
+                "the nominal vehicle is not a preset: name one, vehicle=published:NAME with NAME one of "
+                + ", ".join(map(repr, VEHICLES)),
+            )
+        name = found[0]
+    vehicle_quad(name, "--perturb vehicle")
+    ranges = VEHICLES[name].ranges()
+    if not ranges:
+        raise ConfigError("--perturb vehicle", f"published:{name}", "this preset has no published ranges")
+    return [Perturbation(f"plant.{k}", "uniform", lo, hi) for k, (lo, hi) in ranges.items()]
+
+
+def parse_perturbations(cfg: Config, texts: Sequence[str]) -> list[Perturbation]:
+    """``parse_perturbation`` of each text, ``vehicle=published[:NAME]`` expanded to one
+    uniform perturbation per published range of that vehicle preset."""
+    out: list[Perturbation] = []
+    for t in texts:
+        key, _, spec = (x.strip() for x in t.partition("="))
+        if key == "vehicle":
+            head, _, name = spec.partition(":")
+            if head != "published":
+                raise ConfigError("--perturb vehicle", spec, "must be published or published:NAME")
+            out += published_perturbations(cfg, name or None)
+        else:
+            out.append(parse_perturbation(t))
+    return out
 
 
 def _check(cfg: Config, perturbs: Sequence[Perturbation]):
