@@ -160,3 +160,11 @@ def test_frame_key_and_its_error():
     with pytest.raises(qj.ConfigError) as e:
         qj.Config().set("quad.frame", "h")
     assert "'plus'" in str(e.value) and "'x'" in str(e.value) and "\n" not in str(e.value)
+
+
+def test_an_unregistered_frame_set_by_hand_is_refused_before_compiling():
+    q = dataclasses.replace(qj.Quad(), frame="hexa")
+    cfg = qj.Config().replace(plant=q)
+    with pytest.raises(qj.ConfigError, match="plant.frame") as e:
+        qj.simulate(cfg.set("sim.duration", 0.01))
+    assert "'plus'" in str(e.value) and "\n" not in str(e.value)

@@ -38,6 +38,13 @@ def _check_object(prefix: str, obj) -> None:
                     + ", ".join(map(repr, FAMILIES[family]))
                     + " (set names with Config.set)",
                 )
+        if kind == "static" and meta.get("check") == "frame":  # a registered rotor layout
+            from ..core._frames import frame_of
+
+            try:
+                frame_of(v)
+            except ConfigError as e:
+                raise ConfigError(key, e.value, e.allowed) from None
         if dataclasses.is_dataclass(v):
             _check_object(key + ".", v)
         elif kind == "leaf" and v is not None and not is_traced(v):
