@@ -149,7 +149,7 @@ class Config:
         """Nominal and simulated vehicle both ``quad``: a ``Quad`` or the name of a vehicle
         preset (``quadjax.config.VEHICLES``, ``docs/vehicles.md``).  A preset's
         ``controller`` keys (the few numbers its default controller needs) are set too."""
-        if isinstance(quad, str) or not isinstance(quad, Quad):
+        if not isinstance(quad, Quad):  # a preset's name
             from ._keys import set_many
             from ._vehicles import VEHICLES, vehicle_quad
 

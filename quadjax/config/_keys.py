@@ -41,10 +41,10 @@ __all__ = [
 ]
 
 _KEY = re.compile(r"^([a-z_][a-z0-9_]*(?:\.[a-z_][a-z0-9_]*)*)(?:\[(\d+)\])?$")
-MAX_INT = 2**31 - 1
+MAX_INT = 2**31 - 1  # static sizes are int32 under jit
 #: The pseudo-key of a vehicle preset: ``vehicle=NAME`` sets ``quad`` and ``plant`` to
 #: ``quadjax.config.VEHICLES[NAME]`` before any other key of the same call applies.
-VEHICLE_KEY = "vehicle"  # static sizes are int32 under jit
+VEHICLE_KEY = "vehicle"
 _CHECK_TEXT = {
     "positive": "must be a finite number > 0",
     "nonneg": "must be a finite number >= 0",
@@ -78,6 +78,8 @@ def _fields(obj) -> dict[str, dataclasses.Field]:
 
 def _valid_here(prefix: str, obj) -> str:
     names = [f"{prefix}{n}" for n in _fields(obj)]
+    if prefix == "" and hasattr(obj, "with_vehicle"):  # the top level of a Config
+        names.append(VEHICLE_KEY)
     if any(f.metadata.get("kind") == "key" for f in _fields(obj).values()):
         names.append(f"{prefix}seed")
     return ", ".join(names) or "none (this variant has no numbers)"
