@@ -514,7 +514,7 @@ def goal_rounds(bq: int, horizon: float, rounds: int, py_members: int, py_horizo
         python_horizon_s=py_horizon,
         small_batch=SMALL_BATCH,
         small_horizon_s=SMALL_HORIZON,
-        devices=_jax()[2].device_count(),
+        devices=_jax()[2].parallel.device_count(),
         rounds=per_round,
         summary=summary,
         ratios=ratios,
