@@ -348,11 +348,11 @@ def worker(dtype_name: str, mechanisms, horizon: float, steps: int, pin: bool = 
                 saturated_fraction=np.asarray(colv("saturated_fraction", i)),
             )
             # the table's indices are the partial ones of a healthy member (the cost reads partial)
-            from quadjax.core._metrics import INDEX_FIELDS, PartialIndices
+            from quadjax.core._metrics import INDEX_FIELDS, Indices, Metrics, default_metrics
 
-            fields["partial"] = PartialIndices(**{f: fields[f] for f in INDEX_FIELDS})
-            # fields the cost does not read (e.g. fail_reason): a neutral value
-            m = qj.Metrics(**{f: fields.get(f, np.asarray(0)) for f in qj.Metrics._fields})
+            idx = Indices({f: fields[f] for f in INDEX_FIELDS})
+            # fail_reason is not read by the cost: a neutral value
+            m = Metrics(idx, fields["ok"], fields["fail_time"], np.asarray(0), idx, default_metrics())
             jt = float(qj.studies.tuning_cost(m, cfg, weights))  # in the worker's dtype
             checks.append(
                 dict(
