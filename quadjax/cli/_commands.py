@@ -140,25 +140,6 @@ def npz_arrays(log, model) -> dict:
     return arrays
 
 
-#: metrics.json entries that are not indices (the console summary skips them)
-_NOT_INDICES = (
-    "status",
-    "ok",
-    "fail_time",
-    "fail_reason",
-    "partial",
-    "units",
-    "advice",
-    "provenance",
-    "wall_s",
-    "mechanism",
-    "model",
-    "dtype",
-    "gamma1_paper_units",
-    "gamma2_paper_units",
-)
-
-
 def _per_axis(v) -> dict:
     return {a: float(x) for a, x in zip(_AXES, np.asarray(v, dtype=np.float64))}
 
@@ -180,9 +161,9 @@ def _run_metrics(cfg, r, dtype: str, wall: float) -> dict:
     return m
 
 
-def _l2_line(m: dict) -> str:
+def _l2_line(m: dict, fields) -> str:
     """The paper's L2[e] and the position RMS; a config whose metrics have neither shows its
-    first scalar indices instead."""
+    first scalar indices instead (``fields``: the run's ``Metrics.fields``)."""
     if "l2_e" in m and "pos_rms_total" in m:
         return (
             "L2[e] deg  roll {roll:.4f}  pitch {pitch:.4f}  yaw {yaw:.4f}".format(**m["l2_e"])
@@ -190,8 +171,9 @@ def _l2_line(m: dict) -> str:
         )
     units = m.get("units", {})
     shown = []
-    for k, v in m.items():
-        if k in _NOT_INDICES or v is None:
+    for k in dict.fromkeys(f.column or f.name for f in fields):
+        v = m.get(k)
+        if v is None:
             continue
         vals = v.values() if isinstance(v, dict) else [v]
         if all(isinstance(x, (int, float)) for x in vals):
@@ -200,18 +182,19 @@ def _l2_line(m: dict) -> str:
     return "   ".join(shown[:3])
 
 
-def _simulate_summary(m: dict) -> None:
+def _simulate_summary(m: dict, fields) -> None:
     """The console summary: the indices, or for a diverged run the failure first and its
     partial indices labelled as such."""
     if m["status"] != "diverged":
-        print(f"status ok   {_l2_line(m)}   ({m['wall_s']:.2f} s)")
+        print(f"status ok   {_l2_line(m, fields)}   ({m['wall_s']:.2f} s)")
         return
     print(
         f"status DIVERGED ({m['fail_reason']}) at {m['fail_time']:.4g} s: the run did not finish; its indices are "
         "not results "
         '(null in metrics.json; the partial ones under "partial")'
     )
-    print(f"  partial, over [t0, {m['fail_time']:.4g} s) only: {_l2_line(m['partial'])}   ({m['wall_s']:.2f} s)")
+    partial = _l2_line(m["partial"], fields)
+    print(f"  partial, over [t0, {m['fail_time']:.4g} s) only: {partial}   ({m['wall_s']:.2f} s)")
 
 
 def cmd_simulate(args) -> int:
@@ -239,7 +222,7 @@ def cmd_simulate(args) -> int:
             from ..viz._plots import plot_run
 
             plot_run(r.log, tmp, title=label_of(cfg.mechanism), cfg=cfg, fmt=args.format, metrics=r.metrics)
-    _simulate_summary(m)
+    _simulate_summary(m, r.metrics.fields)
     print(f"wrote {out}/run.npz, metrics.json, config.toml, command.json" + ("" if args.no_plots else ", figures"))
     return 0
 

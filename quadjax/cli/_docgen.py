@@ -14,6 +14,7 @@ import numpy as np
 from ..config._config import PRESETS, Config
 from ..config._legacy import TABLES
 from ..config._vehicles import VEHICLES
+from ..core._frames import FRAMES
 from ..core._registry import FAMILIES, name_of
 
 __all__ = ["field_table"]
@@ -23,7 +24,7 @@ _ALLOWED = {
     "nonneg": ">= 0",
     "any": "finite",
     "ge1": "integer >= 1",
-    "frame": "plus, x (registered layouts)",
+    "frame": ", ".join(FRAMES) + " (registered layouts)",
 }
 _HEADER = ["| key | default | unit | allowed | meaning |", "|---|---|---|---|---|"]
 

@@ -30,7 +30,7 @@ import numpy as np
 from ..core._controllers import AdaptivePD
 from ..core._disturbance import NoDisturbance, NoNoise
 from ..core._registry import FAMILIES, label_of, name_of
-from ..core._vehicle import Quad
+from ..core._vehicle import VEHICLE_FIELDS
 from ._keys import parse
 
 __all__ = [
@@ -54,7 +54,7 @@ __all__ = [
 #: Nominal-vehicle (``quad``) fields the controller itself reads: C2 = (l b/Ix, l b/Iy,
 #: d/Iz), C1 for the initial gains and g for the planner.
 CONTROLLER_READS = ("arm", "b", "d", "ix", "iy", "iz", "g", "c1")
-_VEHICLE = tuple(f.name for f in dataclasses.fields(Quad) if f.metadata.get("kind") == "leaf")
+_VEHICLE = VEHICLE_FIELDS
 
 
 class QuadjaxInertSettingWarning(UserWarning):
@@ -324,7 +324,7 @@ def controller_reads(cfg, section: str) -> bool:
 def _controller_advice(cfg, roles: dict[str, set[str]]) -> list[str]:
     """Varied keys of a controller section the config's controller does not read."""
     out = []
-    label = getattr(cfg.controller, "label", None) or _label(cfg.controller)
+    label = label_of(cfg.controller)
     for k in sorted(set().union(*roles.values())):
         section = k.split(".", 1)[0].split("[", 1)[0]
         if not controller_reads(cfg, section):
@@ -362,6 +362,8 @@ _RIDGE = {
 def _product_advice(cfg, roles: dict[str, set[str]]) -> list[str]:
     """Every declared product group whose keys are all tuned (or all swept, or all
     analysed), with the same axis index (or none)."""
+    if not controller_reads(cfg, "mechanism"):
+        return []
     label, out = _label(cfg.mechanism), []
     for a, b in product_groups(cfg.mechanism):
         for verb in ("tuning", "sweeping", "analysing"):
@@ -401,7 +403,7 @@ def advice(
         + _noise_advice(cfg, varied)
         + _controller_advice(cfg, roles)
         + _mechanism_advice(cfg, roles)
-        + (_product_advice(cfg, roles) if controller_reads(cfg, "mechanism") else [])
+        + _product_advice(cfg, roles)
     )
     return list(dict.fromkeys(msgs))
 

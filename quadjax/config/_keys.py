@@ -23,6 +23,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..core._errors import NO_VALUE, ConfigError
+from ..core._frames import frame_of
 from ..core._registry import FAMILIES, PROTOCOLS, lookup, name_of
 from . import _legacy
 
@@ -230,6 +231,15 @@ def _coerce_leaf(path: KeyPath, value, meta, current):
     return arr
 
 
+def check_frame(key: str, value) -> None:
+    """A static ``check = "frame"`` field: a registered rotor layout
+    (``quadjax.core._frames.FRAMES``); the error names ``key``."""
+    try:
+        frame_of(value if isinstance(value, str) else repr(value))
+    except ConfigError as e:
+        raise ConfigError(key, e.value, e.allowed) from None
+
+
 def _coerce_static(key, value, meta):
     if is_traced(value):
         raise ConfigError(key, "<traced>", "is static (a choice or a size): it cannot be traced; give a Python value")
@@ -239,10 +249,8 @@ def _coerce_static(key, value, meta):
             raise ConfigError(key, value, "must be one of " + ", ".join(repr(c) for c in choices))
         return value
     check = meta.get("check", "any")
-    if check == "frame":  # a registered rotor layout (quadjax.core._frames.FRAMES)
-        from ..core._frames import frame_of
-
-        frame_of(value if isinstance(value, str) else repr(value))
+    if check == "frame":
+        check_frame(key, value)
         return value
     if check == "ge1":
         top = meta.get("maximum") or MAX_INT

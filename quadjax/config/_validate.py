@@ -19,7 +19,7 @@ import numpy as np
 
 from ..core._errors import ConfigError
 from ..core._registry import FAMILIES, PROTOCOLS
-from ._keys import MAX_INT, check_range, is_traced
+from ._keys import MAX_INT, check_frame, check_range, is_traced
 
 __all__ = ["validate", "check_representable", "variants"]
 
@@ -39,12 +39,7 @@ def _check_object(prefix: str, obj) -> None:
                     + " (set names with Config.set)",
                 )
         if kind == "static" and meta.get("check") == "frame":  # a registered rotor layout
-            from ..core._frames import frame_of
-
-            try:
-                frame_of(v)
-            except ConfigError as e:
-                raise ConfigError(key, e.value, e.allowed) from None
+            check_frame(key, v)
         if dataclasses.is_dataclass(v):
             _check_object(key + ".", v)
         elif kind == "leaf" and v is not None and not is_traced(v):

@@ -20,11 +20,9 @@ from typing import NamedTuple
 import numpy as np
 
 from ..core._errors import ConfigError
-from ..core._vehicle import Quad
+from ..core._vehicle import VEHICLE_FIELDS, Quad
 
 __all__ = ["Param", "Vehicle", "VEHICLES", "vehicle_quad", "published_ranges"]
-
-_QUAD_LEAVES = tuple(f.name for f in dataclasses.fields(Quad) if f.metadata.get("kind") == "leaf")
 
 
 class Param(NamedTuple):
@@ -66,15 +64,15 @@ class Vehicle:
 
     def quad(self) -> Quad:
         """The nominal vehicle: every ``Quad`` number from ``params`` (float64 arrays)."""
-        missing = [f for f in _QUAD_LEAVES if f not in self.params]
+        missing = [f for f in VEHICLE_FIELDS if f not in self.params]
         if missing:  # pragma: no cover - a registry entry must be complete
             raise ConfigError("vehicle", self.name, "preset lacks " + ", ".join(missing))
-        vals = {f: np.asarray(self.params[f].value, dtype=np.float64) for f in _QUAD_LEAVES}
+        vals = {f: np.asarray(self.params[f].value, dtype=np.float64) for f in VEHICLE_FIELDS}
         return Quad(**vals, frame=self.frame)
 
     def used(self, name: str) -> bool:
         """Whether parameter ``name`` acts in the model (a ``Quad`` field)."""
-        return name in _QUAD_LEAVES
+        return name in VEHICLE_FIELDS
 
     def ranges(self) -> dict[str, tuple[float, float]]:
         """``Quad`` field -> published ``(low, high)``, for the fields with a range."""

@@ -32,6 +32,7 @@ paper bit for bit.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 
 import numpy as np
@@ -118,20 +119,27 @@ def _inverse(a: np.ndarray) -> np.ndarray:
     return np.linalg.inv(a)
 
 
+@functools.cache
+def _mixer(frame: Frame) -> tuple[np.ndarray, tuple[float, float, float]]:
+    """The mixer and the effectiveness of ``frame``, from one inverse (``x · 1.0`` is exact,
+    so the '+' layout's columns stay the paper's)."""
+    m = _inverse(allocation(frame))
+    e = tuple(float(1.0 / np.sum(np.abs(m[:, k]))) for k in (1, 2, 3))
+    out = m.copy()
+    for k in (1, 2, 3):
+        out[:, k] = m[:, k] * e[k - 1]
+    out.setflags(write=False)  # shared by every caller
+    return out, e  # type: ignore[return-value]
+
+
 def effectiveness(frame: Frame) -> tuple[float, float, float]:
     """``(e_φ, e_θ, e_ψ)``: torque per unit paper input (1 for '+'; X: 1/√2, 1/√2, 1)."""
-    m = _inverse(allocation(frame))
-    return tuple(float(1.0 / np.sum(np.abs(m[:, k]))) for k in (1, 2, 3))  # type: ignore[return-value]
+    return _mixer(frame)[1]
 
 
 def mixer(frame: Frame) -> np.ndarray:
     """(4, 4) ``M``: ``w² = M (S, u_φ, u_θ, u_ψ)``; its torque columns have an L1 norm of 1."""
-    m = _inverse(allocation(frame))
-    e = effectiveness(frame)
-    out = m.copy()
-    for k in (1, 2, 3):
-        out[:, k] = m[:, k] * e[k - 1] if e[k - 1] != 1.0 else m[:, k]
-    return out
+    return _mixer(frame)[0]
 
 
 def combine(coeffs, xs, positive_first: bool = False):

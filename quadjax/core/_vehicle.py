@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import jax.numpy as jnp
 
 from ._fields import Leaf, leaf, pytree_dataclass, static
 from ._frames import effectiveness, frame_of
 
-__all__ = ["Quad", "c2", "hover_speed", "max_rotor_speed_sq"]
+__all__ = ["Quad", "VEHICLE_FIELDS", "c2", "hover_speed", "max_rotor_speed_sq"]
 
 
 @pytree_dataclass
@@ -36,6 +38,10 @@ class Quad:
     )
 
 
+#: The vehicle's numeric fields (leaves), in declaration order; ``frame`` is static.
+VEHICLE_FIELDS = tuple(f.name for f in dataclasses.fields(Quad) if f.metadata.get("kind") == "leaf")
+
+
 def c2(quad: Quad):
     """Control effectiveness per axis (roll, pitch, yaw): ``e_φ l b/Ix, e_θ l b/Iy, e_ψ d/Iz``.
 
@@ -43,10 +49,7 @@ def c2(quad: Quad):
     '+' layout (``l b/Ix, l b/Iy, d/Iz``), ``1/√2`` on roll and pitch for an X layout."""
     e = effectiveness(frame_of(quad.frame))
     lb = quad.arm * quad.b
-    roll = lb / quad.ix if e[0] == 1.0 else lb * e[0] / quad.ix
-    pitch = lb / quad.iy if e[1] == 1.0 else lb * e[1] / quad.iy
-    yaw = quad.d / quad.iz if e[2] == 1.0 else quad.d * e[2] / quad.iz
-    return jnp.stack([roll, pitch, yaw])
+    return jnp.stack([lb * e[0] / quad.ix, lb * e[1] / quad.iy, quad.d * e[2] / quad.iz])
 
 
 def hover_speed(quad: Quad):

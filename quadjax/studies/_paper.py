@@ -288,12 +288,10 @@ def progress_line(i: int, n: int, name: str, res: Mapping) -> str:
     return head + f"pitch L2[e] {e['pitch']:.4f} deg  roll {e['roll']:.4f}  yaw {e['yaw']:.4f}  ({res['wall_s']:.1f} s)"
 
 
-def _controller_label(cfg) -> str:
-    return getattr(cfg.controller, "label", None) or name_of(cfg.controller)
-
-
-#: The indices the paper's tables and claims read (each config's metrics must produce them).
-PAPER_INDICES = ("l2_e", "l2_ec", "l2_u", "pos_rms", "pos_rms_total")
+#: The indices Tables 1–3 and the position table show; every other metric is in *Other indices*.
+_PAPER_FIELDS = ("l2_e", "l2_ec", "l2_u", "pos_rms")
+#: The indices the tables and claims read (each config's metrics must produce them).
+PAPER_INDICES = (*_PAPER_FIELDS, "pos_rms_total")
 
 
 def run_paper(
@@ -328,9 +326,9 @@ def run_paper(
                 [m.name for m in cfg.metrics],
                 f"the paper comparison ({name}) reads the paper's indices {', '.join(PAPER_INDICES)} "
                 f"(Tables 1-3, the position table and the claims); {', '.join(missing)} missing: "
-                "keep the metrics l2_e, l2_ec, l2_u and pos_rms (others may be added)",
+                f"keep the metrics {', '.join(_PAPER_FIELDS[:-1])} and {_PAPER_FIELDS[-1]} (others may be added)",
             )
-    deaf = sorted({_controller_label(c) for c in configs.values() if not controller_reads(c, "mechanism")})
+    deaf = sorted({label_of(c.controller) for c in configs.values() if not controller_reads(c, "mechanism")})
     if len(configs) > 1 and deaf:
         warnings.warn(
             f"controller {', '.join(deaf)} does not read the mechanism: the comparison's runs differ only in "
@@ -401,10 +399,6 @@ def _position_table(results: Mapping[str, dict]) -> list[str]:
         f"t_conv: the time after which |e| stays within {CONVERGENCE_TOL} m; never: not within the horizon.",
         "",
     ]
-
-
-#: The indices Tables 1–3 and the position table show; every other metric is in *Other indices*.
-_PAPER_FIELDS = ("l2_e", "l2_ec", "l2_u", "pos_rms")
 
 
 def _other_table(results: Mapping[str, dict], fields) -> list[str]:

@@ -18,7 +18,7 @@ from ..config._config import Config
 from ..config._keys import field_meta, fold_stream, scalar_value
 from ..core._errors import ConfigError
 from ..core._registry import label_of, names
-from ..core._vehicle import Quad
+from ..core._vehicle import VEHICLE_FIELDS
 from ._designs import SweepParam, SweepSpec, check_mechanism_names, mechanism_configs, sweepable_meta
 from ._sweep import sweep
 
@@ -40,7 +40,7 @@ __all__ = [
 _NUM = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
 _REL = re.compile(rf"^(?:±|\+-|\+/-)\s*({_NUM})\s*%$")
 _DIST = ("relative", "uniform", "loguniform", "normal")
-_SHORT = frozenset(f.name for f in dataclasses.fields(Quad) if f.metadata.get("kind") == "leaf")  # the plant's
+_SHORT = frozenset(VEHICLE_FIELDS)  # bare vehicle fields mean the plant's
 
 
 @dataclasses.dataclass(frozen=True)
@@ -106,11 +106,10 @@ def published_perturbations(cfg: Config, name: str | None = None) -> list[Pertur
     from ..config._vehicles import VEHICLES, vehicle_quad
 
     if name is None:
-        leaves = [f.name for f in dataclasses.fields(Quad) if f.metadata.get("kind") == "leaf"]
 
         def same(q) -> bool:
             return q.frame == cfg.quad.frame and all(
-                np.array_equal(np.asarray(getattr(q, f)), np.asarray(getattr(cfg.quad, f))) for f in leaves
+                np.array_equal(np.asarray(getattr(q, f)), np.asarray(getattr(cfg.quad, f))) for f in VEHICLE_FIELDS
             )
 
         found = [n for n, v in VEHICLES.items() if same(v.quad())]
