@@ -86,6 +86,23 @@ def _p(value, unit, source, low=None, high=None) -> Param:
 _G = _p(9.81, "m/s^2", "choice: standard gravity as in the paper preset (SPEC.md §10)")
 _NO_DRAG = _p(0.0, "N s^2/m", "choice: 0 (the source models no rotor drag proportional to rotor speed)")
 
+
+def _motor(**given: Param) -> dict[str, Param]:
+    """The motor fields a source does not give: quadratic thrust and torque curves (b w^2,
+    d w^2 alone), no lower speed limit and no upper one beyond ``thrust_to_weight``;
+    ``given`` overrides them."""
+    out = {
+        "rotor_speed_min": _p(0.0, "rad/s", "choice: 0 (the source gives no idle speed)"),
+        "rotor_speed_max": _p(0.0, "rad/s", "choice: none beyond thrust_to_weight"),
+        "b0": _p(0.0, "N", "choice: 0 (the source's thrust is b w^2)"),
+        "b1": _p(0.0, "N s", "choice: 0 (the source's thrust is b w^2)"),
+        "d0": _p(0.0, "N m", "choice: 0 (the source's torque is d w^2)"),
+        "d1": _p(0.0, "N m s", "choice: 0 (the source's torque is d w^2)"),
+    }
+    out.update(given)
+    return out
+
+
 # -- sources ------------------------------------------------------------------------------------
 _BRESCIANI = "T. Bresciani, Modelling, Identification and Control of a Quadrotor Helicopter, MSc thesis, Lund 2008"
 _OS4 = (
@@ -151,6 +168,7 @@ VEHICLES: dict[str, Vehicle] = {
                 "k_rd": _p(0.0, "N s^2/m", "choice: 0 (rotor drag off, SPEC.md §2)"),
                 "thrust_to_weight": _p(2.0, "-", "choice: 2 (SPEC.md §2)"),
                 "tau_m": _p(0.0, "s", "choice: 0, no motor lag (SPEC.md §2)"),
+                **_motor(),
             },
         ),
         Vehicle(
@@ -171,6 +189,7 @@ VEHICLES: dict[str, Vehicle] = {
                 "k_rd": _p(0.0, "N s^2/m", "choice: 0 (rotor drag off, as the paper preset)"),
                 "thrust_to_weight": _p(2.0, "-", "choice: 2, as the paper preset (no source for OS4)"),
                 "tau_m": _p(0.0, "s", "choice: 0, as the paper preset (no source for OS4)"),
+                **_motor(),
             },
         ),
         Vehicle(
@@ -203,7 +222,10 @@ VEHICLES: dict[str, Vehicle] = {
                     2.25,
                 ),
                 "tau_m": _p(0.072, "s", f"{_ROTORPY_CF}; {_GPD_CF}: none (0)", 0.0, 0.072),
-                "rotor_speed_max": _p(2500.0, "rad/s", _ROTORPY_CF),
+                **_motor(
+                    rotor_speed_min=_p(0.0, "rad/s", _ROTORPY_CF),
+                    rotor_speed_max=_p(2500.0, "rad/s", _ROTORPY_CF),
+                ),
                 "k_z": _p(7.553e-7, "N s^2/m", _ROTORPY_CF + ": induced inflow (not modelled)"),
             },
             notes="Förster 2015 (System Identification of the Crazyflie 2.0, ETH) is what rotorpy cites; "
@@ -254,7 +276,10 @@ VEHICLES: dict[str, Vehicle] = {
                 "tau_m": _p(
                     0.0125, "s", f"{_ROTORS_HB}: time_constant_up (down: 0.025); {_ROTORPY_HB}: 0.005", 0.005, 0.025
                 ),
-                "rotor_speed_max": _p(838.0, "rad/s", f"{_ROTORS_HB}; {_ROTORPY_HB}: 1500", 838.0, 1500.0),
+                **_motor(
+                    rotor_speed_min=_p(0.0, "rad/s", f"{_ROTORS_HB}; {_ROTORPY_HB}"),
+                    rotor_speed_max=_p(838.0, "rad/s", f"{_ROTORS_HB}; {_ROTORPY_HB}: 1500", 838.0, 1500.0),
+                ),
                 "rotor_radius": _p(0.1, "m", f"{_ROTORS_HB}; {_ROTORPY_HB}"),
             },
             notes="RotorS models the real vehicle's '+' layout; rotorpy models it as an X frame with the same arm.",
@@ -290,7 +315,7 @@ VEHICLES: dict[str, Vehicle] = {
                 "thrust_to_weight": _p(_ttw(_SIH_B, _SIH_WMAX, 1.0), "-", f"{_SIH}: 4 SIH_T_MAX / (SIH_MASS g)"),
                 "tau_m": _p(0.05, "s", f"{_SIH}: SIH_T_TAU (SIH lags the thrust command, quadjax the rotor speed)"),
                 "kdv": _p(1.0, "N s/m", f"{_SIH}: SIH_KDV, linear body drag (not modelled)"),
-                "rotor_speed_max": _p(_SIH_WMAX, "rad/s", f"choice of {_ROTORPY_SIH} (SIH has no rotor speed)"),
+                **_motor(rotor_speed_max=_p(_SIH_WMAX, "rad/s", f"choice of {_ROTORPY_SIH} (SIH has no rotor speed)")),
             },
             notes=f"{_SIH_AIRFRAME} sets the control allocator's geometry (CA_ROTORn_PX/PY = ±1, KM ±0.05), "
             "not the simulated vehicle's.",

@@ -15,7 +15,7 @@ import jax.numpy as jnp
 
 from ._frames import allocation, combine, frame_of, mixer
 from ._math import spow
-from ._vehicle import Quad
+from ._vehicle import Quad, has_thrust_curve
 
 __all__ = [
     "PlantState",
@@ -26,6 +26,9 @@ __all__ = [
     "mix",
     "forces_torques",
     "net_rotor_speed",
+    "rotor_rhs",
+    "plant_rhs",
+    "lag_factor",
 ]
 
 
@@ -103,13 +106,27 @@ def mix(quad: Quad, thrust, u):
 def forces_torques(quad: Quad, w_sq):
     """Eq 4 for any layout: ``T = b Σ w_i²``, ``τx = l b Σ ŷ_i w_i²``, ``τy = −l b Σ x̂_i w_i²``,
     ``τz = −d Σ s_i w_i²`` (for '+': ``l b (w4² − w2²)``, ``l b (w3² − w1²)``,
-    ``d (w2² + w4² − w1² − w3²)``)."""
+    ``d (w2² + w4² − w1² − w3²)``).
+
+    With polynomial curves (``quad.rotor_curve``: ``b0 + b1 w + b w²``, ``d0 + d1 w + d w²``,
+    ``docs/model.md``) each ``w_i²`` stands for ``w_i² + (b1 w_i + b0)/b`` in the thrust and
+    the arm torques and ``w_i² + (d1 w_i + d0)/d`` in the drag torque; their terms are
+    added to the quadratic ones."""
     a = allocation(frame_of(quad.frame))
     ws = [w_sq[i] for i in range(4)]
     thrust = quad.b * jnp.sum(w_sq)
     tx = quad.arm * quad.b * combine(a[1], ws, positive_first=True)
     ty = quad.arm * quad.b * combine(a[2], ws, positive_first=True)
     tz = quad.d * combine(a[3], ws, positive_first=True)
+    if has_thrust_curve(quad):  # static: a quadratic vehicle computes exactly the lines above
+        w = spow(w_sq, 0.5)
+        fl = quad.b1 * w + quad.b0
+        ql = quad.d1 * w + quad.d0
+        fls, qls = [fl[i] for i in range(4)], [ql[i] for i in range(4)]
+        thrust = thrust + jnp.sum(fl)
+        tx = tx + quad.arm * combine(a[1], fls, positive_first=True)
+        ty = ty + quad.arm * combine(a[2], fls, positive_first=True)
+        tz = tz + combine(a[3], qls, positive_first=True)
     return thrust, jnp.stack([tx, ty, tz])
 
 
@@ -120,11 +137,13 @@ def net_rotor_speed(quad: Quad, w):
     return combine(spins, [w[i] for i in range(4)])
 
 
-def full_rhs(quad: Quad, state: PlantState, w_sq, force_dist=None, torque_dist=None):
-    """Full 6-DOF model (Eqs 1–5, z up) with the rotor speeds held.
+def full_rhs(quad: Quad, state: PlantState, w_sq, force_dist=None, torque_dist=None, rotor_acc=None):
+    """Full 6-DOF model (Eqs 1–5, z up) at the rotor speeds ``w_sq``.
 
     Args:
-      w_sq: (4,) squared rotor speeds acting over the step [rad²/s²].
+      w_sq: (4,) squared rotor speeds [rad²/s²].
+      rotor_acc: (4,) rotor accelerations ẇ_i [rad/s²] for the spin-up reaction torque
+        ``−Iw Ω̇_r`` about body z (``Ω̇_r = Σ s_i ẇ_i``); ``None``: not modelled.
     """
     thrust, tau = forces_torques(quad, w_sq)
     R = rotation(state.ang)
@@ -146,7 +165,8 @@ def full_rhs(quad: Quad, state: PlantState, w_sq, force_dist=None, torque_dist=N
     tq = tau if torque_dist is None else tau + torque_dist
     dwx = (tq[0] - (iz - iy) * wy * wz - quad.iw * wy * om_r) / ix - quad.c1 * wx
     dwy = (tq[1] - (ix - iz) * wx * wz + quad.iw * wx * om_r) / iy - quad.c1 * wy
-    dwz = (tq[2] - (iy - ix) * wx * wy) / iz - quad.c1 * wz
+    yaw = tq[2] if rotor_acc is None else tq[2] - quad.iw * net_rotor_speed(quad, rotor_acc)
+    dwz = (yaw - (iy - ix) * wx * wy) / iz - quad.c1 * wz
     return PlantState(
         pos=state.vel,
         vel=acc,
@@ -154,3 +174,33 @@ def full_rhs(quad: Quad, state: PlantState, w_sq, force_dist=None, torque_dist=N
         rate=jnp.stack([dwx, dwy, dwz]),
         rotor=jnp.zeros_like(state.rotor),
     )
+
+
+def lag_factor(quad: Quad, t):
+    """``exp(−t/τ_m)``, the part of a rotor speed step still to come after ``t`` [s]; 0 when
+    ``τ_m = 0`` (no lag)."""
+    tau = jnp.where(quad.tau_m > 0, quad.tau_m, 1.0)
+    return jnp.where(quad.tau_m > 0, jnp.exp(-t / tau), 0.0)
+
+
+def rotor_rhs(quad: Quad, w, w_cmd):
+    """First-order motor: ``ẇ = (w_cmd − w)/τ_m`` [rad/s²]; 0 when ``τ_m = 0`` (the rotors
+    follow the command at once)."""
+    tau = jnp.where(quad.tau_m > 0, quad.tau_m, 1.0)
+    return jnp.where(quad.tau_m > 0, (w_cmd - w) / tau, jnp.zeros_like(w))
+
+
+def plant_rhs(
+    quad: Quad, state: PlantState, w_cmd, force_dist=None, torque_dist=None, spin_up: bool = False
+) -> PlantState:
+    """The full model with its motors (``docs/model.md``): the body at the rotor speeds
+    ``state.rotor`` (:func:`full_rhs`) and ``ẇ = (w_cmd − w)/τ_m`` (:func:`rotor_rhs`).
+
+    Args:
+      w_cmd: (4,) commanded rotor speeds [rad/s], after the limits.
+      spin_up: add the spin-up reaction torque ``−Iw Ω̇_r`` about body z.
+    """
+    w = state.rotor
+    w_dot = rotor_rhs(quad, w, w_cmd)
+    d = full_rhs(quad, state, w * w, force_dist, torque_dist, rotor_acc=w_dot if spin_up else None)
+    return d._replace(rotor=w_dot)

@@ -35,14 +35,21 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
-from ._dynamics import PlantState, euler_rates, full_rhs, mix, reduced_rhs
+from ._dynamics import PlantState, euler_rates, lag_factor, mix, net_rotor_speed, plant_rhs, reduced_rhs
 from ._errors import ConfigError
-from ._fields import Leaf, leaf, pytree_dataclass
+from ._fields import Leaf, leaf, pytree_dataclass, static
 from ._math import spow
 from ._registry import register
-from ._vehicle import c2, hover_speed, max_rotor_speed_sq
+from ._vehicle import (
+    c2,
+    has_thrust_curve,
+    hover_speed,
+    max_rotor_speed_sq,
+    min_rotor_speed_sq,
+    speed_sq_for_thrust,
+)
 
-__all__ = ["Reduced", "Full", "has_rotor_speeds"]
+__all__ = ["Reduced", "Full", "has_rotor_speeds", "motor_step"]
 
 
 def has_rotor_speeds(model) -> bool:
@@ -92,14 +99,40 @@ class Reduced:
 @pytree_dataclass
 class Full:
     """Full 6-DOF model (Eqs 1–5) with rotor speeds, gyroscopic and Coriolis terms, C1
-    damping, an altitude PD loop, rotor mixing, saturation to ``[0, w_max]`` and an
-    optional first-order motor lag."""
+    damping, an altitude PD loop, rotor mixing, rotor speed limits, an optional first-order
+    motor lag (exact within the step), thrust and torque curves and, optionally, the
+    spin-up reaction torque (``docs/model.md``)."""
 
     name = "full"
     has_rotor_speeds = True
-    reads = ("mass", "arm", "ix", "iy", "iz", "iw", "b", "d", "g", "c1", "k_rd", "thrust_to_weight", "tau_m")
+    reads = (
+        "mass",
+        "arm",
+        "ix",
+        "iy",
+        "iz",
+        "iw",
+        "b",
+        "d",
+        "g",
+        "c1",
+        "k_rd",
+        "thrust_to_weight",
+        "tau_m",
+        "rotor_speed_min",
+        "rotor_speed_max",
+        "b0",
+        "b1",
+        "d0",
+        "d1",
+    )
     kp_z: Leaf = leaf(4.0, "altitude loop kpz", "1/s^2", check="positive")
     kd_z: Leaf = leaf(4.0, "altitude loop kdz", "1/s", check="positive")
+    spin_up: bool = static(
+        False,
+        "spin-up reaction torque -Iw dOmega_r/dt about body z when rotor speeds change (docs/model.md)",
+        choices=(False, True),
+    )
 
     def init(self, plant, ini, zeros) -> PlantState:
         return _initial_state(ini, zeros, jnp.full(4, hover_speed(plant), zeros.dtype))
@@ -111,13 +144,23 @@ class Full:
         return euler_rates(ang, rate)
 
     def check(self, cfg, key: str) -> None:
-        """Cross-field rule (``quadjax.config.validate``): the simulated vehicle must be able to
-        hover, ``plant.thrust_to_weight >= 1`` (concrete values)."""
+        """Cross-field rules (``quadjax.config.validate``, concrete values): the simulated
+        vehicle must be able to hover, ``plant.thrust_to_weight >= 1``; curve terms need
+        ``rotor_curve = "polynomial"``; ``rotor_speed_min < rotor_speed_max`` when that is set."""
         ttw = np.asarray(cfg.plant.thrust_to_weight)
         if np.any(ttw < 1.0):
             raise ConfigError(
                 "plant.thrust_to_weight", ttw.tolist(), "must be >= 1 (the vehicle must be able to hover)"
             )
+        for side in ("quad", "plant"):
+            v = getattr(cfg, side)
+            for f in ("b0", "b1", "d0", "d1"):
+                x = np.asarray(getattr(v, f))
+                if v.rotor_curve != "polynomial" and np.any(x != 0):
+                    raise ConfigError(f"{side}.{f}", x.tolist(), f"acts only with {side}.rotor_curve = 'polynomial'")
+            lo, hi = np.asarray(v.rotor_speed_min), np.asarray(v.rotor_speed_max)
+            if np.any((hi > 0) & (lo >= hi)):
+                raise ConfigError(f"{side}.rotor_speed_min", lo.tolist(), f"must be below {side}.rotor_speed_max")
 
     def thrust(self, q, tp, m_pos, m_vel, m_ang):
         """Altitude loop: total thrust [N] for ``z̈ = z̈d + kpz (zd − z) + kdz (żd − ż)``."""
@@ -132,13 +175,41 @@ class Full:
         q, qp = cfg.quad, cfg.plant
         m_pos, m_vel, m_ang = meas
         w_sq_cmd = mix(q, self.thrust(q, tp, m_pos, m_vel, m_ang), u)
-        w_sq_sat = jnp.clip(w_sq_cmd, 0.0, max_rotor_speed_sq(qp))
-        saturated = jnp.any(w_sq_sat != w_sq_cmd).astype(a.dtype)
+        # The mixer asks each rotor for the thrust b w² (nominal b); on a thrust curve the
+        # nominal curve is inverted for the speed that gives it.
+        w_sq_want = speed_sq_for_thrust(q, q.b * w_sq_cmd) if has_thrust_curve(q) else w_sq_cmd
+        w_sq_sat = jnp.clip(w_sq_want, min_rotor_speed_sq(qp), max_rotor_speed_sq(qp))
+        saturated = jnp.any(w_sq_sat != w_sq_want).astype(a.dtype)
         w_cmd = spow(w_sq_sat, 0.5)  # sqrt with a finite derivative at a rotor clipped to 0
-        tau_safe = jnp.where(qp.tau_m > 0, qp.tau_m, 1.0)
-        lag = jnp.where(qp.tau_m > 0, jnp.exp(-dt / tau_safe), 0.0)
-        rotor = w_cmd + (state.rotor - w_cmd) * lag
-        w_sq = rotor * rotor
         f_d, t_d = (None, None) if dist is None else dist
-        nxt = cfg.integrator(lambda s: full_rhs(qp, s, w_sq, f_d, t_d), state._replace(rotor=rotor), dt)
-        return nxt._replace(rotor=rotor), rotor, saturated
+        nxt = motor_step(qp, state, w_cmd, dt, cfg.integrator, f_d, t_d, spin_up=self.spin_up)
+        return nxt, nxt.rotor, saturated
+
+
+def motor_step(quad, state: PlantState, w_cmd, h, integrator, force_dist=None, torque_dist=None, spin_up=False):
+    """Advance the full model with its motors by ``h`` at the command ``w_cmd`` (4,) [rad/s]
+    (``docs/model.md``, "Motor dynamics").
+
+    The first-order lag is solved exactly within the step: the rotors run at
+    ``w(t) = w_cmd + (w0 − w_cmd) e^{−t/τ_m}`` (a local clock ``t`` integrated with the
+    state), so every stage of the integrator sees the speed of its own time and the step
+    ends on the exact lagged speed.  With ``spin_up`` the rotors' change of momentum acts
+    on the body: ``−Iw Ω̇_r`` about z, and for ``τ_m = 0`` (speeds that jump) the impulse
+    ``Δω_z = −Iw ΔΩ_r / Iz`` at the start of the step.
+    """
+    w0 = state.rotor
+    if spin_up:
+        jump = jnp.where(quad.tau_m > 0, 0.0, net_rotor_speed(quad, w_cmd) - net_rotor_speed(quad, w0))
+        state = state._replace(rate=state.rate.at[2].add(-quad.iw * jump / quad.iz))
+
+    def rotor_at(t):
+        return w_cmd + (w0 - w_cmd) * lag_factor(quad, t)
+
+    def rhs(y):
+        s, t = y
+        d = plant_rhs(quad, s._replace(rotor=rotor_at(t)), w_cmd, force_dist, torque_dist, spin_up=spin_up)
+        return d, jnp.ones_like(t)
+
+    clock = jnp.zeros((), w0.dtype)
+    nxt, _ = integrator(rhs, (state._replace(rotor=rotor_at(clock)), clock), h)
+    return nxt._replace(rotor=rotor_at(h + clock))
