@@ -24,6 +24,7 @@ _ALLOWED = {
     "nonneg": ">= 0",
     "any": "finite",
     "ge1": "integer >= 1",
+    "ge0": "integer >= 0",
     "frame": ", ".join(FRAMES) + " (registered layouts)",
 }
 _HEADER = ["| key | default | unit | allowed | meaning |", "|---|---|---|---|---|"]

@@ -3,8 +3,8 @@ presets.
 
 A ``Config`` is a pytree: numbers are leaves, choices are the types of its variant fields
 (``mechanism``, ``model``, ``integrator``, ``smoothing``, ``trajectory``, ``disturbance``,
-``noise``, ``adapt.regressor``, ``controller``), sizes and the ``metrics`` computed are
-static.  ``quad`` is the nominal vehicle the
+``noise``, ``adapt.regressor``, ``controller``), sizes (``latency.buffer``) and the
+``metrics`` computed are static.  ``quad`` is the nominal vehicle the
 controller is designed with; ``plant`` the simulated vehicle, always explicit (equal to
 ``quad`` unless given).  Read top-down, the sections follow the paper's Fig. 3.
 """
@@ -20,6 +20,7 @@ from ..core._controllers import AdaptivePD
 from ..core._disturbance import NoDisturbance, NoNoise
 from ..core._fields import Leaf, choice, leaf, pytree_dataclass, static
 from ..core._integrators import Euler
+from ..core._latency import Latency
 from ..core._mechanisms import MITHOSM
 from ..core._metrics import default_metrics
 from ..core._models import Reduced
@@ -98,6 +99,7 @@ class Config:
     smoothing: Any = choice(Exact, "switching laws: exact, or smooth surrogates for gradients", "smoothing")
     disturbance: Any = choice(NoDisturbance, "external force and torque", "disturbance")
     noise: Any = choice(NoNoise, "sensor noise", "noise")
+    latency: Latency = dataclasses.field(default_factory=Latency)
     init: Initial = dataclasses.field(default_factory=Initial)
     sim: Sim = dataclasses.field(default_factory=Sim)
     metrics: tuple = dataclasses.field(

@@ -51,6 +51,7 @@ _CHECK_TEXT = {
     "nonneg": "must be a finite number >= 0",
     "any": "must be a finite number",
     "ge1": "must be an integer >= 1",
+    "ge0": "must be an integer >= 0",
 }
 
 
@@ -252,11 +253,11 @@ def _coerce_static(key, value, meta):
     if check == "frame":
         check_frame(key, value)
         return value
-    if check == "ge1":
-        top = meta.get("maximum") or MAX_INT
-        if not (isinstance(value, (int, np.integer)) and not isinstance(value, bool)) or not 1 <= value <= top:
+    if check in ("ge1", "ge0"):
+        top, bottom = meta.get("maximum") or MAX_INT, int(check == "ge1")
+        if not (isinstance(value, (int, np.integer)) and not isinstance(value, bool)) or not bottom <= value <= top:
             raise ConfigError(
-                key, value, _CHECK_TEXT["ge1"] + f" and <= {top}" + (" (int32)" if top == MAX_INT else "")
+                key, value, _CHECK_TEXT[check] + f" and <= {top}" + (" (int32)" if top == MAX_INT else "")
             )
         return int(value)
     if not _is_number(value) or not np.isfinite(value) or (check == "positive" and not value > 0):

@@ -84,6 +84,43 @@ def _sim(cfg) -> None:
         raise ConfigError("sim.t0", float(np.asarray(sim.t0)), f"must be < sim.duration = {sim.duration}")
 
 
+def _latency(cfg) -> None:
+    """``latency.buffer`` an integer >= 0 and at most the run's steps; a concrete
+    ``latency.delay`` shorter than the run and, with a set ``buffer``, inside it."""
+    from ._config import num_steps
+
+    lat, sim = getattr(cfg, "latency", None), cfg.sim
+    if lat is None:
+        return
+    n = num_steps(sim)
+    b = lat.buffer
+    if not isinstance(b, (int, np.integer)) or isinstance(b, bool) or not 0 <= b <= n:
+        raise ConfigError(
+            "latency.buffer",
+            b,
+            f"must be an integer >= 0 and <= the number of steps ({n}); 0 sizes it from latency.delay",
+        )
+    if is_traced(lat.delay):
+        return
+    d = np.asarray(lat.delay, dtype=np.float64)
+    shown = d.tolist()
+    if not np.all(np.isfinite(d)) or not np.all(d >= 0):
+        raise ConfigError("latency.delay", shown, "must be a finite number >= 0 (seconds)")
+    worst = float(np.max(d)) if d.size else 0.0
+    if worst >= sim.duration:
+        raise ConfigError(
+            "latency.delay", shown, f"is longer than the run: must be < sim.duration = {sim.duration:g} s"
+        )
+    if b and worst / sim.dt > b * (1 + 1e-9):
+        need = math.ceil(worst / sim.dt - 1e-9)
+        raise ConfigError(
+            "latency.buffer",
+            b,
+            f"holds delays up to {b} steps ({b * sim.dt:g} s) but latency.delay = {worst:g} s needs "
+            f"at least {need}; set latency.buffer >= {need}, or 0 to size it automatically",
+        )
+
+
 def variants(obj, prefix: str = "") -> Iterator[tuple[str, object]]:
     """``(key, object)`` of every variant of ``obj`` (its choice fields, nested ones too,
     and each object of a tuple of named objects, such as a tuple of metrics), in field
@@ -165,4 +202,5 @@ def validate(cfg, dtype=None) -> None:
     if dtype is not None:
         _representable("", cfg, dtype)
     _sim(cfg)
+    _latency(cfg)
     _cross_field(cfg)

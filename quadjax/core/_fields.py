@@ -6,8 +6,8 @@ read by the key-path module (validation) and by the generated ``docs/config.md``
 
 * ``doc``: what it is, with frame and unit;
 * ``shape``: ``()``, ``(3,)`` (per axis: roll φ, pitch θ, yaw ψ) or another fixed shape;
-* ``check``: the allowed range, one of ``positive``, ``nonneg``, ``any``, ``ge1``
-  (integer ≥ 1);
+* ``check``: the allowed range, one of ``positive``, ``nonneg``, ``any``, ``ge1``, ``ge0``
+  (integer ≥ 1, ≥ 0);
 * ``choices``: for static fields that take one of a few values.
 
 A field whose value is itself a record (a mechanism's differentiator) is a ``child``.

@@ -7,8 +7,9 @@ Eq 15) → plant model and integrator → metrics.
 ``init(cfg, dtype)`` builds the state, ``step(cfg, state) -> (state, Record)`` advances it
 by ``sim.dt``.  The controller (``cfg.controller``, ``core/_controllers.py``) is designed
 with the nominal ``cfg.quad``; the plant is ``cfg.plant``.  Sensor noise corrupts what the
-controller sees; the metrics (``cfg.metrics``) use the true state.  Both functions are
-pure; ``quadjax.rollout`` scans ``step`` over a horizon.
+controller sees; with a delay line (``cfg.latency``, ``core/_latency.py``) it sees the
+measurement ``latency.delay`` old.  The metrics (``cfg.metrics``) use the true state.
+Both functions are pure; ``quadjax.rollout`` scans ``step`` over a horizon.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ import jax
 import jax.numpy as jnp
 
 from ._controllers import Observation
+from ._latency import init_line, push_and_read
 from ._metrics import Carry, accum_init, accumulate, gain_runaway
 from ._vehicle import c2
 
@@ -32,6 +34,9 @@ class State(NamedTuple):
     plant: Any  # the vehicle (the model's state: ``PlantState`` for the built-ins)
     controller: Any  # the controller's own state (``AdaptivePDState`` for the paper's)
     acc: Carry  # running sums of the metrics and the failure bookkeeping
+    # (latency.buffer + 1, 12) ring of past measurements (m_pos, m_vel, m_ang, m_rate), slot
+    # k mod (buffer + 1) written at step k; None without a delay line (latency.buffer = 0)
+    delay_line: Any = None
 
     # The paper controller's parts, as 0.2 read them (``state.adaptive.kappa_p``).
     @property
@@ -81,11 +86,17 @@ def cast(cfg, dtype):
 def init(cfg, dtype) -> State:
     """The state at ``t = 0`` (``cfg`` already cast to ``dtype``)."""
     z3 = jnp.zeros(3, dtype)
+    plant = cfg.model.init(cfg.plant, cfg.init, z3)
+    line = None
+    if cfg.latency.buffer:  # the delay line starts full of the initial state's (noise-free) measurement
+        pos, vel = cfg.model.observe(plant, cfg.trajectory(jnp.zeros((), dtype)))
+        line = init_line(cfg.latency.buffer, (pos, vel, plant.ang, plant.rate))
     return State(
         k=jnp.zeros((), jnp.int32),
-        plant=cfg.model.init(cfg.plant, cfg.init, z3),
+        plant=plant,
         controller=cfg.controller.init(cfg, z3),
         acc=accum_init(z3, cfg.metrics),
+        delay_line=line,
     )
 
 
@@ -96,6 +107,11 @@ def step(cfg, s: State):
     tp = cfg.trajectory(t)
     pos, vel = cfg.model.observe(s.plant, tp)
     m_pos, m_vel, m_ang, m_rate = cfg.noise.measure(s.k, pos, vel, s.plant.ang, s.plant.rate)
+    line = s.delay_line
+    if line is not None:  # control latency: what the controller sees is latency.delay old
+        line, (m_pos, m_vel, m_ang, m_rate) = push_and_read(
+            line, s.k, (m_pos, m_vel, m_ang, m_rate), cfg.latency.delay, dt
+        )
     obs = Observation(m_pos, m_vel, m_ang, m_rate, cfg.model.angle_rates(m_ang, m_rate))
     command, controller, shown = cfg.controller.update(cfg, s.controller, obs, tp, s.k, dt)
     a = command.accel
@@ -119,4 +135,6 @@ def step(cfg, s: State):
         lambda old, new: jnp.where(stop, old, new), (s.plant, s.controller), (plant, controller)
     )
     plant_next, controller_next = nxt
-    return State(s.k + 1, plant_next, controller_next, acc), record
+    if line is not None:
+        line = jnp.where(stop, s.delay_line, line)
+    return State(s.k + 1, plant_next, controller_next, acc, line), record

@@ -17,6 +17,7 @@ import jax
 import jax.numpy as jnp
 
 from . import _loop
+from ._latency import sized
 from ._loop import Record, State
 from ._metrics import Metrics, finalize
 
@@ -70,9 +71,12 @@ def num_steps(sim) -> int:
 
 
 def initial_state(cfg, dtype) -> State:
-    """The state at ``t = 0`` (no checks: ``quadjax.config.init_state`` checks the config first)."""
+    """The state at ``t = 0`` (no checks: ``quadjax.config.init_state`` checks the config first).
+
+    A concrete ``latency.delay > 0`` with ``latency.buffer = 0`` gets a delay line sized
+    for it (``core._latency.sized``); ``step_state`` reads its capacity from the state."""
     dtype = jnp.dtype(dtype)
-    return _loop.init(_loop.cast(cfg, dtype), dtype)
+    return _loop.init(_loop.cast(sized(cfg), dtype), dtype)
 
 
 def step_state(cfg, state: State):
@@ -137,7 +141,10 @@ _run_jit = jax.jit(_run, static_argnames=("log", "dtype", "checkpoint"))
 
 def run(cfg, *, log: bool = True, dtype=None, jit: bool = True, checkpoint=Checkpoint()) -> Result:
     """``quadjax.simulate`` without its checks (the config is assumed valid): one compiled
-    ``lax.scan`` over the horizon; ``Result.config`` is ``cfg``."""
+    ``lax.scan`` over the horizon; ``Result.config`` is ``cfg``.  A concrete
+    ``latency.delay > 0`` with ``latency.buffer = 0`` runs with a delay line sized for it
+    (``core._latency.sized``; ``Result.config`` keeps ``buffer = 0``)."""
     dtype = jnp.dtype(dtype or float_dtype())
-    r = _run_jit(cfg, log=log, dtype=dtype, checkpoint=checkpoint) if jit else _run(cfg, log, dtype, checkpoint)
+    c = sized(cfg)
+    r = _run_jit(c, log=log, dtype=dtype, checkpoint=checkpoint) if jit else _run(c, log, dtype, checkpoint)
     return r._replace(config=cfg)  # outside the compiled program: the numbers are untouched
