@@ -1,6 +1,7 @@
 """Advice on settings that cannot act in a run: a disturbance outside the run's window
 (``active_window()`` on its class), a vehicle parameter the chosen model does not read
-(``reads``, ``force_reads`` on its class), sensor noise with every deviation zero,
+(``reads``, ``force_reads`` on its class), sensor noise with every deviation zero, a
+traced ``latency.delay`` without a delay line,
 a swept, tuned or analysed key the chosen mechanism ignores, keys that act only through
 their product (``products()`` on the mechanism), a sweep ranked by an index that is
 degenerate for what it sweeps.
@@ -9,7 +10,7 @@ degenerate for what it sweeps.
 messages; ``warn_inert`` raises each as a ``QuadjaxInertSettingWarning`` (once per
 distinct message and call).  ``simulate`` and ``run_paper`` give a config's own advice
 (``advise_run``) unless a study that has said it already runs them (``advised()``).
-Only concrete values are checked: a traced value is never inspected.  A vehicle field
+Only concrete values are checked: a traced value is never inspected (only whether it is traced).  A vehicle field
 counts as set when it differs from the nearest preset's vehicle (``paper``, ``os4`` and the vehicle
 presets of ``quadjax.config.VEHICLES``).
 ``disturbance_text`` says in words when the disturbance acts (``"gust acts on [10, 12] s"``).
@@ -285,6 +286,18 @@ def _noise_advice(cfg, varied: set[str]) -> list[str]:
     ]
 
 
+def _latency_advice(cfg) -> list[str]:
+    """A traced ``latency.delay`` without a delay line (``latency.buffer = 0``): it cannot act."""
+    lat = getattr(cfg, "latency", None)
+    if lat is None or lat.buffer or _concrete(lat.delay) is not None:
+        return []
+    return [
+        "latency.delay: traced (under jit, vmap or grad) with latency.buffer = 0: there is no delay line, so "
+        "the delay does not act and its gradient is zero; set latency.buffer to the largest delay in steps "
+        "plus 2 (docs/model.md), or vary it through quadjax.sweep or tune, which size the delay line"
+    ]
+
+
 def ignored_keys(mechanism) -> dict[str, str]:
     """Keys the mechanism never reads, with the reason.  A mechanism may declare its own
     with an ``ignores()`` method returning ``{key: reason}``."""
@@ -401,6 +414,7 @@ def advice(
         _disturbance_advice(cfg, varied)
         + _vehicle_advice(cfg, roles)
         + _noise_advice(cfg, varied)
+        + _latency_advice(cfg)
         + _controller_advice(cfg, roles)
         + _mechanism_advice(cfg, roles)
         + _product_advice(cfg, roles)

@@ -41,6 +41,7 @@ __all__ = [
     "check_mechanism_names",
     "check_design",
     "check_keys",
+    "size_delay_lines",
 ]
 
 #: Design names: a grid, i.i.d. uniform (or log-uniform) samples, and the scrambled,
@@ -350,6 +351,29 @@ def validate_spec(cfg: Config, spec: SweepSpec) -> None:
             raise ConfigError(
                 k, float(vals.max()), f"must stay < sim.duration = {cfg.sim.duration} (the L2 window would be empty)"
             )
+
+
+def size_delay_lines(mcfgs: dict[str, Config], keys: Sequence[str], points: np.ndarray) -> dict[str, Config]:
+    """Each config with a delay line for the largest ``latency.delay`` it will run (its own
+    or a swept value: ``core._latency.sized``); a swept delay longer than the run, or than a
+    set ``latency.buffer`` holds, is refused (the ``ConfigError`` of ``validate``)."""
+    from ..core._latency import sized
+
+    cols = [j for j, k in enumerate(keys) if k == "latency.delay"]
+    if not cols:
+        return {m: sized(c) for m, c in mcfgs.items()}
+    worst = float(np.max(points[:, cols[0]])) if points.shape[0] else 0.0
+    out = {}
+    for m, c in mcfgs.items():
+        d = max(worst, float(np.max(np.asarray(c.latency.delay, dtype=np.float64))))
+        try:
+            validate(set_value(c, "latency.delay", d))  # the range, the run's length, a set buffer
+        except ConfigError as exc:
+            raise ConfigError(
+                "params.latency.delay" if exc.key == "latency.delay" else exc.key, exc.value, exc.allowed
+            ) from None
+        out[m] = sized(c, d)
+    return out
 
 
 # ---------------------------------------------------------------------- designs

@@ -43,6 +43,7 @@ from ._designs import (
     check_keys,
     design_points,
     mechanism_configs,
+    size_delay_lines,
     validate_spec,
 )
 from ._progress import Progress
@@ -290,10 +291,12 @@ def _table(results: dict, plan: _Plan) -> SweepResult:
 
 
 def _points(cfg: Config, spec: SweepSpec, points) -> tuple[dict[str, Config], np.ndarray]:
-    """The mechanism configs and the design, checked."""
+    """The mechanism configs (with their delay lines sized for the design) and the design, checked."""
+    keys = [p.key for p in spec.params]
     if points is None:
         validate_spec(cfg, spec)
-        return mechanism_configs(cfg, spec), design_points(spec)
+        points = design_points(spec)
+        return size_delay_lines(mechanism_configs(cfg, spec), keys, points), points
     # a given design (e.g. Monte Carlo samples): check the keys and the shape only
     points = np.asarray(points, dtype=np.float64)
     check_design(dataclasses.replace(spec, design="grid"))
@@ -301,7 +304,7 @@ def _points(cfg: Config, spec: SweepSpec, points) -> tuple[dict[str, Config], np
     check_keys(mcfgs, [p.key for p in spec.params])
     if points.ndim != 2 or points.shape[1] != len(spec.params) or points.shape[0] < 1:
         raise ConfigError("points", list(points.shape), f"must be (members, {len(spec.params)})")
-    return mcfgs, points
+    return size_delay_lines(mcfgs, keys, points), points
 
 
 def _default_chunk(cfg, points, out, memory_budget, dtype, resume: bool, executor) -> int:

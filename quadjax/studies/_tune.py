@@ -240,6 +240,52 @@ def _log_bounds(keys: Sequence[str], x0: np.ndarray, bounds, mechanism: str) -> 
     return lo, hi
 
 
+#: Without a bound, a tuned ``latency.delay`` may grow to this many times its start (the
+#: delay line's capacity, at most the run); the capacity is its upper bound.
+DELAY_HEADROOM = 4.0
+
+
+def _delay_line(cfg: Config, keys: Sequence[str], x0: np.ndarray, hi: np.ndarray) -> tuple[Config, np.ndarray]:
+    """``cfg`` with a delay line for every delay the tuning can reach, and the log upper
+    bounds with the line's capacity as the bound of a tuned ``latency.delay``."""
+    from ..config._validate import validate
+    from ..core._latency import line_size, sized
+    from ..core._simulate import num_steps
+
+    if "latency.delay" not in keys:
+        return sized(cfg), hi
+    validate(cfg)  # the start: shorter than the run, inside a set buffer
+    i, dt, n = keys.index("latency.delay"), cfg.sim.dt, num_steps(cfg.sim)
+    if np.isfinite(hi[i]):  # a given bound: it must fit in the run (and a set buffer)
+        top = math.exp(hi[i])
+        try:
+            validate(cfg.set("latency.delay", top))
+        except ConfigError as exc:
+            raise ConfigError("--bounds", f"latency.delay=...:{top:g}", f"{exc.key}: {exc.allowed}") from None
+    else:
+        top = max(float(x0[i]), min(DELAY_HEADROOM * float(x0[i]), cfg.sim.duration - dt))
+    buffer = cfg.latency.buffer or line_size(top, dt, n)
+    cfg = cfg.replace(latency=dataclasses.replace(cfg.latency, buffer=buffer))
+    hi = hi.copy()
+    hi[i] = min(hi[i], math.log(buffer * dt))
+    return cfg, hi
+
+
+def _delay_note(keys: Sequence[str], values, hi: np.ndarray, buffer: int, dt: float) -> list[str]:
+    """A message when the tuned delay ends at the delay line's capacity (its upper bound)."""
+    if "latency.delay" not in keys:
+        return []
+    i = keys.index("latency.delay")
+    cap = buffer * dt
+    if not (math.isclose(math.log(cap), hi[i]) and float(values[i]) >= cap * (1 - 1e-6)):
+        return []
+    return [
+        f"latency.delay: tuned to {float(values[i]):g} s, the capacity of the delay line ({buffer} steps of "
+        f"sim.dt = {dt:g} s), which bounds it: the best delay may lie beyond; give --bounds "
+        f"latency.delay=LOW:HIGH (or a larger latency.buffer) to search further"
+    ]
+
+
 def start_points(x0: np.ndarray, lo: np.ndarray, hi: np.ndarray, starts: int, spread: float, seed: int) -> np.ndarray:
     """(starts, P) log-space guesses: ``log x0`` first, then log-normal perturbations of it."""
     rng = np.random.default_rng(seed)
@@ -498,7 +544,10 @@ def tune(
         ε = 1e-5 stalled Twisting and HOSM.
       starts: number of initial guesses, ``vmap``-ed; the first is ``cfg``'s values, the
         others log-normal perturbations of it with standard deviation ``spread``.
-      bounds: optional ``{key: (low, high)}``; the start must lie inside.
+      bounds: optional ``{key: (low, high)}``; the start must lie inside.  A tuned
+        ``latency.delay`` runs with a delay line for its upper bound (default: the
+        capacity ``latency.buffer`` when set, else ``DELAY_HEADROOM`` times the start,
+        at most the run), which bounds it; ending at that capacity is warned about.
       robust: optimise the mean or CVaR of the cost over perturbed plants.
       eval_every: record candidates every this many steps for the final exact evaluation.
       grad_mode: ``"forward"``, ``"reverse"`` or ``"auto"`` (``quadjax.studies._gradients.value_and_grad``:
@@ -517,6 +566,8 @@ def tune(
     x0 = _check_request(cfg, keys, steps, starts, robust)
     notes = warn_inert(cfg, tuned_keys=keys, perturbed_keys=_robust_keys(robust))
     lo, hi = _log_bounds(keys, x0, bounds, mech)
+    given = cfg
+    cfg, hi = _delay_line(cfg, keys, x0, hi)  # a tuned delay: bounded by the delay line's capacity
     dtype = np.dtype(dtype or float_dtype())
     opt = optimizer or optax.adam(learning_rate)
     check_optimizer(opt)
@@ -545,4 +596,7 @@ def tune(
         weights=dataclasses.asdict(weights),
         robust=None if robust is None else dataclasses.asdict(robust),
     )
-    return _result(exact_base, keys, x0, values, cand, exact, best, history, notes)
+    notes.extend(warn_inert([], extra=_delay_note(keys, values, hi, cfg.latency.buffer, cfg.sim.dt), stacklevel=3))
+    res = _result(exact_base, keys, x0, values, cand, exact, best, history, notes)
+    res.config = res.config.replace(latency=dataclasses.replace(res.config.latency, buffer=given.latency.buffer))
+    return res
