@@ -155,6 +155,23 @@ def check_params(cfg: Config, params: Sequence[str] | None) -> list[str]:
     return keys
 
 
+def _with_line(cfg: Config, keys: Sequence[str], factor: float = 1.0) -> Config:
+    """``cfg`` with a delay line for an analysed ``latency.delay`` up to ``factor`` times its
+    value (refused past the run or a set buffer) or for its own concrete delay
+    (``core._latency.sized``): the analysed value is traced, so it cannot size it."""
+    from ..config._validate import validate
+    from ..core._latency import sized
+
+    if "latency.delay" not in keys:
+        return sized(cfg)
+    top = float(np.max(_base(cfg, "latency.delay"))) * factor
+    try:
+        validate(set_value(cfg, "latency.delay", top))
+    except ConfigError as exc:
+        raise ConfigError("ranges.latency.delay", f"x{factor:g} = {top:g} s", f"{exc.key}: {exc.allowed}") from None
+    return sized(cfg, top)
+
+
 def _scaled(cfg: Config, keys: Sequence[str], bases: Sequence[np.ndarray], s):
     """``cfg`` with parameter ``j`` at ``bases[j] · exp(s[j])`` (``s`` may be traced)."""
     for j, (k, b) in enumerate(zip(keys, bases)):
@@ -204,6 +221,7 @@ def elasticities(cfg: Config, params: Sequence[str] | None = None, *, dtype=None
 
     validate(cfg)
     keys = check_params(cfg, params)
+    cfg = _with_line(cfg, keys)
     dtype = jnp.dtype(dtype or float_dtype())
     f = _index_fn(cfg, keys, dtype)
 
@@ -448,6 +466,7 @@ def sobol(
         s1 = st = np.full((len(index_names(cfg.metrics)) + 1, 1), np.nan)
         return dict(out, **_sobol_fields(s1, st, 0, 0), note=ONE_PARAMETER)
     total = n * (len(keys) + 2)
+    cfg = _with_line(cfg, keys, rng_.get("latency.delay", (1.0, 1.0))[1])
     batch = _Batch(cfg, keys, min(n, 256), total, dtype, progress, executor)
     low = np.log([rng_[k][0] for k in keys])
     high = np.log([rng_[k][1] for k in keys])
