@@ -121,7 +121,10 @@ def push_and_read(line, k, meas, delay, dt):
     r = jnp.round(d)
     eps = jnp.finfo(line.dtype).eps
     snap = jnp.where(jnp.abs(d - r) <= 8 * eps * jnp.maximum(1.0, d), r, d)
-    d = jnp.clip(d + jax.lax.stop_gradient(snap - d), 0.0, cap)  # value: snap; derivative: 1/dt
+    d = d + jax.lax.stop_gradient(snap - d)  # value: snap; derivative: 1/dt
+    # clamped to [0, cap] with where, not clip: at a bound the derivative is the inside one
+    # (clip's maximum would halve it at delay 0)
+    d = jnp.where(d < 0, 0.0, jnp.where(d > cap, float(cap), d))
     n = jnp.floor(jax.lax.stop_gradient(d))
     f = d - n
     n = n.astype(jnp.int32)
