@@ -226,21 +226,26 @@ def test_delay_sweep_finds_a_delay_margin():
 
 
 def test_tune_runs_with_a_delay_and_tunes_it():
+    """Tuning with a nonzero delay, the delay itself among the tuned keys: without a bound
+    the delay line holds 4x the start, which bounds the delay."""
     cfg = _cfg(**{"sim.duration": 0.2, "latency.delay": 0.01})
-    r = qj.tune(cfg, ["reference.zeta"], steps=2, progress=False)
-    assert np.isfinite(r.tuned_cost) and float(r.config.latency.delay) == 0.01
     r = qj.tune(cfg, ["latency.delay", "reference.zeta"], steps=2, progress=False)
     d = r.tuned_values["latency.delay"]
-    assert 0 < d <= 0.04 + 1e-12 and np.isfinite(r.tuned_cost)  # the delay line holds 4x the start
+    assert 0 < d <= 0.04 + 1e-12 and np.isfinite(r.tuned_cost) and r.tuned_cost <= r.initial_cost
     assert r.config.latency.buffer == 0  # the tuned config sizes its own delay line
-    qj.simulate(r.config, log=False)  # and it runs
+    assert np.isfinite(float(qj.simulate(r.config, log=False).metrics.pos_rms_total))
 
 
 def test_tune_warns_at_the_delay_lines_capacity():
-    """A delay tuned up to the capacity of its delay line (its upper bound) is said."""
-    cfg = _cfg(**{"sim.duration": 0.2, "latency.delay": 0.01, "latency.buffer": 10})
-    with pytest.warns(QuadjaxInertSettingWarning, match="capacity of the delay line"):
-        r = qj.tune(cfg, ["latency.delay"], steps=3, learning_rate=5.0, progress=False)
+    """A delay tuned up to the capacity of its delay line (its upper bound) is said; the
+    gradient at the capacity is the one from below (not zero)."""
+    cfg = _cfg(**{"sim.duration": 0.2, "latency.delay": 0.008, "latency.buffer": 10})
+    with warnings.catch_warnings(record=True) as seen:
+        warnings.simplefilter("always")
+        r = qj.tune(cfg, ["latency.delay"], steps=4, learning_rate=1.0, progress=False)
+    said = [str(w.message) for w in seen if issubclass(w.category, QuadjaxInertSettingWarning)]
+    assert len(said) == 1 and "capacity of the delay line" in said[0], said  # no zero-gradient advice
+    assert said == r.advice
     assert r.tuned_values["latency.delay"] == pytest.approx(0.01)
     assert r.config.latency.buffer == 10
 

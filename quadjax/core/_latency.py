@@ -93,9 +93,10 @@ def init_line(buffer: int, first):
 
 @jax.custom_jvp
 def _lerp(a, b, f):
-    """``a + f (b - a)``, and exactly ``a`` where ``f == 0`` (an integer delay reads the
-    stored bits); its derivative in ``f`` is ``b - a`` everywhere, ``f = 0`` included."""
-    return jnp.where(f == 0, a, a + f * (b - a))
+    """``a + f (b - a)``, and exactly ``a`` (``b``) where ``f == 0`` (``f == 1``): an
+    integer delay reads the stored bits; its derivative in ``f`` is ``b - a`` everywhere,
+    ``f = 0`` and ``f = 1`` included."""
+    return jnp.where(f == 0, a, jnp.where(f == 1, b, a + f * (b - a)))
 
 
 @_lerp.defjvp
@@ -112,7 +113,8 @@ def push_and_read(line, k, meas, delay, dt):
     With ``D = delay / dt`` (an integer to within rounding counts as that integer),
     ``n = floor(D)``, ``f = D - n``: ``(1 - f) m[k - n] + f m[k - n - 1]``.  ``D`` is
     clamped to ``[0, buffer]``: a delay beyond the capacity reads the oldest slot (the
-    checked entry points refuse such a concrete delay)."""
+    checked entry points refuse such a concrete delay); at the capacity itself ``n =
+    buffer - 1, f = 1``, so the derivative there is the one from below."""
     slots = line.shape[0]
     cap = slots - 1
     row = _row(meas).astype(line.dtype)
@@ -125,10 +127,10 @@ def push_and_read(line, k, meas, delay, dt):
     # clamped to [0, cap] with where, not clip: at a bound the derivative is the inside one
     # (clip's maximum would halve it at delay 0)
     d = jnp.where(d < 0, 0.0, jnp.where(d > cap, float(cap), d))
-    n = jnp.floor(jax.lax.stop_gradient(d))
+    n = jnp.minimum(jnp.floor(jax.lax.stop_gradient(d)), cap - 1)  # at the capacity: f = 1 of the last pair
     f = d - n
     n = n.astype(jnp.int32)
-    n1 = jnp.minimum(n + 1, cap)
+    n1 = n + 1
     a = jax.lax.dynamic_index_in_dim(line, (k - n) % slots, 0, keepdims=False)
     b = jax.lax.dynamic_index_in_dim(line, (k - n1) % slots, 0, keepdims=False)
     out = _lerp(a, b, f)
