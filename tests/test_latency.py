@@ -96,8 +96,8 @@ def _reference(cfg, delay_steps: float, steps: int):
         kk = jnp.asarray(k, jnp.int32)
         pos, m = measure(kk, plant)
         history.append(m)
-        old = lambda j: history[k - j] if k - j >= 0 else first  # noqa: E731
-        seen = tuple((1 - f) * a + f * b for a, b in zip(old(n), old(n + 1)))
+        older, newer = (history[k - j] if k - j >= 0 else first for j in (n + 1, n))
+        seen = tuple((1 - f) * a + f * b for a, b in zip(newer, older))
         out.append((np.asarray(pos), np.asarray(plant.ang)))
         plant, ctrl, u = advance(kk, plant, ctrl, seen)
         out[-1] += (np.asarray(u),)
