@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -67,7 +67,7 @@ class Vehicle:
         missing = [f for f in VEHICLE_FIELDS if f not in self.params]
         if missing:  # pragma: no cover - a registry entry must be complete
             raise ConfigError("vehicle", self.name, "preset lacks " + ", ".join(missing))
-        vals = {f: np.asarray(self.params[f].value, dtype=np.float64) for f in VEHICLE_FIELDS}
+        vals: dict[str, Any] = {f: np.asarray(self.params[f].value, dtype=np.float64) for f in VEHICLE_FIELDS}
         return Quad(**vals, frame=self.frame)
 
     def used(self, name: str) -> bool:
