@@ -152,7 +152,7 @@ def test_integer_delay_is_exactly_that_many_steps(delay, steps):
 
     assert delay / 0.01 != steps
     k = 40
-    line = jnp.arange(64.0)[:, None] * jnp.ones((64, 2))  # slot j holds j
+    line = (k - 1 - jnp.arange(64.0))[:, None] * jnp.ones((64, 2))  # the measurement of step k-1-j in slot j
     _, (got,) = push_and_read(line, jnp.int32(k), (jnp.full(2, float(k)),), jnp.asarray(delay), 0.01)
     np.testing.assert_array_equal(np.asarray(got), [k - steps, k - steps])
     _, (half,) = push_and_read(line, jnp.int32(k), (jnp.full(2, float(k)),), jnp.asarray(delay + 0.005), 0.01)

@@ -2,7 +2,7 @@
 
 The delay is a leaf (sweepable, differentiable, tunable); fractional steps are
 interpolated linearly between the two stored measurements around it.  The measurements
-live in a ring buffer (the *delay line*) carried in the loop's ``State``; its capacity
+live in a shift register (the *delay line*) carried in the loop's ``State``; its capacity
 ``latency.buffer`` (steps) is static.  ``buffer = 0`` means no delay line: the step is
 then the program without latency (nothing stored, nothing computed).  The checked entry
 points size it from a concrete ``delay`` (``sized``); sweeps and tuning size it from the
@@ -107,8 +107,11 @@ def _lerp_jvp(primals, tangents):
 
 
 def push_and_read(line, k, meas, delay, dt):
-    """Write this step's measurement ``meas`` (a tuple of arrays) into slot ``k`` of the
-    ring ``line`` and read the one ``delay`` seconds old: ``(new line, delayed meas)``.
+    """Push this step's measurement ``meas`` (a tuple of arrays) into the front of the
+    delay line ``line`` (slot ``j`` holds the measurement ``j`` steps old; the oldest drops
+    out) and read the one ``delay`` seconds old: ``(new line, delayed meas)``.  A shift, not
+    a ring index: the read position depends on the delay alone, so an unbatched delay reads
+    with a plain slice even when the loop is vmapped (``k`` is unused; kept for the caller).
 
     With ``D = delay / dt`` (an integer to within rounding counts as that integer),
     ``n = floor(D)``, ``f = D - n``: ``(1 - f) m[k - n] + f m[k - n - 1]``.  ``D`` is
@@ -118,7 +121,7 @@ def push_and_read(line, k, meas, delay, dt):
     slots = line.shape[0]
     cap = slots - 1
     row = _row(meas).astype(line.dtype)
-    line = jax.lax.dynamic_update_index_in_dim(line, row, k % slots, 0)
+    line = jnp.concatenate([row[None], line[:-1]], axis=0)
     d = jnp.asarray(delay, line.dtype) / dt
     r = jnp.round(d)
     eps = jnp.finfo(line.dtype).eps
@@ -131,8 +134,8 @@ def push_and_read(line, k, meas, delay, dt):
     f = d - n
     n = n.astype(jnp.int32)
     n1 = n + 1
-    a = jax.lax.dynamic_index_in_dim(line, (k - n) % slots, 0, keepdims=False)
-    b = jax.lax.dynamic_index_in_dim(line, (k - n1) % slots, 0, keepdims=False)
+    a = jax.lax.dynamic_index_in_dim(line, n, 0, keepdims=False)
+    b = jax.lax.dynamic_index_in_dim(line, n1, 0, keepdims=False)
     out = _lerp(a, b, f)
     parts, i = [], 0
     for m in meas:

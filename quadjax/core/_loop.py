@@ -34,8 +34,8 @@ class State(NamedTuple):
     plant: Any  # the vehicle (the model's state: ``PlantState`` for the built-ins)
     controller: Any  # the controller's own state (``AdaptivePDState`` for the paper's)
     acc: Carry  # running sums of the metrics and the failure bookkeeping
-    # (latency.buffer + 1, 12) ring of past measurements (m_pos, m_vel, m_ang, m_rate), slot
-    # k mod (buffer + 1) written at step k; None without a delay line (latency.buffer = 0)
+    # (latency.buffer + 1, 12) past measurements (m_pos, m_vel, m_ang, m_rate), slot j the one
+    # j steps old; None without a delay line (latency.buffer = 0)
     delay_line: Any = None
 
     # The paper controller's parts, as 0.2 read them (``state.adaptive.kappa_p``).
