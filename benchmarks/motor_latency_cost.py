@@ -107,7 +107,9 @@ def main(argv=None) -> int:
     ratio = loaded / plain
     worst_others = max(x["others_cpu"] for a in arms.values() for x in a["rounds"])
     quiet = worst_others < QUIET_CPU
-    verdict = ("met" if ratio >= GOAL else "NOT met") if quiet else f"not judged (loaded machine: {worst_others:.2f} CPU)"
+    verdict = (
+        ("met" if ratio >= GOAL else "NOT met") if quiet else f"not judged (loaded machine: {worst_others:.2f} CPU)"
+    )
     log(f"ratio loaded/plain = {ratio:.3f} (goal >= {GOAL}); others' CPU at most {worst_others:.2f}: {verdict}")
     result = dict(
         when=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),

@@ -230,7 +230,7 @@ VEHICLES: dict[str, Vehicle] = {
             },
             notes="Förster 2015 (System Identification of the Crazyflie 2.0, ETH) is what rotorpy cites; "
             "its thrust map is in PWM units and was not used directly. With its 72 ms motor lag the default "
-            "adaptation rate diverges on the 40 s circle (full model, MIT-HOSM, at 12.9 s); the preset sets "
+            "adaptation rate diverges on the 40 s circle (full model, MIT-HOSM, at 19.5 s); the preset sets "
             "a ten times slower one.",
             controller={"adapt.gamma_p": 5e3, "adapt.gamma_d": 5e3},
         ),
