@@ -112,8 +112,8 @@ def main(argv=None) -> int:
     )
     log(f"ratio loaded/plain = {ratio:.3f} (goal >= {GOAL}); others' CPU at most {worst_others:.2f}: {verdict}")
     result = dict(
-        when=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-        machine=dict(node=platform.node(), cpus=os.cpu_count(), python=platform.python_version()),
+        when=datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+        machine=dict(cpus=os.cpu_count(), python=platform.python_version()),
         batch=args.batch,
         horizon_s=args.horizon,
         dtype="float32",
