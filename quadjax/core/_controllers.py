@@ -49,6 +49,10 @@ class Command(NamedTuple):
     """What the controller asks of the vehicle."""
 
     accel: jax.Array  # (3,) normalised angular-acceleration input a = C2 u (nominal C2) [rad/s²]
+    # () collective thrust [N] for the full model's mixer; None: the model's own altitude loop
+    # makes it (the paper's controller is an attitude controller). The reduced model has no
+    # altitude and ignores it.
+    thrust: Any = None
 
 
 class ControlInfo(NamedTuple):

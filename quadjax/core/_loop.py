@@ -117,7 +117,13 @@ def step(cfg, s: State):
     a = command.accel
     C2 = c2(cfg.quad)
     u = a / C2
-    plant, rotor, saturated = cfg.model.advance(cfg, s.plant, a, u, tp, (m_pos, m_vel, m_ang), cfg.disturbance(t), dt)
+    meas = (m_pos, m_vel, m_ang)
+    if command.thrust is None:  # the model's own altitude loop (every model's protocol)
+        plant, rotor, saturated = cfg.model.advance(cfg, s.plant, a, u, tp, meas, cfg.disturbance(t), dt)
+    else:  # a controller that commands the thrust: models that take it (``thrust=``)
+        plant, rotor, saturated = cfg.model.advance(
+            cfg, s.plant, a, u, tp, meas, cfg.disturbance(t), dt, thrust=command.thrust
+        )
     ang = s.plant.ang
     theta_c, theta_mc = shown.angles_command, shown.angles_reference
     e, ec, pos_err = theta_mc - ang, theta_c - ang, tp.pos - pos

@@ -7,10 +7,13 @@ A model is a record with the protocol::
     observe(state, tp) -> (pos, vel)                  # the true position and velocity
     angle_rates(ang, rate) -> Θ̇                       # what the PD law differentiates
     advance(cfg, state, a, u, tp, meas, dist, dt) -> (state, rotor, saturated)
+    advance(..., thrust=T)                            # only for a controller that commands thrust
 
 where ``a = C2 u`` is the controller's normalised input, designed with the nominal
 vehicle ``cfg.quad`` and applied to the simulated vehicle ``cfg.plant``; ``meas`` is the
-measured ``(pos, vel, ang)``, ``dist`` the disturbance's ``(force, torque)`` or ``None``.
+measured ``(pos, vel, ang)``, ``dist`` the disturbance's ``(force, torque)`` or ``None``;
+``thrust`` [N] the controller's collective thrust when it makes one (``Command.thrust``; a
+model that has no altitude ignores it, one with an altitude loop uses it instead).
 
 A model's state is its own: any pytree with the fields ``pos``, ``vel`` (3,) world [m],
 [m/s], ``ang`` (3,) Euler angles [rad] and ``rate`` (3,) [rad/s] (a ``NamedTuple`` with
@@ -83,7 +86,7 @@ class Reduced:
     def angle_rates(self, ang, rate):
         return rate
 
-    def advance(self, cfg, state: PlantState, a, u, tp, meas, dist, dt):
+    def advance(self, cfg, state: PlantState, a, u, tp, meas, dist, dt, thrust=None):  # no altitude: thrust unused
         qp = cfg.plant
         # the plant's own effectiveness acts on the nominal controller's input: C2p u
         accel = a * (c2(qp) / c2(cfg.quad))
@@ -171,10 +174,13 @@ class Full:
             / (cf * ct)
         )
 
-    def advance(self, cfg, state: PlantState, a, u, tp, meas, dist, dt):
+    def advance(self, cfg, state: PlantState, a, u, tp, meas, dist, dt, thrust=None):
+        """``thrust`` [N]: a controller's collective thrust command; ``None``: the altitude loop."""
         q, qp = cfg.quad, cfg.plant
         m_pos, m_vel, m_ang = meas
-        w_sq_cmd = mix(q, self.thrust(q, tp, m_pos, m_vel, m_ang), u)
+        if thrust is None:
+            thrust = self.thrust(q, tp, m_pos, m_vel, m_ang)
+        w_sq_cmd = mix(q, thrust, u)
         # The mixer asks each rotor for the thrust b w² (nominal b); on a thrust curve the
         # nominal curve is inverted for the speed that gives it.
         w_sq_want = speed_sq_for_thrust(q, q.b * w_sq_cmd) if has_thrust_curve(q) else w_sq_cmd
