@@ -12,12 +12,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from _rotorpy import rotorpy_params  # tests/_rotorpy.py: the mapping
 
 import quadjax as qj
 from quadjax.config import VEHICLES
 from quadjax.core import Command, Observation
 from quadjax.core._dynamics import euler_rates, rotation
-from quadjax.core._frames import frame_of
 from quadjax.core._trajectory import TrajectoryPoint
 
 jax.config.update("jax_enable_x64", True)
@@ -37,32 +37,7 @@ def test_geometric_matches_rotorpy_se3control(name):
     qc = pytest.importorskip("rotorpy.controllers.quadrotor_control", reason="rotorpy is in the test extra")
     cfg = qj.paper().with_vehicle(name).set("controller", "geometric")
     q, ctl = cfg.quad, cfg.controller
-    fr = frame_of(q.frame)
-    params = {
-        "mass": float(q.mass),
-        "Ixx": float(q.ix),
-        "Iyy": float(q.iy),
-        "Izz": float(q.iz),
-        "Ixy": 0.0,
-        "Ixz": 0.0,
-        "Iyz": 0.0,
-        "c_Dx": 0.0,
-        "c_Dy": 0.0,
-        "c_Dz": 0.0,
-        "num_rotors": 4,
-        "rotor_pos": {f"r{i + 1}": float(q.arm) * np.array([r[0], r[1], 0.0]) for i, r in enumerate(fr.rotors)},
-        "rotor_directions": np.array([-r[2] for r in fr.rotors]),
-        "rotor_speed_min": 0.0,
-        "rotor_speed_max": 1e9,
-        "k_eta": float(q.b),
-        "k_m": float(q.d),
-        "k_d": 0.0,
-        "k_z": 0.0,
-        "k_flap": 0.0,
-        "tau_m": 0.05,
-        "kp_att": float(ctl.kp_att),
-        "kd_att": float(ctl.kd_att),
-    }
+    params = rotorpy_params(q, tau_m=0.05, kp_att=float(ctl.kp_att), kd_att=float(ctl.kd_att))
     theirs = qc.SE3Control(params)
     assert np.allclose(theirs.kp_pos, np.asarray(ctl.kp_pos)) and np.allclose(theirs.kd_pos, np.asarray(ctl.kd_pos))
     rng = np.random.default_rng(3)

@@ -23,6 +23,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from _rotorpy import rotorpy_params  # tests/_rotorpy.py: the mapping
 
 import quadjax as qj
 from quadjax.config import VEHICLES
@@ -50,29 +51,6 @@ def _quad(name: str, spin_up: bool):
         iw = 0.0
     f64 = np.float64
     return dataclasses.replace(q, c1=f64(0.0), k_rd=f64(0.0), tau_m=f64(tau), iw=f64(iw))
-
-
-def _params(q) -> dict:
-    """rotorpy's quad_params for quadjax vehicle ``q`` (the mapping of the module docstring)."""
-    fr = frame_of(q.frame)
-    L = float(q.arm)
-    return {
-        "mass": float(q.mass),
-        "Ixx": float(q.ix),
-        "Iyy": float(q.iy),
-        "Izz": float(q.iz),
-        "Ixy": 0.0,
-        "Ixz": 0.0,
-        "Iyz": 0.0,
-        "num_rotors": 4,
-        "rotor_pos": {f"r{i + 1}": L * np.array([r[0], r[1], 0.0]) for i, r in enumerate(fr.rotors)},
-        "rotor_directions": np.array([-r[2] for r in fr.rotors]),
-        "rotor_speed_min": 0.0,
-        "rotor_speed_max": 1e9,
-        "k_eta": float(q.b),
-        "k_m": float(q.d),
-        "tau_m": float(q.tau_m),
-    }
 
 
 class WithRotorInertia(multirotor.Multirotor):
@@ -108,7 +86,7 @@ def _quat(ang):
 
 
 def _vehicle(q, spin_up):
-    p = _params(q)
+    p = rotorpy_params(q)
     kw = dict(control_abstraction="cmd_motor_speeds", aero=False)
     kw["integrator_kwargs"] = {"method": "DOP853", "rtol": 1e-12, "atol": 1e-12}
     return WithRotorInertia(p, float(q.iw), **kw) if spin_up else multirotor.Multirotor(p, **kw)
