@@ -49,12 +49,12 @@ def test_exact_sign_flip_p_matches_enumeration_and_scipy(shift):
 
 def test_monte_carlo_sign_flip_p_is_close_to_exact_and_wilcoxon_agrees_in_a_clear_case():
     rng = np.random.default_rng(3)
-    # 20 pairs (> EXACT_MAX): Monte Carlo here; SciPy enumerates all 2**20 sign patterns
-    d20 = rng.normal(0.4, 1.0, size=20)
-    p_mc, was_exact = sign_flip_pvalue(d20, resamples=20000, seed=1)
+    # 17 pairs (> EXACT_MAX): Monte Carlo here; SciPy enumerates all 2**17 sign patterns
+    d17 = rng.normal(0.4, 1.0, size=17)
+    p_mc, was_exact = sign_flip_pvalue(d17, resamples=20000, seed=1)
     assert not was_exact
     ref = stats.permutation_test(
-        (d20,), np.mean, permutation_type="samples", alternative="two-sided", n_resamples=2**20, random_state=2
+        (d17,), np.mean, permutation_type="samples", alternative="two-sided", n_resamples=2**17, random_state=2
     )
     assert abs(p_mc - ref.pvalue) < 4 * np.sqrt(ref.pvalue * (1 - ref.pvalue) / 20000) + 2e-3
     # a clear shift: both the sign-flip test and Wilcoxon's signed-rank test reject

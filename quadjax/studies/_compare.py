@@ -32,8 +32,6 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import itertools
-import json
-import math
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any, NamedTuple
 
@@ -84,7 +82,9 @@ def _check_samples(a, b) -> tuple[np.ndarray, np.ndarray]:
     a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
     if a.ndim != 1 or b.ndim != 1 or a.shape != b.shape:
         raise ConfigError(
-            "paired samples", f"shapes {a.shape} and {b.shape}", "must be two 1-D arrays of the same length (one per seed)"
+            "paired samples",
+            f"shapes {a.shape} and {b.shape}",
+            "must be two 1-D arrays of the same length (one per seed)",
         )
     if a.size < 2:
         raise ConfigError("seeds", int(a.size), "an interval needs at least two paired samples (seeds)")
@@ -173,4 +173,362 @@ def paired_difference(
     if (low > 0 or high < 0) and p <= 1 - confidence:
         b_lower = high < 0
         verdict = "B better" if b_lower == (_BETTER[better] == "lower") else "A better"
-    return PairedDifference(float(d.mean()), low, high, p, int(d.size), float(confidence), _BETTER[better], exact, verdict)
+    direction = _BETTER[better]
+    return PairedDifference(float(d.mean()), low, high, p, int(d.size), float(confidence), direction, exact, verdict)
+
+
+# ----------------------------------------------------------------------- scenarios
+
+
+@dataclasses.dataclass(frozen=True)
+class Scenario:
+    """A named set of config overrides applied to the base config before the arms'
+    (``overrides(cfg) -> {key: value}``; a function so that it can scale a base value)."""
+
+    doc: str
+    overrides: Callable[[Any], dict[str, Any]]
+
+
+def _payload(cfg) -> dict[str, Any]:
+    return {"plant.mass": float(cfg.plant.mass) * 1.3, "disturbance": "turbulence"}
+
+
+#: The scenarios ``compare`` knows, by name.  A scenario without a random stream
+#: (``nominal``) is deterministic: every seed would give the same run, so ``compare``
+#: refuses it unless ``perturbs`` makes the plant random per seed.
+SCENARIOS: dict[str, Scenario] = {
+    "nominal": Scenario("the base config as it is (deterministic: needs perturbs=)", lambda cfg: {}),
+    "turbulence": Scenario(
+        "seeded band-limited turbulence (disturbance.kind = turbulence, its defaults)",
+        lambda cfg: {"disturbance": "turbulence"},
+    ),
+    "noise": Scenario(
+        "seeded white Gaussian sensor noise: angles 0.002 rad, rates 0.02 rad/s, position 0.01 m",
+        lambda cfg: {
+            "noise": "gaussian",
+            "noise.angle_std": 0.002,
+            "noise.rate_std": 0.02,
+            "noise.position_std": 0.01,
+        },
+    ),
+    "payload": Scenario("plant.mass × 1.3 (the controller keeps the nominal mass) under the turbulence", _payload),
+}
+
+
+#: The config sections an arm may change by default (a controller's: ``controller`` and
+#: ``quadjax.config._advice.CONTROLLER_SECTIONS``).
+def _arm_sections() -> tuple[str, ...]:
+    from ..config._advice import CONTROLLER_SECTIONS
+
+    return ("controller", *CONTROLLER_SECTIONS)
+
+
+# ------------------------------------------------------------------------- results
+
+
+@dataclasses.dataclass(frozen=True)
+class Comparison:
+    """One row: in ``scenario``, arm ``b`` against arm ``a`` on ``metric``.
+
+    ``result`` is ``None`` when the metric was not compared because runs diverged
+    (``failed_a``/``failed_b`` of ``n`` runs); the ``stable`` metric (1 per run that did
+    not diverge, higher is better) is always compared."""
+
+    scenario: str
+    a: str
+    b: str
+    metric: str
+    result: PairedDifference | None
+    failed_a: int
+    failed_b: int
+    n: int
+
+    @property
+    def verdict(self) -> str:
+        if self.result is None:
+            return f"not compared ({self.failed_a} of {self.n} diverged in {self.a}, {self.failed_b} in {self.b})"
+        return {"A better": f"{self.a} better", "B better": f"{self.b} better"}.get(self.result.verdict, "no difference")
+
+
+@dataclasses.dataclass
+class CompareResult:
+    """``runs[(scenario, arm)]``: the ``SweepResult`` of that arm's seeds (one row per
+    seed, in ``seeds`` order); ``comparisons``: every (scenario, pair, metric) row;
+    ``config_hash``: SHA-256 of the study's definition (base config, arms, scenarios,
+    seeds, perturbations, statistics options)."""
+
+    arms: dict[str, dict[str, Any]]
+    scenarios: tuple[str, ...]
+    seeds: tuple[int, ...]
+    metrics: tuple[str, ...]
+    runs: dict[tuple[str, str], Any]
+    comparisons: list[Comparison]
+    config_hash: str
+    confidence: float
+
+    def get(self, scenario: str, a: str, b: str, metric: str) -> Comparison:
+        for c in self.comparisons:
+            if (c.scenario, c.a, c.b, c.metric) == (scenario, a, b, metric):
+                return c
+        raise KeyError((scenario, a, b, metric))
+
+    def table_markdown(self) -> str:
+        """One table per scenario: each pair and metric with the mean difference B − A,
+        its interval, the p-value and the verdict."""
+        pct = f"{100 * self.confidence:g} %"
+        lines = [
+            f"Config hash: `{self.config_hash}`; {len(self.seeds)} seeds per arm, paired by seed. "
+            f"Difference = B − A; {pct} percentile bootstrap interval of its mean; two-sided paired "
+            "sign-flip permutation p-value; a verdict only when the interval excludes zero and "
+            f"p ≤ {1 - self.confidence:.3g}. Metrics of a pair are not compared when a run diverged; "
+            "`stable` (1 per run that did not diverge) always is.",
+            "",
+        ]
+        for sc in self.scenarios:
+            lines += [
+                f"## {sc}",
+                "",
+                f"| A | B | metric | mean B − A | {pct} interval | p | verdict |",
+                "|---|---|---|---|---|---|---|",
+            ]
+            for c in self.comparisons:
+                if c.scenario != sc:
+                    continue
+                r = c.result
+                if r is None:
+                    lines.append(f"| {c.a} | {c.b} | {c.metric} | — | — | — | {c.verdict} |")
+                else:
+                    lines.append(
+                        f"| {c.a} | {c.b} | {c.metric} | {r.mean:.4g} | [{r.low:.4g}, {r.high:.4g}] | "
+                        f"{r.p:.3g}{'' if r.exact else ' (MC)'} | {c.verdict} |"
+                    )
+            lines.append("")
+        return "\n".join(lines)
+
+
+# --------------------------------------------------------------------------- checks
+
+
+def _check_seeds(seeds) -> tuple[int, ...]:
+    allowed = (
+        "must be an integer >= 2 or a list of at least two distinct integers in [0, 2**24): an interval needs two seeds"
+    )
+    if isinstance(seeds, bool):
+        raise ConfigError("seeds", seeds, allowed)
+    if isinstance(seeds, int | np.integer):
+        if seeds < 2 or seeds > 2**24:
+            raise ConfigError("seeds", int(seeds), allowed)
+        return tuple(range(int(seeds)))
+    if isinstance(seeds, str) or not isinstance(seeds, Sequence | np.ndarray):
+        raise ConfigError("seeds", seeds, allowed)
+    out = list(seeds)
+    ok = all(isinstance(s, int | np.integer) and not isinstance(s, bool) and 0 <= s < 2**24 for s in out)
+    if not ok or len(out) < 2 or len(set(out)) != len(out):
+        raise ConfigError("seeds", out, allowed)
+    return tuple(int(s) for s in out)
+
+
+def _check_arms(arms, allow_other: bool) -> dict[str, dict[str, Any]]:
+    if isinstance(arms, Mapping):
+        out = {str(k): dict(v) if isinstance(v, Mapping) else v for k, v in arms.items()}
+    elif isinstance(arms, Sequence) and not isinstance(arms, str):
+        if not all(isinstance(m, str) for m in arms):
+            raise ConfigError("arms", list(arms), "a list of arms is a list of mechanism names")
+        out = {m: {"mechanism": m} for m in arms}
+        if len(out) != len(arms):
+            raise ConfigError("arms", list(arms), "must name distinct mechanisms")
+    else:
+        raise ConfigError("arms", arms, "must be {name: {key: value}} or a list of mechanism names")
+    if len(out) < 2:
+        raise ConfigError("arms", list(out), "a comparison needs at least two arms")
+    sections = _arm_sections()
+    for name, over in out.items():
+        if not isinstance(over, dict):
+            raise ConfigError(f"arms.{name}", over, "must be a table {key: value} of config overrides")
+        for key in over:
+            root = str(key).split(".", 1)[0].split("[", 1)[0]
+            if root not in sections and not allow_other:
+                raise ConfigError(
+                    f"arms.{name}.{key}",
+                    over[key],
+                    "an arm may change only the controller (keys of "
+                    + ", ".join(sections)
+                    + "); pass allow_other_differences=True to compare other differences",
+                )
+    return out
+
+
+def _scenario_names(scenarios) -> tuple[str, ...]:
+    if scenarios is None:
+        return ("turbulence",)
+    if isinstance(scenarios, str):
+        scenarios = [scenarios]
+    out = tuple(scenarios)
+    allowed = "must name scenarios from " + ", ".join(map(repr, SCENARIOS))
+    if not out or len(set(out)) != len(out):
+        raise ConfigError("scenarios", list(out), allowed + " (at least one, each once)")
+    for s in out:
+        if s not in SCENARIOS:
+            raise ConfigError("scenarios", s, allowed)
+    return out
+
+
+def _metric_names(cfg, metrics) -> tuple[tuple[str, ...], dict[str, str]]:
+    from ..core._metrics import FAILURE_COLUMNS, metric_columns
+    from ._table import index_directions
+
+    directions = index_directions(cfg.metrics)
+    valid = [c for c in metric_columns(cfg.metrics) if c not in FAILURE_COLUMNS]
+    if metrics is None:
+        return tuple(valid), directions
+    out = (metrics,) if isinstance(metrics, str) else tuple(metrics)
+    for m in out:
+        if m not in valid:
+            raise ConfigError("metrics", m, "must be metric columns of the config: " + ", ".join(valid))
+    if not out:
+        raise ConfigError("metrics", [], "must be metric columns of the config: " + ", ".join(valid))
+    return out, directions
+
+
+def _study_hash(cfg, arms, scenarios, seeds, perturbs, stats_opts) -> str:
+    from ..config._configfile import _plain, config_to_dict
+    from ..config._jsonio import dumps_strict
+
+    d = dict(
+        kind="quadjax-compare",
+        base_config=config_to_dict(cfg),
+        arms={k: {kk: _plain(vv) for kk, vv in v.items()} for k, v in arms.items()},
+        scenarios=list(scenarios),
+        seeds=list(seeds),
+        perturbs=[p.text() for p in perturbs],
+        stats=stats_opts,
+    )
+    return hashlib.sha256(dumps_strict(d).encode()).hexdigest()
+
+
+# ---------------------------------------------------------------------------- study
+
+
+def compare(
+    base_cfg,
+    arms: Mapping[str, Mapping[str, Any]] | Sequence[str],
+    seeds: int | Sequence[int],
+    *,
+    metrics: Sequence[str] | None = None,
+    scenarios: Sequence[str] | None = None,
+    perturbs: Sequence[Any] | None = None,
+    seed: int = 0,
+    allow_other_differences: bool = False,
+    confidence: float = 0.95,
+    resamples: int = 10000,
+    progress: bool = True,
+) -> CompareResult:
+    """Compare arms (named overrides of ``base_cfg``) over the same seeds in every scenario.
+
+    Args:
+      base_cfg: the base configuration.
+      arms: ``{name: {key: value}}`` overrides (``{"fixed": {"adapt.gamma_p": 0.0}}``), or
+        a list of mechanism names (each arm sets ``mechanism``).  By default an arm may
+        change only controller keys (``controller``, ``mechanism``, ``adapt``,
+        ``reference``, ``planner``, ``smoothing``); ``allow_other_differences=True``
+        lifts that.
+      seeds: how many seeds (``N``: stream indices ``0 .. N-1``) or which (distinct
+        integers); at least two.  Seed ``i`` is stream index ``i`` of every random
+        disturbance and noise (the base key folded with ``seed``, as in ``robustness``) and
+        the ``i``-th seeded draw of ``perturbs``: the same for every arm.
+      metrics: metric columns to compare (default: all of the config's).
+      scenarios: names from ``SCENARIOS`` (default ``["turbulence"]``).
+      perturbs: perturbed plants (``Perturbation`` objects or ``"KEY=SPEC"`` texts, as
+        ``robustness``'s ``--perturb``), drawn per seed.
+      confidence, resamples: of ``paired_difference`` (its ``seed`` is ``seed``).
+      progress: show the sweeps' progress bars.
+
+    Each (scenario, arm) is one vmapped sweep over the seeds (``quadjax.sweep`` with the
+    seeds' stream indices and plant draws as its points).  Every input is checked before
+    anything compiles.
+    """
+    from ..config._config import Config
+    from ..config._keys import set_many
+    from ..config._validate import validate
+    from ..core._registry import name_of
+    from ._designs import SweepParam, SweepSpec
+    from ._robust import Perturbation, parse_perturbations, sample_perturbations, seeded_streams, stream_keys
+    from ._sweep import sweep
+
+    if not isinstance(base_cfg, Config):
+        raise ConfigError("base_cfg", type(base_cfg).__name__, "must be a quadjax Config")
+    seed_list = _check_seeds(seeds)
+    arm_map = _check_arms(arms, allow_other_differences)
+    scen = _scenario_names(scenarios)
+    metric_list, directions = _metric_names(base_cfg, metrics)
+    if perturbs is None:
+        plist: list[Perturbation] = []
+    else:
+        texts = [p for p in perturbs if isinstance(p, str)]
+        plist = [p for p in perturbs if isinstance(p, Perturbation)] + parse_perturbations(base_cfg, texts)
+    perturbed = {p.key for p in plist}
+    for name, over in arm_map.items():
+        clash = perturbed.intersection(over)
+        if clash:
+            key = sorted(clash)[0]
+            raise ConfigError(
+                f"arms.{name}.{key}", over[key], "is perturbed per seed (perturbs=): an arm cannot set it"
+            )
+    paired_difference([0.0, 0.0], [0.0, 0.0], confidence=confidence, resamples=resamples)  # checks the options
+
+    # every config of the study, checked before anything compiles
+    plans: dict[tuple[str, str], tuple[Any, list[str], np.ndarray]] = {}
+    for sc in scen:
+        scfg = set_many(base_cfg, SCENARIOS[sc].overrides(base_cfg))
+        if not stream_keys(scfg) and not plist:
+            raise ConfigError(
+                "scenarios",
+                sc,
+                "has nothing random: every seed would be the same run; give perturbs= (perturbed plants) "
+                "or a random scenario (" + ", ".join(s for s in SCENARIOS if s != "nominal") + ")",
+            )
+        for name, over in arm_map.items():
+            acfg = set_many(scfg, over)
+            validate(acfg)
+            acfg = seeded_streams(acfg, seed)
+            keys, table = sample_perturbations(acfg, plist, max(seed_list) + 1, seed)
+            plans[(sc, name)] = (acfg, keys, table[list(seed_list)])
+
+    runs: dict[tuple[str, str], Any] = {}
+    for (sc, name), (acfg, keys, points) in plans.items():
+        params = tuple(SweepParam(k, values=(0.0,)) for k in keys)
+        spec = SweepSpec(params, design="grid", seed=seed, mechanisms=(name_of(acfg.mechanism),))
+        runs[(sc, name)] = sweep(acfg, spec, progress=progress, points=points)
+
+    comparisons: list[Comparison] = []
+    n = len(seed_list)
+    for sc in scen:
+        for a, b in itertools.combinations(arm_map, 2):
+            ra, rb = runs[(sc, a)], runs[(sc, b)]
+            ok_a = np.asarray(ra.column("status")) == "ok"
+            ok_b = np.asarray(rb.column("status")) == "ok"
+            fa, fb = int((~ok_a).sum()), int((~ok_b).sum())
+            stable = paired_difference(
+                ok_a.astype(float),
+                ok_b.astype(float),
+                confidence=confidence,
+                resamples=resamples,
+                seed=seed,
+                better="higher",
+            )
+            comparisons.append(Comparison(sc, a, b, "stable", stable, fa, fb, n))
+            for m in metric_list:
+                res = None
+                if fa == 0 and fb == 0:
+                    res = paired_difference(
+                        ra.column(m).astype(float),
+                        rb.column(m).astype(float),
+                        confidence=confidence,
+                        resamples=resamples,
+                        seed=seed,
+                        better=directions.get(m, "min"),
+                    )
+                comparisons.append(Comparison(sc, a, b, m, res, fa, fb, n))
+    stats_opts = dict(confidence=confidence, resamples=resamples, seed=seed)
+    digest = _study_hash(base_cfg, arm_map, scen, seed_list, plist, stats_opts)
+    return CompareResult(arm_map, scen, seed_list, metric_list, runs, comparisons, digest, float(confidence))
