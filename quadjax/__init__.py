@@ -73,7 +73,7 @@ from .core import (
     static,
     unregister,
 )
-from .studies import SweepParam, SweepSpec, robustness, run_paper, sensitivity, sweep, tune
+from .studies import SweepParam, SweepSpec, compare, robustness, run_paper, sensitivity, sweep, tune
 
 plot = viz  # the 0.2 name of the plotting namespace: ``qj.plot`` and ``import quadjax.plot`` both work
 _sys.modules[__name__ + ".plot"] = viz
@@ -131,6 +131,7 @@ __all__ = [
     "robustness",
     "sensitivity",
     "run_paper",
+    "compare",
     # extending: the registry and records of your own (numbers are leaves, choices static)
     "FAMILIES",
     "register",

@@ -10,8 +10,10 @@ import numpy as np
 import pytest
 from scipy import stats
 
+import quadjax as qj
 from quadjax.core._errors import ConfigError
-from quadjax.studies._compare import bootstrap_interval, paired_difference, sign_flip_pvalue
+from quadjax.studies import _sweep
+from quadjax.studies._compare import SCENARIOS, bootstrap_interval, compare, paired_difference, sign_flip_pvalue
 
 # ------------------------------------------------------------------ statistics
 
@@ -143,3 +145,99 @@ def test_bad_options_are_refused():
         paired_difference([1.0, 2.0], [1.0, 2.0], better="smaller")
     with pytest.raises(ConfigError, match="confidence"):
         paired_difference([1.0, 2.0], [1.0, 2.0], confidence=95)
+
+
+# ----------------------------------------------------------------------- the study
+
+
+SHORT = qj.Config().set("sim.duration", 2.0)
+#: fixed gains (no adaptation) started at a tenth of the ideal ones: a known handicap
+DETUNED = {"adapt.gamma_p": 0.0, "adapt.gamma_d": 0.0, "adapt.kp0_scale": 0.1, "adapt.kd0_scale": 0.1}
+
+
+def test_two_identical_arms_read_no_difference_for_every_metric():
+    r = compare(SHORT, {"x": {}, "y": {}}, 8, scenarios=["noise"], resamples=500, progress=False)
+    pos_x = r.runs[("noise", "x")].column("pos_rms_total")
+    pos_y = r.runs[("noise", "y")].column("pos_rms_total")
+    assert len(np.unique(pos_x)) == 8  # the seeds do vary the runs (each its own noise) ...
+    np.testing.assert_array_equal(pos_x, pos_y)  # ... and both arms see the same noise per seed
+    rows = [c for c in r.comparisons if (c.a, c.b) == ("x", "y")]
+    assert {c.metric for c in rows} == {"stable", *r.metrics}
+    assert all(c.verdict == "no difference" and c.result is not None for c in rows)
+    assert all(c.result.mean == 0 and c.result.p == 1 for c in rows)
+    md = r.table_markdown()
+    assert r.config_hash in md and "| x | y | pos_rms_total |" in md
+
+
+def test_a_controller_with_a_known_handicap_is_found_worse():
+    r = compare(
+        SHORT,
+        {"adaptive": {}, "detuned": DETUNED},
+        8,
+        scenarios=["turbulence"],
+        metrics=["pos_rms_total", "l2_ec_pitch", "l2_ec_roll"],
+        resamples=1000,
+        progress=False,
+    )
+    for m in r.metrics:
+        c = r.get("turbulence", "adaptive", "detuned", m)
+        assert c.result is not None and c.result.mean > 0 and c.result.low > 0, m  # detuned minus adaptive
+        assert c.verdict == "adaptive better", m
+    assert r.get("turbulence", "adaptive", "detuned", "stable").verdict == "no difference"
+
+
+def test_diverged_runs_are_counted_not_averaged():
+    # an arm whose tilt limit every run exceeds: it differs outside the controller, so asked for
+    arms = {"base": {}, "fragile": {"sim.tilt_limit": 1e-4}}
+    r = compare(
+        SHORT,
+        arms,
+        8,
+        scenarios=["noise"],
+        metrics=["pos_rms_total"],
+        resamples=500,
+        allow_other_differences=True,
+        progress=False,
+    )
+    assert np.all(r.runs[("noise", "fragile")].column("status") == "diverged")
+    c = r.get("noise", "base", "fragile", "pos_rms_total")
+    assert c.result is None and c.failed_a == 0 and c.failed_b == 8
+    assert c.verdict.startswith("not compared (0 of 8 diverged in base, 8 in fragile")
+    s = r.get("noise", "base", "fragile", "stable")
+    assert s.result.mean == -1.0 and s.verdict == "base better"
+    assert "not compared" in r.table_markdown()
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(seeds=1), r"^seeds = 1: .*two seeds"),
+        (dict(seeds=[3, 3]), r"^seeds = \[3, 3\]"),
+        (dict(scenarios=["windy"]), r"^scenarios = 'windy': must name scenarios from 'nominal', 'turbulence'"),
+        (
+            dict(arms={"a": {}, "heavy": {"plant.mass": 2.0}}),
+            r"^arms\.heavy\.plant\.mass = 2\.0: an arm may change only",
+        ),
+        (dict(arms={"a": {}, "late": {"latency.delay": 0.05}}), r"^arms\.late\.latency\.delay = 0\.05"),
+        (dict(arms={"a": {}}), r"^arms = \['a'\]: a comparison needs at least two arms"),
+        (dict(scenarios=["nominal"]), r"^scenarios = 'nominal': has nothing random"),
+        (dict(metrics=["speed"]), r"^metrics = 'speed': must be metric columns"),
+        (dict(arms={"a": {}, "b": {"adapt.gamma_p": -1.0}}), r"adapt\.gamma_p"),
+    ],
+)
+def test_bad_inputs_get_one_line_before_anything_compiles(kwargs, match, monkeypatch):
+    def no_sweep(*a, **k):
+        raise AssertionError("compiled before the inputs were checked")
+
+    monkeypatch.setattr(_sweep, "sweep", no_sweep)
+    args = dict(arms={"a": {}, "b": {}}, seeds=8, scenarios=["noise"]) | kwargs
+    with pytest.raises(ConfigError, match=match) as e:
+        compare(SHORT, args.pop("arms"), args.pop("seeds"), progress=False, **args)
+    assert "\n" not in str(e.value)
+
+
+def test_every_scenario_sets_keys_that_exist():
+    for name, sc in SCENARIOS.items():
+        cfg = qj.set_many(SHORT, sc.overrides(SHORT))
+        assert isinstance(cfg, qj.Config) and sc.doc, name
+    assert qj.set_many(SHORT, SCENARIOS["payload"].overrides(SHORT)).plant.mass == pytest.approx(1.3 * SHORT.plant.mass)

@@ -1,5 +1,7 @@
-"""Studies over many runs: sweeps and their store, tuning, robustness, sensitivity, the paper comparison."""
+"""Studies over many runs: sweeps and their store, tuning, robustness, sensitivity, the paper
+comparison, paired comparisons of controllers (``compare``)."""
 
+from ._compare import SCENARIOS, CompareResult, Comparison, PairedDifference, Scenario, compare, paired_difference
 from ._designs import apply_row
 from ._gradients import GRAD_MODES, gradient_mode, value_and_grad
 from ._paper import (
@@ -71,4 +73,11 @@ __all__ = [
     "CLAIMS",
     "PAPER_MECHANISMS",
     "CONVERGENCE_TOL",
+    "compare",
+    "CompareResult",
+    "Comparison",
+    "paired_difference",
+    "PairedDifference",
+    "Scenario",
+    "SCENARIOS",
 ]
