@@ -215,9 +215,9 @@ SCENARIOS: dict[str, Scenario] = {
 }
 
 
-#: The config sections an arm may change by default (a controller's: ``controller`` and
-#: ``quadjax.config._advice.CONTROLLER_SECTIONS``).
 def _arm_sections() -> tuple[str, ...]:
+    """The config sections an arm may change by default: ``controller`` and a
+    controller's (``quadjax.config._advice.CONTROLLER_SECTIONS``)."""
     from ..config._advice import CONTROLLER_SECTIONS
 
     return ("controller", *CONTROLLER_SECTIONS)
@@ -247,7 +247,8 @@ class Comparison:
     def verdict(self) -> str:
         if self.result is None:
             return f"not compared ({self.failed_a} of {self.n} diverged in {self.a}, {self.failed_b} in {self.b})"
-        return {"A better": f"{self.a} better", "B better": f"{self.b} better"}.get(self.result.verdict, "no difference")
+        names = {"A better": f"{self.a} better", "B better": f"{self.b} better"}
+        return names.get(self.result.verdict, "no difference")
 
 
 @dataclasses.dataclass
