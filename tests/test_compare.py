@@ -241,3 +241,22 @@ def test_every_scenario_sets_keys_that_exist():
         cfg = qj.set_many(SHORT, sc.overrides(SHORT))
         assert isinstance(cfg, qj.Config) and sc.doc, name
     assert qj.set_many(SHORT, SCENARIOS["payload"].overrides(SHORT)).plant.mass == pytest.approx(1.3 * SHORT.plant.mass)
+
+
+def test_a_seed_is_the_same_run_whatever_the_list_with_perturbed_plants():
+    arms = {"mit": {"mechanism": "mit"}, "hosm": {"mechanism": "mit_hosm"}}
+    kw = dict(scenarios=["nominal"], perturbs=["ix=±30%"], metrics=["pos_rms_total"], resamples=500, progress=False)
+    six = compare(SHORT, arms, 6, **kw)
+    two = compare(SHORT, arms, [1, 5], **kw)
+    assert two.seeds == (1, 5)
+    for arm in arms:
+        full = six.runs[("nominal", arm)]
+        part = two.runs[("nominal", arm)]
+        np.testing.assert_array_equal(part.column("plant.ix"), full.column("plant.ix")[[1, 5]])
+        np.testing.assert_array_equal(part.column("pos_rms_total"), full.column("pos_rms_total")[[1, 5]])
+        assert len(np.unique(full.column("plant.ix"))) == 6  # a plant of its own per seed
+    # the same plant for both arms on each seed
+    np.testing.assert_array_equal(
+        six.runs[("nominal", "mit")].column("plant.ix"), six.runs[("nominal", "hosm")].column("plant.ix")
+    )
+    assert six.config_hash != two.config_hash
