@@ -495,6 +495,9 @@ def compare(
             keys, table = sample_perturbations(acfg, plist, max(seed_list) + 1, seed)
             plans[(sc, name)] = (acfg, keys, table[list(seed_list)])
 
+    stats_opts = dict(confidence=confidence, resamples=resamples, seed=seed)
+    digest = _study_hash(base_cfg, arm_map, scen, seed_list, plist, stats_opts)  # refuses a Custom(fn) config first
+
     runs: dict[tuple[str, str], Any] = {}
     for (sc, name), (acfg, keys, points) in plans.items():
         params = tuple(SweepParam(k, values=(0.0,)) for k in keys)
@@ -530,6 +533,4 @@ def compare(
                         better=directions.get(m, "min"),
                     )
                 comparisons.append(Comparison(sc, a, b, m, res, fa, fb, n))
-    stats_opts = dict(confidence=confidence, resamples=resamples, seed=seed)
-    digest = _study_hash(base_cfg, arm_map, scen, seed_list, plist, stats_opts)
     return CompareResult(arm_map, scen, seed_list, metric_list, runs, comparisons, digest, float(confidence))
