@@ -260,3 +260,65 @@ def test_a_seed_is_the_same_run_whatever_the_list_with_perturbed_plants():
         six.runs[("nominal", "mit")].column("plant.ix"), six.runs[("nominal", "hosm")].column("plant.ix")
     )
     assert six.config_hash != two.config_hash
+
+
+# ------------------------------------------------------------------ command line
+
+SPEC = """\
+seeds = 8
+scenarios = ["noise"]
+metrics = ["pos_rms_total", "l2_ec_pitch"]
+resamples = 1000
+[set]
+"sim.duration" = 2.0
+[arms.adaptive]
+[arms.detuned]
+"adapt.gamma_p" = 0.0
+"adapt.gamma_d" = 0.0
+adapt.kp0_scale = 0.1
+adapt.kd0_scale = 0.1
+"""
+
+
+def test_the_command_writes_the_table_csv_and_hash_and_reruns_identically(tmp_path):
+    import csv
+    import json
+
+    from quadjax.cli import main
+
+    spec = tmp_path / "spec.toml"
+    spec.write_text(SPEC)
+    out, again = tmp_path / "out", tmp_path / "again"
+    assert main(["compare", str(spec), "--out", str(out), "--quiet"]) == 0
+    rows = list(csv.DictReader((out / "compare.csv").open()))
+    assert [(r["metric"], r["verdict"]) for r in rows] == [
+        ("stable", "no difference"),
+        ("pos_rms_total", "adaptive better"),
+        ("l2_ec_pitch", "adaptive better"),
+    ]
+    digest = json.loads((out / "study.json").read_text())["config_hash"]
+    assert len(digest) == 64 and digest in (out / "compare.md").read_text()
+    assert main(["rerun", str(out), "--out", str(again)]) == 0
+    assert (again / "compare.csv").read_bytes() == (out / "compare.csv").read_bytes()
+    assert (again / "compare.md").read_bytes() == (out / "compare.md").read_bytes()
+
+
+@pytest.mark.parametrize(
+    "edit, line",
+    [
+        (("seeds = 8", "seeds = 1"), "seeds = 1: must be an integer >= 2"),
+        (('["noise"]', '["windy"]'), "scenarios = 'windy': must name scenarios from"),
+        (("[arms.detuned]", '[arms.detuned]\n"plant.mass" = 2.0'), "arms.detuned.plant.mass = 2.0: an arm may"),
+        (("resamples = 1000", "resample = 1000"), "resample = 1000: unknown compare-spec key"),
+    ],
+)
+def test_the_command_refuses_bad_specs_in_one_line(tmp_path, capsys, monkeypatch, edit, line):
+    from quadjax.cli import main
+
+    monkeypatch.setattr(_sweep, "sweep", lambda *a, **k: pytest.fail("compiled before the spec was checked"))
+    spec = tmp_path / "spec.toml"
+    spec.write_text(SPEC.replace(*edit))
+    assert main(["compare", str(spec), "--out", str(tmp_path / "out"), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("quadjax: error: ") and line in err[0], err
+    assert not (tmp_path / "out").exists()

@@ -1,4 +1,4 @@
-"""Command line: ``quadjax simulate | paper | sweep | tune | robustness | sensitivity | config``.
+"""Command line: ``quadjax simulate | paper | sweep | tune | robustness | sensitivity | compare | config``.
 
 Every bad input is one ``quadjax: error: KEY = VALUE: what is allowed`` line on stderr and
 exit status 2, before anything is compiled or written: option values are checked by the
@@ -38,6 +38,7 @@ from ..core._errors import ConfigError
 from ..parallel import setup_devices
 from ..viz._figures import FORMATS, use_agg_unless_chosen
 from ._commands import cmd_config, cmd_paper, cmd_simulate
+from ._commands_compare import cmd_compare
 from ._commands_sensitivity import cmd_sensitivity
 from ._commands_study import cmd_robustness, cmd_sweep, cmd_tune
 from ._outdir import check_interrupt, interrupt_guard
@@ -62,6 +63,7 @@ COMMANDS = {
     "tune": cmd_tune,
     "robustness": cmd_robustness,
     "sensitivity": cmd_sensitivity,
+    "compare": cmd_compare,
     "config": cmd_config,
     "rerun": cmd_rerun,
 }
@@ -365,6 +367,21 @@ def _add_robustness(sub) -> None:
     _figure_format(r)
 
 
+def _add_compare(sub) -> None:
+    c = sub.add_parser(
+        "compare",
+        help="controllers x scenarios x seeds: paired differences with bootstrap intervals, a sign-flip test "
+        "and verdicts; writes compare.md, compare.csv",
+    )
+    c.add_argument(
+        "spec", help="compare spec TOML ([arms.NAME] tables of overrides, scenarios, seeds; docs/compare.md)"
+    )
+    c.add_argument("--out", required=True, help="output directory; replaced as a whole when the study is complete")
+    c.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a base-config key")
+    c.add_argument("--x64", action="store_true", help="compute in float64")
+    c.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
 def _add_sensitivity(sub) -> None:
     e = sub.add_parser(
         "sensitivity",
@@ -430,6 +447,7 @@ def build_parser() -> argparse.ArgumentParser:
         _add_tune,
         _add_robustness,
         _add_sensitivity,
+        _add_compare,
         _add_config,
         _add_rerun,
     ):

@@ -37,7 +37,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from ..core._errors import ConfigError
+from ..core._errors import NO_VALUE, ConfigError
 
 __all__ = [
     "EXACT_MAX",
@@ -51,6 +51,8 @@ __all__ = [
     "Comparison",
     "CompareResult",
     "compare",
+    "load_compare_spec",
+    "COMPARE_SPEC_KEYS",
 ]
 
 #: Up to this many pairs the sign-flip test enumerates every sign pattern.
@@ -256,7 +258,7 @@ class CompareResult:
     """``runs[(scenario, arm)]``: the ``SweepResult`` of that arm's seeds (one row per
     seed, in ``seeds`` order); ``comparisons``: every (scenario, pair, metric) row;
     ``config_hash``: SHA-256 of the study's definition (base config, arms, scenarios,
-    seeds, perturbations, statistics options)."""
+    seeds, perturbations, statistics options, float precision)."""
 
     arms: dict[str, dict[str, Any]]
     scenarios: tuple[str, ...]
@@ -272,6 +274,36 @@ class CompareResult:
             if (c.scenario, c.a, c.b, c.metric) == (scenario, a, b, metric):
                 return c
         raise KeyError((scenario, a, b, metric))
+
+    CSV_COLUMNS = (
+        "scenario",
+        "a",
+        "b",
+        "metric",
+        "n",
+        "failed_a",
+        "failed_b",
+        "mean_b_minus_a",
+        "low",
+        "high",
+        "p",
+        "exact",
+        "verdict",
+    )
+
+    def to_csv(self) -> str:
+        """Every comparison as a CSV row (``CSV_COLUMNS``; empty numbers where not compared)."""
+        import csv
+        import io
+
+        buf = io.StringIO()
+        w = csv.writer(buf, lineterminator="\n")
+        w.writerow(self.CSV_COLUMNS)
+        for c in self.comparisons:
+            r = c.result
+            nums = ["", "", "", "", ""] if r is None else [repr(r.mean), repr(r.low), repr(r.high), repr(r.p), r.exact]
+            w.writerow([c.scenario, c.a, c.b, c.metric, c.n, c.failed_a, c.failed_b, *nums, c.verdict])
+        return buf.getvalue()
 
     def table_markdown(self) -> str:
         """One table per scenario: each pair and metric with the mean difference B − A,
@@ -354,7 +386,7 @@ def _check_arms(arms, allow_other: bool) -> dict[str, dict[str, Any]]:
                     over[key],
                     "an arm may change only the controller (keys of "
                     + ", ".join(sections)
-                    + "); pass allow_other_differences=True to compare other differences",
+                    + "); set allow_other_differences (True) to compare other differences",
                 )
     return out
 
@@ -495,7 +527,10 @@ def compare(
             keys, table = sample_perturbations(acfg, plist, max(seed_list) + 1, seed)
             plans[(sc, name)] = (acfg, keys, table[list(seed_list)])
 
-    stats_opts = dict(confidence=confidence, resamples=resamples, seed=seed)
+    from ..core._simulate import float_dtype
+
+    # the precision too: the same study in float32 and float64 gives different numbers
+    stats_opts = dict(confidence=confidence, resamples=resamples, seed=seed, precision=np.dtype(float_dtype()).name)
     digest = _study_hash(base_cfg, arm_map, scen, seed_list, plist, stats_opts)  # refuses a Custom(fn) config first
 
     runs: dict[tuple[str, str], Any] = {}
@@ -534,3 +569,117 @@ def compare(
                     )
                 comparisons.append(Comparison(sc, a, b, m, res, fa, fb, n))
     return CompareResult(arm_map, scen, seed_list, metric_list, runs, comparisons, digest, float(confidence))
+
+
+# ------------------------------------------------------------------------ spec files
+
+#: The top-level keys of a compare spec file.
+COMPARE_SPEC_KEYS = (
+    "base",
+    "preset",
+    "set",
+    "arms",
+    "scenarios",
+    "seeds",
+    "metrics",
+    "perturb",
+    "seed",
+    "confidence",
+    "resamples",
+    "allow_other_differences",
+)
+
+
+def load_compare_spec(path, sets: Sequence[str] = ()) -> tuple[Any, dict[str, Any]]:
+    """Read a compare spec TOML: ``(base config, keyword arguments of compare)``.
+
+    Layout::
+
+        base = "experiment.toml"   # optional config file (relative to this file)
+        preset = "paper"           # optional base preset
+        seeds = 16                 # or a list of seeds
+        scenarios = ["turbulence", "noise"]
+        metrics = ["pos_rms_total", "l2_e_pitch"]   # default: every metric column
+        perturb = ["ix=±30%"]      # optional perturbed plants, drawn per seed
+        seed = 0                   # folded into the streams; seeds the plant draws and the bootstrap
+        confidence = 0.95
+        resamples = 10000
+        allow_other_differences = false
+        [set]                      # overrides of the base config
+        "sim.duration" = 10.0
+        [arms.adaptive]            # an arm: its overrides (may be empty)
+        [arms.fixed_pd]
+        "adapt.gamma_p" = 0.0
+        "adapt.gamma_d" = 0.0
+
+    ``sets`` are ``key=value`` overrides added to ``[set]``.  The values are checked by
+    ``compare`` (before anything compiles)."""
+    from pathlib import Path
+
+    from ..config._configfile import apply_overrides, flatten, load_config, parse_set, read_toml
+
+    p = Path(path)
+    d = read_toml(p, "SPEC")
+    for k in d:
+        if k not in COMPARE_SPEC_KEYS:
+            raise ConfigError(k, d[k], "unknown compare-spec key; valid keys: " + ", ".join(COMPARE_SPEC_KEYS))
+    if "base" in d and not (isinstance(d["base"], str) and d["base"]):
+        raise ConfigError("base", d["base"], "must be the path of a config file (a string), relative to the spec")
+    if "preset" in d and not isinstance(d["preset"], str):
+        raise ConfigError("preset", d["preset"], "must be a preset name (a string)")
+    fixed = d.get("set", {})
+    if not isinstance(fixed, Mapping):
+        raise ConfigError("set", fixed, "must be a table of key = value overrides")
+    items = dict(flatten(fixed))
+    for s in sets:
+        k, v = parse_set(s)
+        items[k] = v
+    cfg = load_config((p.parent / d["base"]) if "base" in d else None, preset=d.get("preset"))
+    cfg = apply_overrides(cfg, list(items.items()))
+    arms = d.get("arms")
+    if not isinstance(arms, Mapping) or not all(isinstance(v, Mapping) for v in arms.values()):
+        raise ConfigError("arms", arms, "needs [arms.NAME] tables of key = value overrides (at least two)")
+    if "seeds" not in d:
+        raise ConfigError("seeds", NO_VALUE, "required: how many seeds (>= 2) or a list of them")
+    allow = d.get("allow_other_differences", False)
+    if not isinstance(allow, bool):
+        raise ConfigError("allow_other_differences", allow, "must be true or false")
+    kwargs: dict[str, Any] = dict(
+        arms={name: flatten(over) for name, over in arms.items()},
+        seeds=d["seeds"],
+        scenarios=d.get("scenarios"),
+        metrics=d.get("metrics"),
+        perturbs=d.get("perturb"),
+        seed=d.get("seed", 0),
+        allow_other_differences=allow,
+        confidence=d.get("confidence", 0.95),
+        resamples=d.get("resamples", 10000),
+    )
+    if kwargs["perturbs"] is not None and (
+        not isinstance(kwargs["perturbs"], list) or not all(isinstance(x, str) for x in kwargs["perturbs"])
+    ):
+        raise ConfigError("perturb", kwargs["perturbs"], 'must be a list of "KEY=SPEC" texts, e.g. ["ix=±30%"]')
+    s = kwargs["seed"]
+    if not isinstance(s, int) or isinstance(s, bool) or not 0 <= s < 2**32:
+        raise ConfigError("seed", s, "must be an integer in [0, 2**32)")
+    _check_seeds(kwargs["seeds"])  # the cheap checks now (compare() repeats them and checks the rest)
+    _check_arms(kwargs["arms"], allow)
+    _scenario_names(kwargs["scenarios"])
+    return cfg, kwargs
+
+
+def spec_to_toml(kwargs: Mapping[str, Any], base: str = "base.toml") -> str:
+    """The compare spec of ``kwargs`` (``load_compare_spec``'s) on top of the config file ``base``."""
+    import tomli_w
+
+    from ..config._configfile import _plain
+
+    d: dict[str, Any] = dict(base=base)
+    for k in ("seeds", "scenarios", "metrics", "seed", "confidence", "resamples", "allow_other_differences"):
+        v = kwargs.get(k)
+        if v is not None:
+            d[k] = list(v) if isinstance(v, tuple) else v
+    if kwargs.get("perturbs"):
+        d["perturb"] = list(kwargs["perturbs"])
+    d["arms"] = {name: {k: _plain(v) for k, v in over.items()} for name, over in kwargs["arms"].items()}
+    return "# quadjax compare: run it again with `quadjax compare spec.toml --out NEW`\n" + tomli_w.dumps(d)

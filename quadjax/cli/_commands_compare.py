@@ -1,0 +1,46 @@
+"""``quadjax compare SPEC.toml --out DIR``: arms × scenarios × seeds, paired differences
+(``quadjax.studies.compare``); writes compare.md, compare.csv, study.json, base.toml,
+spec.toml and command.json."""
+
+from __future__ import annotations
+
+from ..config._configfile import config_to_toml, spec_precision
+from ..config._jsonio import dumps_strict
+from ..config._provenance import provenance
+from ._commands import atomic_write, run_dtype
+from ._outdir import check_out, staged_output
+from ._rerun import write_command
+
+__all__ = ["cmd_compare"]
+
+
+def cmd_compare(args) -> int:
+    from ..studies._compare import compare, load_compare_spec, spec_to_toml
+
+    cfg, kwargs = load_compare_spec(args.spec, args.set)
+    out = check_out(args.out)
+    dtype = run_dtype(args, cfg, recorded=spec_precision(args.spec))
+    arms = kwargs["arms"]
+    print(
+        f"quadjax compare: {len(arms)} arms ({', '.join(arms)}), scenarios {kwargs['scenarios'] or ['turbulence']}, "
+        f"seeds {kwargs['seeds']}, {cfg.sim.duration:g} s, {dtype}",
+        flush=True,
+    )
+    res = compare(cfg, progress=not args.quiet, **kwargs)
+    prov = provenance(dtype)
+    with staged_output(out, "compare", prov) as tmp:
+        atomic_write(tmp / "compare.md", "# quadjax compare\n\n" + res.table_markdown())
+        atomic_write(tmp / "compare.csv", res.to_csv())
+        study = dict(config_hash=res.config_hash, seeds=list(res.seeds), scenarios=list(res.scenarios), provenance=prov)
+        atomic_write(tmp / "study.json", dumps_strict(study, indent=2))
+        atomic_write(tmp / "base.toml", config_to_toml(cfg, precision=dtype, provenance=prov))
+        atomic_write(tmp / "spec.toml", spec_to_toml(kwargs))
+        write_command(tmp, args, "spec.toml", dtype)
+    found = [c for c in res.comparisons if c.result is not None and c.result.verdict != "no difference"]
+    skipped = sum(c.result is None for c in res.comparisons)
+    print(
+        f"{len(res.comparisons)} comparisons: {len(found)} with a verdict, {skipped} not compared (diverged runs); "
+        f"config hash {res.config_hash[:16]}"
+    )
+    print(f"wrote {out}/compare.md, compare.csv, study.json, base.toml, spec.toml, command.json")
+    return 0
