@@ -1,0 +1,324 @@
+"""``quadjax.studies.compare`` and its statistics (``paired_difference``), checked against
+independent references: SciPy's bootstrap and permutation test, an explicit enumeration of
+every sign pattern, and the coverage of the interval on synthetic samples of known mean."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+from scipy import stats
+
+import quadjax as qj
+from quadjax.core._errors import ConfigError
+from quadjax.studies import _sweep
+from quadjax.studies._compare import SCENARIOS, bootstrap_interval, compare, paired_difference, sign_flip_pvalue
+
+# ------------------------------------------------------------------ statistics
+
+
+def _enumerated_p(d) -> float:
+    """Two-sided sign-flip p-value by listing every sign pattern with itertools."""
+    d = list(map(float, d))
+    t = abs(sum(d) / len(d))
+    hits = 0
+    total = 0
+    for signs in itertools.product((1.0, -1.0), repeat=len(d)):
+        s = abs(sum(x * y for x, y in zip(signs, d, strict=True)) / len(d))
+        hits += s >= t - 1e-12
+        total += 1
+    return hits / total
+
+
+@pytest.mark.parametrize("shift", [0.0, 0.3, 1.0])
+def test_exact_sign_flip_p_matches_enumeration_and_scipy(shift):
+    rng = np.random.default_rng(7)
+    a = rng.normal(size=8)
+    b = a + shift + rng.normal(scale=0.5, size=8)
+    p, exact = sign_flip_pvalue(b - a)
+    assert exact
+    assert p == pytest.approx(_enumerated_p(b - a), abs=1e-12)
+    ref = stats.permutation_test(
+        (b, a),
+        lambda x, y: np.mean(x - y),
+        permutation_type="samples",
+        alternative="two-sided",
+        n_resamples=np.inf,
+    )
+    assert p == pytest.approx(ref.pvalue, abs=1e-12)
+
+
+def test_monte_carlo_sign_flip_p_is_close_to_exact_and_wilcoxon_agrees_in_a_clear_case():
+    rng = np.random.default_rng(3)
+    # 17 pairs (> EXACT_MAX): Monte Carlo here; SciPy enumerates all 2**17 sign patterns
+    d17 = rng.normal(0.4, 1.0, size=17)
+    p_mc, was_exact = sign_flip_pvalue(d17, resamples=20000, seed=1)
+    assert not was_exact
+    ref = stats.permutation_test(
+        (d17,), np.mean, permutation_type="samples", alternative="two-sided", n_resamples=2**17, random_state=2
+    )
+    assert abs(p_mc - ref.pvalue) < 4 * np.sqrt(ref.pvalue * (1 - ref.pvalue) / 20000) + 2e-3
+    # a clear shift: both the sign-flip test and Wilcoxon's signed-rank test reject
+    clear = rng.normal(1.5, 0.5, size=12)
+    assert sign_flip_pvalue(clear)[0] < 0.01
+    assert stats.wilcoxon(clear).pvalue < 0.01
+
+
+def test_bootstrap_interval_matches_scipy_percentile_bootstrap():
+    rng = np.random.default_rng(11)
+    d = rng.gamma(2.0, 1.0, size=12) - 1.5
+    lo, hi = bootstrap_interval(d, confidence=0.9, resamples=40000, seed=5)
+    ref = stats.bootstrap(
+        (d,), np.mean, confidence_level=0.9, n_resamples=40000, method="percentile", random_state=9
+    ).confidence_interval
+    # Monte Carlo error of a 5 % quantile of 40000 bootstrap means is ~0.01 standard
+    # errors of the mean each; allow 0.1
+    se = d.std(ddof=1) / np.sqrt(d.size)
+    assert abs(lo - ref.low) < 0.1 * se
+    assert abs(hi - ref.high) < 0.1 * se
+    assert lo < d.mean() < hi
+
+
+def test_bootstrap_interval_covers_the_true_mean_about_95_percent():
+    rng = np.random.default_rng(2024)
+    trials, n, mu = 400, 40, 0.7
+    hits = 0
+    for k in range(trials):
+        d = rng.normal(mu, 2.0, size=n)
+        lo, hi = bootstrap_interval(d, confidence=0.95, resamples=2000, seed=k)
+        hits += lo <= mu <= hi
+    # percentile bootstrap of a mean at n = 40: nominal 95 % (slightly less); binomial
+    # standard error over 400 trials ~ 1.1 %
+    assert 0.91 <= hits / trials <= 0.985
+
+
+def test_identical_samples_read_no_difference():
+    a = np.linspace(1.0, 2.0, 8)
+    r = paired_difference(a, a.copy(), resamples=500)
+    assert r.verdict == "no difference"
+    assert r.mean == 0 and r.low == 0 and r.high == 0 and r.p == 1.0
+
+
+def test_verdict_follows_the_direction():
+    rng = np.random.default_rng(0)
+    a = rng.normal(1.0, 0.1, size=10)
+    b = a + 0.5 + rng.normal(0, 0.05, size=10)  # B is larger
+    assert paired_difference(a, b, better="lower", resamples=1000).verdict == "A better"
+    assert paired_difference(a, b, better="min", resamples=1000).verdict == "A better"
+    assert paired_difference(a, b, better="higher", resamples=1000).verdict == "B better"
+    r = paired_difference(a, b, resamples=1000)
+    assert r.mean == pytest.approx(np.mean(b - a)) and r.low > 0 and r.n == 10
+
+
+def test_a_constant_nonzero_difference_is_a_difference():
+    a = np.arange(8.0)
+    r = paired_difference(a, a + 0.25, resamples=500)
+    assert (r.low, r.high) == (0.25, 0.25)
+    assert r.p == pytest.approx(2 / 2**8)
+    assert r.verdict == "A better"
+
+
+def test_too_few_pairs_for_the_test_never_give_a_verdict():
+    # n = 4: the smallest two-sided sign-flip p is 2/16 = 0.125 > 0.05
+    a = np.zeros(4)
+    r = paired_difference(a, a + np.array([1.0, 1.1, 0.9, 1.05]), resamples=500)
+    assert r.low > 0 and r.p == pytest.approx(0.125) and r.verdict == "no difference"
+
+
+@pytest.mark.parametrize(
+    "a, b, match",
+    [
+        ([1.0], [2.0], "seeds"),
+        ([1.0, 2.0], [1.0, 2.0, 3.0], "same length"),
+        ([1.0, np.inf, 2.0], [1.0, 2.0, 3.0], "diverged"),
+        ([1.0, 2.0, 3.0], [1.0, np.nan, 3.0], "non-finite"),
+    ],
+)
+def test_bad_samples_are_refused(a, b, match):
+    with pytest.raises(ConfigError, match=match):
+        paired_difference(a, b, resamples=500)
+
+
+def test_bad_options_are_refused():
+    with pytest.raises(ConfigError, match="better"):
+        paired_difference([1.0, 2.0], [1.0, 2.0], better="smaller")
+    with pytest.raises(ConfigError, match="confidence"):
+        paired_difference([1.0, 2.0], [1.0, 2.0], confidence=95)
+
+
+# ----------------------------------------------------------------------- the study
+
+
+SHORT = qj.Config().set("sim.duration", 2.0)
+#: fixed gains (no adaptation) started at a tenth of the ideal ones: a known handicap
+DETUNED = {"adapt.gamma_p": 0.0, "adapt.gamma_d": 0.0, "adapt.kp0_scale": 0.1, "adapt.kd0_scale": 0.1}
+
+
+def test_two_identical_arms_read_no_difference_for_every_metric():
+    r = compare(SHORT, {"x": {}, "y": {}}, 8, scenarios=["noise"], resamples=500, progress=False)
+    pos_x = r.runs[("noise", "x")].column("pos_rms_total")
+    pos_y = r.runs[("noise", "y")].column("pos_rms_total")
+    assert len(np.unique(pos_x)) == 8  # the seeds do vary the runs (each its own noise) ...
+    np.testing.assert_array_equal(pos_x, pos_y)  # ... and both arms see the same noise per seed
+    rows = [c for c in r.comparisons if (c.a, c.b) == ("x", "y")]
+    assert {c.metric for c in rows} == {"stable", *r.metrics}
+    assert all(c.verdict == "no difference" and c.result is not None for c in rows)
+    assert all(c.result.mean == 0 and c.result.p == 1 for c in rows)
+    md = r.table_markdown()
+    assert r.config_hash in md and "| x | y | pos_rms_total |" in md
+
+
+def test_a_controller_with_a_known_handicap_is_found_worse():
+    r = compare(
+        SHORT,
+        {"adaptive": {}, "detuned": DETUNED},
+        8,
+        scenarios=["turbulence"],
+        metrics=["pos_rms_total", "l2_ec_pitch", "l2_ec_roll"],
+        resamples=1000,
+        progress=False,
+    )
+    for m in r.metrics:
+        c = r.get("turbulence", "adaptive", "detuned", m)
+        assert c.result is not None and c.result.mean > 0 and c.result.low > 0, m  # detuned minus adaptive
+        assert c.verdict == "adaptive better", m
+    assert r.get("turbulence", "adaptive", "detuned", "stable").verdict == "no difference"
+
+
+def test_diverged_runs_are_counted_not_averaged():
+    # an arm whose tilt limit every run exceeds: it differs outside the controller, so asked for
+    arms = {"base": {}, "fragile": {"sim.tilt_limit": 1e-4}}
+    r = compare(
+        SHORT,
+        arms,
+        8,
+        scenarios=["noise"],
+        metrics=["pos_rms_total"],
+        resamples=500,
+        allow_other_differences=True,
+        progress=False,
+    )
+    assert np.all(r.runs[("noise", "fragile")].column("status") == "diverged")
+    c = r.get("noise", "base", "fragile", "pos_rms_total")
+    assert c.result is None and c.failed_a == 0 and c.failed_b == 8
+    assert c.verdict.startswith("not compared (0 of 8 diverged in base, 8 in fragile")
+    s = r.get("noise", "base", "fragile", "stable")
+    assert s.result.mean == -1.0 and s.verdict == "base better"
+    assert "not compared" in r.table_markdown()
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(seeds=1), r"^seeds = 1: .*two seeds"),
+        (dict(seeds=[3, 3]), r"^seeds = \[3, 3\]"),
+        (dict(scenarios=["windy"]), r"^scenarios = 'windy': must name scenarios from 'nominal', 'turbulence'"),
+        (
+            dict(arms={"a": {}, "heavy": {"plant.mass": 2.0}}),
+            r"^arms\.heavy\.plant\.mass = 2\.0: an arm may change only",
+        ),
+        (dict(arms={"a": {}, "late": {"latency.delay": 0.05}}), r"^arms\.late\.latency\.delay = 0\.05"),
+        (dict(arms={"a": {}}), r"^arms = \['a'\]: a comparison needs at least two arms"),
+        (dict(scenarios=["nominal"]), r"^scenarios = 'nominal': has nothing random"),
+        (dict(metrics=["speed"]), r"^metrics = 'speed': must be metric columns"),
+        (dict(arms={"a": {}, "b": {"adapt.gamma_p": -1.0}}), r"adapt\.gamma_p"),
+    ],
+)
+def test_bad_inputs_get_one_line_before_anything_compiles(kwargs, match, monkeypatch):
+    def no_sweep(*a, **k):
+        raise AssertionError("compiled before the inputs were checked")
+
+    monkeypatch.setattr(_sweep, "sweep", no_sweep)
+    args = dict(arms={"a": {}, "b": {}}, seeds=8, scenarios=["noise"]) | kwargs
+    with pytest.raises(ConfigError, match=match) as e:
+        compare(SHORT, args.pop("arms"), args.pop("seeds"), progress=False, **args)
+    assert "\n" not in str(e.value)
+
+
+def test_every_scenario_sets_keys_that_exist():
+    for name, sc in SCENARIOS.items():
+        cfg = qj.set_many(SHORT, sc.overrides(SHORT))
+        assert isinstance(cfg, qj.Config) and sc.doc, name
+    assert qj.set_many(SHORT, SCENARIOS["payload"].overrides(SHORT)).plant.mass == pytest.approx(1.3 * SHORT.plant.mass)
+
+
+def test_a_seed_is_the_same_run_whatever_the_list_with_perturbed_plants():
+    arms = {"mit": {"mechanism": "mit"}, "hosm": {"mechanism": "mit_hosm"}}
+    kw = dict(scenarios=["nominal"], perturbs=["ix=±30%"], metrics=["pos_rms_total"], resamples=500, progress=False)
+    six = compare(SHORT, arms, 6, **kw)
+    two = compare(SHORT, arms, [1, 5], **kw)
+    assert two.seeds == (1, 5)
+    for arm in arms:
+        full = six.runs[("nominal", arm)]
+        part = two.runs[("nominal", arm)]
+        np.testing.assert_array_equal(part.column("plant.ix"), full.column("plant.ix")[[1, 5]])
+        np.testing.assert_array_equal(part.column("pos_rms_total"), full.column("pos_rms_total")[[1, 5]])
+        assert len(np.unique(full.column("plant.ix"))) == 6  # a plant of its own per seed
+    # the same plant for both arms on each seed
+    np.testing.assert_array_equal(
+        six.runs[("nominal", "mit")].column("plant.ix"), six.runs[("nominal", "hosm")].column("plant.ix")
+    )
+    assert six.config_hash != two.config_hash
+
+
+# ------------------------------------------------------------------ command line
+
+SPEC = """\
+seeds = 8
+scenarios = ["noise"]
+metrics = ["pos_rms_total", "l2_ec_pitch"]
+resamples = 1000
+[set]
+"sim.duration" = 2.0
+[arms.adaptive]
+[arms.detuned]
+"adapt.gamma_p" = 0.0
+"adapt.gamma_d" = 0.0
+adapt.kp0_scale = 0.1
+adapt.kd0_scale = 0.1
+"""
+
+
+def test_the_command_writes_the_table_csv_and_hash_and_reruns_identically(tmp_path):
+    import csv
+    import json
+
+    from quadjax.cli import main
+
+    spec = tmp_path / "spec.toml"
+    spec.write_text(SPEC)
+    out, again = tmp_path / "out", tmp_path / "again"
+    assert main(["compare", str(spec), "--out", str(out), "--quiet"]) == 0
+    rows = list(csv.DictReader((out / "compare.csv").open()))
+    assert [(r["metric"], r["verdict"]) for r in rows] == [
+        ("stable", "no difference"),
+        ("pos_rms_total", "adaptive better"),
+        ("l2_ec_pitch", "adaptive better"),
+    ]
+    digest = json.loads((out / "study.json").read_text())["config_hash"]
+    assert len(digest) == 64 and digest in (out / "compare.md").read_text()
+    assert main(["rerun", str(out), "--out", str(again)]) == 0
+    assert (again / "compare.csv").read_bytes() == (out / "compare.csv").read_bytes()
+    assert (again / "compare.md").read_bytes() == (out / "compare.md").read_bytes()
+
+
+@pytest.mark.parametrize(
+    "edit, line",
+    [
+        (("seeds = 8", "seeds = 1"), "seeds = 1: must be an integer >= 2"),
+        (('["noise"]', '["windy"]'), "scenarios = 'windy': must name scenarios from"),
+        (("[arms.detuned]", '[arms.detuned]\n"plant.mass" = 2.0'), "arms.detuned.plant.mass = 2.0: an arm may"),
+        (("resamples = 1000", "resample = 1000"), "resample = 1000: unknown compare-spec key"),
+    ],
+)
+def test_the_command_refuses_bad_specs_in_one_line(tmp_path, capsys, monkeypatch, edit, line):
+    from quadjax.cli import main
+
+    monkeypatch.setattr(_sweep, "sweep", lambda *a, **k: pytest.fail("compiled before the spec was checked"))
+    spec = tmp_path / "spec.toml"
+    spec.write_text(SPEC.replace(*edit))
+    assert main(["compare", str(spec), "--out", str(tmp_path / "out"), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("quadjax: error: ") and line in err[0], err
+    assert not (tmp_path / "out").exists()
