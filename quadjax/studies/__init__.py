@@ -1,6 +1,7 @@
 """Studies over many runs: sweeps and their store, tuning, robustness, sensitivity, the paper
 comparison, paired comparisons of controllers (``compare``)."""
 
+from ._boundary import Boundary, delay_margin, failure_boundary
 from ._compare import SCENARIOS, CompareResult, Comparison, PairedDifference, Scenario, compare, paired_difference
 from ._designs import apply_row
 from ._gradients import GRAD_MODES, gradient_mode, value_and_grad
@@ -32,6 +33,9 @@ from ._sweep import DESIGNS, METRIC_COLUMNS, SweepParam, SweepResult, SweepSpec,
 from ._tune import CostWeights, Robust, TuneResult, expand_params, tune, tuning_cost
 
 __all__ = [
+    "Boundary",
+    "failure_boundary",
+    "delay_margin",
     "sweep",
     "SweepSpec",
     "SweepParam",

@@ -1,0 +1,56 @@
+"""Failure boundaries (``quadjax.studies.failure_boundary``) against a dense sweep run by
+the sweep machinery (``quadjax.sweep``: another code path, one vmapped program per grid)."""
+
+import numpy as np
+import pytest
+
+import quadjax as qj
+from quadjax.studies import delay_margin, failure_boundary
+
+
+def _base():
+    return qj.set_many(qj.paper(), {"sim.duration": 2.0})
+
+
+def _dense(cfg, key, values):
+    spec = qj.SweepSpec(params=(qj.SweepParam(key, values=tuple(float(v) for v in values)),), mechanisms=("mit_hosm",))
+    res = qj.sweep(cfg, spec, progress=False)
+    return np.asarray(res.column(key), float), np.asarray(res.column("status")) == "ok"
+
+
+def test_delay_margin_agrees_with_a_dense_sweep():
+    """The paper preset's delay margin over 2 s: the bisection's bracket lies between the
+    dense grid's last healthy delay and its first diverged one (the outcome is monotone)."""
+    cfg = _base()
+    b = delay_margin(cfg, 0.4, tol=1e-3)
+    assert b.found and b.consistent, b.summary()
+    lo, hi = b.bracket
+    assert hi - lo <= 1e-3 and 0 < lo < hi < 0.4
+    grid = np.linspace(0.0, 0.4, 41)
+    values, ok = _dense(cfg.set("latency.buffer", 420), "latency.delay", grid)
+    assert ok[0] and not ok[-1]
+    assert np.all(ok[values <= lo]) and not np.any(ok[values >= hi])  # the grid agrees on both sides
+    last_ok, first_bad = values[ok].max(), values[~ok].min()
+    assert last_ok <= b.value + 1e-3 and first_bad >= b.value - 1e-3
+    assert first_bad - last_ok <= 0.01 + 1e-12  # and brackets it at its own spacing
+
+
+def test_adaptation_rate_boundary_agrees_with_a_dense_sweep():
+    """A second kind of parameter: the adaptation rate at which the gains run away."""
+    cfg = _base()
+    b = failure_boundary(cfg, "adapt.gamma_p", 5e4, 5e9, tol=5e6, confirm=9)
+    assert b.found, b.summary()
+    grid = np.linspace(5e4, 5e9, 26)
+    values, ok = _dense(cfg, "adapt.gamma_p", grid)
+    lo, hi = b.bracket
+    assert np.all(ok[values <= lo]) and not np.any(ok[values >= hi])
+
+
+def test_no_bracket_and_bad_ranges():
+    cfg = _base()
+    b = delay_margin(cfg, 0.01)  # healthy at both ends: no boundary in the range
+    assert not b.found and "no failure boundary" in b.summary()
+    with pytest.raises(qj.ConfigError, match="low < high"):
+        failure_boundary(cfg, "latency.delay", 0.1, 0.1)
+    with pytest.raises(qj.ConfigError, match="latency.delay"):
+        failure_boundary(cfg, "latency.delay", -1.0, 0.1)
