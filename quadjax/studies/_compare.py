@@ -191,8 +191,19 @@ class Scenario:
     overrides: Callable[[Any], dict[str, Any]]
 
 
+#: The turbulence scenarios' force standard deviation per unit of the vehicle's mass
+#: (x, y; the turbulence default's 0.3 N on the paper's 1 kg vehicle): 0.3 m/s², so that a
+#: 30 g Crazyflie gets the same gusts per kilogram as the paper vehicle.
+TURBULENCE_ACCEL_STD = 0.3
+
+
+def _turbulence(cfg) -> dict[str, Any]:
+    a = TURBULENCE_ACCEL_STD * float(np.max(np.asarray(cfg.plant.mass)))
+    return {"disturbance": "turbulence", "disturbance.force_std": [a, a, 0.0]}
+
+
 def _payload(cfg) -> dict[str, Any]:
-    return {"plant.mass": float(cfg.plant.mass) * 1.3, "disturbance": "turbulence"}
+    return {**_turbulence(cfg), "plant.mass": float(np.max(np.asarray(cfg.plant.mass))) * 1.3}
 
 
 #: The scenarios ``compare`` knows, by name.  A scenario without a random stream
@@ -201,8 +212,9 @@ def _payload(cfg) -> dict[str, Any]:
 SCENARIOS: dict[str, Scenario] = {
     "nominal": Scenario("the base config as it is (deterministic: needs perturbs=)", lambda cfg: {}),
     "turbulence": Scenario(
-        "seeded band-limited turbulence (disturbance.kind = turbulence, its defaults)",
-        lambda cfg: {"disturbance": "turbulence"},
+        "seeded band-limited turbulence (disturbance.kind = turbulence), force std 0.3 m/s² × the vehicle's mass "
+        "in x and y (the default's 0.3 N on the paper vehicle)",
+        _turbulence,
     ),
     "noise": Scenario(
         "seeded white Gaussian sensor noise: angles 0.002 rad, rates 0.02 rad/s, position 0.01 m",
@@ -213,7 +225,10 @@ SCENARIOS: dict[str, Scenario] = {
             "noise.position_std": 0.01,
         },
     ),
-    "payload": Scenario("plant.mass × 1.3 (the controller keeps the nominal mass) under the turbulence", _payload),
+    "payload": Scenario(
+        "plant.mass × 1.3 (the controller keeps the nominal mass) under the turbulence (scaled to the nominal mass)",
+        _payload,
+    ),
 }
 
 
@@ -432,6 +447,10 @@ def _study_hash(cfg, arms, scenarios, seeds, perturbs, stats_opts) -> str:
         base_config=config_to_dict(cfg),
         arms={k: {kk: _plain(vv) for kk, vv in v.items()} for k, v in arms.items()},
         scenarios=list(scenarios),
+        # what each scenario sets on this base (so a changed scenario definition changes the hash)
+        scenario_overrides={
+            n: {k: _plain(v) for k, v in SCENARIOS[n].overrides(cfg).items()} for n in scenarios if n in SCENARIOS
+        },
         seeds=list(seeds),
         perturbs=[p.text() for p in perturbs],
         stats=stats_opts,
