@@ -202,6 +202,21 @@ def _turbulence(cfg) -> dict[str, Any]:
     return {"disturbance": "turbulence", "disturbance.force_std": [a, a, 0.0]}
 
 
+#: The ``torque`` scenario's torque standard deviation per unit of inertia [rad/s²].
+TURBULENCE_ANGULAR_STD = 1.0
+#: The ``latency`` scenario's end-to-end loop delay [s].
+LATENCY_DELAY = 0.02
+
+
+def _torque(cfg) -> dict[str, Any]:
+    inertia = [float(np.max(np.asarray(getattr(cfg.plant, k)))) for k in ("ix", "iy", "iz")]
+    return {**_turbulence(cfg), "disturbance.torque_std": [TURBULENCE_ANGULAR_STD * i for i in inertia]}
+
+
+def _latency(cfg) -> dict[str, Any]:
+    return {**_turbulence(cfg), "latency.delay": LATENCY_DELAY}
+
+
 def _payload(cfg) -> dict[str, Any]:
     return {**_turbulence(cfg), "plant.mass": float(np.max(np.asarray(cfg.plant.mass))) * 1.3}
 
@@ -225,6 +240,11 @@ SCENARIOS: dict[str, Scenario] = {
             "noise.position_std": 0.01,
         },
     ),
+    "torque": Scenario(
+        "the turbulence plus body torque turbulence, std 1 rad/s² × the vehicle's inertia per axis",
+        _torque,
+    ),
+    "latency": Scenario("the turbulence with a 20 ms end-to-end loop delay (latency.delay)", _latency),
     "payload": Scenario(
         "plant.mass × 1.3 (the controller keeps the nominal mass) under the turbulence (scaled to the nominal mass)",
         _payload,
