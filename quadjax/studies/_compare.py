@@ -655,7 +655,8 @@ def load_compare_spec(path, sets: Sequence[str] = ()) -> tuple[Any, dict[str, An
     ``compare`` (before anything compiles)."""
     from pathlib import Path
 
-    from ..config._configfile import apply_overrides, flatten, load_config, parse_set, read_toml
+    from ..config._configfile import apply_overrides, flatten, load_config, read_toml
+    from ._sweepspec import _fixed_items
 
     p = Path(path)
     d = read_toml(p, "SPEC")
@@ -666,15 +667,8 @@ def load_compare_spec(path, sets: Sequence[str] = ()) -> tuple[Any, dict[str, An
         raise ConfigError("base", d["base"], "must be the path of a config file (a string), relative to the spec")
     if "preset" in d and not isinstance(d["preset"], str):
         raise ConfigError("preset", d["preset"], "must be a preset name (a string)")
-    fixed = d.get("set", {})
-    if not isinstance(fixed, Mapping):
-        raise ConfigError("set", fixed, "must be a table of key = value overrides")
-    items = dict(flatten(fixed))
-    for s in sets:
-        k, v = parse_set(s)
-        items[k] = v
     cfg = load_config((p.parent / d["base"]) if "base" in d else None, preset=d.get("preset"))
-    cfg = apply_overrides(cfg, list(items.items()))
+    cfg = apply_overrides(cfg, _fixed_items(d, sets))
     arms = d.get("arms")
     if not isinstance(arms, Mapping) or not all(isinstance(v, Mapping) for v in arms.values()):
         raise ConfigError("arms", arms, "needs [arms.NAME] tables of key = value overrides (at least two)")
