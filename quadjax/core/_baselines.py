@@ -24,7 +24,7 @@ paper's circle with both models (``tests/test_baselines.py``).
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, ClassVar
 
 import jax.numpy as jnp
 
@@ -60,7 +60,7 @@ class Geometric:
 
     name = "geometric"
     label = "geometric SE(3) (Lee 2010)"
-    sections: tuple = ()  # its numbers are its own controller.* leaves
+    sections: ClassVar[tuple[str, ...]] = ()  # its numbers are its own controller.* leaves
     kp_pos: Leaf = leaf((6.5, 6.5, 15.0), f"position gain Kp ({_RP})", "1/s^2", shape=(3,), check="nonneg")
     kd_pos: Leaf = leaf((4.0, 4.0, 9.0), f"velocity gain Kd ({_RP})", "1/s", shape=(3,), check="nonneg")
     kp_att: Leaf = leaf(150.0, f"attitude gain k_R (choice; {_RP} uses 310, see the module)", "1/s^2", check="nonneg")
