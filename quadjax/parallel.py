@@ -28,6 +28,8 @@ import jax
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
+from .core._resources import release_if_near_limit
+
 __all__ = [
     "LANE",
     "BLOCK",
@@ -237,6 +239,7 @@ def run_batch(fn, *batched_args, finish=None, size: int | None = None):
     sweep does (``_sweep``).  ``size``: the padded batch (default ``padded_size``), e.g.
     one size for every chunk of a sweep so that all chunks share one compiled program."""
     args, n = shard_batch(batched_args, size)
+    release_if_near_limit()
     out = batched(fn)(*args)
     if finish is not None:
         out = _compiled(finish)(jax.device_put(out, _devices()[0]))

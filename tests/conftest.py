@@ -18,3 +18,14 @@ jax.config.update("jax_numpy_rank_promotion", "raise")
 def rng():
     """A fresh, seeded NumPy generator per test (reproducible, independent of order)."""
     return np.random.default_rng(20210918)
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _release_compiled_programs():
+    """After each test module, drop the compiled programs if the process holds a third of
+    the kernel's memory-mapping limit (``quadjax.core._resources``): the suite compiles
+    thousands of programs, and past the limit XLA's next compile segfaults."""
+    yield
+    from quadjax.core._resources import release_if_near_limit
+
+    release_if_near_limit(1 / 3, force=True)

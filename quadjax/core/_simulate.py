@@ -20,6 +20,7 @@ from . import _loop
 from ._latency import sized
 from ._loop import Record, State
 from ._metrics import Metrics, finalize
+from ._resources import release_if_near_limit
 
 __all__ = ["run", "rollout", "initial_state", "step_state", "num_steps", "Result", "Log", "Checkpoint", "float_dtype"]
 
@@ -146,5 +147,6 @@ def run(cfg, *, log: bool = True, dtype=None, jit: bool = True, checkpoint=Check
     (``core._latency.sized``; ``Result.config`` keeps ``buffer = 0``)."""
     dtype = jnp.dtype(dtype or float_dtype())
     c = sized(cfg)
+    release_if_near_limit()
     r = _run_jit(c, log=log, dtype=dtype, checkpoint=checkpoint) if jit else _run(c, log, dtype, checkpoint)
     return r._replace(config=cfg)  # outside the compiled program: the numbers are untouched
