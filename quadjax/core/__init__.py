@@ -27,6 +27,7 @@ from ._errors import ConfigError
 from ._fields import child, choice, key_leaf, leaf, pytree_dataclass, static
 from ._frames import FRAMES, PLUS, Frame, X, allocation, effectiveness, mixer, register_frame
 from ._integrators import RK4, Euler
+from ._l1 import L1Geometric, L1State
 from ._loop import Record, State
 from ._mechanisms import MIT, MITHOSM, MITSM, MITTwisting
 from ._metrics import BUILTIN as BUILTIN_METRICS
@@ -118,6 +119,8 @@ __all__ = [
     # controllers: the top of the step (the paper's is AdaptivePD; its mechanism a variant inside)
     "AdaptivePD",
     "Geometric",
+    "L1Geometric",
+    "L1State",
     "AdaptivePDState",
     "Observation",
     "Command",
