@@ -9,7 +9,7 @@ it (``run`` is the unchecked compiled program; the checked ``simulate`` is
 """
 
 from ._adaptive import Adaptation, PaperRegressor, TextbookRegressor
-from ._baselines import Geometric
+from ._baselines import FirmwarePID, Geometric
 from ._controllers import AdaptivePD, AdaptivePDState, Command, ControlInfo, Observation, info
 from ._differentiator import Levant1, Levant2
 from ._disturbance import (
@@ -118,6 +118,7 @@ __all__ = [
     # controllers: the top of the step (the paper's is AdaptivePD; its mechanism a variant inside)
     "AdaptivePD",
     "Geometric",
+    "FirmwarePID",
     "AdaptivePDState",
     "Observation",
     "Command",

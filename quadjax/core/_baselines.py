@@ -24,8 +24,10 @@ paper's circle with both models (``tests/test_baselines.py``).
 
 from __future__ import annotations
 
-from typing import Any, ClassVar
+import math
+from typing import Any, ClassVar, NamedTuple
 
+import jax
 import jax.numpy as jnp
 
 from ._controllers import Command, Observation, info
@@ -33,7 +35,7 @@ from ._dynamics import rotation
 from ._fields import Leaf, leaf, pytree_dataclass
 from ._registry import register
 
-__all__ = ["Geometric", "euler_of"]
+__all__ = ["Geometric", "FirmwarePID", "euler_of"]
 
 _RP = "rotorpy SE3Control (spencerfolk/rotorpy, rotorpy/controllers/quadrotor_control.py)"
 
@@ -87,3 +89,246 @@ class Geometric:
         J = jnp.stack([q.ix, q.iy, q.iz])
         moment = J * (-self.kp_att * e_R - self.kd_att * e_w) + jnp.cross(w, J * w)
         return Command(moment / J, thrust), state, info(euler_of(R_d))
+
+
+# -- cascaded PID of the Crazyflie firmware ----------------------------------------------------------
+_CF = "bitcraze/crazyflie-firmware @ 2a18fc29"
+_CF_PWM_HOVER = 36000.0  # PID_VEL_THRUST_BASE (platform_defaults_cf2.h): the hover throttle [PWM]
+_CF_THRUST_SCALE = 1000.0  # thrustScale (position_controller_pid.c) [PWM per velocity-PID unit]
+_CF_THRUST_MIN = 20000.0  # PID_VEL_THRUST_MIN [PWM]
+_CF_PWM_MAX = 65535.0  # UINT16_MAX, the thrust saturation [PWM]
+_CF_CONTROL_MAX = 32767.0  # INT16_MAX, saturateSignedInt16 of the rate loop's outputs [control units]
+# The crazyflie2 preset (quadjax/config/_vehicles.py) whose rotors turn the firmware's units into SI:
+_CF_MASS, _CF_G, _CF_ARM, _CF_IXY, _CF_IZ, _CF_KAPPA = 0.03, 9.81, 0.043, 1.43e-5, 2.89e-5, 7.8e-10 / 2.3e-8
+_CF_KT = _CF_MASS * _CF_G / (4.0 * _CF_PWM_HOVER)  # thrust per PWM of one motor, linear through hover [N]
+# body angular acceleration per rate-loop control unit (powerDistributionLegacy, X frame):
+_CF_C_RP = math.sqrt(2.0) * _CF_ARM * _CF_KT / _CF_IXY  # roll/pitch: r = control/2 on each motor, lever l/sqrt2
+_CF_C_Y = 4.0 * _CF_KT * _CF_KAPPA / _CF_IZ  # yaw: +-control on each motor, torque kappa per thrust
+_CF_C = (_CF_C_RP, _CF_C_RP, _CF_C_Y)
+_DEG = math.pi / 180.0
+
+
+def _rate_gain(fw):
+    """A firmware rate-loop gain (control units per deg/s, per deg, per deg/s²) in SI (1/s, 1/s², -)."""
+    return tuple(k / _DEG * c for k, c in zip(fw, _CF_C))
+
+
+#: The firmware's body-rate D (PID_ROLL/PITCH/YAW_RATE_KD 2.5/2.5/0) in SI on the crazyflie2
+#: preset, about (1.245, 1.245, 0); ``controller.rate_kd`` defaults to 0 (see the module).
+FIRMWARE_RATE_KD = _rate_gain((2.5, 2.5, 0.0))
+
+
+def _wrap(x):
+    """Once into [-π, π] (pid.c's isYawAngle: ±360° once when beyond ±180°)."""
+    two_pi = 2.0 * jnp.pi
+    return jnp.where(x > jnp.pi, x - two_pi, jnp.where(x < -jnp.pi, x + two_pi, x))
+
+
+def pid_step(kp, ki, kd, i_limit, out_limit, desired, measured, integ, prev, dt, wrap=False):
+    """One ``pidUpdate`` of the firmware's ``src/utils/src/pid.c`` (kff = 0, no D filter), per axis:
+    ``e = desired − measured``; ``out = kp e + kd (−(measured − prev)/dt) + ki integ`` with
+    ``integ ← clip(integ + e dt, ±i_limit)`` (anti-windup; ``i_limit = 0``: no clamp) and the
+    output clipped to ``±out_limit`` (``0``: none).  ``wrap``: a mask of the axes that are yaw
+    angles.  Returns ``(out, integ)``; the caller keeps ``measured`` as the next ``prev``."""
+    err = desired - measured
+    delta = prev - measured
+    err = jnp.where(wrap, _wrap(err), err)
+    delta = jnp.where(wrap, _wrap(delta), delta)
+    integ = integ + err * dt
+    integ = jnp.where(i_limit != 0, jnp.clip(integ, -i_limit, i_limit), integ)
+    out = kp * err + kd * (delta / dt) + ki * integ
+    out = jnp.where(out_limit != 0, jnp.clip(out, -out_limit, out_limit), out)
+    return out, integ
+
+
+class PIDState(NamedTuple):
+    """``FirmwarePID``'s state: per loop (position, velocity, attitude, rate; rows) and axis the
+    integral and the previous measurement (pid.c's ``integ`` and ``prevMeasured``)."""
+
+    integ: jax.Array  # (4, 3)
+    prev: jax.Array  # (4, 3)
+
+
+@register("controller")
+@pytree_dataclass
+class FirmwarePID:
+    """Cascaded PID of the Crazyflie firmware (``controller_pid.c``), with its default gains in SI."""
+
+    name = "pid"
+    label = "cascaded PID (Crazyflie firmware)"
+    sections: ClassVar[tuple[str, ...]] = ()  # its numbers are its own controller.* leaves
+    pos_kp: Leaf = leaf((2.0, 2.0, 2.0), f"position P, PID_POS_*_KP ({_CF})", "1/s", shape=(3,), check="nonneg")
+    pos_ki: Leaf = leaf((0.0, 0.0, 0.5), f"position I, PID_POS_*_KI ({_CF})", "1/s^2", shape=(3,), check="nonneg")
+    pos_ilimit: Leaf = leaf(
+        5000.0,
+        f"position integral limit (DEFAULT_PID_INTEGRATION_LIMIT; 0: none; {_CF})",
+        "m s",
+        shape=(3,),
+        check="nonneg",
+    )
+    vel_max: Leaf = leaf(
+        1.1,
+        f"velocity command limit, PID_POS_VEL_*_MAX 1 m/s x velMaxOverhead 1.1 ({_CF})",
+        "m/s",
+        shape=(3,),
+        check="nonneg",
+    )
+    vel_ff: Leaf = leaf(
+        1.0,
+        "trajectory-velocity feedforward added to the position loop's (limited) output (not in the firmware: 0)",
+        "-",
+        check="nonneg",
+    )
+    vel_kp: Leaf = leaf(
+        25.0 * _DEG,
+        f"horizontal velocity P, PID_VEL_X/Y_KP 25 deg per m/s ({_CF})",
+        "rad s/m",
+        shape=(2,),
+        check="nonneg",
+    )
+    vel_ki: Leaf = leaf(
+        1.0 * _DEG, f"horizontal velocity I, PID_VEL_X/Y_KI 1 deg per m ({_CF})", "rad/m", shape=(2,), check="nonneg"
+    )
+    vel_ilimit: Leaf = leaf(
+        5000.0, f"horizontal velocity integral limit (default; 0: none; {_CF})", "m", shape=(2,), check="nonneg"
+    )
+    tilt_max: Leaf = leaf(
+        20.0 * _DEG, f"roll/pitch command limit, PID_VEL_ROLL/PITCH_MAX 20 deg ({_CF})", "rad", check="nonneg"
+    )
+    vz_kp: Leaf = leaf(
+        25.0 * _CF_THRUST_SCALE / _CF_PWM_HOVER,
+        f"vertical velocity P, PID_VEL_Z_KP 25 x thrustScale / thrustBase ({_CF})",
+        "hover thrust per m/s",
+        check="nonneg",
+    )
+    vz_ki: Leaf = leaf(
+        15.0 * _CF_THRUST_SCALE / _CF_PWM_HOVER,
+        f"vertical velocity I, PID_VEL_Z_KI 15 x thrustScale / thrustBase ({_CF})",
+        "hover thrust per m",
+        check="nonneg",
+    )
+    vz_ilimit: Leaf = leaf(5000.0, f"vertical velocity integral limit (default; 0: none; {_CF})", "m", check="nonneg")
+    vz_limit: Leaf = leaf(
+        _CF_CONTROL_MAX / _CF_PWM_HOVER,
+        f"vertical velocity output limit, UINT16_MAX/2/thrustScale x thrustScale/thrustBase ({_CF})",
+        "hover thrust",
+        check="nonneg",
+    )
+    thrust_min: Leaf = leaf(
+        _CF_THRUST_MIN / _CF_PWM_HOVER,
+        f"thrust floor, PID_VEL_THRUST_MIN / thrustBase ({_CF})",
+        "hover thrust",
+        check="nonneg",
+    )
+    thrust_max: Leaf = leaf(
+        _CF_PWM_MAX / _CF_PWM_HOVER, f"thrust ceiling, UINT16_MAX / thrustBase ({_CF})", "hover thrust", check="nonneg"
+    )
+    att_kp: Leaf = leaf(
+        (6.0, 6.0, 6.0), f"attitude P, PID_ROLL/PITCH/YAW_KP ({_CF})", "1/s", shape=(3,), check="nonneg"
+    )
+    att_ki: Leaf = leaf(
+        (3.0, 3.0, 1.0), f"attitude I, PID_ROLL/PITCH/YAW_KI ({_CF})", "1/s^2", shape=(3,), check="nonneg"
+    )
+    att_kd: Leaf = leaf((0.0, 0.0, 0.35), f"attitude D, PID_ROLL/PITCH/YAW_KD ({_CF})", "-", shape=(3,), check="nonneg")
+    att_ilimit: Leaf = leaf(
+        (20.0 * _DEG, 20.0 * _DEG, 360.0 * _DEG),
+        f"attitude integral limit, PID_*_INTEGRATION_LIMIT 20/20/360 deg s ({_CF})",
+        "rad s",
+        shape=(3,),
+        check="nonneg",
+    )
+    rate_kp: Leaf = leaf(
+        _rate_gain((250.0, 250.0, 120.0)),
+        f"body-rate P, PID_*_RATE_KP 250/250/120 x (control to accel, see the module) ({_CF})",
+        "1/s",
+        shape=(3,),
+        check="nonneg",
+    )
+    rate_ki: Leaf = leaf(
+        _rate_gain((500.0, 500.0, 16.7)),
+        f"body-rate I, PID_*_RATE_KI 500/500/16.7 x (control to accel) ({_CF})",
+        "1/s^2",
+        shape=(3,),
+        check="nonneg",
+    )
+    rate_kd: Leaf = leaf(
+        0.0,
+        "body-rate D (choice: 0; the firmware's PID_*_RATE_KD 2.5/2.5/0 is FIRMWARE_RATE_KD, "
+        "above the lag-free sampled loop's bound 1, see the module)",
+        "-",
+        shape=(3,),
+        check="nonneg",
+    )
+    rate_ilimit: Leaf = leaf(
+        (33.3 * _DEG, 33.3 * _DEG, 166.7 * _DEG),
+        f"body-rate integral limit, PID_*_RATE_INTEGRATION_LIMIT 33.3/33.3/166.7 deg ({_CF})",
+        "rad",
+        shape=(3,),
+        check="nonneg",
+    )
+    rate_limit: Leaf = leaf(
+        tuple(_CF_CONTROL_MAX * c for c in _CF_C),
+        f"angular-acceleration limit, INT16_MAX x (control to accel) ({_CF})",
+        "rad/s^2",
+        shape=(3,),
+        check="nonneg",
+    )
+
+    def init(self, cfg, zeros) -> Any:
+        z = jnp.zeros((4, 3), dtype=zeros.dtype)
+        return PIDState(z, z)
+
+    def update(self, cfg, state: PIDState, obs: Observation, tp, k, dt):
+        q = cfg.quad
+        integ, prev = state.integ, state.prev
+        c, s = jnp.cos(obs.ang[2]), jnp.sin(obs.ang[2])
+
+        def body(v):  # world x, y into the measured heading's frame; z unchanged
+            return jnp.stack([c * v[0] + s * v[1], -s * v[0] + c * v[1], v[2]])
+
+        pos_b = body(obs.pos)
+        # first step: controllerPidReinitialize resets prevMeasured to the measured position
+        # and attitude (the velocity and rate PIDs to 0, as init)
+        first = k == 0
+        prev = prev.at[0].set(jnp.where(first, pos_b, prev[0])).at[2].set(jnp.where(first, obs.ang, prev[2]))
+        no = jnp.zeros(3, dtype=bool)
+
+        v_sp, i_pos = pid_step(
+            self.pos_kp, self.pos_ki, 0.0, self.pos_ilimit, self.vel_max, body(tp.pos), pos_b, integ[0], prev[0], dt, no
+        )
+        v_sp = v_sp + self.vel_ff * body(tp.vel)
+        vel_b = body(obs.vel)
+        z2 = jnp.zeros(2, dtype=obs.vel.dtype)
+        ilim_v = jnp.concatenate([jnp.broadcast_to(self.vel_ilimit, (2,)), self.vz_ilimit[None]])
+        olim_v = jnp.stack([self.tilt_max, self.tilt_max, self.vz_limit])
+        kp_v = jnp.concatenate([self.vel_kp, self.vz_kp[None]])
+        ki_v = jnp.concatenate([self.vel_ki, self.vz_ki[None]])
+        out_v, i_vel = pid_step(
+            kp_v, ki_v, jnp.concatenate([z2, z2[:1]]), ilim_v, olim_v, v_sp, vel_b, integ[1], prev[1], dt, no
+        )
+        # quadjax's ZYX angles: +pitch accelerates along the heading, +roll to its right (-y);
+        # the firmware's "attitude->pitch = -PID" is its legacy pitch sign (nose up positive)
+        ang_sp = jnp.stack([-out_v[1], out_v[0], tp.yaw])
+        ang_sp = ang_sp.at[:2].set(jnp.clip(ang_sp[:2], -self.tilt_max, self.tilt_max))
+        frac = jnp.clip(jnp.maximum(out_v[2] + 1.0, self.thrust_min), 0.0, self.thrust_max)
+        thrust = q.mass * q.g * frac
+        yaw = jnp.array([False, False, True])
+        rate_sp, i_att = pid_step(
+            self.att_kp, self.att_ki, self.att_kd, self.att_ilimit, 0.0, ang_sp, obs.ang, integ[2], prev[2], dt, yaw
+        )
+        accel, i_rate = pid_step(
+            self.rate_kp,
+            self.rate_ki,
+            self.rate_kd,
+            self.rate_ilimit,
+            0.0,
+            rate_sp,
+            obs.rate,
+            integ[3],
+            prev[3],
+            dt,
+            no,
+        )
+        accel = jnp.clip(accel, -self.rate_limit, self.rate_limit)  # saturateSignedInt16
+        new = PIDState(jnp.stack([i_pos, i_vel, i_att, i_rate]), jnp.stack([pos_b, vel_b, obs.ang, obs.rate]))
+        return Command(accel, thrust), new, info(ang_sp)
