@@ -1,5 +1,5 @@
 """Baseline controllers to compare the paper's adaptive laws against (``docs/model.md``,
-"Baseline controllers").
+"Baseline controllers"): ``Geometric`` and ``FirmwarePID``.
 
 ``Geometric`` (``controller = "geometric"``): the geometric tracking controller on SE(3)
 of Lee, Leok and McClamroch (2010, "Geometric tracking control of a quadrotor UAV on
@@ -20,6 +20,62 @@ the PX4 SIH preset (50 ms motor lag, thrust-to-weight 2) on the paper circle's 2
 error (the full-model run diverges at 0.65 s); the defaults here are ``k_R = 150``,
 ``k_Ω = 30`` (about 12 rad/s, damping ratio 1.2), with which every vehicle preset flies the
 paper's circle with both models (``tests/test_baselines.py``).
+
+``FirmwarePID`` (``controller = "pid"``): the cascaded PID of the Crazyflie firmware
+(bitcraze/crazyflie-firmware, commit 2a18fc299d7b48cf094d26c38a79f33dec64b5d7, read from
+``src/modules/src/controller/controller_pid.c``, ``position_controller_pid.c``,
+``attitude_pid_controller.c``, ``src/utils/src/pid.c``, ``src/utils/interface/pid.h``,
+``src/platform/interface/platform_defaults_cf2.h``, ``src/modules/src/power_distribution_quadrotor.c``)::
+
+    position PID (x, y in the measured heading's frame, z)  -> velocity setpoint, |.| <= 1.1 m/s
+    velocity PID x, y -> pitch, roll setpoints (|.| <= 20 deg);  velocity PID z -> thrust
+    attitude PID (roll, pitch, yaw; yaw error wrapped)        -> body-rate setpoint
+    body-rate PID                                             -> body angular acceleration
+
+Every stage is pid.c's ``pidUpdate``: ``e = desired − measured``, ``out = kp e + kd
+(−Δmeasured/dt) + ki ∫e`` with the integral clamped to ``±iLimit`` (the anti-windup) and the
+output to ``±outputLimit`` (0: no clamp, as in the firmware); ``kff`` is 0 in every default
+and is left out.  The state (``PIDState``) holds each loop's integral and previous
+measurement; at the first step the position and attitude loops' previous measurement is the
+measured one (``controllerPidReinitialize``), the velocity and rate loops' 0 (``pidReset``).
+
+Units.  The position loop (m → m/s) and the attitude loop (angle → rate: 1/s, deg/deg) are
+SI already; their gains are the firmware's, and the angle integral limits are converted
+(20 deg s = 0.349 rad s).  The horizontal velocity loop outputs an angle: 25 deg per m/s =
+0.436 rad s/m (``vel_kp``).  The vertical one outputs PWM through ``thrust = 1000 raw +
+thrustBase``; with thrustBase = 36000 the hover throttle (the firmware's own assumption) and
+the thrust linear in PWM through it, the collective thrust is ``m g (1 + raw 1000/36000)``:
+``vz_kp = 25·1000/36000 = 0.694`` and ``vz_ki = 15·1000/36000 = 0.417`` hover thrusts per
+m/s and per m, the output limit ``UINT16_MAX/2/1000 · 1000/36000 = 0.910``, the floor
+``PID_VEL_THRUST_MIN/36000 = 0.556`` and the ceiling ``65535/36000 = 1.820`` hover thrusts.
+The rate loop outputs int16 "control" units that ``powerDistributionLegacy`` adds to the
+motors' PWM (roll/pitch ``±control/2`` on each motor, yaw ``±control``).  With the same
+linear map, each motor's thrust per PWM is ``k_T = m g/(4·36000)``, and on the crazyflie2
+preset (m 0.03 kg, arm 0.043 m, Ixx = Iyy 1.43e-5, Izz 2.89e-5 kg m², torque per thrust
+d/b = 0.0339 m) one control unit is an angular acceleration of ``√2 l k_T/Ixx = 8.69e-3``
+(roll, pitch) and ``4 k_T (d/b)/Izz = 9.59e-3`` rad/s² (yaw).  The SI rate gains are the
+firmware's ``× (180/π) ×`` those: ``rate_kp = 250 → 124.5, 120 → 66.0`` 1/s, ``rate_ki =
+500 → 249.0, 16.7 → 9.18`` 1/s², the int16 saturation 32767 → 284.8 and 314.3 rad/s²; the
+rate integral limits 33.3/166.7 deg → 0.581/2.909 rad.  Every gain is thus an acceleration
+(or angle, or hover-thrust fraction) per unit error, so the Crazyflie's numbers carry over to
+the other presets unchanged (as ``Geometric``'s); the thrust uses each vehicle's nominal m g.
+Signs follow quadjax's ZYX angles (+pitch accelerates along the heading, +roll towards −y);
+the firmware's legacy pitch sign (``attitude->pitch = −PID``, the rate loop's ``−gyro.y``
+and the mixer's nose-up ``+pitch``) cancels out.
+
+What differs from the firmware: (1) every loop runs at the control step ``sim.dt`` (the
+firmware: rate and attitude 500 Hz, position and velocity 100 Hz); (2) no int16/uint16
+truncation of the outputs (one control unit ≈ 0.009 rad/s² on the Crazyflie), only their
+saturation; (3) no D-term low-pass filters (their D gains are 0 in the position and velocity
+loops, and the attitude filters are off by default); (4) ``vel_ff``: the trajectory's
+velocity is added to the position loop's limited output (1 by default; the firmware's
+absolute-position mode uses the PID output alone, 0 here, which cannot follow the 1 m/s
+paper circle with its 1.1 m/s limit); (5) the rate D gain defaults to 0: the firmware's 2.5
+is 1.245 here (``FIRMWARE_RATE_KD``), and a derivative on the measured rate of a lag-free
+plant sampled every step, ``ω⁺ = (1 − kp dt − kd) ω + kd ω⁻``, has a root ``|z| ≥ √kd > 1``
+(the reduced model and the lag-free presets chatter at the saturation); it is stable behind
+a motor lag (the crazyflie2 preset's full model flies with it).  ``tests/test_pid.py``
+checks it against a NumPy transcription of the firmware's cascade in its own units.
 """
 
 from __future__ import annotations
