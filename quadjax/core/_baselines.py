@@ -224,7 +224,7 @@ class FirmwarePID:
     )
     vel_max: Leaf = leaf(
         1.1,
-        f"velocity command limit, PID_POS_VEL_*_MAX 1 m/s x velMaxOverhead 1.1 ({_CF})",
+        f"velocity command limit, PID_POS_VEL_*_MAX 1 m/s x velMaxOverhead 1.1 (0: none; {_CF})",
         "m/s",
         shape=(3,),
         check="nonneg",
@@ -324,7 +324,7 @@ class FirmwarePID:
     )
     rate_limit: Leaf = leaf(
         tuple(_CF_CONTROL_MAX * c for c in _CF_C),
-        f"angular-acceleration limit, INT16_MAX x (control to accel) ({_CF})",
+        f"angular-acceleration limit, INT16_MAX x (control to accel; 0: none) ({_CF})",
         "rad/s^2",
         shape=(3,),
         check="nonneg",
@@ -354,13 +354,12 @@ class FirmwarePID:
         )
         v_sp = v_sp + self.vel_ff * body(tp.vel)
         vel_b = body(obs.vel)
-        z2 = jnp.zeros(2, dtype=obs.vel.dtype)
         ilim_v = jnp.concatenate([jnp.broadcast_to(self.vel_ilimit, (2,)), self.vz_ilimit[None]])
         olim_v = jnp.stack([self.tilt_max, self.tilt_max, self.vz_limit])
         kp_v = jnp.concatenate([self.vel_kp, self.vz_kp[None]])
         ki_v = jnp.concatenate([self.vel_ki, self.vz_ki[None]])
         out_v, i_vel = pid_step(
-            kp_v, ki_v, jnp.concatenate([z2, z2[:1]]), ilim_v, olim_v, v_sp, vel_b, integ[1], prev[1], dt, no
+            kp_v, ki_v, jnp.zeros_like(vel_b), ilim_v, olim_v, v_sp, vel_b, integ[1], prev[1], dt, no
         )
         # quadjax's ZYX angles: +pitch accelerates along the heading, +roll to its right (-y);
         # the firmware's "attitude->pitch = -PID" is its legacy pitch sign (nose up positive)
@@ -385,6 +384,6 @@ class FirmwarePID:
             dt,
             no,
         )
-        accel = jnp.clip(accel, -self.rate_limit, self.rate_limit)  # saturateSignedInt16
+        accel = jnp.where(self.rate_limit != 0, jnp.clip(accel, -self.rate_limit, self.rate_limit), accel)  # int16
         new = PIDState(jnp.stack([i_pos, i_vel, i_att, i_rate]), jnp.stack([pos_b, vel_b, obs.ang, obs.rate]))
         return Command(accel, thrust), new, info(ang_sp)
