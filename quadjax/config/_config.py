@@ -70,6 +70,15 @@ class Sim:
     saturation_limit: Leaf = leaf(
         0.5, "a run is marked diverged when a rotor command stays clipped this long (full model)", "s", check="positive"
     )
+    success_bound: Leaf = leaf(
+        0.5,
+        "the success metric's bound: a run succeeds when the position error norm stays at or below this",
+        "m",
+        check="positive",
+    )
+    success_settle: Leaf = leaf(
+        0.0, "the success metric's settling time: the bound applies from this time on", "s", check="nonneg"
+    )
 
 
 @pytree_dataclass

@@ -132,7 +132,9 @@ def step(cfg, s: State):
     else:
         ratio = c2(cfg.plant) / C2  # the plant's effective gains are κ C2,plant / C2
         runaway = gain_runaway(shown.gains[0] * ratio, shown.gains[1] * ratio, cfg.plant.c1, dt)
-    acc = accumulate(cfg.sim, s.acc, t, dt, e, ec, u, pos_err, ang, saturated, plant, shown.gains, runaway)
+    acc = accumulate(
+        cfg.sim, s.acc, t, dt, e, ec, u, pos_err, ang, saturated, plant, shown.gains, runaway, yaw_d=tp.yaw, accel=a
+    )
     record = Record(t, pos, tp.pos, ang, theta_c, theta_mc, u, shown.kp, shown.kd, shown.sigma, 0.5 * e * e, rotor)
     # A diverged run is frozen at its last healthy state: its logs show where it failed (not
     # NaN), and reverse-mode derivatives of the partial indices stay finite (no 0·NaN).

@@ -1,7 +1,8 @@
 """Metrics as objects: the paper's L2 performance indices (Eqs 30–31), position RMS, the
-largest angle and rotor saturation, each a ``Metric`` accumulated in the scan carry so that
-a sweep never stores a trajectory, and divergence detection, built into ``Metrics``
-(``docs/model.md``, metrics).
+largest angle and rotor saturation, and the comparison metrics (max and mean position
+error, success within ``sim.success_bound``, heading error, control effort), each a
+``Metric`` accumulated in the scan carry so that a sweep never stores a trajectory, and
+divergence detection, built into ``Metrics`` (``docs/model.md``, metrics).
 
 A metric is a frozen dataclass in the ``metric`` family with a ``name``, its ``fields``
 (``Field``: name, unit, label, per-axis names, the direction that ranks members) and the
@@ -16,7 +17,9 @@ when a state becomes non-finite, ``|roll|`` or ``|pitch|`` exceeds ``sim.tilt_li
 the position error exceeds ``sim.position_limit``.  From then on its sums are frozen.
 
 **A diverged run has no indices.**  Every index of ``Metrics`` (L2, position RMS, largest
-angle, saturated fraction) of a run that diverged is ``+inf``: the run did not finish, so
+angle, saturated fraction, the position errors, heading error, effort) of a run that
+diverged is ``+inf`` (``Field.diverged``; ``success``, larger is better, is 0: a diverged
+run is no success): the run did not finish, so
 under every "smaller is better" reduction (``argmin``, sorting, ranking, quantiles) it
 scores worse than any run that did, and ``ok``, ``fail_time`` and ``fail_reason`` say what
 happened.  The values over ``[t0, fail_time)`` are kept under their own name,
@@ -79,6 +82,12 @@ __all__ = [
     "PositionRMS",
     "MaxAngle",
     "Saturation",
+    "MaxPositionError",
+    "MeanPositionError",
+    "Success",
+    "HeadingError",
+    "ControlEffort",
+    "wrap_angle",
 ]
 
 #: ``Metrics.fail_reason`` codes.
@@ -102,6 +111,9 @@ class Field(NamedTuple):
     column: str | None = None
     better: str = "min"
     smooth: bool = True  # differentiable in the parameters (analysed by elasticities and Sobol' indices)
+    # its value for a diverged run: +inf (worse than any finished run under "min"); a
+    # "max" index says its own worst value (``success``: 0, a diverged run is no success)
+    diverged: float = math.inf
 
     @property
     def columns(self) -> tuple[str, ...]:
@@ -121,6 +133,20 @@ class Sample(NamedTuple):
     pos_err: jax.Array  # (3,) p_d − p [m]
     ang: jax.Array  # (3,) Θ [rad]
     saturated: jax.Array  # () 1 when a rotor command was clipped (full model)
+    accel: jax.Array = None  # (3,) angular-acceleration command a = C2 u (nominal C2) [rad/s²]
+    yaw_err: jax.Array = None  # () heading error ψ − ψd wrapped to (−π, π] [rad]
+    bound: jax.Array = None  # () sim.success_bound [m]
+    settle: jax.Array = None  # () sim.success_settle [s]
+
+
+def wrap_angle(x):
+    """``x`` wrapped to ``(−π, π]`` [rad] (``π`` stays ``π``, ``−π`` becomes ``π``)."""
+    return x - 2.0 * jnp.pi * jnp.ceil((x - jnp.pi) / (2.0 * jnp.pi))
+
+
+def _norm(v):
+    """``|v|`` with a finite derivative at ``v = 0`` (``rms`` of the squares' sum)."""
+    return rms(jnp.sum(v * v))
 
 
 def rms(ms):
@@ -232,7 +258,116 @@ class Saturation:
         return {"saturated_fraction": c / n}
 
 
-BUILTIN = (L2Error, L2CommandError, L2Input, PositionRMS, MaxAngle, Saturation)
+@dataclasses.dataclass(frozen=True)
+class MaxPositionError:
+    """The largest position-error norm ``max |p − p_d|`` over the window ``t ≥ t0`` [m]."""
+
+    name = "pos_err_max"
+    fields = (Field("pos_err_max", "m", "max position error", smooth=False),)
+
+    def init(self, zeros):
+        return jnp.zeros((), zeros.dtype)
+
+    def update(self, c, s: Sample):
+        return jnp.maximum(c, s.w * _norm(s.pos_err))
+
+    def finalize(self, c, n):
+        return {"pos_err_max": c}
+
+
+@dataclasses.dataclass(frozen=True)
+class MeanPositionError:
+    """The time-mean position-error norm ``mean |p − p_d|`` over the window ``t ≥ t0`` [m]
+    (``pos_rms_total`` is its RMS: the mean weighs a short excursion less)."""
+
+    name = "pos_err_mean"
+    fields = (Field("pos_err_mean", "m", "mean position error"),)
+
+    def init(self, zeros):
+        return jnp.zeros((), zeros.dtype)
+
+    def update(self, c, s: Sample):
+        return c + s.w * _norm(s.pos_err)
+
+    def finalize(self, c, n):
+        return {"pos_err_mean": c / n}
+
+
+@dataclasses.dataclass(frozen=True)
+class Success:
+    """1 if ``|p − p_d| ≤ sim.success_bound`` at every step ``t ≥ sim.success_settle``, else
+    0 [-]; a diverged run is no success (0; higher is better: the mean over seeds is the
+    success rate)."""
+
+    name = "success"
+    fields = (Field("success", "-", "success", better="max", smooth=False, diverged=0.0),)
+
+    def init(self, zeros):
+        return jnp.zeros((), zeros.dtype)
+
+    def update(self, c, s: Sample):
+        after = s.t >= s.settle - 0.25 * s.dt
+        out = jnp.sum(s.pos_err * s.pos_err) > s.bound * s.bound
+        return c + (after & out).astype(c.dtype)
+
+    def finalize(self, c, n):
+        return {"success": (c == 0).astype(c.dtype)}
+
+
+@dataclasses.dataclass(frozen=True)
+class HeadingError:
+    """RMS of the heading error ``ψ − ψd`` (the trajectory's desired yaw), wrapped to
+    ``(−π, π]``, over the window ``t ≥ t0`` [rad]."""
+
+    name = "heading"
+    fields = (Field("heading_rms", "rad", "heading error RMS"),)
+
+    def init(self, zeros):
+        return jnp.zeros((), zeros.dtype)
+
+    def update(self, c, s: Sample):
+        return c + s.w * s.yaw_err * s.yaw_err
+
+    def finalize(self, c, n):
+        return {"heading_rms": rms(c / n)}
+
+
+@dataclasses.dataclass(frozen=True)
+class ControlEffort:
+    """RMS over the window ``t ≥ t0`` of the norm of the body angular-acceleration command
+    ``|a|``, ``a = C2 u`` (``Command.accel``, with the nominal vehicle's C2) [rad/s²].
+
+    Every controller gives ``a`` (one that also commands the collective thrust, and one
+    that leaves it to the model's altitude loop), and in rad/s² it does not depend on the
+    paper's normalisation (``L2[u]`` is ``a / C2``).  The collective thrust is not in it:
+    not every controller commands one."""
+
+    name = "effort"
+    fields = (Field("effort", "rad/s²", "control effort"),)
+
+    def init(self, zeros):
+        return jnp.zeros((), zeros.dtype)
+
+    def update(self, c, s: Sample):
+        return c + s.w * jnp.sum(s.accel * s.accel)
+
+    def finalize(self, c, n):
+        return {"effort": rms(c / n)}
+
+
+BUILTIN = (
+    L2Error,
+    L2CommandError,
+    L2Input,
+    PositionRMS,
+    MaxAngle,
+    Saturation,
+    MaxPositionError,
+    MeanPositionError,
+    Success,
+    HeadingError,
+    ControlEffort,
+)
 
 
 def default_metrics() -> tuple:
@@ -429,8 +564,12 @@ def _failure(sim, plant_next, gains_next, pos_err, sat_run, runaway, dt):
     return code
 
 
-def accumulate(sim, acc: Carry, t, dt, e, ec, u, pos_err, ang, saturated, plant_next, gains_next, runaway) -> Carry:
+def accumulate(
+    sim, acc: Carry, t, dt, e, ec, u, pos_err, ang, saturated, plant_next, gains_next, runaway, yaw_d=None, accel=None
+) -> Carry:
     """Add step ``t``'s sample (the true state at ``t``) and check the next state's health.
+    ``yaw_d``: the desired yaw ψd [rad] (default 0); ``accel``: the angular-acceleration
+    command a [rad/s²] (default 0).
 
     A diverged run stops accumulating (NaN never reaches the sums); its sample at ``t``
     is still counted (the state was healthy), later ones are dropped.
@@ -441,7 +580,12 @@ def accumulate(sim, acc: Carry, t, dt, e, ec, u, pos_err, ang, saturated, plant_
     code = _failure(sim, plant_next, gains_next, pos_err, sat_run, runaway, dt)
     healthy = code == 0
     already = acc.fail_time < jnp.inf
-    sample = Sample(t, dt, w_in, e, ec, u, pos_err, ang, saturated)
+    yaw_d = jnp.zeros((), dtype) if yaw_d is None else yaw_d
+    accel = jnp.zeros_like(u) if accel is None else accel
+    bound = jnp.asarray(sim.success_bound, dtype)
+    settle = jnp.asarray(sim.success_settle, dtype)
+    yaw_err = wrap_angle(ang[2] - yaw_d)
+    sample = Sample(t, dt, w_in, e, ec, u, pos_err, ang, saturated, accel, yaw_err, bound, settle)
     nxt = Carry(
         n=acc.n + w_in,
         fail_time=jnp.where(healthy | already, acc.fail_time, t + dt),
@@ -471,7 +615,8 @@ def finalize(acc: Carry) -> Metrics:
     run, whose values up to the failure are ``partial``."""
     part = _partial(acc)
     ok = ~(acc.fail_time < jnp.inf)
-    full = Indices({f: jnp.where(ok, v, jnp.inf) for f, v in part.items()})
+    fill = {f.name: f.diverged for f in index_fields(acc.metrics)}
+    full = Indices({f: jnp.where(ok, v, fill[f]) for f, v in part.items()})
     return Metrics(full, ok, acc.fail_time, acc.reason, part, acc.metrics)
 
 
@@ -525,8 +670,8 @@ for _cls in BUILTIN:
 
 #: The built-in metrics' columns (``metric_columns()`` is a config's or the registered set's).
 METRIC_COLUMNS = metric_columns(tuple(cls() for cls in BUILTIN))
-#: The built-in index fields (``+inf`` for a diverged run).
-INDEX_FIELDS = tuple(f.name for f in index_fields(tuple(cls() for cls in BUILTIN)))
+#: The built-in index fields that are ``+inf`` for a diverged run (all but ``success``, 0).
+INDEX_FIELDS = tuple(f.name for f in index_fields(tuple(cls() for cls in BUILTIN)) if f.diverged == math.inf)
 
 #: 0.2's name of the metrics' carry.
 Accum = Carry

@@ -92,21 +92,24 @@ def healthy(result, select=None) -> np.ndarray:
 
 def ranking_cost(index: str, values, ok) -> np.ndarray:
     """Smaller is better, comparable across all members: a ``"min"`` index where the member
-    is healthy and +inf where it diverged (whatever its stored, truncated value); for
-    ``fail_time`` minus the failure time and -inf for a member that never diverged."""
+    is healthy and +inf where it diverged (whatever its stored, truncated value), a
+    ``"max"`` index (``success``) negated, +inf where diverged; for ``fail_time`` minus
+    the failure time and -inf for a member that never diverged."""
     v, ok = np.asarray(values, dtype=np.float64), np.asarray(ok, bool)
-    if INDEX_DIRECTIONS[check_index(index)] == "max":
+    if check_index(index) == "fail_time":
         return np.where(ok, -np.inf, -v)
+    if INDEX_DIRECTIONS[index] == "max":  # a larger-is-better index (success): healthy members by it
+        return np.where(ok & ~np.isnan(v), -v, np.inf)
     return np.where(ok & ~np.isnan(v), v, np.inf)
 
 
 def rank_members(result, index: str, select=None) -> np.ndarray:
     """Row numbers of ``result`` (``select``: a boolean row mask) best first by ``index``;
-    ties keep the row order.  Under a ``"min"`` index only the healthy members are ranked
-    (a diverged member has no comparable value); under ``fail_time`` every member is."""
+    ties keep the row order.  Under an index only the healthy members are ranked (a
+    diverged member has no comparable value); under ``fail_time`` every member is."""
     sel = np.ones(len(result.rows), bool) if select is None else np.asarray(select, bool)
     ok = healthy(result)
-    if INDEX_DIRECTIONS[check_index(index)] == "min":
+    if check_index(index) != "fail_time":
         sel = sel & ok
     rows = np.nonzero(sel)[0]
     cost = ranking_cost(index, result.column(index).astype(float)[rows], ok[rows])
