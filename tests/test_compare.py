@@ -322,3 +322,76 @@ def test_the_command_refuses_bad_specs_in_one_line(tmp_path, capsys, monkeypatch
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("quadjax: error: ") and line in err[0], err
     assert not (tmp_path / "out").exists()
+
+
+# -------------------------------------------------------------------- vehicles
+
+EXAMPLE = __import__("pathlib").Path(__file__).resolve().parents[1] / "examples" / "compare_two_vehicles.toml"
+
+
+def test_the_two_vehicle_example_runs_small_with_a_vehicle_column_and_intervals():
+    import csv
+    import io
+
+    from quadjax.studies._compare import load_compare_spec
+
+    cfg, kw = load_compare_spec(EXAMPLE, ["sim.duration=1.0", "sim.success_settle=0.5"])
+    assert kw["vehicles"] == ["crazyflie2", "px4_sih_quadx"]
+    assert set(kw["arms"]) >= {"mit", "mit_hosm", "geometric", "fixed_pd"}
+    assert {"nominal", "turbulence", "latency"} <= set(kw["scenarios"])
+    # a tiny version: two arms, both vehicles, two scenarios, four seeds, 1 s
+    kw.update(arms={k: kw["arms"][k] for k in ("mit", "geometric")}, seeds=4, scenarios=["nominal", "latency"])
+    kw.update(metrics=["pos_err_mean", "success", "effort"], resamples=500)
+    r = compare(cfg, progress=False, **kw)
+    assert r.vehicles == ("crazyflie2", "px4_sih_quadx")
+    assert set(r.runs) == {(v, s, a) for v in r.vehicles for s in ("nominal", "latency") for a in ("mit", "geometric")}
+    # each vehicle's runs fly that vehicle (inertia drawn within ±20 % of its own), the same
+    # plant draw for both arms
+    for v in r.vehicles:
+        ix = r.runs[(v, "nominal", "mit")].column("plant.ix").astype(float)
+        nominal = float(qj.Config().with_vehicle(v).plant.ix)
+        assert np.all(np.abs(ix / nominal - 1.0) <= 0.2 + 1e-9) and len(np.unique(ix)) == 4
+        np.testing.assert_array_equal(ix, r.runs[(v, "nominal", "geometric")].column("plant.ix").astype(float))
+    assert not np.array_equal(
+        r.runs[(r.vehicles[0], "latency", "mit")].column("effort"),
+        r.runs[(r.vehicles[1], "latency", "mit")].column("effort"),
+    )
+    rows = list(csv.DictReader(io.StringIO(r.to_csv())))
+    assert {row["vehicle"] for row in rows} == set(r.vehicles)
+    for v in r.vehicles:
+        for sc in ("nominal", "latency"):
+            mine = [row for row in rows if (row["vehicle"], row["scenario"]) == (v, sc)]
+            assert [row["metric"] for row in mine] == ["stable", "pos_err_mean", "success", "effort"]
+            for row in mine:  # an interval wherever the pair was compared (no run diverged)
+                c = r.get(sc, "mit", "geometric", row["metric"], vehicle=v)
+                assert (row["low"] != "") == (c.result is not None)
+                if c.result is not None:
+                    assert float(row["low"]) <= float(row["mean_b_minus_a"]) <= float(row["high"])
+            assert r.get(sc, "mit", "geometric", "stable", vehicle=v).result is not None
+    md = r.table_markdown()
+    assert "| vehicle | A | B | metric |" in md
+    for v in r.vehicles:
+        assert f"| {v} | mit | geometric | stable |" in md
+    with pytest.raises(KeyError, match="vehicle="):
+        r.get("nominal", "mit", "geometric", "stable")
+
+
+def test_unknown_vehicles_get_one_line_listing_the_presets_before_anything_compiles(monkeypatch):
+    from quadjax.config._vehicles import VEHICLES
+
+    monkeypatch.setattr(_sweep, "sweep", lambda *a, **k: pytest.fail("compiled before the vehicles were checked"))
+    for bad in (["crazyflie2", "crazyflie3"], ["crazyflie2", "crazyflie2"], []):
+        with pytest.raises(ConfigError, match=r"^vehicles = .*must name vehicle presets, one of") as e:
+            compare(SHORT, {"a": {}, "b": {}}, 4, scenarios=["noise"], vehicles=bad, progress=False)
+        msg = str(e.value)
+        assert "\n" not in msg and all(repr(v) in msg for v in VEHICLES)
+
+
+def test_the_study_hash_covers_the_vehicles():
+    from quadjax.studies._compare import _study_hash
+
+    args = (SHORT, {"a": {}, "b": {}}, ("noise",), (0, 1), [], {"confidence": 0.95})
+    one = _study_hash(*args, {"crazyflie2": SHORT.with_vehicle("crazyflie2")})
+    two = _study_hash(*args, {v: SHORT.with_vehicle(v) for v in ("crazyflie2", "px4_sih_quadx")})
+    other = _study_hash(*args, {"px4_sih_quadx": SHORT.with_vehicle("px4_sih_quadx")})
+    assert len({_study_hash(*args), one, two, other}) == 4

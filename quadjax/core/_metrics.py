@@ -258,6 +258,13 @@ class Saturation:
         return {"saturated_fraction": c / n}
 
 
+# The comparison metrics below are ``smooth=False``: the sensitivity studies' index vector
+# (elasticities, Sobol' indices) stays the paper's L2 indices and the position RMS.  The
+# mean position error, heading error and effort are differentiable (``_norm`` has a finite
+# derivative at 0), but analysing them too would change those studies' default output and
+# their forward/reverse mode choice.
+
+
 @dataclasses.dataclass(frozen=True)
 class MaxPositionError:
     """The largest position-error norm ``max |p − p_d|`` over the window ``t ≥ t0`` [m]."""
@@ -281,7 +288,7 @@ class MeanPositionError:
     (``pos_rms_total`` is its RMS: the mean weighs a short excursion less)."""
 
     name = "pos_err_mean"
-    fields = (Field("pos_err_mean", "m", "mean position error"),)
+    fields = (Field("pos_err_mean", "m", "mean position error", smooth=False),)
 
     def init(self, zeros):
         return jnp.zeros((), zeros.dtype)
@@ -320,7 +327,7 @@ class HeadingError:
     ``(−π, π]``, over the window ``t ≥ t0`` [rad]."""
 
     name = "heading"
-    fields = (Field("heading_rms", "rad", "heading error RMS"),)
+    fields = (Field("heading_rms", "rad", "heading error RMS", smooth=False),)
 
     def init(self, zeros):
         return jnp.zeros((), zeros.dtype)
@@ -343,7 +350,7 @@ class ControlEffort:
     not every controller commands one."""
 
     name = "effort"
-    fields = (Field("effort", "rad/s²", "control effort"),)
+    fields = (Field("effort", "rad/s²", "control effort", smooth=False),)
 
     def init(self, zeros):
         return jnp.zeros((), zeros.dtype)

@@ -265,7 +265,8 @@ def _arm_sections() -> tuple[str, ...]:
 
 @dataclasses.dataclass(frozen=True)
 class Comparison:
-    """One row: in ``scenario``, arm ``b`` against arm ``a`` on ``metric``.
+    """One row: in ``scenario`` (on ``vehicle``, with ``vehicles=``), arm ``b`` against
+    arm ``a`` on ``metric``.
 
     ``result`` is ``None`` when the metric was not compared because runs diverged
     (``failed_a``/``failed_b`` of ``n`` runs); the ``stable`` metric (1 per run that did
@@ -279,6 +280,7 @@ class Comparison:
     failed_a: int
     failed_b: int
     n: int
+    vehicle: str | None = None  # the vehicle preset (None: the base config's vehicle)
 
     @property
     def verdict(self) -> str:
@@ -290,10 +292,12 @@ class Comparison:
 
 @dataclasses.dataclass
 class CompareResult:
-    """``runs[(scenario, arm)]``: the ``SweepResult`` of that arm's seeds (one row per
-    seed, in ``seeds`` order); ``comparisons``: every (scenario, pair, metric) row;
-    ``config_hash``: SHA-256 of the study's definition (base config, arms, scenarios,
-    seeds, perturbations, statistics options, float precision)."""
+    """``runs[(scenario, arm)]`` (``runs[(vehicle, scenario, arm)]`` with ``vehicles``):
+    the ``SweepResult`` of that arm's seeds (one row per seed, in ``seeds`` order);
+    ``comparisons``: every (vehicle, scenario, pair, metric) row; ``vehicles``: the
+    vehicle presets (``()``: the base config's vehicle only); ``config_hash``: SHA-256 of
+    the study's definition (base config, vehicles, arms, scenarios, seeds, perturbations,
+    statistics options, float precision)."""
 
     arms: dict[str, dict[str, Any]]
     scenarios: tuple[str, ...]
@@ -303,14 +307,20 @@ class CompareResult:
     comparisons: list[Comparison]
     config_hash: str
     confidence: float
+    vehicles: tuple[str, ...] = ()
 
-    def get(self, scenario: str, a: str, b: str, metric: str) -> Comparison:
+    def get(self, scenario: str, a: str, b: str, metric: str, vehicle: str | None = None) -> Comparison:
+        """The row of ``scenario``, pair ``(a, b)``, ``metric`` (and ``vehicle``: required
+        when the study has ``vehicles``)."""
+        if vehicle is None and self.vehicles:
+            raise KeyError(f"this study compares vehicles {list(self.vehicles)}: give vehicle=")
         for c in self.comparisons:
-            if (c.scenario, c.a, c.b, c.metric) == (scenario, a, b, metric):
+            if (c.vehicle, c.scenario, c.a, c.b, c.metric) == (vehicle, scenario, a, b, metric):
                 return c
-        raise KeyError((scenario, a, b, metric))
+        raise KeyError((vehicle, scenario, a, b, metric))
 
     CSV_COLUMNS = (
+        "vehicle",
         "scenario",
         "a",
         "b",
@@ -337,12 +347,13 @@ class CompareResult:
         for c in self.comparisons:
             r = c.result
             nums = ["", "", "", "", ""] if r is None else [repr(r.mean), repr(r.low), repr(r.high), repr(r.p), r.exact]
-            w.writerow([c.scenario, c.a, c.b, c.metric, c.n, c.failed_a, c.failed_b, *nums, c.verdict])
+            row = [c.vehicle or "", c.scenario, c.a, c.b, c.metric, c.n, c.failed_a, c.failed_b, *nums, c.verdict]
+            w.writerow(row)
         return buf.getvalue()
 
     def table_markdown(self) -> str:
-        """One table per scenario: each pair and metric with the mean difference B − A,
-        its interval, the p-value and the verdict."""
+        """One table per scenario: each pair and metric (and vehicle, with ``vehicles``)
+        with the mean difference B − A, its interval, the p-value and the verdict."""
         pct = f"{100 * self.confidence:g} %"
         lines = [
             f"Config hash: `{self.config_hash}`; {len(self.seeds)} seeds per arm, paired by seed. "
@@ -352,22 +363,26 @@ class CompareResult:
             "`stable` (1 per run that did not diverge) always is.",
             "",
         ]
+        if self.vehicles:
+            lines[0] += " Vehicles: " + ", ".join(f"`{v}`" for v in self.vehicles) + "."
+        vcol, vsep = ("| vehicle ", "|---") if self.vehicles else ("", "")
         for sc in self.scenarios:
             lines += [
                 f"## {sc}",
                 "",
-                f"| A | B | metric | mean B − A | {pct} interval | p | verdict |",
-                "|---|---|---|---|---|---|---|",
+                f"{vcol}| A | B | metric | mean B − A | {pct} interval | p | verdict |",
+                f"{vsep}|---|---|---|---|---|---|---|",
             ]
             for c in self.comparisons:
                 if c.scenario != sc:
                     continue
                 r = c.result
+                v = f"| {c.vehicle} " if self.vehicles else ""
                 if r is None:
-                    lines.append(f"| {c.a} | {c.b} | {c.metric} | — | — | — | {c.verdict} |")
+                    lines.append(f"{v}| {c.a} | {c.b} | {c.metric} | — | — | — | {c.verdict} |")
                 else:
                     lines.append(
-                        f"| {c.a} | {c.b} | {c.metric} | {r.mean:.4g} | [{r.low:.4g}, {r.high:.4g}] | "
+                        f"{v}| {c.a} | {c.b} | {c.metric} | {r.mean:.4g} | [{r.low:.4g}, {r.high:.4g}] | "
                         f"{r.p:.3g}{'' if r.exact else ' (MC)'} | {c.verdict} |"
                     )
             lines.append("")
@@ -441,6 +456,28 @@ def _scenario_names(scenarios) -> tuple[str, ...]:
     return out
 
 
+def _vehicle_names(vehicles) -> tuple[str, ...]:
+    """``()`` for None (the base config's vehicle), else the distinct preset names, each
+    checked (one ``ConfigError`` line listing the valid ones)."""
+    from ..config._vehicles import VEHICLES, vehicle_quad
+
+    if vehicles is None:
+        return ()
+    if isinstance(vehicles, str):
+        vehicles = [vehicles]
+    allowed = "must name vehicle presets, one of " + ", ".join(map(repr, VEHICLES)) + " (at least one, each once)"
+    if not isinstance(vehicles, Sequence) or not vehicles or not all(isinstance(v, str) for v in vehicles):
+        raise ConfigError("vehicles", vehicles if isinstance(vehicles, list | tuple) else repr(vehicles), allowed)
+    out = tuple(vehicles)
+    if len(set(out)) != len(out):
+        raise ConfigError("vehicles", list(out), allowed)
+    for v in out:
+        if v not in VEHICLES:
+            raise ConfigError("vehicles", v, allowed)
+        vehicle_quad(v, key="vehicles")
+    return out
+
+
 def _metric_names(cfg, metrics) -> tuple[tuple[str, ...], dict[str, str]]:
     from ..core._metrics import FAILURE_COLUMNS, metric_columns
     from ._table import index_directions
@@ -458,7 +495,7 @@ def _metric_names(cfg, metrics) -> tuple[tuple[str, ...], dict[str, str]]:
     return out, directions
 
 
-def _study_hash(cfg, arms, scenarios, seeds, perturbs, stats_opts) -> str:
+def _study_hash(cfg, arms, scenarios, seeds, perturbs, stats_opts, vehicle_cfgs=None) -> str:
     from ..config._configfile import _plain, config_to_dict
     from ..config._jsonio import dumps_strict
 
@@ -475,6 +512,18 @@ def _study_hash(cfg, arms, scenarios, seeds, perturbs, stats_opts) -> str:
         perturbs=[p.text() for p in perturbs],
         stats=stats_opts,
     )
+    if vehicle_cfgs:  # each vehicle's whole base config and what each scenario sets on it
+        d["vehicles"] = {
+            v: dict(
+                config=config_to_dict(vc),
+                scenario_overrides={
+                    n: {k: _plain(x) for k, x in SCENARIOS[n].overrides(vc).items()}
+                    for n in scenarios
+                    if n in SCENARIOS
+                },
+            )
+            for v, vc in vehicle_cfgs.items()
+        }
     return hashlib.sha256(dumps_strict(d).encode()).hexdigest()
 
 
@@ -488,6 +537,7 @@ def compare(
     *,
     metrics: Sequence[str] | None = None,
     scenarios: Sequence[str] | None = None,
+    vehicles: Sequence[str] | None = None,
     perturbs: Sequence[Any] | None = None,
     seed: int = 0,
     allow_other_differences: bool = False,
@@ -510,6 +560,10 @@ def compare(
         the ``i``-th seeded draw of ``perturbs``: the same for every arm.
       metrics: metric columns to compare (default: all of the config's).
       scenarios: names from ``SCENARIOS`` (default ``["turbulence"]``).
+      vehicles: vehicle preset names (``quadjax.config.VEHICLES``), each set on the base
+        config with ``Config.with_vehicle`` before the scenarios and arms; the study runs
+        per vehicle and every comparison row names its vehicle.  Default: the base
+        config's own vehicle.
       perturbs: perturbed plants (``Perturbation`` objects or ``"KEY=SPEC"`` texts, as
         ``robustness``'s ``--perturb``), drawn per seed.
       confidence, resamples: of ``paired_difference`` (its ``seed`` is ``seed``).
@@ -532,12 +586,21 @@ def compare(
     seed_list = _check_seeds(seeds)
     arm_map = _check_arms(arms, allow_other_differences)
     scen = _scenario_names(scenarios)
+    vehicle_list = _vehicle_names(vehicles)
     metric_list, directions = _metric_names(base_cfg, metrics)
-    if perturbs is None:
-        plist: list[Perturbation] = []
-    else:
+    # the base config per vehicle (None: the base config's own vehicle)
+    bases: dict[str | None, Any] = (
+        {v: base_cfg.with_vehicle(v) for v in vehicle_list} if vehicle_list else {None: base_cfg}
+    )
+
+    def _perturbations(cfg) -> list[Perturbation]:  # relative ranges are of each vehicle's values
+        if perturbs is None:
+            return []
         texts = [p for p in perturbs if isinstance(p, str)]
-        plist = [p for p in perturbs if isinstance(p, Perturbation)] + parse_perturbations(base_cfg, texts)
+        return [p for p in perturbs if isinstance(p, Perturbation)] + parse_perturbations(cfg, texts)
+
+    plists = {v: _perturbations(b) for v, b in bases.items()}
+    plist = plists[next(iter(bases))]
     perturbed = {p.key for p in plist}
     for name, over in arm_map.items():
         clash = perturbed.intersection(over)
@@ -549,40 +612,45 @@ def compare(
     paired_difference([0.0, 0.0], [0.0, 0.0], confidence=confidence, resamples=resamples)  # checks the options
 
     # every config of the study, checked before anything compiles
-    plans: dict[tuple[str, str], tuple[Any, list[str], np.ndarray]] = {}
-    for sc in scen:
-        scfg = set_many(base_cfg, SCENARIOS[sc].overrides(base_cfg))
-        if not stream_keys(scfg) and not plist:
-            raise ConfigError(
-                "scenarios",
-                sc,
-                "has nothing random: every seed would be the same run; give perturbs= (perturbed plants) "
-                "or a random scenario (" + ", ".join(s for s in SCENARIOS if s != "nominal") + ")",
-            )
-        for name, over in arm_map.items():
-            acfg = set_many(scfg, over)
-            validate(acfg)
-            acfg = seeded_streams(acfg, seed)
-            keys, table = sample_perturbations(acfg, plist, max(seed_list) + 1, seed)
-            plans[(sc, name)] = (acfg, keys, table[list(seed_list)])
+    plans: dict[tuple, tuple[Any, list[str], np.ndarray]] = {}
+    for veh, vbase in bases.items():
+        for sc in scen:
+            scfg = set_many(vbase, SCENARIOS[sc].overrides(vbase))
+            if not stream_keys(scfg) and not plists[veh]:
+                raise ConfigError(
+                    "scenarios",
+                    sc,
+                    "has nothing random: every seed would be the same run; give perturbs= (perturbed plants) "
+                    "or a random scenario (" + ", ".join(s for s in SCENARIOS if s != "nominal") + ")",
+                )
+            for name, over in arm_map.items():
+                acfg = set_many(scfg, over)
+                validate(acfg)
+                acfg = seeded_streams(acfg, seed)
+                keys, table = sample_perturbations(acfg, plists[veh], max(seed_list) + 1, seed)
+                key = (sc, name) if veh is None else (veh, sc, name)
+                plans[key] = (acfg, keys, table[list(seed_list)])
 
     from ..core._simulate import float_dtype
 
     # the precision too: the same study in float32 and float64 gives different numbers
     stats_opts = dict(confidence=confidence, resamples=resamples, seed=seed, precision=np.dtype(float_dtype()).name)
-    digest = _study_hash(base_cfg, arm_map, scen, seed_list, plist, stats_opts)  # refuses a Custom(fn) config first
+    vehicle_cfgs = {v: b for v, b in bases.items() if v is not None}
+    # refuses a Custom(fn) config first
+    digest = _study_hash(base_cfg, arm_map, scen, seed_list, plist, stats_opts, vehicle_cfgs)
 
-    runs: dict[tuple[str, str], Any] = {}
-    for (sc, name), (acfg, keys, points) in plans.items():
+    runs: dict[tuple, Any] = {}
+    for key, (acfg, keys, points) in plans.items():
         params = tuple(SweepParam(k, values=(0.0,)) for k in keys)
         spec = SweepSpec(params, design="grid", seed=seed, mechanisms=(name_of(acfg.mechanism),))
-        runs[(sc, name)] = sweep(acfg, spec, progress=progress, points=points)
+        runs[key] = sweep(acfg, spec, progress=progress, points=points)
 
     comparisons: list[Comparison] = []
     n = len(seed_list)
-    for sc in scen:
+    for veh, sc in itertools.product(bases, scen):
+        pre = () if veh is None else (veh,)
         for a, b in itertools.combinations(arm_map, 2):
-            ra, rb = runs[(sc, a)], runs[(sc, b)]
+            ra, rb = runs[(*pre, sc, a)], runs[(*pre, sc, b)]
             ok_a = np.asarray(ra.column("status")) == "ok"
             ok_b = np.asarray(rb.column("status")) == "ok"
             fa, fb = int((~ok_a).sum()), int((~ok_b).sum())
@@ -594,7 +662,7 @@ def compare(
                 seed=seed,
                 better="higher",
             )
-            comparisons.append(Comparison(sc, a, b, "stable", stable, fa, fb, n))
+            comparisons.append(Comparison(sc, a, b, "stable", stable, fa, fb, n, veh))
             for m in metric_list:
                 res = None
                 if fa == 0 and fb == 0:
@@ -606,8 +674,10 @@ def compare(
                         seed=seed,
                         better=directions.get(m, "min"),
                     )
-                comparisons.append(Comparison(sc, a, b, m, res, fa, fb, n))
-    return CompareResult(arm_map, scen, seed_list, metric_list, runs, comparisons, digest, float(confidence))
+                comparisons.append(Comparison(sc, a, b, m, res, fa, fb, n, veh))
+    return CompareResult(
+        arm_map, scen, seed_list, metric_list, runs, comparisons, digest, float(confidence), vehicle_list
+    )
 
 
 # ------------------------------------------------------------------------ spec files
@@ -619,6 +689,7 @@ COMPARE_SPEC_KEYS = (
     "set",
     "arms",
     "scenarios",
+    "vehicles",
     "seeds",
     "metrics",
     "perturb",
@@ -638,6 +709,7 @@ def load_compare_spec(path, sets: Sequence[str] = ()) -> tuple[Any, dict[str, An
         preset = "paper"           # optional base preset
         seeds = 16                 # or a list of seeds
         scenarios = ["turbulence", "noise"]
+        vehicles = ["crazyflie2", "px4_sih_quadx"]   # optional: the study per vehicle preset
         metrics = ["pos_rms_total", "l2_e_pitch"]   # default: every metric column
         perturb = ["ix=±30%"]      # optional perturbed plants, drawn per seed
         seed = 0                   # folded into the streams; seeds the plant draws and the bootstrap
@@ -681,6 +753,7 @@ def load_compare_spec(path, sets: Sequence[str] = ()) -> tuple[Any, dict[str, An
         arms={name: flatten(over) for name, over in arms.items()},
         seeds=d["seeds"],
         scenarios=d.get("scenarios"),
+        vehicles=d.get("vehicles"),
         metrics=d.get("metrics"),
         perturbs=d.get("perturb"),
         seed=d.get("seed", 0),
@@ -698,6 +771,7 @@ def load_compare_spec(path, sets: Sequence[str] = ()) -> tuple[Any, dict[str, An
     _check_seeds(kwargs["seeds"])  # the cheap checks now (compare() repeats them and checks the rest)
     _check_arms(kwargs["arms"], allow)
     _scenario_names(kwargs["scenarios"])
+    _vehicle_names(kwargs["vehicles"])
     return cfg, kwargs
 
 
@@ -708,7 +782,16 @@ def spec_to_toml(kwargs: Mapping[str, Any], base: str = "base.toml") -> str:
     from ..config._configfile import _plain
 
     d: dict[str, Any] = dict(base=base)
-    for k in ("seeds", "scenarios", "metrics", "seed", "confidence", "resamples", "allow_other_differences"):
+    for k in (
+        "seeds",
+        "scenarios",
+        "vehicles",
+        "metrics",
+        "seed",
+        "confidence",
+        "resamples",
+        "allow_other_differences",
+    ):
         v = kwargs.get(k)
         if v is not None:
             d[k] = list(v) if isinstance(v, tuple) else v
