@@ -310,6 +310,7 @@ def test_the_command_writes_the_table_csv_and_hash_and_reruns_identically(tmp_pa
         (('["noise"]', '["windy"]'), "scenarios = 'windy': must name scenarios from"),
         (("[arms.detuned]", '[arms.detuned]\n"plant.mass" = 2.0'), "arms.detuned.plant.mass = 2.0: an arm may"),
         (("resamples = 1000", "resample = 1000"), "resample = 1000: unknown compare-spec key"),
+        (("seeds = 8", 'seeds = 8\nvehicles = ["cf9"]'), "vehicles = 'cf9': must name vehicle presets, one of"),
     ],
 )
 def test_the_command_refuses_bad_specs_in_one_line(tmp_path, capsys, monkeypatch, edit, line):

@@ -23,7 +23,8 @@ def cmd_compare(args) -> int:
     arms = kwargs["arms"]
     print(
         f"quadjax compare: {len(arms)} arms ({', '.join(arms)}), scenarios {kwargs['scenarios'] or ['turbulence']}, "
-        f"seeds {kwargs['seeds']}, {cfg.sim.duration:g} s, {dtype}",
+        + (f"vehicles {kwargs['vehicles']}, " if kwargs.get("vehicles") else "")
+        + f"seeds {kwargs['seeds']}, {cfg.sim.duration:g} s, {dtype}",
         flush=True,
     )
     res = compare(cfg, progress=not args.quiet, **kwargs)
@@ -31,7 +32,10 @@ def cmd_compare(args) -> int:
     with staged_output(out, "compare", prov) as tmp:
         atomic_write(tmp / "compare.md", "# quadjax compare\n\n" + res.table_markdown())
         atomic_write(tmp / "compare.csv", res.to_csv())
-        study = dict(config_hash=res.config_hash, seeds=list(res.seeds), scenarios=list(res.scenarios), provenance=prov)
+        study = dict(config_hash=res.config_hash, seeds=list(res.seeds), scenarios=list(res.scenarios))
+        if res.vehicles:
+            study["vehicles"] = list(res.vehicles)
+        study["provenance"] = prov
         atomic_write(tmp / "study.json", dumps_strict(study, indent=2))
         atomic_write(tmp / "base.toml", config_to_toml(cfg, precision=dtype, provenance=prov))
         atomic_write(tmp / "spec.toml", spec_to_toml(kwargs))
