@@ -4,6 +4,8 @@ spec.toml and command.json."""
 
 from __future__ import annotations
 
+from typing import Any
+
 from ..config._configfile import config_to_toml, spec_precision
 from ..config._jsonio import dumps_strict
 from ..config._provenance import provenance
@@ -32,7 +34,7 @@ def cmd_compare(args) -> int:
     with staged_output(out, "compare", prov) as tmp:
         atomic_write(tmp / "compare.md", "# quadjax compare\n\n" + res.table_markdown())
         atomic_write(tmp / "compare.csv", res.to_csv())
-        study = dict(config_hash=res.config_hash, seeds=list(res.seeds), scenarios=list(res.scenarios))
+        study: dict[str, Any] = dict(config_hash=res.config_hash, seeds=list(res.seeds), scenarios=list(res.scenarios))
         if res.vehicles:
             study["vehicles"] = list(res.vehicles)
         study["provenance"] = prov

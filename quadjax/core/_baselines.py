@@ -354,10 +354,10 @@ class FirmwarePID:
         )
         v_sp = v_sp + self.vel_ff * body(tp.vel)
         vel_b = body(obs.vel)
-        ilim_v = jnp.concatenate([jnp.broadcast_to(self.vel_ilimit, (2,)), self.vz_ilimit[None]])
+        ilim_v = jnp.concatenate([jnp.broadcast_to(self.vel_ilimit, (2,)), jnp.asarray(self.vz_ilimit)[None]])
         olim_v = jnp.stack([self.tilt_max, self.tilt_max, self.vz_limit])
-        kp_v = jnp.concatenate([self.vel_kp, self.vz_kp[None]])
-        ki_v = jnp.concatenate([self.vel_ki, self.vz_ki[None]])
+        kp_v = jnp.concatenate([self.vel_kp, jnp.asarray(self.vz_kp)[None]])
+        ki_v = jnp.concatenate([self.vel_ki, jnp.asarray(self.vz_ki)[None]])
         out_v, i_vel = pid_step(
             kp_v, ki_v, jnp.zeros_like(vel_b), ilim_v, olim_v, v_sp, vel_b, integ[1], prev[1], dt, no
         )

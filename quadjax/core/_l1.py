@@ -113,7 +113,9 @@ class L1Geometric(Geometric):
         sigma_m = jnp.concatenate([(-jnp.dot(R[:, 2], mu_v) * m)[None], -J * mu_w])
         sigma_um = jnp.stack([-jnp.dot(R[:, 0], mu_v) * m, -jnp.dot(R[:, 1], mu_v) * m])
         # low-pass filters: thrust once, moments twice
-        c1 = jnp.exp(-jnp.concatenate([self.cutoff_thrust[None], jnp.broadcast_to(self.cutoff_moment, (3,))]) * dt)
+        c1 = jnp.exp(
+            -jnp.concatenate([jnp.asarray(self.cutoff_thrust)[None], jnp.broadcast_to(self.cutoff_moment, (3,))]) * dt
+        )
         lpf1 = c1 * s.lpf1 + (1.0 - c1) * sigma_m
         c2_ = jnp.exp(-self.cutoff_moment2 * dt)
         lpf2 = jnp.concatenate([lpf1[:1], c2_ * s.lpf2[1:] + (1.0 - c2_) * lpf1[1:]])

@@ -133,10 +133,10 @@ class Sample(NamedTuple):
     pos_err: jax.Array  # (3,) p_d − p [m]
     ang: jax.Array  # (3,) Θ [rad]
     saturated: jax.Array  # () 1 when a rotor command was clipped (full model)
-    accel: jax.Array = None  # (3,) angular-acceleration command a = C2 u (nominal C2) [rad/s²]
-    yaw_err: jax.Array = None  # () heading error ψ − ψd wrapped to (−π, π] [rad]
-    bound: jax.Array = None  # () sim.success_bound [m]
-    settle: jax.Array = None  # () sim.success_settle [s]
+    accel: jax.Array = None  # type: ignore[assignment]  # accumulate gives it; (3,) angular-acceleration command a = C2 u (nominal C2) [rad/s²]
+    yaw_err: jax.Array = None  # type: ignore[assignment]  # accumulate gives it; () heading error ψ − ψd wrapped to (−π, π] [rad]
+    bound: jax.Array = None  # type: ignore[assignment]  # accumulate gives it; () sim.success_bound [m]
+    settle: jax.Array = None  # type: ignore[assignment]  # accumulate gives it; () sim.success_settle [s]
 
 
 def wrap_angle(x):

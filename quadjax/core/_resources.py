@@ -32,7 +32,8 @@ FRACTION = 0.5
 INTERVAL = 1.0
 
 _log = logging.getLogger("quadjax")
-_state = {"last": -float("inf"), "releases": 0}
+_state: dict[str, float] = {"last": -float("inf")}
+_releases = [0]
 
 
 def map_limit() -> int | None:
@@ -55,7 +56,7 @@ def map_count() -> int | None:
 
 def releases() -> int:
     """How many times this process dropped its compiled programs."""
-    return _state["releases"]
+    return _releases[0]
 
 
 def release_if_near_limit(fraction: float = FRACTION, *, force: bool = False) -> bool:
@@ -71,9 +72,9 @@ def release_if_near_limit(fraction: float = FRACTION, *, force: bool = False) ->
         return False
     jax.clear_caches()
     gc.collect()
-    _state["releases"] += 1
+    _releases[0] += 1
     after = map_count()
-    (_log.warning if _state["releases"] == 1 else _log.info)(
+    (_log.warning if _releases[0] == 1 else _log.info)(
         "quadjax: this process held %d memory mappings of the kernel's %d (vm.max_map_count), "
         "mostly compiled programs; past the limit XLA crashes, so every compiled program was "
         "dropped (%s mappings now) and will be compiled again when used",

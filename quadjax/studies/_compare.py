@@ -628,8 +628,8 @@ def compare(
                 validate(acfg)
                 acfg = seeded_streams(acfg, seed)
                 keys, table = sample_perturbations(acfg, plists[veh], max(seed_list) + 1, seed)
-                key = (sc, name) if veh is None else (veh, sc, name)
-                plans[key] = (acfg, keys, table[list(seed_list)])
+                run_key = (sc, name) if veh is None else (veh, sc, name)
+                plans[run_key] = (acfg, keys, table[list(seed_list)])
 
     from ..core._simulate import float_dtype
 
@@ -640,10 +640,10 @@ def compare(
     digest = _study_hash(base_cfg, arm_map, scen, seed_list, plist, stats_opts, vehicle_cfgs)
 
     runs: dict[tuple, Any] = {}
-    for key, (acfg, keys, points) in plans.items():
+    for run_key, (acfg, keys, points) in plans.items():
         params = tuple(SweepParam(k, values=(0.0,)) for k in keys)
         spec = SweepSpec(params, design="grid", seed=seed, mechanisms=(name_of(acfg.mechanism),))
-        runs[key] = sweep(acfg, spec, progress=progress, points=points)
+        runs[run_key] = sweep(acfg, spec, progress=progress, points=points)
 
     comparisons: list[Comparison] = []
     n = len(seed_list)
