@@ -396,3 +396,46 @@ def test_the_study_hash_covers_the_vehicles():
     two = _study_hash(*args, {v: SHORT.with_vehicle(v) for v in ("crazyflie2", "px4_sih_quadx")})
     other = _study_hash(*args, {"px4_sih_quadx": SHORT.with_vehicle("px4_sih_quadx")})
     assert len({_study_hash(*args), one, two, other}) == 4
+
+
+def test_scenarios_sharing_one_program_give_the_numbers_of_one_program_each(monkeypatch):
+    """share_compiles runs every scenario of an arm as points of one sweep (turbulence,
+    noise and delay line on for all, zero where unused): the metrics equal those of one
+    sweep per scenario and arm, and it compiles one program per arm instead of one per
+    scenario and arm."""
+    calls = []
+    real = _sweep.sweep
+    monkeypatch.setattr(_sweep, "sweep", lambda *a, **k: calls.append(1) or real(*a, **k))
+    cfg = qj.Config().set("sim.duration", 0.3)
+    arms = {"adaptive": {}, "detuned": DETUNED}
+    kw = dict(scenarios=["turbulence", "noise", "latency", "payload"], resamples=200, progress=False)
+    shared = compare(cfg, arms, 3, **kw)
+    n_shared = len(calls)
+    single = compare(cfg, arms, 3, share_compiles=False, **kw)
+    assert (n_shared, len(calls) - n_shared) == (2, 8)
+    for key, one in single.runs.items():
+        both = shared.runs[key]
+        np.testing.assert_array_equal(both.column("member"), one.column("member"))
+        np.testing.assert_array_equal(both.column("status"), one.column("status"))
+        for m in shared.metrics:
+            np.testing.assert_allclose(both.column(m), one.column(m), rtol=1e-9, atol=1e-12, err_msg=f"{key} {m}")
+    assert [(c.a, c.b, c.metric, c.verdict) for c in shared.comparisons] == [
+        (c.a, c.b, c.metric, c.verdict) for c in single.comparisons
+    ]
+
+
+def test_an_arm_that_sets_a_scenario_key_keeps_its_own_value():
+    """An arm setting latency.delay (asked for) runs one program per scenario: its delay,
+    not the scenario's, is what runs (as without sharing)."""
+    cfg = qj.Config().set("sim.duration", 0.3)
+    arms = {"a": {}, "slow": {"latency.delay": 0.05}}
+    kw = dict(scenarios=["latency"], resamples=200, progress=False, allow_other_differences=True)
+    shared = compare(cfg, arms, 2, **kw)
+    single = compare(cfg, arms, 2, share_compiles=False, **kw)
+    np.testing.assert_array_equal(
+        shared.runs[("latency", "slow")].column("pos_rms_total"),
+        single.runs[("latency", "slow")].column("pos_rms_total"),
+    )
+    assert not np.array_equal(
+        shared.runs[("latency", "slow")].column("pos_rms_total"), shared.runs[("latency", "a")].column("pos_rms_total")
+    )

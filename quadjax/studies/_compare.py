@@ -530,6 +530,74 @@ def _study_hash(cfg, arms, scenarios, seeds, perturbs, stats_opts, vehicle_cfgs=
 # ---------------------------------------------------------------------------- study
 
 
+#: The numbers a built-in scenario may set and still share its arm's compiled program.
+_SHARED_LEAVES = (
+    "disturbance.force_std",
+    "disturbance.torque_std",
+    "noise.angle_std",
+    "noise.rate_std",
+    "noise.position_std",
+    "latency.delay",
+    "plant.mass",
+)
+#: The variants a scenario may switch on, with the numbers that make them act as absent.
+_SHARED_VARIANTS = {
+    ("disturbance", "turbulence"): {
+        "disturbance.force_std": [0.0, 0.0, 0.0],
+        "disturbance.torque_std": [0.0, 0.0, 0.0],
+    },
+    ("noise", "gaussian"): {"noise.angle_std": 0.0, "noise.rate_std": 0.0, "noise.position_std": 0.0},
+}
+
+
+def _shared_layout(vbase, scen, arm_map, plist):
+    """``(union config, leaf keys, one row of leaf values per scenario)`` when the
+    scenarios ``scen`` of ``vbase`` differ only in numbers once their variants are on for
+    all of them, else ``None``.
+
+    The union config switches on every variant a scenario switches on (turbulence, sensor
+    noise) with zero standard deviations (``_SHARED_VARIANTS``); a scenario then sets only
+    numbers (``_SHARED_LEAVES``, per component), zero or the base's where it sets none.
+    Refused (``None``) when the base config already has a disturbance or noise of its own,
+    two scenarios switch a family to different kinds, a scenario sets another key, or an
+    arm or a perturbation sets a key a scenario sets (its value must win as before)."""
+    from ..config._keys import get_value, set_many
+    from ..core._registry import name_of
+
+    overrides = [SCENARIOS[sc].overrides(vbase) for sc in scen]
+    switches: dict[str, str] = {}
+    for over in overrides:
+        for k, v in over.items():
+            if "." in k:
+                if k not in _SHARED_LEAVES:
+                    return None
+            elif (k, v) not in _SHARED_VARIANTS or switches.setdefault(k, v) != v:
+                return None
+    for fam in switches:
+        if name_of(getattr(vbase, fam)) not in ("none",):
+            return None
+    touched = {k for over in overrides for k in over} | set(switches)
+    for over in arm_map.values():
+        if any(k == t or k.startswith(t + ".") or t.startswith(k + ".") for k in over for t in touched):
+            return None
+    if any(p.key.split("[")[0] in touched or p.key.split(".")[0] in switches for p in plist):
+        return None
+    union = set_many(vbase, list(switches.items()))
+    union = set_many(union, [kv for fam, kind in switches.items() for kv in _SHARED_VARIANTS[(fam, kind)].items()])
+    leaves = sorted({k for over in overrides for k in over if "." in k})
+    keys: list[str] = []
+    columns: list[list[float]] = []
+    for k in leaves:
+        base = np.atleast_1d(np.asarray(get_value(union, k), dtype=np.float64))
+        comps = [k] if np.ndim(get_value(union, k)) == 0 else [f"{k}[{i}]" for i in range(base.size)]
+        vals = [np.broadcast_to(np.asarray(over.get(k, base), dtype=np.float64), base.shape) for over in overrides]
+        for i, ck in enumerate(comps):
+            keys.append(ck)
+            columns.append([float(v[i]) for v in vals])
+    rows = np.array(columns, dtype=np.float64).T.reshape(len(scen), len(keys))
+    return union, keys, rows
+
+
 def compare(
     base_cfg,
     arms: Mapping[str, Mapping[str, Any]] | Sequence[str],
@@ -544,6 +612,7 @@ def compare(
     confidence: float = 0.95,
     resamples: int = 10000,
     progress: bool = True,
+    share_compiles: bool = True,
 ) -> CompareResult:
     """Compare arms (named overrides of ``base_cfg``) over the same seeds in every scenario.
 
@@ -568,10 +637,19 @@ def compare(
         ``robustness``'s ``--perturb``), drawn per seed.
       confidence, resamples: of ``paired_difference`` (its ``seed`` is ``seed``).
       progress: show the sweeps' progress bars.
+      share_compiles: run every scenario of an arm in one compiled program where the
+        scenarios differ only in numbers (``_shared_layout``); ``False``: one program per
+        scenario and arm.
 
-    Each (scenario, arm) is one vmapped sweep over the seeds (``quadjax.sweep`` with the
-    seeds' stream indices and plant draws as its points).  Every input is checked before
-    anything compiles.
+    Each arm (per vehicle) is one vmapped sweep over scenarios × seeds (``quadjax.sweep``
+    with the scenarios' numbers, the seeds' stream indices and plant draws as its points):
+    the built-in scenarios switch on the turbulence, the sensor noise and the delay line
+    for every scenario of the study, with zero standard deviations and zero delay where a
+    scenario does not use them, which adds exact zeros (the same numbers as a config
+    without them, up to the compiled program's rounding).  A study whose scenarios or arms
+    do not fit that (a base config with its own disturbance or noise, an arm or a
+    perturbation setting a scenario's key) runs one sweep per scenario and arm.  Every
+    input is checked before anything compiles.
     """
     from ..config._config import Config
     from ..config._keys import set_many
@@ -639,11 +717,33 @@ def compare(
     # refuses a Custom(fn) config first
     digest = _study_hash(base_cfg, arm_map, scen, seed_list, plist, stats_opts, vehicle_cfgs)
 
-    runs: dict[tuple, Any] = {}
-    for run_key, (acfg, keys, points) in plans.items():
+    def run(acfg, keys, points):
         params = tuple(SweepParam(k, values=(0.0,)) for k in keys)
         spec = SweepSpec(params, design="grid", seed=seed, mechanisms=(name_of(acfg.mechanism),))
-        runs[run_key] = sweep(acfg, spec, progress=progress, points=points)
+        return sweep(acfg, spec, progress=progress, points=points)
+
+    runs: dict[tuple, Any] = {}
+    for veh, vbase in bases.items():
+        pre = () if veh is None else (veh,)
+        layout = _shared_layout(vbase, scen, arm_map, plists[veh]) if share_compiles else None
+        for name, over in arm_map.items():
+            if layout is None:  # one program per scenario
+                for sc in scen:
+                    runs[(*pre, sc, name)] = run(*plans[(*pre, sc, name)])
+                continue
+            # one program for every scenario: the scenarios are points of one sweep
+            union, leaf_keys, leaf_rows = layout
+            acfg = seeded_streams(set_many(union, over), seed)
+            keys, table = sample_perturbations(acfg, plists[veh], max(seed_list) + 1, seed)
+            table = table[list(seed_list)]
+            n = len(seed_list)
+            points = np.concatenate([np.hstack([np.tile(row, (n, 1)), table]) for row in leaf_rows])
+            whole = run(acfg, [*leaf_keys, *keys], points)
+            for i, sc in enumerate(scen):
+                part = {c: whole.data[c][i * n : (i + 1) * n] for c in whole.columns}
+                if "member" in part:  # numbered within the scenario, as a sweep of its own
+                    part["member"] = part["member"] - part["member"][0]
+                runs[(*pre, sc, name)] = type(whole).from_columns(part)
 
     comparisons: list[Comparison] = []
     n = len(seed_list)
