@@ -23,3 +23,21 @@ def write_json(path, obj) -> None:
     from quadjax.config import dumps_strict
 
     path.write_text(dumps_strict(obj, indent=1))
+
+
+def own_cpu_seconds() -> float:
+    """CPU-seconds spent by this process and its children."""
+    t = os.times()
+    return t.user + t.system + t.children_user + t.children_system
+
+
+def timed(call) -> tuple[float, float, object]:
+    """``(wall seconds, other processes' CPUs during the call, call())``: the machine's busy
+    time minus this process's, per wall second, clipped to ``[0, cpu_count]``."""
+    import time
+
+    b0, c0, t0 = machine_busy_seconds(), own_cpu_seconds(), time.perf_counter()
+    out = call()
+    wall = time.perf_counter() - t0
+    others = (machine_busy_seconds() - b0 - (own_cpu_seconds() - c0)) / wall
+    return wall, float(min(max(others, 0.0), os.cpu_count() or 1)), out

@@ -37,15 +37,10 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
-from _machine import log, machine_busy_seconds, write_json  # noqa: E402
+from _machine import log, timed, write_json  # noqa: E402
 
 QUIET_CPU = 0.1  # other processes' CPUs allowed during a round for a "met"
 GOAL = 0.75
-
-
-def _cpu() -> float:
-    t = os.times()
-    return t.user + t.system + t.children_user + t.children_system
 
 
 def build(loaded: bool, batch: int, horizon: float):
@@ -71,14 +66,6 @@ def build(loaded: bool, batch: int, horizon: float):
 
     steps = qj.config.num_steps(cfg.sim)
     return call, compile_s, steps
-
-
-def timed(call) -> tuple[float, float, object]:
-    b0, c0, t0 = machine_busy_seconds(), _cpu(), time.perf_counter()
-    out = call()
-    wall = time.perf_counter() - t0
-    others = (machine_busy_seconds() - b0 - (_cpu() - c0)) / wall
-    return wall, float(min(max(others, 0.0), os.cpu_count() or 1)), out
 
 
 def main(argv=None) -> int:
