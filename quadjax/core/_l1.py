@@ -37,7 +37,7 @@ import jax.numpy as jnp
 
 from ._baselines import Geometric
 from ._controllers import Command, Observation
-from ._dynamics import forces_torques, mix, rotation
+from ._dynamics import forces_torques, lag_factor, mix, rotation
 from ._fields import Leaf, leaf, pytree_dataclass
 from ._registry import register
 from ._vehicle import c2, has_thrust_curve, max_rotor_speed_sq, min_rotor_speed_sq, speed_sq_for_thrust
@@ -125,7 +125,7 @@ class L1Geometric(Geometric):
         total = u_b + u_ad
         # what the motors will deliver of it: the nominal rotor limits, then the nominal lag
         delivered = _deliverable(cfg, total) if cfg.model.has_rotor_speeds else total
-        lag = jnp.where(q.tau_m > 0, jnp.exp(-dt / jnp.where(q.tau_m > 0, q.tau_m, 1.0)), 0.0)
+        lag = lag_factor(q, dt)
         u_lag = jnp.where(first, delivered, delivered + lag * (s.u_lag - delivered))
         z = jnp.zeros_like(sigma_m)
         state = L1State(
