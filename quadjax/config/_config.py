@@ -18,6 +18,7 @@ from typing import Any
 from ..core._adaptive import Adaptation
 from ..core._controllers import AdaptivePD
 from ..core._disturbance import NoDisturbance, NoNoise
+from ..core._environment import NoFault, NoWind
 from ..core._fields import Leaf, choice, leaf, pytree_dataclass, static
 from ..core._integrators import Euler
 from ..core._latency import Latency
@@ -108,6 +109,8 @@ class Config:
     smoothing: Any = choice(Exact, "switching laws: exact, or smooth surrogates for gradients", "smoothing")
     disturbance: Any = choice(NoDisturbance, "external force and torque", "disturbance")
     noise: Any = choice(NoNoise, "sensor noise", "noise")
+    wind: Any = choice(NoWind, "air velocity, acting through the full model's rotor drag", "wind")
+    fault: Any = choice(NoFault, "rotor efficiency loss and payload release at a time (full model)", "fault")
     latency: Latency = dataclasses.field(default_factory=Latency)
     init: Initial = dataclasses.field(default_factory=Initial)
     sim: Sim = dataclasses.field(default_factory=Sim)

@@ -23,6 +23,7 @@ from ._disturbance import (
     Turbulence,
     turbulence_psd,
 )
+from ._environment import Fault, NoFault, NoWind, Wind
 from ._errors import ConfigError
 from ._fields import child, choice, key_leaf, leaf, pytree_dataclass, static
 from ._frames import FRAMES, PLUS, Frame, X, allocation, effectiveness, mixer, register_frame
@@ -116,6 +117,10 @@ __all__ = [
     "turbulence_psd",
     "NoNoise",
     "SensorNoise",
+    "NoWind",
+    "Wind",
+    "NoFault",
+    "Fault",
     # controllers: the top of the step (the paper's is AdaptivePD; its mechanism a variant inside)
     "AdaptivePD",
     "Geometric",

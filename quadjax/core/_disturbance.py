@@ -148,6 +148,18 @@ def turbulence_psd(f, sigma, tau):
     return 4 * tau * sigma**2 / (1 + (2 * math.pi * f * tau) ** 2)
 
 
+def spectral_sum(phases, std, time_constant, f_max, modes: int, t):
+    """Shinozuka's spectral representation at ``t``: per channel ``c``, ``Σ_j a_cj
+    cos(2π f_j t + φ_cj)`` with ``f_j = (j + ½) f_max / modes`` and ``a_cj = sqrt(2
+    S_c(f_j) Δf)`` for the first-order spectrum ``S_c`` of ``turbulence_psd`` with standard
+    deviation ``std[c]`` (``phases``: (channels, modes) in [0, 2π))."""
+    dtype = jnp.result_type(t)
+    df = f_max / modes
+    f = (jnp.arange(modes, dtype=dtype) + 0.5) * df
+    amp = jnp.sqrt(2 * turbulence_psd(f[None, :], std[:, None], time_constant) * df)
+    return jnp.sum(amp * jnp.cos(2 * math.pi * f[None, :] * t + phases.astype(dtype)), axis=1)
+
+
 @register("disturbance")
 @pytree_dataclass
 class Turbulence:
@@ -174,13 +186,8 @@ class Turbulence:
         return jax.random.uniform(k, (6, self.modes), minval=0.0, maxval=2 * math.pi)
 
     def __call__(self, t):
-        dtype = jnp.result_type(t)
-        df = self.f_max / self.modes
-        f = (jnp.arange(self.modes, dtype=dtype) + 0.5) * df
-        sig = jnp.concatenate([self.force_std, self.torque_std])[:, None]
-        amp = jnp.sqrt(2 * turbulence_psd(f[None, :], sig, self.time_constant) * df)
-        phases = self._phases().astype(dtype)
-        x = jnp.sum(amp * jnp.cos(2 * math.pi * f[None, :] * t + phases), axis=1)
+        sig = jnp.concatenate([self.force_std, self.torque_std])
+        x = spectral_sum(self._phases(), sig, self.time_constant, self.f_max, self.modes, t)
         return x[:3], x[3:]
 
     def active_window(self) -> tuple[float, float]:

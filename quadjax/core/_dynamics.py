@@ -103,7 +103,7 @@ def mix(quad: Quad, thrust, u):
     return jnp.stack([combine(m[i], xs) for i in range(4)])
 
 
-def forces_torques(quad: Quad, w_sq):
+def forces_torques(quad: Quad, w_sq, eff=None):
     """Eq 4 for any layout: ``T = b Σ w_i²``, ``τx = l b Σ ŷ_i w_i²``, ``τy = −l b Σ x̂_i w_i²``,
     ``τz = −d Σ s_i w_i²`` (for '+': ``l b (w4² − w2²)``, ``l b (w3² − w1²)``,
     ``d (w2² + w4² − w1² − w3²)``).
@@ -111,8 +111,13 @@ def forces_torques(quad: Quad, w_sq):
     With polynomial curves (``quad.rotor_curve``: ``b0 + b1 w + b w²``, ``d0 + d1 w + d w²``,
     ``docs/model.md``) each ``w_i²`` stands for ``w_i² + (b1 w_i + b0)/b`` in the thrust and
     the arm torques and ``w_i² + (d1 w_i + d0)/d`` in the drag torque; their terms are
-    added to the quadratic ones."""
+    added to the quadratic ones.
+
+    ``eff``: (4,) rotor efficiencies (a ``fault``, ``quadjax.core._environment``): rotor
+    ``i``'s thrust and drag torque times ``eff[i]``; ``None``: all 1 (not computed)."""
     a = allocation(frame_of(quad.frame))
+    if eff is not None:
+        return _forces_torques_eff(quad, a, w_sq, eff)
     ws = [w_sq[i] for i in range(4)]
     thrust = quad.b * jnp.sum(w_sq)
     tx = quad.arm * quad.b * combine(a[1], ws, positive_first=True)
@@ -130,6 +135,23 @@ def forces_torques(quad: Quad, w_sq):
     return thrust, jnp.stack([tx, ty, tz])
 
 
+def _forces_torques_eff(quad: Quad, a, w_sq, eff):
+    """``forces_torques`` with rotor ``i``'s thrust ``f_i`` and drag torque ``q_i`` times
+    ``eff[i]``: ``T = Σ f_i``, ``τx = l Σ ŷ_i f_i``, ``τy = −l Σ x̂_i f_i``, ``τz = −Σ s_i q_i``."""
+    f = quad.b * w_sq
+    q = quad.d * w_sq
+    if has_thrust_curve(quad):
+        w = spow(w_sq, 0.5)
+        f = f + quad.b1 * w + quad.b0
+        q = q + quad.d1 * w + quad.d0
+    f, q = eff * f, eff * q
+    fs, qs = [f[i] for i in range(4)], [q[i] for i in range(4)]
+    tx = quad.arm * combine(a[1], fs, positive_first=True)
+    ty = quad.arm * combine(a[2], fs, positive_first=True)
+    tz = combine(a[3], qs, positive_first=True)
+    return jnp.sum(f), jnp.stack([tx, ty, tz])
+
+
 def net_rotor_speed(quad: Quad, w):
     """``Ω_r = Σ s_i w_i`` [rad/s] (the rotors' angular momentum about z is ``Iw Ω_r``);
     '+': ``w1 − w2 + w3 − w4``."""
@@ -137,22 +159,27 @@ def net_rotor_speed(quad: Quad, w):
     return combine(spins, [w[i] for i in range(4)])
 
 
-def full_rhs(quad: Quad, state: PlantState, w_sq, force_dist=None, torque_dist=None, rotor_acc=None):
+def full_rhs(
+    quad: Quad, state: PlantState, w_sq, force_dist=None, torque_dist=None, rotor_acc=None, air=None, eff=None
+):
     """Full 6-DOF model (Eqs 1–5, z up) at the rotor speeds ``w_sq``.
 
     Args:
       w_sq: (4,) squared rotor speeds [rad²/s²].
       rotor_acc: (4,) rotor accelerations ẇ_i [rad/s²] for the spin-up reaction torque
         ``−Iw Ω̇_r`` about body z (``Ω̇_r = Σ s_i ẇ_i``); ``None``: not modelled.
+      air: (3,) the air's velocity [m/s, world] (a ``wind``): the rotor drag acts on the
+        air-relative velocity ``R^T (v − air)``; ``None``: still air.
+      eff: (4,) rotor efficiencies (``forces_torques``); ``None``: all 1.
     """
-    thrust, tau = forces_torques(quad, w_sq)
+    thrust, tau = forces_torques(quad, w_sq) if eff is None else forces_torques(quad, w_sq, eff)
     R = rotation(state.ang)
     m = quad.mass
     e3 = jnp.array([0.0, 0.0, 1.0], dtype=state.vel.dtype)
     w = spow(w_sq, 0.5)  # sqrt with a finite derivative at w = 0 (rotor off or clipped)
     f = R[:, 2] * thrust - m * quad.g * e3
     # Rotor drag (the paper's m_w term), body x-y, proportional to the summed rotor speed.
-    v_body = R.T @ state.vel
+    v_body = R.T @ (state.vel if air is None else state.vel - air)
     drag_b = -quad.k_rd * jnp.sum(w) * v_body * jnp.array([1.0, 1.0, 0.0], dtype=v_body.dtype)
     f = f + R @ drag_b
     if force_dist is not None:
@@ -191,7 +218,7 @@ def rotor_rhs(quad: Quad, w, w_cmd):
 
 
 def plant_rhs(
-    quad: Quad, state: PlantState, w_cmd, force_dist=None, torque_dist=None, spin_up: bool = False
+    quad: Quad, state: PlantState, w_cmd, force_dist=None, torque_dist=None, spin_up: bool = False, air=None, eff=None
 ) -> PlantState:
     """The full model with its motors (``docs/model.md``): the body at the rotor speeds
     ``state.rotor`` (:func:`full_rhs`) and ``ẇ = (w_cmd − w)/τ_m`` (:func:`rotor_rhs`).
@@ -199,8 +226,9 @@ def plant_rhs(
     Args:
       w_cmd: (4,) commanded rotor speeds [rad/s], after the limits.
       spin_up: add the spin-up reaction torque ``−Iw Ω̇_r`` about body z.
+      air, eff: a wind's air velocity and a fault's rotor efficiencies (``full_rhs``).
     """
     w = state.rotor
     w_dot = rotor_rhs(quad, w, w_cmd)
-    d = full_rhs(quad, state, w * w, force_dist, torque_dist, rotor_acc=w_dot if spin_up else None)
+    d = full_rhs(quad, state, w * w, force_dist, torque_dist, rotor_acc=w_dot if spin_up else None, air=air, eff=eff)
     return d._replace(rotor=w_dot)

@@ -20,6 +20,7 @@ import jax
 import jax.numpy as jnp
 
 from ._controllers import Observation
+from ._environment import is_active
 from ._latency import init_line, push_and_read
 from ._metrics import Carry, accum_init, accumulate, gain_runaway
 from ._vehicle import c2
@@ -118,12 +119,13 @@ def step(cfg, s: State):
     C2 = c2(cfg.quad)
     u = a / C2
     meas = (m_pos, m_vel, m_ang)
-    if command.thrust is None:  # the model's own altitude loop (every model's protocol)
-        plant, rotor, saturated = cfg.model.advance(cfg, s.plant, a, u, tp, meas, cfg.disturbance(t), dt)
-    else:  # a controller that commands the thrust: models that take it (``thrust=``)
-        plant, rotor, saturated = cfg.model.advance(
-            cfg, s.plant, a, u, tp, meas, cfg.disturbance(t), dt, thrust=command.thrust
-        )
+    # a controller that commands the thrust: models that take it (``thrust=``); a wind or a
+    # fault: models with ``plant_events`` (``t=``, checked by validate); else every model's
+    # protocol, with its own altitude loop
+    extra: dict = {} if command.thrust is None else {"thrust": command.thrust}
+    if is_active(getattr(cfg, "wind", None)) or is_active(getattr(cfg, "fault", None)):
+        extra["t"] = t
+    plant, rotor, saturated = cfg.model.advance(cfg, s.plant, a, u, tp, meas, cfg.disturbance(t), dt, **extra)
     ang = s.plant.ang
     theta_c, theta_mc = shown.angles_command, shown.angles_reference
     e, ec, pos_err = theta_mc - ang, theta_c - ang, tp.pos - pos

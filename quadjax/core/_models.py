@@ -8,6 +8,7 @@ A model is a record with the protocol::
     angle_rates(ang, rate) -> Θ̇                       # what the PD law differentiates
     advance(cfg, state, a, u, tp, meas, dist, dt) -> (state, rotor, saturated)
     advance(..., thrust=T)                            # only for a controller that commands thrust
+    advance(..., t=t)                                 # only with a wind or a fault (plant_events)
 
 where ``a = C2 u`` is the controller's normalised input, designed with the nominal
 vehicle ``cfg.quad`` and applied to the simulated vehicle ``cfg.plant``; ``meas`` is the
@@ -29,6 +30,9 @@ Class attributes (facts the edge reads before tracing):
 * ``has_rotor_speeds``: whether ``rotor`` means anything (``False``: the saved run drops
   ``rotor_speeds``; a model without the attribute is taken to have them);
 * ``reads`` / ``force_reads``: the vehicle fields it reads (``quadjax.config.advice``);
+* ``plant_events``: whether ``advance`` takes the step's time ``t=`` and applies
+  ``cfg.wind`` and ``cfg.fault`` (``quadjax.core._environment``; a model without it is
+  refused a wind or a fault);
 * ``check(cfg, key)``: optional cross-field rules on concrete values, raising
   ``ConfigError`` (``quadjax.config.validate``).
 """
@@ -108,6 +112,7 @@ class Full:
 
     name = "full"
     has_rotor_speeds = True
+    plant_events = True
     reads = (
         "mass",
         "arm",
@@ -174,9 +179,14 @@ class Full:
             / (cf * ct)
         )
 
-    def advance(self, cfg, state: PlantState, a, u, tp, meas, dist, dt, thrust=None):
-        """``thrust`` [N]: a controller's collective thrust command; ``None``: the altitude loop."""
+    def advance(self, cfg, state: PlantState, a, u, tp, meas, dist, dt, thrust=None, t=None):
+        """``thrust`` [N]: a controller's collective thrust command; ``None``: the altitude loop.
+        ``t`` [s]: the step's time, given with a wind or a fault (held through the step)."""
         q, qp = cfg.quad, cfg.plant
+        air = eff = None
+        if t is not None:
+            air = cfg.wind.air_velocity(t)
+            qp, eff = cfg.fault.apply(qp, t)
         m_pos, m_vel, m_ang = meas
         if thrust is None:
             thrust = self.thrust(q, tp, m_pos, m_vel, m_ang)
@@ -188,11 +198,13 @@ class Full:
         saturated = jnp.any(w_sq_sat != w_sq_want).astype(a.dtype)
         w_cmd = spow(w_sq_sat, 0.5)  # sqrt with a finite derivative at a rotor clipped to 0
         f_d, t_d = (None, None) if dist is None else dist
-        nxt = motor_step(qp, state, w_cmd, dt, cfg.integrator, f_d, t_d, spin_up=self.spin_up)
+        nxt = motor_step(qp, state, w_cmd, dt, cfg.integrator, f_d, t_d, spin_up=self.spin_up, air=air, eff=eff)
         return nxt, nxt.rotor, saturated
 
 
-def motor_step(quad, state: PlantState, w_cmd, h, integrator, force_dist=None, torque_dist=None, spin_up=False):
+def motor_step(
+    quad, state: PlantState, w_cmd, h, integrator, force_dist=None, torque_dist=None, spin_up=False, air=None, eff=None
+):
     """Advance the full model with its motors by ``h`` at the command ``w_cmd`` (4,) [rad/s]
     (``docs/model.md``, "Motor dynamics").
 
@@ -213,7 +225,9 @@ def motor_step(quad, state: PlantState, w_cmd, h, integrator, force_dist=None, t
 
     def rhs(y):
         s, t = y
-        d = plant_rhs(quad, s._replace(rotor=rotor_at(t)), w_cmd, force_dist, torque_dist, spin_up=spin_up)
+        d = plant_rhs(
+            quad, s._replace(rotor=rotor_at(t)), w_cmd, force_dist, torque_dist, spin_up=spin_up, air=air, eff=eff
+        )
         return d, jnp.ones_like(t)
 
     clock = jnp.zeros((), w0.dtype)

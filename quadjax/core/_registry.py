@@ -35,6 +35,8 @@ PROTOCOLS: dict[str, tuple[str, ...]] = {
     "trajectory": ("__call__",),
     "disturbance": ("__call__",),
     "noise": ("measure",),
+    "wind": ("air_velocity",),
+    "fault": ("apply",),
     "controller": ("init", "update"),
     "metric": ("init", "update", "finalize"),
 }

@@ -221,6 +221,44 @@ def _payload(cfg) -> dict[str, Any]:
     return {**_turbulence(cfg), "plant.mass": float(np.max(np.asarray(cfg.plant.mass))) * 1.3}
 
 
+#: The ``wind`` scenario's mean wind [m/s, world x] and gust standard deviations [m/s].
+WIND_VELOCITY = (3.0, 0.0, 0.0)
+WIND_GUST_STD = (1.0, 1.0, 0.5)
+#: The ``rotor_fault`` scenario's lost fractions of each rotor's thrust (rotor 1 loses 30 %).
+FAULT_ROTOR_LOSS = (0.3, 0.0, 0.0, 0.0)
+#: The ``payload_drop`` scenario's payload, per unit of the vehicle's mass.
+PAYLOAD_DROP_FRACTION = 0.3
+#: The faults happen at this fraction of the run's duration.
+FAULT_AT = 0.5
+
+
+def _wind(cfg) -> dict[str, Any]:
+    return {"wind": "wind", "wind.velocity": list(WIND_VELOCITY), "wind.gust_std": list(WIND_GUST_STD)}
+
+
+def _fault_time(cfg) -> float:
+    return FAULT_AT * float(np.max(np.asarray(cfg.sim.duration)))
+
+
+def _rotor_fault(cfg) -> dict[str, Any]:
+    return {
+        **_turbulence(cfg),
+        "fault": "step",
+        "fault.time": _fault_time(cfg),
+        "fault.rotor_loss": list(FAULT_ROTOR_LOSS),
+    }
+
+
+def _payload_drop(cfg) -> dict[str, Any]:
+    m = float(np.max(np.asarray(cfg.plant.mass)))
+    return {
+        **_turbulence(cfg),
+        "fault": "step",
+        "fault.time": _fault_time(cfg),
+        "fault.payload": PAYLOAD_DROP_FRACTION * m,
+    }
+
+
 #: The scenarios ``compare`` knows, by name.  A scenario without a random stream
 #: (``nominal``) is deterministic: every seed would give the same run, so ``compare``
 #: refuses it unless ``perturbs`` makes the plant random per seed.
@@ -248,6 +286,21 @@ SCENARIOS: dict[str, Scenario] = {
     "payload": Scenario(
         "plant.mass × 1.3 (the controller keeps the nominal mass) under the turbulence (scaled to the nominal mass)",
         _payload,
+    ),
+    "wind": Scenario(
+        "a 3 m/s wind in world x with seeded gusts of std 1, 1, 0.5 m/s, acting as air-relative velocity through the "
+        "rotor drag (full model, a vehicle with plant.k_rd > 0)",
+        _wind,
+    ),
+    "rotor_fault": Scenario(
+        "the turbulence, and rotor 1 loses 30 % of its thrust and drag torque at half the run (fault.rotor_loss; "
+        "full model)",
+        _rotor_fault,
+    ),
+    "payload_drop": Scenario(
+        "the turbulence, and a payload of 0.3 × the vehicle's mass carried from the start is released at half the run "
+        "(fault.payload; full model)",
+        _payload_drop,
     ),
 }
 
@@ -539,6 +592,11 @@ _SHARED_LEAVES = (
     "noise.position_std",
     "latency.delay",
     "plant.mass",
+    "wind.velocity",
+    "wind.gust_std",
+    "fault.time",
+    "fault.rotor_loss",
+    "fault.payload",
 )
 #: The variants a scenario may switch on, with the numbers that make them act as absent.
 _SHARED_VARIANTS = {
@@ -547,6 +605,8 @@ _SHARED_VARIANTS = {
         "disturbance.torque_std": [0.0, 0.0, 0.0],
     },
     ("noise", "gaussian"): {"noise.angle_std": 0.0, "noise.rate_std": 0.0, "noise.position_std": 0.0},
+    ("wind", "wind"): {"wind.velocity": [0.0, 0.0, 0.0], "wind.gust_std": [0.0, 0.0, 0.0]},
+    ("fault", "step"): {"fault.rotor_loss": [0.0, 0.0, 0.0, 0.0], "fault.payload": 0.0},
 }
 
 

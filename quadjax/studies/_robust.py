@@ -171,9 +171,9 @@ def _check(cfg: Config, perturbs: Sequence[Perturbation]):
 
 
 def stream_keys(cfg: Config) -> list[str]:
-    """The PRNG keys of ``cfg``'s random disturbance and noise (``disturbance.key``, ...)."""
+    """The PRNG keys of ``cfg``'s random disturbance, noise and wind (``disturbance.key``, ...)."""
     out = []
-    for sec in ("disturbance", "noise"):
+    for sec in ("disturbance", "noise", "wind"):
         try:
             if field_meta(cfg, f"{sec}.key").get("kind") == "key":
                 out.append(f"{sec}.key")
