@@ -53,7 +53,7 @@ from ._reference import Reference
 from ._registry import FAMILIES, lookup, name_of, names, register, unregister
 from ._simulate import Checkpoint, Log, Result, float_dtype, rollout, run, step_state
 from ._smoothing import Exact, Smooth
-from ._trajectory import Circle, Custom, Helix, Hover, Lemniscate, TrajectoryPoint, Waypoints
+from ._trajectory import Circle, Custom, Helix, Hover, Lemniscate, MinSnap, TrajectoryPoint, Waypoints
 from ._vehicle import Quad, c2, hover_speed
 
 __all__ = [
@@ -77,6 +77,7 @@ __all__ = [
     "Lemniscate",
     "Helix",
     "Waypoints",
+    "MinSnap",
     "Custom",
     "TrajectoryPoint",
     "Planner",

@@ -28,6 +28,7 @@ __all__ = [
     "Lemniscate",
     "Helix",
     "Waypoints",
+    "MinSnap",
     "Custom",
 ]
 
@@ -153,13 +154,7 @@ class Waypoints:
     def check(self, cfg, key: str) -> None:
         """Cross-field rules (``quadjax.config.validate``): at least 2 rows of x, y, z, one time per
         row, strictly increasing times (concrete values)."""
-        pts, times = np.asarray(self.points), np.asarray(self.times)
-        if pts.ndim != 2 or pts.shape[1] != 3 or pts.shape[0] < 2:
-            raise ConfigError(f"{key}.points", pts.tolist(), "must be at least 2 rows of x, y, z")
-        if times.shape != (pts.shape[0],):
-            raise ConfigError(f"{key}.times", times.tolist(), f"must have one time per point ({pts.shape[0]})")
-        if not np.all(np.diff(times) > 0):
-            raise ConfigError(f"{key}.times", times.tolist(), "must be strictly increasing")
+        _check_points_times(self.points, self.times, key)
 
     def __call__(self, t):
         times, pts = self.times, self.points
@@ -175,6 +170,144 @@ class Waypoints:
         delta = pts[i + 1] - pts[i]
         pos = pts[i] + s * delta
         return TrajectoryPoint(pos, inside * ds * delta, inside * dds * delta, self.yaw + 0.0 * t)
+
+
+def _check_points_times(points, times, key: str) -> None:
+    """The rule ``Waypoints`` and ``MinSnap`` share: at least 2 rows of x, y, z, one time
+    per row, strictly increasing times."""
+    pts, times = np.asarray(points), np.asarray(times)
+    if pts.ndim != 2 or pts.shape[1] != 3 or pts.shape[0] < 2:
+        raise ConfigError(f"{key}.points", pts.tolist(), "must be at least 2 rows of x, y, z")
+    if times.shape != (pts.shape[0],):
+        raise ConfigError(f"{key}.times", times.tolist(), f"must have one time per point ({pts.shape[0]})")
+    if not np.all(np.diff(times) > 0):
+        raise ConfigError(f"{key}.times", times.tolist(), "must be strictly increasing")
+
+
+_ORDER = 8  # MinSnap: 7th-order segments, 8 coefficients each
+#: _FALL[j, k] = k!/(k-j)!, so d^j/dτ^j τ^k = _FALL[j, k] τ^(k-j) (0 for k < j)
+_FALL = np.array([[math.perm(k, j) for k in range(_ORDER)] for j in range(_ORDER)], dtype=np.float64)
+
+
+def _minsnap_system(n: int):
+    """The constant part of ``MinSnap``'s continuity system for ``n`` waypoints (NumPy, from
+    the shape only): the matrix, the rows, columns and derivative orders of the entries that
+    depend on the segment durations, and the two position rows of each segment.
+
+    Unknowns: coefficient ``k`` of segment ``i`` is column ``8 i + k``."""
+    m = n - 1
+    a = np.zeros((_ORDER * m, _ORDER * m))
+    rows, cols, orders, pos_rows = [], [], [], []
+    r = 0
+    for j in (1, 2, 3):  # rest at the first point: p', p'', p''' = 0 at τ = 0 of segment 0
+        a[r, j] = _FALL[j, j]
+        r += 1
+    for i in range(m):  # segment i runs from point i (τ = 0) to point i + 1 (τ = 1)
+        a[r, _ORDER * i] = 1.0
+        a[r + 1, _ORDER * i : _ORDER * (i + 1)] = 1.0
+        pos_rows.append((r, r + 1))
+        r += 2
+    for i in range(m - 1):  # derivatives 1..6 continuous at the point between segments i, i + 1
+        for j in range(1, 7):
+            a[r, _ORDER * i : _ORDER * (i + 1)] = _FALL[j]  # p_i^(j)(τ = 1)
+            rows.append(r)
+            cols.append(_ORDER * (i + 1) + j)  # − (h_i/h_{i+1})^j p_{i+1}^(j)(τ = 0), set when solving
+            orders.append(j)
+            r += 1
+    for j in (1, 2, 3):  # rest at the last point: τ = 1 of segment m − 1
+        a[r, _ORDER * (m - 1) :] = _FALL[j]
+        r += 1
+    return a, np.array(rows, dtype=int), np.array(cols, dtype=int), np.array(orders, dtype=int), np.array(pos_rows)
+
+
+def minsnap_coefficients(points, times):
+    """``MinSnap``'s polynomial coefficients, shape ``(n − 1, 8, 3)``: segment ``i``, power
+    ``k`` of the normalised time ``τ = (t − t_i)/h_i``, axis x, y, z.
+
+    Solves the ``8 (n − 1)`` continuity system once for the three axes (one matrix, three
+    right-hand sides) with ``jnp.linalg.solve``, so ``points`` and ``times`` may be traced."""
+    points, times = jnp.asarray(points), jnp.asarray(times)
+    dtype = jnp.result_type(points, times)
+    n = points.shape[0]
+    a0, rows, cols, orders, pos_rows = _minsnap_system(n)
+    h = jnp.diff(times).astype(dtype)
+    # p_i^(j)(1)/h_i^j = p_{i+1}^(j)(0)/h_{i+1}^j, multiplied by h_i^j: entries stay O(1)
+    ratio = h[:-1] / h[1:]
+    knot = cols // _ORDER - 1
+    vals = -(ratio[knot] ** orders) * jnp.asarray(_FALL[orders, orders], dtype)
+    a = jnp.asarray(a0, dtype=dtype).at[rows, cols].set(vals)
+    b = jnp.zeros((a0.shape[0], 3), dtype=dtype)
+    b = b.at[pos_rows[:, 0]].set(points[:-1].astype(dtype)).at[pos_rows[:, 1]].set(points[1:].astype(dtype))
+    return jnp.linalg.solve(a, b).reshape(n - 1, _ORDER, 3)
+
+
+@register("trajectory")
+@pytree_dataclass
+class MinSnap:
+    """Minimum-snap piecewise 7th-order polynomials through ``points`` reached at ``times``,
+    at rest at the first and last point (Mellinger & Kumar 2011).
+
+    Per axis, the trajectory minimises the snap integral ``∫ ‖p⁗(t)‖² dt`` over
+    ``[times[0], times[-1]]`` subject to passing every point at its time and to zero
+    velocity, acceleration and jerk at both ends (D. Mellinger, V. Kumar, "Minimum snap
+    trajectory generation and control for quadrotors", ICRA 2011).  The minimiser has
+    ``p⁽⁸⁾ = 0`` on each segment and is C⁶ at the interior points (the optimality
+    conditions there), so it is computed not from the quadratic program's KKT system but
+    from the equivalent square *continuity system*: per segment the 8 coefficients of
+    ``p(τ) = Σ c_k τ^k`` in the normalised time ``τ = (t − t_i)/h_i`` (for conditioning),
+    2 position conditions per segment, 3 rest conditions at each end and continuity of
+    derivatives 1..6 at each interior point: ``8 (n − 1)`` linear equations, one matrix for
+    the three axes (``minsnap_coefficients``, solved in JAX on every call, so ``points``
+    and ``times`` may be traced).  Before ``times[0]`` the first point is held, after
+    ``times[-1]`` the last.  Default: a 1 m square at 1 m in 2.5 s legs from the default
+    initial position (peak speed about 0.9 m/s, acceleration 0.8 m/s²), gentle for a Crazyflie.
+    """
+
+    name = "minsnap"
+
+    points: Leaf = leaf(
+        ((0.0, 0.0, 1.0), (1.0, 0.0, 1.0), (1.0, 1.0, 1.0), (0.0, 1.0, 1.0), (0.0, 0.0, 1.0)),
+        "waypoints, one row x, y, z each (default: a 1 m square at 1 m from the default start)",
+        "m",
+        shape=(5, 3),
+        variable_rows=True,
+    )
+    times: Leaf = leaf(
+        (0.0, 2.5, 5.0, 7.5, 10.0),
+        "arrival times, increasing (default: 2.5 s legs, peak speed about 0.9 m/s)",
+        "s",
+        shape=(5,),
+        variable_rows=True,
+    )
+    yaw: Leaf = leaf(math.radians(5.0), "desired yaw ψd", "rad")
+
+    def check(self, cfg, key: str) -> None:
+        """Cross-field rules (``quadjax.config.validate``), as ``Waypoints``': at least 2 rows
+        of x, y, z, one time per row, strictly increasing times (concrete values)."""
+        _check_points_times(self.points, self.times, key)
+
+    def coefficients(self):
+        """The coefficients ``(n − 1, 8, 3)`` (``minsnap_coefficients``)."""
+        return minsnap_coefficients(self.points, self.times)
+
+    def __call__(self, t):
+        coef = self.coefficients()
+        times = jnp.asarray(self.times, dtype=coef.dtype)
+        n = times.shape[0]
+        i = jnp.clip(jnp.searchsorted(times, t, side="right") - 1, 0, n - 2)
+        t_a = times[i]
+        h = times[i + 1] - t_a
+        tau = jnp.clip((t - t_a) / h, 0.0, 1.0)
+        c = coef[i]  # (8, 3)
+        powers = jnp.stack([jnp.ones_like(tau)] + [tau**k for k in range(1, _ORDER)])  # τ^0 .. τ^7
+        zero = jnp.zeros((2,), powers.dtype)
+        d1 = jnp.asarray(_FALL[1], powers.dtype) * jnp.concatenate([zero[:1], powers[:-1]])  # d/dτ τ^k = k τ^(k−1)
+        d2 = jnp.asarray(_FALL[2], powers.dtype) * jnp.concatenate([zero, powers[:-2]])  # k (k − 1) τ^(k−2)
+        pos = powers @ c
+        inside = ((t >= times[0]) & (t <= times[-1])).astype(pos.dtype)  # rest outside
+        vel = inside * (d1 @ c) / h
+        acc = inside * (d2 @ c) / h**2
+        return TrajectoryPoint(pos, vel, acc, self.yaw + 0.0 * t)
 
 
 @pytree_dataclass
