@@ -73,7 +73,9 @@ def _summary(cls) -> str:
     return " ".join(text.split())
 
 
-def _show(v) -> str:
+def _show(v, top: bool = True) -> str:
+    """A default as the docs show it; a constant vector as ``x (per axis)``, but not a row
+    of a matrix (a waypoint ``[1, 1, 1]`` stays a row)."""
     if isinstance(v, str) or v is None:
         return "-" if v is None else str(v)
     if isinstance(v, bool):
@@ -81,9 +83,9 @@ def _show(v) -> str:
     a = np.asarray(v)
     if a.ndim == 0:
         return f"{float(a):g}" if a.dtype.kind == "f" else str(a.item())
-    if a.ndim == 1 and a.size > 1 and np.all(a == a.flat[0]):
+    if top and a.ndim == 1 and a.size > 1 and np.all(a == a.flat[0]):
         return f"{float(a.flat[0]):g} (per axis)"
-    return "[" + ", ".join(_show(x) for x in a) + "]"
+    return "[" + ", ".join(_show(x, top=False) for x in a) + "]"
 
 
 def _cell(text: str) -> str:
