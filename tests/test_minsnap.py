@@ -135,9 +135,8 @@ def test_the_qp_check_tells_another_feasible_interpolant_apart():
         stops.append(c)
     cost_stops = sum(np.trace(c.T @ _snap_hessian(hi) @ c) for c, hi in zip(stops, h, strict=True))
     assert cost_stops > 1.1 * cost, (cost_stops, cost)
-    tr = _traj(points, times)
     t = 0.5 * (times[1] + times[2])
-    gap = np.asarray(tr(jnp.asarray(t)).pos) - reference_eval(stops, times, t)[0]
+    gap = np.asarray(jax.jit(_traj(points, times).__call__)(jnp.asarray(t)).pos) - reference_eval(stops, times, t)[0]
     assert np.abs(gap).max() > 1e-2, gap
 
 
@@ -190,13 +189,15 @@ def test_jit_vmap_grad_and_float32():
     ts = jnp.linspace(-0.5, 5.5, 61)
     batched = jax.jit(jax.vmap(tr))(ts)
     assert batched.pos.shape == (61, 3) and batched.yaw.shape == (61,)
+    one = jax.jit(tr.__call__)
     for k in (0, 17, 60):
-        np.testing.assert_allclose(np.asarray(batched.pos[k]), np.asarray(tr(ts[k]).pos), atol=1e-13)
+        np.testing.assert_allclose(np.asarray(batched.pos[k]), np.asarray(one(ts[k]).pos), atol=1e-13)
 
     t = jnp.asarray(1.9)
 
-    def x_of(p10, tt=t):
-        return MinSnap(points=jnp.asarray(points).at[1, 0].set(p10), times=jnp.asarray(times))(tt).pos[0]
+    @jax.jit
+    def x_of(p10):
+        return MinSnap(points=jnp.asarray(points).at[1, 0].set(p10), times=jnp.asarray(times))(t).pos[0]
 
     g = float(jax.jit(jax.grad(x_of))(jnp.asarray(points[1, 0])))
     d = 1e-5
@@ -204,16 +205,17 @@ def test_jit_vmap_grad_and_float32():
     assert math.isfinite(g) and abs(g) > 1e-3
     assert g == pytest.approx(fd, rel=1e-6, abs=1e-9)
 
+    @jax.jit
     def y_of(t2):  # times are leaves too
         return MinSnap(points=jnp.asarray(points), times=jnp.asarray(times).at[2].set(t2))(t).pos[1]
 
-    g_t = float(jax.grad(y_of)(jnp.asarray(times[2])))
+    g_t = float(jax.jit(jax.grad(y_of))(jnp.asarray(times[2])))
     fd_t = (float(y_of(times[2] + d)) - float(y_of(times[2] - d))) / (2 * d)
     assert math.isfinite(g_t) and g_t == pytest.approx(fd_t, rel=1e-5, abs=1e-8)
 
     # float32 end to end (normalised time keeps the system well conditioned)
     tr32 = _traj(points, times, jnp.float32)
-    out32 = jax.vmap(tr32)(ts.astype(jnp.float32))
+    out32 = jax.jit(jax.vmap(tr32))(ts.astype(jnp.float32))
     assert out32.pos.dtype == jnp.float32 and out32.acc.dtype == jnp.float32
     for a, b in ((out32.pos, batched.pos), (out32.vel, batched.vel), (out32.acc, batched.acc)):
         np.testing.assert_allclose(np.asarray(a, dtype=np.float64), np.asarray(b), atol=2e-4)
@@ -224,7 +226,7 @@ def test_the_default_is_gentle_and_starts_at_the_default_start():
     acceleration below 1 m/s² (well inside a Crazyflie's reach)."""
     tr = MinSnap()
     np.testing.assert_array_equal(np.asarray(tr.points)[0], np.asarray(qj.Config().init.position))
-    out = jax.vmap(tr)(jnp.linspace(0.0, 10.0, 2001))
+    out = jax.jit(jax.vmap(tr))(jnp.linspace(0.0, 10.0, 2001))
     speed = np.linalg.norm(np.asarray(out.vel), axis=1).max()
     assert 0.8 < speed < 1.0, speed
     assert np.linalg.norm(np.asarray(out.acc), axis=1).max() < 1.0
@@ -235,7 +237,8 @@ def test_a_crazyflie_flies_it():
     and most of the second).  The reference starts at rest at the initial position and the
     controller feeds the reference acceleration forward, so the error comes only from the
     attitude and motor lags: bounded by 10 cm (10 % of a leg) at every logged step, while
-    the vehicle has gone most of the way along (over 0.8 m from the start)."""
+    the vehicle has gone most of the way along (over 0.8 m from the start).  In float64
+    and in float32 (the program's cast of the leaves; the solve in float32)."""
     cfg = (
         qj.Config()
         .with_vehicle("crazyflie2")
@@ -244,13 +247,18 @@ def test_a_crazyflie_flies_it():
         .set("trajectory", "minsnap")
         .set("sim.duration", 4.0)
     )
-    r = qj.simulate(cfg)
-    m = r.metrics
-    assert bool(m.ok), (int(m.fail_reason), float(m.fail_time))
-    err = np.linalg.norm(np.asarray(r.log.position) - np.asarray(r.log.position_desired), axis=-1)
-    assert err.max() < 0.1, err.max()
-    assert float(m.pos_err_max) < 0.1
-    assert np.linalg.norm(np.asarray(r.log.position)[-1] - np.asarray(cfg.init.position)) > 0.8
+    worst = {}
+    for dtype in (jnp.float64, jnp.float32):
+        r = qj.simulate(cfg, dtype=dtype)
+        m = r.metrics
+        assert bool(m.ok), (dtype, int(m.fail_reason), float(m.fail_time))
+        assert r.log.position.dtype == dtype
+        err = np.linalg.norm(np.asarray(r.log.position) - np.asarray(r.log.position_desired), axis=-1)
+        assert err.max() < 0.1, (dtype, err.max())
+        assert float(m.pos_err_max) < 0.1
+        assert np.linalg.norm(np.asarray(r.log.position)[-1] - np.asarray(cfg.init.position)) > 0.8
+        worst[dtype] = float(m.pos_err_max)
+    assert worst[jnp.float32] == pytest.approx(worst[jnp.float64], abs=1e-4)  # float32 flies the same path
 
 
 def _bad(sets):
