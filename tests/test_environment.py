@@ -259,3 +259,14 @@ def test_a_wind_scenario_on_a_vehicle_without_drag_is_refused_before_anything_co
     with pytest.raises(ConfigError, match=r"^plant\.k_rd") as e:
         compare(cfg, {"a": {}, "b": {"mechanism": "mit"}}, 2, scenarios=["wind"], progress=False)
     assert "\n" not in str(e.value)
+
+
+def test_a_rotor_loss_after_the_end_of_the_run_is_advised_as_inert():
+    from quadjax.config._advice import advice
+
+    cfg = _hover("crazyflie2", duration=2.0).set("fault", "step").set("fault.rotor_loss", [0.2, 0.0, 0.0, 0.0])
+    late = [m for m in advice(cfg.set("fault.time", 2.0)) if m.startswith("fault.rotor_loss")]
+    assert len(late) == 1 and "never acts" in late[0], late
+    assert not [m for m in advice(cfg.set("fault.time", 1.0)) if m.startswith("fault.")]
+    # swept: no claim
+    assert not [m for m in advice(cfg.set("fault.time", 2.0), swept_keys=["fault.time"]) if m.startswith("fault.")]

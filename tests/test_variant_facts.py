@@ -44,6 +44,8 @@ DOC_ORDER = (
     "trajectory",
     "disturbance",
     "noise",
+    "wind",
+    "fault",
     "controller",
     "metric",
 )
@@ -95,6 +97,7 @@ def test_every_builtin_registers_itself_in_its_family():
         import importlib, json
         from quadjax.core._registry import FAMILIES, PROTOCOLS
         mods = ["_mechanisms", "_models", "_integrators", "_smoothing", "_adaptive", "_trajectory", "_disturbance"]
+        mods += ["_environment"]
         classes = []
         for m in mods:
             mod = importlib.import_module("quadjax.core." + m)
@@ -112,7 +115,7 @@ def test_every_builtin_registers_itself_in_its_family():
     for qualname, name in classes:
         assert qualname in where, qualname
         assert where[qualname][1] == name
-    mine = {q for q, (fam, _) in where.items() if fam in DOC_ORDER[:8]}
+    mine = {q for q, (fam, _) in where.items() if fam in DOC_ORDER[:10]}
     assert mine == {q for q, _ in classes}  # nothing registered in these families but the built-in classes
 
 

@@ -298,6 +298,22 @@ def _latency_advice(cfg) -> list[str]:
     ]
 
 
+def _fault_advice(cfg, varied) -> list[str]:
+    """A fault at or after the end of the run: its rotor loss never acts (a payload is then
+    carried throughout, which acts); a blowing wind is checked by ``validate``."""
+    fault = getattr(cfg, "fault", None)
+    if getattr(fault, "name", "none") != "step" or "fault.time" in varied or "fault.rotor_loss" in varied:
+        return []
+    t, T = _concrete(fault.time), _concrete(cfg.sim.duration)
+    loss = _concrete(fault.rotor_loss)
+    if t is None or T is None or loss is None or float(np.max(t)) < float(np.min(T)) or not np.any(loss > 0):
+        return []
+    return [
+        f"fault.rotor_loss: the fault happens at fault.time = {float(np.max(t)):g} s, at or after the end of the run "
+        f"(sim.duration = {float(np.min(T)):g} s), so the rotor loss never acts"
+    ]
+
+
 def ignored_keys(mechanism) -> dict[str, str]:
     """Keys the mechanism never reads, with the reason.  A mechanism may declare its own
     with an ``ignores()`` method returning ``{key: reason}``."""
@@ -415,6 +431,7 @@ def advice(
         + _vehicle_advice(cfg, roles)
         + _noise_advice(cfg, varied)
         + _latency_advice(cfg)
+        + _fault_advice(cfg, varied)
         + _controller_advice(cfg, roles)
         + _mechanism_advice(cfg, roles)
         + _product_advice(cfg, roles)
