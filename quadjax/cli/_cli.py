@@ -371,7 +371,7 @@ def _add_compare(sub) -> None:
     c = sub.add_parser(
         "compare",
         help="controllers x scenarios x seeds: paired differences with bootstrap intervals, a sign-flip test "
-        "and verdicts; writes compare.md, compare.csv",
+        "and verdicts; writes compare.md, compare.csv and figures",
     )
     c.add_argument(
         "spec", help="compare spec TOML ([arms.NAME] tables of overrides, scenarios, seeds; docs/compare.md)"
@@ -380,6 +380,7 @@ def _add_compare(sub) -> None:
     c.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a base-config key")
     c.add_argument("--x64", action="store_true", help="compute in float64")
     c.add_argument("--quiet", action="store_true", help="no progress bar")
+    c.add_argument("--no-plots", action="store_true", help="skip the figures (figures/: strip and forest plots)")
 
 
 def _add_sensitivity(sub) -> None:

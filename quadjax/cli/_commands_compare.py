@@ -1,6 +1,7 @@
 """``quadjax compare SPEC.toml --out DIR``: arms × scenarios × seeds, paired differences
 (``quadjax.studies.compare``); writes compare.md, compare.csv, study.json, base.toml,
-spec.toml and command.json."""
+spec.toml, command.json and (unless ``--no-plots``) the figures in figures/ (strip and
+forest plots per scenario, named with the config hash's first 16 hex digits)."""
 
 from __future__ import annotations
 
@@ -37,6 +38,12 @@ def cmd_compare(args) -> int:
         study: dict[str, Any] = dict(config_hash=res.config_hash, seeds=list(res.seeds), scenarios=list(res.scenarios))
         if res.vehicles:
             study["vehicles"] = list(res.vehicles)
+        figures: list[str] = []
+        if not args.no_plots:
+            from ..viz._plots_compare import plot_compare
+
+            figures = [f"figures/{p.name}" for p in plot_compare(res, tmp / "figures")]
+            study["figures"] = figures
         study["provenance"] = prov
         atomic_write(tmp / "study.json", dumps_strict(study, indent=2))
         atomic_write(tmp / "base.toml", config_to_toml(cfg, precision=dtype, provenance=prov))
@@ -48,5 +55,8 @@ def cmd_compare(args) -> int:
         f"{len(res.comparisons)} comparisons: {len(found)} with a verdict, {skipped} not compared (diverged runs); "
         f"config hash {res.config_hash[:16]}"
     )
-    print(f"wrote {out}/compare.md, compare.csv, study.json, base.toml, spec.toml, command.json")
+    print(
+        f"wrote {out}/compare.md, compare.csv, study.json, base.toml, spec.toml, command.json"
+        + "".join(f", {f}" for f in figures)
+    )
     return 0

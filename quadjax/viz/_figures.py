@@ -111,14 +111,15 @@ def describe_figure(fig) -> dict:
     return dict(suptitle=fig.get_suptitle(), axes=[_describe_axes(a) for a in axes])
 
 
-def save_figure(fig, path: Path, fmt: str = "png") -> Figures:
+def save_figure(fig, path: Path, fmt: str = "png", metadata: dict[str, str] | None = None) -> Figures:
     """Write ``fig`` to ``path`` with the extension of ``fmt`` atomically (a temporary file,
-    then a rename) and close it; a one-element ``Figures``."""
+    then a rename) and close it; a one-element ``Figures``.  ``metadata``: the file's
+    metadata (matplotlib's ``savefig(metadata=...)``; the keys the format allows)."""
     path = Path(path).with_suffix("." + check_format(fmt))
     path.parent.mkdir(parents=True, exist_ok=True)
     info = describe_figure(fig)
     tmp = path.with_name(path.stem + ".tmp" + path.suffix)
-    fig.savefig(tmp, dpi=DPI, bbox_inches="tight", format=fmt)
+    fig.savefig(tmp, dpi=DPI, bbox_inches="tight", format=fmt, metadata=metadata)
     tmp.replace(path)
     pyplot().close(fig)
     return Figures([path], [info])
