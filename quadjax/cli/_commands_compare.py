@@ -1,6 +1,7 @@
 """``quadjax compare SPEC.toml --out DIR``: arms × scenarios × seeds, paired differences
 (``quadjax.studies.compare``); writes compare.md, compare.csv, study.json, base.toml,
-spec.toml, command.json and (unless ``--no-plots``) the figures in figures/ (strip and
+spec.toml, command.json, claims.md (the paper's eight claims, when the arms include
+the paper's four mechanisms by name) and (unless ``--no-plots``) the figures in figures/ (strip and
 forest plots per scenario, named with the config hash's first 16 hex digits)."""
 
 from __future__ import annotations
@@ -17,8 +18,19 @@ from ._rerun import write_command
 __all__ = ["cmd_compare"]
 
 
+def _groups(claims) -> dict[str, list]:
+    """The claims per ``"vehicle, scenario"`` (``"scenario"`` without vehicles)."""
+    out: dict[str, list] = {}
+    for c in claims:
+        key = c["scenario"] if c["vehicle"] is None else f"{c['vehicle']}, {c['scenario']}"
+        out.setdefault(key, []).append(c)
+    return out
+
+
 def cmd_compare(args) -> int:
+    from ..studies._claims_compare import every_paper_claim, has_paper_arms, paper_claims_markdown
     from ..studies._compare import compare, load_compare_spec, spec_to_toml
+    from ..studies._paper import claim_counts
 
     cfg, kwargs = load_compare_spec(args.spec, args.set)
     out = check_out(args.out)
@@ -38,6 +50,11 @@ def cmd_compare(args) -> int:
         study: dict[str, Any] = dict(config_hash=res.config_hash, seeds=list(res.seeds), scenarios=list(res.scenarios))
         if res.vehicles:
             study["vehicles"] = list(res.vehicles)
+        claims = None
+        if has_paper_arms(res):  # the paper's eight claims through the comparisons (claims.md)
+            claims = every_paper_claim(res)
+            atomic_write(tmp / "claims.md", paper_claims_markdown(res, claims))
+            study["paper_claims"] = claims
         figures: list[str] = []
         if not args.no_plots:
             from ..viz._plots_compare import plot_compare
@@ -55,8 +72,11 @@ def cmd_compare(args) -> int:
         f"{len(res.comparisons)} comparisons: {len(found)} with a verdict, {skipped} not compared (diverged runs); "
         f"config hash {res.config_hash[:16]}"
     )
+    for key, group in _groups(claims or []).items():
+        print(f"paper claims ({key}): {claim_counts(group)}")
     print(
         f"wrote {out}/compare.md, compare.csv, study.json, base.toml, spec.toml, command.json"
+        + (", claims.md" if claims is not None else "")
         + "".join(f", {f}" for f in figures)
     )
     return 0

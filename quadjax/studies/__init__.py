@@ -2,6 +2,7 @@
 comparison, paired comparisons of controllers (``compare``)."""
 
 from ._boundary import Boundary, delay_margin, failure_boundary
+from ._claims_compare import paper_claims
 from ._compare import SCENARIOS, CompareResult, Comparison, PairedDifference, Scenario, compare, paired_difference
 from ._designs import apply_row
 from ._gradients import GRAD_MODES, gradient_mode, value_and_grad
@@ -84,4 +85,5 @@ __all__ = [
     "PairedDifference",
     "Scenario",
     "SCENARIOS",
+    "paper_claims",
 ]

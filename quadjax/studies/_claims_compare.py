@@ -1,0 +1,166 @@
+"""The paper's eight claims (``_paper.CLAIMS`` and "MIT-HOSM converges fastest" in x and in
+y, Espinoza-Fraire et al. 2021, Tables 1–3) re-expressed through ``compare``: an ordering
+of single numbers becomes a chain of paired comparisons over seeds.
+
+A claim "A > B > C > D" on a metric (e.g. ``l2_e_pitch``) reads, for each consecutive pair
+of its order, the compare row of the two arms named by the mechanisms (``mit``,
+``mit_sm``, ``mit_twisting``, ``mit_hosm``) on that metric:
+
+* the pair is **as claimed** when the row has a verdict (interval of the mean difference
+  excludes zero and the sign-flip ``p <= 1 - confidence``) and the earlier mechanism of the
+  order has the larger values;
+* **opposite** when it has a verdict the other way;
+* **no difference** when it has none; **not compared** when runs diverged (the row has
+  no result) or the arm or metric is not in the study.
+
+The claim **holds** when every pair is as claimed, **fails** when some pair is opposite,
+and is **undecided** otherwise (``why`` names the pairs with no difference or not
+compared).  The compare metric set has no convergence time, so the two "converges fastest"
+claims are undecided (``NO_CONVERGENCE``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+from ..core._registry import label_of
+from ._paper import CLAIMS, CONVERGENCE_TOL, FASTEST, PAPER_MECHANISMS, _claim, claim_counts, claim_verdict
+
+__all__ = [
+    "paper_claims",
+    "every_paper_claim",
+    "paper_claims_markdown",
+    "has_paper_arms",
+    "claim_metric",
+    "NO_CONVERGENCE",
+]
+
+#: Why the convergence claims are undecided through compare.
+NO_CONVERGENCE = "no convergence-time metric in the compare metric set"
+
+
+def claim_metric(axis: str, index: str) -> str:
+    """The compare metric column of a claim: ``l2_e`` on ``pitch`` is ``l2_e_pitch``."""
+    return f"{index}_{axis}"
+
+
+def has_paper_arms(result) -> bool:
+    """Whether the study has an arm named after each of the paper's four mechanisms."""
+    return all(m in result.arms for m in PAPER_MECHANISMS)
+
+
+def _row(result, scenario: str, x: str, y: str, metric: str, vehicle: str | None):
+    """The compare row of the pair ``{x, y}`` (either order) or None."""
+    for c in result.comparisons:
+        if (c.vehicle, c.scenario, c.metric) == (vehicle, scenario, metric) and {c.a, c.b} == {x, y}:
+            return c
+    return None
+
+
+def _pair(result, scenario: str, hi: str, lo: str, metric: str, vehicle: str | None) -> dict[str, Any]:
+    """One consecutive pair of a claim's order: ``hi`` is claimed to have the larger values."""
+    out: dict[str, Any] = dict(larger=hi, smaller=lo, metric=metric)
+    missing = [m for m in (hi, lo) if m not in result.arms]
+    if missing:
+        return dict(out, outcome="not compared", detail=f"no arm {', '.join(missing)} in the study")
+    if metric not in result.metrics:
+        return dict(out, outcome="not compared", detail=f"metric {metric} not compared in the study")
+    c = _row(result, scenario, hi, lo, metric, vehicle)
+    if c is None:
+        return dict(out, outcome="not compared", detail=f"no compare row for {hi}, {lo} on {metric}")
+    out.update(a=c.a, b=c.b, verdict=c.verdict)
+    r = c.result
+    if r is None:
+        return dict(out, outcome="not compared", detail=c.verdict)
+    out.update(mean_b_minus_a=r.mean, low=r.low, high=r.high, p=r.p, n=r.n)
+    if r.verdict == "no difference":
+        return dict(out, outcome="no difference", detail=c.verdict)
+    # a verdict: the interval of mean(b - a) excludes zero; its sign says which arm is larger
+    larger = c.b if r.low > 0 else c.a
+    return dict(out, outcome="as claimed" if larger == hi else "opposite", detail=c.verdict)
+
+
+def _pair_text(p: dict) -> str:
+    head = f"{label_of(p['larger'])} > {label_of(p['smaller'])}"
+    if "mean_b_minus_a" in p:
+        diff = p["mean_b_minus_a"] if p["b"] == p["larger"] else -p["mean_b_minus_a"]
+        span = sorted(x if p["b"] == p["larger"] else -x for x in (p["low"], p["high"]))
+        return f"{head}: {p['outcome']} (Δ {diff:.4g} [{span[0]:.4g}, {span[1]:.4g}], p {p['p']:.3g})"
+    return f"{head}: {p['outcome']} ({p['detail']})"
+
+
+def _ordering(result, scenario, vehicle, cid, text, axis, index, order) -> dict:
+    metric = claim_metric(axis, index)
+    pairs = [_pair(result, scenario, hi, lo, metric, vehicle) for hi, lo in zip(order, order[1:])]
+    outcomes = [p["outcome"] for p in pairs]
+    holds: bool | None = None
+    if all(o == "as claimed" for o in outcomes):
+        holds = True
+    elif "opposite" in outcomes:
+        holds = False
+    why = "; ".join(_pair_text(p) for p in pairs if p["outcome"] in ("no difference", "not compared"))
+    ours = "; ".join(_pair_text(p) for p in pairs)
+    rec = _claim(cid, text, holds, ours, "" if holds is not None else why)
+    return dict(rec, metric=metric, scenario=scenario, vehicle=vehicle, pairs=pairs)
+
+
+def _fastest(scenario, vehicle, axis: str) -> dict:
+    text = f"{label_of(FASTEST)} converges fastest in {axis} (|e_{axis}| < {CONVERGENCE_TOL} m)"
+    rec = _claim(f"hosm_fastest_{axis}", text, None, "—", NO_CONVERGENCE)
+    return dict(rec, metric=None, scenario=scenario, vehicle=vehicle, pairs=[])
+
+
+def paper_claims(result, scenario: str | None = None, vehicle: str | None = None) -> list[dict]:
+    """The paper's eight claims in ``scenario`` (default: the study's only scenario) on
+    ``vehicle`` (required when the study has vehicles), each a ``_paper._claim`` record
+    (``id``, ``claim``, ``holds``, ``status``, ``why``, ``ours``) with ``metric``,
+    ``scenario``, ``vehicle`` and ``pairs`` (per consecutive pair of the claim's order:
+    ``larger``, ``smaller``, ``outcome`` — ``"as claimed"``, ``"opposite"``, ``"no
+    difference"``, ``"not compared"`` — the compare row's ``a``, ``b``, ``verdict`` and, when
+    compared, ``mean_b_minus_a``, ``low``, ``high``, ``p``, ``n``).  See the module doc."""
+    if scenario is None:
+        if len(result.scenarios) != 1:
+            raise KeyError(f"this study has scenarios {list(result.scenarios)}: give scenario=")
+        scenario = result.scenarios[0]
+    if scenario not in result.scenarios:
+        raise KeyError(f"scenario {scenario!r} is not in the study's {list(result.scenarios)}")
+    if vehicle is None and result.vehicles:
+        raise KeyError(f"this study compares vehicles {list(result.vehicles)}: give vehicle=")
+    if vehicle is not None and vehicle not in result.vehicles:
+        raise KeyError(f"vehicle {vehicle!r} is not in the study's {list(result.vehicles)}")
+    out = [_ordering(result, scenario, vehicle, *c) for c in CLAIMS]
+    return out + [_fastest(scenario, vehicle, axis) for axis in ("x", "y")]
+
+
+def every_paper_claim(result) -> list[dict]:
+    """``paper_claims`` for every (vehicle, scenario) of the study, in order."""
+    return [c for v in (result.vehicles or (None,)) for sc in result.scenarios for c in paper_claims(result, sc, v)]
+
+
+def paper_claims_markdown(result, claims: Sequence[dict] | None = None) -> str:
+    """``claims.md``: per (vehicle,) scenario the count line and one row per claim."""
+    claims = every_paper_claim(result) if claims is None else list(claims)
+    pct = f"{100 * result.confidence:g} %"
+    lines = [
+        "# The paper's claims through compare",
+        "",
+        f"Config hash `{result.config_hash}`; {len(result.seeds)} seeds per arm; {pct} intervals.",
+        "",
+        "Each claim is a chain of paired comparisons: for each consecutive pair of its order, the",
+        "compare row of the two mechanisms on the claim's metric. A claim holds when every pair has",
+        "the verdict its order predicts, fails when some pair has the opposite verdict, and is",
+        "undecided otherwise (docs/compare.md, *The paper's claims through compare*).",
+        "",
+    ]
+    groups: dict[tuple, list[dict]] = {}
+    for c in claims:
+        groups.setdefault((c["vehicle"], c["scenario"]), []).append(c)
+    for (vehicle, scenario), rows in groups.items():
+        lines += [f"## {scenario if vehicle is None else f'{vehicle}, {scenario}'}", "", claim_counts(rows), ""]
+        lines += ["| claim | metric | holds | pairs |", "|---|---|---|---|"]
+        for c in rows:
+            cells = (c["claim"], c["metric"] or "—", claim_verdict(c), c["ours"])
+            lines.append("| " + " | ".join(str(x).replace("|", "\\|") for x in cells) + " |")
+        lines.append("")
+    return "\n".join(lines)
