@@ -156,3 +156,55 @@ def test_the_command_writes_the_figures_and_lists_them(tmp_path, capsys):
     bare = tmp_path / "bare"
     assert main(["compare", str(spec), "--out", str(bare), "--quiet", "--no-plots"]) == 0
     assert not (bare / "figures").exists() and "figures" not in json.loads((bare / "study.json").read_text())
+
+
+def _hand_built():
+    """A study on two vehicles, one scenario, three arms, 6 seeds, built from chosen
+    per-seed values: arm ``c`` diverged on seeds 1 and 4 (its metric +inf there)."""
+    from quadjax.studies._compare import CompareResult, Comparison, paired_difference
+    from quadjax.studies._table import SweepResult
+
+    rng = np.random.default_rng(3)
+    n, vehicles, arms = 6, ("v1", "v2"), {"a": {}, "b": {}, "c": {}}
+    runs, rows = {}, []
+    for v in vehicles:
+        vals = {arm: rng.normal(1.0 + k, 0.1, size=n) for k, arm in enumerate(arms)}
+        status = {arm: np.array(["ok"] * n, dtype=object) for arm in arms}
+        status["c"][[1, 4]] = "diverged"
+        vals["c"][[1, 4]] = np.inf
+        for arm in arms:
+            runs[(v, "turbulence", arm)] = SweepResult.from_columns(
+                {"status": status[arm].astype(str), "pos_rms_total": vals[arm]}
+            )
+        for x, y in [("a", "b"), ("a", "c"), ("b", "c")]:
+            okx, oky = status[x] == "ok", status[y] == "ok"
+            fx, fy = int((~okx).sum()), int((~oky).sum())
+            st = paired_difference(okx.astype(float), oky.astype(float), resamples=200, better="higher")
+            rows.append(Comparison("turbulence", x, y, "stable", st, fx, fy, n, v))
+            res = None if fx or fy else paired_difference(vals[x], vals[y], resamples=200)
+            rows.append(Comparison("turbulence", x, y, "pos_rms_total", res, fx, fy, n, v))
+    digest = "0123456789abcdef" * 4
+    return CompareResult(arms, ("turbulence",), tuple(range(n)), ("pos_rms_total",), runs, rows, digest, 0.95, vehicles)
+
+
+def test_a_partly_diverged_arm_shows_only_its_finished_runs_per_vehicle(tmp_path):
+    plt = pytest.importorskip("matplotlib.pyplot")
+    res = _hand_built()
+    for v in res.vehicles:
+        fig = compare_strips(res, "turbulence", v)
+        try:
+            ax = _panels(fig)["pos_rms_total"]
+            (pts,) = [c for c in ax.collections if c.get_gid() == "values:c"]
+            want = res.runs[(v, "turbulence", "c")].column("pos_rms_total")[[0, 2, 3, 5]]
+            np.testing.assert_array_equal(np.asarray(pts.get_offsets())[:, 1], want)
+            (mark,) = [ln for ln in ax.get_lines() if ln.get_gid() == "diverged:c"]
+            assert len(mark.get_xdata()) == 2 and any(t.get_text() == "2 diverged" for t in ax.texts)
+            assert np.all(np.isfinite(ax.get_ylim()))
+        finally:
+            plt.close(fig)
+    with pytest.raises(KeyError, match="give vehicle="):
+        compare_strips(res, "turbulence")
+    names = sorted(p.name for p in plot_compare(res, tmp_path))
+    assert names == sorted(
+        f"{k}_turbulence_{v}_0123456789abcdef.png" for k in ("strip", "forest") for v in ("v1", "v2")
+    )
