@@ -166,3 +166,11 @@ def test_the_command_writes_the_claims_when_the_arms_are_the_four_mechanisms(tmp
     assert md == paper_claims_markdown(study)
     rec = json.loads((out / "study.json").read_text())["paper_claims"]
     assert [(c["id"], c["status"]) for c in rec] == [(c["id"], c["status"]) for c in paper_claims(study)]
+
+
+def test_an_arm_named_after_a_mechanism_that_runs_another_is_not_that_mechanism(study):
+    arms = dict(study.arms, mit_sm={"mechanism": "mit"})
+    claims = {c["id"]: c for c in paper_claims(dataclasses.replace(study, arms=arms))}
+    pitch = claims["pitch_error"]
+    assert pitch["status"] == "undecided" and "arm mit_sm sets mechanism mit" in pitch["why"]
+    assert [p["outcome"] for p in pitch["pairs"]] == ["not compared", "not compared", "as claimed"]

@@ -46,7 +46,8 @@ def claim_metric(axis: str, index: str) -> str:
 
 
 def has_paper_arms(result) -> bool:
-    """Whether the study has an arm named after each of the paper's four mechanisms."""
+    """Whether the study has an arm named after each of the paper's four mechanisms (an
+    arm named so that sets another ``mechanism`` makes its pairs "not compared")."""
     return all(m in result.arms for m in PAPER_MECHANISMS)
 
 
@@ -64,6 +65,12 @@ def _pair(result, scenario: str, hi: str, lo: str, metric: str, vehicle: str | N
     missing = [m for m in (hi, lo) if m not in result.arms]
     if missing:
         return dict(out, outcome="not compared", detail=f"no arm {', '.join(missing)} in the study")
+    other = [
+        m for m in (hi, lo) if isinstance(result.arms[m].get("mechanism"), str) and result.arms[m]["mechanism"] != m
+    ]
+    if other:  # an arm named after a mechanism that sets another one: not that mechanism's arm
+        names = ", ".join(f"arm {m} sets mechanism {result.arms[m]['mechanism']}" for m in other)
+        return dict(out, outcome="not compared", detail=names)
     if metric not in result.metrics:
         return dict(out, outcome="not compared", detail=f"metric {metric} not compared in the study")
     c = _row(result, scenario, hi, lo, metric, vehicle)
