@@ -289,3 +289,14 @@ def test_set_by_name_in_a_toml_file(tmp_path):
     assert isinstance(cfg.trajectory, MinSnap)
     assert cfg.trajectory.points.shape == (3, 3)
     np.testing.assert_allclose(np.asarray(cfg.trajectory(jnp.asarray(2.0)).pos), [1.0, 1.0, 1.5], atol=1e-12)
+
+
+def test_the_prepared_trajectory_is_the_same_trajectory():
+    """``rollout`` flies ``MinSnap.prepare()`` (the system solved once, before the scan):
+    it gives the trajectory's own values at every time, inside and outside the waypoints."""
+    traj = qj.Config().set("trajectory", "minsnap").trajectory
+    ready = traj.prepare()
+    for t in np.linspace(-1.0, 11.0, 97):
+        a, b = traj(jnp.asarray(t)), ready(jnp.asarray(t))
+        for x, y in zip(a, b):
+            np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=1e-12, atol=1e-12)

@@ -21,6 +21,7 @@ from ._latency import sized
 from ._loop import Record, State
 from ._metrics import Metrics, finalize
 from ._resources import release_if_near_limit
+from ._trajectory import prepared
 
 __all__ = ["run", "rollout", "initial_state", "step_state", "num_steps", "Result", "Log", "Checkpoint", "float_dtype"]
 
@@ -105,7 +106,9 @@ def _segments(f, carry, n: int, ck: Checkpoint, dtype):
 
 def rollout(cfg, state: State, steps: int, *, log_every: int | None = None, checkpoint=Checkpoint()):
     """``steps`` control steps from ``state`` (``cfg`` already cast, e.g. by ``init_state``'s
-    dtype): ``(final state, Log or None)``.  ``log_every=None`` keeps no series."""
+    dtype): ``(final state, Log or None)``.  ``log_every=None`` keeps no series.  A
+    trajectory with a ``prepare()`` (``MinSnap``) is prepared once, before the scan."""
+    cfg = cfg.replace(trajectory=prepared(cfg.trajectory))
     step = functools.partial(_loop.step, cfg)
     if log_every is None:
         if checkpoint is None:

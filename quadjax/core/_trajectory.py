@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -220,6 +220,13 @@ def _minsnap_system(n: int):
     return a, np.array(rows, dtype=int), np.array(cols, dtype=int), np.array(orders, dtype=int), np.array(pos_rows)
 
 
+def prepared(traj):
+    """``traj.prepare()`` when the trajectory has that method (work done once per run, e.g.
+    ``MinSnap``'s solve), else ``traj``."""
+    prep = getattr(traj, "prepare", None)
+    return prep() if callable(prep) else traj
+
+
 def minsnap_coefficients(points, times):
     """``MinSnap``'s polynomial coefficients, shape ``(n − 1, 8, 3)``: segment ``i``, power
     ``k`` of the normalised time ``τ = (t − t_i)/h_i``, axis x, y, z.
@@ -257,8 +264,8 @@ class MinSnap:
     ``p(τ) = Σ c_k τ^k`` in the normalised time ``τ = (t − t_i)/h_i`` (for conditioning),
     2 position conditions per segment, 3 rest conditions at each end and continuity of
     derivatives 1..6 at each interior point: ``8 (n − 1)`` linear equations, one matrix for
-    the three axes (``minsnap_coefficients``, solved in JAX on every call, so ``points``
-    and ``times`` may be traced).  Before ``times[0]`` the first point is held, after
+    the three axes (``minsnap_coefficients``, solved in JAX, so ``points`` and ``times``
+    may be traced; a run solves it once, before its scan: ``prepare``).  Before ``times[0]`` the first point is held, after
     ``times[-1]`` the last.  Default: a 1 m square at 1 m in 2.5 s legs from the default
     initial position (peak speed about 0.9 m/s, acceleration 0.8 m/s²), gentle for a Crazyflie.
     """
@@ -290,9 +297,28 @@ class MinSnap:
         """The coefficients ``(n − 1, 8, 3)`` (``minsnap_coefficients``)."""
         return minsnap_coefficients(self.points, self.times)
 
-    def __call__(self, t):
+    def prepare(self) -> PiecewisePolynomial:
+        """The same trajectory with its coefficients solved once: ``rollout`` calls it before
+        the scan, so a run solves the system once instead of at every step."""
         coef = self.coefficients()
-        times = jnp.asarray(self.times, dtype=coef.dtype)
+        return PiecewisePolynomial(jnp.asarray(self.times, dtype=coef.dtype), coef, self.yaw)
+
+    def __call__(self, t):
+        return self.prepare()(t)
+
+
+@pytree_dataclass
+class PiecewisePolynomial:
+    """Polynomial segments ``p(τ) = Σ_k coef[i, k] τ^k`` in the normalised time ``τ = (t −
+    times[i])/h_i`` (``MinSnap.prepare``): ``times`` (n,), ``coef`` (n − 1, 8, 3), ``yaw``;
+    the first point is held before ``times[0]`` and the last after ``times[-1]``."""
+
+    times: Any
+    coef: Any
+    yaw: Any
+
+    def __call__(self, t):
+        coef, times = self.coef, self.times
         n = times.shape[0]
         i = jnp.clip(jnp.searchsorted(times, t, side="right") - 1, 0, n - 2)
         t_a = times[i]
