@@ -265,9 +265,10 @@ class MinSnap:
     2 position conditions per segment, 3 rest conditions at each end and continuity of
     derivatives 1..6 at each interior point: ``8 (n − 1)`` linear equations, one matrix for
     the three axes (``minsnap_coefficients``, solved in JAX, so ``points`` and ``times``
-    may be traced; a run solves it once, before its scan: ``prepare``).  Before ``times[0]`` the first point is held, after
-    ``times[-1]`` the last.  Default: a 1 m square at 1 m in 2.5 s legs from the default
-    initial position (peak speed about 0.9 m/s, acceleration 0.8 m/s²), gentle for a Crazyflie.
+    may be traced; a run solves it once, before its scan: ``prepare``).  Before
+    ``times[0]`` the first point is held, after ``times[-1]`` the last.  Default: a 1 m
+    square at 1 m in 2.5 s legs from the default initial position (peak speed about
+    0.9 m/s, acceleration 0.8 m/s²), gentle for a Crazyflie.
     """
 
     name = "minsnap"
