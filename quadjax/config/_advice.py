@@ -302,7 +302,7 @@ def _fault_advice(cfg, varied) -> list[str]:
     """A fault at or after the end of the run: its rotor loss never acts (a payload is then
     carried throughout, which acts); a blowing wind is checked by ``validate``."""
     fault = getattr(cfg, "fault", None)
-    if getattr(fault, "name", "none") != "step" or "fault.time" in varied or "fault.rotor_loss" in varied:
+    if fault is None or getattr(fault, "name", "none") != "step" or {"fault.time", "fault.rotor_loss"} & set(varied):
         return []
     t, T = _concrete(fault.time), _concrete(cfg.sim.duration)
     loss = _concrete(fault.rotor_loss)
