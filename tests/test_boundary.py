@@ -46,6 +46,22 @@ def test_adaptation_rate_boundary_agrees_with_a_dense_sweep():
     assert np.all(ok[values <= lo]) and not np.any(ok[values >= hi])
 
 
+def test_rotor_loss_boundary_agrees_with_a_dense_sweep():
+    """A fault (docs/model.md, "Wind and faults"): the lost fraction of rotor 1's thrust at
+    which the paper's controller on the Crazyflie (full model) diverges after the fault."""
+    cfg = qj.set_many(
+        qj.paper().with_vehicle("crazyflie2"),
+        {"model": "full", "sim.duration": 2.5, "fault": "step", "fault.time": 1.0},
+    )
+    b = failure_boundary(cfg, "fault.rotor_loss[0]", 0.0, 1.0, tol=5e-3, confirm=9)
+    assert b.found and b.consistent, b.summary()
+    lo, hi = b.bracket
+    assert 0 < lo < hi < 1
+    values, ok = _dense(cfg, "fault.rotor_loss[0]", np.linspace(0.0, 1.0, 41))
+    assert ok[0] and not ok[-1]
+    assert np.all(ok[values <= lo]) and not np.any(ok[values >= hi])
+
+
 def test_no_bracket_and_bad_ranges():
     cfg = _base()
     b = delay_margin(cfg, 0.01)  # healthy at both ends: no boundary in the range

@@ -37,10 +37,11 @@ import jax.numpy as jnp
 
 from ._baselines import Geometric
 from ._controllers import Command, Observation
-from ._dynamics import forces_torques, lag_factor, mix, rotation
+from ._dynamics import forces_torques, lag_factor, rotation
 from ._fields import Leaf, leaf, pytree_dataclass
+from ._models import commanded_speeds_sq
 from ._registry import register
-from ._vehicle import c2, has_thrust_curve, max_rotor_speed_sq, min_rotor_speed_sq, speed_sq_for_thrust
+from ._vehicle import c2
 
 __all__ = ["L1Geometric", "L1State"]
 
@@ -148,11 +149,10 @@ class L1Geometric(Geometric):
 def _deliverable(cfg, wrench):
     """The thrust and moment the nominal vehicle's rotors can give of ``wrench`` (4,):
     mixed to rotor speeds as the full model mixes, clipped to the rotor limits, and back
-    (``_dynamics.mix``, ``forces_torques``); ``wrench`` itself when no rotor saturates."""
+    (``_models.commanded_speeds_sq``, ``forces_torques``); ``wrench`` itself when no rotor
+    saturates."""
     q = cfg.quad
     J = jnp.stack([q.ix, q.iy, q.iz])
-    w_sq = mix(q, wrench[0], wrench[1:] / J / c2(q))
-    want = speed_sq_for_thrust(q, q.b * w_sq) if has_thrust_curve(q) else w_sq
-    sat = jnp.clip(want, min_rotor_speed_sq(q), max_rotor_speed_sq(q))
+    _, sat = commanded_speeds_sq(q, wrench[0], wrench[1:] / J / c2(q))
     f, tau = forces_torques(q, sat)
     return jnp.concatenate([f[None], tau])

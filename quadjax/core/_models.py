@@ -56,7 +56,7 @@ from ._vehicle import (
     speed_sq_for_thrust,
 )
 
-__all__ = ["Reduced", "Full", "has_rotor_speeds", "motor_step"]
+__all__ = ["Reduced", "Full", "has_rotor_speeds", "motor_step", "commanded_speeds_sq"]
 
 
 def has_rotor_speeds(model) -> bool:
@@ -190,16 +190,24 @@ class Full:
         m_pos, m_vel, m_ang = meas
         if thrust is None:
             thrust = self.thrust(q, tp, m_pos, m_vel, m_ang)
-        w_sq_cmd = mix(q, thrust, u)
-        # The mixer asks each rotor for the thrust b w² (nominal b); on a thrust curve the
-        # nominal curve is inverted for the speed that gives it.
-        w_sq_want = speed_sq_for_thrust(q, q.b * w_sq_cmd) if has_thrust_curve(q) else w_sq_cmd
-        w_sq_sat = jnp.clip(w_sq_want, min_rotor_speed_sq(qp), max_rotor_speed_sq(qp))
+        w_sq_want, w_sq_sat = commanded_speeds_sq(q, thrust, u, limits=qp)
         saturated = jnp.any(w_sq_sat != w_sq_want).astype(a.dtype)
         w_cmd = spow(w_sq_sat, 0.5)  # sqrt with a finite derivative at a rotor clipped to 0
         f_d, t_d = (None, None) if dist is None else dist
         nxt = motor_step(qp, state, w_cmd, dt, cfg.integrator, f_d, t_d, spin_up=self.spin_up, air=air, eff=eff)
         return nxt, nxt.rotor, saturated
+
+
+def commanded_speeds_sq(q, thrust, u, limits=None):
+    """``(wanted, clipped)`` (4,) squared rotor speeds for the thrust ``thrust`` [N] and the
+    paper-unit inputs ``u`` (3,): mixed with the nominal vehicle ``q`` (``_dynamics.mix``:
+    each rotor asked for the thrust ``b w²``; on a thrust curve the nominal curve is
+    inverted for the speed that gives it), then clipped to the rotor range of ``limits``
+    (default ``q``; the full model clips to the simulated vehicle's)."""
+    limits = q if limits is None else limits
+    w_sq = mix(q, thrust, u)
+    want = speed_sq_for_thrust(q, q.b * w_sq) if has_thrust_curve(q) else w_sq
+    return want, jnp.clip(want, min_rotor_speed_sq(limits), max_rotor_speed_sq(limits))
 
 
 def motor_step(
