@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import quadjax as qj
-from quadjax.studies import delay_margin, failure_boundary
+from quadjax.studies import delay_margin, failure_boundary, level_crossing
 
 
 def _base():
@@ -60,6 +60,29 @@ def test_rotor_loss_boundary_agrees_with_a_dense_sweep():
     values, ok = _dense(cfg, "fault.rotor_loss[0]", np.linspace(0.0, 1.0, 41))
     assert ok[0] and not ok[-1]
     assert np.all(ok[values <= lo]) and not np.any(ok[values >= hi])
+
+
+def test_a_level_crossing_by_gradients_agrees_with_the_bisection_in_fewer_runs():
+    """Where the metric is smooth (MIT, no switching law): the delay at which roll L2[e]
+    over [0, 2] s reaches 2 deg, by safeguarded Newton with ``jax.grad`` through the run,
+    lies where the bisection of "L2[e] <= 2" (no gradients) puts it, in fewer runs."""
+    cfg = qj.set_many(qj.paper("mit"), {"sim.duration": 2.0, "sim.t0": 0.0})
+    c = level_crossing(cfg, "latency.delay", "l2_e[0]", 2.0, 0.0, 0.14, tol=1e-4)
+    assert c.found and c.consistent, c.summary()
+    b = failure_boundary(cfg, "latency.delay", 0.0, 0.14, tol=1e-4, success=lambda m: m.l2_e[0] <= 2.0)
+    assert b.found and b.consistent, b.summary()
+    (ca, cb), (ba, bb) = sorted(c.bracket), b.bracket
+    assert max(ca, ba) < min(cb, bb), (c.bracket, b.bracket)  # the brackets overlap
+    assert abs(cb - ca) <= 1e-4
+    assert len(c.iterations) < len(b.probes), (len(c.iterations), len(b.probes))
+    # each run's derivative is the run's own: a central difference at the last iterate
+    x, _, d = c.iterations[-1]
+    h = 1e-3
+
+    def f(v):
+        return float(qj.simulate(cfg.set("latency.buffer", 200).set("latency.delay", v), log=False).metrics.l2_e[0])
+
+    np.testing.assert_allclose(d, (f(x + h) - f(x - h)) / (2 * h), rtol=0.05)
 
 
 def test_no_bracket_and_bad_ranges():

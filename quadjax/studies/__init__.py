@@ -1,7 +1,7 @@
 """Studies over many runs: sweeps and their store, tuning, robustness, sensitivity, the paper
 comparison, paired comparisons of controllers (``compare``)."""
 
-from ._boundary import Boundary, delay_margin, failure_boundary
+from ._boundary import Boundary, Crossing, delay_margin, failure_boundary, level_crossing
 from ._claims_compare import paper_claims
 from ._compare import SCENARIOS, CompareResult, Comparison, PairedDifference, Scenario, compare, paired_difference
 from ._designs import apply_row
@@ -37,6 +37,8 @@ __all__ = [
     "Boundary",
     "failure_boundary",
     "delay_margin",
+    "level_crossing",
+    "Crossing",
     "sweep",
     "SweepSpec",
     "SweepParam",

@@ -12,6 +12,12 @@ among several, not *the* margin.  Success is, by default, "the run did not diver
 ``sim.position_limit`` to make it "position error below a bound throughout").
 
 ``delay_margin(cfg, high)`` is the boundary in ``latency.delay`` from 0.
+
+``level_crossing(cfg, key, metric, level, low, high)`` is the boundary of the success
+criterion "``metric <= level``" when the metric is a smooth function of ``key``: a
+safeguarded Newton iteration on ``metric(x) − level`` with the derivative from ``jax.grad``
+through the whole run (a bisection step wherever Newton would leave the bracket), then the
+same confirming batch.  Where it applies it needs fewer runs than the bisection.
 """
 
 from __future__ import annotations
@@ -28,7 +34,7 @@ from ..config import Config, num_steps, simulate
 from ..core._errors import ConfigError
 from ..core._latency import line_size
 
-__all__ = ["Boundary", "failure_boundary", "delay_margin"]
+__all__ = ["Boundary", "Crossing", "failure_boundary", "delay_margin", "level_crossing"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -140,3 +146,149 @@ def delay_margin(cfg: Config, high: float, *, tol: float | None = None, **kw) ->
     """The smallest control delay (``latency.delay``, s) in ``[0, high]`` at which the run
     stops succeeding: ``failure_boundary(cfg, "latency.delay", 0, high)``."""
     return failure_boundary(cfg, "latency.delay", 0.0, high, tol=tol, **kw)
+
+
+@dataclasses.dataclass(frozen=True)
+class Crossing:
+    """The result of ``level_crossing``.
+
+    Attributes:
+      key, metric, level: the parameter, the metric and the level it crosses.
+      value: the crossing estimate (``nan`` if not found).
+      bracket: ``(a, b)`` around it with ``metric <= level`` at ``a`` and ``> level`` at
+        ``b`` (either may be the larger), narrower than ``tol``.
+      found: whether the metric was on either side of ``level`` at ``low`` and ``high``.
+      iterations: every run, ``(x, metric(x), d metric / dx)``, in order.
+      confirm_values, confirm_metric: a dense batch around the crossing (one vmapped run).
+      consistent: every confirming value on ``a``'s side has ``metric <= level`` and every
+        one on ``b``'s side ``> level``.
+    """
+
+    key: str
+    metric: str
+    level: float
+    value: float
+    bracket: tuple[float, float]
+    found: bool
+    iterations: tuple[tuple[float, float, float], ...]
+    confirm_values: np.ndarray
+    confirm_metric: np.ndarray
+    consistent: bool
+
+    def summary(self) -> str:
+        if not self.found:
+            return f"{self.key}: {self.metric} does not cross {self.level:g} in the range"
+        note = "" if self.consistent else " (not monotone around it: see confirm_values/confirm_metric)"
+        return (
+            f"{self.key}: {self.metric} crosses {self.level:g} at {self.value:.6g} "
+            f"(bracket {self.bracket[0]:.6g}, {self.bracket[1]:.6g}; {len(self.iterations)} runs){note}"
+        )
+
+
+def _metric_fn(metric: str | Callable) -> tuple[str, Callable]:
+    if callable(metric):
+        return getattr(metric, "__name__", "metric"), metric
+    name, _, index = str(metric).partition("[")
+    i = int(index.rstrip("]")) if index else None
+
+    def read(m):
+        v = getattr(m, name)
+        return v[i] if i is not None else v
+
+    return str(metric), read
+
+
+def level_crossing(
+    cfg: Config,
+    key: str,
+    metric: str | Callable,
+    level: float,
+    low: float,
+    high: float,
+    *,
+    tol: float | None = None,
+    max_runs: int = 40,
+    confirm: int = 17,
+    dtype=None,
+) -> Crossing:
+    """The value of ``key`` in ``[low, high]`` at which ``metric`` crosses ``level``.
+
+    Args:
+      cfg: the base configuration (use ``smoothing = "smooth"`` for a switching law: the
+        exact one has no useful derivative).
+      key: a numeric key, as ``failure_boundary``'s.
+      metric: a ``Metrics`` field name (``"pos_rms_total"``; ``"l2_e[1]"`` for one axis) or
+        a traceable ``Metrics -> scalar``.
+      level: the level; ``metric(low)`` and ``metric(high)`` must be on either side of it.
+      tol: the bracket width to stop at (default ``(high − low) / 1000``).
+      max_runs: the most gradient runs (each a forward and a backward pass).
+      confirm: values in the confirming batch (≥ 3), over the bracket widened fourfold.
+    """
+    lo, hi = float(low), float(high)
+    if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+        raise ConfigError("level_crossing", [low, high], "needs finite low < high")
+    tol = (hi - lo) / 1000.0 if tol is None else float(tol)
+    if not tol > 0:
+        raise ConfigError("level_crossing.tol", tol, "must be > 0")
+    if not math.isfinite(float(level)):
+        raise ConfigError("level_crossing.level", level, "must be a finite number")
+    if not (isinstance(confirm, int) and confirm >= 3):
+        raise ConfigError("level_crossing.confirm", confirm, "must be an integer >= 3")
+    if not (isinstance(max_runs, int) and max_runs >= 2):
+        raise ConfigError("level_crossing.max_runs", max_runs, "must be an integer >= 2")
+    cfg.set(key, lo), cfg.set(key, hi)
+    if key == "latency.delay" and not cfg.latency.buffer:
+        cfg = cfg.set("latency.buffer", line_size(hi, cfg.sim.dt, num_steps(cfg.sim)))
+    name, read = _metric_fn(metric)
+    lvl = float(level)
+
+    def value(v):
+        return read(simulate(cfg.set(key, v), log=False, dtype=dtype).metrics)
+
+    grad_run = jax.jit(jax.value_and_grad(value))
+    its: list[tuple[float, float, float]] = []
+
+    def run(v: float) -> tuple[float, float]:
+        f, d = grad_run(jnp.asarray(v, dtype=jnp.result_type(float)))
+        its.append((v, float(f), float(d)))
+        return float(f) - lvl, float(d)
+
+    f_lo, d_lo = run(lo)
+    f_hi, d_hi = run(hi)
+    empty = np.zeros(0)
+    if not (math.isfinite(f_lo) and math.isfinite(f_hi)) or (f_lo <= 0) == (f_hi <= 0):
+        return Crossing(key, name, lvl, math.nan, (lo, hi), False, tuple(its), empty, empty, False)
+    # a: the side with metric <= level, b: the side above it
+    (a, fa, da), (b, fb, db) = (
+        ((lo, f_lo, d_lo), (hi, f_hi, d_hi)) if f_lo <= 0 else ((hi, f_hi, d_hi), (lo, f_lo, d_lo))
+    )
+    x, fx, dx = (a, fa, da) if abs(fa) < abs(fb) else (b, fb, db)
+    while abs(b - a) > tol and len(its) < max_runs:
+        left, right = min(a, b), max(a, b)
+        step = -fx / dx if dx != 0 and math.isfinite(dx) else math.nan
+        nxt = x + step
+        if not (math.isfinite(nxt) and left < nxt < right) or abs(step) < 0.25 * tol:
+            # Newton leaves the bracket (or stalls): bisect, or nudge across the root by tol/2
+            nxt = (
+                0.5 * (a + b)
+                if not (math.isfinite(nxt) and left < nxt < right)
+                else nxt + math.copysign(0.5 * tol, step)
+            )
+            nxt = min(max(nxt, left + 1e-15 * (right - left)), right - 1e-15 * (right - left))
+        fx, dx = run(nxt)
+        x = nxt
+        if not math.isfinite(fx):
+            fx, dx = 1.0, math.nan  # a diverged run reads above the level
+        if fx <= 0:
+            a = nxt
+        else:
+            b = nxt
+    width = abs(b - a)
+    lo_c, hi_c = max(lo, min(a, b) - 4 * width), min(hi, max(a, b) + 4 * width)
+    values = np.linspace(lo_c, hi_c, confirm)
+    batch = np.asarray(jax.jit(jax.vmap(value))(jnp.asarray(values)), dtype=np.float64)
+    below = batch <= lvl
+    side_a = values <= min(a, b) if a < b else values >= max(a, b)
+    side_b = values >= max(a, b) if a < b else values <= min(a, b)
+    consistent = bool(np.all(below[side_a]) and not np.any(below[side_b]))
+    return Crossing(key, name, lvl, 0.5 * (a + b), (a, b), True, tuple(its), values, batch, consistent)
