@@ -27,6 +27,7 @@ from ._environment import Fault, NoFault, NoWind, Wind
 from ._errors import ConfigError
 from ._fields import child, choice, key_leaf, leaf, pytree_dataclass, static
 from ._frames import FRAMES, PLUS, Frame, X, allocation, effectiveness, mixer, register_frame
+from ._indi import INDI, INDIState
 from ._integrators import RK4, Euler
 from ._l1 import L1Geometric, L1State
 from ._loop import Record, State
@@ -128,6 +129,8 @@ __all__ = [
     "FirmwarePID",
     "L1Geometric",
     "L1State",
+    "INDI",
+    "INDIState",
     "AdaptivePDState",
     "Observation",
     "Command",

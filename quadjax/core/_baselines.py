@@ -129,6 +129,16 @@ class Geometric:
 
     def update(self, cfg, state, obs: Observation, tp, k, dt):
         q = cfg.quad
+        thrust, R_d, e_R, e_w = self.errors(cfg, obs, tp)
+        w = obs.rate
+        J = jnp.stack([q.ix, q.iy, q.iz])
+        moment = J * (-self.kp_att * e_R - self.kd_att * e_w) + jnp.cross(w, J * w)
+        return Command(moment / J, thrust), state, info(euler_of(R_d))
+
+    def errors(self, cfg, obs: Observation, tp):
+        """The outer loop and the attitude errors: ``(f, R_d, e_R, e_Ω)`` (thrust [N], the
+        desired attitude, ``½ vee(R_dᵀ R − Rᵀ R_d)``, ``Ω − Ω_d``), with the nominal vehicle."""
+        q = cfg.quad
         m, g = q.mass, q.g
         e3 = jnp.array([0.0, 0.0, 1.0], dtype=obs.pos.dtype)
         f_des = m * (-self.kp_pos * (obs.pos - tp.pos) - self.kd_pos * (obs.vel - tp.vel) + tp.acc + g * e3)
@@ -142,9 +152,7 @@ class Geometric:
         e_R = _vee(0.5 * (R_d.T @ R - R.T @ R_d))
         w = obs.rate  # body rates (the reduced model's Euler rates are its body rates)
         e_w = w  # desired rates 0, as rotorpy's with yaw_dot = 0 (the built-in trajectories hold their yaw)
-        J = jnp.stack([q.ix, q.iy, q.iz])
-        moment = J * (-self.kp_att * e_R - self.kd_att * e_w) + jnp.cross(w, J * w)
-        return Command(moment / J, thrust), state, info(euler_of(R_d))
+        return thrust, R_d, e_R, e_w
 
 
 # -- cascaded PID of the Crazyflie firmware ----------------------------------------------------------
