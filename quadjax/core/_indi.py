@@ -35,8 +35,8 @@ geometric controller settles ``e_R = τ_d / (J k_R)`` (``tests/test_indi.py``). 
 perfect actuator model, ``Jω̇ = Jα_des + (1 − H) τ_d`` for the filter ``H``: the disturbance
 is removed below the cut-off.
 
-Departures: a first-order filter (Smeur et al. and paparazzi use a second-order Butterworth;
-AdaptiveQuadBench's adaptive variant a Butterworth too); no adaptation of the control
+Departures: a first-order filter (Smeur et al. and paparazzi use a second-order
+Butterworth); no adaptation of the control
 effectiveness (Smeur et al.'s "adaptive" part); the thrust is the geometric one, not an
 incremental thrust loop (Tal & Karaman); the motor lag acts on the wrench rather than on each
 rotor speed (as ``_l1``'s predictor).  State at the first step: the previous rate is the
@@ -89,7 +89,7 @@ class INDI(Geometric):
     cutoff: Leaf = leaf(
         50.0,
         "low-pass cut-off of the measured angular acceleration and of the delivered moment, first order "
-        "(choice; Smeur et al. 2016 and paparazzi filter both at a few Hz, second order)",
+        "(choice; Smeur et al. 2016 and paparazzi use a second-order Butterworth)",
         "rad/s",
         check="positive",
     )
