@@ -22,6 +22,7 @@ import math
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from ._fields import Leaf, key_leaf, leaf, pytree_dataclass, static
 from ._registry import register
@@ -188,6 +189,47 @@ class Turbulence:
     def __call__(self, t):
         sig = jnp.concatenate([self.force_std, self.torque_std])
         x = spectral_sum(self._phases(), sig, self.time_constant, self.f_max, self.modes, t)
+        return x[:3], x[3:]
+
+    def active_window(self) -> tuple[float, float]:
+        """Acts throughout."""
+        return (0.0, math.inf)
+
+    def pruned(self):
+        """``self``, or a ``PrunedTurbulence`` computing only the channels whose standard
+        deviation is not a concrete zero (for every member of a batch).  A zero channel is
+        a sum of ``0 · cos(...)`` terms, i.e. zero: the others get the same numbers, and
+        the zero ones are not computed.  A traced ``force_std`` (``torque_std``): its three
+        channels are computed."""
+        live: list[int] = []
+        for first, x in ((0, self.force_std), (3, self.torque_std)):
+            try:
+                on = np.any(np.asarray(x, dtype=np.float64).reshape(-1, 3) != 0, axis=0)
+            except (TypeError, ValueError, jax.errors.JAXTypeError):  # traced: every channel may act
+                on = np.ones(3, bool)
+            live += [first + int(i) for i in np.flatnonzero(on)]
+        return self if len(live) == 6 else PrunedTurbulence(self, tuple(live))
+
+
+@pytree_dataclass
+class PrunedTurbulence:
+    """A ``Turbulence`` of which only the channels ``live`` (0-2 force, 3-5 torque) are
+    computed; the others are zero (``Turbulence.pruned``).  Not a config choice: what
+    ``core._simulate.run`` runs in its place."""
+
+    name = "turbulence"
+
+    turbulence: Turbulence
+    live: tuple = static((), "the channels computed")
+
+    def __call__(self, t):
+        tb, idx = self.turbulence, np.asarray(self.live, dtype=np.int64)
+        sig = jnp.concatenate([tb.force_std, tb.torque_std])
+        dtype = jnp.result_type(t)
+        x = jnp.zeros(6, dtype)
+        if idx.size:
+            part = spectral_sum(tb._phases()[idx], sig[idx], tb.time_constant, tb.f_max, tb.modes, t)
+            x = x.at[idx].set(part)
         return x[:3], x[3:]
 
     def active_window(self) -> tuple[float, float]:

@@ -125,6 +125,13 @@ def rollout(cfg, state: State, steps: int, *, log_every: int | None = None, chec
     return state, log
 
 
+def pruned(cfg):
+    """``cfg`` with a disturbance that skips what its concrete numbers make zero
+    (``pruned()``: ``Turbulence``'s channels of zero standard deviation), the same numbers."""
+    p = getattr(cfg.disturbance, "pruned", None)
+    return cfg if p is None else dataclasses.replace(cfg, disturbance=p())
+
+
 def _run(cfg, log: bool, dtype, checkpoint) -> Result:
     cfg = _loop.cast(cfg, dtype)
     final, series = rollout(
@@ -146,7 +153,7 @@ def run(cfg, *, log: bool = True, dtype=None, jit: bool = True, checkpoint=Check
     ``latency.delay > 0`` with ``latency.buffer = 0`` runs with a delay line sized for it
     (``core._latency.sized``; ``Result.config`` keeps ``buffer = 0``)."""
     dtype = jnp.dtype(dtype or float_dtype())
-    c = sized(cfg)
+    c = pruned(sized(cfg))
     release_if_near_limit()
     r = _run_jit(c, log=log, dtype=dtype, checkpoint=checkpoint) if jit else _run(c, log, dtype, checkpoint)
     return r._replace(config=cfg)  # outside the compiled program: the numbers are untouched
