@@ -45,21 +45,32 @@ def _cpu() -> float:
     return t.user + t.system + t.children_user + t.children_system
 
 
+def _cache_dir():
+    """Whether JAX's persistent compilation cache is on (a warm run would skip compiles)."""
+    import jax
+
+    return bool(jax.config.jax_compilation_cache_dir)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--seeds", type=int, default=64)
     ap.add_argument("--horizon", type=float, default=20.0)
     ap.add_argument("--out", type=Path, default=HERE / "results" / "compare_cost.json")
+    ap.add_argument("--devices", type=int, default=0, help="JAX CPU devices (default: one per core, as the CLI)")
+    ap.add_argument("--threads", type=int, default=None, help="sweeps at once (compare's threads=; default its own)")
     args = ap.parse_args(argv)
 
     import quadjax as qj
+
+    devices = qj.parallel.use_all_cores(args.devices or None)  # before JAX starts (the CLI does the same)
 
     base = qj.paper().with_vehicle("crazyflie2").set("model", "full").set("sim.duration", args.horizon)
     arms = {m: {"mechanism": m} for m in ("mit", "mit_sm", "mit_twisting", "mit_hosm")}
     arms["fixed_pd"] = {"adapt.gamma_p": 0.0, "adapt.gamma_d": 0.0}
     arms["geometric"] = {"controller": "geometric"}
     b0, c0, t0 = machine_busy_seconds(), _cpu(), time.perf_counter()
-    res = qj.compare(base, arms, seeds=args.seeds, scenarios=list(SCENARIOS), progress=False)
+    res = qj.compare(base, arms, seeds=args.seeds, scenarios=list(SCENARIOS), progress=False, threads=args.threads)
     table = res.table_markdown()
     wall = time.perf_counter() - t0
     others = max(0.0, (machine_busy_seconds() - b0 - (_cpu() - c0)) / wall)
@@ -74,6 +85,9 @@ def main(argv=None) -> int:
         dict(
             when=datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
             machine=dict(cpus=os.cpu_count(), python=platform.python_version()),
+            devices=devices,
+            threads=args.threads,
+            compilation_cache=_cache_dir(),
             vehicle="crazyflie2",
             model="full",
             arms=list(arms),

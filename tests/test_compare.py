@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import itertools
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 from scipy import stats
@@ -422,6 +424,79 @@ def test_scenarios_sharing_one_program_give_the_numbers_of_one_program_each(monk
     assert [(c.a, c.b, c.metric, c.verdict) for c in shared.comparisons] == [
         (c.a, c.b, c.metric, c.verdict) for c in single.comparisons
     ]
+
+
+def test_scenarios_grouped_by_their_turbulence_channels_give_the_numbers_of_one_program_each(monkeypatch):
+    """When splitting pays (forced here: SPLIT_MIN_COSINES = 0), an arm's scenarios run in
+    one program per set of acting turbulence channels (turbulence + latency + payload: force
+    x, y; torque: five channels; noise: none), with a number the same in every scenario of a
+    group set, not swept (so the zero channels are pruned): the metrics and verdicts equal
+    those of one program per scenario, and sweeps in two threads give the same bits as one."""
+    from quadjax.studies import _compare
+
+    calls = []
+    real = _sweep.sweep
+    monkeypatch.setattr(_sweep, "sweep", lambda *a, **k: calls.append(1) or real(*a, **k))
+    monkeypatch.setattr(_compare, "SPLIT_MIN_COSINES", 0.0)
+    cfg = qj.Config().set("sim.duration", 0.3)
+    scen = ["turbulence", "torque", "noise", "latency", "payload"]
+    layout = _compare._shared_layout(cfg, scen, {"a": {}, "b": {}}, [], 3)
+    assert [idx for idx, *_ in layout] == [[0, 3, 4], [1], [2]]
+    (_, u0, keys0, _), (_, u1, keys1, _), (_, u2, _, _) = layout
+    assert keys0 == ["latency.delay", "plant.mass"] and keys1 == []  # force_std (torque_std) not swept
+    assert u0.disturbance.pruned().live == (0, 1) and u1.disturbance.pruned().live == (0, 1, 3, 4, 5)
+    assert qj.core._registry.name_of(u0.noise) == "none" and qj.core._registry.name_of(u2.disturbance) == "none"
+    arms = {"adaptive": {}, "detuned": DETUNED}
+    kw = dict(scenarios=scen, resamples=200, progress=False)
+    grouped = compare(cfg, arms, 3, threads=1, **kw)
+    n_grouped = len(calls)
+    threaded = compare(cfg, arms, 3, threads=2, **kw)
+    single = compare(cfg, arms, 3, share_compiles=False, **kw)
+    assert (n_grouped, len(calls) - n_grouped) == (6, 6 + 10)
+    for key, one in single.runs.items():
+        both, two = grouped.runs[key], threaded.runs[key]
+        np.testing.assert_array_equal(both.column("member"), one.column("member"))
+        np.testing.assert_array_equal(both.column("status"), one.column("status"))
+        for m in grouped.metrics:
+            np.testing.assert_allclose(both.column(m), one.column(m), rtol=1e-9, atol=1e-12, err_msg=f"{key} {m}")
+            np.testing.assert_array_equal(two.column(m), both.column(m), err_msg=f"{key} {m}")
+    assert [(c.a, c.b, c.metric, c.verdict) for c in grouped.comparisons] == [
+        (c.a, c.b, c.metric, c.verdict) for c in single.comparisons
+    ]
+    with pytest.raises(ConfigError, match="^threads"):
+        compare(cfg, arms, 3, threads=0, **kw)
+
+
+def test_pruned_turbulence_gives_the_bits_of_the_whole_one():
+    """Turbulence.pruned computes only the channels of nonzero standard deviation: a run's
+    bits are those of the six-channel sum (a zero channel adds 0 · cos terms), for concrete
+    numbers; traced ones (a swept force_std) keep their three channels."""
+    from quadjax.core import _simulate
+
+    cfg = qj.Config().set("sim.duration", 0.5).set("disturbance", "turbulence")
+    cfg = cfg.set("disturbance.torque_std", [0.0, 0.02, 0.0])
+    assert cfg.disturbance.pruned().live == (0, 1, 4)
+    pruned = qj.simulate(cfg)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(_simulate, "pruned", lambda c: c)
+        whole = qj.simulate(cfg)
+    a = jax.tree_util.tree_leaves((pruned.metrics, pruned.log))
+    b = jax.tree_util.tree_leaves((whole.metrics, whole.log))
+    assert len(a) == len(b) > 10
+    for x, y in zip(a, b, strict=True):
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+    still = qj.simulate(cfg.set("disturbance", "none"))
+    assert not np.array_equal(np.asarray(pruned.log.angles), np.asarray(still.log.angles))
+    from quadjax.core._disturbance import Turbulence
+
+    live = []
+
+    def traced(std):
+        live.append(getattr(Turbulence(force_std=std, torque_std=np.zeros(3)).pruned(), "live", None))
+        return std
+
+    jax.jit(traced)(jnp.zeros(3))
+    assert live == [(0, 1, 2)]
 
 
 def test_an_arm_that_sets_a_scenario_key_keeps_its_own_value():

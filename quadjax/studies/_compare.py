@@ -599,7 +599,7 @@ _SHARED_LEAVES = (
     "fault.payload",
 )
 #: The variants a scenario may switch on, with the numbers that make them act as absent.
-_SHARED_VARIANTS = {
+_SHARED_VARIANTS: dict[tuple[str, str], dict[str, Any]] = {
     ("disturbance", "turbulence"): {
         "disturbance.force_std": [0.0, 0.0, 0.0],
         "disturbance.torque_std": [0.0, 0.0, 0.0],
@@ -610,17 +610,60 @@ _SHARED_VARIANTS = {
 }
 
 
-def _shared_layout(vbase, scen, arm_map, plist):
-    """``(union config, leaf keys, one row of leaf values per scenario)`` when the
-    scenarios ``scen`` of ``vbase`` differ only in numbers once their variants are on for
-    all of them, else ``None``.
+#: A study's scenarios run in more than one program per arm (``_shared_layout``) when that
+#: spares at least this many cosine evaluations of turbulence channels per program added
+#: (a compile costs seconds; ~10 ns a cosine on a CPU core).  The numbers do not depend on it.
+SPLIT_MIN_COSINES = 5e8
 
-    The union config switches on every variant a scenario switches on (turbulence, sensor
-    noise) with zero standard deviations (``_SHARED_VARIANTS``); a scenario then sets only
-    numbers (``_SHARED_LEAVES``, per component), zero or the base's where it sets none.
-    Refused (``None``) when the base config already has a disturbance or noise of its own,
-    two scenarios switch a family to different kinds, a scenario sets another key, or an
-    arm or a perturbation sets a key a scenario sets (its value must win as before)."""
+
+def _channels(over) -> tuple[int, ...]:
+    """The turbulence channels (0-2 force, 3-5 torque) a scenario's overrides make act."""
+    if over.get("disturbance") != "turbulence":
+        return ()
+    sig = np.concatenate([np.broadcast_to(np.asarray(over.get(k, 0.0), dtype=np.float64), 3) for k in _TURBULENCE_STD])
+    return tuple(int(i) for i in np.flatnonzero(sig != 0))
+
+
+_TURBULENCE_STD = ("disturbance.force_std", "disturbance.torque_std")
+
+
+def _groups(vbase, scen, overrides, seeds: int) -> list[list[int]]:
+    """The scenarios (indices) of each program: one group, or one per set of acting
+    turbulence channels when the channels spared (``Turbulence.pruned``: a channel zero in
+    every scenario of a program is not computed) outweigh the compiles added
+    (``SPLIT_MIN_COSINES``)."""
+    from ..config._config import num_steps
+
+    by: dict[tuple[int, ...], list[int]] = {}
+    for i, over in enumerate(overrides):
+        by.setdefault(_channels(over), []).append(i)
+    if len(by) < 2:
+        return [list(range(len(scen)))]
+    every = set().union(*by)
+    from ..core._disturbance import Turbulence
+
+    modes = Turbulence().modes  # the union's turbulence (the base has none of its own)
+    spared = sum(len(ix) * (len(every) - len(ch)) for ch, ix in by.items()) * seeds * num_steps(vbase.sim) * modes
+    if spared < SPLIT_MIN_COSINES * (len(by) - 1):
+        return [list(range(len(scen)))]
+    return list(by.values())
+
+
+def _shared_layout(vbase, scen, arm_map, plist, seeds: int = 1):
+    """``[(scenario indices, union config, leaf keys, one row of leaf values per scenario of
+    the group)]``: the programs of an arm, when the scenarios ``scen`` of ``vbase`` differ only
+    in numbers once their variants are on for all of a program's scenarios, else ``None``.
+
+    The union config of a group switches on every variant a scenario of the group switches on
+    (turbulence, sensor noise) with zero standard deviations (``_SHARED_VARIANTS``); a scenario
+    then sets only numbers (``_SHARED_LEAVES``, per component), zero or the base's where it
+    sets none.  A number the same for every scenario of a group is set on its union config,
+    not swept (so a turbulence channel zero throughout is pruned, ``Turbulence.pruned``).  The
+    scenarios share one group unless splitting them by their acting turbulence channels pays
+    (``_groups``; ``seeds`` per scenario).  Refused (``None``) when the base config already has
+    a disturbance or noise of its own, two scenarios switch a family to different kinds, a
+    scenario sets another key, or an arm or a perturbation sets a key a scenario sets (its
+    value must win as before)."""
     from ..config._keys import get_value, set_many
     from ..core._registry import name_of
 
@@ -642,20 +685,42 @@ def _shared_layout(vbase, scen, arm_map, plist):
             return None
     if any(p.key.split("[")[0] in touched or p.key.split(".")[0] in switches for p in plist):
         return None
-    union = set_many(vbase, list(switches.items()))
-    union = set_many(union, [kv for fam, kind in switches.items() for kv in _SHARED_VARIANTS[(fam, kind)].items()])
-    leaves = sorted({k for over in overrides for k in over if "." in k})
-    keys: list[str] = []
-    columns: list[list[float]] = []
-    for k in leaves:
-        base = np.atleast_1d(np.asarray(get_value(union, k), dtype=np.float64))
-        comps = [k] if np.ndim(get_value(union, k)) == 0 else [f"{k}[{i}]" for i in range(base.size)]
-        vals = [np.broadcast_to(np.asarray(over.get(k, base), dtype=np.float64), base.shape) for over in overrides]
-        for i, ck in enumerate(comps):
-            keys.append(ck)
-            columns.append([float(v[i]) for v in vals])
-    rows = np.array(columns, dtype=np.float64).T.reshape(len(scen), len(keys))
-    return union, keys, rows
+    out = []
+    for idx in _groups(vbase, scen, overrides, seeds):
+        over_g = [overrides[i] for i in idx]
+        sw: dict[str, str] = {k: v for over in over_g for k, v in over.items() if "." not in k}
+        union = set_many(vbase, list(sw.items()))
+        union = set_many(union, [kv for fam, kind in sw.items() for kv in _SHARED_VARIANTS[(fam, kind)].items()])
+        leaves = sorted({k for over in over_g for k in over if "." in k})
+        keys: list[str] = []
+        columns: list[list[float]] = []
+        fixed: list[tuple[str, Any]] = []
+        for k in leaves:
+            base = np.atleast_1d(np.asarray(get_value(union, k), dtype=np.float64))
+            vals = [np.broadcast_to(np.asarray(over.get(k, base), dtype=np.float64), base.shape) for over in over_g]
+            if all(np.array_equal(v, vals[0]) for v in vals):  # the same in every scenario: not swept
+                fixed.append((k, vals[0].tolist() if np.ndim(get_value(union, k)) else float(vals[0][0])))
+                continue
+            comps = [k] if np.ndim(get_value(union, k)) == 0 else [f"{k}[{i}]" for i in range(base.size)]
+            for i, ck in enumerate(comps):
+                keys.append(ck)
+                columns.append([float(v[i]) for v in vals])
+        union = set_many(union, fixed)
+        rows = np.array(columns, dtype=np.float64).T.reshape(len(idx), len(keys))
+        out.append((idx, union, keys, rows))
+    return out
+
+
+def _workers(threads: int | None, jobs: int, progress: bool) -> int:
+    """The threads ``compare`` runs its sweeps in (``threads``, default one per available
+    core, one with progress bars: they would interleave), at most one per sweep."""
+    if threads is None:
+        from ..parallel import available_cores
+
+        threads = 1 if progress else available_cores()
+    if not isinstance(threads, int) or isinstance(threads, bool) or threads < 1:
+        raise ConfigError("threads", threads, "must be an integer >= 1 (or None: one per available core)")
+    return max(1, min(threads, jobs))
 
 
 def compare(
@@ -673,6 +738,7 @@ def compare(
     resamples: int = 10000,
     progress: bool = True,
     share_compiles: bool = True,
+    threads: int | None = None,
 ) -> CompareResult:
     """Compare arms (named overrides of ``base_cfg``) over the same seeds in every scenario.
 
@@ -700,6 +766,9 @@ def compare(
       share_compiles: run every scenario of an arm in one compiled program where the
         scenarios differ only in numbers (``_shared_layout``); ``False``: one program per
         scenario and arm.
+      threads: how many sweeps run at once, each in a thread (one compiles while another
+        runs); default: one per available core without a progress bar, one with it.  The
+        numbers do not depend on it.
 
     Each arm (per vehicle) is one vmapped sweep over scenarios × seeds (``quadjax.sweep``
     with the scenarios' numbers, the seeds' stream indices and plant draws as its points):
@@ -782,28 +851,46 @@ def compare(
         spec = SweepSpec(params, design="grid", seed=seed, mechanisms=(name_of(acfg.mechanism),))
         return sweep(acfg, spec, progress=progress, points=points)
 
-    runs: dict[tuple, Any] = {}
+    # every sweep of the study: (the run keys of its scenarios, its config, keys, points)
+    jobs: list[tuple[list[tuple], Any, list[str], np.ndarray]] = []
+    n = len(seed_list)
     for veh, vbase in bases.items():
         pre = () if veh is None else (veh,)
-        layout = _shared_layout(vbase, scen, arm_map, plists[veh]) if share_compiles else None
+        layout = _shared_layout(vbase, scen, arm_map, plists[veh], n) if share_compiles else None
         for name, over in arm_map.items():
             if layout is None:  # one program per scenario
-                for sc in scen:
-                    runs[(*pre, sc, name)] = run(*plans[(*pre, sc, name)])
+                jobs += [([(*pre, sc, name)], *plans[(*pre, sc, name)]) for sc in scen]
                 continue
-            # one program for every scenario: the scenarios are points of one sweep
-            union, leaf_keys, leaf_rows = layout
-            acfg = seeded_streams(set_many(union, over), seed)
-            keys, table = sample_perturbations(acfg, plists[veh], max(seed_list) + 1, seed)
-            table = table[list(seed_list)]
-            n = len(seed_list)
-            points = np.concatenate([np.hstack([np.tile(row, (n, 1)), table]) for row in leaf_rows])
-            whole = run(acfg, [*leaf_keys, *keys], points)
-            for i, sc in enumerate(scen):
-                part = {c: whole.data[c][i * n : (i + 1) * n] for c in whole.columns}
-                if "member" in part:  # numbered within the scenario, as a sweep of its own
-                    part["member"] = part["member"] - part["member"][0]
-                runs[(*pre, sc, name)] = type(whole).from_columns(part)
+            # one program for every group of scenarios: the scenarios are points of one sweep
+            for idx, union, leaf_keys, leaf_rows in layout:
+                acfg = seeded_streams(set_many(union, over), seed)
+                keys, table = sample_perturbations(acfg, plists[veh], max(seed_list) + 1, seed)
+                table = table[list(seed_list)]
+                points = np.concatenate([np.hstack([np.tile(row, (n, 1)), table]) for row in leaf_rows])
+                jobs.append(([(*pre, scen[si], name) for si in idx], acfg, [*leaf_keys, *keys], points))
+
+    def job(j) -> list[tuple[tuple, Any]]:
+        run_keys, acfg, keys, points = j
+        whole = run(acfg, keys, points)
+        if len(run_keys) == 1:
+            return [(run_keys[0], whole)]
+        out = []
+        for i, rk in enumerate(run_keys):
+            part = {c: whole.data[c][i * n : (i + 1) * n] for c in whole.columns}
+            if "member" in part:  # numbered within the scenario, as a sweep of its own
+                part["member"] = part["member"] - part["member"][0]
+            out.append((rk, type(whole).from_columns(part)))
+        return out
+
+    workers = _workers(threads, len(jobs), progress)
+    if workers > 1:  # one sweep compiles while another runs (XLA releases the GIL in both)
+        from concurrent.futures import ThreadPoolExecutor
+
+        with ThreadPoolExecutor(workers) as pool:
+            done = list(pool.map(job, jobs))
+    else:
+        done = [job(j) for j in jobs]
+    runs: dict[tuple, Any] = {rk: r for parts in done for rk, r in parts}
 
     comparisons: list[Comparison] = []
     n = len(seed_list)
