@@ -777,8 +777,11 @@ def compare(
     scenario does not use them, which adds exact zeros (the same numbers as a config
     without them, up to the compiled program's rounding).  A study whose scenarios or arms
     do not fit that (a base config with its own disturbance or noise, an arm or a
-    perturbation setting a scenario's key) runs one sweep per scenario and arm.  Every
-    input is checked before anything compiles.
+    perturbation setting a scenario's key) runs one sweep per scenario and arm.  When the
+    study is long enough that it pays (``SPLIT_MIN_COSINES``), an arm's scenarios are
+    grouped by the turbulence channels that act in them, one sweep per group, so that a
+    channel zero in a whole group is not computed (``Turbulence.pruned``).  Every input is
+    checked before anything compiles.
     """
     from ..config._config import Config
     from ..config._keys import set_many
