@@ -174,3 +174,47 @@ def test_an_arm_named_after_a_mechanism_that_runs_another_is_not_that_mechanism(
     pitch = claims["pitch_error"]
     assert pitch["status"] == "undecided" and "arm mit_sm sets mechanism mit" in pitch["why"]
     assert [p["outcome"] for p in pitch["pairs"]] == ["not compared", "not compared", "as claimed"]
+
+
+class _Runs:
+    """The two columns the convergence claims read from a stored run table."""
+
+    def __init__(self, converged):
+        self._cols = {"status": np.array(["ok"] * N), "converged_x": np.asarray(converged, dtype=float)}
+
+    def column(self, name):
+        return self._cols[name]
+
+
+def _fastest_study(order, censored=()):
+    """A study on ``t_conv_x`` only: per-seed times at the levels of ``order`` (the largest
+    first), every seed converged but seed 0 of each arm in ``censored``."""
+    vals = {"t_conv_x": _values(order)}
+    res = _build(vals)
+    runs = {("s", m): _Runs([0.0 if (m in censored and i == 0) else 1.0 for i in range(N)]) for m in ARMS}
+    return dataclasses.replace(res, runs=runs)
+
+
+def test_the_convergence_claim_reads_t_conv_and_refuses_a_censored_faster_arm():
+    hosm_last = ("mit", "mit_sm", "mit_twisting", "mit_hosm")  # MIT-HOSM has the smallest times
+    c = {x["id"]: x for x in paper_claims(_fastest_study(hosm_last))}["hosm_fastest_x"]
+    assert c["status"] == "holds" and c["metric"] == "t_conv_x"
+    assert [p["outcome"] for p in c["pairs"]] == ["as claimed"] * 3
+    # a rival that did not converge on a seed is slower still: the verdict stands
+    c = {x["id"]: x for x in paper_claims(_fastest_study(hosm_last, censored=("mit",)))}["hosm_fastest_x"]
+    assert c["status"] == "holds"
+    # MIT-HOSM censored on a seed: its time there is a lower bound, "faster" cannot be read
+    c = {x["id"]: x for x in paper_claims(_fastest_study(hosm_last, censored=("mit_hosm",)))}["hosm_fastest_x"]
+    assert c["status"] == "undecided" and [p["outcome"] for p in c["pairs"]] == ["not compared"] * 3
+    assert "MIT-HOSM: 1 of 8 seeds did not converge in x within the horizon (censored)" in c["why"]
+    # MIT-HOSM the slowest and censored: "slower" stands (the censoring can only shrink it)
+    hosm_first = ("mit_hosm", "mit", "mit_sm", "mit_twisting")
+    c = {x["id"]: x for x in paper_claims(_fastest_study(hosm_first, censored=("mit_hosm",)))}["hosm_fastest_x"]
+    assert c["status"] == "fails" and [p["outcome"] for p in c["pairs"]] == ["opposite"] * 3
+    # ... but a rival censored where it is faster than MIT-HOSM is not read as faster
+    c = {x["id"]: x for x in paper_claims(_fastest_study(hosm_first, censored=("mit_sm",)))}["hosm_fastest_x"]
+    assert [p["outcome"] for p in c["pairs"]] == ["opposite", "not compared", "opposite"]
+    assert c["status"] == "fails"
+    # the y claim: no t_conv_y in this study
+    c = {x["id"]: x for x in paper_claims(_fastest_study(hosm_last))}["hosm_fastest_y"]
+    assert c["status"] == "undecided" and c["why"] == NO_CONVERGENCE

@@ -4,6 +4,7 @@ every sign pattern, and the coverage of the interval on synthetic samples of kno
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 
 import jax
@@ -490,9 +491,10 @@ def test_pruned_turbulence_gives_the_bits_of_the_whole_one():
     from quadjax.core._disturbance import Turbulence
 
     live = []
+    calm = Turbulence(torque_std=np.zeros(3))  # made outside the trace (its key leaf is drawn at construction)
 
     def traced(std):
-        live.append(getattr(Turbulence(force_std=std, torque_std=np.zeros(3)).pruned(), "live", None))
+        live.append(getattr(dataclasses.replace(calm, force_std=std).pruned(), "live", None))
         return std
 
     jax.jit(traced)(jnp.zeros(3))

@@ -1,6 +1,7 @@
 """Metrics as objects: the paper's L2 performance indices (Eqs 30–31), position RMS, the
 largest angle and rotor saturation, and the comparison metrics (max and mean position
-error, success within ``sim.success_bound``, heading error, control effort), each a
+error, success within ``sim.success_bound``, heading error, control effort, convergence
+time in x and y), each a
 ``Metric`` accumulated in the scan carry so that a sweep never stores a trajectory, and
 divergence detection, built into ``Metrics`` (``docs/model.md``, metrics).
 
@@ -362,6 +363,42 @@ class ControlEffort:
         return {"effort": rms(c / n)}
 
 
+#: Position tolerance defining convergence in x and y [m] (the paper's "converges fastest").
+CONVERGENCE_TOL = 0.05
+
+
+@dataclasses.dataclass(frozen=True)
+class ConvergenceTime:
+    """Per axis x, y: the time after which ``|p_d − p| ≤ CONVERGENCE_TOL`` on that axis for
+    good, from t = 0 (the step after the last sample with a larger error; 0 if there is
+    none) [s], and whether the run converged at all (1) or ends outside the tolerance (0).
+
+    **A run that has not converged by its end reads the horizon** in ``t_conv`` (the time
+    of the sample after its last one, a lower bound of a convergence that may never come)
+    and 0 in ``converged``: read ``t_conv`` only with ``converged`` (``compare``'s
+    convergence claims refuse a pair in which any seed did not converge).  The paper's
+    "MIT-HOSM converges fastest" in x and in y (Tables 2–3; ``studies.convergence_time``
+    reads the same from a logged run).  A diverged run: ``+inf`` and 0."""
+
+    name = "convergence"
+    fields = (
+        Field("t_conv", "s", "convergence time", axes=("x", "y"), smooth=False),
+        Field("converged", "-", "converged", axes=("x", "y"), better="max", smooth=False, diverged=0.0),
+    )
+
+    def init(self, zeros):
+        return (jnp.zeros(2, zeros.dtype), jnp.zeros(2, zeros.dtype))
+
+    def update(self, c, s: Sample):
+        t_after, _ = c
+        outside = ~(jnp.abs(s.pos_err[:2]) <= CONVERGENCE_TOL)  # NaN counts as outside
+        return (jnp.where(outside, s.t + s.dt, t_after), outside.astype(t_after.dtype))
+
+    def finalize(self, c, n):
+        t_after, outside_last = c
+        return {"t_conv": t_after, "converged": 1.0 - outside_last}
+
+
 BUILTIN = (
     L2Error,
     L2CommandError,
@@ -374,6 +411,7 @@ BUILTIN = (
     Success,
     HeadingError,
     ControlEffort,
+    ConvergenceTime,
 )
 
 

@@ -15,14 +15,24 @@ of its order, the compare row of the two arms named by the mechanisms (``mit``,
 
 The claim **holds** when every pair is as claimed, **fails** when some pair is opposite,
 and is **undecided** otherwise (``why`` names the pairs with no difference or not
-compared).  The compare metric set has no convergence time, so the two "converges fastest"
-claims are undecided (``NO_CONVERGENCE``).
+compared).
+
+"MIT-HOSM converges fastest" in x (in y) reads the rows of MIT-HOSM against each other
+mechanism on ``t_conv_x`` (``core._metrics.ConvergenceTime``: smaller is faster).  A seed
+that did not converge within the horizon (``converged_x`` 0) reads the horizon, a lower
+bound of its true time, which can only shrink a difference in which that arm is the slower
+one: a verdict is therefore kept only in the direction the censoring cannot have made (MIT-HOSM
+faster when none of its seeds is censored, the rival faster when none of the rival's is),
+and the pair is "not compared" otherwise.  A study without ``t_conv_x`` in its metrics leaves
+the claims undecided (``NO_CONVERGENCE``).
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 from typing import Any
+
+import numpy as np
 
 from ..core._registry import label_of
 from ._paper import CLAIMS, CONVERGENCE_TOL, FASTEST, PAPER_MECHANISMS, _claim, claim_counts, claim_verdict
@@ -36,7 +46,8 @@ __all__ = [
     "NO_CONVERGENCE",
 ]
 
-#: Why the convergence claims are undecided through compare.
+#: Why the convergence claims are undecided through compare when the study has no
+#: convergence time among its metrics.
 NO_CONVERGENCE = "no convergence-time metric in the compare metric set"
 
 
@@ -93,7 +104,8 @@ def _pair_text(p: dict) -> str:
     if "mean_b_minus_a" in p:
         diff = p["mean_b_minus_a"] if p["b"] == p["larger"] else -p["mean_b_minus_a"]
         span = sorted(x if p["b"] == p["larger"] else -x for x in (p["low"], p["high"]))
-        return f"{head}: {p['outcome']} (Δ {diff:.4g} [{span[0]:.4g}, {span[1]:.4g}], p {p['p']:.3g})"
+        tail = f"; {p['detail']}" if p["outcome"] == "not compared" else ""
+        return f"{head}: {p['outcome']} (Δ {diff:.4g} [{span[0]:.4g}, {span[1]:.4g}], p {p['p']:.3g}{tail})"
     return f"{head}: {p['outcome']} ({p['detail']})"
 
 
@@ -112,10 +124,51 @@ def _ordering(result, scenario, vehicle, cid, text, axis, index, order) -> dict:
     return dict(rec, metric=metric, scenario=scenario, vehicle=vehicle, pairs=pairs)
 
 
-def _fastest(scenario, vehicle, axis: str) -> dict:
+def _censored(result, scenario: str, vehicle: str | None, arm: str, axis: str) -> int | None:
+    """How many of ``arm``'s seeds did not converge in ``axis`` within the horizon
+    (``converged_<axis>`` 0 in its stored runs; a diverged seed does not count: its pair is
+    compared only on ``stable``), or None when its runs do not say."""
+    key = (scenario, arm) if vehicle is None else (vehicle, scenario, arm)
+    runs = result.runs.get(key)
+    try:
+        conv = np.asarray(runs.column(f"converged_{axis}"), dtype=np.float64)
+        ok = np.asarray(runs.column("status")) == "ok"
+    except (AttributeError, KeyError, ValueError):
+        return None
+    return int(np.sum(ok & (conv < 0.5)))
+
+
+def _fastest(result, scenario, vehicle, axis: str) -> dict:
     text = f"{label_of(FASTEST)} converges fastest in {axis} (|e_{axis}| < {CONVERGENCE_TOL} m)"
-    rec = _claim(f"hosm_fastest_{axis}", text, None, "—", NO_CONVERGENCE)
-    return dict(rec, metric=None, scenario=scenario, vehicle=vehicle, pairs=[])
+    cid = f"hosm_fastest_{axis}"
+    metric = f"t_conv_{axis}"
+    if metric not in result.metrics:
+        rec = _claim(cid, text, None, "—", NO_CONVERGENCE)
+        return dict(rec, metric=None, scenario=scenario, vehicle=vehicle, pairs=[])
+    rivals = [m for m in PAPER_MECHANISMS if m != FASTEST]
+    pairs = []
+    for rival in rivals:  # claimed: the rival's time is the larger
+        p = _pair(result, scenario, rival, FASTEST, metric, vehicle)
+        if p["outcome"] in ("as claimed", "opposite"):
+            slower_claimed = {"as claimed": FASTEST, "opposite": rival}[p["outcome"]]  # must not be censored
+            k = _censored(result, scenario, vehicle, slower_claimed, axis)
+            if k is None or k > 0:
+                said = "its runs do not say" if k is None else f"{k} of {p['n']} seeds did not converge"
+                p = dict(
+                    p,
+                    outcome="not compared",
+                    detail=f"{label_of(slower_claimed)}: {said} in {axis} within the horizon (censored)",
+                )
+        pairs.append(p)
+    outcomes = [p["outcome"] for p in pairs]
+    holds: bool | None = None
+    if all(o == "as claimed" for o in outcomes):
+        holds = True
+    elif "opposite" in outcomes:
+        holds = False
+    why = "; ".join(_pair_text(p) for p in pairs if p["outcome"] in ("no difference", "not compared"))
+    rec = _claim(cid, text, holds, "; ".join(_pair_text(p) for p in pairs), "" if holds is not None else why)
+    return dict(rec, metric=metric, scenario=scenario, vehicle=vehicle, pairs=pairs)
 
 
 def paper_claims(result, scenario: str | None = None, vehicle: str | None = None) -> list[dict]:
@@ -137,7 +190,7 @@ def paper_claims(result, scenario: str | None = None, vehicle: str | None = None
     if vehicle is not None and vehicle not in result.vehicles:
         raise KeyError(f"vehicle {vehicle!r} is not in the study's {list(result.vehicles)}")
     out = [_ordering(result, scenario, vehicle, *c) for c in CLAIMS]
-    return out + [_fastest(scenario, vehicle, axis) for axis in ("x", "y")]
+    return out + [_fastest(result, scenario, vehicle, axis) for axis in ("x", "y")]
 
 
 def every_paper_claim(result) -> list[dict]:

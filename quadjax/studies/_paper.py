@@ -18,7 +18,7 @@ import numpy as np
 from ..config._advice import QuadjaxInertSettingWarning, advised, controller_reads, warn_inert
 from ..config._config import Config
 from ..core._errors import ConfigError
-from ..core._metrics import default_metrics, index_fields, metrics_row
+from ..core._metrics import CONVERGENCE_TOL, default_metrics, index_fields, metrics_row
 from ..core._registry import label_of, name_of, names
 
 __all__ = [
@@ -91,9 +91,6 @@ CLAIMS = (
 )
 #: The paper's "MIT-HOSM converges fastest" claim (in x and in y).
 FASTEST = "mit_hosm"
-
-#: Position tolerance defining convergence in x and y (the paper's "converges fastest").
-CONVERGENCE_TOL = 0.05  # [m]
 
 
 def convergence_time(time_s, err, tol: float = CONVERGENCE_TOL) -> float | None:
