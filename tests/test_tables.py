@@ -35,6 +35,9 @@ def _expected(m, i=None):
             out[names.format(a)] = float(g(getattr(m, field))[k])
     for k, a in enumerate("xyz"):
         out[f"pos_rms_{a}"] = float(g(m.pos_rms)[k])
+    for field in ("t_conv", "converged"):
+        for k, a in enumerate("xy"):
+            out[f"{field}_{a}"] = float(g(getattr(m, field))[k])
     out.update(
         pos_rms_total=float(g(m.pos_rms_total)),
         max_angle_deg=float(g(m.max_angle)),

@@ -369,9 +369,9 @@ CONVERGENCE_TOL = 0.05
 
 @dataclasses.dataclass(frozen=True)
 class ConvergenceTime:
-    """Per axis x, y: the time after which ``|p_d − p| ≤ CONVERGENCE_TOL`` on that axis for
-    good, from t = 0 (the step after the last sample with a larger error; 0 if there is
-    none) [s], and whether the run converged at all (1) or ends outside the tolerance (0).
+    """Per axis x, y: the time after which the position error on that axis stays within
+    0.05 m (``CONVERGENCE_TOL``), from t = 0 (the step after the last sample outside; 0 if
+    there is none) [s], and whether the run ends within it (1) or not (0).
 
     **A run that has not converged by its end reads the horizon** in ``t_conv`` (the time
     of the sample after its last one, a lower bound of a convergence that may never come)
