@@ -1,4 +1,4 @@
-"""Command line: ``quadjax simulate | paper | sweep | tune | robustness | sensitivity | compare | config``.
+"""Command line: ``quadjax simulate | paper | sweep | tune | robustness | sensitivity | compare | boundaries | config``.
 
 Every bad input is one ``quadjax: error: KEY = VALUE: what is allowed`` line on stderr and
 exit status 2, before anything is compiled or written: option values are checked by the
@@ -38,6 +38,7 @@ from ..core._errors import ConfigError
 from ..parallel import setup_devices
 from ..viz._figures import FORMATS, use_agg_unless_chosen
 from ._commands import cmd_config, cmd_paper, cmd_simulate
+from ._commands_boundaries import cmd_boundaries
 from ._commands_compare import cmd_compare
 from ._commands_sensitivity import cmd_sensitivity
 from ._commands_study import cmd_robustness, cmd_sweep, cmd_tune
@@ -64,6 +65,7 @@ COMMANDS = {
     "robustness": cmd_robustness,
     "sensitivity": cmd_sensitivity,
     "compare": cmd_compare,
+    "boundaries": cmd_boundaries,
     "config": cmd_config,
     "rerun": cmd_rerun,
 }
@@ -383,6 +385,20 @@ def _add_compare(sub) -> None:
     c.add_argument("--no-plots", action="store_true", help="skip the figures (figures/: strip and forest plots)")
 
 
+def _add_boundaries(sub) -> None:
+    c = sub.add_parser(
+        "boundaries",
+        help="the failure boundary of every arm on every vehicle in one key (e.g. the delay margins), by "
+        "bisection confirmed by a batch; writes boundaries.md, boundaries.json and a figure",
+    )
+    c.add_argument("spec", help="boundaries spec TOML (key, low, high, [arms.NAME] tables, vehicles; docs/compare.md)")
+    c.add_argument("--out", required=True, help="output directory; replaced as a whole when the study is complete")
+    c.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a base-config key")
+    c.add_argument("--x64", action="store_true", help="compute in float64")
+    c.add_argument("--quiet", action="store_true", help="no progress lines")
+    c.add_argument("--no-plots", action="store_true", help="skip the figure")
+
+
 def _add_sensitivity(sub) -> None:
     e = sub.add_parser(
         "sensitivity",
@@ -449,6 +465,7 @@ def build_parser() -> argparse.ArgumentParser:
         _add_robustness,
         _add_sensitivity,
         _add_compare,
+        _add_boundaries,
         _add_config,
         _add_rerun,
     ):

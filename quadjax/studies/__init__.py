@@ -1,6 +1,7 @@
 """Studies over many runs: sweeps and their store, tuning, robustness, sensitivity, the paper
 comparison, paired comparisons of controllers (``compare``)."""
 
+from ._boundaries import BoundaryStudy, boundaries
 from ._boundary import Boundary, Crossing, delay_margin, failure_boundary, level_crossing
 from ._claims_compare import paper_claims
 from ._compare import SCENARIOS, CompareResult, Comparison, PairedDifference, Scenario, compare, paired_difference
@@ -35,6 +36,8 @@ from ._tune import CostWeights, Robust, TuneResult, expand_params, tune, tuning_
 
 __all__ = [
     "Boundary",
+    "BoundaryStudy",
+    "boundaries",
     "failure_boundary",
     "delay_margin",
     "level_crossing",
