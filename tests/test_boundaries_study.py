@@ -115,7 +115,7 @@ def test_the_command_writes_the_table_the_json_and_the_figure(tmp_path, capsys):
     )
     out = tmp_path / "out"
     assert main(["boundaries", str(spec), "--out", str(out), "--quiet"]) == 0
-    d = json.loads((out / "boundaries.json").read_text())
+    d = json.loads((out / "boundaries.json").read_text(), parse_constant=lambda c: pytest.fail(f"not strict: {c}"))
     assert [r["arm"] for r in d["rows"]] == ["mit", "hosm"] and all(r["outcome"] == "boundary" for r in d["rows"])
     fig = out / d["figures"][0]
     assert fig.is_file() and d["study_hash"][:16] in fig.name

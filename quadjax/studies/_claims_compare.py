@@ -150,14 +150,14 @@ def _fastest(result, scenario, vehicle, axis: str) -> dict:
     for rival in rivals:  # claimed: the rival's time is the larger
         p = _pair(result, scenario, rival, FASTEST, metric, vehicle)
         if p["outcome"] in ("as claimed", "opposite"):
-            slower_claimed = {"as claimed": FASTEST, "opposite": rival}[p["outcome"]]  # must not be censored
-            k = _censored(result, scenario, vehicle, slower_claimed, axis)
+            faster = {"as claimed": FASTEST, "opposite": rival}[p["outcome"]]  # must not be censored
+            k = _censored(result, scenario, vehicle, faster, axis)
             if k is None or k > 0:
                 said = "its runs do not say" if k is None else f"{k} of {p['n']} seeds did not converge"
                 p = dict(
                     p,
                     outcome="not compared",
-                    detail=f"{label_of(slower_claimed)}: {said} in {axis} within the horizon (censored)",
+                    detail=f"{label_of(faster)}: {said} in {axis} within the horizon (censored)",
                 )
         pairs.append(p)
     outcomes = [p["outcome"] for p in pairs]
