@@ -516,3 +516,17 @@ def test_an_arm_that_sets_a_scenario_key_keeps_its_own_value():
     assert not np.array_equal(
         shared.runs[("latency", "slow")].column("pos_rms_total"), shared.runs[("latency", "a")].column("pos_rms_total")
     )
+
+
+def test_threaded_sweeps_report_a_line_each_and_give_the_numbers_of_one_thread(capsys):
+    """With progress and two threads, each finished sweep is one line (no interleaved bars),
+    and the runs are those of one thread with the sweeps' own bars."""
+    cfg = qj.Config().set("sim.duration", 0.2)
+    arms = {"adaptive": {}, "detuned": DETUNED}
+    two = compare(cfg, arms, 2, threads=2, resamples=200, progress=True)
+    out = capsys.readouterr().out
+    assert "compare: [1/2] arm " in out and "compare: [2/2] arm " in out and ": turbulence (" in out
+    one = compare(cfg, arms, 2, threads=1, resamples=200, progress=False)
+    for key, r in one.runs.items():
+        for m in one.metrics:
+            np.testing.assert_array_equal(two.runs[key].column(m), r.column(m), err_msg=f"{key} {m}")

@@ -711,16 +711,23 @@ def _shared_layout(vbase, scen, arm_map, plist, seeds: int = 1):
     return out
 
 
-def _workers(threads: int | None, jobs: int, progress: bool) -> int:
+def _workers(threads: int | None, jobs: int) -> int:
     """The threads ``compare`` runs its sweeps in (``threads``, default one per available
-    core, one with progress bars: they would interleave), at most one per sweep."""
+    core), at most one per sweep."""
     if threads is None:
         from ..parallel import available_cores
 
-        threads = 1 if progress else available_cores()
+        threads = available_cores()
     if not isinstance(threads, int) or isinstance(threads, bool) or threads < 1:
         raise ConfigError("threads", threads, "must be an integer >= 1 (or None: one per available core)")
     return max(1, min(threads, jobs))
+
+
+def _job_text(run_keys: list[tuple]) -> str:
+    """``"arm mit: turbulence, noise"`` (``"... on crazyflie2"``) for a sweep's run keys."""
+    first = run_keys[0]
+    veh = f" on {first[0]}" if len(first) == 3 else ""
+    return f"arm {first[-1]}{veh}: " + ", ".join(rk[-2] for rk in run_keys)
 
 
 def compare(
@@ -767,7 +774,8 @@ def compare(
         scenarios differ only in numbers (``_shared_layout``); ``False``: one program per
         scenario and arm.
       threads: how many sweeps run at once, each in a thread (one compiles while another
-        runs); default: one per available core without a progress bar, one with it.  The
+        runs); default: one per available core.  With more than one, ``progress`` prints a
+        line per finished sweep instead of the sweeps' bars (which would interleave).  The
         numbers do not depend on it.
 
     Each arm (per vehicle) is one vmapped sweep over scenarios × seeds (``quadjax.sweep``
@@ -849,10 +857,12 @@ def compare(
     # refuses a Custom(fn) config first
     digest = _study_hash(base_cfg, arm_map, scen, seed_list, plist, stats_opts, vehicle_cfgs)
 
+    bars = [progress]  # the sweeps' own bars: only when they run one at a time (set below)
+
     def run(acfg, keys, points):
         params = tuple(SweepParam(k, values=(0.0,)) for k in keys)
         spec = SweepSpec(params, design="grid", seed=seed, mechanisms=(name_of(acfg.mechanism),))
-        return sweep(acfg, spec, progress=progress, points=points)
+        return sweep(acfg, spec, progress=bars[0], points=points)
 
     # every sweep of the study: (the run keys of its scenarios, its config, keys, points)
     jobs: list[tuple[list[tuple], Any, list[str], np.ndarray]] = []
@@ -885,12 +895,23 @@ def compare(
             out.append((rk, type(whole).from_columns(part)))
         return out
 
-    workers = _workers(threads, len(jobs), progress)
+    workers = _workers(threads, len(jobs))
     if workers > 1:  # one sweep compiles while another runs (XLA releases the GIL in both)
-        from concurrent.futures import ThreadPoolExecutor
+        import time
+        from concurrent.futures import ThreadPoolExecutor, as_completed
 
+        bars[0] = False
+        t0 = time.perf_counter()
         with ThreadPoolExecutor(workers) as pool:
-            done = list(pool.map(job, jobs))
+            futures = {pool.submit(job, j): i for i, j in enumerate(jobs)}
+            done_by: dict[int, list] = {}
+            for k, f in enumerate(as_completed(futures), 1):
+                i = futures[f]
+                done_by[i] = f.result()
+                if progress:
+                    what = _job_text(jobs[i][0])
+                    print(f"compare: [{k}/{len(jobs)}] {what} ({time.perf_counter() - t0:.0f} s)", flush=True)
+        done = [done_by[i] for i in range(len(jobs))]
     else:
         done = [job(j) for j in jobs]
     runs: dict[tuple, Any] = {rk: r for parts in done for rk, r in parts}
