@@ -27,7 +27,7 @@ import numpy as np
 
 from ..config._jsonio import dumps_strict
 from ..core._errors import NO_VALUE, ConfigError
-from ._boundary import Boundary, failure_boundary
+from ._boundary import Boundary, check_search, failure_boundary
 
 __all__ = [
     "BoundaryRow",
@@ -256,14 +256,7 @@ def boundaries(
 
     arm_map = _check_arms(arms)
     vehicle_list = _vehicle_names(vehicles)
-    lo, hi = float(low), float(high)
-    if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
-        raise ConfigError("low, high", [low, high], "need finite low < high")
-    tol = (hi - lo) / 1000.0 if tol is None else float(tol)
-    if not tol > 0:
-        raise ConfigError("tol", tol, "must be > 0")
-    if not (isinstance(confirm, int) and not isinstance(confirm, bool) and confirm >= 3):
-        raise ConfigError("confirm", confirm, "must be an integer >= 3")
+    lo, hi, tol = check_search(low, high, tol, confirm, prefix="")
     dt_name = str(np.dtype(dtype or float_dtype()))
     plans: list[tuple[str | None, str, Any, str]] = []
     for veh in vehicle_list or (None,):

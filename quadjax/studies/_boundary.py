@@ -73,6 +73,22 @@ class Boundary:
         return f"{self.key}: succeeds up to {lo:.6g}, fails from {hi:.6g} (boundary ≈ {self.value:.6g}){note}"
 
 
+def check_search(low, high, tol, confirm, prefix: str = "failure_boundary") -> tuple[float, float, float]:
+    """``(low, high, tol)`` of a bisection as floats (``tol`` default ``(high − low) / 1000``),
+    or one ``ConfigError`` naming ``prefix``'s field: finite ``low < high``, ``tol > 0``,
+    ``confirm`` an integer ``>= 3``."""
+    name = (lambda f: f"{prefix}.{f}") if prefix else (lambda f: f)
+    lo, hi = float(low), float(high)
+    if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+        raise ConfigError(prefix or "low, high", [low, high], "needs finite low < high")
+    tol = (hi - lo) / 1000.0 if tol is None else float(tol)
+    if not tol > 0:
+        raise ConfigError(name("tol"), tol, "must be > 0")
+    if not (isinstance(confirm, int) and not isinstance(confirm, bool) and confirm >= 3):
+        raise ConfigError(name("confirm"), confirm, "must be an integer >= 3")
+    return lo, hi, tol
+
+
 def _default_success(m) -> jax.Array:
     return m.ok
 
@@ -100,14 +116,7 @@ def failure_boundary(
         four times its width on each side.
       success: ``Metrics -> bool`` (traceable); default ``Metrics.ok``.
     """
-    lo, hi = float(low), float(high)
-    if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
-        raise ConfigError("failure_boundary", [low, high], "needs finite low < high")
-    tol = (hi - lo) / 1000.0 if tol is None else float(tol)
-    if not tol > 0:
-        raise ConfigError("failure_boundary.tol", tol, "must be > 0")
-    if not (isinstance(confirm, int) and confirm >= 3):
-        raise ConfigError("failure_boundary.confirm", confirm, "must be an integer >= 3")
+    lo, hi, tol = check_search(low, high, tol, confirm)
     cfg.set(key, lo), cfg.set(key, hi)  # both ends checked like the CLI (key, range) before compiling
     if key == "latency.delay" and not cfg.latency.buffer:  # one delay line for every probe (one program)
         cfg = cfg.set("latency.buffer", line_size(hi, cfg.sim.dt, num_steps(cfg.sim)))
@@ -224,16 +233,9 @@ def level_crossing(
       max_runs: the most gradient runs (each a forward and a backward pass).
       confirm: values in the confirming batch (≥ 3), over the bracket widened fourfold.
     """
-    lo, hi = float(low), float(high)
-    if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
-        raise ConfigError("level_crossing", [low, high], "needs finite low < high")
-    tol = (hi - lo) / 1000.0 if tol is None else float(tol)
-    if not tol > 0:
-        raise ConfigError("level_crossing.tol", tol, "must be > 0")
+    lo, hi, tol = check_search(low, high, tol, confirm, prefix="level_crossing")
     if not math.isfinite(float(level)):
         raise ConfigError("level_crossing.level", level, "must be a finite number")
-    if not (isinstance(confirm, int) and confirm >= 3):
-        raise ConfigError("level_crossing.confirm", confirm, "must be an integer >= 3")
     if not (isinstance(max_runs, int) and max_runs >= 2):
         raise ConfigError("level_crossing.max_runs", max_runs, "must be an integer >= 2")
     cfg.set(key, lo), cfg.set(key, hi)

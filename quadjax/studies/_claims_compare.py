@@ -112,6 +112,12 @@ def _pair_text(p: dict) -> str:
 def _ordering(result, scenario, vehicle, cid, text, axis, index, order) -> dict:
     metric = claim_metric(axis, index)
     pairs = [_pair(result, scenario, hi, lo, metric, vehicle) for hi, lo in zip(order, order[1:])]
+    return _chain(cid, text, pairs, metric, scenario, vehicle)
+
+
+def _chain(cid, text, pairs, metric, scenario, vehicle) -> dict:
+    """The claim record of a chain of pairs: holds when every pair is as claimed, fails when
+    some pair is opposite, undecided otherwise (``why``: the pairs with no verdict)."""
     outcomes = [p["outcome"] for p in pairs]
     holds: bool | None = None
     if all(o == "as claimed" for o in outcomes):
@@ -160,15 +166,7 @@ def _fastest(result, scenario, vehicle, axis: str) -> dict:
                     detail=f"{label_of(faster)}: {said} in {axis} within the horizon (censored)",
                 )
         pairs.append(p)
-    outcomes = [p["outcome"] for p in pairs]
-    holds: bool | None = None
-    if all(o == "as claimed" for o in outcomes):
-        holds = True
-    elif "opposite" in outcomes:
-        holds = False
-    why = "; ".join(_pair_text(p) for p in pairs if p["outcome"] in ("no difference", "not compared"))
-    rec = _claim(cid, text, holds, "; ".join(_pair_text(p) for p in pairs), "" if holds is not None else why)
-    return dict(rec, metric=metric, scenario=scenario, vehicle=vehicle, pairs=pairs)
+    return _chain(cid, text, pairs, metric, scenario, vehicle)
 
 
 def paper_claims(result, scenario: str | None = None, vehicle: str | None = None) -> list[dict]:

@@ -111,6 +111,18 @@ def describe_figure(fig) -> dict:
     return dict(suptitle=fig.get_suptitle(), axes=[_describe_axes(a) for a in axes])
 
 
+def hash_metadata(title: str, what: str, name: str, digest: str, fmt: str) -> dict[str, str]:
+    """A figure file's metadata naming the study it shows: ``"{what}, {name} {digest}"`` as
+    the description (PNG text chunks, PDF Subject/Keywords, SVG Description), and the
+    digest under ``name`` in a PNG."""
+    text = f"{what}, {name.replace('_', ' ')} {digest}"
+    if fmt == "png":
+        return {"Title": title, "Description": text, name: digest}
+    if fmt == "pdf":
+        return {"Title": title, "Subject": text, "Keywords": digest}
+    return {"Title": title, "Description": text}
+
+
 def save_figure(fig, path: Path, fmt: str = "png", metadata: dict[str, str] | None = None) -> Figures:
     """Write ``fig`` to ``path`` with the extension of ``fmt`` atomically (a temporary file,
     then a rename) and close it; a one-element ``Figures``.  ``metadata``: the file's

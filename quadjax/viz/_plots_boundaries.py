@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ._figures import Figures, check_format, pyplot, save_figure
+from ._figures import Figures, check_format, hash_metadata, pyplot, save_figure
 
 __all__ = ["boundaries_figure", "plot_boundaries"]
 
@@ -75,12 +75,7 @@ def boundaries_figure(study):
 
 
 def _metadata(study, title: str, fmt: str) -> dict[str, str]:
-    text = f"quadjax boundaries, study hash {study.study_hash}"
-    if fmt == "png":
-        return {"Title": title, "Description": text, "study_hash": study.study_hash}
-    if fmt == "pdf":
-        return {"Title": title, "Subject": text, "Keywords": study.study_hash}
-    return {"Title": title, "Description": text}
+    return hash_metadata(title, "quadjax boundaries", "study_hash", study.study_hash, fmt)
 
 
 def plot_boundaries(study, out: Path, fmt: str = "png") -> Figures:

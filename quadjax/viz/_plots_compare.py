@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ._figures import Figures, check_format, mechanism_styles, pyplot, save_figure
+from ._figures import Figures, check_format, hash_metadata, mechanism_styles, pyplot, save_figure
 from ._plot import index_label
 
 __all__ = ["plot_compare", "compare_strips", "compare_forest", "headline_metrics", "HEADLINE_METRICS", "hash_tag"]
@@ -205,12 +205,7 @@ def compare_forest(result, scenario: str, vehicle: str | None = None, metrics: S
 def _metadata(result, title: str, fmt: str) -> dict[str, str]:
     """The file's metadata: the full config hash (PNG text chunks, PDF Subject/Keywords,
     SVG Description)."""
-    text = f"quadjax compare, config hash {result.config_hash}"
-    if fmt == "png":
-        return {"Title": title, "Description": text, "config_hash": result.config_hash}
-    if fmt == "pdf":
-        return {"Title": title, "Subject": text, "Keywords": result.config_hash}
-    return {"Title": title, "Description": text}
+    return hash_metadata(title, "quadjax compare", "config_hash", result.config_hash, fmt)
 
 
 def plot_compare(result, out: Path, metrics: Sequence[str] | None = None, fmt: str = "png") -> Figures:
