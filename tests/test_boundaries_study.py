@@ -82,6 +82,8 @@ def test_a_range_without_a_boundary_is_said_not_numbered():
         (ARMS, {"vehicles": ["nope"]}, "vehicles"),
         (ARMS, {"confirm": 2}, "confirm"),
         (ARMS, {"tol": 0.0}, "tol"),
+        ({"mit": {"latency.delay": 0.01}}, {}, "an arm cannot set it"),
+        ({"mit": {"plant.thrust_to_weight": 0.5}}, {}, "arm mit"),  # validate: cannot hover
     ],
 )
 def test_bad_input_is_one_error_before_anything_runs(arms, kw, match, monkeypatch):

@@ -468,15 +468,24 @@ def test_scenarios_grouped_by_their_turbulence_channels_give_the_numbers_of_one_
         compare(cfg, arms, 3, threads=0, **kw)
 
 
-def test_pruned_turbulence_gives_the_bits_of_the_whole_one():
+@pytest.mark.parametrize(
+    ("force", "torque", "live"),
+    [
+        ([0.3, 0.3, 0.0], [0.0, 0.02, 0.0], (0, 1, 4)),
+        ([0.3, 0.0, 0.0], [0.0, 0.0, 0.0], (0, 1)),  # one live channel: a zero one beside it
+        ([0.0, 0.0, 0.0], [0.0, 0.02, 0.0], (0, 4)),
+        ([0.3, 0.3, 0.0], [0.0, 0.0, 0.0], (0, 1)),
+    ],
+)
+def test_pruned_turbulence_gives_the_bits_of_the_whole_one(force, torque, live):
     """Turbulence.pruned computes only the channels of nonzero standard deviation: a run's
     bits are those of the six-channel sum (a zero channel adds 0 · cos terms), for concrete
     numbers; traced ones (a swept force_std) keep their three channels."""
     from quadjax.core import _simulate
 
     cfg = qj.Config().set("sim.duration", 0.5).set("disturbance", "turbulence")
-    cfg = cfg.set("disturbance.torque_std", [0.0, 0.02, 0.0])
-    assert cfg.disturbance.pruned().live == (0, 1, 4)
+    cfg = cfg.set("disturbance.force_std", force).set("disturbance.torque_std", torque)
+    assert cfg.disturbance.pruned().live == live
     pruned = qj.simulate(cfg)
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(_simulate, "pruned", lambda c: c)
@@ -530,3 +539,24 @@ def test_threaded_sweeps_report_a_line_each_and_give_the_numbers_of_one_thread(c
     for key, r in one.runs.items():
         for m in one.metrics:
             np.testing.assert_array_equal(two.runs[key].column(m), r.column(m), err_msg=f"{key} {m}")
+
+
+def test_a_failing_threaded_sweep_cancels_the_queued_ones(monkeypatch):
+    """One sweep raising (as Ctrl-C would) stops the study: the sweeps still queued do not start."""
+    import time
+
+    calls = []
+
+    def fake(*a, **k):
+        calls.append(1)
+        if len(calls) == 1:
+            raise RuntimeError("boom")
+        time.sleep(0.5)
+        raise AssertionError("a queued sweep ran")
+
+    monkeypatch.setattr(_sweep, "sweep", fake)
+    cfg = qj.Config().set("sim.duration", 0.2)
+    arms = {m: {"mechanism": m} for m in ("mit", "mit_sm", "mit_twisting", "mit_hosm")}
+    with pytest.raises(RuntimeError, match="boom"):
+        compare(cfg, arms, 2, scenarios=["turbulence", "noise"], share_compiles=False, threads=2, progress=False)
+    assert len(calls) <= 3  # the failing one, the one beside it, at most one picked up meanwhile (of 8)

@@ -199,15 +199,25 @@ class Turbulence:
         """``self``, or a ``PrunedTurbulence`` computing only the channels whose standard
         deviation is not a concrete zero (for every member of a batch).  A zero channel is
         a sum of ``0 · cos(...)`` terms, i.e. zero: the others get the same numbers, and
-        the zero ones are not computed.  A traced ``force_std`` (``torque_std``): its three
-        channels are computed."""
+        the zero ones are not computed.  A traced ``force_std`` (``torque_std``), or one of
+        another shape than ``(..., 3)``: its three channels are computed.  At least two
+        channels are computed when any is (XLA compiles the sum over one channel's modes
+        otherwise, which rounds differently)."""
         live: list[int] = []
         for first, x in ((0, self.force_std), (3, self.torque_std)):
             try:
-                on = np.any(np.asarray(x, dtype=np.float64).reshape(-1, 3) != 0, axis=0)
+                a = np.asarray(x, dtype=np.float64)
             except (TypeError, ValueError, jax.errors.JAXTypeError):  # traced: every channel may act
+                a = None
+            if a is not None and a.ndim == 0:
+                on = np.full(3, bool(a != 0))
+            elif a is not None and a.shape[-1] == 3:
+                on = np.any(a.reshape(-1, 3) != 0, axis=0)
+            else:
                 on = np.ones(3, bool)
             live += [first + int(i) for i in np.flatnonzero(on)]
+        if len(live) == 1:  # one channel's sum compiles to other bits: compute a zero one beside it
+            live = sorted([*live, next(i for i in range(6) if i not in live)])
         return self if len(live) == 6 else PrunedTurbulence(self, tuple(live))
 
 

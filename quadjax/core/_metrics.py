@@ -376,9 +376,10 @@ class ConvergenceTime:
     **A run that has not converged by its end reads the horizon** in ``t_conv`` (the time
     of the sample after its last one, a lower bound of a convergence that may never come)
     and 0 in ``converged``: read ``t_conv`` only with ``converged`` (``compare``'s
-    convergence claims refuse a pair in which any seed did not converge).  The paper's
-    "MIT-HOSM converges fastest" in x and in y (Tables 2–3; ``studies.convergence_time``
-    reads the same from a logged run).  A diverged run: ``+inf`` and 0."""
+    convergence claims keep a verdict "A converges faster" only when none of A's seeds is
+    censored).  The paper's "MIT-HOSM converges fastest" in x and in y (Tables 2–3;
+    ``studies.convergence_time`` reads it from a logged series, to the log's resolution
+    ``sim.log_every · dt``).  A diverged run: ``+inf`` and 0."""
 
     name = "convergence"
     fields = (

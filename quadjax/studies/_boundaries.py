@@ -248,9 +248,10 @@ def boundaries(
     ``ConfigError`` line before anything compiles).  ``progress``: one line per row.
     ``journal``: a JSON file the finished rows are written to as they finish and read from
     on a rerun (a row is reused only when its config, key, range, tolerance, confirming
-    runs and precision are the same)."""
+    runs, precision and the quadjax and JAX versions are the same)."""
     from ..config._configfile import config_to_dict
     from ..config._keys import set_many
+    from ..config._validate import validate
     from ..core._simulate import float_dtype
     from ._compare import _vehicle_names
 
@@ -258,18 +259,39 @@ def boundaries(
     vehicle_list = _vehicle_names(vehicles)
     lo, hi, tol = check_search(low, high, tol, confirm, prefix="")
     dt_name = str(np.dtype(dtype or float_dtype()))
+    import jax
+
+    from .._version import __version__
+
+    versions = dict(quadjax=__version__, jax=jax.__version__)
     plans: list[tuple[str | None, str, Any, str]] = []
     for veh in vehicle_list or (None,):
         vbase = base if veh is None else base.with_vehicle(veh)
         for name, over in arm_map.items():
+            if key in over or key.split("[")[0] in over:
+                raise ConfigError(
+                    f"arms.{name}.{key}",
+                    over.get(key, over.get(key.split("[")[0])),
+                    "is the key the study searches over: an arm cannot set it",
+                )
             try:
                 cfg = set_many(vbase, list(over.items()))
                 cfg.set(key, lo), cfg.set(key, hi)
+                validate(cfg)
             except ConfigError as e:
                 where = f"arm {name}" + ("" if veh is None else f" on {veh}")
                 raise ConfigError(f"{e.key} ({where})", e.value, e.allowed) from None
             row_hash = _hash(
-                dict(config=config_to_dict(cfg), key=key, low=lo, high=hi, tol=tol, confirm=confirm, dtype=dt_name)
+                dict(
+                    config=config_to_dict(cfg),
+                    key=key,
+                    low=lo,
+                    high=hi,
+                    tol=tol,
+                    confirm=confirm,
+                    dtype=dt_name,
+                    versions=versions,  # a journal of another version is not reused
+                )
             )
             plans.append((veh, name, cfg, row_hash))
     study_hash = _hash([p[3] for p in plans])

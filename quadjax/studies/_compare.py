@@ -902,15 +902,20 @@ def compare(
 
         bars[0] = False
         t0 = time.perf_counter()
-        with ThreadPoolExecutor(workers) as pool:
-            futures = {pool.submit(job, j): i for i, j in enumerate(jobs)}
-            done_by: dict[int, list] = {}
+        pool = ThreadPoolExecutor(workers)
+        futures = {pool.submit(job, j): i for i, j in enumerate(jobs)}
+        done_by: dict[int, list] = {}
+        try:
             for k, f in enumerate(as_completed(futures), 1):
                 i = futures[f]
                 done_by[i] = f.result()
                 if progress:
                     what = _job_text(jobs[i][0])
                     print(f"compare: [{k}/{len(jobs)}] {what} ({time.perf_counter() - t0:.0f} s)", flush=True)
+        except BaseException:  # Ctrl-C or a failing sweep: the queued sweeps do not start
+            pool.shutdown(wait=False, cancel_futures=True)
+            raise
+        pool.shutdown()
         done = [done_by[i] for i in range(len(jobs))]
     else:
         done = [job(j) for j in jobs]

@@ -24,6 +24,11 @@ def boundaries_figure(study):
     found = [r.boundary.bracket for r in study.rows if r.boundary.found]
     ends = [x for br in found for x in br if x > 0]
     log = bool(ends) and study.low >= 0 and max(ends) / min(ends) > 10
+    left = min(ends) / 4 if log else study.low  # on a log axis, 0 (the low end) is drawn at its left edge
+
+    def at(x: float) -> float:
+        return max(x, left)
+
     fig, axes = plt.subplots(
         1, len(vehicles), figsize=(3.6 * len(vehicles) + 1.2, 0.42 * len(arms) + 1.4), sharey=True, squeeze=False
     )
@@ -33,16 +38,16 @@ def boundaries_figure(study):
             b = row.boundary
             if b.found:
                 lo, hi = b.bracket
-                ax.plot([lo, hi], [j, j], color="0.3", lw=4, solid_capstyle="butt")
-                ax.plot([b.value], [j], "o", color="tab:blue" if b.consistent else "tab:red", ms=5)
+                ax.plot([at(lo), at(hi)], [j, j], color="0.3", lw=4, solid_capstyle="butt")
+                ax.plot([at(b.value)], [j], "o", color="tab:blue" if b.consistent else "tab:red", ms=5)
                 ax.annotate(
                     f"{b.value:.3g}", (hi, j), xytext=(4, 0), textcoords="offset points", va="center", fontsize=7
                 )
             elif row.outcome() == "fails at low":
-                ax.plot([study.low], [j], "<", color="tab:red", ms=7)
+                ax.plot([at(study.low)], [j], "<", color="tab:red", ms=7)
                 ax.annotate(
                     f"< {study.low:g}",
-                    (study.low, j),
+                    (at(study.low), j),
                     xytext=(6, 0),
                     textcoords="offset points",
                     va="center",
@@ -60,7 +65,7 @@ def boundaries_figure(study):
                 )
         if log:
             ax.set_xscale("log")
-            ax.set_xlim(min(ends) / 2, study.high * 1.5)
+            ax.set_xlim(left, study.high * 1.5)
         else:
             ax.set_xlim(study.low, study.high + 0.05 * (study.high - study.low))
         ax.set_title(veh or "", fontsize=9)
