@@ -46,3 +46,22 @@ def test_unforced_looks_at_most_once_per_interval(monkeypatch):
     monkeypatch.setattr(_resources, "INTERVAL", 1e9)
     _resources.release_if_near_limit(1.0, force=True)  # now: just looked
     assert not _resources.release_if_near_limit(0.0)  # within INTERVAL: does not look
+
+
+def test_a_worker_thread_never_drops_the_programs(monkeypatch):
+    """Only the main thread drops compiled programs: a compare worker thread must not clear
+    the caches while another thread compiles."""
+    import threading
+
+    from quadjax.core import _resources
+
+    monkeypatch.setattr(_resources, "map_limit", lambda: 100)
+    monkeypatch.setattr(_resources, "map_count", lambda: 99)
+    cleared = []
+    monkeypatch.setattr(_resources.jax, "clear_caches", lambda: cleared.append(1))
+    got = []
+    t = threading.Thread(target=lambda: got.append(_resources.release_if_near_limit(force=True)))
+    t.start()
+    t.join()
+    assert got == [False] and cleared == []
+    assert _resources.release_if_near_limit(force=True) is True and cleared == [1]

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import gc
 import logging
+import threading
 import time
 
 import jax
@@ -62,7 +63,10 @@ def releases() -> int:
 def release_if_near_limit(fraction: float = FRACTION, *, force: bool = False) -> bool:
     """Drop every compiled program if this process's memory mappings exceed ``fraction``
     of the kernel's limit; True if it did.  Looks at most once every ``INTERVAL`` seconds
-    unless ``force``."""
+    unless ``force``.  Only in the main thread: another thread may be compiling while one
+    of ``compare``'s worker threads runs, and its programs must not vanish under it."""
+    if threading.current_thread() is not threading.main_thread():
+        return False
     now = time.monotonic()
     if not force and now - _state["last"] < INTERVAL:
         return False
