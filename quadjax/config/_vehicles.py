@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Sequence
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -22,7 +23,7 @@ import numpy as np
 from ..core._errors import ConfigError
 from ..core._vehicle import VEHICLE_FIELDS, Quad
 
-__all__ = ["Param", "Vehicle", "VEHICLES", "vehicle_quad", "published_ranges"]
+__all__ = ["Param", "Vehicle", "VEHICLES", "vehicle_quad", "vehicle_names", "published_ranges"]
 
 
 class Param(NamedTuple):
@@ -339,3 +340,23 @@ def published_ranges(name: str) -> dict[str, tuple[float, float]]:
     """``Quad`` field -> published ``(low, high)`` of preset ``name``."""
     vehicle_quad(name)
     return VEHICLES[name].ranges()
+
+
+def vehicle_names(vehicles) -> tuple[str, ...]:
+    """``()`` for None (the base config's vehicle), else the distinct preset names, each
+    checked (one ``ConfigError`` line listing the valid ones)."""
+    if vehicles is None:
+        return ()
+    if isinstance(vehicles, str):
+        vehicles = [vehicles]
+    allowed = "must name vehicle presets, one of " + ", ".join(map(repr, VEHICLES)) + " (at least one, each once)"
+    if not isinstance(vehicles, Sequence) or not vehicles or not all(isinstance(v, str) for v in vehicles):
+        raise ConfigError("vehicles", vehicles if isinstance(vehicles, list | tuple) else repr(vehicles), allowed)
+    out = tuple(vehicles)
+    if len(set(out)) != len(out):
+        raise ConfigError("vehicles", list(out), allowed)
+    for v in out:
+        if v not in VEHICLES:
+            raise ConfigError("vehicles", v, allowed)
+        vehicle_quad(v, key="vehicles")
+    return out

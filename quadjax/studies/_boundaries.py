@@ -252,11 +252,11 @@ def boundaries(
     from ..config._configfile import config_to_dict
     from ..config._keys import set_many
     from ..config._validate import validate
+    from ..config._vehicles import vehicle_names
     from ..core._simulate import float_dtype
-    from ._compare import _vehicle_names
 
     arm_map = _check_arms(arms)
-    vehicle_list = _vehicle_names(vehicles)
+    vehicle_list = vehicle_names(vehicles)
     lo, hi, tol = check_search(low, high, tol, confirm, prefix="")
     dt_name = str(np.dtype(dtype or float_dtype()))
     import jax

@@ -510,25 +510,10 @@ def _scenario_names(scenarios) -> tuple[str, ...]:
 
 
 def _vehicle_names(vehicles) -> tuple[str, ...]:
-    """``()`` for None (the base config's vehicle), else the distinct preset names, each
-    checked (one ``ConfigError`` line listing the valid ones)."""
-    from ..config._vehicles import VEHICLES, vehicle_quad
+    """``config._vehicles.vehicle_names``: the checked preset names (``()`` for None)."""
+    from ..config._vehicles import vehicle_names
 
-    if vehicles is None:
-        return ()
-    if isinstance(vehicles, str):
-        vehicles = [vehicles]
-    allowed = "must name vehicle presets, one of " + ", ".join(map(repr, VEHICLES)) + " (at least one, each once)"
-    if not isinstance(vehicles, Sequence) or not vehicles or not all(isinstance(v, str) for v in vehicles):
-        raise ConfigError("vehicles", vehicles if isinstance(vehicles, list | tuple) else repr(vehicles), allowed)
-    out = tuple(vehicles)
-    if len(set(out)) != len(out):
-        raise ConfigError("vehicles", list(out), allowed)
-    for v in out:
-        if v not in VEHICLES:
-            raise ConfigError("vehicles", v, allowed)
-        vehicle_quad(v, key="vehicles")
-    return out
+    return vehicle_names(vehicles)
 
 
 def _metric_names(cfg, metrics) -> tuple[tuple[str, ...], dict[str, str]]:
