@@ -43,3 +43,10 @@ def dumps_strict(obj: Any, indent: int | None = 2) -> str:
     """``json.dumps`` of ``to_strict(obj)`` with ``allow_nan=False`` (so nothing
     non-standard can slip through)."""
     return json.dumps(to_strict(obj), indent=indent, allow_nan=False)
+
+
+def strict_sha256(obj: Any) -> str:
+    """SHA-256 (hex) of ``dumps_strict(obj)``: the digest a study's hash is made of."""
+    import hashlib
+
+    return hashlib.sha256(dumps_strict(obj).encode()).hexdigest()

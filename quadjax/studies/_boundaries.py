@@ -14,10 +14,8 @@ at ``low`` or still succeeds at ``high``) says so; it is never given a number.
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import json
 import math
-import os
 import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -25,9 +23,10 @@ from typing import Any
 
 import numpy as np
 
-from ..config._jsonio import dumps_strict
+from ..config._jsonio import dumps_strict, strict_sha256
 from ..core._errors import NO_VALUE, ConfigError
 from ._boundary import Boundary, check_search, failure_boundary
+from ._store import atomic_write
 
 __all__ = [
     "BoundaryRow",
@@ -191,10 +190,6 @@ def _row_dict(r: BoundaryRow) -> dict:
     return dict(vehicle=r.vehicle, arm=r.arm, config_hash=r.config_hash, boundary=_boundary_dict(r.boundary))
 
 
-def _hash(obj) -> str:
-    return hashlib.sha256(dumps_strict(obj).encode()).hexdigest()
-
-
 def _read_journal(path: Path | None) -> dict[str, dict]:
     if path is None or not path.exists():
         return {}
@@ -206,9 +201,7 @@ def _read_journal(path: Path | None) -> dict[str, dict]:
 
 
 def _write_journal(path: Path, rows: dict[str, dict]) -> None:
-    tmp = path.with_name(path.name + f".tmp-{os.getpid()}")
-    tmp.write_text(dumps_strict(rows))
-    tmp.replace(path)
+    atomic_write(path, dumps_strict(rows))
 
 
 def _check_arms(arms) -> dict[str, dict]:
@@ -281,7 +274,7 @@ def boundaries(
             except ConfigError as e:
                 where = f"arm {name}" + ("" if veh is None else f" on {veh}")
                 raise ConfigError(f"{e.key} ({where})", e.value, e.allowed) from None
-            row_hash = _hash(
+            row_hash = strict_sha256(
                 dict(
                     config=config_to_dict(cfg),
                     key=key,
@@ -294,7 +287,7 @@ def boundaries(
                 )
             )
             plans.append((veh, name, cfg, row_hash))
-    study_hash = _hash([p[3] for p in plans])
+    study_hash = strict_sha256([p[3] for p in plans])
     path = None if journal is None else Path(journal)
     done = _read_journal(path)
     rows: list[BoundaryRow] = []
@@ -340,18 +333,9 @@ def load_boundary_spec(path, sets: Sequence[str] = ()) -> tuple[Any, dict[str, A
         controller = "pid"
 
     ``sets`` are ``key=value`` overrides added to ``[set]``."""
-    from ..config._configfile import apply_overrides, flatten, load_config, read_toml
-    from ._sweepspec import _fixed_items
+    from ._sweepspec import read_study_spec
 
-    p = Path(path)
-    d = read_toml(p, "SPEC")
-    for k in d:
-        if k not in BOUNDARY_SPEC_KEYS:
-            raise ConfigError(k, d[k], "unknown boundaries-spec key; valid keys: " + ", ".join(BOUNDARY_SPEC_KEYS))
-    if "base" in d and not (isinstance(d["base"], str) and d["base"]):
-        raise ConfigError("base", d["base"], "must be the path of a config file (a string), relative to the spec")
-    if "preset" in d and not isinstance(d["preset"], str):
-        raise ConfigError("preset", d["preset"], "must be a preset name (a string)")
+    d, cfg, arms = read_study_spec(path, sets, BOUNDARY_SPEC_KEYS, "boundaries", "at least one")
     for k in ("key", "low", "high"):
         if k not in d:
             raise ConfigError(k, NO_VALUE, "required (key: the parameter; low, high: its range)")
@@ -360,13 +344,8 @@ def load_boundary_spec(path, sets: Sequence[str] = ()) -> tuple[Any, dict[str, A
     for k in ("low", "high", "tol"):
         if k in d and (isinstance(d[k], bool) or not isinstance(d[k], int | float)):
             raise ConfigError(k, d[k], "must be a number")
-    cfg = load_config((p.parent / d["base"]) if "base" in d else None, preset=d.get("preset"))
-    cfg = apply_overrides(cfg, _fixed_items(d, sets))
-    arms = d.get("arms")
-    if not isinstance(arms, Mapping) or not all(isinstance(v, Mapping) for v in arms.values()):
-        raise ConfigError("arms", arms, "needs [arms.NAME] tables of key = value overrides (at least one)")
     kwargs: dict[str, Any] = dict(
-        arms={name: flatten(over) for name, over in arms.items()},
+        arms=arms,
         key=d["key"],
         low=d["low"],
         high=d["high"],
@@ -379,14 +358,7 @@ def load_boundary_spec(path, sets: Sequence[str] = ()) -> tuple[Any, dict[str, A
 
 def boundary_spec_to_toml(kwargs: Mapping[str, Any], base: str = "base.toml") -> str:
     """The boundaries spec of ``kwargs`` (``load_boundary_spec``'s) on top of the config file ``base``."""
-    import tomli_w
+    from ._sweepspec import study_spec_toml
 
-    from ..config._configfile import _plain
-
-    d: dict[str, Any] = dict(base=base)
-    for k in ("vehicles", "key", "low", "high", "tol", "confirm"):
-        v = kwargs.get(k)
-        if v is not None:
-            d[k] = list(v) if isinstance(v, tuple) else v
-    d["arms"] = {name: {k: _plain(v) for k, v in over.items()} for name, over in kwargs["arms"].items()}
-    return "# quadjax boundaries: run it again with `quadjax boundaries spec.toml --out NEW`\n" + tomli_w.dumps(d)
+    items = {k: kwargs.get(k) for k in ("vehicles", "key", "low", "high", "tol", "confirm")}
+    return study_spec_toml("boundaries", items, kwargs["arms"], base)

@@ -30,7 +30,6 @@ higher is better) carries the verdict.
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import itertools
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any, NamedTuple
@@ -535,7 +534,7 @@ def _metric_names(cfg, metrics) -> tuple[tuple[str, ...], dict[str, str]]:
 
 def _study_hash(cfg, arms, scenarios, seeds, perturbs, stats_opts, vehicle_cfgs=None) -> str:
     from ..config._configfile import _plain, config_to_dict
-    from ..config._jsonio import dumps_strict
+    from ..config._jsonio import strict_sha256
 
     d = dict(
         kind="quadjax-compare",
@@ -562,7 +561,7 @@ def _study_hash(cfg, arms, scenarios, seeds, perturbs, stats_opts, vehicle_cfgs=
             )
             for v, vc in vehicle_cfgs.items()
         }
-    return hashlib.sha256(dumps_strict(d).encode()).hexdigest()
+    return strict_sha256(d)
 
 
 # ---------------------------------------------------------------------------- study
@@ -842,13 +841,6 @@ def compare(
     # refuses a Custom(fn) config first
     digest = _study_hash(base_cfg, arm_map, scen, seed_list, plist, stats_opts, vehicle_cfgs)
 
-    bars = [progress]  # the sweeps' own bars: only when they run one at a time (set below)
-
-    def run(acfg, keys, points):
-        params = tuple(SweepParam(k, values=(0.0,)) for k in keys)
-        spec = SweepSpec(params, design="grid", seed=seed, mechanisms=(name_of(acfg.mechanism),))
-        return sweep(acfg, spec, progress=bars[0], points=points)
-
     # every sweep of the study: (the run keys of its scenarios, its config, keys, points)
     jobs: list[tuple[list[tuple], Any, list[str], np.ndarray]] = []
     n = len(seed_list)
@@ -867,9 +859,14 @@ def compare(
                 points = np.concatenate([np.hstack([np.tile(row, (n, 1)), table]) for row in leaf_rows])
                 jobs.append(([(*pre, scen[si], name) for si in idx], acfg, [*leaf_keys, *keys], points))
 
+    workers = _workers(threads, len(jobs))
+    bars = progress and workers == 1  # the sweeps' own bars only when they run one at a time
+
     def job(j) -> list[tuple[tuple, Any]]:
         run_keys, acfg, keys, points = j
-        whole = run(acfg, keys, points)
+        params = tuple(SweepParam(k, values=(0.0,)) for k in keys)
+        spec = SweepSpec(params, design="grid", seed=seed, mechanisms=(name_of(acfg.mechanism),))
+        whole = sweep(acfg, spec, progress=bars, points=points)
         if len(run_keys) == 1:
             return [(run_keys[0], whole)]
         out = []
@@ -880,12 +877,10 @@ def compare(
             out.append((rk, type(whole).from_columns(part)))
         return out
 
-    workers = _workers(threads, len(jobs))
     if workers > 1:  # one sweep compiles while another runs (XLA releases the GIL in both)
         import time
         from concurrent.futures import ThreadPoolExecutor, as_completed
 
-        bars[0] = False
         t0 = time.perf_counter()
         pool = ThreadPoolExecutor(workers)
         futures = {pool.submit(job, j): i for i, j in enumerate(jobs)}
@@ -986,32 +981,16 @@ def load_compare_spec(path, sets: Sequence[str] = ()) -> tuple[Any, dict[str, An
 
     ``sets`` are ``key=value`` overrides added to ``[set]``.  The values are checked by
     ``compare`` (before anything compiles)."""
-    from pathlib import Path
+    from ._sweepspec import read_study_spec
 
-    from ..config._configfile import apply_overrides, flatten, load_config, read_toml
-    from ._sweepspec import _fixed_items
-
-    p = Path(path)
-    d = read_toml(p, "SPEC")
-    for k in d:
-        if k not in COMPARE_SPEC_KEYS:
-            raise ConfigError(k, d[k], "unknown compare-spec key; valid keys: " + ", ".join(COMPARE_SPEC_KEYS))
-    if "base" in d and not (isinstance(d["base"], str) and d["base"]):
-        raise ConfigError("base", d["base"], "must be the path of a config file (a string), relative to the spec")
-    if "preset" in d and not isinstance(d["preset"], str):
-        raise ConfigError("preset", d["preset"], "must be a preset name (a string)")
-    cfg = load_config((p.parent / d["base"]) if "base" in d else None, preset=d.get("preset"))
-    cfg = apply_overrides(cfg, _fixed_items(d, sets))
-    arms = d.get("arms")
-    if not isinstance(arms, Mapping) or not all(isinstance(v, Mapping) for v in arms.values()):
-        raise ConfigError("arms", arms, "needs [arms.NAME] tables of key = value overrides (at least two)")
+    d, cfg, arms = read_study_spec(path, sets, COMPARE_SPEC_KEYS, "compare", "at least two")
     if "seeds" not in d:
         raise ConfigError("seeds", NO_VALUE, "required: how many seeds (>= 2) or a list of them")
     allow = d.get("allow_other_differences", False)
     if not isinstance(allow, bool):
         raise ConfigError("allow_other_differences", allow, "must be true or false")
     kwargs: dict[str, Any] = dict(
-        arms={name: flatten(over) for name, over in arms.items()},
+        arms=arms,
         seeds=d["seeds"],
         scenarios=d.get("scenarios"),
         vehicles=d.get("vehicles"),
@@ -1038,25 +1017,9 @@ def load_compare_spec(path, sets: Sequence[str] = ()) -> tuple[Any, dict[str, An
 
 def spec_to_toml(kwargs: Mapping[str, Any], base: str = "base.toml") -> str:
     """The compare spec of ``kwargs`` (``load_compare_spec``'s) on top of the config file ``base``."""
-    import tomli_w
+    from ._sweepspec import study_spec_toml
 
-    from ..config._configfile import _plain
-
-    d: dict[str, Any] = dict(base=base)
-    for k in (
-        "seeds",
-        "scenarios",
-        "vehicles",
-        "metrics",
-        "seed",
-        "confidence",
-        "resamples",
-        "allow_other_differences",
-    ):
-        v = kwargs.get(k)
-        if v is not None:
-            d[k] = list(v) if isinstance(v, tuple) else v
-    if kwargs.get("perturbs"):
-        d["perturb"] = list(kwargs["perturbs"])
-    d["arms"] = {name: {k: _plain(v) for k, v in over.items()} for name, over in kwargs["arms"].items()}
-    return "# quadjax compare: run it again with `quadjax compare spec.toml --out NEW`\n" + tomli_w.dumps(d)
+    keys = ("seeds", "scenarios", "vehicles", "metrics", "seed", "confidence", "resamples", "allow_other_differences")
+    items = {k: kwargs.get(k) for k in keys}
+    items["perturb"] = list(kwargs["perturbs"]) if kwargs.get("perturbs") else None
+    return study_spec_toml("compare", items, kwargs["arms"], base)

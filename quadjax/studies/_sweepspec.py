@@ -74,6 +74,41 @@ def _fixed_items(d: dict, sets: Sequence[str]) -> list[tuple[str, Any]]:
     return list(items.items())
 
 
+def read_study_spec(path, sets: Sequence[str], valid_keys: Sequence[str], kind: str, arms_need: str):
+    """``(table, base config, arms)`` of a study spec TOML with ``[arms.NAME]`` tables
+    (``compare``, ``boundaries``): its keys checked against ``valid_keys`` (``kind`` names the
+    spec in the error), the base config from ``base``/``preset`` with ``[set]`` and ``sets``
+    applied, and each arm's overrides flattened (``arms_need``: what the error says is needed)."""
+    p = Path(path)
+    d = read_toml(p, "SPEC")
+    for k in d:
+        if k not in valid_keys:
+            raise ConfigError(k, d[k], f"unknown {kind}-spec key; valid keys: " + ", ".join(valid_keys))
+    if "base" in d and not (isinstance(d["base"], str) and d["base"]):
+        raise ConfigError("base", d["base"], "must be the path of a config file (a string), relative to the spec")
+    if "preset" in d and not isinstance(d["preset"], str):
+        raise ConfigError("preset", d["preset"], "must be a preset name (a string)")
+    cfg = load_config((p.parent / d["base"]) if "base" in d else None, preset=d.get("preset"))
+    cfg = apply_overrides(cfg, _fixed_items(d, sets))
+    arms = d.get("arms")
+    if not isinstance(arms, Mapping) or not all(isinstance(v, Mapping) for v in arms.values()):
+        raise ConfigError("arms", arms, f"needs [arms.NAME] tables of key = value overrides ({arms_need})")
+    return d, cfg, {name: flatten(over) for name, over in arms.items()}
+
+
+def study_spec_toml(command: str, items: Mapping[str, Any], arms: Mapping[str, Mapping], base: str) -> str:
+    """The spec file of a study with arms on top of the config file ``base``: ``items`` (None
+    left out, tuples as lists), then ``[arms.NAME]``, headed by how to run it again."""
+    import tomli_w
+
+    from ..config._configfile import _plain
+
+    d: dict[str, Any] = dict(base=base)
+    d.update({k: list(v) if isinstance(v, tuple) else v for k, v in items.items() if v is not None})
+    d["arms"] = {name: {k: _plain(v) for k, v in over.items()} for name, over in arms.items()}
+    return f"# quadjax {command}: run it again with `quadjax {command} spec.toml --out NEW`\n" + tomli_w.dumps(d)
+
+
 def _mechanisms(d: dict, cfg: Config) -> tuple[str, ...]:
     mechs = d.get("mechanisms")
     if mechs is None:
