@@ -116,6 +116,29 @@ def test_every_preset_flies(flights, name, model):
     assert float(m.pos_rms_total) < 1.25 * float(ref.pos_rms_total)
 
 
+@pytest.fixture(scope="module")
+def fixed_flights():
+    """The paper's own baseline, fixed-gain PD (adaptation off: compare's ``fixed_pd`` arm),
+    on every preset's default circle for 3 s, both models."""
+    out = {}
+    for model in ("reduced", "full"):
+        for name in VEHICLES:
+            cfg = qj.Config().with_vehicle(name).set("model", model).set("sim.duration", 3.0)
+            cfg = qj.set_many(cfg, {"adapt.gamma_p": 0.0, "adapt.gamma_d": 0.0})
+            out[name, model] = qj.simulate(cfg, log=False).metrics
+    return out
+
+
+@pytest.mark.parametrize("model", ["reduced", "full"])
+@pytest.mark.parametrize("name", sorted(VEHICLES))
+def test_fixed_gain_pd_flies_every_preset(fixed_flights, flights, name, model):
+    m, adaptive = fixed_flights[name, model], flights[name, model]
+    assert bool(m.ok), (name, model, m.fail_reason)
+    # with the same initial gains, switching adaptation off leaves the tracking about as it was
+    assert float(m.max_angle) < 1.25 * float(adaptive.max_angle)
+    assert float(m.pos_rms_total) < 1.25 * float(adaptive.pos_rms_total)
+
+
 def test_the_vehicle_table_in_the_docs_is_current():
     """docs/vehicles.md's table is generated; regenerate with python -m quadjax.cli.docs."""
     from pathlib import Path
